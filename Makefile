@@ -1,0 +1,31 @@
+# twbmr_ros: every target sets up ROS 2 Jazzy (sourced, or a local venv of PyPI wheels),
+# builds the package with colcon and runs from the install tree.
+SHELL := /bin/bash
+WITH_ROS := tools/with_ros.sh
+PYTEST_ARGS ?=
+DEMO_OUTPUT ?= demo_output
+
+.PHONY: all build test demo bench check-interface lint clean
+
+all: test
+
+build:
+	$(WITH_ROS) true
+
+test:
+	$(WITH_ROS) python3 -m pytest -p no:cacheprovider test $(PYTEST_ARGS)
+
+demo:
+	$(WITH_ROS) python3 -m twbmr_ros.demo --output $(DEMO_OUTPUT)
+
+bench:
+	$(WITH_ROS) bash -c 'for b in benchmarks/bench_*.py; do python3 $$b || exit 1; done'
+
+check-interface:
+	$(WITH_ROS) bash -c 'ROS_DOMAIN_ID=$$(( RANDOM % 100 + 1 )) python3 ../shared/tools/check_interface.py --prefix install/twbmr_ros'
+
+lint:
+	$(WITH_ROS) python3 -m pytest -p no:cacheprovider test -m linter
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,46 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Install the twbmr_ros ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'twbmr_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='twbmr_ros maintainers',
+    maintainer_email='maintainers@twbmr-ros.org',
+    description='Exact Kim & Kwon (2015) two-wheeled balancing robot: simulator and controller.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'simulator = twbmr_ros.simulator_node:main',
+            'controller = twbmr_ros.controller_node:main',
+            'drive = twbmr_ros.drive:main',
+        ],
+    },
+)

@@ -1,0 +1,314 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``twbmr_controller`` node: balances the robot with an LQR and tracks cmd_vel.
+
+The gains come from the core's `design_lqr` applied to the ``robot.*`` parameters at
+start-up.  The node answers every IMU sample (event driven, paired with the odom sample of
+the same stamp) with a ``wheel_torques`` message stamped with that sample's stamp.  Every
+decision (cmd_vel timeout, ramps, stale sensors) reads sample stamps or the node clock, which
+is simulation time with ``use_sim_time: true``.
+"""
+
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import SetBool
+
+from .conversions import (MessageError, nanoseconds_from_stamp, stamp_from_nanoseconds,
+                          twist_command, wheel_torques_msg)
+from .core.control import (command_target, control_step, ControlDesignError,
+                           controller_config_from_mapping, controller_settings,
+                           ControllerState, design_lqr, InvalidImuError, measurement_from_imu,
+                           ZERO_TORQUES)
+from .core.params import (check_scalar, ParameterError, POSITIVE, robot_params_from_mapping,
+                          robot_settings, Setting)
+from .ros_params import ParameterTable
+
+NODE_NAME = 'twbmr_controller'
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+WARN_PERIOD = 2.0        # s of wall time between two log lines about the same problem
+ROS_NAMES = {'period': 'sample_period', 'command_timeout': 'cmd_vel_timeout'}
+"""ROS parameter names of `ControllerConfig` fields where they differ from the field."""
+
+
+def _controller_node_settings():
+    core = tuple(Setting(ROS_NAMES.get(s.name, s.name), s.default, s.unit, s.description,
+                         s.rule, read_only=True) for s in controller_settings())
+    return robot_settings(read_only=True) + core + (
+        Setting('cmd_vel_stamped', False, '', 'subscribe cmd_vel as geometry_msgs/'
+                'TwistStamped instead of geometry_msgs/Twist', read_only=True),
+        Setting('sensor_timeout', 0.1, 's', 'no imu (or no odom matching it) for this long: '
+                'zero torque and an error until data returns', '> 0'),
+        Setting('start_enabled', True, '', 'motors on at start (else wait for ~/enable)',
+                read_only=True),
+    )
+
+
+CONTROLLER_NODE_SETTINGS = _controller_node_settings()
+"""Every parameter of the controller node."""
+
+
+class ControllerNodeConfig:
+    """Validated node configuration: robot, controller config, gains and node options."""
+
+    def __init__(self, values):
+        self.robot = robot_params_from_mapping(values)
+        self.control = controller_config_from_mapping(
+            {field: values[ROS_NAMES.get(field, field)] for field in
+             (s.name for s in controller_settings())})
+        self.cmd_vel_stamped = bool(values['cmd_vel_stamped'])
+        self.sensor_timeout = check_scalar('sensor_timeout', values['sensor_timeout'], POSITIVE)
+        self.start_enabled = bool(values['start_enabled'])
+        try:
+            self.gains = design_lqr(self.robot, self.control)
+        except ControlDesignError as err:
+            raise ParameterError(f'no stabilising LQR for these parameters: {err}') from None
+
+
+class ControllerNode(Node):
+    """Balance the robot and track cmd_vel; see the module docstring and INTERFACE.md."""
+
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        started = time.perf_counter()
+        self._params = ParameterTable(self, CONTROLLER_NODE_SETTINGS, ControllerNodeConfig,
+                                      self._on_config)
+        config = self._params.config
+        self._config = config
+        self.get_logger().info(
+            f'LQR designed in {1e3 * (time.perf_counter() - started):.1f} ms for a '
+            f'{config.control.period * 1e3:g} ms sample period; largest closed-loop '
+            f'|eigenvalue| {max(abs(config.gains.closed_loop_eigenvalues)):.4f}')
+        self._state = ControllerState()
+        self._enabled = config.start_enabled
+        self._fallen = False
+        self._commands = ()          # ((time_ns, v, w), ...) newest last, replaced not mutated
+        self._pending_imu = None     # (stamp_ns, ImuMeasurement) waiting for its odom
+        self._odom = None            # (stamp_ns, velocity, yaw_rate)
+        self._last_sample_ns = None
+        self._stale = False
+        self._last_log = {}
+        self._last_pitch = 0.0
+        self._compute = (0, 0.0, 0.0)  # (samples, total s, worst s) of the control work
+
+        self._torque_pub = self.create_publisher(JointState, 'wheel_torques', RELIABLE)
+        self.create_subscription(Imu, 'imu', self._on_imu, RELIABLE)
+        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        if config.cmd_vel_stamped:
+            self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd_vel_stamped,
+                                     RELIABLE)
+        else:
+            self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, RELIABLE)
+        self.create_service(SetBool, '~/enable', self._on_enable)
+        self.create_timer(0.02, self._watchdog)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _on_config(self, config):
+        self._config = config
+
+    def _log_throttled(self, key, level, text):
+        now = time.monotonic()
+        if now - self._last_log.get(key, -math.inf) >= WARN_PERIOD:
+            self._last_log[key] = now
+            getattr(self.get_logger(), level)(text)
+
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    # ---- inputs ------------------------------------------------------------------------
+    def _store_command(self, twist, stamp_ns):
+        try:
+            v, w = twist_command(twist)
+        except MessageError as err:
+            self._log_throttled('cmd_vel', 'warning', f'ignored a cmd_vel: {err}')
+            return
+        commands = self._commands[-7:] + ((stamp_ns, v, w),)
+        self._commands = tuple(sorted(commands, key=lambda c: c[0]))
+
+    def _on_cmd_vel(self, msg):
+        self._store_command(msg, self._now_ns())
+
+    def _on_cmd_vel_stamped(self, msg):
+        stamp_ns = nanoseconds_from_stamp(msg.header.stamp)
+        self._store_command(msg.twist, stamp_ns if stamp_ns > 0 else self._now_ns())
+
+    def _on_odom(self, msg):
+        twist = msg.twist.twist
+        v, w = twist.linear.x, twist.angular.z
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self._log_throttled('odom', 'warning', f'ignored an odom with non-finite twist '
+                                f'(linear.x = {v}, angular.z = {w})')
+            return
+        self._odom = (nanoseconds_from_stamp(msg.header.stamp), v, w)
+        self._try_answer()
+
+    def _on_imu(self, msg):
+        q, w = msg.orientation, msg.angular_velocity
+        try:
+            measurement = measurement_from_imu((q.x, q.y, q.z, q.w), (w.x, w.y, w.z))
+        except InvalidImuError as err:
+            self._log_throttled('imu', 'warning', f'ignored an imu sample: {err}')
+            return
+        if self._pending_imu is not None:
+            self._answer(*self._pending_imu)      # its odom never came: use the latest one
+        self._pending_imu = (nanoseconds_from_stamp(msg.header.stamp), measurement)
+        self._try_answer()
+
+    def _try_answer(self):
+        if self._pending_imu is not None and self._odom is not None \
+                and self._odom[0] >= self._pending_imu[0]:
+            self._answer(*self._pending_imu)
+
+    def _on_enable(self, request, response):
+        if request.data:
+            if self._fallen:
+                pitch = self._last_pitch
+                if abs(pitch) > self._config.control.fall_angle:
+                    response.success = False
+                    response.message = (f'not enabled: pitch {pitch:+.3f} rad is beyond '
+                                        f'fall_angle {self._config.control.fall_angle} rad; '
+                                        'stand the robot up first')
+                    return response
+                self._fallen = False
+            self._enabled = True
+            self._state = ControllerState()
+            response.message = 'enabled: balancing'
+        else:
+            self._enabled = False
+            response.message = 'disabled: zero torque'
+        self.get_logger().info(response.message)
+        response.success = True
+        return response
+
+    # ---- the control law -------------------------------------------------------------
+    def _publish(self, torques, stamp_ns):
+        self._torque_pub.publish(wheel_torques_msg(torques, stamp_from_nanoseconds(stamp_ns)))
+
+    def _answer(self, stamp_ns, imu):
+        started = time.perf_counter()
+        self._pending_imu = None
+        config = self._config
+        control = config.control
+        self._last_pitch = imu.pitch
+        odom = self._odom
+        timeout_ns = int(config.sensor_timeout * 1e9)
+        if odom is None or abs(stamp_ns - odom[0]) > timeout_ns:
+            self._log_throttled('odom_stale', 'error', 'no odom within sensor_timeout of the '
+                                'imu sample: zero torque')
+            self._publish(ZERO_TORQUES, stamp_ns)
+            return
+        if self._stale:
+            self._stale = False
+            self._state = ControllerState()
+            self.get_logger().info('sensors are back: balancing again')
+        previous = self._last_sample_ns
+        self._last_sample_ns = stamp_ns
+        dt = control.period if previous is None else (stamp_ns - previous) * 1e-9
+        dt = min(max(dt, 0.0), 4.0 * control.period)
+        if not self._enabled or self._fallen:
+            self._state = ControllerState()
+            self._publish(ZERO_TORQUES, stamp_ns)
+            return
+        measurement = (imu.pitch, odom[1], imu.pitch_rate, odom[2])
+        target = self._target(stamp_ns, control.command_timeout)
+        state, torques, info = control_step(config.gains, control, self._state, measurement,
+                                            target, dt)
+        if info['fallen']:
+            self._fallen = True
+            self.get_logger().error(
+                f'fallen: |pitch| = {abs(imu.pitch):.3f} rad > fall_angle '
+                f'{control.fall_angle} rad; motors off until the pitch is back and ~/enable '
+                'is called with true')
+        self._state = state
+        self._publish(torques, stamp_ns)
+        elapsed = time.perf_counter() - started
+        count, total, worst = self._compute
+        self._compute = (count + 1, total + elapsed, max(worst, elapsed))
+
+    def _target(self, stamp_ns, timeout):
+        active = None
+        for command in self._commands:
+            if command[0] <= stamp_ns:
+                active = command
+        if active is None:
+            return (0.0, 0.0)
+        return command_target(active[1:], active[0] * 1e-9, stamp_ns * 1e-9, timeout)
+
+    def _publish_diagnostics(self):
+        count, total, worst = self._compute
+        status = DiagnosticStatus(name=f'{NODE_NAME}: control', hardware_id='twbmr_controller')
+        if self._fallen or self._stale:
+            status.level = DiagnosticStatus.ERROR
+            status.message = 'fallen' if self._fallen else 'sensors stale'
+        else:
+            status.level = DiagnosticStatus.OK if self._enabled else DiagnosticStatus.WARN
+            status.message = 'balancing' if self._enabled else 'disabled'
+        values = {'enabled': str(self._enabled).lower(), 'fallen': str(self._fallen).lower(),
+                  'samples': str(count),
+                  'compute_time_mean_us': f'{1e6 * total / count:.1f}' if count else 'n/a',
+                  'compute_time_max_us': f'{1e6 * worst:.1f}' if count else 'n/a',
+                  'v_ref': f'{self._state.v_ref:+.3f}', 'w_ref': f'{self._state.w_ref:+.3f}'}
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    def _watchdog(self):
+        now_ns = self._now_ns()
+        last = self._last_sample_ns
+        if last is None or now_ns <= 0:
+            return
+        if now_ns - last > int(self._config.sensor_timeout * 1e9):
+            if not self._stale:
+                self._stale = True
+            self._log_throttled('imu_stale', 'error',
+                                f'no imu for {(now_ns - last) * 1e-9:.3f} s (sensor_timeout '
+                                f'{self._config.sensor_timeout} s): zero torque')
+            self._publish(ZERO_TORQUES, now_ns)
+
+
+def main(args=None):
+    """Run the controller node until SIGINT/SIGTERM."""
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter: {err}')
+        status = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
