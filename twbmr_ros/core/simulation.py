@@ -118,7 +118,7 @@ class SimulatorConfig:
         return (step * NANOSECONDS * 1000) // int(round(self.physics_rate * 1000))
 
     def timeout_steps(self, seconds: float) -> int:
-        """Return a duration in simulation seconds as a whole number of physics steps (rounded up)."""
+        """Return a duration (s, simulation time) in whole physics steps, rounded up."""
         return int(math.ceil(seconds * self.physics_rate - 1e-9))
 
 
