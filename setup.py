@@ -41,6 +41,8 @@ setup(
             'simulator = twbmr_ros.simulator_node:main',
             'controller = twbmr_ros.controller_node:main',
             'drive = twbmr_ros.drive:main',
+            'reproduce_paper = twbmr_ros.reproduce_paper:main',
+            'sweep = twbmr_ros.sweep:main',
         ],
     },
 )

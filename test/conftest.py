@@ -1,0 +1,50 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Fixtures for the tests that start real processes: a domain per test, cleanup by pid."""
+
+import os
+
+import pytest
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+@pytest.fixture
+def ros():
+    """Yield a factory of processes and probes in a fresh domain; kill all of them after."""
+    import ros_harness
+
+    class Session:
+        def __init__(self):
+            self.domain_id = ros_harness.next_domain_id()
+            self.processes = []
+            self.probes = []
+
+        def start(self, name, **kwargs):
+            process = ros_harness.RosProcess(name, self.domain_id, **kwargs)
+            self.processes.append(process)
+            return process
+
+        def probe(self, name='probe'):
+            probe = ros_harness.Probe(self.domain_id, name)
+            self.probes.append(probe)
+            return probe
+
+    session = Session()
+    yield session
+    for probe in session.probes:
+        probe.close()
+    for process in session.processes:
+        process.kill()

@@ -1,0 +1,221 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Helpers for tests that run the package's executables as real processes over real DDS.
+
+Each test gets its own ROS domain (``ROS_DOMAIN_ID``) and discovery on localhost only, starts
+the installed executables exactly as ``ros2 run`` would (``install/.../lib/twbmr_ros/<exe>
+--ros-args --params-file ...``), talks to them with a probe node in its own rclpy context,
+waits for discovery instead of sleeping, and kills what it started by process id.
+"""
+
+import itertools
+import os
+import signal
+import subprocess
+import tempfile
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+BEST_EFFORT = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+_DOMAINS = itertools.count((os.getpid() * 7) % 90 + 1)
+
+
+def package_prefix() -> str:
+    """Return the install prefix of twbmr_ros (TWBMR_PREFIX, else the ament index)."""
+    prefix = os.environ.get('TWBMR_PREFIX')
+    if prefix:
+        return prefix
+    from ament_index_python.packages import get_package_prefix
+    return get_package_prefix('twbmr_ros')
+
+
+def config_file(name: str) -> str:
+    """Return the installed path of config/<name>."""
+    return os.path.join(package_prefix(), 'share', 'twbmr_ros', 'config', name)
+
+
+def executable(name: str) -> str:
+    """Return the installed path of an executable, as ros2 run finds it."""
+    return os.path.join(package_prefix(), 'lib', 'twbmr_ros', name)
+
+
+def next_domain_id() -> int:
+    """Return a domain id for one test (1..101), different for each call in this process."""
+    return (next(_DOMAINS) - 1) % 101 + 1
+
+
+def ros_env(domain_id: int) -> dict:
+    """Return the environment for a process of this test: its domain, localhost only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    return env
+
+
+def _ros_value(value) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_ros_value(v) for v in value) + ']'
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+class RosProcess:
+    """One executable of the package, started as a user would and stopped by pid."""
+
+    def __init__(self, name: str, domain_id: int, params: dict = None,
+                 param_files=None, extra_args=()):
+        if param_files is None:
+            param_files = ['robot.yaml', f'{name}.yaml']
+        cmd = [executable(name)] + list(extra_args) + ['--ros-args']
+        for path in param_files:
+            cmd += ['--params-file', path if os.path.isabs(path) else config_file(path)]
+        for key, value in (params or {}).items():
+            cmd += ['-p', f'{key}:={_ros_value(value)}']
+        self.name = name
+        self.command = cmd
+        self._log = tempfile.NamedTemporaryFile(prefix=f'{name}-', suffix='.log', delete=False)
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=ros_env(domain_id), start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        """Return the process id."""
+        return self.proc.pid
+
+    def output(self) -> str:
+        """Return everything the process printed so far."""
+        with open(self._log.name, errors='replace') as handle:
+            return handle.read()
+
+    def wait_exit(self, timeout: float = 20.0):
+        """Wait for the process to end by itself; return its exit status (None if alive)."""
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 15.0):
+        """Send ``sig``, wait, and return the exit status (kill the group if it hangs)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+                return None
+        return self.proc.returncode
+
+    def kill(self):
+        """Kill the process group (cleanup)."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            self.proc.wait()
+        self._log.close()
+
+
+class Probe:
+    """A test-side rclpy node in its own context and domain."""
+
+    def __init__(self, domain_id: int, name: str = 'probe'):
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self):
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    def spin_for(self, seconds: float):
+        """Process callbacks for ``seconds`` of wall time."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def spin_until(self, predicate, timeout: float = 20.0) -> bool:
+        """Process callbacks until ``predicate()`` is true; return False on timeout."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(predicate())
+
+    def collect(self, msg_type, topic: str, qos=DEEP):
+        """Subscribe and return the list that receives every message."""
+        received = []
+        self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
+    def wait_for_node(self, name: str, timeout: float = 20.0) -> bool:
+        """Wait until a node of that name is in the graph."""
+        return self.spin_until(lambda: name in self.node.get_node_names(), timeout)
+
+    def wait_for_subscriber(self, publisher, timeout: float = 20.0) -> bool:
+        """Wait until ``publisher`` is matched by at least one subscription."""
+        return self.spin_until(lambda: publisher.get_subscription_count() > 0, timeout)
+
+    def call(self, client, request, timeout: float = 20.0):
+        """Call a service and return the response (None on timeout)."""
+        if not client.wait_for_service(timeout_sec=timeout):
+            return None
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout)
+        return future.result() if future.done() else None
+
+    def set_parameters(self, node_name: str, values: dict, timeout: float = 20.0):
+        """Set parameters of another node; return the list of SetParametersResult."""
+        from rcl_interfaces.srv import SetParameters
+        client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
+        request = SetParameters.Request()
+        request.parameters = [Parameter(k, value=v).to_parameter_msg()
+                              for k, v in values.items()]
+        response = self.call(client, request, timeout)
+        return None if response is None else list(response.results)
+
+    def get_parameters(self, node_name: str, names, timeout: float = 20.0):
+        """Return the values of parameters of another node, by name."""
+        from rcl_interfaces.srv import GetParameters
+        client = self.node.create_client(GetParameters, f'/{node_name}/get_parameters')
+        response = self.call(client, GetParameters.Request(names=list(names)), timeout)
+        if response is None:
+            return None
+        return {name: parameter_value_to_python(value)
+                for name, value in zip(names, response.values)}
+
+
+def stamp_seconds(stamp) -> float:
+    """Return a builtin_interfaces/Time as float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9

@@ -1,0 +1,29 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Smoke test: the installed simulator starts, publishes, and stops cleanly over DDS."""
+
+from nav_msgs.msg import Odometry
+from ros_harness import stamp_seconds
+
+
+def test_simulator_publishes_and_stops(ros):
+    sim = ros.start('simulator')
+    probe = ros.probe()
+    odom = probe.collect(Odometry, 'odom')
+    assert probe.spin_until(lambda: len(odom) >= 20, 20.0), sim.output()
+    stamps = [stamp_seconds(m.header.stamp) for m in odom]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    assert sim.stop() == 0
+    assert 'Traceback' not in sim.output()
