@@ -43,6 +43,7 @@ setup(
             'drive = twbmr_ros.drive:main',
             'reproduce_paper = twbmr_ros.reproduce_paper:main',
             'sweep = twbmr_ros.sweep:main',
+            'record = twbmr_ros.record:main',
         ],
     },
 )

@@ -1,0 +1,125 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Read a recorded rosbag2 directory with rosbags and plot pitch, speed, yaw rate and torques."""
+
+import math
+from pathlib import Path
+
+from .core.control import measurement_from_imu
+
+
+def read_bag(path):
+    """
+    Return the time series of a bag recorded from the simulator and the controller.
+
+    Returns
+    -------
+    dict
+        Lists keyed by series: ``t_imu, pitch``; ``t_odom, v, w, x, y``;
+        ``t_joint, torque_left, torque_right``; ``t_cmd, cmd_v, cmd_w`` (times in s, from
+        header stamps where the message has one, else the bag's receive time).
+
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    keys = ('t_imu', 'pitch', 't_odom', 'v', 'w', 'x', 'y', 't_joint', 'torque_left',
+            'torque_right', 't_cmd', 'cmd_v', 'cmd_w', 't_clock')
+    series = {key: [] for key in keys}
+    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for connection, stamp_ns, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            topic = connection.topic
+            if topic == '/imu':
+                q, w = msg.orientation, msg.angular_velocity
+                imu = measurement_from_imu((q.x, q.y, q.z, q.w), (w.x, w.y, w.z))
+                series['t_imu'].append(_seconds(msg.header.stamp))
+                series['pitch'].append(imu.pitch)
+            elif topic == '/odom':
+                series['t_odom'].append(_seconds(msg.header.stamp))
+                series['v'].append(msg.twist.twist.linear.x)
+                series['w'].append(msg.twist.twist.angular.z)
+                series['x'].append(msg.pose.pose.position.x)
+                series['y'].append(msg.pose.pose.position.y)
+            elif topic == '/joint_states':
+                series['t_joint'].append(_seconds(msg.header.stamp))
+                series['torque_left'].append(msg.effort[0])
+                series['torque_right'].append(msg.effort[1])
+            elif topic == '/cmd_vel':
+                twist = msg.twist if hasattr(msg, 'twist') else msg
+                series['t_cmd'].append(stamp_ns * 1e-9)
+                series['cmd_v'].append(twist.linear.x)
+                series['cmd_w'].append(twist.angular.z)
+            elif topic == '/clock':
+                series['t_clock'].append(_seconds(msg.clock))
+    return series
+
+
+def _seconds(stamp):
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def plot_series(series, png_path, title='twbmr_ros'):
+    """Write a PNG: pitch, speed, yaw rate and wheel torques against time, and the x-y path."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    figure = plt.figure(figsize=(12, 8))
+    grid = figure.add_gridspec(4, 2, width_ratios=(2, 1))
+    axes = [figure.add_subplot(grid[i, 0]) for i in range(4)]
+    for axis in axes[1:]:
+        axis.sharex(axes[0])
+    axes[0].plot(series['t_imu'], series['pitch'], color='tab:red')
+    axes[0].set_ylabel('pitch (rad)')
+    axes[1].plot(series['t_odom'], series['v'], label='speed')
+    axes[1].step(series['t_cmd'], series['cmd_v'], where='post', color='gray', ls='--',
+                 label='cmd_vel')
+    axes[1].set_ylabel('v (m/s)')
+    axes[1].legend(loc='upper right', fontsize=8)
+    axes[2].plot(series['t_odom'], series['w'], label='yaw rate')
+    axes[2].step(series['t_cmd'], series['cmd_w'], where='post', color='gray', ls='--',
+                 label='cmd_vel')
+    axes[2].set_ylabel('yaw rate (rad/s)')
+    axes[2].legend(loc='upper right', fontsize=8)
+    axes[3].plot(series['t_joint'], series['torque_left'], label='left')
+    axes[3].plot(series['t_joint'], series['torque_right'], label='right')
+    axes[3].set_ylabel('torque (N m)')
+    axes[3].set_xlabel('simulation time (s)')
+    axes[3].legend(loc='upper right', fontsize=8)
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+    path = figure.add_subplot(grid[:, 1])
+    path.plot(series['x'], series['y'])
+    if series['x']:
+        path.plot(series['x'][0], series['y'][0], 'go', label='start')
+        path.plot(series['x'][-1], series['y'][-1], 'rs', label='end')
+        path.legend(fontsize=8)
+    path.set_aspect('equal', adjustable='datalim')
+    path.set_xlabel('x (m)')
+    path.set_ylabel('y (m)')
+    path.set_title('path in odom')
+    path.grid(True, alpha=0.3)
+    figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(png_path, dpi=100)
+    plt.close(figure)
+
+
+def summary(series):
+    """Return the worst |pitch| (rad), the duration (s) and the distance travelled (m)."""
+    worst = max((abs(p) for p in series['pitch']), default=math.nan)
+    duration = series['t_odom'][-1] - series['t_odom'][0] if series['t_odom'] else 0.0
+    distance = sum(math.hypot(x1 - x0, y1 - y0) for x0, y0, x1, y1 in zip(
+        series['x'], series['y'], series['x'][1:], series['y'][1:]))
+    return {'worst_pitch': worst, 'duration': duration, 'distance': distance}
