@@ -1,0 +1,284 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The vectorised core (`twbmr_ros.core.batch`) against the single-robot code, to 1e-12.
+
+Dynamics: `batch.step` against `Dynamics.step` for robots of all model variants at once;
+physics: `batch.physics_step` against `simulation.advance` (clipping, disturbance, fall);
+controller: `batch.batch_control_step` against `control_step` (saturation and anti-windup,
+fall, invalid measurements); closed loop: `batch.simulate_batch` against
+`scenario.simulate`.  Plus the marking of impossible robots and the shape errors.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from twbmr_ros.core import batch
+from twbmr_ros.core.control import (control_step, ControllerConfig, ControllerState, design_lqr,
+                                    InvalidMeasurementError, InvalidTimeStepError)
+from twbmr_ros.core.model import Dynamics, MODEL_VARIANTS, State
+from twbmr_ros.core.params import RobotParams
+from twbmr_ros.core.scenario import (InvalidCommandError, InvalidDisturbanceError,
+                                     InvalidDurationError, Manoeuvre, simulate)
+from twbmr_ros.core.simulation import (advance, SimulationState, SimulatorConfig, TimedInput)
+
+TOLERANCE = 1e-12
+DT = 1e-3
+
+
+def random_robots(count, seed=0):
+    rng = np.random.default_rng(seed)
+    robots = []
+    for _ in range(count):
+        i1, i3 = rng.uniform(0.3, 3.0, 2)
+        i2 = rng.uniform(abs(i1 - i3) + 0.05, i1 + i3)
+        robots.append(RobotParams(body_mass=rng.uniform(20.0, 60.0),
+                                  pendulum_length=rng.uniform(0.08, 0.3),
+                                  wheel_radius=rng.uniform(0.15, 0.25),
+                                  axle_damping=rng.uniform(0.0, 0.2),
+                                  body_inertia=(i1, i2, i3)))
+    return robots
+
+
+def random_states(count, seed=1):
+    rng = np.random.default_rng(seed)
+    return [State(x_c=rng.uniform(-1, 1), y_c=rng.uniform(-1, 1), x=rng.uniform(-1, 1),
+                  pitch=rng.uniform(-0.4, 0.4), yaw=rng.uniform(-3, 3),
+                  velocity=rng.uniform(-2, 2), pitch_rate=rng.uniform(-1, 1),
+                  yaw_rate=rng.uniform(-5, 5)) for _ in range(count)]
+
+
+VARIANTS = [MODEL_VARIANTS[i % len(MODEL_VARIANTS)] for i in range(24)]
+
+
+def test_stack_and_unstack_states_round_trip():
+    states = random_states(5)
+    stacked = batch.stack_states(states)
+    assert stacked.shape == (8, 5)
+    assert batch.unstack_states(stacked) == tuple(states)
+
+
+def test_batch_coefficients_are_the_per_robot_coefficients():
+    robots = random_robots(len(VARIANTS))
+    co = batch.batch_coefficients(robots, VARIANTS)
+    for i, (robot, variant) in enumerate(zip(robots, VARIANTS)):
+        single = Dynamics(robot, variant).co
+        for name in single._fields:
+            assert getattr(co, name)[i] == float(getattr(single, name)), name
+
+
+def test_accelerations_equal_the_single_robot_model():
+    robots, states = random_robots(len(VARIANTS)), random_states(len(VARIANTS))
+    torques = np.random.default_rng(3).uniform(-10, 10, (2, len(robots)))
+    co = batch.batch_coefficients(robots, VARIANTS)
+    got = batch.accelerations(co, batch.stack_states(states), torques)
+    for i, (robot, variant, state) in enumerate(zip(robots, VARIANTS, states)):
+        expected = Dynamics(robot, variant).accelerations(state, tuple(torques[:, i]))
+        for axis in range(3):
+            assert abs(got[axis][i] - expected[axis]) <= TOLERANCE * max(1.0, abs(expected[axis]))
+
+
+def test_rk4_equals_dynamics_step_for_every_variant_over_1000_steps():
+    robots, states = random_robots(len(VARIANTS)), random_states(len(VARIANTS))
+    torques = np.random.default_rng(4).uniform(-5, 5, (2, len(robots)))
+    co = batch.batch_coefficients(robots, VARIANTS)
+    singles = [Dynamics(r, v) for r, v in zip(robots, VARIANTS)]
+    stacked = batch.stack_states(states)
+    worst = 0.0
+    for _ in range(1000):
+        stacked = batch.step(co, stacked, torques, DT)
+        states = [d.step(s, tuple(torques[:, i]), DT)
+                  for i, (d, s) in enumerate(zip(singles, states))]
+        worst = max(worst, float(np.max(np.abs(stacked - batch.stack_states(states)))))
+    assert worst <= TOLERANCE
+
+
+def test_rk4_broadcasts_one_torque_pair_to_all_robots():
+    robots = random_robots(3)
+    co = batch.batch_coefficients(robots)
+    stacked = batch.stack_states(random_states(3))
+    assert np.array_equal(batch.step(co, stacked, (1.0, -2.0), DT),
+                          batch.step(co, stacked, np.tile([[1.0], [-2.0]], (1, 3)), DT))
+
+
+def test_physics_step_equals_advance_with_clipping_disturbance_and_fall():
+    robots = random_robots(6)
+    states = random_states(6)
+    states[5] = states[5]._replace(pitch=1.568, pitch_rate=5.0)    # falls in the first step
+    commands = np.array([[30.0, -30.0, 5.0, 0.0, -3.0, 1.0],
+                         [25.0, 2.0, -40.0, 0.0, 3.0, 1.0]])
+    disturbance = (10.0, 10.0)
+    co = batch.batch_coefficients(robots)
+    stacked, fallen = batch.stack_states(states), np.zeros(6, dtype=bool)
+    sims = [SimulationState(step=0, state=s) for s in states]
+    configs = [SimulatorConfig(robot=r, max_wheel_torque=20.0) for r in robots]
+    for _ in range(3):
+        stacked, fallen = batch.physics_step(co, stacked, fallen, commands, disturbance, DT,
+                                             20.0)
+        sims = [advance(Dynamics(r), c, sim, TimedInput(tuple(commands[:, i]), 0),
+                        TimedInput(disturbance, 0))
+                for i, (r, c, sim) in enumerate(zip(robots, configs, sims))]
+        assert np.max(np.abs(stacked - batch.stack_states([sim.state for sim in sims]))) \
+            <= TOLERANCE
+        assert list(fallen) == [sim.fallen for sim in sims]
+    assert fallen[5] and not fallen[:5].any()
+    assert stacked[batch.PITCH, 5] == pytest.approx(0.5 * math.pi)
+    assert stacked[batch.YAW_RATE, 5] == 0.0
+
+
+def _compare_controller(gains_list, config, states, measurements, targets, dt):
+    stacked = batch.stack_gains(gains_list)
+    ctrl = batch.BatchControllerState(*(np.array([getattr(s, name) for s in states])
+                                        for name in ControllerState._fields))
+    new, torques, info = batch.batch_control_step(stacked, config, ctrl,
+                                                  np.array(measurements).T,
+                                                  np.array(targets).T, dt)
+    for i, (gains, state) in enumerate(zip(gains_list, states)):
+        expected_state, expected_torques, expected_info = control_step(
+            gains, config, state, measurements[i], targets[i], dt)
+        for name in ControllerState._fields[:4]:
+            assert abs(getattr(new, name)[i] - getattr(expected_state, name)) <= TOLERANCE, name
+        assert new.fallen[i] == expected_state.fallen
+        assert np.max(np.abs(torques[:, i] - expected_torques)) <= TOLERANCE
+        assert info['fallen'][i] == expected_info['fallen']
+        assert info['invalid_measurement'][i] == expected_info['invalid_measurement']
+        assert tuple(info['saturated'][:, i]) == expected_info['saturated']
+        assert np.max(np.abs(info['unclipped_torques'][:, i]
+                             - expected_info['unclipped_torques'])) <= 1e-9
+        assert info['pitch_reference'][i] == pytest.approx(expected_info['pitch_reference'],
+                                                           abs=TOLERANCE)
+
+
+def test_controller_step_equals_control_step_including_saturation_fall_and_nan():
+    config = ControllerConfig()
+    robots = random_robots(8)
+    gains = [design_lqr(r, config) for r in robots]
+    rng = np.random.default_rng(5)
+    states = [ControllerState(v_ref=rng.uniform(-1, 1), w_ref=rng.uniform(-1, 1),
+                              integral_v=rng.uniform(-0.2, 0.2),
+                              integral_w=rng.uniform(-0.2, 0.2)) for _ in robots]
+    measurements = [(rng.uniform(-0.3, 0.3), rng.uniform(-2, 2), rng.uniform(-1, 1),
+                     rng.uniform(-2, 2)) for _ in robots]
+    measurements[1] = (0.6, 2.0, 3.0, -4.0)          # saturates both wheels
+    measurements[2] = (-0.65, -2.5, -3.0, 3.0)       # saturates, other sign
+    measurements[3] = (0.8, 0.0, 0.0, 0.0)           # fallen
+    measurements[4] = (math.nan, 0.0, 0.0, 0.0)      # invalid
+    targets = [(rng.uniform(-3, 3), rng.uniform(-5, 5)) for _ in robots]
+    targets[5] = (math.inf, math.nan)
+    for dt in (0.005, 0.0, 0.02):
+        _compare_controller(gains, config, states, measurements, targets, dt)
+
+
+def test_controller_step_rejects_bad_dt_and_measurement_shape():
+    stacked = batch.stack_gains([design_lqr(RobotParams())])
+    ctrl = batch.initial_controller_state(1)
+    with pytest.raises(InvalidTimeStepError, match='dt'):
+        batch.batch_control_step(stacked, ControllerConfig(), ctrl, np.zeros((4, 1)),
+                                 (0.0, 0.0), -0.1)
+    with pytest.raises(InvalidMeasurementError, match=r'\(4, N\)'):
+        batch.batch_control_step(stacked, ControllerConfig(), ctrl, np.zeros((3, 1)),
+                                 (0.0, 0.0), 0.005)
+
+
+MANOEUVRE = Manoeuvre(duration=3.0, commands=((0.0, 0.8, 0.5), (1.0, 0.0, math.pi),
+                                              (2.2, 1.5, -1.0)),
+                      disturbance_time=1.5, disturbance_torques=(10.0, 10.0))
+
+
+def test_closed_loop_equals_the_single_robot_loop_for_every_variant():
+    robots = random_robots(len(MODEL_VARIANTS), seed=7)
+    result = batch.simulate_batch(robots, MANOEUVRE, list(MODEL_VARIANTS),
+                                  record=batch.STATE_ROWS, record_every=1,
+                                  window=(1.5, 3.0))
+    for i, (robot, variant) in enumerate(zip(robots, MODEL_VARIANTS)):
+        trace = simulate(robot, MANOEUVRE, variant)
+        assert np.array_equal(result.t, trace.t)
+        for j, name in enumerate(batch.STATE_ROWS):
+            assert np.max(np.abs(result.records[name][:, i] - trace.states[:, j])) <= TOLERANCE
+        assert not result.fallen[i] and not trace.fallen
+        pitch = trace.column('pitch')[1500:3001]
+        assert result.peak_deviation[i] == pytest.approx(np.max(np.abs(pitch[1:] - pitch[0])),
+                                                         abs=TOLERANCE)
+        assert result.rms_deviation[i] == pytest.approx(
+            np.sqrt(np.mean((pitch[1:] - pitch[0]) ** 2)), abs=TOLERANCE)
+
+
+def test_closed_loop_falls_like_the_single_robot_loop():
+    # A 60 N m kick for 0.2 s throws the robot over; the controller latches 'fallen' and
+    # the body ends on the ground.
+    kick = Manoeuvre(duration=2.0, commands=((0.0, 0.0, 0.0),), disturbance_time=0.5,
+                     disturbance_torques=(60.0, 60.0), disturbance_duration=0.2)
+    robots = [RobotParams(), RobotParams(body_mass=80.0)]
+    result = batch.simulate_batch(robots, kick, record=batch.STATE_ROWS, record_every=1)
+    for i, robot in enumerate(robots):
+        trace = simulate(robot, kick)
+        assert trace.fallen and result.fallen[i]
+        assert np.max(np.abs(result.records['pitch'][:, i] - trace.column('pitch'))) <= TOLERANCE
+        assert abs(trace.column('pitch')[-1]) == pytest.approx(0.5 * math.pi)
+        first = np.nonzero(np.abs(trace.column('pitch')) > ControllerConfig().fall_angle)[0][0]
+        assert result.fall_time[i] <= trace.t[first] + 0.005 + 1e-9
+
+
+def test_build_robots_marks_impossible_inertias_and_values():
+    robots, reasons = batch.build_robots(
+        {'I1': [1.0, 3.0, 1.0, 1.0], 'I3': [1.0, 0.5, 1.0, 1.0],
+         'body_mass': [41.0, 41.0, -1.0, 41.0], 'I2': 1.4})
+    assert robots[0] is not None and robots[0].body_inertia == (1.0, 1.4, 1.0)
+    assert robots[1] is None and 'triangle inequality' in reasons[1]
+    assert robots[2] is None and 'robot.body_mass' in reasons[2]
+    assert robots[3] is not None and reasons[3] == ''
+    with pytest.raises(batch.UnknownColumnError, match='wheel_count'):
+        batch.build_robots({'wheel_count': [2]})
+    with pytest.raises(batch.BatchShapeError, match='one length'):
+        batch.build_robots({'I1': [1.0, 2.0], 'I3': [1.0, 2.0, 3.0]})
+
+
+def test_design_each_shares_designs_that_differ_only_in_i1():
+    robots = [RobotParams(body_inertia=(i1, 1.9, 2.0)) for i1 in (0.5, 0.8, 1.1)]
+    designs, errors = batch.design_each(robots)
+    assert errors == (None, None, None)
+    assert designs[0] is designs[1] is designs[2]
+    assert np.array_equal(designs[0].gain, design_lqr(robots[2]).gain)
+
+
+def test_shape_errors_name_the_array():
+    co = batch.batch_coefficients(random_robots(2))
+    with pytest.raises(batch.BatchShapeError, match='states'):
+        batch.step(co, np.zeros((8, 3)), (0.0, 0.0), DT)
+    with pytest.raises(batch.BatchShapeError, match='torques'):
+        batch.step(co, np.zeros((8, 2)), np.zeros((3, 2)), DT)
+    with pytest.raises(batch.BatchShapeError, match='variant'):
+        batch.batch_coefficients(random_robots(2), ['exact'])
+    with pytest.raises(batch.BatchShapeError, match='at least one'):
+        batch.stack_coefficients([])
+    config = ControllerConfig()
+    with pytest.raises(batch.MixedPeriodError, match='period'):
+        batch.stack_gains([design_lqr(RobotParams(), config),
+                           design_lqr(RobotParams(), config.replace(period=0.01))])
+
+
+def test_manoeuvre_validation_names_the_setting():
+    with pytest.raises(InvalidDurationError, match='duration'):
+        Manoeuvre(duration=0.0)
+    with pytest.raises(InvalidCommandError, match='sorted'):
+        Manoeuvre(duration=1.0, commands=((0.5, 0.0, 0.0), (0.1, 1.0, 0.0)))
+    with pytest.raises(InvalidCommandError, match=r'commands\[0\]'):
+        Manoeuvre(duration=1.0, commands=((0.0, 1.0),))
+    with pytest.raises(InvalidDisturbanceError, match='disturbance_duration'):
+        Manoeuvre(duration=1.0, disturbance_duration=-0.01)
+    with pytest.raises(InvalidDisturbanceError, match='disturbance_time'):
+        Manoeuvre(duration=1.0, disturbance_time=math.nan)

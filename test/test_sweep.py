@@ -1,0 +1,148 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Parameter sweeps (`twbmr_ros.sweep`): small grids, files written, physically sensible metric.
+
+The manoeuvre is the Fig. 4 spin at 180 deg/s with the 10 N m impulse, shortened to an
+impulse at 2 s and an end at 4 s.
+"""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from twbmr_ros import sweep as sw
+from twbmr_ros.core.params import RobotParams
+from twbmr_ros.core.scenario import simulate
+
+MANOEUVRE = sw.spin_impulse(impulse_time=2.0, duration=4.0)
+
+
+@pytest.fixture(scope='module')
+def inertia():
+    points, shape = sw.grid({'I1': [0.4, 1.2, 2.0, 2.8], 'I3': [0.4, 1.2, 2.0, 2.8]})
+    return sw.sweep(points, manoeuvre=MANOEUVRE, fixed={'I2': 1.9}, shape=shape)
+
+
+def test_grid_is_every_combination_in_c_order():
+    points, shape = sw.grid({'I1': [1.0, 2.0], 'I3': [0.5, 1.5, 2.5]})
+    assert shape == (2, 3)
+    assert points['I1'].tolist() == [1.0, 1.0, 1.0, 2.0, 2.0, 2.0]
+    assert points['I3'].tolist() == [0.5, 1.5, 2.5, 0.5, 1.5, 2.5]
+
+
+def test_impossible_inertias_are_marked_and_not_simulated(inertia):
+    i1, i3 = inertia.points['I1'], inertia.points['I3']
+    possible = (np.abs(i1 - i3) <= 1.9) & (i1 + i3 >= 1.9)
+    assert np.array_equal(inertia.valid, possible)
+    # (0.4, 0.4), (0.4, 1.2), (1.2, 0.4), (0.4, 2.8), (2.8, 0.4)
+    assert (~inertia.valid).sum() == 5
+    for i in np.nonzero(~inertia.valid)[0]:
+        assert 'triangle inequality' in inertia.reason[i]
+        assert math.isnan(inertia.rms_deviation[i]) and not inertia.fell[i]
+    assert np.all(np.isfinite(inertia.rms_deviation[inertia.valid]))
+    assert inertia.robot_steps == inertia.valid.sum() * 4000
+
+
+def test_slender_bodies_fluctuate_more_in_the_spin(inertia):
+    rms = inertia.rms_deviation.reshape(inertia.shape)
+    valid = inertia.valid.reshape(inertia.shape)
+    # At fixed I3 the fluctuation grows with I1 (I3 - I1 falls: more slender) ...
+    for j in range(rms.shape[1]):
+        column = rms[valid[:, j], j]
+        assert np.all(np.diff(column) > 0), j
+    # ... and at fixed I1 it falls with I3.
+    for i in range(rms.shape[0]):
+        row = rms[i, valid[i, :]]
+        assert np.all(np.diff(row) < 0), i
+    # The paper's two cases, at (I1, I3) = (0.4, 2.0) ~ Case 1 and (2.0, 0.4) ~ Case 2.
+    case1 = rms[0, 2]
+    case2 = rms[2, 0]
+    assert case2 > 1.2 * case1
+    assert not inertia.fell.any()
+
+
+def test_sweep_agrees_with_the_single_robot_loop(inertia):
+    index = int(np.nonzero(inertia.valid)[0][3])
+    values = {'I1': inertia.points['I1'][index], 'I3': inertia.points['I3'][index]}
+    robot = RobotParams(body_inertia=(values['I1'], 1.9, values['I3']))
+    pitch = simulate(robot, MANOEUVRE).column('pitch')[2000:]
+    deviation = pitch[1:] - pitch[0]
+    assert inertia.rms_deviation[index] == pytest.approx(np.sqrt(np.mean(deviation ** 2)),
+                                                         rel=1e-9)
+    assert inertia.peak_deviation[index] == pytest.approx(np.max(np.abs(deviation)), rel=1e-9)
+
+
+def test_length_and_mass_grid_and_files(tmp_path):
+    points, shape = sw.grid({'pendulum_length': [0.05, 0.14, 0.3],
+                             'body_mass': [10.0, 41.0, 80.0]})
+    result = sw.sweep(points, manoeuvre=MANOEUVRE.replace(duration=6.0), shape=shape)
+    assert result.valid.all()
+    # A light, short body spinning at 180 deg/s: C23 psi'^2 exceeds the gravity term, the
+    # spin turns the inverted pendulum into a stable one and the LQR designed at rest
+    # destabilises it: it falls some 2.6 s after the impulse.  Every other point stays up.
+    fell = result.fell.reshape(shape)
+    assert fell[0, 0] and fell.sum() == 1
+    assert 3.0 < result.fall_time[0] < 6.0
+    csv_path, png_path = tmp_path / 'sweep.csv', tmp_path / 'sweep.png'
+    sw.write_csv(str(csv_path), result)
+    sw.plot(str(png_path), result)
+    with open(csv_path) as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 9
+    assert rows[0]['pendulum_length'] == '0.05' and rows[0]['fell'] == '1'
+    with open(png_path, 'rb') as handle:
+        assert handle.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_weight_axes_and_invalid_weights():
+    result = sw.sweep({'q_pitch': [100.0, 1000.0], 'r_torque': [1.0, -1.0]},
+                      manoeuvre=MANOEUVRE)
+    assert result.valid.tolist() == [True, False]
+    assert 'r_torque' in result.reason[1]
+
+
+def test_main_writes_csv_and_png_for_a_custom_grid_and_a_random_sample(tmp_path, capsys):
+    out = tmp_path / 'grid'
+    assert sw.main(['--output', str(out), '--axis', 'I1', '0.5', '2.5', '3', '--axis', 'I3',
+                    '0.5', '2.5', '3', '--fixed', 'I2=1.9', '--impulse-time', '2',
+                    '--duration', '3']) == 0
+    with open(out / 'sweep_custom.csv') as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 9 and {'I1', 'I3', 'valid', 'fell', 'rms_deviation'} <= set(rows[0])
+    assert (out / 'sweep_custom.png').stat().st_size > 1000
+    assert 'robot-steps/s' in capsys.readouterr().out
+    out = tmp_path / 'random'
+    assert sw.main(['--output', str(out), '--axis', 'I1', '0.5', '2.5', '2', '--axis', 'I3',
+                    '0.5', '2.5', '2', '--random', '12', '--duration', '3',
+                    '--impulse-time', '2']) == 0
+    with open(out / 'sweep_custom.csv') as handle:
+        assert len(list(csv.DictReader(handle))) == 12
+    assert (out / 'sweep_custom.png').stat().st_size > 1000
+
+
+def test_bad_specifications_are_reported(tmp_path, capsys):
+    with pytest.raises(sw.UnknownAxisError, match='wheel_count'):
+        sw.grid({'wheel_count': [1, 2]})
+    with pytest.raises(sw.AxisValuesError, match='non-finite'):
+        sw.grid({'I1': [1.0, math.nan]})
+    with pytest.raises(sw.AxisValuesError, match='same length'):
+        sw.sweep({'I1': [1.0, 2.0], 'I3': [1.0]})
+    with pytest.raises(sw.AxisValuesError, match='count'):
+        sw.random_points({'I1': (0.5, 1.0)}, 0)
+    assert sw.main(['--output', str(tmp_path), '--axis', 'I9', '0', '1', '2']) == 2
+    assert 'I9' in capsys.readouterr().err

@@ -1,0 +1,778 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+N robots at once: the vectorised RK4, physics step, controller update and closed loop.
+
+Everything here works on numpy arrays with one column per robot.  States are arrays of shape
+``(8, N)`` whose rows are the fields of `twbmr_ros.core.model.State` (``x_c, y_c, x, pitch,
+yaw, velocity, pitch_rate, yaw_rate``); torques are ``(2, N)`` (``T_L, T_R`` in N m) or
+``(2,)`` for the same torques on every robot.
+
+The equations are not written again: `batch_coefficients` stacks the per-robot
+`twbmr_ros.core.model.coefficients` (of any model variant, even mixed) into arrays and `step`
+calls the same `twbmr_ros.core.model.second_derivatives` as `Dynamics.step`, in the same
+order of operations.  `batch_control_step` is `twbmr_ros.core.control.control_step` with the
+gains of every robot stacked, again operation for operation, and `simulate_batch` is
+`twbmr_ros.core.scenario.simulate` for N robots.  The tests hold each of them to the
+single-robot code to 1e-12 (in fact they agree bit for bit).
+
+`build_robots` turns columns of parameter values into `RobotParams`, marking impossible
+robots (for example body inertias that break the triangle inequality) instead of raising;
+`design_each` designs the node's LQR for every robot, sharing identical designs.
+"""
+
+from dataclasses import fields
+import math
+from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .control import (ControlDesignError, ControllerConfig, design_lqr, Gains,
+                      InvalidMeasurementError, InvalidTimeStepError, linearize)
+from .model import Coefficients, coefficients, second_derivatives, State
+from .params import ParameterError, RobotParams
+from .scenario import Manoeuvre, sample_dt, schedule, simulator_config, target_at
+
+STATE_ROWS = State._fields
+"""Row names of a batch state array, shape (8, N)."""
+
+PITCH, YAW, VELOCITY, PITCH_RATE, YAW_RATE = (STATE_ROWS.index(name) for name in (
+    'pitch', 'yaw', 'velocity', 'pitch_rate', 'yaw_rate'))
+
+
+class BatchShapeError(ValueError):
+    """An array whose shape does not fit the number of robots; the message names it."""
+
+
+class MixedPeriodError(ValueError):
+    """Gains designed for different control periods cannot run in one batch."""
+
+
+# --------------------------------------------------------------------------------------------
+# Robots and their constants
+# --------------------------------------------------------------------------------------------
+
+INERTIA_COLUMNS = ('I1', 'I2', 'I3')
+"""Names `build_robots` accepts for the components of ``body_inertia``."""
+
+ROBOT_COLUMNS = INERTIA_COLUMNS + tuple(f.name for f in fields(RobotParams)
+                                        if f.name != 'body_inertia')
+"""Every column name `build_robots` accepts."""
+
+
+class UnknownColumnError(ValueError):
+    """A parameter column that is not a robot parameter; the message lists the valid ones."""
+
+
+def build_robots(columns: Mapping[str, Sequence[float]], base: Optional[RobotParams] = None,
+                 ) -> Tuple[Tuple[Optional[RobotParams], ...], Tuple[str, ...]]:
+    """
+    Build N robots from columns of parameter values, marking the impossible ones.
+
+    Parameters
+    ----------
+    columns : mapping of str to sequence of float
+        `ROBOT_COLUMNS` name to N values (``I1``, ``I2``, ``I3`` are the body inertias in
+        kg m^2, the other names are `RobotParams` fields in their units); a scalar is used
+        for every robot.
+    base : RobotParams, optional
+        The values of the parameters not given (default `RobotParams()`).
+
+    Returns
+    -------
+    robots : tuple of RobotParams or None
+        None where the values are invalid (for example inertias that break the triangle
+        inequality): such robots are not to be simulated.
+    reasons : tuple of str
+        ``''`` for a valid robot, else the `ParameterError` message naming the rule.
+
+    Raises
+    ------
+    UnknownColumnError
+        For a name that is not in `ROBOT_COLUMNS`.
+    BatchShapeError
+        If the columns have different lengths.
+
+    """
+    base = RobotParams() if base is None else base
+    for name in columns:
+        if name not in ROBOT_COLUMNS:
+            raise UnknownColumnError(f'unknown robot parameter {name!r}; known are '
+                                     f'{", ".join(ROBOT_COLUMNS)}')
+    arrays = {name: np.atleast_1d(np.asarray(values, dtype=float))
+              for name, values in columns.items()}
+    sizes = {a.size for a in arrays.values() if a.size != 1} or {1}
+    if len(sizes) != 1:
+        raise BatchShapeError('robot parameter columns must have one length (or be scalars); '
+                              'got ' + ', '.join(f'{n}: {a.size}' for n, a in arrays.items()))
+    count = sizes.pop()
+    defaults = {f.name: getattr(base, f.name) for f in fields(RobotParams)}
+    robots, reasons = [], []
+    for i in range(count):
+        values = dict(defaults)
+        inertia = list(base.body_inertia)
+        for name, array in arrays.items():
+            value = float(array[i if array.size > 1 else 0])
+            if name in INERTIA_COLUMNS:
+                inertia[INERTIA_COLUMNS.index(name)] = value
+            else:
+                values[name] = value
+        values['body_inertia'] = tuple(inertia)
+        try:
+            robots.append(RobotParams(**values))
+            reasons.append('')
+        except ParameterError as error:
+            robots.append(None)
+            reasons.append(str(error))
+    return tuple(robots), tuple(reasons)
+
+
+def stack_coefficients(per_robot: Sequence[Coefficients]) -> Coefficients:
+    """
+    Stack the `Coefficients` of N robots into one `Coefficients` of arrays.
+
+    Parameters
+    ----------
+    per_robot : sequence of Coefficients
+        One per robot (floats), from `twbmr_ros.core.model.coefficients`.
+
+    Returns
+    -------
+    Coefficients
+        Every field an ndarray of shape (N,).
+
+    """
+    if len(per_robot) == 0:
+        raise BatchShapeError('a batch needs at least one robot, got none')
+    return Coefficients(*(np.array([float(getattr(co, name)) for co in per_robot])
+                          for name in Coefficients._fields))
+
+
+def batch_coefficients(robots: Sequence[RobotParams],
+                       variant: Union[str, Sequence[str]] = 'exact') -> Coefficients:
+    """
+    Return the model constants of N robots as arrays (see `stack_coefficients`).
+
+    Parameters
+    ----------
+    robots : sequence of RobotParams
+        The robots, length N (each validated by `RobotParams`).
+    variant : str or sequence of str
+        One model variant for all robots or one per robot (see `MODEL_VARIANTS`).
+
+    Returns
+    -------
+    Coefficients
+        Fields of shape (N,).
+
+    """
+    variants = [variant] * len(robots) if isinstance(variant, str) else list(variant)
+    if len(variants) != len(robots):
+        raise BatchShapeError(
+            f'variant must be one name or one per robot: {len(variants)} names for '
+            f'{len(robots)} robots')
+    return stack_coefficients([coefficients(p, v) for p, v in zip(robots, variants)])
+
+
+def batch_size(co: Coefficients) -> int:
+    """Return the number of robots N of stacked coefficients."""
+    return int(np.shape(co.a11)[0])
+
+
+def stack_states(states: Sequence[State]) -> np.ndarray:
+    """Return N `State` tuples as a batch state array, shape (8, N)."""
+    if len(states) == 0:
+        raise BatchShapeError('a batch needs at least one state, got none')
+    return np.array([tuple(s) for s in states], dtype=float).T.copy()
+
+
+def unstack_states(states: np.ndarray) -> Tuple[State, ...]:
+    """Return a batch state array, shape (8, N), as N `State` tuples."""
+    return tuple(State(*(float(v) for v in column)) for column in np.asarray(states).T)
+
+
+def _check_states(states, n: int) -> np.ndarray:
+    states = np.asarray(states, dtype=float)
+    if states.shape != (8, n):
+        raise BatchShapeError(
+            f'states must have shape (8, N) = (8, {n}) with rows {", ".join(STATE_ROWS)}; '
+            f'got {states.shape}')
+    return states
+
+
+def _check_pair(name: str, values, n: int) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    if values.shape not in ((2,), (2, n), (2, 1)):
+        raise BatchShapeError(f'{name} must have shape (2,) or (2, N) = (2, {n}); '
+                              f'got {values.shape}')
+    return values.reshape(2, -1)
+
+
+# --------------------------------------------------------------------------------------------
+# Dynamics
+# --------------------------------------------------------------------------------------------
+
+def accelerations(co: Coefficients, states: np.ndarray, torques) -> Tuple[np.ndarray, ...]:
+    """
+    Accelerations of N robots, eqs. (25)-(27).
+
+    Parameters
+    ----------
+    co : Coefficients
+        Stacked, fields of shape (N,) (`batch_coefficients`).
+    states : ndarray, shape (8, N)
+        Batch state.
+    torques : array_like, shape (2, N) or (2,)
+        ``(T_L, T_R)`` (N m).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(x'' [m/s^2], theta'' [rad/s^2], psi'' [rad/s^2])``, each shape (N,).
+
+    """
+    n = batch_size(co)
+    states = _check_states(states, n)
+    torques = _check_pair('torques', torques, n)
+    th = states[PITCH]
+    return second_derivatives(co, np.sin(th), np.cos(th), states[VELOCITY],
+                              states[PITCH_RATE], states[YAW_RATE], torques[0], torques[1])
+
+
+def step(co: Coefficients, states: np.ndarray, torques, dt: float) -> np.ndarray:
+    """
+    Advance N robots by one classical Runge-Kutta (RK4) step, as `Dynamics.step` does one.
+
+    Parameters
+    ----------
+    co : Coefficients
+        Stacked, fields of shape (N,) (`batch_coefficients`).
+    states : ndarray, shape (8, N)
+        Batch state at time t.
+    torques : array_like, shape (2, N) or (2,)
+        ``(T_L, T_R)`` in N m, held over the step.
+    dt : float
+        Step (s).
+
+    Returns
+    -------
+    ndarray, shape (8, N)
+        The states at t + dt (a new array; ``states`` is unchanged).
+
+    """
+    n = batch_size(co)
+    states = _check_states(states, n)
+    torques = _check_pair('torques', torques, n)
+    return _rk4(co, states, torques[0], torques[1], float(dt))
+
+
+def _rk4(co, states, t_l, t_r, dt):
+    """RK4 of `Dynamics.step`, operation for operation, on arrays (no checks)."""
+    sin, cos = np.sin, np.cos
+    x_c, y_c, x, th, psi, v, p, w = states
+    h2 = 0.5 * dt
+
+    s, c = sin(th), cos(th)
+    a1, b1, g1 = second_derivatives(co, s, c, v, p, w, t_l, t_r)
+    v1, p1, w1 = v, p, w
+    xc1, yc1 = v * cos(psi), v * sin(psi)
+
+    th2, psi2 = th + h2 * p1, psi + h2 * w1
+    v2, p2, w2 = v + h2 * a1, p + h2 * b1, w + h2 * g1
+    a2, b2, g2 = second_derivatives(co, sin(th2), cos(th2), v2, p2, w2, t_l, t_r)
+    xc2, yc2 = v2 * cos(psi2), v2 * sin(psi2)
+
+    th3, psi3 = th + h2 * p2, psi + h2 * w2
+    v3, p3, w3 = v + h2 * a2, p + h2 * b2, w + h2 * g2
+    a3, b3, g3 = second_derivatives(co, sin(th3), cos(th3), v3, p3, w3, t_l, t_r)
+    xc3, yc3 = v3 * cos(psi3), v3 * sin(psi3)
+
+    th4, psi4 = th + dt * p3, psi + dt * w3
+    v4, p4, w4 = v + dt * a3, p + dt * b3, w + dt * g3
+    a4, b4, g4 = second_derivatives(co, sin(th4), cos(th4), v4, p4, w4, t_l, t_r)
+    xc4, yc4 = v4 * cos(psi4), v4 * sin(psi4)
+
+    h6 = dt / 6.0
+    out = np.empty_like(states)
+    out[0] = x_c + h6 * (xc1 + 2.0 * (xc2 + xc3) + xc4)
+    out[1] = y_c + h6 * (yc1 + 2.0 * (yc2 + yc3) + yc4)
+    out[2] = x + h6 * (v1 + 2.0 * (v2 + v3) + v4)
+    out[3] = th + h6 * (p1 + 2.0 * (p2 + p3) + p4)
+    out[4] = psi + h6 * (w1 + 2.0 * (w2 + w3) + w4)
+    out[5] = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+    out[6] = p + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+    out[7] = w + h6 * (g1 + 2.0 * (g2 + g3) + g4)
+    return out
+
+
+def physics_step(co: Coefficients, states: np.ndarray, fallen: np.ndarray, motor, disturbance,
+                 dt: float, max_wheel_torque: float) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    One simulator physics step of N robots, as `twbmr_ros.core.simulation.advance`.
+
+    The motor commands are clipped to ``+-max_wheel_torque``, the disturbance is added, the
+    robots take one RK4 step; a robot whose state is no longer finite or whose ``|pitch|``
+    reached pi/2 lies on the ground from then on (pitch +-pi/2, rates zero, frozen).
+
+    Parameters
+    ----------
+    co : Coefficients
+        Stacked, fields of shape (N,).
+    states : ndarray, shape (8, N)
+        Batch state.
+    fallen : ndarray of bool, shape (N,)
+        Robots already on the ground (not integrated).
+    motor : array_like, shape (2, N) or (2,)
+        Motor commands (N m), before clipping.
+    disturbance : array_like, shape (2, N) or (2,)
+        Disturbance torques (N m), added after clipping.
+    dt : float
+        Step (s).
+    max_wheel_torque : float
+        Motor limit (N m).
+
+    Returns
+    -------
+    states : ndarray, shape (8, N)
+        New states.
+    fallen : ndarray of bool, shape (N,)
+        New fall flags.
+
+    """
+    n = batch_size(co)
+    states = _check_states(states, n)
+    fallen = np.asarray(fallen, dtype=bool)
+    if fallen.shape != (n,):
+        raise BatchShapeError(f'fallen must have shape (N,) = ({n},); got {fallen.shape}')
+    motor = _check_pair('motor', motor, n)
+    disturbance = _check_pair('disturbance', disturbance, n)
+    return _physics_step(co, states, fallen, motor, disturbance, float(dt),
+                         float(max_wheel_torque))
+
+
+def _physics_step(co, states, fallen, motor, disturbance, dt, limit):
+    applied = np.minimum(limit, np.maximum(-limit, motor))
+    total = applied + disturbance
+    new = _rk4(co, states, total[0], total[1], dt)
+    finite = np.isfinite(new).all(axis=0)
+    down = ~finite | (np.abs(new[PITCH]) >= 0.5 * math.pi)
+    down &= ~fallen
+    if down.any():
+        pitch = np.where(np.isfinite(new[PITCH]), new[PITCH], states[PITCH])
+        base = np.where(finite, new, states)
+        base[PITCH] = np.copysign(0.5 * math.pi, pitch)
+        base[VELOCITY] = base[PITCH_RATE] = base[YAW_RATE] = 0.0
+        new = np.where(down, base, new)
+    if fallen.any():
+        new = np.where(fallen, states, new)
+    return new, fallen | down
+
+
+# --------------------------------------------------------------------------------------------
+# Controller
+# --------------------------------------------------------------------------------------------
+
+class BatchGains(NamedTuple):
+    """The `Gains` of N robots, stacked (see `stack_gains`)."""
+
+    gain: np.ndarray
+    """K of every robot, shape (N, 2, 6) (N m per unit of `AUGMENTED_STATE`)."""
+    feedforward: np.ndarray
+    """F of every robot, shape (N, 3, 2), see `Gains.feedforward`."""
+    period: float
+    """Control period T (s), the same for all."""
+
+
+def stack_gains(per_robot: Sequence[Gains]) -> BatchGains:
+    """
+    Stack the gains of N robots for `batch_control_step`.
+
+    Raises
+    ------
+    MixedPeriodError
+        If the gains were designed for different periods.
+
+    """
+    if len(per_robot) == 0:
+        raise BatchShapeError('a batch needs at least one set of gains, got none')
+    periods = {g.period for g in per_robot}
+    if len(periods) != 1:
+        raise MixedPeriodError(
+            f'all gains of a batch must share one control period; got {sorted(periods)} s')
+    return BatchGains(gain=np.array([g.gain for g in per_robot], dtype=float),
+                      feedforward=np.array([g.feedforward for g in per_robot], dtype=float),
+                      period=periods.pop())
+
+
+def design_each(robots: Sequence[RobotParams],
+                configs: Union[ControllerConfig, Sequence[ControllerConfig], None] = None,
+                ) -> Tuple[Tuple[Optional[Gains], ...], Tuple[Optional[Exception], ...]]:
+    """
+    Design the controller of every robot with `design_lqr`, as the controller node does.
+
+    Robots whose linearisation and weights are identical share one design (for example
+    robots that differ only in I1, which does not enter the model at rest).
+
+    Parameters
+    ----------
+    robots : sequence of RobotParams
+        N robots.
+    configs : ControllerConfig or sequence of them, optional
+        One for all or one per robot (default `ControllerConfig()`).
+
+    Returns
+    -------
+    designs : tuple of Gains or None
+        Per robot; None where the design failed.
+    errors : tuple of ControlDesignError or None
+        Per robot: None, or why the design failed.
+
+    """
+    if configs is None or isinstance(configs, ControllerConfig):
+        configs = [configs or ControllerConfig()] * len(robots)
+    if len(configs) != len(robots):
+        raise BatchShapeError(
+            f'configs must be one or one per robot: {len(configs)} for {len(robots)} robots')
+    cache: Dict[tuple, tuple] = {}
+    designs, errors = [], []
+    for params, config in zip(robots, configs):
+        a, b = linearize(params)
+        key = (a.tobytes(), b.tobytes(), config)
+        if key not in cache:
+            try:
+                cache[key] = (design_lqr(params, config), None)
+            except ControlDesignError as error:
+                cache[key] = (None, error)
+        designs.append(cache[key][0])
+        errors.append(cache[key][1])
+    return tuple(designs), tuple(errors)
+
+
+def design_gains(robots: Sequence[RobotParams],
+                 configs: Union[ControllerConfig, Sequence[ControllerConfig], None] = None,
+                 ) -> BatchGains:
+    """
+    Design and stack the controllers of N robots (see `design_each`).
+
+    Raises
+    ------
+    ControlDesignError
+        If some robot cannot be stabilised (the message names its index).
+
+    """
+    designs, errors = design_each(robots, configs)
+    for index, error in enumerate(errors):
+        if error is not None:
+            raise type(error)(f'robot {index} ({robots[index]}): {error}')
+    return stack_gains(designs)
+
+
+class BatchControllerState(NamedTuple):
+    """The memory of N controllers, fields as `ControllerState`, each of shape (N,)."""
+
+    v_ref: np.ndarray
+    """Shaped forward-speed references (m/s)."""
+    w_ref: np.ndarray
+    """Shaped yaw-rate references (rad/s)."""
+    integral_v: np.ndarray
+    """Integrals of ``v - v_ref`` (m)."""
+    integral_w: np.ndarray
+    """Integrals of ``psi' - w_ref`` (rad)."""
+    fallen: np.ndarray
+    """Whether the previous sample found the robot fallen (bool)."""
+
+
+def initial_controller_state(n: int) -> BatchControllerState:
+    """Return N controllers at rest, like ``ControllerState()``."""
+    return BatchControllerState(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+                                np.zeros(n, dtype=bool))
+
+
+def _clip(value, limit):
+    return np.maximum(-limit, np.minimum(limit, value))
+
+
+def batch_control_step(gains: BatchGains, config: ControllerConfig,
+                       ctrl: BatchControllerState, measurement, target, dt: float,
+                       ) -> Tuple[BatchControllerState, np.ndarray, dict]:
+    """
+    One controller sample of N robots: `control_step` on arrays.
+
+    Parameters
+    ----------
+    gains : BatchGains
+        Stacked gains, N robots.
+    config : ControllerConfig
+        Limits shared by all robots (``max_speed``, rate limits, ``max_wheel_torque``,
+        ``fall_angle``); the weights only matter through ``gains``.
+    ctrl : BatchControllerState
+        Memory from the previous sample.
+    measurement : array_like, shape (4, N)
+        Rows ``pitch [rad], velocity [m/s], pitch_rate [rad/s], yaw_rate [rad/s]``.
+    target : array_like, shape (2, N) or (2,)
+        Commanded ``(v [m/s], w [rad/s])``; non-finite values count as 0.
+    dt : float
+        Time since the previous sample (s), >= 0.
+
+    Returns
+    -------
+    new_state : BatchControllerState
+        Memory for the next sample.
+    torques : ndarray, shape (2, N)
+        ``(T_L, T_R)`` (N m), within ``+-config.max_wheel_torque``.
+    info : dict
+        Arrays as the keys of `control_step`'s info: ``'fallen'`` (N,), ``'invalid_measurement'``
+        (N,), ``'saturated'`` (2, N), ``'unclipped_torques'`` (2, N), ``'reference'`` (2, N),
+        ``'pitch_reference'`` (N,).
+
+    Raises
+    ------
+    InvalidTimeStepError
+        If ``dt`` is not a finite number >= 0.
+    InvalidMeasurementError
+        If ``measurement`` does not have shape (4, N).
+
+    """
+    try:
+        step_ = float(dt)
+    except (TypeError, ValueError):
+        step_ = math.nan
+    if isinstance(dt, bool) or not (math.isfinite(step_) and step_ >= 0.0):
+        raise InvalidTimeStepError(f'dt must be a finite number >= 0 s, got {dt!r}')
+    n = gains.gain.shape[0]
+    measurement = np.asarray(measurement, dtype=float)
+    if measurement.shape != (4, n):
+        raise InvalidMeasurementError(
+            'measurement must have shape (4, N) = (4, %d) with rows pitch, velocity, '
+            'pitch_rate, yaw_rate; got %s' % (n, measurement.shape))
+    target = _check_pair('target', target, n)
+    return _control(gains, config, ctrl, measurement, target, step_)
+
+
+def _control(gains, config, ctrl, measurement, target, dt):
+    pitch, velocity, pitch_rate, yaw_rate = measurement
+    valid = np.isfinite(measurement).all(axis=0)
+    fallen = valid & (np.abs(pitch) > config.fall_angle)
+    active = valid & ~fallen
+
+    # shape_reference
+    target = np.where(np.isfinite(target), target, 0.0)
+    v_target = _clip(target[0], config.max_speed)
+    w_target = _clip(target[1], config.max_yaw_rate)
+    v_ref = ctrl.v_ref + _clip(v_target - ctrl.v_ref, config.max_acceleration * dt)
+    w_ref = ctrl.w_ref + _clip(w_target - ctrl.w_ref, config.max_yaw_acceleration * dt)
+
+    k, f = gains.gain, gains.feedforward
+    pitch_ref = f[:, 0, 0] * v_ref + f[:, 0, 1] * w_ref
+    error = (pitch - pitch_ref, velocity - v_ref, pitch_rate, yaw_rate - w_ref,
+             ctrl.integral_v, ctrl.integral_w)
+    limit = config.max_wheel_torque
+    unclipped = np.empty((2, pitch.shape[0]))
+    for wheel in (0, 1):
+        feedback = k[:, wheel, 0] * error[0]
+        for column in range(1, 6):
+            feedback = feedback + k[:, wheel, column] * error[column]
+        unclipped[wheel] = (f[:, wheel + 1, 0] * v_ref + f[:, wheel + 1, 1] * w_ref) - feedback
+    saturated = np.abs(unclipped) > limit
+    torques = _clip(unclipped, limit)
+
+    increments = []
+    for i, column in enumerate((4, 5)):
+        increment = dt * error[1 + 2 * i]
+        stop = np.zeros(pitch.shape[0], dtype=bool)
+        for wheel in (0, 1):
+            change = -k[:, wheel, column] * increment
+            stop |= saturated[wheel] & (change * unclipped[wheel] > 0.0)
+        increments.append(np.where(stop, 0.0, increment))
+
+    zero = np.zeros(pitch.shape[0])
+    new = BatchControllerState(
+        v_ref=np.where(active, v_ref, np.where(fallen, 0.0, ctrl.v_ref)),
+        w_ref=np.where(active, w_ref, np.where(fallen, 0.0, ctrl.w_ref)),
+        integral_v=np.where(active, ctrl.integral_v + increments[0],
+                            np.where(fallen, 0.0, ctrl.integral_v)),
+        integral_w=np.where(active, ctrl.integral_w + increments[1],
+                            np.where(fallen, 0.0, ctrl.integral_w)),
+        fallen=np.where(active, False, np.where(fallen, True, ctrl.fallen)))
+    torques = np.where(active, torques, 0.0)
+    info = {'fallen': fallen, 'invalid_measurement': ~valid,
+            'saturated': saturated & active,
+            'unclipped_torques': np.where(active, unclipped, zero),
+            'reference': np.array([np.where(active, v_ref, new.v_ref),
+                                   np.where(active, w_ref, new.w_ref)]),
+            'pitch_reference': np.where(active, pitch_ref, 0.0)}
+    return new, torques, info
+
+
+# --------------------------------------------------------------------------------------------
+# Closed loop
+# --------------------------------------------------------------------------------------------
+
+class BatchResult(NamedTuple):
+    """What `simulate_batch` returns (SI units; N robots)."""
+
+    t: np.ndarray
+    """Times of the recorded samples (s), shape (samples,)."""
+    records: Dict[str, np.ndarray]
+    """Recorded state rows by `State` field name, each shape (samples, N)."""
+    final_states: np.ndarray
+    """States at the end, shape (8, N)."""
+    fallen: np.ndarray
+    """Robots that reached the ground or that the controller found fallen, shape (N,)."""
+    fall_time: np.ndarray
+    """Time of the first fall (s), NaN where none, shape (N,)."""
+    peak_deviation: np.ndarray
+    """Largest ``|pitch(t) - pitch(t0)|`` over the metric window (rad), shape (N,); NaN
+    without a window."""
+    rms_deviation: np.ndarray
+    """RMS of ``pitch(t) - pitch(t0)`` over the metric window (rad), shape (N,)."""
+    peak_pitch: np.ndarray
+    """Largest ``|pitch|`` over the metric window (rad), shape (N,)."""
+
+
+def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
+                   variant: Union[str, Sequence[str]] = 'exact',
+                   config: Optional[ControllerConfig] = None,
+                   gains: Optional[BatchGains] = None,
+                   record: Sequence[str] = ('pitch', 'velocity', 'yaw_rate'),
+                   record_every: Optional[int] = None,
+                   window: Optional[Tuple[float, float]] = None,
+                   initial_states: Optional[np.ndarray] = None) -> BatchResult:
+    """
+    Run N robots and their controllers through one manoeuvre at once.
+
+    The loop of `twbmr_ros.core.scenario.simulate` (1 kHz physics, 200 Hz controller whose
+    answer to the sample at t_k acts from t_k + 1 ms, clipping, disturbance, falls, the
+    controller's fall latch) with every robot a column.
+
+    Parameters
+    ----------
+    robots : sequence of RobotParams
+        N robots.
+    manoeuvre : Manoeuvre
+        Commands and disturbance, the same for all.
+    variant : str or sequence of str
+        Model variant, one or one per robot.
+    config : ControllerConfig, optional
+        Controller limits and period, default `ControllerConfig()`.
+    gains : BatchGains, optional
+        Default: `design_gains` with ``config``.
+    record : sequence of str
+        `State` fields to record.
+    record_every : int, optional
+        Record every this many physics steps (default: each controller sample).
+    window : (float, float), optional
+        ``(t0, t1)`` (s) of the pitch metrics (``peak_deviation`` etc.).
+    initial_states : ndarray, shape (8, N), optional
+        Default: ``manoeuvre.initial_state`` for every robot.
+
+    Returns
+    -------
+    BatchResult
+
+    """
+    config = ControllerConfig() if config is None else config
+    robots = list(robots)
+    n = len(robots)
+    co = batch_coefficients(robots, variant)
+    if gains is None:
+        gains = design_gains(robots, config)
+    if gains.gain.shape != (n, 2, 6):
+        raise BatchShapeError(f'gains must be for {n} robots, shape ({n}, 2, 6); got '
+                              f'{gains.gain.shape}')
+    sim_config = simulator_config(robots[0], manoeuvre)
+    plan = schedule(manoeuvre, sim_config)
+    dt, limit = sim_config.physics_period, float(sim_config.max_wheel_torque)
+    every = plan.sample_every if record_every is None else int(record_every)
+    if every < 1:
+        raise BatchShapeError(f'record_every must be >= 1 physics step, got {record_every}')
+    rows = [STATE_ROWS.index(name) for name in record]
+    if initial_states is None:
+        states = np.repeat(np.array(manoeuvre.initial_state, dtype=float)[:, None], n, axis=1)
+    else:
+        states = _check_states(initial_states, n).copy()
+    fallen = np.zeros(n, dtype=bool)
+    latched = np.zeros(n, dtype=bool)
+    fall_time = np.full(n, math.nan)
+    ctrl = initial_controller_state(n)
+    command = np.zeros((2, n))
+    pending = command
+    disturbance_steps = sim_config.timeout_steps(manoeuvre.disturbance_duration)
+    disturbance = np.array(manoeuvre.disturbance_torques, dtype=float)[:, None]
+    no_disturbance = np.zeros((2, 1))
+    w0, w1 = (-1, -1) if window is None else (int(round(window[0] / dt)),
+                                              int(round(window[1] / dt)))
+    reference_pitch = states[PITCH].copy()
+    peak = np.zeros(n)
+    peak_abs = np.zeros(n)
+    squares = np.zeros(n)
+    count = 0
+    times, recorded = [], []
+    previous_ns = None
+
+    def take(step_index, values):
+        times.append(step_index * dt)
+        recorded.append(values[rows].copy())
+
+    take(0, states)
+    for k in range(plan.steps):
+        if k % plan.sample_every == 0:
+            stamp_ns = sim_config.step_nanoseconds(k)
+            sample = sample_dt(config.period, previous_ns, stamp_ns)
+            previous_ns = stamp_ns
+            measurement = states[[PITCH, VELOCITY, PITCH_RATE, YAW_RATE]]
+            new, torques, info = _control(gains, config, ctrl, measurement,
+                                          np.array(target_at(plan, k))[:, None], sample)
+            ctrl = _reset_where(latched, new, n)
+            pending = np.where(latched, 0.0, torques)
+            latched = latched | info['fallen']
+        active = (plan.disturbance_step >= 0
+                  and plan.disturbance_step <= k < plan.disturbance_step + disturbance_steps)
+        states, down = _physics_step(co, states, fallen, command, disturbance if active
+                                     else no_disturbance, dt, limit)
+        if k % plan.sample_every == 0:
+            command = pending
+        new_fall = (down | latched) & np.isnan(fall_time)
+        if new_fall.any():
+            fall_time[new_fall] = (k + 1) * dt
+        fallen = down
+        if (k + 1) % every == 0:
+            take(k + 1, states)
+        if w0 >= 0:
+            if k + 1 == w0:
+                reference_pitch = states[PITCH].copy()
+            elif w0 < k + 1 <= w1:
+                deviation = states[PITCH] - reference_pitch
+                np.maximum(peak, np.abs(deviation), out=peak)
+                np.maximum(peak_abs, np.abs(states[PITCH]), out=peak_abs)
+                squares += deviation * deviation
+                count += 1
+    nan = np.full(n, math.nan)
+    return BatchResult(
+        t=np.array(times), records={name: np.array([r[i] for r in recorded])
+                                    for i, name in enumerate(record)},
+        final_states=states, fallen=~np.isnan(fall_time), fall_time=fall_time,
+        peak_deviation=peak if count else nan,
+        rms_deviation=np.sqrt(squares / count) if count else nan,
+        peak_pitch=peak_abs if count else nan)
+
+
+def _reset_where(mask, ctrl, n):
+    if not mask.any():
+        return ctrl
+    zero = np.zeros(n)
+    return BatchControllerState(
+        *(np.where(mask, zero, field) for field in ctrl[:4]),
+        fallen=np.where(mask, False, ctrl.fallen))
