@@ -1,6 +1,6 @@
 # Parameters of the twbmr_controller node (use together with robot.yaml).
 # The LQR is designed at start-up from the robot.* parameters; these are its weights and limits.
-twbmr_controller:
+/**:  # keyed by wildcard so that `-p name:=value` on the command line overrides this file
   ros__parameters:
     use_sim_time: true          # follow the simulator's /clock
     cmd_vel_stamped: false      # cmd_vel is geometry_msgs/Twist (true: TwistStamped)
@@ -23,4 +23,5 @@ twbmr_controller:
     fall_angle: 0.7             # rad: beyond this |pitch| -> zero torque until re-enabled
     cmd_vel_timeout: 0.5        # s: no fresh cmd_vel for this long -> ramp to a stop
     sensor_timeout: 0.1         # s: no imu/odom for this long -> zero torque and an error
+    sensor_stall_timeout: 1.0   # s of wall time: no imu for this long, even if /clock stopped too
     start_enabled: true         # motors on at start (false: wait for ~/enable true)

@@ -1,5 +1,5 @@
 # Parameters of the twbmr_simulator node (use together with robot.yaml).
-twbmr_simulator:
+/**:  # keyed by wildcard so that `-p name:=value` on the command line overrides this file
   ros__parameters:
     physics_rate: 1000.0        # Hz: fixed-step RK4 integration; a whole multiple of the rates below
     publish_rate: 200.0         # Hz: odom, imu and joint_states

@@ -139,6 +139,10 @@ class RosProcess:
                 pass
             self.proc.wait()
         self._log.close()
+        try:
+            os.unlink(self._log.name)
+        except OSError:
+            pass
 
 
 class Probe:

@@ -574,3 +574,20 @@ def test_controller_settings_cover_every_field():
     assert config == CONFIG.replace(max_speed=1.0)
     with pytest.raises(OutOfRangeConfigError, match='fall_angle'):
         controller_config_from_mapping({'fall_angle': 2.0})
+
+
+def test_command_schedule_applies_stamped_commands_from_their_stamp():
+    from twbmr_ros.core.control import schedule_command, select_command
+    schedule = ()
+    for when, v in ((300, 3.0), (100, 1.0), (200, 2.0)):     # arrival order is irrelevant
+        schedule = schedule_command(schedule, when, v, -v)
+    assert [entry[0] for entry in schedule] == [100, 200, 300]
+    assert select_command(schedule, 50) == (None, schedule)
+    active, rest = select_command(schedule, 250)
+    assert active == (200, 2.0, -2.0) and rest == ((200, 2.0, -2.0), (300, 3.0, -3.0))
+    assert select_command(rest, 10_000)[0] == (300, 3.0, -3.0)
+    assert schedule == ((100, 1.0, -1.0), (200, 2.0, -2.0), (300, 3.0, -3.0))   # unchanged
+    full = ()
+    for when in range(100):
+        full = schedule_command(full, when, 0.0, 0.0, capacity=8)
+    assert [entry[0] for entry in full] == list(range(92, 100))

@@ -20,6 +20,13 @@ start-up.  The node answers every IMU sample (event driven, paired with the odom
 the same stamp) with a ``wheel_torques`` message stamped with that sample's stamp.  Every
 decision (cmd_vel timeout, ramps, stale sensors) reads sample stamps or the node clock, which
 is simulation time with ``use_sim_time: true``.
+
+The sensor watchdog and the diagnostics run on the steady (wall) clock, not the node clock:
+with ``use_sim_time`` the node clock is the simulator's ``/clock``, which stops when the
+simulator stops, and a timer on that clock would stop with it.  So the watchdog flags two
+cases: no imu for ``sensor_timeout`` of node-clock time (the clock runs, the sensors do not),
+and no imu for ``sensor_stall_timeout`` of wall time (the clock stopped too, e.g. the simulator
+died; simulation time alone cannot see that).
 """
 
 import math
@@ -30,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -41,7 +49,7 @@ from .conversions import (MessageError, nanoseconds_from_stamp, stamp_from_nanos
 from .core.control import (command_target, control_step, ControlDesignError,
                            controller_config_from_mapping, controller_settings,
                            ControllerState, design_lqr, InvalidImuError, measurement_from_imu,
-                           ZERO_TORQUES)
+                           schedule_command, select_command, ZERO_TORQUES)
 from .core.params import (check_scalar, ParameterError, POSITIVE, robot_params_from_mapping,
                           robot_settings, Setting)
 from .ros_params import ParameterTable
@@ -51,16 +59,25 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD = 2.0        # s of wall time between two log lines about the same problem
 ROS_NAMES = {'period': 'sample_period', 'command_timeout': 'cmd_vel_timeout'}
 """ROS parameter names of `ControllerConfig` fields where they differ from the field."""
+DESIGN_FIELDS = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
+                 'q_yaw_rate_integral', 'r_torque', 'period')
+"""`ControllerConfig` fields that determine the LQR gains (read-only at run time)."""
 
 
 def _controller_node_settings():
+    # The weights and the period shape the gains, designed once at start-up; limits and
+    # timeouts can change at run time.
     core = tuple(Setting(ROS_NAMES.get(s.name, s.name), s.default, s.unit, s.description,
-                         s.rule, read_only=True) for s in controller_settings())
+                         s.rule, read_only=s.name in DESIGN_FIELDS)
+                 for s in controller_settings())
     return robot_settings(read_only=True) + core + (
         Setting('cmd_vel_stamped', False, '', 'subscribe cmd_vel as geometry_msgs/'
                 'TwistStamped instead of geometry_msgs/Twist', read_only=True),
         Setting('sensor_timeout', 0.1, 's', 'no imu (or no odom matching it) for this long: '
                 'zero torque and an error until data returns', '> 0'),
+        Setting('sensor_stall_timeout', 1.0, 's', 'no imu for this long of wall time, whatever '
+                'the node clock says (with use_sim_time a stopped simulator also stops '
+                '/clock): zero torque and an error until data returns', '> 0'),
         Setting('start_enabled', True, '', 'motors on at start (else wait for ~/enable)',
                 read_only=True),
     )
@@ -80,6 +97,8 @@ class ControllerNodeConfig:
              (s.name for s in controller_settings())})
         self.cmd_vel_stamped = bool(values['cmd_vel_stamped'])
         self.sensor_timeout = check_scalar('sensor_timeout', values['sensor_timeout'], POSITIVE)
+        self.sensor_stall_timeout = check_scalar('sensor_stall_timeout',
+                                                 values['sensor_stall_timeout'], POSITIVE)
         self.start_enabled = bool(values['start_enabled'])
         try:
             self.gains = design_lqr(self.robot, self.control)
@@ -108,6 +127,7 @@ class ControllerNode(Node):
         self._pending_imu = None     # (stamp_ns, ImuMeasurement) waiting for its odom
         self._odom = None            # (stamp_ns, velocity, yaw_rate)
         self._last_sample_ns = None
+        self._last_sample_wall = None  # time.monotonic() of the last answered sample
         self._stale = False
         self._last_log = {}
         self._last_pitch = 0.0
@@ -122,9 +142,11 @@ class ControllerNode(Node):
         else:
             self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, RELIABLE)
         self.create_service(SetBool, '~/enable', self._on_enable)
-        self.create_timer(0.02, self._watchdog)
+        # Wall-clock timers: they must keep running when /clock stops (module docstring).
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.02, self._watchdog, clock=steady)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
 
     def _on_config(self, config):
         self._config = config
@@ -133,7 +155,14 @@ class ControllerNode(Node):
         now = time.monotonic()
         if now - self._last_log.get(key, -math.inf) >= WARN_PERIOD:
             self._last_log[key] = now
-            getattr(self.get_logger(), level)(text)
+            # One call site per severity: rclpy refuses a call site whose severity changes.
+            logger = self.get_logger()
+            if level == 'error':
+                logger.error(text)
+            elif level == 'warning':
+                logger.warning(text)
+            else:
+                logger.info(text)
 
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
@@ -145,15 +174,30 @@ class ControllerNode(Node):
         except MessageError as err:
             self._log_throttled('cmd_vel', 'warning', f'ignored a cmd_vel: {err}')
             return
-        commands = self._commands[-7:] + ((stamp_ns, v, w),)
-        self._commands = tuple(sorted(commands, key=lambda c: c[0]))
+        self._commands = schedule_command(self._commands, stamp_ns, v, w)
 
     def _on_cmd_vel(self, msg):
         self._store_command(msg, self._now_ns())
 
     def _on_cmd_vel_stamped(self, msg):
         stamp_ns = nanoseconds_from_stamp(msg.header.stamp)
-        self._store_command(msg.twist, stamp_ns if stamp_ns > 0 else self._now_ns())
+        now_ns = self._now_ns()
+        if stamp_ns <= 0:
+            stamp_ns = now_ns       # an unstamped TwistStamped counts from its arrival
+        elif now_ns > 0:
+            offset = (stamp_ns - now_ns) * 1e-9
+            timeout = self._config.control.command_timeout
+            if abs(offset) > timeout:
+                # Without this a command stamped on another clock (wall time against
+                # simulation time) would never become active, silently.
+                self._log_throttled(
+                    'cmd_vel_stamp', 'warning',
+                    f'ignored a cmd_vel: its stamp {stamp_ns * 1e-9:.3f} s is {offset:+.3f} s '
+                    f'from the node clock ({now_ns * 1e-9:.3f} s), more than cmd_vel_timeout '
+                    f'{timeout} s; stamp it with the clock of this node (use_sim_time '
+                    f'{self.get_parameter("use_sim_time").value}) or leave it zero')
+                return
+        self._store_command(msg.twist, stamp_ns)
 
     def _on_odom(self, msg):
         twist = msg.twist.twist
@@ -184,15 +228,17 @@ class ControllerNode(Node):
 
     def _on_enable(self, request, response):
         if request.data:
-            if self._fallen:
-                pitch = self._last_pitch
-                if abs(pitch) > self._config.control.fall_angle:
-                    response.success = False
-                    response.message = (f'not enabled: pitch {pitch:+.3f} rad is beyond '
-                                        f'fall_angle {self._config.control.fall_angle} rad; '
-                                        'stand the robot up first')
-                    return response
-                self._fallen = False
+            # Refused whenever the last pitch is beyond fall_angle, latched or not: the robot
+            # may also have fallen while disabled.
+            pitch = self._last_pitch
+            if abs(pitch) > self._config.control.fall_angle:
+                response.success = False
+                response.message = (f'not enabled: pitch {pitch:+.3f} rad is beyond '
+                                    f'fall_angle {self._config.control.fall_angle} rad; '
+                                    'stand the robot up first')
+                self.get_logger().warning(response.message)
+                return response
+            self._fallen = False
             self._enabled = True
             self._state = ControllerState()
             response.message = 'enabled: balancing'
@@ -226,22 +272,23 @@ class ControllerNode(Node):
             self.get_logger().info('sensors are back: balancing again')
         previous = self._last_sample_ns
         self._last_sample_ns = stamp_ns
+        self._last_sample_wall = time.monotonic()
         dt = control.period if previous is None else (stamp_ns - previous) * 1e-9
         dt = min(max(dt, 0.0), 4.0 * control.period)
+        if abs(imu.pitch) > control.fall_angle and not self._fallen:
+            self._fallen = True     # latched, enabled or not, until ~/enable true
+            self.get_logger().error(
+                f'fallen: |pitch| = {abs(imu.pitch):.3f} rad > fall_angle '
+                f'{control.fall_angle} rad; motors off until the pitch is back and ~/enable '
+                'is called with true')
         if not self._enabled or self._fallen:
             self._state = ControllerState()
             self._publish(ZERO_TORQUES, stamp_ns)
             return
         measurement = (imu.pitch, odom[1], imu.pitch_rate, odom[2])
         target = self._target(stamp_ns, control.command_timeout)
-        state, torques, info = control_step(config.gains, control, self._state, measurement,
-                                            target, dt)
-        if info['fallen']:
-            self._fallen = True
-            self.get_logger().error(
-                f'fallen: |pitch| = {abs(imu.pitch):.3f} rad > fall_angle '
-                f'{control.fall_angle} rad; motors off until the pitch is back and ~/enable '
-                'is called with true')
+        state, torques, _ = control_step(config.gains, control, self._state, measurement,
+                                         target, dt)
         self._state = state
         self._publish(torques, stamp_ns)
         elapsed = time.perf_counter() - started
@@ -249,10 +296,7 @@ class ControllerNode(Node):
         self._compute = (count + 1, total + elapsed, max(worst, elapsed))
 
     def _target(self, stamp_ns, timeout):
-        active = None
-        for command in self._commands:
-            if command[0] <= stamp_ns:
-                active = command
+        active, self._commands = select_command(self._commands, stamp_ns)
         if active is None:
             return (0.0, 0.0)
         return command_target(active[1:], active[0] * 1e-9, stamp_ns * 1e-9, timeout)
@@ -277,17 +321,27 @@ class ControllerNode(Node):
         self._diag_pub.publish(msg)
 
     def _watchdog(self):
-        now_ns = self._now_ns()
+        """Steady-clock timer: flag stale sensors on the node clock or on the wall clock."""
         last = self._last_sample_ns
-        if last is None or now_ns <= 0:
+        if last is None:
+            return                  # nothing received yet: nothing to watch
+        config = self._config
+        now_ns = self._now_ns()
+        clock_age = (now_ns - last) * 1e-9
+        wall_age = time.monotonic() - self._last_sample_wall
+        if now_ns > 0 and clock_age > config.sensor_timeout:
+            text = (f'no imu for {clock_age:.3f} s (sensor_timeout {config.sensor_timeout} s): '
+                    'zero torque')
+        elif wall_age > config.sensor_stall_timeout:
+            text = (f'no imu for {wall_age:.3f} s of wall time (sensor_stall_timeout '
+                    f'{config.sensor_stall_timeout} s) while the node clock moved only '
+                    f'{max(clock_age, 0.0):.3f} s: is the simulator (the source of imu and '
+                    '/clock) running? zero torque')
+        else:
             return
-        if now_ns - last > int(self._config.sensor_timeout * 1e9):
-            if not self._stale:
-                self._stale = True
-            self._log_throttled('imu_stale', 'error',
-                                f'no imu for {(now_ns - last) * 1e-9:.3f} s (sensor_timeout '
-                                f'{self._config.sensor_timeout} s): zero torque')
-            self._publish(ZERO_TORQUES, now_ns)
+        self._stale = True
+        self._log_throttled('imu_stale', 'error', text)
+        self._publish(ZERO_TORQUES, max(now_ns, 0))
 
 
 def main(args=None):
@@ -303,6 +357,13 @@ def main(args=None):
     except ParameterError as err:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter: {err}')
         status = 1
+    except Exception:
+        # SIGINT/SIGTERM shut the context down from the signal handler; a callback or a
+        # take that was running at that moment fails (RCLError "publisher's context is
+        # invalid", RuntimeError from take_message).  That is a normal stop, not a crash;
+        # anything else while the context is alive is re-raised.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

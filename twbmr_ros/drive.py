@@ -33,6 +33,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -130,7 +131,8 @@ def command_at(steps, elapsed):
 class DriveNode(Node):
     """Publish the scripted commands on cmd_vel, following the node clock."""
 
-    def __init__(self, steps, rate, stamped, sim_time, quiet=False):
+    def __init__(self, steps, rate, stamped, sim_time, quiet=False, start_at=None,
+                 lookahead=0.0):
         super().__init__('twbmr_drive', parameter_overrides=[
             Parameter('use_sim_time', value=sim_time)])
         self._steps = steps
@@ -139,34 +141,56 @@ class DriveNode(Node):
         self._start_ns = None
         self._current = None
         self._stops_left = 5
+        self._start_at = start_at
+        self._lookahead_ns = int(round(lookahead * 1e9))
+        self._period_ns = int(round(1e9 / rate))
+        self._next_ns = None            # stamp of the next command to send (lookahead mode)
         self.done = False
         msg_type = TwistStamped if stamped else Twist
         self._pub = self.create_publisher(msg_type, 'cmd_vel', RELIABLE)
         self.create_timer(1.0 / rate, self._tick)
 
-    def _send(self, linear, angular, now):
+    def _send(self, linear, angular, stamp_ns):
         twist = Twist()
         twist.linear.x, twist.angular.z = linear, angular
         if self._stamped:
             msg = TwistStamped()
-            msg.header.stamp = now.to_msg()
+            msg.header.stamp = Time(nanoseconds=stamp_ns).to_msg()
             msg.header.frame_id = 'base_link'
             msg.twist = twist
             twist = msg
         self._pub.publish(twist)
 
     def _tick(self):
-        now = self.get_clock().now()
+        now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
-            if now.nanoseconds <= 0 or self._pub.get_subscription_count() == 0:
+            if now_ns <= 0 or self._pub.get_subscription_count() == 0:
                 return                      # no clock yet, or nobody listening yet
-            self._start_ns = now.nanoseconds
-            self.get_logger().info(f'starting a {len(self._steps)}-step drive script at '
-                                   f't = {now.nanoseconds * 1e-9:.3f} s')
-        elapsed = (now.nanoseconds - self._start_ns) * 1e-9
+            if self._start_at is not None:
+                self._start_ns = int(round(self._start_at * 1e9))
+                if now_ns > self._start_ns:
+                    self.get_logger().warning(
+                        f'the clock ({now_ns * 1e-9:.3f} s) is already past --start-at '
+                        f'{self._start_at} s: the script starts late')
+            else:
+                self._start_ns = now_ns
+            self._next_ns = self._start_ns
+            self.get_logger().info(f'a {len(self._steps)}-step drive script starts at '
+                                   f't = {self._start_ns * 1e-9:.3f} s')
+        if self._lookahead_ns > 0:
+            # Stamped commands sent ahead of their time, on a fixed grid of stamps: the
+            # controller applies each from its stamp, whenever it arrived.
+            while self._next_ns <= now_ns + self._lookahead_ns and not self.done:
+                self._publish_at(self._next_ns)
+                self._next_ns += self._period_ns
+        elif now_ns >= self._start_ns:
+            self._publish_at(now_ns)
+
+    def _publish_at(self, stamp_ns):
+        elapsed = (stamp_ns - self._start_ns) * 1e-9
         step = command_at(self._steps, elapsed)
         if step is None:
-            self._send(0.0, 0.0, now)
+            self._send(0.0, 0.0, stamp_ns)
             self._stops_left -= 1
             if self._stops_left <= 0 and not self.done:
                 self.done = True
@@ -179,7 +203,7 @@ class DriveNode(Node):
                 self.get_logger().info(
                     f'[{index + 1}/{len(self._steps)}] {label}: v = {linear:+.3f} m/s, '
                     f'w = {angular:+.3f} rad/s for {duration:g} s')
-        self._send(linear, angular, now)
+        self._send(linear, angular, stamp_ns)
 
 
 def build_parser():
@@ -198,6 +222,13 @@ def build_parser():
     parser.add_argument('--wall-time', action='store_true',
                         help='follow the wall clock instead of /clock (use_sim_time false)')
     parser.add_argument('--quiet', action='store_true', help='do not log each step')
+    parser.add_argument('--start-at', type=float, default=None, metavar='T',
+                        help='start the script at clock time T (s) instead of as soon as the '
+                        'clock runs and cmd_vel has a subscriber (for reproducible runs)')
+    parser.add_argument('--lookahead', type=float, default=0.0, metavar='S',
+                        help='with --stamped: send each command S seconds before its stamp, '
+                        'on a fixed grid of stamps (deterministic with a controller that '
+                        'applies stamped commands from their stamp); 0 = send on time')
     return parser
 
 
@@ -216,6 +247,10 @@ def main(args=None):
             raise ScriptError('give --script FILE or at least one --step DURATION V W')
         if not (math.isfinite(options.rate) and options.rate > 0.0):
             raise ScriptError(f'--rate must be > 0 Hz, got {options.rate}')
+        if not (math.isfinite(options.lookahead) and options.lookahead >= 0.0):
+            raise ScriptError(f'--lookahead must be >= 0 s, got {options.lookahead}')
+        if options.lookahead > 0.0 and not options.stamped:
+            raise ScriptError('--lookahead needs --stamped (a Twist has no stamp)')
     except ScriptError as err:
         print(f'drive: {err}', file=sys.stderr)
         return 2
@@ -223,7 +258,7 @@ def main(args=None):
     node = None
     try:
         node = DriveNode(steps, options.rate, options.stamped, not options.wall_time,
-                         options.quiet)
+                         options.quiet, options.start_at, options.lookahead)
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -71,8 +71,11 @@ class BagRecorder(Node):
                 self.get_logger().warning(f'cannot record {topic}: unknown type {type_name}')
                 self._connections[topic] = None
                 continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue        # known only from subscribers (our own /clock one): wait
             best_effort = any(info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-                              for info in self.get_publishers_info_by_topic(topic))
+                              for info in publishers)
             qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT
                              if best_effort else ReliabilityPolicy.RELIABLE)
             connection = self._writer.add_connection(topic, type_name,

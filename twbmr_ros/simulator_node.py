@@ -47,7 +47,8 @@ from .ros_params import ParameterTable
 NODE_NAME = 'twbmr_simulator'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as TimeSource
-WARN_PERIOD = 2.0        # s of wall time between two warnings about the same kind of input
+WARN_PERIOD = 2.0        # s of wall time between two warnings about the same problem
+STARTUP_WAIT = 10.0      # s of wall time lockstep waits for a controller before the first sample
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
 
 
@@ -82,7 +83,8 @@ class SimulatorNode(Node):
         self._joint_pub = self.create_publisher(JointState, 'joint_states', RELIABLE)
         self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
-        self.create_subscription(JointState, 'wheel_torques', self._on_torques, RELIABLE)
+        self._torque_sub = self.create_subscription(JointState, 'wheel_torques',
+                                                    self._on_torques, RELIABLE)
         self.create_subscription(JointState, 'disturbance_torques', self._on_disturbance,
                                  RELIABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -98,8 +100,13 @@ class SimulatorNode(Node):
         self.get_logger().info(f'parameters updated (model {config.model})')
 
     def _warn_throttled(self, key, text):
+        """Warn about a problem, at most once per WARN_PERIOD for the same problem."""
         now = time.monotonic()
+        key = (key, text)       # a different problem is reported at once, a repeat is not
         if now - self._last_warning.get(key, -math.inf) >= WARN_PERIOD:
+            if len(self._last_warning) >= 64:
+                self._last_warning = {k: t for k, t in self._last_warning.items()
+                                      if now - t < WARN_PERIOD}
             self._last_warning[key] = now
             self.get_logger().warning(text)
 
@@ -178,10 +185,27 @@ class SimulatorNode(Node):
             self._pending_disturbance = None
             self._disturbance = TimedInput(pending, step)
 
+    def _wait_for_controller(self):
+        """
+        Lockstep: before the first sample, wait until a controller can hear and answer it.
+
+        A controller counts once wheel_torques has a matched publisher and imu and odom have
+        matched subscriptions; the wait lasts at most `STARTUP_WAIT` or ``lockstep_timeout``,
+        whichever is longer (then free running until a controller answers).
+        """
+        deadline = time.monotonic() + max(STARTUP_WAIT, self._config.lockstep_timeout)
+        while not self._stop.is_set() and time.monotonic() < deadline:
+            if (self._torque_sub.get_publisher_count() > 0
+                    and self._imu_pub.get_subscription_count() > 0
+                    and self._odom_pub.get_subscription_count() > 0):
+                return True
+            self._stop.wait(0.01)
+        return False
+
     def _wait_for_answer(self, sample_ns):
         """Lockstep: wait until a command stamped >= ``sample_ns`` arrived, or time out."""
-        if self.count_publishers('wheel_torques') == 0:
-            return
+        if self._torque_sub.get_publisher_count() == 0:
+            return          # no controller at all: run free
         deadline = time.monotonic() + self._config.lockstep_timeout
         self._stats['lockstep_waits'] += 1
         with self._answer:
@@ -226,6 +250,11 @@ class SimulatorNode(Node):
         sim = self._sim
         self._rtf_changed = True
         wall_anchor, step_anchor = 0.0, 0
+        if self._config.lockstep and not self._wait_for_controller():
+            self.get_logger().warning(
+                'lockstep: no controller (wheel_torques publisher, imu and odom subscribers) '
+                f'within {max(STARTUP_WAIT, self._config.lockstep_timeout)} s; running free '
+                'until one answers')
         while not self._stop.is_set():
             config, dynamics = self._config, self._dynamics
             if self._reset_requested:
@@ -270,6 +299,9 @@ class SimulatorNode(Node):
                 self._stop.wait(-lag)
             elif lag > RESYNC_LAG:
                 self._stats['resyncs'] += 1
+                self.get_logger().warning(
+                    f'{lag:.3f} s behind real_time_factor {rtf:g} (the machine is too slow or '
+                    'was stalled): pacing starts afresh from now', throttle_duration_sec=5.0)
                 wall_anchor, step_anchor = now, sim.step
             elif lag > config.physics_period / rtf:
                 self._stats['overruns'] += 1
@@ -289,6 +321,13 @@ def main(args=None):
     except ParameterError as err:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter: {err}')
         status = 1
+    except Exception:
+        # SIGINT/SIGTERM shut the context down from the signal handler; a callback or a
+        # take that was running at that moment fails (RCLError "context is invalid",
+        # RuntimeError from take_message).  That is a normal stop, not a crash; anything
+        # else while the context is alive is re-raised.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.stop()

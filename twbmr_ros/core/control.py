@@ -701,6 +701,56 @@ def command_target(last_cmd: Optional[Sequence[float]], last_cmd_time: Optional[
     return (v, w)
 
 
+def schedule_command(schedule: Sequence[Tuple[int, float, float]], when: int, v: float,
+                     w: float, capacity: int = 64) -> Tuple[Tuple[int, float, float], ...]:
+    """
+    Return a new command schedule with ``(when, v, w)`` added, sorted by time.
+
+    Parameters
+    ----------
+    schedule : sequence of (int, float, float)
+        ``(time [ns], v [m/s], w [rad/s])`` entries, sorted by time.
+    when : int
+        Time (ns) from which the command applies: its stamp, or its arrival time.
+    v, w : float
+        The command (m/s, rad/s).
+    capacity : int
+        Most entries kept; the earliest are dropped first.
+
+    Notes
+    -----
+    Commands stamped ahead of time (``drive --lookahead``) wait in the schedule until a
+    sample reaches their stamp, so a scripted run does not depend on when they arrived.
+
+    """
+    entries = sorted(tuple(schedule) + ((int(when), float(v), float(w)),),
+                     key=lambda entry: entry[0])
+    return tuple(entries[-capacity:])
+
+
+def select_command(schedule: Sequence[Tuple[int, float, float]], stamp: int):
+    """
+    Return the command in force at ``stamp`` (ns) and the schedule without older entries.
+
+    Returns
+    -------
+    active : tuple or None
+        The latest ``(time, v, w)`` with ``time <= stamp``, None if there is none.
+    remaining : tuple
+        ``active`` and every later entry (what can still matter for later samples).
+
+    """
+    active_index = None
+    for index, entry in enumerate(schedule):
+        if entry[0] <= stamp:
+            active_index = index
+        else:
+            break
+    if active_index is None:
+        return None, tuple(schedule)
+    return schedule[active_index], tuple(schedule[active_index:])
+
+
 # --------------------------------------------------------------------------------------------
 # The controller update
 # --------------------------------------------------------------------------------------------

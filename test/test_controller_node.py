@@ -1,0 +1,473 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Closed-loop tests of the installed controller over real DDS, with real processes.
+
+The installed ``simulator`` and ``controller`` run with the installed default config files
+(``real_time_factor`` 1.0, the controller on ``use_sim_time``), a probe node publishes
+cmd_vel at about 20 Hz of wall time and records odom, imu, joint_states, wheel_torques and
+/diagnostics.  Every time and every performance window is measured on simulation time, i.e.
+on the message stamps.  Several checks share one closed-loop run to keep the file short.
+"""
+
+import math
+import signal
+import statistics
+import tempfile
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+from ros_harness import DEEP, RELIABLE, stamp_seconds
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import SetBool
+
+CONTROLLER = 'twbmr_controller'
+CMD_PERIOD = 0.05          # s of wall time between two cmd_vel messages (20 Hz)
+UPRIGHT = 0.3              # rad: |pitch| bound of every closed-loop run
+TRACKING = 0.05            # relative tracking tolerance of the mean over the window
+WINDOW = 3.0               # s: the tracking window is the last WINDOW s of a command
+STOPPED = 0.05             # m/s: "stopped"
+SAMPLE_PERIOD = 0.005      # s: the simulator's default publish period
+
+
+@pytest.fixture(autouse=True)
+def private_logs():
+    """Keep the process logs of each test in a directory of its own, not loose in /tmp."""
+    previous = tempfile.tempdir
+    with tempfile.TemporaryDirectory(prefix='twbmr-controller-test-') as directory:
+        tempfile.tempdir = directory
+        try:
+            yield directory
+        finally:
+            tempfile.tempdir = previous
+
+
+def pitch_of(msg: Imu) -> float:
+    """Return the body pitch of an imu sample (orientation Rz(psi) Ry(theta))."""
+    q = msg.orientation
+    return math.atan2(2.0 * (q.w * q.y - q.x * q.z), 1.0 - 2.0 * (q.x * q.x + q.y * q.y))
+
+
+def stamp_ns(stamp) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+RCLPY_EXIT_NOISE = 'Exception ignored in: <function Future.__del__'
+"""
+rclpy 7.1 now and then prints this at interpreter exit after a signal (a half-built executor
+Task garbage-collected, ``'Task' object has no attribute '_exception'``); it is not an error of
+the node, which has exited 0 by then, so `has_traceback` does not count it.
+"""
+
+
+def has_traceback(output: str) -> bool:
+    """Return whether a process printed a traceback (other than `RCLPY_EXIT_NOISE`)."""
+    return output.count('Traceback') > output.count(RCLPY_EXIT_NOISE)
+
+
+def node_params(node, values):
+    """
+    Return ``values`` keyed ``<node>:<name>``, so ``-p`` overrides the node's own yaml entry.
+
+    A plain ``-p name:=value`` is a wildcard (``/**``) override, and rclpy lets the
+    node-specific entry of controller.yaml (keyed ``twbmr_controller``) win over it.
+    """
+    return {f'{node}:{name}': value for name, value in values.items()}
+
+
+def controller_status(diagnostics):
+    """Return the newest DiagnosticStatus of the controller as (status, {key: value})."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            if status.name.startswith(CONTROLLER):
+                return status, {kv.key: kv.value for kv in status.values}
+    return None, {}
+
+
+class Loop:
+    """A simulator, a controller and a probe that drives cmd_vel and records the answers."""
+
+    def __init__(self, ros, controller_params=None, simulator_params=None, stamped=False):
+        self.sim = ros.start('simulator', params=node_params('twbmr_simulator',
+                                                             simulator_params or {}))
+        self.ctl = ros.start('controller', params=node_params(CONTROLLER,
+                                                              controller_params or {}))
+        self.probe = ros.probe()
+        node = self.probe.node
+        self.odom, self.imu, self.joints, self.torques, self.diagnostics = [], [], [], [], []
+        self.imu_sent, self.torque_sent = {}, {}   # stamp ns -> DDS source timestamp ns
+        node.create_subscription(Odometry, 'odom', self.odom.append, DEEP)
+        node.create_subscription(Imu, 'imu', self._on_imu, DEEP)
+        node.create_subscription(JointState, 'joint_states', self.joints.append, DEEP)
+        node.create_subscription(JointState, 'wheel_torques', self._on_torques, DEEP)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
+                                 DEEP)
+        self.stamped = stamped
+        if stamped:
+            # Stamp TwistStamped as a user's node would: on its clock, simulation time from
+            # /clock.  (The newest odom this probe has taken may lag behind under load.)
+            node.set_parameters([Parameter('use_sim_time', value=True)])
+        self.cmd_pub = node.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel',
+                                             RELIABLE)
+        self.enable_client = node.create_client(SetBool, f'/{CONTROLLER}/enable')
+        self.last_command = None     # simulation time of the last cmd_vel sent
+        assert self.probe.wait_for_subscriber(self.cmd_pub, 30.0), self.logs()
+        assert self.probe.spin_until(
+            lambda: len(self.torques) >= 20 and self.odom
+            and (not stamped or node.get_clock().now().nanoseconds > 0), 30.0), self.logs()
+
+    def _on_imu(self, msg, info):
+        self.imu.append(msg)
+        self.imu_sent[stamp_ns(msg.header.stamp)] = info['source_timestamp']
+
+    def _on_torques(self, msg, info):
+        self.torques.append(msg)
+        self.torque_sent.setdefault(stamp_ns(msg.header.stamp), info['source_timestamp'])
+
+    def logs(self) -> str:
+        return (f'--- simulator:\n{self.sim.output()}\n--- controller:\n{self.ctl.output()}')
+
+    def now(self) -> float:
+        """Return the simulation time of the newest odom sample (s)."""
+        return stamp_seconds(self.odom[-1].header.stamp)
+
+    def publish(self, v, w, stamp=None):
+        twist = Twist()
+        twist.linear.x, twist.angular.z = v, w
+        if self.stamped:
+            msg = TwistStamped(twist=twist)
+            msg.header.stamp = self.probe.node.get_clock().now().to_msg() \
+                if stamp is None else stamp
+            msg.header.frame_id = 'base_link'
+            self.cmd_pub.publish(msg)
+        else:
+            self.cmd_pub.publish(twist)
+
+    def run(self, duration, command=None, until=None):
+        """
+        Spin for ``duration`` s of simulation time (or until ``until()``).
+
+        ``command(t)`` (t: simulation time) gives the ``(v, w[, stamp])`` to publish every
+        CMD_PERIOD of wall time, or None to publish nothing; ``last_command`` records the
+        simulation time of the last finite one.
+        """
+        end = self.now() + duration
+        wall_limit = time.monotonic() + 2.0 * duration + 15.0
+        due = time.monotonic()
+        while self.now() < end and not (until is not None and until()):
+            assert time.monotonic() < wall_limit, 'simulation time stopped\n' + self.logs()
+            if command is not None and time.monotonic() >= due:
+                due = max(due + CMD_PERIOD, time.monotonic() - CMD_PERIOD)
+                value = command(self.now())
+                if value is not None:
+                    self.publish(*value)
+                    if all(math.isfinite(x) for x in value[:2]):
+                        self.last_command = self.now()
+            self.probe.executor.spin_once(timeout_sec=0.002)
+
+    def enable(self, value: bool):
+        response = self.probe.call(self.enable_client, SetBool.Request(data=value), 20.0)
+        assert response is not None, 'no answer from ~/enable\n' + self.logs()
+        return response
+
+    def twists(self, t0, t1=math.inf):
+        """Return [(t, v, w)] from odom with t0 <= t <= t1 (simulation time)."""
+        rows = [(stamp_seconds(m.header.stamp), m.twist.twist.linear.x, m.twist.twist.angular.z)
+                for m in self.odom]
+        return [row for row in rows if t0 <= row[0] <= t1]
+
+    def worst_pitch(self, t0, t1=math.inf) -> float:
+        return max(abs(pitch_of(m)) for m in self.imu
+                   if t0 <= stamp_seconds(m.header.stamp) <= t1)
+
+    def tracking(self, t_end, v_ref, w_ref, window=WINDOW):
+        """Return the mean (v, w) over [t_end - window, t_end] and their relative errors."""
+        rows = self.twists(t_end - window, t_end)
+        assert len(rows) > 0.9 * window / SAMPLE_PERIOD, f'{len(rows)} odom samples'
+        v = statistics.fmean(r[1] for r in rows)
+        w = statistics.fmean(r[2] for r in rows)
+        return v, w, (v - v_ref) / v_ref if v_ref else None, (w - w_ref) / w_ref if w_ref else None
+
+    def stop(self, sig=signal.SIGINT):
+        """Stop both processes with ``sig``; check exit 0 and no traceback."""
+        for process in (self.ctl, self.sim):
+            assert process.stop(sig) == 0, self.logs()
+        assert not has_traceback(self.sim.output() + self.ctl.output()), self.logs()
+
+
+def report(name, **values):
+    """Print one line of measurements (shown with pytest -s)."""
+    text = ', '.join(f'{k} {v:.4g}' if isinstance(v, float) else f'{k} {v}'
+                     for k, v in values.items())
+    print(f'\n[{name}] {text}')
+
+
+def test_tracks_cmd_vel_ignores_bad_input_stops_and_detects_a_dead_simulator(ros):
+    """
+    One run: 8 s of (0.5 m/s, 0.5 rad/s) then no cmd_vel for 6 s, then the simulator dies.
+
+    Inside the 8 s, 0.3 s of NaN/inf cmd_vel must be ignored (the last good command stays in
+    force, the robot keeps tracking).  The run also checks the wheel_torques stamps and the
+    latency, the compute time in /diagnostics, and the controller's reaction to a simulator
+    that stops (with use_sim_time its /clock stops too).
+    """
+    loop = Loop(ros)
+    t0 = loop.now()
+    bad_from, bad_to = t0 + 4.0, t0 + 4.3
+    bad = iter([(math.nan, 0.5), (0.5, math.inf), (-math.inf, math.nan)] * 100)
+
+    def command(t):
+        return next(bad) if bad_from <= t < bad_to else (0.5, 0.5)
+
+    loop.run(8.0, command)
+    t_end = loop.last_command
+    loop.run(6.0)
+    v, w, v_err, w_err = loop.tracking(t_end, 0.5, 0.5)
+    during_bad = loop.twists(bad_from, bad_to + 0.5)
+    bad_worst = max(max(abs(r[1] - 0.5), abs(r[2] - 0.5)) for r in during_bad) / 0.5
+    after = loop.twists(t_end)
+    moving = [r[0] for r in after if abs(r[1]) >= STOPPED]
+    stop_time = (moving[-1] + SAMPLE_PERIOD - t_end) if moving else 0.0
+    pitch = loop.worst_pitch(t0)
+    report('cmd_vel (0.5, 0.5)', v=v, w=w, v_err_pct=100 * v_err, w_err_pct=100 * w_err,
+           worst_pitch=pitch, bad_input_worst_dev_pct=100 * bad_worst, stop_time_s=stop_time)
+    assert abs(v_err) < TRACKING and abs(w_err) < TRACKING
+    assert pitch < UPRIGHT
+    assert bad_worst < TRACKING, 'a NaN/inf cmd_vel changed the command in force'
+    assert 'ignored a cmd_vel' in loop.ctl.output() and 'finite' in loop.ctl.output()
+    assert stop_time < 5.0 and after[-1][0] - t_end > 5.5
+    assert all(abs(r[1]) < STOPPED for r in after if r[0] >= t_end + 5.0)
+
+    # Each answer carries the stamp of the imu sample it answers, and answers it once.
+    imu_stamps = {stamp_ns(m.header.stamp) for m in loop.imu
+                  if stamp_seconds(m.header.stamp) >= t0}
+    torque_stamps = [stamp_ns(m.header.stamp) for m in loop.torques
+                     if stamp_seconds(m.header.stamp) >= t0]
+    assert set(torque_stamps) <= set(loop.imu_sent), 'a wheel_torques stamp is no imu stamp'
+    assert len(torque_stamps) == len(set(torque_stamps)), 'an imu sample answered twice'
+    answered = len(imu_stamps & set(torque_stamps)) / len(imu_stamps)
+    latencies = sorted(1e-6 * (loop.torque_sent[s] - loop.imu_sent[s])
+                       for s in imu_stamps & set(torque_stamps))
+    median = latencies[len(latencies) // 2]
+    p99 = latencies[int(0.99 * (len(latencies) - 1))]
+    # Not 100 %: a KEEP_LAST depth-10 queue drops samples when a process of this loaded
+    # machine (or the Python probe) stalls for more than 50 ms.
+    assert answered > 0.95
+    assert 0.0 < median < 1e3 * SAMPLE_PERIOD
+
+    # The compute time of the control law, from /diagnostics.
+    status, values = controller_status(loop.diagnostics)
+    assert status is not None, 'no /diagnostics from the controller'
+    compute_mean = float(values['compute_time_mean_us'])
+    report('timing', answered_pct=100 * answered, latency_median_ms=median,
+           latency_p99_ms=p99, latency_max_ms=latencies[-1],
+           compute_time_mean_us=compute_mean, compute_time_max_us=values['compute_time_max_us'])
+    assert 0.0 < compute_mean < 1000.0
+
+    # The simulator stops: no imu, and no /clock either.
+    assert loop.sim.stop(signal.SIGINT) == 0, loop.logs()
+    stopped_at = time.monotonic()
+    assert loop.probe.spin_until(lambda: 'no imu' in loop.ctl.output(), 10.0), loop.logs()
+    detected = time.monotonic() - stopped_at
+    count = len(loop.diagnostics)
+
+    def stale():
+        status, _ = controller_status(loop.diagnostics[count:])
+        return status is not None and status.level == DiagnosticStatus.ERROR \
+            and 'stale' in status.message
+
+    assert loop.probe.spin_until(stale, 5.0), 'no stale-sensor error in /diagnostics'
+    report('dead simulator', detected_after_wall_s=detected,
+           log=[line for line in loop.ctl.output().splitlines() if 'no imu' in line][0])
+    assert loop.ctl.stop(signal.SIGTERM) == 0, loop.logs()
+    assert not has_traceback(loop.sim.output() + loop.ctl.output()), loop.logs()
+
+
+def test_spins_on_the_spot_at_180_deg_per_s_and_guards_its_parameters(ros):
+    loop = Loop(ros)
+    t0 = loop.now()
+    loop.run(8.0, lambda t: (0.0, math.pi))
+    t_end = loop.last_command
+    v, w, _, w_err = loop.tracking(t_end, 0.0, math.pi)
+    drift = max(abs(r[1]) for r in loop.twists(t_end - WINDOW, t_end))
+    pitch = loop.worst_pitch(t0)
+    report('spin (0, pi)', v=v, w=w, w_err_pct=100 * w_err, worst_speed=drift,
+           worst_pitch=pitch)
+    assert abs(w_err) < TRACKING
+    assert drift < STOPPED
+    assert pitch < UPRIGHT
+
+    # Run-time parameters: read-only ones and out-of-range values are refused with a reason.
+    probe = loop.probe
+    (result,) = probe.set_parameters(CONTROLLER, {'q_pitch': 50.0})
+    assert not result.successful and 'q_pitch' in result.reason, result.reason
+    (result,) = probe.set_parameters(CONTROLLER, {'sensor_timeout': -1.0})
+    assert not result.successful and 'sensor_timeout' in result.reason, result.reason
+    report('parameters', sensor_timeout_refused=repr(result.reason))
+    assert probe.get_parameters(CONTROLLER, ['q_pitch', 'sensor_timeout']) == \
+        {'q_pitch': 100.0, 'sensor_timeout': 0.1}
+    (result,) = probe.set_parameters(CONTROLLER, {'sensor_timeout': 0.2})
+    assert result.successful, result.reason
+    assert probe.get_parameters(CONTROLLER, ['sensor_timeout']) == {'sensor_timeout': 0.2}
+    loop.stop(signal.SIGINT)
+
+
+def test_drives_at_2_m_per_s_within_the_default_torque_limit(ros):
+    loop = Loop(ros)
+    t0 = loop.now()
+    loop.run(8.0, lambda t: (2.0, 0.0))
+    t_end = loop.last_command
+    v, w, v_err, _ = loop.tracking(t_end, 2.0, 0.0)
+    pitch = loop.worst_pitch(t0)
+    effort = max(max(abs(e) for e in m.effort) for m in loop.joints)
+    report('drive (2, 0)', v=v, w=w, v_err_pct=100 * v_err, worst_pitch=pitch,
+           worst_effort=effort)
+    assert abs(v_err) < TRACKING and abs(w) < 0.05
+    assert pitch < UPRIGHT
+    assert effort <= 20.0 + 1e-9
+    loop.stop(signal.SIGTERM)
+
+
+def test_tracks_twist_stamped_and_refuses_stamps_from_another_clock(ros):
+    loop = Loop(ros, controller_params={'cmd_vel_stamped': True}, stamped=True)
+    wall_stamp = Time(nanoseconds=time.time_ns()).to_msg()   # wall time, not sim time
+    t0 = loop.now()
+    loop.run(0.5, lambda t: (0.3, 0.0, wall_stamp))
+    assert 'ignored a cmd_vel: its stamp' in loop.ctl.output(), loop.logs()
+    assert max(abs(r[1]) for r in loop.twists(t0)) < 0.01
+    loop.run(5.0, lambda t: (0.3, -0.4))
+    t_end = loop.last_command
+    v, w, v_err, w_err = loop.tracking(t_end, 0.3, -0.4)
+    pitch = loop.worst_pitch(t0)
+    report('TwistStamped (0.3, -0.4)', v=v, w=w, v_err_pct=100 * v_err,
+           w_err_pct=100 * w_err, worst_pitch=pitch)
+    assert abs(v_err) < TRACKING and abs(w_err) < TRACKING
+    assert pitch < UPRIGHT
+    loop.stop(signal.SIGINT)
+
+
+def test_enable_disable_and_the_fall_latch(ros):
+    loop = Loop(ros)
+    t0 = loop.now()
+
+    # Disabled while upright: zero torque.
+    response = loop.enable(False)
+    assert response.success, response.message
+    t_off = loop.now()
+    loop.run(0.5)
+    efforts = [e for m in loop.joints if stamp_seconds(m.header.stamp) > t_off + 0.05
+               for e in m.effort]
+    assert efforts and all(e == 0.0 for e in efforts)
+
+    # Enabled again: it balances, i.e. it can drive off and stays upright.
+    response = loop.enable(True)
+    assert response.success, response.message
+    loop.run(5.0, lambda t: (0.5, 0.0))
+    v, _, v_err, _ = loop.tracking(loop.last_command, 0.5, 0.0, window=2.0)
+    pitch = loop.worst_pitch(t0)
+    report('re-enabled', v=v, v_err_pct=100 * v_err, worst_pitch=pitch)
+    assert abs(v_err) < TRACKING and pitch < UPRIGHT
+
+    # Disabled while braking (leaning back): it falls, the simulator reports it.
+    loop.run(2.0, lambda t: (0.0, 0.0), until=lambda: abs(pitch_of(loop.imu[-1])) > 0.05)
+    response = loop.enable(False)
+    assert response.success, response.message
+    t_off = loop.now()
+    loop.run(5.0, until=lambda: 'fell' in loop.sim.output())
+    assert 'fell' in loop.sim.output(), loop.logs()
+    loop.run(0.2)
+    assert abs(pitch_of(loop.imu[-1])) > 1.5
+    efforts = [e for m in loop.joints if stamp_seconds(m.header.stamp) > t_off + 0.05
+               for e in m.effort]
+    assert efforts and all(e == 0.0 for e in efforts)
+
+    # Enabling is refused while it lies on the ground, with a reason.
+    response = loop.enable(True)
+    report('fallen', enable_true=repr(response.message))
+    assert not response.success
+    assert 'pitch' in response.message and 'fall_angle' in response.message
+    loop.run(0.3)
+    assert all(e == 0.0 for m in loop.joints[-20:] for e in m.effort)
+    loop.stop(signal.SIGINT)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_sensor_timeout_on_the_node_clock(ros, sig):
+    """
+    With use_sim_time false, imu and odom come from the probe; when they stop, it says so.
+
+    The watchdog's node-clock branch (the simulator keeps /clock running but the sensors
+    stop): zero torque and an error naming sensor_timeout, until data returns.
+    """
+    ctl = ros.start('controller', params=node_params(CONTROLLER, {'use_sim_time': False}))
+    probe = ros.probe()
+    node = probe.node
+    torques = probe.collect(JointState, 'wheel_torques')
+    imu_pub = node.create_publisher(Imu, 'imu', RELIABLE)
+    odom_pub = node.create_publisher(Odometry, 'odom', RELIABLE)
+    assert probe.wait_for_subscriber(imu_pub, 30.0) and probe.wait_for_subscriber(odom_pub)
+    sent = []
+
+    def feed(seconds):
+        """Publish an upright imu and an odom at rest every 5 ms, stamped on the wall clock."""
+        due = time.monotonic()
+        end = due + seconds
+        while time.monotonic() < end:
+            if time.monotonic() >= due:
+                due += SAMPLE_PERIOD
+                stamp = node.get_clock().now().to_msg()
+                odom, imu = Odometry(), Imu()
+                odom.header.stamp = imu.header.stamp = stamp
+                imu.orientation.w = 1.0
+                odom_pub.publish(odom)
+                imu_pub.publish(imu)
+                sent.append(stamp_ns(stamp))
+            probe.executor.spin_once(timeout_sec=0.001)
+
+    feed(1.0)
+    probe.spin_for(0.1)
+    answered = {stamp_ns(m.header.stamp) for m in torques}
+    assert len(answered & set(sent)) > 0.5 * len(sent), ctl.output()
+    last_sent = sent[-1]
+    assert probe.spin_until(lambda: 'no imu for' in ctl.output(), 5.0), ctl.output()
+    assert 'sensor_timeout' in ctl.output()
+    probe.spin_for(0.1)
+    zeros = [m for m in torques if stamp_ns(m.header.stamp) > last_sent]
+    assert zeros and all(e == 0.0 for m in zeros for e in m.effort)
+    feed(0.3)
+    assert probe.spin_until(lambda: 'sensors are back' in ctl.output(), 5.0), ctl.output()
+    assert ctl.stop(sig) == 0, ctl.output()
+    assert not has_traceback(ctl.output()), ctl.output()
+
+
+@pytest.mark.parametrize('params, name', [
+    ({'r_torque': 0.0}, 'r_torque'),
+    ({'fall_angle': 2.0}, 'fall_angle'),
+    ({'robot.body_inertia': [1.0, 1.0, 5.0]}, 'body_inertia'),
+    ({'sensor_timeout': -1.0}, 'sensor_timeout'),
+    ({'max_wheel_torque': 20}, 'max_wheel_torque'),
+])
+def test_invalid_parameters_at_start_exit_non_zero_naming_the_parameter(ros, params, name):
+    ctl = ros.start('controller', params=node_params(CONTROLLER, params))
+    status = ctl.wait_exit(30.0)
+    output = ctl.output()
+    assert status not in (None, 0), output
+    assert name in output and not has_traceback(output), output

@@ -1,0 +1,239 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Simulation time, lockstep determinism, disturbances, reset and rosbag output, over real DDS.
+
+The simulator, the controller and the drive script run as separate processes; the probe
+records what they publish.  Deterministic runs use lockstep with ``real_time_factor: 0.0``,
+a controller that applies stamped commands from their stamp (``cmd_vel_stamped: true``) and
+``drive --stamped --lookahead`` so that every command arrives before it is due.
+"""
+
+import math
+import os
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+import pytest
+from ros_harness import BEST_EFFORT, DEEP, next_domain_id, stamp_seconds
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import SetBool, Trigger
+
+from twbmr_ros.core.control import measurement_from_imu
+
+LOCKSTEP = {'lockstep': True, 'real_time_factor': 0.0}
+
+
+def pitch_of(imu):
+    q, w = imu.orientation, imu.angular_velocity
+    return measurement_from_imu((q.x, q.y, q.z, q.w), (w.x, w.y, w.z)).pitch
+
+
+def ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def start_drive(ros, *args):
+    return ros.start('drive', param_files=[], extra_args=list(args))
+
+
+def wait_sim_time(probe, odom, seconds, timeout):
+    return probe.spin_until(
+        lambda: odom and stamp_seconds(odom[-1].header.stamp) >= seconds, timeout)
+
+
+def deterministic_run(ros, run):
+    """One lockstep closed-loop run; return ({stamp_ns: odom values}, wall seconds)."""
+    # The simulator waits for a controller before its first sample: start it first, let the
+    # probe and the drive script connect, then start the controller.
+    sim = ros.start('simulator', params=LOCKSTEP)
+    probe = ros.probe(f'probe_{run}')
+    received = []
+    subscription = probe.node.create_subscription(Odometry, 'odom', received.append,
+                                                  DEEP)
+    assert probe.spin_until(lambda: subscription.get_publisher_count() > 0, 30.0)
+    drive = start_drive(ros, '--stamped', '--lookahead', '0.4', '--start-at', '2.0',
+                        '--quiet', '--step', '1.5', '0.6', '0.0', '--step', '1.5', '0.3',
+                        '1.5')
+    assert probe.spin_until(lambda: probe.node.count_publishers('cmd_vel') > 0, 30.0)
+    ctl = ros.start('controller', params={'cmd_vel_stamped': True})
+    assert probe.spin_until(lambda: bool(received), 30.0), sim.output() + ctl.output()
+    started = time.monotonic()
+    assert wait_sim_time(probe, received, 5.5, 90.0), sim.output() + drive.output()
+    wall = time.monotonic() - started
+    for process in (drive, sim, ctl):
+        process.kill()
+    states = {ns(m.header.stamp): (m.pose.pose.position.x, m.pose.pose.position.y,
+                                   m.pose.pose.orientation.z, m.pose.pose.orientation.w,
+                                   m.twist.twist.linear.x, m.twist.twist.angular.z)
+              for m in received if ns(m.header.stamp) <= 5_500_000_000}
+    assert min(states) == 0, 'the first sample was missed'
+    return states, wall
+
+
+def test_lockstep_runs_are_bit_identical(ros):
+    first, wall_first = deterministic_run(ros, 1)
+    ros.domain_id = next_domain_id()       # a fresh graph for the second run
+    second, wall_second = deterministic_run(ros, 2)
+    common = sorted(set(first) & set(second))
+    assert len(common) > 0.9 * 1100, (len(first), len(second), len(common))
+    differences = [t for t in common if first[t] != second[t]]
+    assert not differences, f'{len(differences)} of {len(common)} samples differ, first at ' \
+        f't = {differences[0] * 1e-9:.3f} s: {first[differences[0]]} vs {second[differences[0]]}'
+    # The robot really drove: the script moved it forward and turned it.
+    final = first[common[-1]]
+    assert final[0] > 0.3 and abs(final[5]) > 0.5, final
+    print(f'lockstep free-running: 5.5 s of simulation in {wall_first:.2f} s and '
+          f'{wall_second:.2f} s of wall time')
+
+
+def test_lockstep_without_a_controller_runs_free(ros):
+    sim = ros.start('simulator', params=dict(LOCKSTEP, lockstep_timeout=0.2))
+    # (it waits STARTUP_WAIT = 10 s for a controller before the first sample)
+    probe = ros.probe()
+    odom = probe.collect(Odometry, 'odom')
+    assert wait_sim_time(probe, odom, 3.0, 30.0), sim.output()
+    assert 'no controller' in sim.output()
+    assert sim.stop() == 0
+
+
+def test_bag_of_a_closed_loop_run(ros, tmp_path):
+    rosbags = pytest.importorskip('rosbags.highlevel')
+    from rosbags.typesys import get_typestore, Stores
+    sim = ros.start('simulator')
+    ctl = ros.start('controller')
+    probe = ros.probe()
+    odom = probe.collect(Odometry, 'odom')
+    assert probe.wait_for_node('twbmr_controller'), ctl.output()
+    assert probe.spin_until(lambda: bool(odom), 30.0), sim.output()
+    bag = os.path.join(tmp_path, 'bag')
+    record = ros.start('record', param_files=[], extra_args=['--output', bag])
+    drive = start_drive(ros, '--step', '3.0', '0.5', '0.5', '--quiet')
+    assert drive.wait_exit(60.0) == 0, drive.output()
+    assert record.stop() == 0, record.output()
+    expected = {'/clock': 'rosgraph_msgs/msg/Clock', '/odom': 'nav_msgs/msg/Odometry',
+                '/imu': 'sensor_msgs/msg/Imu', '/joint_states': 'sensor_msgs/msg/JointState',
+                '/wheel_torques': 'sensor_msgs/msg/JointState',
+                '/cmd_vel': 'geometry_msgs/msg/Twist',
+                '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+    stamps = {topic: [] for topic in expected}
+    received = {topic: [] for topic in expected}
+    with rosbags.AnyReader([tmp_path / 'bag'],
+                           default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for topic, msgtype in expected.items():
+            assert types.get(topic) == msgtype, (topic, types)
+        for connection, bag_time, raw in reader.messages():
+            if connection.topic not in expected:
+                continue
+            msg = reader.deserialize(raw, connection.msgtype)
+            stamp = msg.clock if connection.topic == '/clock' else getattr(
+                getattr(msg, 'header', None), 'stamp', None)
+            if stamp is not None:
+                stamps[connection.topic].append(stamp.sec * 10**9 + stamp.nanosec)
+            received[connection.topic].append(bag_time)
+    for topic, rate in (('/odom', 200.0), ('/imu', 200.0), ('/joint_states', 200.0),
+                        ('/wheel_torques', 200.0), ('/clock', 200.0)):
+        series = stamps[topic]
+        assert len(series) > 10, (topic, record.output()[:600])
+        assert all(b > a for a, b in zip(series, series[1:])), f'{topic} stamps not increasing'
+        span = (series[-1] - series[0]) * 1e-9
+        assert span > 2.5, (topic, span)
+        assert abs(len(series) - (rate * span + 1)) <= 0.02 * rate * span, \
+            (topic, len(series), span)
+        if topic != '/wheel_torques':
+            assert all(s % 5_000_000 == 0 for s in series), f'{topic} off the 5 ms grid'
+    # Sensor stamps are the simulation time they describe: the bag's receive times (the
+    # recorder's clock follows /clock, as ros2 bag record --use-sim-time) are not earlier.
+    for topic in ('/odom', '/imu'):
+        lags = [(r - s) * 1e-9 for s, r in zip(stamps[topic], received[topic])]
+        assert min(lags) >= -0.0051 and sorted(lags)[len(lags) // 2] < 0.05, (topic, min(lags))
+    # The controller answers samples: its stamps are imu stamps (it also sends zero torques
+    # stamped "now" while its sensors are stale, which may happen while things start).
+    answered = set(stamps['/wheel_torques']) & set(stamps['/imu'])
+    assert len(answered) > 0.95 * len(stamps['/wheel_torques'])
+    clock = stamps['/clock']
+    assert clock[0] <= stamps['/odom'][0] and clock[-1] >= stamps['/odom'][-1] - 5_000_000
+    assert len(received['/cmd_vel']) > 40
+
+
+def test_impulse_while_spinning_reset_and_controller_restart(ros):
+    ctl = ros.start('controller')
+    probe = ros.probe()
+    assert probe.wait_for_node('twbmr_controller'), ctl.output()
+    sim = ros.start('simulator', params=dict(LOCKSTEP, torque_timeout=0.2,
+                                             lockstep_timeout=0.2))
+    imu = probe.collect(Imu, 'imu')
+    odom = probe.collect(Odometry, 'odom')
+    from geometry_msgs.msg import Twist
+    cmd_pub = probe.node.create_publisher(Twist, 'cmd_vel', 10)
+    push_pub = probe.node.create_publisher(JointState, 'disturbance_torques', 10)
+    spin = Twist()
+    spin.angular.z = math.pi
+    probe.node.create_timer(0.02, lambda: cmd_pub.publish(spin))
+    assert probe.wait_for_subscriber(push_pub), sim.output()
+    assert wait_sim_time(probe, odom, 5.0, 60.0), sim.output() + ctl.output()
+    assert abs(odom[-1].twist.twist.angular.z - math.pi) < 0.05 * math.pi
+    # The paper's impulse: 10 N m on both wheels (held disturbance_duration = 10 ms).
+    push_pub.publish(JointState(name=['left_wheel_joint', 'right_wheel_joint'],
+                                effort=[10.0, 10.0]))
+    pushed_at = stamp_seconds(odom[-1].header.stamp)
+    assert wait_sim_time(probe, odom, pushed_at + 4.0, 60.0)
+    after = [(stamp_seconds(m.header.stamp), pitch_of(m)) for m in imu
+             if stamp_seconds(m.header.stamp) > pushed_at]
+    peak = max(abs(p) for _, p in after)
+    assert peak > 1e-3, 'the impulse did nothing'
+    assert peak < 0.3 and all(abs(p) < 0.01 for t, p in after if t > pushed_at + 3.0)
+    assert abs(odom[-1].twist.twist.angular.z - math.pi) < 0.05 * math.pi
+
+    # Kill the controller mid-run (SIGTERM): the simulator goes on (lockstep falls back to
+    # free running), the robot falls once the torques time out; restart, reset, balance.
+    assert ctl.stop(signal.SIGTERM) == 0
+    diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+    push_pub.publish(JointState(name=['left_wheel_joint', 'right_wheel_joint'],
+                                effort=[40.0, 40.0]))
+    last = stamp_seconds(odom[-1].header.stamp)
+    assert wait_sim_time(probe, odom, last + 3.0, 60.0), 'the simulator stopped'
+    ctl = ros.start('controller')
+    assert probe.wait_for_node('twbmr_controller'), ctl.output()
+    reset = probe.node.create_client(Trigger, '/twbmr_simulator/reset')
+    assert probe.call(reset, Trigger.Request()).success
+    enable = probe.node.create_client(SetBool, '/twbmr_controller/enable')
+    probe.spin_for(0.5)
+    response = probe.call(enable, SetBool.Request(data=True))
+    assert response is not None and response.success, response
+    now = stamp_seconds(odom[-1].header.stamp)
+    assert wait_sim_time(probe, odom, now + 5.0, 60.0)
+    recent = [pitch_of(m) for m in imu[-400:]]
+    assert max(abs(p) for p in recent) < 0.3
+    assert abs(odom[-1].twist.twist.angular.z - math.pi) < 0.05 * math.pi
+    assert any(v.key == 'fallen' for d in diagnostics for st in d.status for v in st.values)
+    assert 'fell' in sim.output() and 'reset to the initial state' in sim.output()
+    assert sim.stop() == 0 and 'Traceback' not in sim.output()
+
+
+def test_real_time_factor_five(ros):
+    sim = ros.start('simulator', params={'real_time_factor': 5.0})
+    probe = ros.probe()
+    clock = probe.collect(Clock, '/clock', BEST_EFFORT)
+    assert probe.spin_until(lambda: len(clock) > 10, 30.0), sim.output()
+    start_wall, start_sim = time.monotonic(), stamp_seconds(clock[-1].clock)
+    probe.spin_for(3.0)
+    factor = (stamp_seconds(clock[-1].clock) - start_sim) / (time.monotonic() - start_wall)
+    assert abs(factor - 5.0) < 0.25, factor
+    assert sim.stop() == 0
