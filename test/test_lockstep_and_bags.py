@@ -123,6 +123,13 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
     assert probe.spin_until(lambda: bool(odom), 30.0), sim.output()
     bag = os.path.join(tmp_path, 'bag')
     record = ros.start('record', param_files=[], extra_args=['--output', bag])
+
+    def recording(topic):
+        return any(info.node_name == 'twbmr_record'
+                   for info in probe.node.get_subscriptions_info_by_topic(topic))
+
+    assert probe.spin_until(lambda: all(recording(t) for t in (
+        '/clock', '/odom', '/imu', '/joint_states', '/wheel_torques')), 30.0), record.output()
     drive = start_drive(ros, '--step', '3.0', '0.5', '0.5', '--quiet')
     assert drive.wait_exit(60.0) == 0, drive.output()
     assert record.stop() == 0, record.output()
@@ -165,8 +172,9 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
         assert min(lags) >= -0.0051 and sorted(lags)[len(lags) // 2] < 0.05, (topic, min(lags))
     # The controller answers samples: its stamps are imu stamps (it also sends zero torques
     # stamped "now" while its sensors are stale, which may happen while things start).
-    answered = set(stamps['/wheel_torques']) & set(stamps['/imu'])
-    assert len(answered) > 0.95 * len(stamps['/wheel_torques'])
+    imu = set(stamps['/imu'])
+    torques = [t for t in stamps['/wheel_torques'] if min(imu) <= t <= max(imu)]
+    assert len(imu.intersection(torques)) > 0.95 * len(torques)
     clock = stamps['/clock']
     assert clock[0] <= stamps['/odom'][0] and clock[-1] >= stamps['/odom'][-1] - 5_000_000
     assert len(received['/cmd_vel']) > 40

@@ -131,7 +131,7 @@ class ControllerNode(Node):
         self._stale = False
         self._last_log = {}
         self._last_pitch = 0.0
-        self._compute = (0, 0.0, 0.0)  # (samples, total s, worst s) of the control work
+        self._compute = (0, 0.0, 0.0, 0.0)  # samples, control work total/worst, answer total (s)
 
         self._torque_pub = self.create_publisher(JointState, 'wheel_torques', RELIABLE)
         self.create_subscription(Imu, 'imu', self._on_imu, RELIABLE)
@@ -289,11 +289,14 @@ class ControllerNode(Node):
         target = self._target(stamp_ns, control.command_timeout)
         state, torques, _ = control_step(config.gains, control, self._state, measurement,
                                          target, dt)
+        computed = time.perf_counter()
         self._state = state
         self._publish(torques, stamp_ns)
-        elapsed = time.perf_counter() - started
-        count, total, worst = self._compute
-        self._compute = (count + 1, total + elapsed, max(worst, elapsed))
+        # The control work (from the sample to the torques) and the whole answer (with the
+        # message and publish()), both in wall seconds.
+        count, total, worst, total_answer = self._compute
+        self._compute = (count + 1, total + computed - started, max(worst, computed - started),
+                         total_answer + time.perf_counter() - started)
 
     def _target(self, stamp_ns, timeout):
         active, self._commands = select_command(self._commands, stamp_ns)
@@ -302,7 +305,7 @@ class ControllerNode(Node):
         return command_target(active[1:], active[0] * 1e-9, stamp_ns * 1e-9, timeout)
 
     def _publish_diagnostics(self):
-        count, total, worst = self._compute
+        count, total, worst, total_answer = self._compute
         status = DiagnosticStatus(name=f'{NODE_NAME}: control', hardware_id='twbmr_controller')
         if self._fallen or self._stale:
             status.level = DiagnosticStatus.ERROR
@@ -314,6 +317,8 @@ class ControllerNode(Node):
                   'samples': str(count),
                   'compute_time_mean_us': f'{1e6 * total / count:.1f}' if count else 'n/a',
                   'compute_time_max_us': f'{1e6 * worst:.1f}' if count else 'n/a',
+                  'answer_time_mean_us': f'{1e6 * total_answer / count:.1f}' if count
+                  else 'n/a',
                   'v_ref': f'{self._state.v_ref:+.3f}', 'w_ref': f'{self._state.w_ref:+.3f}'}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

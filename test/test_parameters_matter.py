@@ -1,0 +1,94 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Every controller parameter changes what the controller does (no declared-but-dead ones)."""
+
+import math
+
+import pytest
+
+from twbmr_ros.controller_node import CONTROLLER_NODE_SETTINGS, ControllerNodeConfig, ROS_NAMES
+from twbmr_ros.core.control import (command_target, control_step, ControllerConfig,
+                                    ControllerState, design_lqr)
+from twbmr_ros.core.params import RobotParams
+
+DEFAULTS = {s.name: s.default for s in CONTROLLER_NODE_SETTINGS}
+
+
+def node_config(**changes):
+    values = dict(DEFAULTS)
+    values.update(changes)
+    return ControllerNodeConfig(values)
+
+
+def response(config, measurement=(0.05, 0.2, 0.1, 0.3), target=(1.0, 1.0), steps=40):
+    """Torques and references after ``steps`` samples with a fixed measurement."""
+    gains = design_lqr(RobotParams(), config)
+    state, torques = ControllerState(), None
+    for _ in range(steps):
+        state, torques, _ = control_step(gains, config, state, measurement, target,
+                                         config.period)
+    return torques, (state.v_ref, state.w_ref)
+
+
+@pytest.mark.parametrize('name', ['q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate',
+                                  'q_velocity_integral', 'q_yaw_rate_integral', 'r_torque',
+                                  'sample_period'])
+def test_each_design_parameter_changes_the_gains(name):
+    base = node_config()
+    changed = node_config(**{name: DEFAULTS[name] * 1.5})
+    assert not (base.gains.gain == changed.gains.gain).all(), name
+
+
+@pytest.mark.parametrize('name, value, measurement, target', [
+    ('max_speed', 0.3, (0.0, 0.0, 0.0, 0.0), (1.0, 0.0)),
+    ('max_yaw_rate', 0.3, (0.0, 0.0, 0.0, 0.0), (0.0, 1.0)),
+    ('max_acceleration', 0.2, (0.0, 0.0, 0.0, 0.0), (1.0, 0.0)),
+    ('max_yaw_acceleration', 1.0, (0.0, 0.0, 0.0, 0.0), (0.0, 1.0)),
+    ('max_wheel_torque', 2.0, (0.3, 0.0, 0.0, 0.0), (0.0, 0.0)),
+    ('fall_angle', 0.25, (0.3, 0.0, 0.0, 0.0), (0.0, 0.0)),
+])
+def test_each_limit_changes_the_response(name, value, measurement, target):
+    base = node_config().control
+    changed = node_config(**{name: value}).control
+    assert getattr(changed, {v: k for k, v in ROS_NAMES.items()}.get(name, name)) == value
+    assert response(base, measurement, target, 200) != response(changed, measurement, target,
+                                                                200), name
+
+
+def test_cmd_vel_timeout_changes_when_a_command_goes_stale():
+    short = node_config(cmd_vel_timeout=0.2).control
+    long = node_config(cmd_vel_timeout=1.0).control
+    assert command_target((0.5, 0.1), 10.0, 10.5, short.command_timeout) == (0.0, 0.0)
+    assert command_target((0.5, 0.1), 10.0, 10.5, long.command_timeout) == (0.5, 0.1)
+
+
+def test_node_options_are_read():
+    assert node_config(sensor_timeout=0.3).sensor_timeout == 0.3
+    assert node_config(sensor_stall_timeout=2.5).sensor_stall_timeout == 2.5
+    assert node_config(start_enabled=False).start_enabled is False
+    assert node_config(cmd_vel_stamped=True).cmd_vel_stamped is True
+    assert not math.isclose(node_config(**{'robot.body_mass': 60.0}).gains.gain[0][0],
+                            node_config().gains.gain[0][0])
+
+
+def test_every_ros_parameter_is_covered_here():
+    covered = {'q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
+               'q_yaw_rate_integral', 'r_torque', 'sample_period', 'max_speed',
+               'max_yaw_rate', 'max_acceleration', 'max_yaw_acceleration',
+               'max_wheel_torque', 'fall_angle', 'cmd_vel_timeout', 'sensor_timeout',
+               'sensor_stall_timeout', 'start_enabled', 'cmd_vel_stamped'}
+    own = {s.name for s in CONTROLLER_NODE_SETTINGS if not s.name.startswith('robot.')}
+    assert own == covered
+    assert ControllerConfig().period == DEFAULTS['sample_period']
