@@ -27,6 +27,7 @@ import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import pytest
 from ros_harness import BEST_EFFORT, DEEP, next_domain_id, stamp_seconds
@@ -180,16 +181,18 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
     assert len(received['/cmd_vel']) > 40
 
 
-def test_impulse_while_spinning_reset_and_controller_restart(ros):
+@pytest.mark.parametrize('mode', [dict(LOCKSTEP, lockstep_timeout=0.2),
+                                  {'lockstep': False, 'real_time_factor': 2.0}],
+                         ids=['lockstep', 'free_running'])
+def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
     ctl = ros.start('controller')
     probe = ros.probe()
-    assert probe.wait_for_node('twbmr_controller'), ctl.output()
-    sim = ros.start('simulator', params=dict(LOCKSTEP, torque_timeout=0.2,
-                                             lockstep_timeout=0.2))
+    cmd_pub = probe.node.create_publisher(Twist, 'cmd_vel', 10)
+    # Discovery can take seconds here: the command must reach the controller from the start.
+    assert probe.wait_for_subscriber(cmd_pub), ctl.output()
+    sim = ros.start('simulator', params=dict(mode, torque_timeout=0.2))
     imu = probe.collect(Imu, 'imu')
     odom = probe.collect(Odometry, 'odom')
-    from geometry_msgs.msg import Twist
-    cmd_pub = probe.node.create_publisher(Twist, 'cmd_vel', 10)
     push_pub = probe.node.create_publisher(JointState, 'disturbance_torques', 10)
     spin = Twist()
     spin.angular.z = math.pi
