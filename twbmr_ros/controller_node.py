@@ -36,9 +36,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
@@ -52,6 +50,7 @@ from .core.control import (command_target, control_step, ControlDesignError,
                            schedule_command, select_command, ZERO_TORQUES)
 from .core.params import (check_scalar, ParameterError, POSITIVE, robot_params_from_mapping,
                           robot_settings, Setting)
+from .node_main import run_node
 from .ros_params import ParameterTable
 
 NODE_NAME = 'twbmr_controller'
@@ -350,30 +349,8 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    """Run the controller node until SIGINT/SIGTERM."""
-    rclpy.init(args=args)
-    node = None
-    status = 0
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter: {err}')
-        status = 1
-    except Exception:
-        # SIGINT/SIGTERM shut the context down from the signal handler; a callback or a
-        # take that was running at that moment fails (RCLError "publisher's context is
-        # invalid", RuntimeError from take_message).  That is a normal stop, not a crash;
-        # anything else while the context is alive is re-raised.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    """Run the controller node until SIGINT/SIGTERM; return the exit status."""
+    return run_node(ControllerNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

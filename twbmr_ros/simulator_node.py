@@ -29,7 +29,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -39,9 +38,9 @@ from std_srvs.srv import Trigger
 from .conversions import (imu_msg, joint_state_msg, MessageError, nanoseconds_from_stamp,
                           odometry_msg, stamp_from_nanoseconds, wheel_efforts)
 from .core.model import Dynamics
-from .core.params import ParameterError
 from .core.simulation import (advance, initial_simulation, simulator_config_from_mapping,
                               SIMULATOR_SETTINGS, TimedInput)
+from .node_main import run_node
 from .ros_params import ParameterTable
 
 NODE_NAME = 'twbmr_simulator'
@@ -308,32 +307,8 @@ class SimulatorNode(Node):
 
 
 def main(args=None):
-    """Run the simulator node until SIGINT/SIGTERM."""
-    rclpy.init(args=args)
-    node = None
-    status = 0
-    try:
-        node = SimulatorNode()
-        node.start()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter: {err}')
-        status = 1
-    except Exception:
-        # SIGINT/SIGTERM shut the context down from the signal handler; a callback or a
-        # take that was running at that moment fails (RCLError "context is invalid",
-        # RuntimeError from take_message).  That is a normal stop, not a crash; anything
-        # else while the context is alive is re-raised.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    """Run the simulator node until SIGINT/SIGTERM; return the exit status."""
+    return run_node(SimulatorNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

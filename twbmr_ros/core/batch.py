@@ -22,7 +22,7 @@ yaw, velocity, pitch_rate, yaw_rate``); torques are ``(2, N)`` (``T_L, T_R`` in 
 
 The equations are not written again: `batch_coefficients` stacks the per-robot
 `twbmr_ros.core.model.coefficients` (of any model variant, even mixed) into arrays and `step`
-calls the same `twbmr_ros.core.model.second_derivatives` as `Dynamics.step`, in the same
+calls the same `twbmr_ros.core.model.rk4_step` as `Dynamics.step` (one integrator), in the same
 order of operations.  `batch_control_step` is `twbmr_ros.core.control.control_step` with the
 gains of every robot stacked, again operation for operation, and `simulate_batch` is
 `twbmr_ros.core.scenario.simulate` for N robots.  The tests hold each of them to the
@@ -41,7 +41,7 @@ import numpy as np
 
 from .control import (ControlDesignError, ControllerConfig, design_lqr, Gains,
                       InvalidMeasurementError, InvalidTimeStepError, linearize)
-from .model import Coefficients, coefficients, second_derivatives, State
+from .model import Coefficients, coefficients, rk4_step, second_derivatives, State
 from .params import ParameterError, RobotParams
 from .scenario import Manoeuvre, sample_dt, schedule, simulator_config, target_at
 
@@ -279,42 +279,8 @@ def step(co: Coefficients, states: np.ndarray, torques, dt: float) -> np.ndarray
 
 
 def _rk4(co, states, t_l, t_r, dt):
-    """RK4 of `Dynamics.step`, operation for operation, on arrays (no checks)."""
-    sin, cos = np.sin, np.cos
-    x_c, y_c, x, th, psi, v, p, w = states
-    h2 = 0.5 * dt
-
-    s, c = sin(th), cos(th)
-    a1, b1, g1 = second_derivatives(co, s, c, v, p, w, t_l, t_r)
-    v1, p1, w1 = v, p, w
-    xc1, yc1 = v * cos(psi), v * sin(psi)
-
-    th2, psi2 = th + h2 * p1, psi + h2 * w1
-    v2, p2, w2 = v + h2 * a1, p + h2 * b1, w + h2 * g1
-    a2, b2, g2 = second_derivatives(co, sin(th2), cos(th2), v2, p2, w2, t_l, t_r)
-    xc2, yc2 = v2 * cos(psi2), v2 * sin(psi2)
-
-    th3, psi3 = th + h2 * p2, psi + h2 * w2
-    v3, p3, w3 = v + h2 * a2, p + h2 * b2, w + h2 * g2
-    a3, b3, g3 = second_derivatives(co, sin(th3), cos(th3), v3, p3, w3, t_l, t_r)
-    xc3, yc3 = v3 * cos(psi3), v3 * sin(psi3)
-
-    th4, psi4 = th + dt * p3, psi + dt * w3
-    v4, p4, w4 = v + dt * a3, p + dt * b3, w + dt * g3
-    a4, b4, g4 = second_derivatives(co, sin(th4), cos(th4), v4, p4, w4, t_l, t_r)
-    xc4, yc4 = v4 * cos(psi4), v4 * sin(psi4)
-
-    h6 = dt / 6.0
-    out = np.empty_like(states)
-    out[0] = x_c + h6 * (xc1 + 2.0 * (xc2 + xc3) + xc4)
-    out[1] = y_c + h6 * (yc1 + 2.0 * (yc2 + yc3) + yc4)
-    out[2] = x + h6 * (v1 + 2.0 * (v2 + v3) + v4)
-    out[3] = th + h6 * (p1 + 2.0 * (p2 + p3) + p4)
-    out[4] = psi + h6 * (w1 + 2.0 * (w2 + w3) + w4)
-    out[5] = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-    out[6] = p + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-    out[7] = w + h6 * (g1 + 2.0 * (g2 + g3) + g4)
-    return out
+    """Apply the model's `rk4_step` to the columns of ``states`` (shape (8, N))."""
+    return np.array(rk4_step(co, states, t_l, t_r, dt, np.sin, np.cos))
 
 
 def physics_step(co: Coefficients, states: np.ndarray, fallen: np.ndarray, motor, disturbance,

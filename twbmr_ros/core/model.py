@@ -181,6 +181,65 @@ def second_derivatives(co, s, c, v, p, w, t_left, t_right):
     return x_dd, th_dd, rhs3 / a33
 
 
+def rk4_step(co, state, t_left, t_right, dt, sin, cos):
+    """
+    One classical RK4 step of eqs. (25)-(27) and the planar kinematics, torques held.
+
+    The one implementation of the integrator: `Dynamics.step` calls it with floats and
+    ``math.sin``/``math.cos``, the batch core with arrays of shape (N,) and numpy's.
+
+    Parameters
+    ----------
+    co : Coefficients
+        From `coefficients` (floats, or arrays of shape (N,)).
+    state : sequence of 8
+        ``(x_c, y_c, x, theta, psi, v, theta', psi')`` (SI units), floats or arrays.
+    t_left, t_right : float or ndarray
+        Wheel torques (N m).
+    dt : float
+        Step (s).
+    sin, cos : callable
+        The sine and cosine to use.
+
+    Returns
+    -------
+    tuple
+        The 8 state components after the step (new objects).
+
+    """
+    x_c, y_c, x, th, psi, v, p, w = state
+    h2 = 0.5 * dt
+
+    a1, b1, g1 = second_derivatives(co, sin(th), cos(th), v, p, w, t_left, t_right)
+    v1, p1, w1 = v, p, w
+    xc1, yc1 = v * cos(psi), v * sin(psi)
+
+    th2, psi2 = th + h2 * p1, psi + h2 * w1
+    v2, p2, w2 = v + h2 * a1, p + h2 * b1, w + h2 * g1
+    a2, b2, g2 = second_derivatives(co, sin(th2), cos(th2), v2, p2, w2, t_left, t_right)
+    xc2, yc2 = v2 * cos(psi2), v2 * sin(psi2)
+
+    th3, psi3 = th + h2 * p2, psi + h2 * w2
+    v3, p3, w3 = v + h2 * a2, p + h2 * b2, w + h2 * g2
+    a3, b3, g3 = second_derivatives(co, sin(th3), cos(th3), v3, p3, w3, t_left, t_right)
+    xc3, yc3 = v3 * cos(psi3), v3 * sin(psi3)
+
+    th4, psi4 = th + dt * p3, psi + dt * w3
+    v4, p4, w4 = v + dt * a3, p + dt * b3, w + dt * g3
+    a4, b4, g4 = second_derivatives(co, sin(th4), cos(th4), v4, p4, w4, t_left, t_right)
+    xc4, yc4 = v4 * cos(psi4), v4 * sin(psi4)
+
+    h6 = dt / 6.0
+    return (x_c + h6 * (xc1 + 2.0 * (xc2 + xc3) + xc4),
+            y_c + h6 * (yc1 + 2.0 * (yc2 + yc3) + yc4),
+            x + h6 * (v1 + 2.0 * (v2 + v3) + v4),
+            th + h6 * (p1 + 2.0 * (p2 + p3) + p4),
+            psi + h6 * (w1 + 2.0 * (w2 + w3) + w4),
+            v + h6 * (a1 + 2.0 * (a2 + a3) + a4),
+            p + h6 * (b1 + 2.0 * (b2 + b3) + b4),
+            w + h6 * (g1 + 2.0 * (g2 + g3) + g4))
+
+
 class Dynamics:
     """
     The model of one robot with its constants precomputed.
@@ -237,47 +296,8 @@ class Dynamics:
             State at t + dt (a new object; ``state`` is unchanged).
 
         """
-        co = self.co
-        t_l, t_r = float(torques[0]), float(torques[1])
-        sin, cos = math.sin, math.cos
-        x_c, y_c, x, th, psi, v, p, w = state
-        h2 = 0.5 * dt
-
-        s, c = sin(th), cos(th)
-        a1, b1, g1 = second_derivatives(co, s, c, v, p, w, t_l, t_r)
-        v1, p1, w1 = v, p, w
-        cp, sp = cos(psi), sin(psi)
-        xc1, yc1 = v * cp, v * sp
-
-        th2, psi2 = th + h2 * p1, psi + h2 * w1
-        v2, p2, w2 = v + h2 * a1, p + h2 * b1, w + h2 * g1
-        s, c = sin(th2), cos(th2)
-        a2, b2, g2 = second_derivatives(co, s, c, v2, p2, w2, t_l, t_r)
-        xc2, yc2 = v2 * cos(psi2), v2 * sin(psi2)
-
-        th3, psi3 = th + h2 * p2, psi + h2 * w2
-        v3, p3, w3 = v + h2 * a2, p + h2 * b2, w + h2 * g2
-        s, c = sin(th3), cos(th3)
-        a3, b3, g3 = second_derivatives(co, s, c, v3, p3, w3, t_l, t_r)
-        xc3, yc3 = v3 * cos(psi3), v3 * sin(psi3)
-
-        th4, psi4 = th + dt * p3, psi + dt * w3
-        v4, p4, w4 = v + dt * a3, p + dt * b3, w + dt * g3
-        s, c = sin(th4), cos(th4)
-        a4, b4, g4 = second_derivatives(co, s, c, v4, p4, w4, t_l, t_r)
-        xc4, yc4 = v4 * cos(psi4), v4 * sin(psi4)
-
-        h6 = dt / 6.0
-        return State(
-            x_c + h6 * (xc1 + 2.0 * (xc2 + xc3) + xc4),
-            y_c + h6 * (yc1 + 2.0 * (yc2 + yc3) + yc4),
-            x + h6 * (v1 + 2.0 * (v2 + v3) + v4),
-            th + h6 * (p1 + 2.0 * (p2 + p3) + p4),
-            psi + h6 * (w1 + 2.0 * (w2 + w3) + w4),
-            v + h6 * (a1 + 2.0 * (a2 + a3) + a4),
-            p + h6 * (b1 + 2.0 * (b2 + b3) + b4),
-            w + h6 * (g1 + 2.0 * (g2 + g3) + g4),
-        )
+        return State(*rk4_step(self.co, state, float(torques[0]), float(torques[1]), dt,
+                               math.sin, math.cos))
 
     def integrate(self, state: State, torques, dt: float, steps: int) -> State:
         """Apply `step` ``steps`` times with constant torques; return the final state."""

@@ -1,0 +1,69 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The one ``main()`` of the package's nodes: the rclpy Jazzy pattern of ros2/demos."""
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from .core.params import ParameterError
+
+
+def run_node(create_node, name, args=None) -> int:
+    """
+    Create a node, spin it until SIGINT/SIGTERM, and shut down cleanly.
+
+    Parameters
+    ----------
+    create_node : callable
+        Returns the node; may raise `ParameterError` for an invalid configuration.  A node
+        with ``start()``/``stop()`` methods has them called around the spin.
+    name : str
+        Logger name for start-up errors.
+    args : list of str, optional
+        Command-line arguments for ``rclpy.init``.
+
+    Returns
+    -------
+    int
+        The process exit status: 0 on a normal stop, 1 for an invalid parameter.
+
+    """
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = create_node()
+        if hasattr(node, 'start'):
+            node.start()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as err:
+        rclpy.logging.get_logger(name).fatal(f'invalid parameter: {err}')
+        status = 1
+    except Exception:
+        # SIGINT/SIGTERM shut the context down from the signal handler; a callback or a
+        # take that was running at that moment fails (RCLError "context is invalid",
+        # RuntimeError from take_message).  That is a normal stop, not a crash; anything
+        # else while the context is alive is re-raised.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            if hasattr(node, 'stop'):
+                node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
