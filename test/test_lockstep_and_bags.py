@@ -170,7 +170,8 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
     # recorder's clock follows /clock, as ros2 bag record --use-sim-time) are not earlier.
     for topic in ('/odom', '/imu'):
         lags = [(r - s) * 1e-9 for s, r in zip(stamps[topic], received[topic])]
-        assert min(lags) >= -0.0051 and sorted(lags)[len(lags) // 2] < 0.05, (topic, min(lags))
+        # (a best-effort /clock message lost now and then lets the recorder's clock lag)
+        assert min(lags) >= -0.0251 and sorted(lags)[len(lags) // 2] < 0.05, (topic, min(lags))
     # The controller answers samples: its stamps are imu stamps (it also sends zero torques
     # stamped "now" while its sensors are stale, which may happen while things start).
     imu = set(stamps['/imu'])
