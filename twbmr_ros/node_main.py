@@ -14,10 +14,22 @@
 
 """The one ``main()`` of the package's nodes: the rclpy Jazzy pattern of ros2/demos."""
 
+import signal
+import threading
+
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from .core.params import ParameterError
+
+STOPPING = threading.Event()
+"""Set as soon as SIGINT or SIGTERM arrives: what fails after that is part of the stop."""
+
+
+def _on_signal(signum, frame):
+    STOPPING.set()
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
 
 
 def run_node(create_node, name, args=None) -> int:
@@ -40,6 +52,10 @@ def run_node(create_node, name, args=None) -> int:
         The process exit status: 0 on a normal stop, 1 for an invalid parameter.
 
     """
+    # Installed before rclpy.init, which chains its own handlers to these: rclpy still shuts
+    # the context down, and we know that a failure from here on is the stop, not a crash.
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
     rclpy.init(args=args)
     node = None
     status = 0
@@ -54,11 +70,10 @@ def run_node(create_node, name, args=None) -> int:
         rclpy.logging.get_logger(name).fatal(f'invalid parameter: {err}')
         status = 1
     except Exception:
-        # SIGINT/SIGTERM shut the context down from the signal handler; a callback or a
-        # take that was running at that moment fails (RCLError "context is invalid",
-        # RuntimeError from take_message).  That is a normal stop, not a crash; anything
-        # else while the context is alive is re-raised.
-        if rclpy.ok():
+        # SIGINT/SIGTERM interrupt whatever runs at that moment: a take_message fails with
+        # a RuntimeError, a publish with RCLError "context is invalid".  That is a normal
+        # stop, not a crash; anything else is re-raised.
+        if not STOPPING.is_set() and rclpy.ok():
             raise
     finally:
         if node is not None:

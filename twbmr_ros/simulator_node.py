@@ -40,7 +40,7 @@ from .conversions import (imu_msg, joint_state_msg, MessageError, nanoseconds_fr
 from .core.model import Dynamics
 from .core.simulation import (advance, initial_simulation, simulator_config_from_mapping,
                               SIMULATOR_SETTINGS, TimedInput)
-from .node_main import run_node
+from .node_main import run_node, STOPPING
 from .ros_params import ParameterTable
 
 NODE_NAME = 'twbmr_simulator'
@@ -241,7 +241,7 @@ class SimulatorNode(Node):
         try:
             self._loop()
         except Exception as err:    # noqa: B902 - the context may go away under us at exit
-            if not self._stop.is_set() and rclpy.ok():
+            if not self._stop.is_set() and not STOPPING.is_set() and rclpy.ok():
                 self.get_logger().fatal(f'physics thread stopped: {err!r}')
                 raise
 
