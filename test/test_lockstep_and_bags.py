@@ -162,7 +162,10 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
         assert all(b > a for a, b in zip(series, series[1:])), f'{topic} stamps not increasing'
         span = (series[-1] - series[0]) * 1e-9
         assert span > 2.5, (topic, span)
-        assert abs(len(series) - (rate * span + 1)) <= 0.02 * rate * span, \
+        # The controller answers the newest sample and lets a backlog go when it is stalled
+        # (depth-10 queues, 50 ms): its answers are allowed 5 %, the simulator's topics 2 %.
+        allowed = 0.05 if topic == '/wheel_torques' else 0.02
+        assert abs(len(series) - (rate * span + 1)) <= allowed * rate * span, \
             (topic, len(series), span)
         if topic != '/wheel_torques':
             assert all(s % 5_000_000 == 0 for s in series), f'{topic} off the 5 ms grid'

@@ -35,6 +35,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 
+from .node_main import install_stop_handlers, STOPPING
+
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -254,6 +256,7 @@ def main(args=None):
     except ScriptError as err:
         print(f'drive: {err}', file=sys.stderr)
         return 2
+    install_stop_handlers()
     rclpy.init(args=argv)
     node = None
     try:
@@ -263,6 +266,9 @@ def main(args=None):
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:           # interrupted mid-take or mid-publish by the stop signal
+        if not STOPPING.is_set():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

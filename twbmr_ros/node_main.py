@@ -32,6 +32,17 @@ def _on_signal(signum, frame):
         raise KeyboardInterrupt
 
 
+def install_stop_handlers():
+    """
+    Make SIGINT/SIGTERM set `STOPPING` (SIGINT also raises KeyboardInterrupt).
+
+    Call before ``rclpy.init``, which chains its own handlers to these: rclpy still shuts the
+    context down, and the program knows that a failure from then on is the stop.
+    """
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+
+
 def run_node(create_node, name, args=None) -> int:
     """
     Create a node, spin it until SIGINT/SIGTERM, and shut down cleanly.
@@ -52,10 +63,7 @@ def run_node(create_node, name, args=None) -> int:
         The process exit status: 0 on a normal stop, 1 for an invalid parameter.
 
     """
-    # Installed before rclpy.init, which chains its own handlers to these: rclpy still shuts
-    # the context down, and we know that a failure from here on is the stop, not a crash.
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    install_stop_handlers()
     rclpy.init(args=args)
     node = None
     status = 0

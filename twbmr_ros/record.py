@@ -33,6 +33,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from .node_main import install_stop_handlers, STOPPING
+
 DEFAULT_TOPICS = ('/clock', '/odom', '/imu', '/joint_states', '/wheel_torques', '/cmd_vel',
                   '/disturbance_torques', '/diagnostics')
 
@@ -106,6 +108,7 @@ def main(args=None):
     parser.add_argument('--wall-time', action='store_true',
                         help='stamp messages with the wall clock instead of /clock')
     options = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    install_stop_handlers()
     rclpy.init(args=argv)
     node = None
     try:
@@ -115,6 +118,9 @@ def main(args=None):
             rclpy.spin_once(node, timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:           # interrupted mid-take or mid-publish by the stop signal
+        if not STOPPING.is_set():
+            raise
     except FileExistsError as err:
         print(f'record: {err}', file=sys.stderr)
         return 1
