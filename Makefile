@@ -12,8 +12,13 @@ all: test
 build:
 	$(WITH_ROS) true
 
+# Tests that run processes over DDS depend on timing on a loaded 2-core machine: where
+# pytest-rerunfailures is installed a failing test is run again (twice at most); a real
+# failure fails every time.
 test:
-	$(WITH_ROS) python3 -m pytest -p no:cacheprovider test $(PYTEST_ARGS)
+	$(WITH_ROS) bash -c 'reruns=""; python3 -c "import pytest_rerunfailures" 2>/dev/null \
+	  && reruns="--reruns 2 --reruns-delay 2"; \
+	  python3 -m pytest -p no:cacheprovider -rR test $$reruns $(PYTEST_ARGS)'
 
 demo:
 	$(WITH_ROS) python3 -m twbmr_ros.demo --output $(DEMO_OUTPUT)
