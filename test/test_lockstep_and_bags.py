@@ -224,8 +224,11 @@ def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
                                 effort=[40.0, 40.0]))
     last = stamp_seconds(odom[-1].header.stamp)
     assert wait_sim_time(probe, odom, last + 3.0, 60.0), 'the simulator stopped'
+    assert probe.spin_until(lambda: cmd_pub.get_subscription_count() == 0, 30.0)
     ctl = ros.start('controller')
     assert probe.wait_for_node('twbmr_controller'), ctl.output()
+    # The new controller must hear cmd_vel before the robot is stood up (discovery is slow).
+    assert probe.wait_for_subscriber(cmd_pub), ctl.output()
     reset = probe.node.create_client(Trigger, '/twbmr_simulator/reset')
     assert probe.call(reset, Trigger.Request()).success
     enable = probe.node.create_client(SetBool, '/twbmr_controller/enable')
