@@ -186,7 +186,7 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
 
 
 @pytest.mark.parametrize('mode', [dict(LOCKSTEP, lockstep_timeout=0.2),
-                                  {'lockstep': False, 'real_time_factor': 2.0}],
+                                  {'lockstep': False, 'real_time_factor': 1.0}],
                          ids=['lockstep', 'free_running'])
 def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
     ctl = ros.start('controller')
