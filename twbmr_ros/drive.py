@@ -29,13 +29,12 @@ import sys
 
 from geometry_msgs.msg import Twist, TwistStamped
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 
-from .node_main import install_stop_handlers, STOPPING
+from .node_main import run_node
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -256,24 +255,10 @@ def main(args=None):
     except ScriptError as err:
         print(f'drive: {err}', file=sys.stderr)
         return 2
-    install_stop_handlers()
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = DriveNode(steps, options.rate, options.stamped, not options.wall_time,
-                         options.quiet, options.start_at, options.lookahead)
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:           # interrupted mid-take or mid-publish by the stop signal
-        if not STOPPING.is_set():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(lambda: DriveNode(steps, options.rate, options.stamped,
+                                      not options.wall_time, options.quiet, options.start_at,
+                                      options.lookahead),
+                    'twbmr_drive', argv, until=lambda node: node.done)
 
 
 if __name__ == '__main__':

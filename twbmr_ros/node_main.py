@@ -43,9 +43,9 @@ def install_stop_handlers():
     signal.signal(signal.SIGTERM, _on_signal)
 
 
-def run_node(create_node, name, args=None) -> int:
+def run_node(create_node, name, args=None, until=None) -> int:
     """
-    Create a node, spin it until SIGINT/SIGTERM, and shut down cleanly.
+    Create a node, spin it until SIGINT/SIGTERM (or ``until``), and shut down cleanly.
 
     Parameters
     ----------
@@ -56,6 +56,9 @@ def run_node(create_node, name, args=None) -> int:
         Logger name for start-up errors.
     args : list of str, optional
         Command-line arguments for ``rclpy.init``.
+    until : callable, optional
+        ``until(node) -> bool``: stop spinning (exit 0) once it returns True; without it the
+        node spins until a signal.
 
     Returns
     -------
@@ -71,7 +74,11 @@ def run_node(create_node, name, args=None) -> int:
         node = create_node()
         if hasattr(node, 'start'):
             node.start()
-        rclpy.spin(node)
+        if until is None:
+            rclpy.spin(node)
+        else:
+            while rclpy.ok() and not until(node):
+                rclpy.spin_once(node, timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as err:

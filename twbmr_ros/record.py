@@ -28,12 +28,11 @@ import sys
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from .node_main import install_stop_handlers, STOPPING
+from .node_main import run_node
 
 DEFAULT_TOPICS = ('/clock', '/odom', '/imu', '/joint_states', '/wheel_torques', '/cmd_vel',
                   '/disturbance_torques', '/diagnostics')
@@ -48,7 +47,7 @@ def message_class(type_name):
 class BagRecorder(Node):
     """Subscribe raw to topics as they appear and write every message to an mcap bag."""
 
-    def __init__(self, output, topics, sim_time=True):
+    def __init__(self, output, topics, sim_time=True, duration=0.0):
         super().__init__('twbmr_record', parameter_overrides=[
             Parameter('use_sim_time', value=sim_time)])
         from rosbags.rosbag2 import StoragePlugin, Writer
@@ -59,6 +58,8 @@ class BagRecorder(Node):
         self._writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._topics = list(topics)
+        self._output = output
+        self._end = time.monotonic() + duration if duration > 0 else None
         self._connections = {}
         self.counts = {}
         self.create_timer(0.2, self._discover, clock=rclpy.clock.Clock())
@@ -92,9 +93,15 @@ class BagRecorder(Node):
         self._writer.write(connection, self.get_clock().now().nanoseconds, data)
         self.counts[topic] += 1
 
-    def close(self):
-        """Finish the bag (writes metadata.yaml)."""
+    def expired(self) -> bool:
+        """Return True once the recording duration (wall time) is over."""
+        return self._end is not None and time.monotonic() >= self._end
+
+    def stop(self):
+        """Finish the bag (writes metadata.yaml) and say what it holds."""
         self._writer.close()
+        counts = ', '.join(f'{t} {n}' for t, n in sorted(self.counts.items()))
+        print(f'record: wrote {self._output}: {counts}', flush=True)
 
 
 def main(args=None):
@@ -108,30 +115,13 @@ def main(args=None):
     parser.add_argument('--wall-time', action='store_true',
                         help='stamp messages with the wall clock instead of /clock')
     options = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    install_stop_handlers()
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = BagRecorder(options.output, options.topics, not options.wall_time)
-        end = time.monotonic() + options.duration if options.duration > 0 else None
-        while rclpy.ok() and (end is None or time.monotonic() < end):
-            rclpy.spin_once(node, timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:           # interrupted mid-take or mid-publish by the stop signal
-        if not STOPPING.is_set():
-            raise
-    except FileExistsError as err:
-        print(f'record: {err}', file=sys.stderr)
+    if os.path.exists(options.output):
+        print(f'record: {options.output} exists; ros2 bag record refuses that too',
+              file=sys.stderr)
         return 1
-    finally:
-        if node is not None:
-            node.close()
-            counts = ', '.join(f'{t} {n}' for t, n in sorted(node.counts.items()))
-            print(f'record: wrote {options.output}: {counts}', flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(lambda: BagRecorder(options.output, options.topics,
+                                        not options.wall_time, options.duration),
+                    'twbmr_record', argv, until=BagRecorder.expired)
 
 
 if __name__ == '__main__':
