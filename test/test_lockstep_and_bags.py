@@ -38,6 +38,7 @@ from std_srvs.srv import SetBool, Trigger
 from twbmr_ros.core.control import measurement_from_imu
 
 LOCKSTEP = {'lockstep': True, 'real_time_factor': 0.0}
+HOLD_COMMAND = {'cmd_vel_timeout': 5.0}
 
 
 def pitch_of(imu):
@@ -185,11 +186,14 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
     assert len(received['/cmd_vel']) > 40
 
 
-@pytest.mark.parametrize('mode', [dict(LOCKSTEP, lockstep_timeout=0.2),
+@pytest.mark.parametrize('mode', [LOCKSTEP,
                                   {'lockstep': False, 'real_time_factor': 1.0}],
                          ids=['lockstep', 'free_running'])
 def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
-    ctl = ros.start('controller')
+    # The probe sends cmd_vel on a wall-clock timer; simulation time can run ahead of it,
+    # so a long cmd_vel_timeout keeps the spin command in force (timeouts are tested
+    # elsewhere).
+    ctl = ros.start('controller', params=HOLD_COMMAND)
     probe = ros.probe()
     cmd_pub = probe.node.create_publisher(Twist, 'cmd_vel', 10)
     # Discovery can take seconds here: the command must reach the controller from the start.
@@ -225,7 +229,7 @@ def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
     last = stamp_seconds(odom[-1].header.stamp)
     assert wait_sim_time(probe, odom, last + 3.0, 60.0), 'the simulator stopped'
     assert probe.spin_until(lambda: cmd_pub.get_subscription_count() == 0, 30.0)
-    ctl = ros.start('controller')
+    ctl = ros.start('controller', params=HOLD_COMMAND)
     assert probe.wait_for_node('twbmr_controller'), ctl.output()
     # The new controller must hear cmd_vel before the robot is stood up (discovery is slow).
     assert probe.wait_for_subscriber(cmd_pub), ctl.output()
