@@ -55,8 +55,10 @@ class ScalarMath:
 
     @staticmethod
     def clip(value, limit):
-        """Return ``value`` limited to ``[-limit, limit]``."""
-        return max(-limit, min(limit, value))
+        """Return ``value`` limited to ``[-limit, limit]``: ``max(-limit, min(limit, value))``."""
+        # The two comparisons of min and max, without the cost of calling them.
+        upper = value if value < limit else limit
+        return upper if upper > -limit else -limit
 
     @staticmethod
     def not_(condition):

@@ -380,9 +380,17 @@ def schedule_command(schedule: Sequence[Tuple[int, float, float]], when: int, v:
     sample reaches their stamp, so a scripted run does not depend on when they arrived.
 
     """
-    entries = sorted(tuple(schedule) + ((int(when), float(v), float(w)),),
-                     key=lambda entry: entry[0])
-    return tuple(entries[-capacity:])
+    entry = (int(when), float(v), float(w))
+    schedule = tuple(schedule)
+    if not schedule or entry[0] >= schedule[-1][0]:
+        entries = schedule + (entry,)       # the usual case: the newest command is the latest
+    else:
+        entries = tuple(sorted(schedule + (entry,), key=_entry_time))
+    return entries[-capacity:]
+
+
+def _entry_time(entry):
+    return entry[0]
 
 
 def select_command(schedule: Sequence[Tuple[int, float, float]], stamp: int):

@@ -109,22 +109,18 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
 
     """
     pitch, velocity, pitch_rate, yaw_rate = measurement
-    valid = (xp.isfinite(pitch) & xp.isfinite(velocity) & xp.isfinite(pitch_rate)
-             & xp.isfinite(yaw_rate))
+    isfinite, clip, absolute = xp.isfinite, xp.clip, xp.absolute
+    valid = isfinite(pitch) & isfinite(velocity) & isfinite(pitch_rate) & isfinite(yaw_rate)
     zero, no = xp.full(0.0, pitch), xp.full(False, pitch)
-    info = {'fallen': no, 'invalid_measurement': xp.not_(valid), 'saturated': (no, no),
-            'unclipped_torques': (zero, zero), 'reference': (ctrl.v_ref, ctrl.w_ref),
-            'pitch_reference': zero, 'pitch_rate_reference': zero,
-            'speed_reference': ctrl.v_ref}
     if not xp.any_of(valid):
-        return ctrl, (zero, zero), info
-    fallen = valid & (xp.absolute(pitch) > config.fall_angle)
+        return ctrl, (zero, zero), _info(no, xp.not_(valid), (no, no), (zero, zero),
+                                         (ctrl.v_ref, ctrl.w_ref), zero, zero, ctrl.v_ref)
+    fallen = valid & (absolute(pitch) > config.fall_angle)
     active = valid & xp.not_(fallen)
-    info['fallen'] = fallen
     if xp.all_of(fallen):
-        info['reference'], info['speed_reference'] = (zero, zero), zero
         return (ControllerState(zero, zero, zero, zero, xp.full(True, pitch), zero, zero),
-                (zero, zero), info)
+                (zero, zero), _info(fallen, xp.not_(valid), (no, no), (zero, zero),
+                                    (zero, zero), zero, zero, zero))
 
     v_target, w_target = finite_target(target, xp)
     approach = 0.0
@@ -149,15 +145,15 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
     error = (pitch - pitch_ref, velocity - v_ff, pitch_rate_error, yaw_rate - w_ref,
              ctrl.integral_v, ctrl.integral_w)
     limit = config.max_wheel_torque
+    e0, e1, e2, e3, e4, e5 = error
     unclipped = []
     for wheel in (0, 1):
-        row = k[wheel]
-        feedback = 0.0
-        for column in range(6):
-            feedback += row[column] * error[column]
+        r0, r1, r2, r3, r4, r5 = k[wheel]
+        # K z summed column by column, from 0.0.
+        feedback = 0.0 + r0 * e0 + r1 * e1 + r2 * e2 + r3 * e3 + r4 * e4 + r5 * e5
         unclipped.append(reference[wheel + 1] - feedback)
-    torques = (xp.clip(unclipped[0], limit), xp.clip(unclipped[1], limit))
-    saturated = (xp.absolute(unclipped[0]) > limit, xp.absolute(unclipped[1]) > limit)
+    torques = (clip(unclipped[0], limit), clip(unclipped[1], limit))
+    saturated = (absolute(unclipped[0]) > limit, absolute(unclipped[1]) > limit)
 
     # Anti-windup by conditional integration: while a wheel is saturated, an integral does
     # not move in the direction that pushes that wheel's command further beyond the limit.
@@ -170,10 +166,9 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
                 change = -k[wheel][column] * increments[i]
                 stop = stop | (saturated[wheel] & (change * unclipped[wheel] > 0.0))
             increments[i] = xp.where(stop, 0.0, increments[i])
-    new = ControllerState(v_ref=v_ref, w_ref=w_ref,
-                          integral_v=ctrl.integral_v + increments[0],
-                          integral_w=ctrl.integral_w + increments[1], fallen=False,
-                          a_ref=profile.a, alpha_ref=profile.alpha)
+    # (v_ref, w_ref, integral_v, integral_w, fallen, a_ref, alpha_ref)
+    new = ControllerState(v_ref, w_ref, ctrl.integral_v + increments[0],
+                          ctrl.integral_w + increments[1], False, profile.a, profile.alpha)
     if not xp.all_of(active):
         # Some robots of a batch: fallen ones start afresh, invalid ones keep their memory.
         def keep(computed, old):
@@ -192,13 +187,17 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
         pitch_ref = xp.where(active, pitch_ref, 0.0)
         pitch_rate_ref = xp.where(active, pitch_rate_ref, 0.0)
         v_ff = xp.where(active, v_ff, new.v_ref)
-    info['saturated'] = saturated
-    info['unclipped_torques'] = (unclipped[0], unclipped[1])
-    info['reference'] = (v_ref, w_ref)
-    info['pitch_reference'] = pitch_ref
-    info['pitch_rate_reference'] = pitch_rate_ref
-    info['speed_reference'] = v_ff
-    return new, torques, info
+    return new, torques, _info(fallen, xp.not_(valid), saturated, (unclipped[0], unclipped[1]),
+                               (v_ref, w_ref), pitch_ref, pitch_rate_ref, v_ff)
+
+
+def _info(fallen, invalid, saturated, unclipped, reference, pitch_reference,
+          pitch_rate_reference, speed_reference) -> dict:
+    """Return the law's ``info`` (see `control_step`)."""
+    return {'fallen': fallen, 'invalid_measurement': invalid, 'saturated': saturated,
+            'unclipped_torques': unclipped, 'reference': reference,
+            'pitch_reference': pitch_reference, 'pitch_rate_reference': pitch_rate_reference,
+            'speed_reference': speed_reference}
 
 
 def control_step(gains: Gains, config: ControllerConfig, ctrl_state: ControllerState,

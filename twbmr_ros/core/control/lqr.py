@@ -420,8 +420,12 @@ def speed_per_jerk(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
         ``mu`` (s^2), < 0 for a pendulum on wheels.
 
     """
-    lean = acceleration_feedforward(state_matrix, input_matrix)[0, 0]
-    return float(lean * input_matrix[1].sum() / input_matrix[2].sum())
+    return _speed_per_jerk(acceleration_feedforward(state_matrix, input_matrix), input_matrix)
+
+
+def _speed_per_jerk(acceleration_gains: np.ndarray, input_matrix: np.ndarray) -> float:
+    """Return ``mu`` (`speed_per_jerk`) from F_a (`acceleration_feedforward`) and B."""
+    return float(acceleration_gains[0, 0] * input_matrix[1].sum() / input_matrix[2].sum())
 
 
 def nmp_time(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
@@ -440,7 +444,12 @@ def nmp_time(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
         ``sqrt(max(-mu, 0))`` (s).
 
     """
-    return math.sqrt(max(-speed_per_jerk(state_matrix, input_matrix), 0.0))
+    return _nmp_time(speed_per_jerk(state_matrix, input_matrix))
+
+
+def _nmp_time(mu: float) -> float:
+    """Return `nmp_time` from ``mu`` (`speed_per_jerk`, s^2)."""
+    return math.sqrt(max(-mu, 0.0))
 
 
 def design_lqr(params: RobotParams, config: Optional[ControllerConfig] = None,
@@ -476,10 +485,11 @@ def design_lqr(params: RobotParams, config: Optional[ControllerConfig] = None,
                  config.q_velocity_integral, config.q_yaw_rate_integral])
     r = config.r_torque * np.eye(2)
     gain, _, eigenvalues = dlqr(a_aug, b_aug, q, r)
+    acceleration_gains = acceleration_feedforward(state_matrix, input_matrix)
+    mu = _speed_per_jerk(acceleration_gains, input_matrix)
     return Gains(gain=gain, closed_loop_eigenvalues=eigenvalues, period=config.period,
                  feedforward=steady_state_feedforward(state_matrix, input_matrix),
-                 acceleration_feedforward=acceleration_feedforward(state_matrix, input_matrix),
-                 speed_per_jerk=speed_per_jerk(state_matrix, input_matrix),
-                 nmp_time=nmp_time(state_matrix, input_matrix),
+                 acceleration_feedforward=acceleration_gains, speed_per_jerk=mu,
+                 nmp_time=_nmp_time(mu),
                  continuous_a=state_matrix, continuous_b=input_matrix,
                  discrete_a=a_aug, discrete_b=b_aug)

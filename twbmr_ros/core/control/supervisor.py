@@ -136,6 +136,9 @@ class Decision(NamedTuple):
     """The law's info (None where the law did not run)."""
 
 
+_COMMANDS = SupervisorState._fields.index('commands')
+
+
 def initial_state(enabled: bool = True) -> SupervisorState:
     """Return the supervisor at start-up (motors on or off)."""
     return SupervisorState(enabled=enabled, start_enabled=enabled)
@@ -182,7 +185,8 @@ def sample_dt(period: float, previous_ns: Optional[int], stamp_ns: int) -> float
 
 def add_command(state: SupervisorState, when_ns: int, v: float, w: float) -> SupervisorState:
     """Return the state with a command ``(v [m/s], w [rad/s])`` in force from ``when_ns``."""
-    return state._replace(commands=schedule_command(state.commands, when_ns, v, w))
+    commands = schedule_command(state.commands, when_ns, v, w)
+    return SupervisorState._make(state[:_COMMANDS] + (commands,) + state[_COMMANDS + 1:])
 
 
 def mark_stale(state: SupervisorState) -> SupervisorState:
@@ -269,19 +273,22 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
     fallen = state.fallen | newly
     if xp.any_of(newly & xp.not_(state.fallen)):
         events += ('fell',)
-    state = state._replace(stale=False, last_stamp_ns=stamp_ns, fallen=fallen,
-                           last_pitch=pitch)
+    commands, info = state.commands, None
     if not state.enabled or xp.all_of(fallen):
-        return (state._replace(law=_fresh(xp, pitch), last_answer=(stamp_ns, (zero, zero))),
-                (zero, zero), Decision(events))
-    active, commands = select_command(state.commands, stamp_ns)
-    target = (0.0, 0.0) if active is None else command_target(
-        active[1:], active[0] * 1e-9, stamp_ns * 1e-9, config.command_timeout)
-    law_state, torques, info = law(gains, config, law_state, measurement, target, dt, xp)
-    if xp.any_of(fallen):
-        fresh = _fresh(xp, pitch)
-        law_state = ControllerState(*(xp.where(fallen, a, b)
-                                      for a, b in zip(fresh, law_state)))
-        torques = (xp.where(fallen, 0.0, torques[0]), xp.where(fallen, 0.0, torques[1]))
-    return (state._replace(law=law_state, commands=commands, last_answer=(stamp_ns, torques)),
-            torques, Decision(events, info))
+        law_state, torques = _fresh(xp, pitch), (zero, zero)
+    else:
+        active, commands = select_command(commands, stamp_ns)
+        target = (0.0, 0.0) if active is None else command_target(
+            active[1:], active[0] * 1e-9, stamp_ns * 1e-9, config.command_timeout)
+        law_state, torques, info = law(gains, config, law_state, measurement, target, dt, xp)
+        if xp.any_of(fallen):
+            fresh = _fresh(xp, pitch)
+            law_state = ControllerState(*(xp.where(fallen, a, b)
+                                          for a, b in zip(fresh, law_state)))
+            torques = (xp.where(fallen, 0.0, torques[0]), xp.where(fallen, 0.0, torques[1]))
+    # One new state per sample, built from its fields in order (law, commands, last_stamp_ns,
+    # fallen, enabled, stale, last_pitch, last_answer, restart_at, start_enabled): replacing
+    # fields one call at a time cost as much as the rest of the supervisor.
+    state = SupervisorState(law_state, commands, stamp_ns, fallen, state.enabled, False, pitch,
+                            (stamp_ns, torques), state.restart_at, state.start_enabled)
+    return state, torques, Decision(events, info)

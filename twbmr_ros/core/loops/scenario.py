@@ -27,6 +27,7 @@ robots at once.
 """
 
 from dataclasses import dataclass
+import itertools
 import math
 from typing import Callable, NamedTuple, Optional, Tuple
 
@@ -236,6 +237,12 @@ class Trace(NamedTuple):
         return self.states[:, State._fields.index(name)]
 
 
+def _stack(rows) -> np.ndarray:
+    """Return equally long rows of floats as one array (rows, columns)."""
+    return np.fromiter(itertools.chain.from_iterable(rows), float,
+                       len(rows) * len(rows[0])).reshape(len(rows), -1)
+
+
 def simulate(params: RobotParams, manoeuvre: Manoeuvre, variant: str = 'exact',
              config: Optional[ControllerConfig] = None, gains: Optional[Gains] = None,
              sim_config: Optional[SimulatorConfig] = None,
@@ -272,23 +279,24 @@ def simulate(params: RobotParams, manoeuvre: Manoeuvre, variant: str = 'exact',
         sim_config = simulator_config(params, manoeuvre, variant)
     dynamics = Dynamics(sim_config.robot, sim_config.model)
     plan = schedule(manoeuvre, sim_config)
-    states = np.empty((plan.steps + 1, 8))
-    motor = np.zeros((plan.steps + 1, 2))
-    extra = np.zeros((plan.steps + 1, 2))
-    reference = np.zeros((plan.steps + 1, 2))
-    states[0] = manoeuvre.initial_state
+    # Rows collected in lists and stacked once at the end (a numpy row assignment per step
+    # costs more than a tenth of the step).
+    states, motor = [tuple(manoeuvre.initial_state)], [(0.0, 0.0)]
+    extra, reference = [(0.0, 0.0)], [(0.0, 0.0)]
     fell = [False]
 
     def observe(step, sim, supervisor):
-        states[step] = sim.state
-        motor[step] = sim.applied
-        extra[step] = sim.disturbance
-        reference[step] = (supervisor.law.v_ref, supervisor.law.w_ref)
+        states.append(sim.state)
+        motor.append(sim.applied)
+        extra.append(sim.disturbance)
+        reference.append((supervisor.law.v_ref, supervisor.law.w_ref))
         fell[0] = fell[0] or sim.fallen or supervisor.fallen
 
     run(dynamics.co, sim_config.step_limits, sim_config.step_nanoseconds, gains, config, plan,
         SimulationState(step=0, state=manoeuvre.initial_state),
         manoeuvre.disturbance_torques, observe, measure)
+    states, motor = _stack(states), _stack(motor)
+    extra, reference = _stack(extra), _stack(reference)
     t = np.arange(plan.steps + 1) * sim_config.physics_period
     return Trace(t=t, states=states, motor=motor, disturbance=extra, reference=reference,
                  fallen=fell[0])
