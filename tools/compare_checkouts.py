@@ -187,11 +187,10 @@ def main(argv=None):
                 check=True, capture_output=True, text=True, cwd=root).stdout
             for key, what, unit, higher in FIGURES:
                 value = json.loads(output).get(key)
-                old = best[index].get(key)
                 if value is None:
                     continue
-                best[index][key] = value if old is None else (max if higher else min)(old,
-                                                                                       value)
+                better = max if higher else min
+                best[index][key] = better(best[index].get(key, value), value)
             print(f'round {round_number + 1}/{args.rounds}: {root} measured', flush=True)
     print(f'\nbest of {args.rounds} rounds, {time.perf_counter() - start:.0f} s; '
           f'before {roots[0]}, after {roots[1]}; speed ratio after / before')

@@ -36,8 +36,8 @@ from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from ..settings import (ANY_FINITE, InconsistentParametersError, nested, NON_NEGATIVE,
-                        ParameterError, Rule, setting, specs, validate_fields)
+from ..settings import (ANY_FINITE, InconsistentParametersError, nested, NON_NEGATIVE, Rule,
+                        setting, specs, validate_fields)
 
 TWO_PI = 2.0 * math.pi
 
@@ -579,6 +579,10 @@ class DelayLine(NamedTuple):
     """The values pushed and not yet delivered, oldest first."""
 
 
+_SENSOR_DELAY = specs(LatencyConfig)[0]
+"""The rule of ``sensor_delay``, which a delay line checks its length against."""
+
+
 def delay_line(periods: int) -> DelayLine:
     """
     Return an empty `DelayLine` of ``periods`` whole periods.
@@ -589,9 +593,7 @@ def delay_line(periods: int) -> DelayLine:
         Naming ``sensor_delay`` if ``periods`` is negative or not an integer.
 
     """
-    if isinstance(periods, bool) or not isinstance(periods, int) or periods < 0:
-        raise ParameterError(f'sensor_delay must be an integer >= 0, got {periods!r}')
-    return DelayLine(periods=periods)
+    return DelayLine(periods=_SENSOR_DELAY.check(periods))
 
 
 def push(line: DelayLine, value):
