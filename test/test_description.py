@@ -29,6 +29,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
+from helpers import rot_x, rot_y, rot_z
 import numpy as np
 import pytest
 
@@ -92,21 +93,6 @@ def frames(options):
 # --------------------------------------------------------------------------------------------
 # Kinematics composed from the parsed joints
 # --------------------------------------------------------------------------------------------
-
-def rot_x(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
 
 def pose_matrix(origin):
     """4x4 transform of a URDF <origin> (rpy: fixed-axis roll, pitch, yaw = Rz Ry Rx)."""
