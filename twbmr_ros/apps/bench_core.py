@@ -1,0 +1,263 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The benchmark's in-process figures (no processes, no DDS).
+
+The core against a plain-Python RK4 written out here, the supervisor per sample, a bag
+writer alone and the batch closed loop of many robots.
+"""
+
+import math
+import os
+import statistics
+import tempfile
+import time
+
+from ..core.control.config import ControllerConfig
+from ..core.control.lqr import design_lqr
+from ..core.control.supervisor import add_command, initial_state, supervise
+from ..core.loops import batch
+from ..core.loops.scenario import simulate, spin_impulse
+from ..core.physics.model import Dynamics, State
+from ..core.physics.params import RobotParams
+from ..core.physics.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
+
+BATCH_ROBOTS = 256
+
+
+# --------------------------------------------------------------------------------------------
+# In-process figures: the core
+# --------------------------------------------------------------------------------------------
+
+def reference_derivative(params: RobotParams, y, tau):
+    """
+    Return the time derivative of the 8-state, written out from the paper, for the reference.
+
+    Appendix A's M, C, D, G and B are evaluated literally at every call (nothing is
+    precomputed) and ``M q'' = B tau - (C + D) q' - G`` is solved by Gaussian elimination; the
+    planar kinematics give x_C', y_C'.  The same equations as `Dynamics`, written the
+    straightforward way.
+    """
+    x_c, y_c, x, th, psi, v, th_d, psi_d = y
+    i1, i2, i3 = params.body_inertia
+    m_b, m_w = params.body_mass, params.wheel_mass
+    l_, r, d = params.pendulum_length, params.wheel_radius, params.wheel_distance
+    j, kw, c_a, g = (params.wheel_inertia_axle, params.wheel_inertia_vertical,
+                     params.axle_damping, params.gravity)
+    s, c = math.sin(th), math.cos(th)
+    k = i3 - i1 - m_b * l_ ** 2
+    mass = [[m_b + 2 * m_w + 2 * j / r ** 2, m_b * l_ * c, 0.0],
+            [m_b * l_ * c, i2 + m_b * l_ ** 2, 0.0],
+            [0.0, 0.0, i3 + 2 * kw + (m_w + j / r ** 2) * d ** 2 / 2 - k * s ** 2]]
+    coriolis = [[0.0, -m_b * l_ * th_d * s, -m_b * l_ * psi_d * s],
+                [0.0, 0.0, k * psi_d * s * c],
+                [m_b * l_ * psi_d * s, -k * psi_d * s * c, -k * th_d * s * c]]
+    damping = [[2 * c_a / r ** 2, -2 * c_a / r, 0.0],
+               [-2 * c_a / r, 2 * c_a, 0.0],
+               [0.0, 0.0, d ** 2 / (2 * r ** 2) * c_a]]
+    gravity = [0.0, -m_b * l_ * g * s, 0.0]
+    inputs = [[1 / r, 1 / r], [-1.0, -1.0], [-d / (2 * r), d / (2 * r)]]
+    q_d = [v, th_d, psi_d]
+    rhs = [sum(inputs[i][n] * tau[n] for n in range(2))
+           - sum((coriolis[i][n] + damping[i][n]) * q_d[n] for n in range(3)) - gravity[i]
+           for i in range(3)]
+    a = [row[:] + [b] for row, b in zip(mass, rhs)]          # Gaussian elimination
+    for col in range(3):
+        for row in range(col + 1, 3):
+            factor = a[row][col] / a[col][col]
+            a[row] = [e - factor * p for e, p in zip(a[row], a[col])]
+    q_dd = [0.0, 0.0, 0.0]
+    for row in (2, 1, 0):
+        q_dd[row] = (a[row][3] - sum(a[row][n] * q_dd[n] for n in range(row + 1, 3))) \
+            / a[row][row]
+    return [v * math.cos(psi), v * math.sin(psi), v, th_d, psi_d] + q_dd
+
+
+def reference_rk4(params: RobotParams, y, tau, dt):
+    """Return one classical RK4 step of `reference_derivative` (a textbook, list-based RK4)."""
+    k1 = reference_derivative(params, y, tau)
+    k2 = reference_derivative(params, [a + 0.5 * dt * b for a, b in zip(y, k1)], tau)
+    k3 = reference_derivative(params, [a + 0.5 * dt * b for a, b in zip(y, k2)], tau)
+    k4 = reference_derivative(params, [a + dt * b for a, b in zip(y, k3)], tau)
+    return [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+
+
+START = State(pitch=0.05, velocity=0.3, yaw_rate=0.5)
+TORQUES = (0.5, 0.4)
+
+
+def _core_runners(params, config):
+    """Return {name: run(steps)} for the three integrators (steps a multiple of 100)."""
+    dynamics = Dynamics(params)
+    dt, limits, co = config.physics_period, config.step_limits, dynamics.co
+    every = config.steps_per_publish
+
+    def ours(steps):
+        state, step = START, dynamics.step
+        for _ in range(steps // 100):
+            for _ in range(100):
+                state = step(state, TORQUES, dt)
+            if abs(state.pitch) > 0.8:
+                state = START
+        return state
+
+    def simulator(steps):
+        sim = SimulationState(step=0, state=START)
+        command = TimedInput(TORQUES, 0)
+        for _ in range(steps // 100):
+            for k in range(100):
+                if k % every == 0:
+                    command = TimedInput(TORQUES, sim.step)     # a command per sample
+                sim = physics_step(co, limits, sim, command)
+            if abs(sim.state.pitch) > 0.8:
+                sim = SimulationState(step=sim.step, state=START)
+        return sim.state
+
+    def reference(steps):
+        state = list(START)
+        for _ in range(steps // 100):
+            for _ in range(100):
+                state = reference_rk4(params, state, TORQUES, dt)
+            if abs(state[3]) > 0.8:
+                state = list(START)
+        return state
+
+    return {'ours': ours, 'simulator': simulator, 'reference': reference}
+
+
+def measure_core(seconds):
+    """
+    Return steps/s of `Dynamics.step`, `physics_step` and the reference, and their agreement.
+
+    The three run interleaved in chunks of about 50 ms for ``seconds`` each, so that a load
+    change on the machine hits them alike; each rate is the median over its chunks.
+    """
+    params, config = RobotParams(), SimulatorConfig()
+    runners = _core_runners(params, config)
+    dynamics = Dynamics(params)
+    ours, theirs = START, list(START)
+    for _ in range(1000):
+        ours = dynamics.step(ours, TORQUES, config.physics_period)
+        theirs = reference_rk4(params, theirs, TORQUES, config.physics_period)
+    agreement = max(abs(a - b) for a, b in zip(ours, theirs))
+    chunk = {}
+    for name, run in runners.items():       # size each chunk to about 50 ms
+        began = time.perf_counter()
+        run(1000)
+        chunk[name] = max(100, int(0.05 / max(time.perf_counter() - began, 1e-6) * 10) * 100)
+    rates = {name: [] for name in runners}
+    spent = dict.fromkeys(runners, 0.0)
+    while min(spent.values()) < seconds:
+        for name, run in runners.items():
+            began = time.perf_counter()
+            run(chunk[name])
+            elapsed = time.perf_counter() - began
+            spent[name] += elapsed
+            rates[name].append(chunk[name] / elapsed)
+    return ({name: statistics.median(values) for name, values in rates.items()},
+            agreement, {name: len(values) for name, values in rates.items()})
+
+
+def measure_supervise(samples=2000):
+    """Return the mean wall time (s) of one `supervise` call along a closed-loop run."""
+    params, config = RobotParams(), ControllerConfig()
+    gains = design_lqr(params, config)
+    dynamics = Dynamics(params)
+    steps = int(round(config.period * 1000.0))
+    state, supervisor = State(pitch=0.05), initial_state()
+    supervisor = add_command(supervisor, 0, 1.0, 0.5)
+    elapsed = 0.0
+    for n in range(samples):
+        stamp = n * int(config.period * 1e9)
+        measurement = (state.pitch, state.velocity, state.pitch_rate, state.yaw_rate)
+        began = time.perf_counter()
+        supervisor, torques, _ = supervise(gains, config, supervisor, stamp, measurement)
+        elapsed += time.perf_counter() - began
+        state = dynamics.integrate(state, torques, 0.001, steps)
+    return elapsed / samples
+
+
+def measure_bag_write(messages=20000):
+    """Return the wall time (s) of one rosbags mcap ``Writer.write`` of an imu-sized message."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    with tempfile.TemporaryDirectory(prefix='twbmr-bench-bag-') as folder:
+        writer = Writer(os.path.join(folder, 'bag'), version=9,
+                        storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        connection = writer.add_connection('/imu', 'sensor_msgs/msg/Imu',
+                                           typestore=get_typestore(Stores.ROS2_JAZZY))
+        data = bytes(324)
+        began = time.perf_counter()
+        for n in range(messages):
+            writer.write(connection, n, data)
+        elapsed = time.perf_counter() - began
+        writer.close()
+    return elapsed / messages
+
+
+def measure_batch(sim_seconds, robots=BATCH_ROBOTS):
+    """Return robot-steps/s of `simulate_batch` (``robots``) and of `simulate` (one robot)."""
+    params = RobotParams()
+    manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)
+    steps = int(round(sim_seconds * 1000.0))
+    gains = design_lqr(params, ControllerConfig())
+    simulate(params, manoeuvre.replace(duration=0.1, disturbance_time=None), gains=gains)
+    runs, began = 0, time.perf_counter()
+    while runs == 0 or time.perf_counter() - began < 0.5:
+        simulate(params, manoeuvre, gains=gains)
+        runs += 1
+    single = runs * steps / (time.perf_counter() - began)
+    fleet = [params] * robots
+    batch_gains = batch.design_gains(fleet)
+    began = time.perf_counter()
+    result = batch.simulate_batch(fleet, manoeuvre, gains=batch_gains, record=())
+    vectorised = robots * steps / (time.perf_counter() - began)
+    return vectorised, single, runs, bool(result.fallen.any())
+
+
+def core_figures(report, durations):
+    """Measure and record the in-process figures; return the integrators' rates."""
+    rates, agreement, chunks = measure_core(durations.core)
+    setup = report.setup('in-process', {
+        'what': 'the core in this process, no rclpy; default robot (config/robot.yaml), '
+                'exact model, dt 1 ms',
+        'timing': f'integrators interleaved in ~50 ms chunks for {durations.core:g} s each; '
+                  'the median chunk rate'})
+    reference = ('plain-Python RK4', rates['reference'], 'steps/s',
+                 'written out in this benchmark, not calling the package: M, C, D, G, B of '
+                 "Appendix A evaluated literally at every call, M q'' = B tau - (C + D) q' - G "
+                 'solved by Gaussian elimination, a generic list-based RK4; agrees with '
+                 f'Dynamics.step to {agreement:.1e} after 1000 steps')
+    conditions = {'state': 'pitch 0.05 rad, 0.3 m/s, yaw rate 0.5 rad/s (reset at 0.8 rad)',
+                  'torques_Nm': list(TORQUES), 'chunks': chunks}
+    report.add('core_step', 'RK4 steps/s of the core, one robot (Dynamics.step)',
+               rates['ours'], 'steps/s', conditions, reference, setup=setup)
+    report.add('core_physics_step', "steps/s of the simulator's physics_step (command "
+               'timeout, clipping, disturbance, fall check, RK4)', rates['simulator'],
+               'steps/s', {'command': 'a new TimedInput every 5 steps, as per sample'},
+               reference, setup=setup)
+    vectorised, single, runs, fell = measure_batch(durations.batch_sim)
+    report.add('batch_closed_loop', f'closed-loop robot-steps/s, {BATCH_ROBOTS} robots at '
+               'once (core/loops/batch.simulate_batch)', vectorised, 'robot-steps/s',
+               {'robots': BATCH_ROBOTS, 'manoeuvre': 'spin at 180 deg/s, 10 N m impulse on '
+                'both wheels half-way', 'simulated_seconds': durations.batch_sim,
+                'rates': 'physics 1000 Hz, controller 200 Hz', 'lqr_design': 'not timed',
+                'any_fell': fell},
+               ('scenario.simulate', single, 'robot-steps/s',
+                f'one robot through the same manoeuvre, the same closed loop (core/loops/'
+                f'closed_loop.run), {runs} runs'), setup=setup)
+    return rates

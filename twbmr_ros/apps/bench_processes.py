@@ -1,0 +1,525 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The benchmark's processes, its own node and the ping-pong.
+
+The installed executables are started as ``ros2 run`` starts them, each group of processes
+in its own ROS domain with localhost discovery, and stopped by process id; the benchmark's
+own subscriptions are never executed by an executor: their serialized messages are taken
+directly, with the middleware's timestamps.  `EchoNode` is the far end of the ping-pong.
+"""
+
+import math
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from ..ros.conversions import wheel_torques_bytes
+from ..ros.fastpath import HotWait, NeverExecute
+from ..ros.node_main import STOPPING
+
+PUBLISH_RATE = 200.0
+"""Hz: samples (odom, imu, joint_states, /tf) and /clock per simulated second, as in
+config/simulator.yaml."""
+RECORDED_TOPICS = ('/odom', '/imu', '/joint_states', '/clock', '/tf')
+"""What the recorder records in the figures "with a recorder"."""
+MESSAGES_PER_SAMPLE = len(RECORDED_TOPICS)
+PING, PONG = 'twbmr_bench_ping', 'twbmr_bench_pong'
+POLL = 0.02
+"""s of wall time between two takes of the benchmark's own subscriptions."""
+STARTUP_TIMEOUT = 40.0
+"""s: the longest wait for a process to be discovered and publishing."""
+TICKS = os.sysconf('SC_CLK_TCK')
+
+
+class BenchmarkError(RuntimeError):
+    """Something broke: a process did not start, run or stop as it should."""
+
+
+# --------------------------------------------------------------------------------------------
+# Processes and the benchmark's own node
+# --------------------------------------------------------------------------------------------
+
+def package_prefix() -> str:
+    """Return the install prefix of twbmr_ros (TWBMR_PREFIX, else the ament index)."""
+    prefix = os.environ.get('TWBMR_PREFIX')
+    if prefix:
+        return prefix
+    from ament_index_python.packages import get_package_prefix
+    return get_package_prefix('twbmr_ros')
+
+
+def executable(name: str) -> str:
+    """Return the installed path of an executable, as ros2 run finds it."""
+    return os.path.join(package_prefix(), 'lib', 'twbmr_ros', name)
+
+
+def config_file(name: str) -> str:
+    """Return the installed path of config/<name>."""
+    return os.path.join(package_prefix(), 'share', 'twbmr_ros', 'config', name)
+
+
+def ros_value(value) -> str:
+    """Return a parameter value as ``-p name:=value`` wants it."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def cpu_seconds(pid) -> float:
+    """Return the CPU time (user + system, all threads) of a process (or pid/task/tid) (s)."""
+    with open(f'/proc/{pid}/stat') as handle:
+        fields = handle.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS
+
+
+def thread_seconds(pid: int) -> dict:
+    """Return the CPU time of each thread of a process so far, by a readable name (s)."""
+    times = {}
+    try:
+        tids = sorted(int(tid) for tid in os.listdir(f'/proc/{pid}/task'))
+    except OSError:
+        return times
+    for tid in tids:
+        try:
+            with open(f'/proc/{pid}/task/{tid}/comm') as handle:
+                name = handle.read().strip()
+            name = 'main thread' if tid == pid else f'{name} {tids.index(tid)}'
+            times[name] = cpu_seconds(f'{pid}/task/{tid}')
+        except OSError:
+            continue            # the thread ended
+    return times
+
+
+class Process:
+    """One process of the benchmark, started as a user would and stopped by its pid."""
+
+    def __init__(self, name, domain, logdir, params=None, command=None, args=()):
+        if command is None:
+            command = [executable(name)] + list(args) + [
+                '--ros-args', '--params-file', config_file('robot.yaml'),
+                '--params-file', config_file(f'{name}.yaml')]
+            for key, value in (params or {}).items():
+                command += ['-p', f'{key}:={ros_value(value)}']
+        self.name = name
+        self.command = command
+        self.log = os.path.join(logdir, f'{name}-{domain}-{len(os.listdir(logdir))}.log')
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
+                   RCUTILS_LOGGING_BUFFERED_STREAM='0')
+        env.pop('ROS_STATIC_PEERS', None)
+        with open(self.log, 'w') as out:
+            self.proc = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env,
+                                         stdin=subprocess.DEVNULL, start_new_session=True)
+        self.status = None
+
+    @property
+    def pid(self) -> int:
+        """Return the process id."""
+        return self.proc.pid
+
+    def output(self, tail=3000) -> str:
+        """Return the end of what the process printed."""
+        try:
+            with open(self.log, errors='replace') as handle:
+                return handle.read()[-tail:]
+        except OSError:
+            return ''
+
+    def check_alive(self):
+        """Raise `BenchmarkError` if the process has ended (other than by `stop`)."""
+        if self.status is None and self.proc.poll() is not None:
+            raise BenchmarkError(f'{self.name} exited with status {self.proc.returncode}:\n'
+                                 f'{self.output()}')
+
+    def cpu(self) -> float:
+        """Return the CPU time of the process so far (s)."""
+        return cpu_seconds(self.pid)
+
+    def stop(self, timeout=10.0):
+        """SIGINT, then SIGTERM, then SIGKILL, by pid; return the exit status."""
+        if self.status is not None:
+            return self.status
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 5.0),
+                          (signal.SIGKILL, 5.0)):
+            if self.proc.poll() is not None:
+                break
+            try:
+                self.proc.send_signal(sig)
+                self.proc.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+            except ProcessLookupError:
+                break
+        self.status = self.proc.wait()
+        return self.status
+
+
+class Group:
+    """The processes and the benchmark node of one group, in one ROS domain."""
+
+    def __init__(self, domain, logdir, node_name):
+        self.domain = domain
+        self.logdir = logdir
+        self.processes = []
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(node_name, context=self.context)
+        self.never = NeverExecute()
+
+    def start(self, name, **kwargs) -> Process:
+        """Start a process of this group."""
+        process = Process(name, self.domain, self.logdir, **kwargs)
+        self.processes.append(process)
+        return process
+
+    def subscribe(self, msg_type, topic, qos):
+        """Subscribe raw; the messages are taken with `take`, never executed."""
+        return self.node.create_subscription(msg_type, topic, lambda data: None, qos, raw=True,
+                                             callback_group=self.never)
+
+    @staticmethod
+    def take(subscription):
+        """Return every waiting ``(bytes, info)`` of a subscription."""
+        taken = []
+        with subscription.handle:
+            while True:
+                message = subscription.handle.take_message(subscription.msg_type, True)
+                if message is None:
+                    return taken
+                taken.append(message)
+
+    def newest(self, subscription):
+        """Return the newest waiting ``(bytes, info)``, or None."""
+        taken = self.take(subscription)
+        return taken[-1] if taken else None
+
+    def wait_for(self, predicate, what, timeout=STARTUP_TIMEOUT):
+        """Poll ``predicate`` until true; raise `BenchmarkError` naming ``what`` if not."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return
+            for process in self.processes:
+                process.check_alive()
+            time.sleep(POLL)
+        raise BenchmarkError(f'no {what} within {timeout:g} s:\n' + '\n'.join(
+            f'--- {p.name}:\n{p.output()}' for p in self.processes))
+
+    def check(self):
+        """Raise `BenchmarkError` if a process of the group has ended."""
+        for process in self.processes:
+            process.check_alive()
+
+    def stop(self, process) -> int:
+        """Stop one process; raise `BenchmarkError` if it does not exit cleanly with 0."""
+        status = process.stop()
+        if status != 0:
+            raise BenchmarkError(f'{process.name} exited with status {status} after SIGINT:\n'
+                                 f'{process.output()}')
+        return status
+
+    def close(self):
+        """Stop every process (by pid, SIGINT first) and shut the benchmark node down."""
+        statuses = {}
+        for process in reversed(self.processes):
+            statuses[process.name] = process.stop()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+        return statuses
+
+
+def stamp_ns(data: bytes) -> int:
+    """Return the first stamp of a serialized message (Clock, or a message with a header)."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def qos(depth, reliable=True):
+    """Return a QoS profile of the given depth and reliability."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT)
+
+
+def clock_subscription(group):
+    """Subscribe to /clock as rclpy's time source does: best effort, depth 1."""
+    return group.subscribe(Clock, '/clock', qos(1, reliable=False))
+
+
+def wait_clock(group, clock):
+    """Wait for /clock; return its first ``(received ns, simulation ns)``."""
+    first = []
+
+    def arrived():
+        taken = group.newest(clock)
+        if taken is not None:
+            first.append((taken[1]['received_timestamp'], stamp_ns(taken[0])))
+        return bool(first)
+
+    group.wait_for(arrived, '/clock from the simulator')
+    return first[0]
+
+
+def measure_rtf(group, clock, seconds, watched=()):
+    """
+    Return the real-time factor from /clock over ``seconds`` of wall time, and CPU use.
+
+    Simulated time is the stamp of the newest /clock message, wall time the middleware's
+    reception time of that message; the factor is their ratio between the first and the last
+    message of the window.  ``watched`` processes get their CPU use over the window
+    (% of one core).
+    """
+    group.newest(clock)                          # drop what came before the window
+    samples = []
+    cpu0 = {p.name: p.cpu() for p in watched}
+    wall0 = time.monotonic()
+    end = wall0 + seconds
+    while time.monotonic() < end:
+        time.sleep(POLL)
+        taken = group.newest(clock)
+        if taken is not None:
+            samples.append((taken[1]['received_timestamp'], stamp_ns(taken[0])))
+    wall = time.monotonic() - wall0
+    cpu = {p.name: 100.0 * (p.cpu() - cpu0[p.name]) / wall for p in watched}
+    group.check()
+    if len(samples) < 2 or samples[-1][1] <= samples[0][1]:
+        raise BenchmarkError(f'simulation time did not advance over {seconds:g} s '
+                             f'({len(samples)} /clock messages)')
+    (w0, s0), (w1, s1) = samples[0], samples[-1]
+    return {'rtf': (s1 - s0) / (w1 - w0), 'sim_seconds': (s1 - s0) * 1e-9,
+            'wall_seconds': (w1 - w0) * 1e-9, 'clock_samples': len(samples), 'cpu': cpu}
+
+
+def combine(first, second):
+    """Return two `measure_rtf` windows as one (their CPU averaged over the wall time)."""
+    wall = first['wall_seconds'] + second['wall_seconds']
+    sim = first['sim_seconds'] + second['sim_seconds']
+    return {'rtf': sim / wall, 'sim_seconds': sim, 'wall_seconds': wall,
+            'clock_samples': first['clock_samples'] + second['clock_samples'],
+            'cpu': {name: (first['cpu'][name] * first['wall_seconds']
+                           + second['cpu'][name] * second['wall_seconds']) / wall
+                    for name in first['cpu']},
+            'windows': [first['rtf'], second['rtf']]}
+
+
+def recorder_ready(group):
+    """Return True once the recorder subscribes to every topic of `RECORDED_TOPICS`."""
+    return all(any(info.node_name == 'twbmr_record'
+                   for info in group.node.get_subscriptions_info_by_topic(topic))
+               for topic in RECORDED_TOPICS)
+
+
+def bag_summary(bag: str) -> dict:
+    """
+    Return what a closed bag holds: counts, duration, and the samples missing in it.
+
+    Every message of odom, imu, joint_states and /clock carries a stamp on the 5 ms grid of
+    the samples, so the samples missing between the first and the last stamp of each of
+    these topics are the messages the recorder lost.
+    """
+    import yaml
+    from rosbags.rosbag2 import Reader
+    path = os.path.join(bag, 'metadata.yaml')
+    if not os.path.exists(path):
+        raise BenchmarkError(f'the recorder left no {path}: the bag was not closed')
+    with open(path) as handle:
+        info = yaml.safe_load(handle)['rosbag2_bagfile_information']
+    counts = {entry['topic_metadata']['name']: entry['message_count']
+              for entry in info['topics_with_message_count']}
+    stamped = ('/odom', '/imu', '/joint_states', '/clock')
+    stamps = {topic: set() for topic in stamped}
+    with Reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic in stamps]
+        for connection, _, data in reader.messages(connections=connections):
+            stamps[connection.topic].add(stamp_ns(data))
+    period = int(1e9 / PUBLISH_RATE)
+    expected = sum((max(s) - min(s)) // period + 1 for s in stamps.values() if s)
+    found = sum(len(s) for s in stamps.values())
+    size = sum(os.path.getsize(os.path.join(bag, name)) for name in os.listdir(bag))
+    return {'messages': sum(counts.values()), 'counts': counts,
+            'sim_seconds': info['duration']['nanoseconds'] * 1e-9,
+            'missing_samples': expected - found,
+            'complete': found / expected if expected else math.nan, 'bytes': size}
+
+
+def with_recorder(group, clock, seconds, watched, bag):
+    """Start the recorder, wait until it records every topic, measure; return the figures."""
+    recorder = group.start('record', command=[
+        executable('record'), '--output', bag, '--topics'] + list(RECORDED_TOPICS))
+    try:
+        group.wait_for(lambda: recorder_ready(group), 'recorder subscribed to every topic')
+        time.sleep(0.5)
+        measured = measure_rtf(group, clock, seconds, list(watched) + [recorder])
+        group.stop(recorder)
+        measured['bag'] = bag_summary(bag)
+        time.sleep(0.5)
+    finally:
+        recorder.stop()
+        shutil.rmtree(bag, ignore_errors=True)
+    return measured
+
+
+# --------------------------------------------------------------------------------------------
+# Ping-pong: the ceiling of a round trip between two Python processes
+# --------------------------------------------------------------------------------------------
+
+def benchmark_command():
+    """Return the command that runs this program (installed, or as a module)."""
+    installed = executable('benchmark')
+    if os.access(installed, os.X_OK):
+        return [installed]
+    return [sys.executable, '-m', 'twbmr_ros.apps.benchmark']
+
+
+class EchoNode(Node):
+    """The far end of the ping-pong: answers each ping with the same message."""
+
+    def __init__(self, mode):
+        super().__init__('twbmr_bench_echo')
+        self._pub = self.create_publisher(JointState, PONG, qos(10))
+        self._stop = threading.Event()
+        self._thread = None
+        if mode == 'executor':          # a plain node: a callback, a deserialized message
+            self.create_subscription(JointState, PING, self._pub.publish, qos(10))
+            return
+        sub = self.create_subscription(JointState, PING, lambda data: None, qos(10),
+                                       raw=True, callback_group=NeverExecute())
+        self._hot = HotWait(self, [sub])
+        self._thread = threading.Thread(target=self._run, name='echo', daemon=True)
+
+    def start(self):
+        """Start the thread that answers (HotWait mode)."""
+        if self._thread is not None:
+            self._thread.start()
+
+    def stop(self):
+        """Stop that thread."""
+        self._stop.set()
+        if self._thread is not None:
+            self._hot.stop_thread(self._thread, self._stop)
+
+    def _run(self):
+        hot, publish = self._hot, self._pub.publish
+        try:
+            while not self._stop.is_set():
+                hot.wait(0.1)
+                while True:
+                    data = hot.take(0)
+                    if data is None:
+                        break
+                    publish(data)
+        except Exception:       # noqa: B902 - the context goes away under us at a stop
+            if not self._stop.is_set() and not STOPPING.is_set() and self.context.ok():
+                raise
+
+
+def ping_hotwait(group, seconds):
+    """Ping-pong with serialized messages taken from a wait set; return the round trips."""
+    pub = group.node.create_publisher(JointState, PING, qos(10))
+    sub = group.subscribe(JointState, PONG, qos(10))
+    group.wait_for(lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0,
+                   'echo process matched')
+    hot = HotWait(group.node, [sub])
+    try:
+        data = wheel_torques_bytes((0.0, 0.0), 0)
+
+        def answered():
+            pub.publish(data)
+            hot.wait(0.1)
+            return bool(group.take(sub))
+
+        group.wait_for(answered, 'answer from the echo process')
+        time.sleep(0.2)
+        group.take(sub)
+        times, lost = [], 0
+        clock = time.perf_counter
+        end = clock() + seconds
+        while True:
+            sent = clock()
+            pub.publish(data)
+            while hot.take(0) is None:
+                hot.wait(1.0)
+                if clock() - sent > 1.0:
+                    lost += 1
+                    break
+            now = clock()
+            times.append(now - sent)
+            if now >= end:
+                break
+    finally:
+        hot.close()
+        group.node.destroy_subscription(sub)
+        group.node.destroy_publisher(pub)
+    return times, lost
+
+
+def ping_executor(group, seconds):
+    """Ping-pong with callbacks of rclpy's SingleThreadedExecutor and deserialized messages."""
+    pub = group.node.create_publisher(JointState, PING, qos(10))
+    msg = JointState(name=['left_wheel_joint', 'right_wheel_joint'], effort=[0.0, 0.0])
+    state = {'measuring': False, 'sent': 0.0, 'end': math.inf, 'times': [], 'answers': 0}
+    clock = time.perf_counter
+
+    def on_pong(_):
+        now = clock()
+        state['answers'] += 1
+        if not state['measuring']:
+            return
+        state['times'].append(now - state['sent'])
+        if now < state['end']:
+            state['sent'] = clock()
+            pub.publish(msg)
+
+    sub = group.node.create_subscription(JointState, PONG, on_pong, qos(10))
+    executor = SingleThreadedExecutor(context=group.context)
+    executor.add_node(group.node)
+    try:
+        group.wait_for(lambda: pub.get_subscription_count() > 0
+                       and sub.get_publisher_count() > 0, 'echo process matched')
+
+        def answered():
+            pub.publish(msg)
+            executor.spin_once(timeout_sec=0.1)
+            return state['answers'] > 0
+
+        group.wait_for(answered, 'answer from the echo process')
+        deadline = clock() + 0.2
+        while clock() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        state.update(measuring=True, end=clock() + seconds, sent=clock())
+        pub.publish(msg)
+        while clock() < state['end'] + 1.0 and (not state['times'] or clock() < state['end']):
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.remove_node(group.node)
+        executor.shutdown()
+        group.node.destroy_subscription(sub)
+        group.node.destroy_publisher(pub)
+    return state['times'], 0
