@@ -262,11 +262,19 @@ def simulator_counters(data: bytes):
     return None
 
 
-def realtime_figures(report, durations, domain, logdir, core_rates, supervise_time):
+def realtime_window(durations, domain, logdir) -> dict:
     """
-    Measure one run at real_time_factor 1.0 with the controller.
+    Run the simulator at real_time_factor 1.0 with the controller; return the window's data.
 
-    Pacing drift, sensor-to-torque latency, CPU per node and overruns, all over one window.
+    Returns
+    -------
+    dict
+        ``clocks`` (DDS reception time, /clock stamp, ns), ``imu_sent`` and ``torque_sent``
+        (sample stamp -> DDS source timestamp, ns), ``counters`` (reception time, the
+        simulator's /diagnostics counters; the first one from before the window), ``cpu``
+        (% of one core of simulator and controller), ``threads`` (the same per thread) and
+        ``wall`` (s, the window).
+
     """
     group = Group(domain, logdir, 'twbmr_bench_realtime')
     try:
@@ -315,6 +323,20 @@ def realtime_figures(report, durations, domain, logdir, core_rates, supervise_ti
         group.stop(sim)
     finally:
         group.close()
+    return {'clocks': clocks, 'imu_sent': imu_sent, 'torque_sent': torque_sent,
+            'counters': counters, 'cpu': cpu, 'threads': threads, 'wall': wall}
+
+
+def realtime_figures(report, durations, domain, logdir, core_rates, supervise_time):
+    """
+    Measure one run at real_time_factor 1.0 with the controller (`realtime_window`).
+
+    Pacing drift, sensor-to-torque latency, CPU per node and overruns, all over one window.
+    """
+    window = realtime_window(durations, domain, logdir)
+    clocks, imu_sent, torque_sent = window['clocks'], window['imu_sent'], window['torque_sent']
+    counters, cpu, threads, wall = (window['counters'], window['cpu'], window['threads'],
+                                    window['wall'])
     if len(clocks) < 2:
         raise BenchmarkError('too few /clock messages in the real-time run')
     w0, s0 = clocks[0]
