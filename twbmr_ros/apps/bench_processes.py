@@ -386,6 +386,22 @@ def with_recorder(group, clock, seconds, watched, bag):
     return measured
 
 
+def around_recorder(group, clock, seconds, watched, bag):
+    """
+    Measure a window without the recorder, one with it (`with_recorder`), one without again.
+
+    Returns
+    -------
+    alone, recorded : dict
+        The two windows without the recorder as one (`combine`), and the window with it.
+
+    """
+    before = measure_rtf(group, clock, seconds, watched)
+    recorded = with_recorder(group, clock, seconds, watched, bag)
+    after = measure_rtf(group, clock, seconds, watched)
+    return combine(before, after), recorded
+
+
 # --------------------------------------------------------------------------------------------
 # Ping-pong: the ceiling of a round trip between two Python processes
 # --------------------------------------------------------------------------------------------

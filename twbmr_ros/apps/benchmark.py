@@ -50,11 +50,11 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 
 from .bench_core import core_figures, measure_bag_write, measure_supervise
-from .bench_processes import (benchmark_command, BenchmarkError, clock_subscription, combine,
-                              config_file, EchoNode, executable, Group, measure_rtf,
-                              MESSAGES_PER_SAMPLE, ping_executor, ping_hotwait, POLL, PUBLISH_RATE,
-                              qos, RECORDED_TOPICS, stamp_ns, STARTUP_TIMEOUT, thread_seconds,
-                              wait_clock, with_recorder)
+from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
+                              clock_subscription, config_file, EchoNode, executable, Group,
+                              measure_rtf, MESSAGES_PER_SAMPLE, ping_executor, ping_hotwait,
+                              POLL, PUBLISH_RATE, qos, RECORDED_TOPICS, stamp_ns,
+                              STARTUP_TIMEOUT, thread_seconds, wait_clock)
 from .bench_report import clean, fmt, machine_info, percentile, print_table, Report, TARGETS
 from ..ros.node_main import run_node
 
@@ -140,14 +140,11 @@ def free_figures(report, durations, domain, logdir, physics_steps_per_s):
         clock = clock_subscription(group)
         wait_clock(group, clock)
         time.sleep(0.5)
-        before = measure_rtf(group, clock, durations.free, [sim])
-        recorded = with_recorder(group, clock, durations.free, [sim],
-                                 os.path.join(logdir, f'bag_free_{domain}'))
-        after = measure_rtf(group, clock, durations.free, [sim])
+        alone, recorded = around_recorder(group, clock, durations.free, [sim],
+                                          os.path.join(logdir, f'bag_free_{domain}'))
         group.stop(sim)
     finally:
         group.close()
-    alone = combine(before, after)
     setup = report.setup('free running', {
         'simulator': 'real_time_factor 0.0, lockstep false, startup_timeout 0, physics '
                      '1000 Hz, odom/imu/joint_states//tf and /clock at 200 Hz of simulated '
@@ -210,15 +207,12 @@ def lockstep_figures(report, durations, domain, logdir, pingpong):
         clock = clock_subscription(group)
         wait_clock(group, clock)
         time.sleep(1.0)
-        before = measure_rtf(group, clock, durations.lockstep, [sim, ctl])
-        recorded = with_recorder(group, clock, durations.lockstep, [sim, ctl],
-                                 os.path.join(logdir, f'bag_lockstep_{domain}'))
-        after = measure_rtf(group, clock, durations.lockstep, [sim, ctl])
+        alone, recorded = around_recorder(group, clock, durations.lockstep, [sim, ctl],
+                                          os.path.join(logdir, f'bag_lockstep_{domain}'))
         group.stop(ctl)
         group.stop(sim)
     finally:
         group.close()
-    alone = combine(before, after)
     setup = report.setup('lockstep', {
         'simulator': 'lockstep true, real_time_factor 0.0, lockstep_timeout 0.0, physics '
                      '1000 Hz, odom/imu/joint_states//tf and /clock at 200 Hz of simulated time',
