@@ -26,7 +26,6 @@ It prints
 * the same for `measurement_from_imu`.
 """
 
-import math
 import os
 import statistics
 import sys
@@ -34,6 +33,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from twbmr_ros.apps.bench_report import percentile  # noqa: E402
 from twbmr_ros.core.control.config import ControllerConfig  # noqa: E402
 from twbmr_ros.core.control.law import control_step, ControllerState  # noqa: E402
 from twbmr_ros.core.control.lqr import design_lqr  # noqa: E402
@@ -44,12 +44,6 @@ from twbmr_ros.core.physics.sensors import (  # noqa: E402
 
 CALLS = 10000
 DESIGNS = 50
-
-
-def percentile(values, fraction):
-    """Return the ``fraction`` quantile of ``values`` (nearest rank)."""
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(math.ceil(fraction * len(ordered))) - 1)]
 
 
 def design_times(params, config):

@@ -182,11 +182,11 @@ def main(argv=None):
     start = time.perf_counter()
     for round_number in range(args.rounds):
         for index, root in enumerate(roots):
-            output = subprocess.run(
+            measured = json.loads(subprocess.run(
                 [sys.executable, os.path.abspath(__file__), root, root, '--measure'],
-                check=True, capture_output=True, text=True, cwd=root).stdout
+                check=True, capture_output=True, text=True, cwd=root).stdout)
             for key, what, unit, higher in FIGURES:
-                value = json.loads(output).get(key)
+                value = measured.get(key)
                 if value is None:
                     continue
                 better = max if higher else min

@@ -25,7 +25,6 @@ import math
 import os
 import shutil
 import signal
-import struct
 import subprocess
 import sys
 import threading
@@ -40,6 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import wheel_torques_bytes
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import STOPPING
@@ -227,8 +227,7 @@ class Group:
         while time.monotonic() < end:
             if predicate():
                 return
-            for process in self.processes:
-                process.check_alive()
+            self.check()
             time.sleep(POLL)
         raise BenchmarkError(f'no {what} within {timeout:g} s:\n' + '\n'.join(
             f'--- {p.name}:\n{p.output()}' for p in self.processes))
@@ -256,12 +255,6 @@ class Group:
         return statuses
 
 
-def stamp_ns(data: bytes) -> int:
-    """Return the first stamp of a serialized message (Clock, or a message with a header)."""
-    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
 def qos(depth, reliable=True):
     """Return a QoS profile of the given depth and reliability."""
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE if reliable
@@ -273,14 +266,22 @@ def clock_subscription(group):
     return group.subscribe(Clock, '/clock', qos(1, reliable=False))
 
 
+def newest_clock(group, clock):
+    """Return ``(received ns, simulation ns)`` of the newest /clock waiting, or None."""
+    taken = group.newest(clock)
+    if taken is None:
+        return None
+    return taken[1]['received_timestamp'], first_stamp_ns(taken[0])
+
+
 def wait_clock(group, clock):
     """Wait for /clock; return its first ``(received ns, simulation ns)``."""
     first = []
 
     def arrived():
-        taken = group.newest(clock)
-        if taken is not None:
-            first.append((taken[1]['received_timestamp'], stamp_ns(taken[0])))
+        sample = newest_clock(group, clock)
+        if sample is not None:
+            first.append(sample)
         return bool(first)
 
     group.wait_for(arrived, '/clock from the simulator')
@@ -303,9 +304,9 @@ def measure_rtf(group, clock, seconds, watched=()):
     end = wall0 + seconds
     while time.monotonic() < end:
         time.sleep(POLL)
-        taken = group.newest(clock)
-        if taken is not None:
-            samples.append((taken[1]['received_timestamp'], stamp_ns(taken[0])))
+        sample = newest_clock(group, clock)
+        if sample is not None:
+            samples.append(sample)
     wall = time.monotonic() - wall0
     cpu = {p.name: 100.0 * (p.cpu() - cpu0[p.name]) / wall for p in watched}
     group.check()
@@ -358,7 +359,7 @@ def bag_summary(bag: str) -> dict:
     with Reader(bag) as reader:
         connections = [c for c in reader.connections if c.topic in stamps]
         for connection, _, data in reader.messages(connections=connections):
-            stamps[connection.topic].add(stamp_ns(data))
+            stamps[connection.topic].add(first_stamp_ns(data))
     period = int(1e9 / PUBLISH_RATE)
     expected = sum((max(s) - min(s)) // period + 1 for s in stamps.values() if s)
     found = sum(len(s) for s in stamps.values())

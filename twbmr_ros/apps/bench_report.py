@@ -29,7 +29,7 @@ import numpy as np
 
 TARGETS = {'free_rtf_recorder': ('>=', 30.0), 'lockstep_rtf_recorder': ('>=', 5.0),
            'cpu_total': ('<=', 25.0)}
-"""The targets of issue 10, by figure."""
+"""The targets the benchmark checks, by figure (a miss is reported, not an error)."""
 
 
 # --------------------------------------------------------------------------------------------

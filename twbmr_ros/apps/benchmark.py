@@ -16,7 +16,7 @@
 ``benchmark``: the package's performance figures in one run, each beside its reference.
 
 It prints one progress line per figure as it is measured, then a table of every figure with
-its reference, their ratio and the issue's target where there is one (PASS or MISS; a miss
+its reference, their ratio and its target where there is one (PASS or MISS; a miss
 does not fail the run), and the conditions of each figure; ``--json FILE`` writes the same
 with the machine it ran on.  The in-process figures run the core (no rclpy); the others start
 the installed executables as separate processes, the way ``ros2 run`` does
@@ -52,10 +52,11 @@ from sensor_msgs.msg import Imu, JointState
 from .bench_core import core_figures, measure_bag_write, measure_supervise
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
                               clock_subscription, config_file, EchoNode, executable, Group,
-                              measure_rtf, MESSAGES_PER_SAMPLE, ping_executor, ping_hotwait,
-                              POLL, PUBLISH_RATE, qos, RECORDED_TOPICS, stamp_ns,
+                              measure_rtf, MESSAGES_PER_SAMPLE, newest_clock, ping_executor,
+                              ping_hotwait, POLL, PUBLISH_RATE, qos, RECORDED_TOPICS,
                               STARTUP_TIMEOUT, thread_seconds, wait_clock)
 from .bench_report import clean, fmt, machine_info, percentile, print_table, Report, TARGETS
+from ..ros.cdr import first_stamp_ns
 from ..ros.node_main import run_node
 
 GROUPS = ('pingpong', 'free', 'lockstep', 'realtime', 'fleet')
@@ -284,12 +285,12 @@ def realtime_window(durations, domain, logdir) -> dict:
 
         def poll():
             for data, info in group.take(imu):
-                imu_sent.setdefault(stamp_ns(data), info['source_timestamp'])
+                imu_sent.setdefault(first_stamp_ns(data), info['source_timestamp'])
             for data, info in group.take(torques):
-                torque_sent.setdefault(stamp_ns(data), info['source_timestamp'])
-            taken = group.newest(clock)
-            if taken is not None:
-                clocks.append((taken[1]['received_timestamp'], stamp_ns(taken[0])))
+                torque_sent.setdefault(first_stamp_ns(data), info['source_timestamp'])
+            sample = newest_clock(group, clock)
+            if sample is not None:
+                clocks.append(sample)
             for data, info in group.take(diagnostics):
                 values = simulator_counters(data)
                 if values:
@@ -644,16 +645,10 @@ def run(options) -> int:
 
 def main(args=None):
     """Run the benchmark (or, with the hidden ``--echo``, the ping-pong's far end)."""
-    argv = sys.argv if args is None else args
-    try:
-        from rclpy.utilities import remove_ros_args
-        argv = remove_ros_args(argv)
-    except ImportError:
-        pass
-    options = parse(argv[1:])
+    original = sys.argv if args is None else args
+    options = parse(rclpy.utilities.remove_ros_args(original)[1:])
     if options.echo:
-        return run_node(lambda: EchoNode(options.echo), 'twbmr_bench_echo',
-                        sys.argv if args is None else args)
+        return run_node(lambda: EchoNode(options.echo), 'twbmr_bench_echo', original)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     return run(options)

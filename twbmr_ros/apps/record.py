@@ -33,7 +33,6 @@ them are recorded; the executor in the main thread only serves parameters.
 import argparse
 import importlib
 import os
-import struct
 import sys
 import threading
 import time
@@ -43,6 +42,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from ..ros.cdr import first_stamp_ns
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import run_node, STOPPING
 
@@ -61,12 +61,6 @@ def message_class(type_name):
     """Return the Python class of a ROS type name such as ``nav_msgs/msg/Odometry``."""
     package, kind, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.{kind}'), name)
-
-
-def clock_nanoseconds(data: bytes) -> int:
-    """Return the time of a serialized rosgraph_msgs/Clock (CDR, either byte order), in ns."""
-    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 class BagRecorder(Node):
@@ -190,7 +184,7 @@ class BagRecorder(Node):
         for received, index, data in batch:
             connection, is_clock = sinks[index]
             if is_clock:
-                now_ns = clock_nanoseconds(data)
+                now_ns = first_stamp_ns(data)
             if connection is not None:
                 write(connection, now_ns if sim_time else received, data)
                 counts[index] += 1

@@ -51,6 +51,24 @@ class InconsistentParametersError(ParameterError):
     """A combination of parameters is impossible (for example body inertias)."""
 
 
+def steps_between(name: str, rate: float, physics_rate: float) -> int:
+    """
+    Return how many physics steps lie between two events at ``rate`` (Hz).
+
+    Raises
+    ------
+    InconsistentParametersError
+        Naming ``name`` if ``rate`` does not divide ``physics_rate`` a whole number of times.
+
+    """
+    ratio = physics_rate / rate
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        raise InconsistentParametersError(
+            f'{name} ({rate} Hz) must divide physics_rate ({physics_rate} Hz) a whole number '
+            f'of times (and not exceed it); physics_rate / {name} = {ratio:g}')
+    return int(round(ratio))
+
+
 class ErrorFamily(NamedTuple):
     """The exception classes a configuration raises: wrong type, not finite, out of range."""
 

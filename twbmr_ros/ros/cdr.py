@@ -34,6 +34,16 @@ from rclpy.serialization import deserialize_message, serialize_message
 _SENTINEL_BASE = 0x5A17C0DE
 
 
+def first_stamp_ns(data: bytes) -> int:
+    """
+    Return the first stamp of a serialized message, in ns (CDR, either byte order).
+
+    The stamp of a rosgraph_msgs/Clock, or of the header of a message that starts with one.
+    """
+    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 class CdrError(ValueError):
     """Serialized bytes that do not have the expected form."""
 

@@ -35,6 +35,8 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header, String
 
 from .cdr import CdrError, CdrReader, Template
+from ..core.physics.sensing import (ANGULAR_VELOCITY_VARIANCE, LINEAR_ACCELERATION_VARIANCE,
+                                    ORIENTATION_VARIANCE, POSE_VARIANCE, TWIST_VARIANCE)
 from ..core.physics.sensors import ImuMeasurement, InvalidImuError, measurement_from_imu
 from ..core.physics.simulation import Frames, SensorReading
 
@@ -44,15 +46,6 @@ BODY_PITCH_JOINT = 'body_pitch_joint'
 WHEEL_JOINTS = (LEFT_WHEEL_JOINT, RIGHT_WHEEL_JOINT)
 JOINTS = WHEEL_JOINTS + (BODY_PITCH_JOINT,)
 """The joints of joint_states, in order: the wheels, then the body's pitch about the axle."""
-
-# Variances on the diagonals (REP 145, nav_msgs).  The simulator's sensors are exact, but an
-# all-zero matrix means "unknown" to some filters and makes others singular, so each measured
-# quantity carries a small, honest variance.
-POSE_VARIANCE = 1e-6           # m^2 and rad^2
-TWIST_VARIANCE = 1e-6          # (m/s)^2 and (rad/s)^2
-ORIENTATION_VARIANCE = 1e-6    # rad^2
-ANGULAR_VELOCITY_VARIANCE = 1e-6   # (rad/s)^2
-LINEAR_ACCELERATION_VARIANCE = 1e-4    # (m/s^2)^2
 
 
 class MessageError(ValueError):
@@ -105,7 +98,7 @@ class SensorEncoder:
     body pitch, their rates, and the torques applied (the body joint's is their reaction).
     """
 
-    def __init__(self, frames: Frames, imu_covariances=None, twist_variance=TWIST_VARIANCE):
+    def __init__(self, frames: Frames, imu_covariances=None):
         self.frames = frames
         odom = Odometry()
         odom.header.frame_id, odom.child_frame_id = frames.odom, frames.base
@@ -117,7 +110,7 @@ class SensorEncoder:
             'twist.twist.linear.x', 'twist.twist.angular.z'))
         wheel = Odometry()
         wheel.header.frame_id, wheel.child_frame_id = frames.odom, frames.base
-        wheel.twist.covariance = _diagonal(6, twist_variance)
+        wheel.twist.covariance = _diagonal(6, TWIST_VARIANCE)
         self._wheel_odom = Template(wheel, _STAMP + (
             'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.z',
             'pose.pose.orientation.w', 'pose.covariance[0]', 'pose.covariance[7]',

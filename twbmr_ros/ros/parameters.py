@@ -114,11 +114,8 @@ class ParameterTable:
         """Declare one parameter; a wrong type or value raises `StartupParameterError`."""
         # An empty list (or None) has no type of its own: declare the type, the value stays
         # unset.
-        default = spec.default if spec.default not in ([], None) else {
-            'string_array': Parameter.Type.STRING_ARRAY,
-            'double_array': Parameter.Type.DOUBLE_ARRAY,
-            'integer': Parameter.Type.INTEGER,
-            'double': Parameter.Type.DOUBLE}[spec.kind]
+        default = spec.default if spec.default not in ([], None) else Parameter.Type(
+            _TYPES[spec.kind])
         try:
             self._node.declare_parameter(spec.name, default, descriptor(spec))
         except InvalidParameterTypeException as err:

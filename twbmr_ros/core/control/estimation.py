@@ -616,7 +616,7 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         bx += k[0] * (c * (wx - bx) + s * (wz - bz))
         covariances = (pitch_covariance, yaw_covariance, roll_covariance)
 
-    s, c = math.sin(theta), math.cos(theta)
+    # s, c are those of the final theta (the roll correction does not move it).
     pitch_rate = wy - by
     yaw_rate = c * (wz - bz) - s * (wx - bx)
     rho_x = px * c + pz * s

@@ -387,7 +387,7 @@ def acceleration_feedforward(state_matrix: np.ndarray, input_matrix: np.ndarray)
     return np.linalg.solve(unknowns, accelerations)
 
 
-def speed_per_jerk(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
+def speed_per_jerk(acceleration_gains: np.ndarray, input_matrix: np.ndarray) -> float:
     """
     Return the speed correction per reference jerk that keeps a reference consistent.
 
@@ -409,10 +409,10 @@ def speed_per_jerk(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
 
     Parameters
     ----------
-    state_matrix : ndarray, shape (4, 4)
-        Continuous A of `linearize`.
+    acceleration_gains : ndarray, shape (3, 2)
+        F_a of `acceleration_feedforward` (its ``[0, 0]`` is ``lambda``).
     input_matrix : ndarray, shape (4, 2)
-        Continuous B.
+        Continuous B of `linearize`.
 
     Returns
     -------
@@ -420,15 +420,10 @@ def speed_per_jerk(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
         ``mu`` (s^2), < 0 for a pendulum on wheels.
 
     """
-    return _speed_per_jerk(acceleration_feedforward(state_matrix, input_matrix), input_matrix)
-
-
-def _speed_per_jerk(acceleration_gains: np.ndarray, input_matrix: np.ndarray) -> float:
-    """Return ``mu`` (`speed_per_jerk`) from F_a (`acceleration_feedforward`) and B."""
     return float(acceleration_gains[0, 0] * input_matrix[1].sum() / input_matrix[2].sum())
 
 
-def nmp_time(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
+def nmp_time(mu: float) -> float:
     """
     Return the time scale ``1 / omega_z = sqrt(-mu)`` (s) of the non-minimum-phase zero.
 
@@ -438,17 +433,17 @@ def nmp_time(state_matrix: np.ndarray, input_matrix: np.ndarray) -> float:
     its target; `twbmr_ros.core.control.commands.s_curve` approaches the target with a time
     constant of ``approach_factor`` times this.
 
+    Parameters
+    ----------
+    mu : float
+        `speed_per_jerk` (s^2).
+
     Returns
     -------
     float
         ``sqrt(max(-mu, 0))`` (s).
 
     """
-    return _nmp_time(speed_per_jerk(state_matrix, input_matrix))
-
-
-def _nmp_time(mu: float) -> float:
-    """Return `nmp_time` from ``mu`` (`speed_per_jerk`, s^2)."""
     return math.sqrt(max(-mu, 0.0))
 
 
@@ -486,10 +481,10 @@ def design_lqr(params: RobotParams, config: Optional[ControllerConfig] = None,
     r = config.r_torque * np.eye(2)
     gain, _, eigenvalues = dlqr(a_aug, b_aug, q, r)
     acceleration_gains = acceleration_feedforward(state_matrix, input_matrix)
-    mu = _speed_per_jerk(acceleration_gains, input_matrix)
+    mu = speed_per_jerk(acceleration_gains, input_matrix)
     return Gains(gain=gain, closed_loop_eigenvalues=eigenvalues, period=config.period,
                  feedforward=steady_state_feedforward(state_matrix, input_matrix),
                  acceleration_feedforward=acceleration_gains, speed_per_jerk=mu,
-                 nmp_time=_nmp_time(mu),
+                 nmp_time=nmp_time(mu),
                  continuous_a=state_matrix, continuous_b=input_matrix,
                  discrete_a=a_aug, discrete_b=b_aug)

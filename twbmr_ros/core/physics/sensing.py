@@ -36,13 +36,15 @@ from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from ..settings import (ANY_FINITE, InconsistentParametersError, nested, NON_NEGATIVE, Rule,
-                        setting, specs, validate_fields)
+from ..settings import (ANY_FINITE, nested, NON_NEGATIVE, Rule, setting, specs, steps_between,
+                        validate_fields)
 
 TWO_PI = 2.0 * math.pi
 
-# The variances published today for exact sensors (twbmr_ros.ros.conversions; copied here
-# because the core does not import the ROS layer, and a test holds the two equal).
+# Variances on the diagonals of the published messages for exact sensors (REP 145,
+# nav_msgs): an all-zero matrix means "unknown" to some filters and makes others singular,
+# so each measured quantity carries a small, honest variance (twbmr_ros.ros.conversions
+# publishes these).
 POSE_VARIANCE = 1e-6                   # m^2 and rad^2
 TWIST_VARIANCE = 1e-6                  # (m/s)^2 and (rad/s)^2
 ORIENTATION_VARIANCE = 1e-6            # rad^2
@@ -220,13 +222,7 @@ def imu_steps(config: ImuConfig, physics_rate: float, publish_rate: float) -> in
         Naming ``imu_rate`` if it does not divide ``physics_rate`` a whole number of times.
 
     """
-    rate = imu_rate(config, publish_rate)
-    ratio = physics_rate / rate
-    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-        raise InconsistentParametersError(
-            f'imu_rate ({rate} Hz) must divide physics_rate ({physics_rate} Hz) a whole '
-            f'number of times (and not exceed it); physics_rate / imu_rate = {ratio:g}')
-    return int(round(ratio))
+    return steps_between('imu_rate', imu_rate(config, publish_rate), physics_rate)
 
 
 # --- IMU --------------------------------------------------------------------------------

@@ -31,10 +31,10 @@ from typing import NamedTuple, Optional, Tuple
 from .actuators import check_motor_delay, drive, initial_motor_state, MotorConfig, MotorState
 from .model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
 from .params import RobotParams
-from .sensing import body_angular_acceleration, imu_rate, SensingConfig
+from .sensing import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
 from .sensors import body_orientation, body_rates, specific_force, yaw_orientation
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
-                        NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs,
+                        NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,
                         validate_fields)
 from ..xp import SCALAR
 
@@ -142,14 +142,6 @@ class Frames:
         return self.frame_prefix + self.imu_frame
 
 
-def _divides(name: str, rate: float, physics_rate: float) -> None:
-    ratio = physics_rate / rate
-    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-        raise InconsistentParametersError(
-            f'{name} ({rate} Hz) must divide physics_rate ({physics_rate} Hz) a whole number '
-            f'of times (and not exceed it); physics_rate / {name} = {ratio:g}')
-
-
 class StepLimits(NamedTuple):
     """What one physics step needs of the configuration (see `SimulatorConfig.step_limits`)."""
 
@@ -169,7 +161,12 @@ class StepLimits(NamedTuple):
 
 @dataclass(frozen=True)
 class SimulatorConfig:
-    """Validated simulator configuration; each field's setting gives its unit and rule."""
+    """
+    Validated simulator configuration; each field's setting gives its unit and rule.
+
+    Derived on construction: ``step_limits`` (`StepLimits`, what `physics_step` needs) and
+    ``steps_per_imu`` (int, physics steps between two IMU samples).
+    """
 
     robot: RobotParams = nested(RobotParams, per_robot=True)
     """Physical parameters."""
@@ -240,10 +237,12 @@ class SimulatorConfig:
 
     def __post_init__(self):
         validate_fields(self)
-        _divides('publish_rate', self.publish_rate, self.physics_rate)
-        _divides('clock_rate', self.clock_rate, self.physics_rate)
+        steps_between('publish_rate', self.publish_rate, self.physics_rate)
+        steps_between('clock_rate', self.clock_rate, self.physics_rate)
+        # The number of physics steps between two IMU samples (int).
+        object.__setattr__(self, 'steps_per_imu', imu_steps(self.sensors.imu, self.physics_rate,
+                                                            self.publish_rate))
         rate = imu_rate(self.sensors.imu, self.publish_rate)
-        _divides('imu_rate', rate, self.physics_rate)
         ratio = rate / self.publish_rate
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise InconsistentParametersError(
@@ -280,11 +279,6 @@ class SimulatorConfig:
     def steps_per_publish(self) -> int:
         """Return the number of physics steps between two sensor samples."""
         return int(round(self.physics_rate / self.publish_rate))
-
-    @property
-    def steps_per_imu(self) -> int:
-        """Return the number of physics steps between two IMU samples."""
-        return int(round(self.physics_rate / imu_rate(self.sensors.imu, self.publish_rate)))
 
     @property
     def imu_per_publish(self) -> int:
