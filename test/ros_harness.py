@@ -21,11 +21,13 @@ the installed executables exactly as ``ros2 run`` would (``install/.../lib/twbmr
 waits for discovery instead of sleeping, and kills what it started by process id.
 """
 
+import inspect
 import itertools
 import os
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 
 import rclpy
@@ -148,18 +150,84 @@ class RosProcess:
 
 
 class Probe:
-    """A test-side rclpy node in its own context and domain."""
+    """
+    A test-side rclpy node in its own context and domain.
+
+    Its subscriptions (`subscribe`, `collect`) are not served by the executor: a thread of
+    the probe takes their messages from a wait set as they arrive (`twbmr_ros.ros.fastpath`)
+    and runs the callbacks.  rclpy's executor costs a tenth of a millisecond per message, so
+    a probe that used it fell behind a simulator at twice real time on a busy machine and
+    lost samples (writer history of 1000); taken like this it keeps up.  The executor
+    serves the rest (services, clients, timers), in `spin_until` and `spin_for`.
+    """
 
     def __init__(self, domain_id: int, name: str = 'probe'):
+        from twbmr_ros.ros.fastpath import NeverExecute
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._taken = NeverExecute()
+        self._callbacks = []                # (subscription, callback, with_info)
+        self._changed = threading.Event()
+        self._stop = threading.Event()
+        self._wait = None
+        self.error = None               # an exception of a callback, raised in spin_*
+        self._thread = threading.Thread(target=self._take_loop, name='probe-take', daemon=True)
+        self._thread.start()
+
+    def subscribe(self, msg_type, topic: str, callback, qos=DEEP):
+        """
+        Subscribe; ``callback(msg)`` runs in the probe's taking thread for every message.
+
+        As with rclpy, a callback of two parameters gets ``(msg, info)``: the middleware's
+        message info (``source_timestamp``, ``received_timestamp``, ns).  Returns the
+        subscription.
+        """
+        subscription = self.node.create_subscription(msg_type, topic, lambda msg: None, qos,
+                                                     callback_group=self._taken)
+        with_info = len(inspect.signature(callback).parameters) == 2
+        self._callbacks.append((subscription, callback, with_info))
+        self._changed.set()             # the taking thread waits on it within 50 ms
+        return subscription
+
+    def _take_loop(self):
+        from twbmr_ros.ros.fastpath import HotWait
+        callbacks = []
+        try:
+            while not self._stop.is_set():
+                if self._changed.is_set():
+                    self._changed.clear()
+                    if self._wait is not None:
+                        self._wait.close()
+                    callbacks = list(self._callbacks)
+                    self._wait = HotWait(self.node, [entry[0] for entry in callbacks])
+                if not callbacks:
+                    self._changed.wait(0.05)
+                    continue
+                for index in self._wait.wait(0.05):
+                    _, callback, with_info = callbacks[index]
+                    while True:
+                        taken = self._wait.take_info(index)
+                        if taken is None:
+                            break
+                        if with_info:
+                            callback(*taken)
+                        else:
+                            callback(taken[0])
+        except Exception as err:    # noqa: B902 - raised again in the test's thread
+            self.error = err
+        finally:
+            if self._wait is not None:
+                self._wait.close()
+                self._wait = None
 
     def close(self):
-        """Destroy the node and shut the context down."""
+        """Stop the taking thread, destroy the node and shut the context down."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
@@ -168,7 +236,7 @@ class Probe:
         """Process callbacks for ``seconds`` of wall time."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+            self._spin_once(min(0.05, max(0.0, end - time.monotonic())))
 
     def spin_until(self, predicate, timeout: float = 20.0) -> bool:
         """Process callbacks until ``predicate()`` is true; return False on timeout."""
@@ -176,13 +244,18 @@ class Probe:
         while time.monotonic() < end:
             if predicate():
                 return True
-            self.executor.spin_once(timeout_sec=0.05)
+            self._spin_once(0.05)
         return bool(predicate())
+
+    def _spin_once(self, timeout: float):
+        if self.error is not None:
+            raise self.error
+        self.executor.spin_once(timeout_sec=timeout)
 
     def collect(self, msg_type, topic: str, qos=DEEP):
         """Subscribe and return the list that receives every message."""
         received = []
-        self.node.create_subscription(msg_type, topic, received.append, qos)
+        self.subscribe(msg_type, topic, received.append, qos)
         return received
 
     def wait_for_node(self, name: str, timeout: float = 20.0) -> bool:
@@ -261,8 +334,8 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
             msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, msg)
 
     for robot in robots:
-        probe.node.create_subscription(Odometry, f'{robot}/odom' if robot else 'odom',
-                                       keep(received[robot]), DEEP)
+        probe.subscribe(Odometry, f'{robot}/odom' if robot else 'odom', keep(received[robot]),
+                        DEEP)
     # The first sample is published again until the controllers answer it: once it is here,
     # the simulator's odom reaches the probe.
     assert probe.spin_until(lambda: all(0 in r for r in received.values()), 30.0), \

@@ -23,6 +23,7 @@ the core's integrator beats the plain-Python reference.
 
 import json
 import math
+import os
 import signal
 import subprocess
 import time
@@ -87,7 +88,35 @@ def test_quick_benchmark_measures_every_figure_with_its_conditions(tmp_path):
     # The recorder really recorded: a closed bag with (nearly) every sample.
     bag = figures['free_rtf_recorder']['extra']['bag']
     assert bag['messages'] > 100 and bag['complete'] > 0.5, bag
+    recorded = figures['free_rtf_recorder']['conditions']['recorded'].split()
+    assert set(recorded) == set(bag['counts']), (recorded, bag['counts'])
+    assert '/tf' in recorded or 'tf' in figures['free_rtf_recorder']['conditions']
     print(f'benchmark --quick: {elapsed:.1f} s')
+
+
+@pytest.mark.ros
+def test_without_tf2_msgs_the_recorder_records_what_the_simulator_publishes(tmp_path):
+    blocker = tmp_path / 'no_tf2'
+    (blocker / 'tf2_msgs').mkdir(parents=True)
+    (blocker / 'tf2_msgs' / '__init__.py').write_text(
+        "raise ImportError('tf2_msgs hidden by the test')\n")
+    env = ros_env(next_domain_id())
+    env['PYTHONPATH'] = str(blocker) + os.pathsep + env.get('PYTHONPATH', '')
+    output = tmp_path / 'bench.json'
+    run = subprocess.run([executable('benchmark'), '--quick', '--only', 'free', '--json',
+                          str(output)], env=env, capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
+    document = json.loads(output.read_text())
+    assert document['errors'] == []
+    figures = document['figures']
+    assert {'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost'} <= set(figures)
+    assert not set(figures) & {'lockstep_rtf', 'pingpong_hotwait', 'cpu_total'}, set(figures)
+    recorded = figures['free_rtf_recorder']
+    assert finite(recorded['value']) and recorded['value'] > 0.0, recorded
+    conditions = recorded['conditions']
+    assert '/tf' not in conditions['recorded'].split() and 'tf2_msgs' in conditions['tf']
+    assert recorded['extra']['bag']['messages'] > 100, recorded['extra']['bag']
+    assert '/tf' not in recorded['extra']['bag']['counts']
 
 
 @pytest.mark.ros

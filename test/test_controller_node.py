@@ -108,12 +108,11 @@ class Loop:
         node = self.probe.node
         self.odom, self.imu, self.joints, self.torques, self.diagnostics = [], [], [], [], []
         self.imu_sent, self.torque_sent = {}, {}   # stamp ns -> DDS source timestamp ns
-        node.create_subscription(Odometry, 'odom', self.odom.append, DEEP)
-        node.create_subscription(Imu, 'imu', self._on_imu, DEEP)
-        node.create_subscription(JointState, 'joint_states', self.joints.append, DEEP)
-        node.create_subscription(JointState, 'wheel_torques', self._on_torques, DEEP)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
-                                 DEEP)
+        self.probe.subscribe(Odometry, 'odom', self.odom.append, DEEP)
+        self.probe.subscribe(Imu, 'imu', self._on_imu, DEEP)
+        self.probe.subscribe(JointState, 'joint_states', self.joints.append, DEEP)
+        self.probe.subscribe(JointState, 'wheel_torques', self._on_torques, DEEP)
+        self.probe.subscribe(DiagnosticArray, '/diagnostics', self.diagnostics.append, DEEP)
         self.stamped = stamped
         if stamped:
             # Stamp TwistStamped as a user's node would: on its clock, simulation time from

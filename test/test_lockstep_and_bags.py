@@ -28,12 +28,13 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
-from helpers import pitch_of, stamp_seconds
+from helpers import pitch_of, stamp_ns, stamp_seconds
 from nav_msgs.msg import Odometry
 import pytest
-from ros_harness import BEST_EFFORT, deterministic_run, next_domain_id
+from ros_harness import BEST_EFFORT, deterministic_run, next_domain_id, RELIABLE
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 
 
@@ -41,6 +42,7 @@ LOCKSTEP = {'lockstep': True, 'real_time_factor': 0.0}
 PACED_LOCKSTEP = {'lockstep': True, 'real_time_factor': 2.0}
 """Lockstep at twice real time: the probe keeps up (its samples are the newest ones)."""
 HOLD_COMMAND = {'cmd_vel_timeout': 5.0}
+NS = 1_000_000_000
 
 
 def start_drive(ros, *args):
@@ -208,20 +210,31 @@ def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
     assert wait_sim_time(probe, odom, last + 3.0, 60.0), 'the simulator stopped'
     assert probe.spin_until(lambda: cmd_pub.get_subscription_count() == 0, 30.0)
     ctl = ros.start('controller', params=HOLD_COMMAND)
+    answers = probe.collect(JointState, 'wheel_torques')
     assert probe.wait_for_node('twbmr_controller'), ctl.output()
     # The new controller must hear cmd_vel before the robot is stood up (discovery is slow).
     assert probe.wait_for_subscriber(cmd_pub), ctl.output()
+    # Read by stamps from the reset on (the probe's newest sample may lag behind the
+    # simulation): the reset event says from which simulation time the reset state holds.
+    resets = probe.collect(Header, 'sim_reset', RELIABLE)
     reset = probe.node.create_client(Trigger, '/twbmr_simulator/reset')
     assert probe.call(reset, Trigger.Request()).success
+    assert probe.spin_until(lambda: resets, 30.0), sim.output()
+    reset_ns = stamp_ns(resets[-1].stamp)
+    # Once the controller answered a sample of the reset state it started afresh there
+    # (latch open, motors on): enabling it again changes nothing, and is accepted.
+    assert probe.spin_until(lambda: any(stamp_ns(m.header.stamp) >= reset_ns
+                                        for m in answers), 30.0), ctl.output()
     enable = probe.node.create_client(SetBool, '/twbmr_controller/enable')
-    probe.spin_for(0.5)
     response = probe.call(enable, SetBool.Request(data=True))
     assert response is not None and response.success, response
-    now = stamp_seconds(odom[-1].header.stamp)
-    assert wait_sim_time(probe, odom, now + 5.0, 60.0)
-    recent = [pitch_of(m) for m in imu[-400:]]
-    assert max(abs(p) for p in recent) < 0.3
-    assert abs(odom[-1].twist.twist.angular.z - math.pi) < 0.05 * math.pi
+    end_ns = reset_ns + 6 * NS
+    assert wait_sim_time(probe, odom, end_ns * 1e-9, 60.0)
+    by_stamp = {stamp_ns(m.header.stamp): m for m in odom}
+    recent = [pitch_of(m) for m in imu if end_ns - 2 * NS <= stamp_ns(m.header.stamp) <= end_ns]
+    assert len(recent) > 0.95 * 400 and max(abs(p) for p in recent) < 0.3, len(recent)
+    assert abs(by_stamp[end_ns].twist.twist.angular.z - math.pi) < 0.05 * math.pi, \
+        (by_stamp[end_ns].twist.twist.angular.z, ctl.output())
     assert any(v.key == 'fallen' for d in diagnostics for st in d.status for v in st.values)
     assert 'fell' in sim.output() and 'reset to the initial state' in sim.output()
     assert sim.stop() == 0 and 'Traceback' not in sim.output()

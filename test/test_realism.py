@@ -23,6 +23,7 @@ faster than the odometry, an IMU without orientation; and the closed loop of
 config/realistic.yaml, in lockstep: upright, tracking, reproducible for a seed.
 """
 
+import bisect
 import math
 import statistics
 
@@ -100,18 +101,27 @@ def test_sensor_delay_is_whole_publish_periods_and_the_imu_may_be_faster(ros):
             sent.append((info['source_timestamp'], kind, stamp))
         return on
 
-    probe.node.create_subscription(Clock, '/clock', record('clock'), CLOCK_QOS)
-    probe.node.create_subscription(Imu, 'imu', record('imu'), DEEP)
-    probe.node.create_subscription(Odometry, 'odom', record('odom'), DEEP)
+    probe.subscribe(Clock, '/clock', record('clock'), CLOCK_QOS)
+    probe.subscribe(Imu, 'imu', record('imu'), DEEP)
+    probe.subscribe(Odometry, 'odom', record('odom'), DEEP)
     sim = standalone(ros, {'sensor_delay': 3, 'physics_rate': 2000.0, 'imu_rate': 400.0,
                            'clock_rate': 400.0})
-    assert probe.spin_until(lambda: sum(k == 'odom' for _, k, _ in sent) > 100, 30.0), \
-        sim.output()
-    clock, late = -1, {'imu': set(), 'odom': set()}
-    for _, kind, stamp in sorted(sent):
-        if kind == 'clock':
-            clock = stamp
-        elif clock > 100 * PERIOD_NS:          # past the start (the first sample held)
+    start = 100 * PERIOD_NS                  # past the start (the first sample held)
+    assert probe.spin_until(lambda: sum(k == 'odom' and s > start for _, k, s in sent) > 100,
+                            30.0), sim.output()
+    # Each imu and odom message is published right after the /clock of the sample it goes
+    # out with, and before the next /clock; best effort may lose a /clock, so only messages
+    # between two consecutive /clock stamps count.
+    events = sorted(sent)
+    clocks = [(t, s) for t, k, s in events if k == 'clock']
+    times = [t for t, _ in clocks]
+    late = {'imu': set(), 'odom': set()}
+    for source, kind, stamp in events:
+        index = bisect.bisect_right(times, source) - 1
+        if kind == 'clock' or index < 0 or index + 1 >= len(clocks):
+            continue
+        clock, following = clocks[index][1], clocks[index + 1][1]
+        if clock > start and following - clock == PERIOD_NS // 2:
             late[kind].add(clock - stamp)
     # Published with the sample of 3 publish periods later: 15 ms late, whatever the rate.
     assert late['imu'] == {3 * PERIOD_NS} and late['odom'] == {3 * PERIOD_NS}, late
@@ -133,7 +143,7 @@ def saturation(diagnostics, key='motor_saturated_share'):
 def test_the_motor_envelope_limits_the_applied_torque_and_saturation_is_reported(ros):
     probe = ros.probe()
     joints, diagnostics = probe.collect(JointState, 'joint_states'), []
-    probe.node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, DEEP)
+    probe.subscribe(DiagnosticArray, '/diagnostics', diagnostics.append, DEEP)
     push = probe.node.create_publisher(JointState, 'wheel_torques', RELIABLE)
     sim = standalone(ros, {'motor_enabled': True, 'motor_time_constant': 0.0,
                            'max_wheel_torque': 40.0, 'torque_timeout': 5.0,
@@ -201,10 +211,10 @@ def realistic_run(ros, seed=None, files=('realistic.yaml',)):
     ros.domain_id = next_domain_id()
     probe = ros.probe()
     joints, imu, wheel_odom, diagnostics = {}, {}, {}, []
-    probe.node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, DEEP)
-    probe.node.create_subscription(JointState, 'joint_states', keep(joints), DEEP)
-    probe.node.create_subscription(Imu, 'imu', keep(imu), DEEP)
-    probe.node.create_subscription(Odometry, 'wheel_odom', keep(wheel_odom), DEEP)
+    probe.subscribe(DiagnosticArray, '/diagnostics', diagnostics.append, DEEP)
+    probe.subscribe(JointState, 'joint_states', keep(joints), DEEP)
+    probe.subscribe(Imu, 'imu', keep(imu), DEEP)
+    probe.subscribe(Odometry, 'wheel_odom', keep(wheel_odom), DEEP)
     params = {} if seed is None else {'noise_seed': seed}
     odom = deterministic_run(ros, probe, END_NS, simulator_params=params, script=SCRIPT,
                              extra_files=files)
@@ -254,8 +264,8 @@ def test_realistic_yaml_balances_tracks_and_is_reproducible_for_a_seed(ros):
 def test_an_imu_faster_than_the_odometry_in_lockstep(ros):
     probe = ros.probe()
     imu, odom = {}, {}
-    probe.node.create_subscription(Imu, 'imu', keep(imu), DEEP)
-    probe.node.create_subscription(Odometry, 'odom', keep(odom), DEEP)
+    probe.subscribe(Imu, 'imu', keep(imu), DEEP)
+    probe.subscribe(Odometry, 'odom', keep(odom), DEEP)
     fast = {'physics_rate': 2000.0, 'imu_rate': 400.0, 'publish_orientation': False,
             'initial_state.pitch': 0.05}
     sim = ros.start('simulator', params=dict(fast, lockstep=True, real_time_factor=2.0))
@@ -277,9 +287,9 @@ def test_an_imu_faster_than_the_odometry_in_lockstep(ros):
 def test_a_publish_orientation_false_imu_with_the_default_controller(ros):
     probe = ros.probe()
     joints = {}
-    probe.node.create_subscription(JointState, 'joint_states', keep(joints), DEEP)
+    probe.subscribe(JointState, 'joint_states', keep(joints), DEEP)
     clock = []
-    probe.node.create_subscription(Clock, '/clock', clock.append, BEST_EFFORT)
+    probe.subscribe(Clock, '/clock', clock.append, BEST_EFFORT)
     sim = ros.start('simulator', params={'publish_orientation': False, 'lockstep': True,
                                          'real_time_factor': 2.0,
                                          'initial_state.pitch': 0.05})

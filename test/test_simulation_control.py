@@ -49,13 +49,12 @@ class Pair:
         self.probe = ros.probe()
         node = self.probe.node
         self.odom, self.imu, self.clock = {}, {}, []
-        node.create_subscription(Odometry, 'odom', self._keep(self.odom), DEEP)
-        node.create_subscription(Imu, 'imu', self._keep(self.imu), DEEP)
-        node.create_subscription(Clock, '/clock', lambda m: self.clock.append(
-            stamp_ns(m.clock)), BEST_EFFORT)
+        self.probe.subscribe(Odometry, 'odom', self._keep(self.odom), DEEP)
+        self.probe.subscribe(Imu, 'imu', self._keep(self.imu), DEEP)
+        self.probe.subscribe(Clock, '/clock', lambda m: self.clock.append(stamp_ns(m.clock)),
+                             BEST_EFFORT)
         self.diagnostics = []
-        node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
-                                 DEEP)
+        self.probe.subscribe(DiagnosticArray, '/diagnostics', self.diagnostics.append, DEEP)
         self.cmd_pub = node.create_publisher(Twist, 'cmd_vel', RELIABLE)
         self.push_pub = node.create_publisher(JointState, 'disturbance_torques', RELIABLE)
         self.command = None
@@ -250,7 +249,7 @@ def test_lockstep_runs_the_same_whatever_the_start_order(ros):
         ros.domain_id = next_domain_id()      # a fresh graph for each run
         probe = ros.probe()
         odom = {}
-        probe.node.create_subscription(Odometry, 'odom', Pair._keep(odom), DEEP)
+        probe.subscribe(Odometry, 'odom', Pair._keep(odom), DEEP)
         params = {'lockstep': True, 'real_time_factor': 2.0, 'start_paused': True,
                   'initial_state.pitch': 0.05}
         order = [('controller', None), ('simulator', params)]

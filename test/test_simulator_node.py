@@ -137,8 +137,8 @@ class Recorder:
         self.wall = {topic: [] for topic in topics}
         prefix = f'/{namespace}/' if namespace else ''
         for topic in topics:
-            probe.node.create_subscription(TYPES[topic], prefix + topic,
-                                           functools.partial(self._on, topic), DEEP)
+            probe.subscribe(TYPES[topic], prefix + topic, functools.partial(self._on, topic),
+                            DEEP)
 
     def _on(self, topic, msg, info):
         self.messages[topic].append(msg)
@@ -292,8 +292,8 @@ def test_messages_frames_and_conventions(ros):
         clocks.append(stamp_ns(msg.clock))
         latest[0] = max(latest[0], clocks[-1])
 
-    probe.node.create_subscription(Clock, '/clock', on_clock, BEST_EFFORT)
-    probe.node.create_subscription(
+    probe.subscribe(Clock, '/clock', on_clock, BEST_EFFORT)
+    probe.subscribe(
         Odometry, 'odom', lambda m: clock_at_odom.append((stamp_ns(m.header.stamp),
                                                           latest[0])), DEEP)
     sim = start_simulator(ros, dict(MOVING, real_time_factor=0.01))
@@ -672,7 +672,7 @@ def test_sigint_and_sigterm_exit_cleanly(ros):
 def test_free_running_is_much_faster_than_wall_time(ros):
     probe = ros.probe()
     received = []
-    probe.node.create_subscription(
+    probe.subscribe(
         Clock, '/clock', lambda m: received.append((time.monotonic(), stamp_ns(m.clock))),
         QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
     sim = start_simulator(ros, {'real_time_factor': 0.0})
@@ -687,7 +687,7 @@ def test_free_running_is_much_faster_than_wall_time(ros):
 def test_real_time_factor_one_follows_the_wall_clock(ros):
     probe = ros.probe()
     sent = []           # (DDS source timestamp [ns, wall clock], stamp [ns, simulation])
-    probe.node.create_subscription(
+    probe.subscribe(
         Odometry, 'odom', lambda msg, info: sent.append((info['source_timestamp'],
                                                          stamp_ns(msg.header.stamp))), DEEP)
     sim = start_simulator(ros, {'real_time_factor': 1.0})
@@ -707,13 +707,13 @@ def test_rates_gravity_and_publish_clock(ros):
     probe = ros.probe()
     rec = Recorder(probe, topics=('odom', 'imu'))
     clocks = []
-    probe.node.create_subscription(Clock, '/clock', lambda m: clocks.append(
+    probe.subscribe(Clock, '/clock', lambda m: clocks.append(
         stamp_ns(m.clock)), BEST_EFFORT)
     start_simulator(ros, {'publish_rate': 100.0, 'clock_rate': 50.0, 'robot.gravity': 3.7})
     domain, probe2 = probe_in_new_domain(ros)
     rec2 = Recorder(probe2, topics=('odom',))
     clocks2 = []
-    probe2.node.create_subscription(Clock, '/clock', lambda m: clocks2.append(m), BEST_EFFORT)
+    probe2.subscribe(Clock, '/clock', lambda m: clocks2.append(m), BEST_EFFORT)
     quiet = start_simulator(ros, {'publish_clock': False}, domain=domain)
     assert spin_all([probe, probe2], lambda: rec.count('imu') >= 60 and len(clocks) >= 30
                     and rec2.count('odom') >= 120, 20.0), quiet.output()
@@ -758,7 +758,7 @@ def test_lockstep_waits_for_the_answer_to_each_sample(ros):
         if state['answering']:
             answer(msg)
 
-    probe.node.create_subscription(Imu, 'imu', on_imu, DEEP)
+    probe.subscribe(Imu, 'imu', on_imu, DEEP)
     sim = start_simulator(ros, {'lockstep': True, 'lockstep_timeout': 0.2})
     assert probe.wait_for_subscriber(pub)
     # Silent publisher: each sample waits lockstep_timeout of wall time, then goes on.

@@ -83,14 +83,12 @@ class Recorder:
     def __init__(self, probe, prefix=''):
         self.odom, self.imu, self.joints, self.tf = {}, {}, {}, {}
         self.last_odom = None
-        node = probe.node
         for kind, topic, store in ((Odometry, 'odom', self.odom), (Imu, 'imu', self.imu),
                                    (JointState, 'joint_states', self.joints)):
-            node.create_subscription(kind, prefix + topic, self._keep(store), DEEP)
-        node.create_subscription(TFMessage, '/tf', self._on_tf, DEEP)
+            probe.subscribe(kind, prefix + topic, self._keep(store), DEEP)
+        probe.subscribe(TFMessage, '/tf', self._on_tf, DEEP)
         self.description = []
-        node.create_subscription(String, prefix + 'robot_description',
-                                 self.description.append, LATCHED)
+        probe.subscribe(String, prefix + 'robot_description', self.description.append, LATCHED)
 
     def _keep(self, store):
         def keep(msg):
@@ -199,7 +197,7 @@ def test_two_robots_in_one_simulation_balance_side_by_side(ros):
     probe = ros.probe()
     recs = {name: Recorder(probe, f'/{name}/') for name in ('r1', 'r2')}
     clocks = []
-    clock_sub = probe.node.create_subscription(Clock, '/clock', clocks.append, BEST_EFFORT)
+    clock_sub = probe.subscribe(Clock, '/clock', clocks.append, BEST_EFFORT)
     cmd = probe.node.create_publisher(Twist, '/r1/cmd_vel', RELIABLE)
     drive = Twist()
     drive.linear.x = 0.5
@@ -230,6 +228,38 @@ def test_two_robots_in_one_simulation_balance_side_by_side(ros):
         assert 'fallen' not in controller.output()
 
 
+@pytest.mark.parametrize('count', [2, 3])
+def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_waits(ros, count):
+    """
+    Waiting for the other robots' controllers is normal: no ERROR, no stall.
+
+    The simulator waits at start-up until every robot's controller answered the first
+    sample; the controllers start 1.5 s apart (longer than sensor_stall_timeout), so the
+    first ones wait seconds for the last one.
+    """
+    names = [f'r{i + 1}' for i in range(count)]
+    sim = ros.start('simulator', params=dict(PACED_LOCKSTEP, robots=names,
+                                             startup_timeout=60.0))
+    probe = ros.probe()
+    answers = {name: probe.collect(JointState, f'/{name}/wheel_torques') for name in names}
+    odom = {name: probe.collect(Odometry, f'/{name}/odom') for name in names}
+    controllers = []
+    for name in names:
+        controllers.append(ros.start('controller',
+                                     extra_args=['--ros-args', '-r', f'__ns:=/{name}']))
+        assert probe.spin_until(lambda: answers[name], 30.0), controllers[-1].output()
+        if name != names[-1]:
+            probe.spin_for(1.5)         # the others wait for the next controller
+    assert probe.spin_until(lambda: 'answered the first sample' in sim.output(), 30.0), \
+        sim.output()
+    assert probe.spin_until(lambda: all(o and stamp_ns(o[-1].header.stamp) >= NS
+                                        for o in odom.values()), 30.0), sim.output()
+    for controller in controllers:
+        output = controller.output()
+        assert '[ERROR]' not in output and '[WARN]' not in output, output
+    assert '[ERROR]' not in sim.output(), sim.output()
+
+
 def test_lockstep_with_two_robots_is_bit_identical(ros):
     runs = []
     for _ in range(2):
@@ -249,7 +279,7 @@ def test_a_second_simulator_does_not_publish_clock(ros):
     first = ros.start('simulator', params={'startup_timeout': 0.0})
     probe = ros.probe()
     clocks = []
-    subscription = probe.node.create_subscription(Clock, '/clock', clocks.append, BEST_EFFORT)
+    subscription = probe.subscribe(Clock, '/clock', clocks.append, BEST_EFFORT)
     assert probe.spin_until(lambda: len(clocks) > 50, 30.0), first.output()
     second = ros.start('simulator', params={'startup_timeout': 1.0},
                        extra_args=['--ros-args', '-r', '__ns:=/other'])

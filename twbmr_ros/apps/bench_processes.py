@@ -40,7 +40,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ..ros.cdr import first_stamp_ns
-from ..ros.conversions import wheel_torques_bytes
+from ..ros.conversions import tf_message_type, wheel_torques_bytes
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import STOPPING
 
@@ -48,8 +48,9 @@ PUBLISH_RATE = 200.0
 """Hz: samples (odom, imu, joint_states, /tf) and /clock per simulated second, as in
 config/simulator.yaml."""
 RECORDED_TOPICS = ('/odom', '/imu', '/joint_states', '/clock', '/tf')
-"""What the recorder records in the figures "with a recorder"."""
-MESSAGES_PER_SAMPLE = len(RECORDED_TOPICS)
+"""What the recorder records in the figures "with a recorder" (of these, what the simulator
+publishes here: `recorded_topics`)."""
+NO_TF = 'no /tf: tf2_msgs is not installed here, so the simulator publishes none'
 PING, PONG = 'twbmr_bench_ping', 'twbmr_bench_pong'
 POLL = 0.02
 """s of wall time between two takes of the benchmark's own subscriptions."""
@@ -330,11 +331,23 @@ def combine(first, second):
             'windows': [first['rtf'], second['rtf']]}
 
 
-def recorder_ready(group):
-    """Return True once the recorder subscribes to every topic of `RECORDED_TOPICS`."""
+def recorded_topics() -> tuple:
+    """
+    Return the topics of `RECORDED_TOPICS` the simulator publishes here.
+
+    /tf only where tf2_msgs is installed (the simulator and this benchmark run in the same
+    environment, and decide it by the same import, `tf_message_type`).
+    """
+    if tf_message_type() is None:
+        return tuple(topic for topic in RECORDED_TOPICS if topic != '/tf')
+    return RECORDED_TOPICS
+
+
+def recorder_ready(group, topics):
+    """Return True once the recorder subscribes to every one of ``topics``."""
     return all(any(info.node_name == 'twbmr_record'
                    for info in group.node.get_subscriptions_info_by_topic(topic))
-               for topic in RECORDED_TOPICS)
+               for topic in topics)
 
 
 def bag_summary(bag: str) -> dict:
@@ -371,15 +384,26 @@ def bag_summary(bag: str) -> dict:
 
 
 def with_recorder(group, clock, seconds, watched, bag):
-    """Start the recorder, wait until it records every topic, measure; return the figures."""
+    """
+    Start the recorder, wait until it records every topic, measure; return the figures.
+
+    The figures' ``topics`` are what it recorded (`recorded_topics`), ``conditions`` says
+    what it left out and why.
+    """
+    topics = recorded_topics()
     recorder = group.start('record', command=[
-        executable('record'), '--output', bag, '--topics'] + list(RECORDED_TOPICS))
+        executable('record'), '--output', bag, '--topics'] + list(topics))
     try:
-        group.wait_for(lambda: recorder_ready(group), 'recorder subscribed to every topic')
+        group.wait_for(lambda: recorder_ready(group, topics),
+                       'recorder subscribed to ' + ' '.join(topics))
         time.sleep(0.5)
         measured = measure_rtf(group, clock, seconds, list(watched) + [recorder])
         group.stop(recorder)
         measured['bag'] = bag_summary(bag)
+        measured['topics'] = topics
+        measured['conditions'] = {'recorded': ' '.join(topics)}
+        if '/tf' not in topics:
+            measured['conditions']['tf'] = NO_TF
         time.sleep(0.5)
     finally:
         recorder.stop()

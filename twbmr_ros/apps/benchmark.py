@@ -52,8 +52,8 @@ from sensor_msgs.msg import Imu, JointState
 from .bench_core import core_figures, measure_bag_write, measure_supervise
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
                               clock_subscription, config_file, EchoNode, executable, Group,
-                              measure_rtf, MESSAGES_PER_SAMPLE, newest_clock, ping_executor,
-                              ping_hotwait, POLL, PUBLISH_RATE, qos, RECORDED_TOPICS,
+                              measure_rtf, newest_clock, ping_executor,
+                              ping_hotwait, POLL, PUBLISH_RATE, qos,
                               STARTUP_TIMEOUT, thread_seconds, wait_clock)
 from .bench_report import clean, fmt, machine_info, percentile, print_table, Report, TARGETS
 from ..ros.cdr import first_stamp_ns
@@ -167,9 +167,9 @@ def free_figures(report, durations, domain, logdir, physics_steps_per_s):
                setup=setup)
     report.add('free_rtf_recorder', 'free-running real-time factor with the recorder',
                recorded['rtf'], 'x real time',
-               {'subscribers': 'the record app on ' + ' '.join(RECORDED_TOPICS)
-                + ' (sim-time receive stamps), this benchmark on /clock',
-                'sim_seconds': recorded['sim_seconds']},
+               dict({'subscribers': 'the record app on ' + ' '.join(recorded['topics'])
+                     + ' (sim-time receive stamps), this benchmark on /clock',
+                     'sim_seconds': recorded['sim_seconds']}, **recorded['conditions']),
                ('/clock only', alone['rtf'], 'x real time', 'free_rtf_clock'),
                extra={'cpu_percent': recorded['cpu'], 'bag': recorded['bag']}, setup=setup)
     return recorded
@@ -177,7 +177,7 @@ def free_figures(report, durations, domain, logdir, physics_steps_per_s):
 
 def recorder_figure(report, recorded, bag_write):
     """Record the recorder's CPU per message while it records the free-running simulator."""
-    offered = recorded['rtf'] * PUBLISH_RATE * MESSAGES_PER_SAMPLE
+    offered = recorded['rtf'] * PUBLISH_RATE * len(recorded['topics'])
     bag = recorded['bag']
     complete = bag['complete'] if math.isfinite(bag['complete']) else 1.0
     received = offered * complete
@@ -186,7 +186,7 @@ def recorder_figure(report, recorded, bag_write):
     report.add('recorder_cost', 'CPU time of the record app per recorded message',
                1e6 * per_message, 'us/msg',
                {'load': f'the free-running simulator of free_rtf_recorder: {fmt(offered)} '
-                        'msgs/s offered on ' + ' '.join(RECORDED_TOPICS),
+                        'msgs/s offered on ' + ' '.join(recorded['topics']),
                 'how': 'CPU of the record process over the window / the messages in it (the '
                        'offered rate x the fraction of the samples the bag holds: the stamps '
                        'of odom, imu, joint_states and /clock in it, on their 5 ms grid)'},
@@ -235,10 +235,10 @@ def lockstep_figures(report, durations, domain, logdir, pingpong):
                setup=setup)
     report.add('lockstep_rtf_recorder', 'lockstep closed-loop real-time factor with the '
                'recorder', recorded['rtf'], 'x real time',
-               {'subscribers': 'the controller, the record app on '
-                + ' '.join(RECORDED_TOPICS) + ', this benchmark on /clock',
-                'sim_seconds': recorded['sim_seconds'],
-                'samples_per_s': recorded['rtf'] * PUBLISH_RATE},
+               dict({'subscribers': 'the controller, the record app on '
+                     + ' '.join(recorded['topics']) + ', this benchmark on /clock',
+                     'sim_seconds': recorded['sim_seconds'],
+                     'samples_per_s': recorded['rtf'] * PUBLISH_RATE}, **recorded['conditions']),
                ('no recorder', alone['rtf'], 'x real time', 'lockstep_rtf'),
                extra={'cpu_percent': recorded['cpu'], 'bag': recorded['bag']}, setup=setup)
 
@@ -296,7 +296,14 @@ def realtime_window(durations, domain, logdir) -> dict:
                 if values:
                     counters.append((info['received_timestamp'], values))
 
-        poll()
+        def counted_since(since_ns):
+            """Poll; True once the simulator's counters came after ``since_ns`` (system ns)."""
+            poll()
+            return bool(counters) and counters[-1][0] > since_ns
+
+        # The overruns are counted between two /diagnostics of the simulator (1 Hz): the
+        # newest one before the window and the first one after it, both waited for.
+        group.wait_for(lambda: counted_since(0), "the simulator's /diagnostics")
         imu_sent.clear()
         torque_sent.clear()
         clocks.clear()
@@ -313,6 +320,9 @@ def realtime_window(durations, domain, logdir) -> dict:
                     for name, seconds in thread_seconds(process.pid).items()
                     if seconds > before.get(name, 0.0)}
                    for process, before in zip((sim, ctl), threads0)]
+        window_end = time.time_ns()
+        group.wait_for(lambda: counted_since(window_end),
+                       "the simulator's /diagnostics after the window")
         group.check()
         group.stop(ctl)
         group.stop(sim)
@@ -554,6 +564,10 @@ def parse(argv):
     parser.add_argument('--domain-id', type=domain_id, default=None,
                         help=f'first ROS domain id; group i uses it + i ({len(GROUPS)} groups). '
                              'Default: $ROS_DOMAIN_ID if set, else random in 150..230')
+    parser.add_argument('--only', action='append', choices=GROUPS, metavar='GROUP',
+                        help='measure only this group of processes (repeatable; one of '
+                             f'{", ".join(GROUPS)}); the in-process figures, the references '
+                             'of the others, are always measured')
     parser.add_argument('--echo', choices=('hotwait', 'executor'), help=argparse.SUPPRESS)
     options = parser.parse_args(argv)
     if options.domain_id is None:
@@ -610,6 +624,8 @@ def run(options) -> int:
                  ('fleet', lambda: fleet_figures(report, durations, domains['fleet'], logdir,
                                                  single_robot(report)))]
         for name, step in steps:
+            if options.only and name not in options.only:
+                continue
             try:
                 result = step()
             except BenchmarkError as err:

@@ -267,8 +267,10 @@ class ControllerNode(Node):
             self._log_throttled('cmd_vel', 'warning', f'ignored a cmd_vel: {err}')
             return
         now_ns = self._now_ns()
+        wall_s = None
         if stamp_ns is None or stamp_ns <= 0:
             stamp_ns = now_ns       # a Twist, or an unstamped TwistStamped: from its arrival
+            wall_s = time.monotonic()           # and fresh on the wall clock too
         elif now_ns > 0:
             offset = (stamp_ns - now_ns) * 1e-9
             timeout = self._config.control.command_timeout
@@ -285,7 +287,7 @@ class ControllerNode(Node):
                     f'{self.get_parameter("use_sim_time").value}) or leave it zero')
                 return
         with self._lock:
-            self._state = add_command(self._state, stamp_ns, v, w)
+            self._state = add_command(self._state, stamp_ns, v, w, wall_s)
 
     def _on_odom(self, data):
         try:
@@ -390,13 +392,19 @@ class ControllerNode(Node):
                       measurement.pitch_rate, companion.yaw_rate if paired else 0.0)
         with self._lock:
             state, torques, decision = supervise(config.gains, config.control, self._state,
-                                                 stamp_ns, values, sensors_ok=paired)
+                                                 stamp_ns, values, sensors_ok=paired,
+                                                 wall_s=time.monotonic())
             self._state = state
         computed = time.perf_counter()
         self._torque_pub.publish(wheel_torques_bytes(torques, stamp_ns))
         if paired:
-            self._last_sample_wall = time.monotonic()
-            self._stalled = False
+            now = time.monotonic()
+            if self._stalled:
+                self._stalled = False
+                self.get_logger().info(
+                    f'imu is back after {now - self._last_sample_wall:.3f} s of wall time '
+                    'without it: the simulator runs again')
+            self._last_sample_wall = now
         self._log_events(decision.events, values[0], companion is None)
         if decision.info is not None:
             # The control work (from the sample to the torques) and the whole answer (with

@@ -51,16 +51,11 @@ from ..core.physics.simulation import (initial_simulation, physics_step, robot_c
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS,
                                        TimedInput)
 from ..ros.conversions import (clock_bytes, description_msg, MessageError, paused_msg,
-                               reset_event_msg, SensorEncoder, TransformEncoder,
-                               wheel_torques_sample)
+                               reset_event_msg, SensorEncoder, tf_message_type,
+                               TransformEncoder, wheel_torques_sample)
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import run_node, STOPPING
 from ..ros.parameters import ParameterTable
-
-try:
-    from tf2_msgs.msg import TFMessage
-except ImportError:          # no tf2_msgs here: the simulator runs on without /tf
-    TFMessage = None
 
 NODE_NAME = 'twbmr_simulator'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -199,9 +194,11 @@ class SimulatorNode(Node):
         if self._config.publish_clock:
             self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
         self._tf_pub = None
-        if self._config.publish_tf and TFMessage is not None:
-            self._tf_pub = self.create_publisher(TFMessage, '/tf', SENSOR_QOS)
-            self._tf_encoder = TransformEncoder(TFMessage, [r.config.frames for r in self.robots])
+        tf_message = tf_message_type()      # None: no tf2_msgs, the simulator runs without /tf
+        if self._config.publish_tf and tf_message is not None:
+            self._tf_pub = self.create_publisher(tf_message, '/tf', SENSOR_QOS)
+            self._tf_encoder = TransformEncoder(tf_message,
+                                                [r.config.frames for r in self.robots])
         elif self._config.publish_tf:
             self.get_logger().warning('/tf is off: tf2_msgs is not installed here (install '
                                       'ros-jazzy-tf2-msgs); the simulator runs on without it')
@@ -503,8 +500,8 @@ class SimulatorNode(Node):
                                                   reading, step, 1.0 / config.publish_rate)
         robot.reading = (step, imu, wheels)
 
-    def _republish(self, step, robots):
-        """Publish the unanswered sample of ``robots`` again (its imu, and odom with it)."""
+    def _republish(self, robots):
+        """Publish the current sample of ``robots`` again (its imu, and odom with it)."""
         for robot in robots:
             _, imu, wheels = robot.reading
             self._publish_wheels(robot, wheels)
@@ -537,9 +534,11 @@ class SimulatorNode(Node):
         Wait until the robots answered sample ``step``; True if all did.
 
         Only robots with a controller (a wheel_torques publisher) are waited for, or all of
-        them with ``everyone``.  An unanswered sample is published again every
-        `RESEND_PERIOD` (a controller that just appeared may have missed it).  ``deadline``
-        (monotonic s) bounds the wait; without it ``lockstep_timeout`` does, if it is set.
+        them with ``everyone``.  While it waits, the sample is published again every
+        `RESEND_PERIOD` to every robot: a controller that just appeared may have missed it,
+        and one that answered sees that the simulator is alive (waiting for another robot's
+        controller is no stall).  ``deadline`` (monotonic s) bounds the wait; without it
+        ``lockstep_timeout`` does, if it is set.
         """
         config = self._config
         if deadline is None and config.lockstep_timeout > 0.0:
@@ -556,7 +555,7 @@ class SimulatorNode(Node):
                 return False
             if now >= resend:
                 self._stats['resends'] += 1
-                self._republish(step, waiting)
+                self._republish(self.robots)
                 resend = now + RESEND_PERIOD
             until = min(resend, deadline if deadline is not None else resend)
             self._take_messages(self._hot.wait(min(until - now, IDLE_WAIT)), step + 1)

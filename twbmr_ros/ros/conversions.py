@@ -60,6 +60,20 @@ class MalformedMessageError(MessageError):
     """Wrong lengths, missing or unknown names, bytes of another type."""
 
 
+def tf_message_type():
+    """
+    Return ``tf2_msgs.msg.TFMessage``, or None where tf2_msgs is not installed.
+
+    The simulator publishes /tf only where it is (a PyPI install may lack it), and whoever
+    expects /tf from it asks here.
+    """
+    try:
+        from tf2_msgs.msg import TFMessage
+    except ImportError:
+        return None
+    return TFMessage
+
+
 def _diagonal(size, variance):
     return [variance if i % (size + 1) == 0 else 0.0 for i in range(size * size)]
 

@@ -181,7 +181,10 @@ class ControllerConfig:
     """Pitch magnitude (rad) beyond which the robot counts as fallen and gets zero torque."""
 
     command_timeout: float = setting(0.5, 's', 'a speed command older than this counts as '
-                                     'zero', POSITIVE, name='cmd_vel_timeout')
+                                     'zero: simulation time from its stamp; a cmd_vel '
+                                     'without a stamp goes stale once this passed since it '
+                                     'arrived on the node clock and on the wall clock',
+                                     POSITIVE, name='cmd_vel_timeout')
     """Age (s) after which a speed command is stale and the target becomes zero."""
 
     def __post_init__(self):

@@ -30,6 +30,8 @@ new `SupervisorState` and never changes its arguments.
 from dataclasses import dataclass
 from typing import NamedTuple, Optional, Tuple
 
+import numpy as np
+
 from .commands import command_target, schedule_command, select_command
 from .config import ControllerConfig
 from .estimation import design_filter, EstimatorConfig, EstimatorDesignError
@@ -121,6 +123,9 @@ class SupervisorState(NamedTuple):
     """The simulator was reset at this simulation time (ns): start afresh from there."""
     start_enabled: bool = True
     """Whether the motors are on after a (re)start."""
+    live_command: Optional[Tuple[int, float]] = None
+    """``(time [ns], wall [s])`` of the newest command received without a stamp: the
+    schedule's entry it is and when it arrived on the wall clock (see `command_age`)."""
 
 
 class Decision(NamedTuple):
@@ -155,7 +160,10 @@ def restart(state: SupervisorState, keep_from: Optional[int] = None) -> Supervis
     fresh = initial_state(state.start_enabled)
     if keep_from is None:
         return fresh
-    return fresh._replace(commands=tuple(c for c in state.commands if c[0] >= keep_from))
+    live = state.live_command
+    return fresh._replace(commands=tuple(c for c in state.commands if c[0] >= keep_from),
+                          live_command=live if live is not None and live[0] >= keep_from
+                          else None)
 
 
 def restarts(state: SupervisorState, stamp_ns: int) -> bool:
@@ -183,10 +191,41 @@ def sample_dt(period: float, previous_ns: Optional[int], stamp_ns: int) -> float
     return min(max((stamp_ns - previous_ns) * 1e-9, 0.0), 4.0 * period)
 
 
-def add_command(state: SupervisorState, when_ns: int, v: float, w: float) -> SupervisorState:
-    """Return the state with a command ``(v [m/s], w [rad/s])`` in force from ``when_ns``."""
+def add_command(state: SupervisorState, when_ns: int, v: float, w: float,
+                wall_s: Optional[float] = None) -> SupervisorState:
+    """
+    Return the state with a command ``(v [m/s], w [rad/s])`` in force from ``when_ns``.
+
+    ``wall_s`` (s, any monotonic wall clock) is given for a command that came without a
+    stamp (a plain Twist, in force from its arrival ``when_ns``): it then stays fresh while
+    either clock says so (`command_age`).
+    """
     commands = schedule_command(state.commands, when_ns, v, w)
-    return SupervisorState._make(state[:_COMMANDS] + (commands,) + state[_COMMANDS + 1:])
+    state = SupervisorState._make(state[:_COMMANDS] + (commands,) + state[_COMMANDS + 1:])
+    if wall_s is None:
+        return state
+    return state._replace(live_command=(int(when_ns), float(wall_s)))
+
+
+def command_age(state: SupervisorState, active: tuple, stamp_ns: int,
+                wall_s: Optional[float]) -> float:
+    """
+    Return the age (s) that ``cmd_vel_timeout`` is checked against for the command in force.
+
+    A stamped command (and every command of the in-process loops) ages on simulation time:
+    the sample's stamp minus the command's.  A command without a stamp comes from a sender
+    on the wall clock (teleop, ``ros2 topic pub -r``): it ages by the smaller of its age on
+    the node clock (simulation time) and its age on the wall clock (``wall_s`` minus its
+    arrival), so it goes stale once no fresh one came for ``cmd_vel_timeout`` on both.  A
+    simulator running faster than real time does not make a steady sender's commands stale
+    between two messages, a paused or slow one does not either, and a sender that stopped
+    is noticed within ``cmd_vel_timeout`` of simulation time and of wall time.
+    """
+    age = stamp_ns * 1e-9 - active[0] * 1e-9
+    live = state.live_command
+    if wall_s is None or live is None or live[0] != active[0]:
+        return age
+    return min(age, max(wall_s - live[1], 0.0))
 
 
 def mark_stale(state: SupervisorState) -> SupervisorState:
@@ -200,10 +239,13 @@ def enable(state: SupervisorState, on: bool,
     Switch the motors on or off; return ``(state, accepted, message)``.
 
     Switching on is refused while the last pitch is beyond ``fall_angle`` (the robot may also
-    have fallen while disabled); it opens the fall latch and starts the law afresh.
+    have fallen while disabled); it opens the fall latch and starts the law afresh.  On
+    while on (and not fallen) changes nothing: the law keeps its references and integrals.
     """
     if not on:
         return state._replace(enabled=False, last_answer=None), True, 'disabled: zero torque'
+    if state.enabled and not np.any(state.fallen):
+        return state, True, 'already enabled: balancing (nothing changed)'
     if abs(state.last_pitch) > config.fall_angle:
         return state, False, (f'not enabled: pitch {state.last_pitch:+.3f} rad is beyond '
                               f'fall_angle {config.fall_angle} rad; stand the robot up first')
@@ -217,8 +259,8 @@ def _fresh(xp, like) -> ControllerState:
 
 
 def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, stamp_ns: int,
-              measurement, sensors_ok: bool = True,
-              xp=SCALAR) -> Tuple[SupervisorState, tuple, Decision]:
+              measurement, sensors_ok: bool = True, xp=SCALAR,
+              wall_s: Optional[float] = None) -> Tuple[SupervisorState, tuple, Decision]:
     """
     Answer one sensor sample: the torques to apply from it, and the new supervisor state.
 
@@ -240,6 +282,9 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         nothing else changes.
     xp : ScalarMath or ArrayMath
         See `twbmr_ros.core.xp`.
+    wall_s : float, optional
+        The wall clock (s, monotonic) at this sample, for the age of a command received
+        without a stamp (`command_age`); None: simulation time only.
 
     Returns
     -------
@@ -279,7 +324,8 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
     else:
         active, commands = select_command(commands, stamp_ns)
         target = (0.0, 0.0) if active is None else command_target(
-            active[1:], active[0] * 1e-9, stamp_ns * 1e-9, config.command_timeout)
+            active[1:], 0.0, command_age(state, active, stamp_ns, wall_s),
+            config.command_timeout)
         law_state, torques, info = law(gains, config, law_state, measurement, target, dt, xp)
         if xp.any_of(fallen):
             fresh = _fresh(xp, pitch)
@@ -287,8 +333,10 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
                                           for a, b in zip(fresh, law_state)))
             torques = (xp.where(fallen, 0.0, torques[0]), xp.where(fallen, 0.0, torques[1]))
     # One new state per sample, built from its fields in order (law, commands, last_stamp_ns,
-    # fallen, enabled, stale, last_pitch, last_answer, restart_at, start_enabled): replacing
-    # fields one call at a time cost as much as the rest of the supervisor.
+    # fallen, enabled, stale, last_pitch, last_answer, restart_at, start_enabled,
+    # live_command): replacing fields one call at a time cost as much as the rest of the
+    # supervisor.
     state = SupervisorState(law_state, commands, stamp_ns, fallen, state.enabled, False, pitch,
-                            (stamp_ns, torques), state.restart_at, state.start_enabled)
+                            (stamp_ns, torques), state.restart_at, state.start_enabled,
+                            state.live_command)
     return state, torques, Decision(events, info)
