@@ -154,11 +154,13 @@ class Probe:
     A test-side rclpy node in its own context and domain.
 
     Its subscriptions (`subscribe`, `collect`) are not served by the executor: a thread of
-    the probe takes their messages from a wait set as they arrive (`twbmr_ros.ros.fastpath`)
-    and runs the callbacks.  rclpy's executor costs a tenth of a millisecond per message, so
-    a probe that used it fell behind a simulator at twice real time on a busy machine and
-    lost samples (writer history of 1000); taken like this it keeps up.  The executor
-    serves the rest (services, clients, timers), in `spin_until` and `spin_for`.
+    the probe takes their messages from a wait set (`twbmr_ros.ros.fastpath`) and runs the
+    callbacks.  rclpy's executor costs a tenth of a millisecond per message, so a probe that
+    used it fell behind a simulator at twice real time on a busy machine and lost samples
+    (writer history of 1000); taken like this it keeps up.  As with an executor, callbacks
+    run only while the test spins (`spin_once`, `spin_until`, `spin_for`): between two spins
+    what they filled does not change under the test.  The executor serves the rest
+    (services, clients, timers) in the same calls.
     """
 
     def __init__(self, domain_id: int, name: str = 'probe'):
@@ -175,6 +177,10 @@ class Probe:
         self._stop = threading.Event()
         self._wait = None
         self.error = None               # an exception of a callback, raised in spin_*
+        # Held by the test's thread except while it spins: the taking thread runs callbacks
+        # only while it holds it.
+        self._gate = threading.Lock()
+        self._gate.acquire()
         self._thread = threading.Thread(target=self._take_loop, name='probe-take', daemon=True)
         self._thread.start()
 
@@ -207,16 +213,13 @@ class Probe:
                 if not callbacks:
                     self._changed.wait(0.05)
                     continue
-                for index in self._wait.wait(0.05):
-                    _, callback, with_info = callbacks[index]
-                    while True:
-                        taken = self._wait.take_info(index)
-                        if taken is None:
-                            break
-                        if with_info:
-                            callback(*taken)
-                        else:
-                            callback(taken[0])
+                ready = self._wait.wait(0.05)
+                if not ready or not self._gate.acquire(timeout=0.05):
+                    continue
+                try:
+                    self._take(callbacks, ready)
+                finally:
+                    self._gate.release()
         except Exception as err:    # noqa: B902 - raised again in the test's thread
             self.error = err
         finally:
@@ -224,10 +227,24 @@ class Probe:
                 self._wait.close()
                 self._wait = None
 
+    def _take(self, callbacks, ready):
+        """Take every message waiting in the ready subscriptions; run their callbacks."""
+        for index in ready:
+            _, callback, with_info = callbacks[index]
+            while True:
+                taken = self._wait.take_info(index)
+                if taken is None:
+                    break
+                if with_info:
+                    callback(*taken)
+                else:
+                    callback(taken[0])
+
     def close(self):
         """Stop the taking thread, destroy the node and shut the context down."""
         self._stop.set()
-        self._thread.join(timeout=5.0)
+        self._gate.release()
+        self._thread.join()
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
@@ -236,7 +253,7 @@ class Probe:
         """Process callbacks for ``seconds`` of wall time."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            self._spin_once(min(0.05, max(0.0, end - time.monotonic())))
+            self.spin_once(min(0.05, max(0.0, end - time.monotonic())))
 
     def spin_until(self, predicate, timeout: float = 20.0) -> bool:
         """Process callbacks until ``predicate()`` is true; return False on timeout."""
@@ -244,13 +261,20 @@ class Probe:
         while time.monotonic() < end:
             if predicate():
                 return True
-            self._spin_once(0.05)
+            self.spin_once(0.05)
         return bool(predicate())
 
-    def _spin_once(self, timeout: float):
+    def spin_once(self, timeout: float):
+        """Let the callbacks run, and the executor's work, for at most ``timeout`` s."""
         if self.error is not None:
             raise self.error
-        self.executor.spin_once(timeout_sec=timeout)
+        self._gate.release()
+        try:
+            self.executor.spin_once(timeout_sec=timeout)
+        finally:
+            self._gate.acquire()
+        if self.error is not None:
+            raise self.error
 
     def collect(self, msg_type, topic: str, qos=DEEP):
         """Subscribe and return the list that receives every message."""

@@ -174,7 +174,7 @@ class Loop:
                     self.publish(*value)
                     if all(math.isfinite(x) for x in value[:2]):
                         self.last_command = self.now()
-            self.probe.executor.spin_once(timeout_sec=0.002)
+            self.probe.spin_once(0.002)
 
     def enable(self, value: bool):
         response = self.probe.call(self.enable_client, SetBool.Request(data=value), 20.0)
@@ -439,7 +439,7 @@ def test_sensor_timeout_on_the_node_clock(ros, sig):
                 odom_pub.publish(odom)
                 imu_pub.publish(imu)
                 sent.append(stamp_ns(stamp))
-            probe.executor.spin_once(timeout_sec=0.001)
+            probe.spin_once(0.001)
 
     feed(1.0)
     probe.spin_for(0.1)

@@ -120,7 +120,7 @@ def spin_all(probes, predicate, timeout=20.0):
         if predicate():
             return True
         for probe in probes:
-            probe.executor.spin_once(timeout_sec=0.002)
+            probe.spin_once(0.002)
     return bool(predicate())
 
 
@@ -235,7 +235,7 @@ def drive(probe, joints, publisher, msg, expected, timeout=10.0, period=0.02):
         if next_send is None or (period and time.monotonic() >= next_send):
             publisher.publish(msg)
             next_send = time.monotonic() + period
-        probe.executor.spin_once(timeout_sec=0.005)
+        probe.spin_once(0.005)
         while seen < len(joints):
             if list(joints[seen].effort[:2]) == list(expected):
                 return joints[seen]
