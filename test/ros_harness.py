@@ -39,6 +39,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+TAKE_WAIT = 0.005
+"""s: the longest a probe's taking thread waits for a message before it lets the test go on."""
 _DOMAINS = itertools.count((os.getpid() * 7) % 90 + 1)
 
 
@@ -172,21 +174,22 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._taken = NeverExecute()
-        self._callbacks = []                # (subscription, callback, with_info)
-        self._changed = threading.Event()
-        self._stop = threading.Event()
-        self._wait = None
-        self.error = None               # an exception of a callback, raised in spin_*
-        # Held by the test's thread except while it spins: the taking thread runs callbacks
-        # only while it holds it.
-        self._gate = threading.Lock()
-        self._gate.acquire()
+        self._callbacks = []            # (subscription, callback, with_info), in wait order
+        self._wait = None               # the wait set over them (rebuilt by the test's thread)
+        self._waited = 0                # how many of them it holds
+        self.error = None               # an exception of a callback, raised in spin_once
+        # The handshake with the taking thread: it takes only while the test spins, and the
+        # test's thread changes the wait set (and the node's entities) only while it is idle.
+        self._turn = threading.Condition()
+        self._spinning = False
+        self._busy = False
+        self._stop = False
         self._thread = threading.Thread(target=self._take_loop, name='probe-take', daemon=True)
         self._thread.start()
 
     def subscribe(self, msg_type, topic: str, callback, qos=DEEP):
         """
-        Subscribe; ``callback(msg)`` runs in the probe's taking thread for every message.
+        Subscribe; ``callback(msg)`` runs for every message, while the test spins.
 
         As with rclpy, a callback of two parameters gets ``(msg, info)``: the middleware's
         message info (``source_timestamp``, ``received_timestamp``, ns).  Returns the
@@ -196,41 +199,29 @@ class Probe:
                                                      callback_group=self._taken)
         with_info = len(inspect.signature(callback).parameters) == 2
         self._callbacks.append((subscription, callback, with_info))
-        self._changed.set()             # the taking thread waits on it within 50 ms
         return subscription
 
     def _take_loop(self):
-        from twbmr_ros.ros.fastpath import HotWait
-        callbacks = []
-        try:
-            while not self._stop.is_set():
-                if self._changed.is_set():
-                    self._changed.clear()
-                    if self._wait is not None:
-                        self._wait.close()
-                    callbacks = list(self._callbacks)
-                    self._wait = HotWait(self.node, [entry[0] for entry in callbacks])
-                if not callbacks:
-                    self._changed.wait(0.05)
-                    continue
-                ready = self._wait.wait(0.05)
-                if not ready or not self._gate.acquire(timeout=0.05):
-                    continue
-                try:
-                    self._take(callbacks, ready)
-                finally:
-                    self._gate.release()
-        except Exception as err:    # noqa: B902 - raised again in the test's thread
-            self.error = err
-        finally:
-            if self._wait is not None:
-                self._wait.close()
-                self._wait = None
+        while True:
+            with self._turn:
+                self._turn.wait_for(lambda: self._spinning or self._stop)
+                if self._stop:
+                    return
+                self._busy = True
+            try:
+                if self._wait is not None and self.error is None:
+                    self._take(self._wait.wait(TAKE_WAIT))
+            except Exception as err:    # noqa: B902 - raised again in the test's thread
+                self.error = err
+            finally:
+                with self._turn:
+                    self._busy = False
+                    self._turn.notify_all()
 
-    def _take(self, callbacks, ready):
+    def _take(self, ready):
         """Take every message waiting in the ready subscriptions; run their callbacks."""
         for index in ready:
-            _, callback, with_info = callbacks[index]
+            _, callback, with_info = self._callbacks[index]
             while True:
                 taken = self._wait.take_info(index)
                 if taken is None:
@@ -240,11 +231,36 @@ class Probe:
                 else:
                     callback(taken[0])
 
+    def spin_once(self, timeout: float):
+        """Run the callbacks of what arrived, and the executor's work, for up to ``timeout`` s."""
+        from twbmr_ros.ros.fastpath import HotWait
+        if self.error is not None:
+            raise self.error
+        if self._waited != len(self._callbacks):        # new subscriptions: a new wait set
+            if self._wait is not None:
+                self._wait.close()
+            self._wait = HotWait(self.node, [entry[0] for entry in self._callbacks])
+            self._waited = len(self._callbacks)
+        with self._turn:
+            self._spinning = True
+            self._turn.notify_all()
+        try:
+            self.executor.spin_once(timeout_sec=timeout)
+        finally:
+            with self._turn:
+                self._spinning = False
+                self._turn.wait_for(lambda: not self._busy)
+        if self.error is not None:
+            raise self.error
+
     def close(self):
         """Stop the taking thread, destroy the node and shut the context down."""
-        self._stop.set()
-        self._gate.release()
+        with self._turn:
+            self._stop = True
+            self._turn.notify_all()
         self._thread.join()
+        if self._wait is not None:
+            self._wait.close()
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
@@ -263,18 +279,6 @@ class Probe:
                 return True
             self.spin_once(0.05)
         return bool(predicate())
-
-    def spin_once(self, timeout: float):
-        """Let the callbacks run, and the executor's work, for at most ``timeout`` s."""
-        if self.error is not None:
-            raise self.error
-        self._gate.release()
-        try:
-            self.executor.spin_once(timeout_sec=timeout)
-        finally:
-            self._gate.acquire()
-        if self.error is not None:
-            raise self.error
 
     def collect(self, msg_type, topic: str, qos=DEEP):
         """Subscribe and return the list that receives every message."""

@@ -85,8 +85,8 @@ def test_lockstep_runs_are_bit_identical(ros):
 
 
 def test_lockstep_without_a_controller_runs_free(ros):
-    sim = ros.start('simulator', params=dict(LOCKSTEP, lockstep_timeout=0.2))
-    # (it waits STARTUP_WAIT = 10 s for a controller before the first sample)
+    # (it waits startup_timeout for a controller before the first step)
+    sim = ros.start('simulator', params=dict(LOCKSTEP, lockstep_timeout=0.2, startup_timeout=1.0))
     probe = ros.probe()
     odom = probe.collect(Odometry, 'odom')
     assert wait_sim_time(probe, odom, 3.0, 30.0), sim.output()
@@ -166,10 +166,7 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
     assert len(received['/cmd_vel']) > 40
 
 
-@pytest.mark.parametrize('mode', [PACED_LOCKSTEP,
-                                  {'lockstep': False, 'real_time_factor': 1.0}],
-                         ids=['lockstep', 'free_running'])
-def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
+def test_impulse_while_spinning_reset_and_controller_restart(ros):
     # The probe sends cmd_vel on a wall-clock timer; simulation time can run ahead of it,
     # so a long cmd_vel_timeout keeps the spin command in force (timeouts are tested
     # elsewhere).
@@ -178,7 +175,7 @@ def test_impulse_while_spinning_reset_and_controller_restart(ros, mode):
     cmd_pub = probe.node.create_publisher(Twist, 'cmd_vel', 10)
     # Discovery can take seconds here: the command must reach the controller from the start.
     assert probe.wait_for_subscriber(cmd_pub), ctl.output()
-    sim = ros.start('simulator', params=dict(mode, torque_timeout=0.2))
+    sim = ros.start('simulator', params=dict(PACED_LOCKSTEP, torque_timeout=0.2))
     imu = probe.collect(Imu, 'imu')
     odom = probe.collect(Odometry, 'odom')
     push_pub = probe.node.create_publisher(JointState, 'disturbance_torques', 10)

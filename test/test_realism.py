@@ -251,7 +251,7 @@ def test_realistic_yaml_balances_tracks_and_is_reproducible_for_a_seed(ros):
     positions = [p for m in joints.values() for p in m.position[:2]]
     assert max(abs(p / count - round(p / count)) for p in positions) < 1e-6
     assert len({round(p / count) for p in positions}) > 1000          # they moved
-    end = max(wheel_odom)
+    end = max(wheel_odom.keys() & odom.keys())
     truth, dead_reckoned = odom[end].pose.pose.position, wheel_odom[end].pose.pose.position
     travelled = math.hypot(truth.x, truth.y)
     assert travelled > 2.0

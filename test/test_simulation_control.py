@@ -16,8 +16,9 @@
 Reset, pause and step, a start the user can rely on, and restarts, over real DDS.
 
 The simulator and the controller run as separate processes, as a user starts them.  The
-closed-loop assertions read samples by their stamps (simulation time), and the lockstep runs
-are paced at twice real time, so that the probe keeps up whatever the load.
+closed-loop assertions read samples by their stamps (simulation time) and run in lockstep,
+paced at twice real time, so that neither the closed loop nor the probe depends on the load;
+free running is tested for what it does, not for how well the robot balances in it.
 """
 
 import math
@@ -36,8 +37,8 @@ from std_srvs.srv import SetBool, Trigger
 
 NS = 1_000_000_000
 PERIOD_NS = 5_000_000
-MODES = {'lockstep': {'lockstep': True, 'real_time_factor': 2.0},
-         'free_running': {'lockstep': False, 'real_time_factor': 1.0}}
+LOCKSTEP = {'lockstep': True, 'real_time_factor': 2.0}
+"""Paced lockstep: every closed-loop assertion holds whatever the load (the probe keeps up)."""
 
 
 class Pair:
@@ -132,9 +133,8 @@ def assert_stays_put(pair, start, seconds=5.0):
     return worst_pitch, worst_distance
 
 
-@pytest.mark.parametrize('mode', sorted(MODES))
-def test_a_reset_while_driving_spinning_or_fallen_is_a_fresh_start(ros, mode):
-    pair = Pair(ros, dict(MODES[mode], disturbance_duration=0.3))
+def test_a_reset_while_driving_spinning_or_fallen_is_a_fresh_start(ros):
+    pair = Pair(ros, dict(LOCKSTEP, disturbance_duration=0.3))
     figures = {}
     for case, command in (('driving', (1.0, 0.0)), ('spinning', (0.0, math.pi))):
         pair.command = command
@@ -161,13 +161,33 @@ def test_a_reset_while_driving_spinning_or_fallen_is_a_fresh_start(ros, mode):
     v = sum(o.twist.twist.linear.x for _, o, _ in rows) / len(rows)
     w = sum(o.twist.twist.angular.z for _, o, _ in rows) / len(rows)
     assert abs(v - 0.5) < 0.025 and abs(w - 0.5) < 0.025, (v, w)
-    print(f'\n[reset, {mode}] worst pitch and distance after the reset: {figures}')
+    print(f'\n[reset, lockstep] worst pitch and distance after the reset: {figures}')
     assert 'starting afresh' in pair.ctl.output(), pair.logs()
     assert 'Traceback' not in pair.logs()
 
 
+def test_a_reset_in_real_time_returns_to_the_initial_state_and_time_runs_on(ros):
+    pair = Pair(ros, {'lockstep': False, 'real_time_factor': 1.0})
+    pair.command = (1.0, 0.5)
+    driven = pair.run_for(1.0)
+    moved = pair.odom[pair.newest()].pose.pose.position
+    assert math.hypot(moved.x, moved.y) > 0.0, pair.logs()
+    pair.command = None
+    start = pair.reset()
+    pair.run_for(0.5)
+    stamps = sorted(pair.odom)
+    assert start > driven and all(b - a == PERIOD_NS for a, b in zip(stamps, stamps[1:])), \
+        'time jumped at the reset'
+    first = pair.odom[start]
+    assert (first.twist.twist.linear.x, first.twist.twist.angular.z) == (0.0, 0.0)
+    assert first.pose.pose.orientation.z == 0.0 and first.pose.pose.orientation.w == 1.0
+    assert 'reset to the initial state' in pair.sim.output()
+    assert pair.probe.spin_until(lambda: 'starting afresh' in pair.ctl.output(), 10.0), \
+        pair.logs()
+
+
 def test_pause_stops_time_step_advances_one_period_and_resume_balances(ros):
-    pair = Pair(ros, {'initial_state.pitch': 0.02})
+    pair = Pair(ros, dict(LOCKSTEP, **{'initial_state.pitch': 0.02}))
     pair.command = (0.3, 0.0)
     pair.run_for(2.0)
     assert pair.call('pause', SetBool, SetBool.Request(data=True)).success
@@ -202,13 +222,16 @@ def test_a_tilted_start_under_load_waits_for_the_controller(ros, attempt):
         pair = Pair(ros, start=False)
         pair.ctl = ros.start('controller')
         assert pair.probe.wait_for_node('twbmr_controller'), pair.logs()
-        pair.sim = ros.start('simulator', params={'initial_state.pitch': 0.05})
-        assert pair.wait_until(3.0), pair.logs()
+        pair.sim = ros.start('simulator', params=dict(LOCKSTEP, **{'initial_state.pitch': 0.05}))
+        assert pair.wait_until(6.0), pair.logs()
     finally:
         load.kill()
         load.wait()
-    rows = pair.window(0, 3.0)
-    assert max(abs(pitch_of(imu)) for _, _, imu in rows) < 0.1, pair.logs()
+    # (on a busy machine the probe may match the simulator's publishers a little late: the
+    # window is long enough that a robot that fell lies on the ground in what it received)
+    rows = pair.window(0, 6.0)
+    assert len(rows) > 200 and max(abs(pitch_of(imu)) for _, _, imu in rows) < 0.1, \
+        (len(rows), pair.logs())
     assert 'answered the first sample' in pair.sim.output(), pair.logs()
     assert 'fell' not in pair.sim.output(), pair.logs()
     assert 'fallen' not in pair.ctl.output() and '[ERROR]' not in pair.ctl.output(), \
@@ -216,7 +239,8 @@ def test_a_tilted_start_under_load_waits_for_the_controller(ros, attempt):
 
 
 def test_start_paused_then_resume(ros):
-    pair = Pair(ros, {'start_paused': True, 'initial_state.pitch': 0.05}, running=False)
+    pair = Pair(ros, dict(LOCKSTEP, start_paused=True, **{'initial_state.pitch': 0.05}),
+                running=False)
     assert pair.probe.spin_until(lambda: 'answered the first sample' in pair.sim.output(),
                                  30.0), pair.logs()
     pair.probe.spin_for(1.0)
@@ -227,13 +251,13 @@ def test_start_paused_then_resume(ros):
 
 
 def test_a_simulator_restarted_under_a_running_controller(ros):
-    pair = Pair(ros)
+    pair = Pair(ros, LOCKSTEP)
     pair.command = (0.5, 0.0)
     pair.run_for(3.0)
     assert pair.sim.stop() == 0
     pair.odom.clear()
     pair.imu.clear()
-    pair.sim = ros.start('simulator', params={'initial_state.pitch': 0.02})
+    pair.sim = ros.start('simulator', params=dict(LOCKSTEP, **{'initial_state.pitch': 0.02}))
     pair.command = None
     assert pair.wait_until(4.0), pair.logs()
     rows = pair.window(0, 4.0)
