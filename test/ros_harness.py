@@ -39,6 +39,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+LOCKSTEP_PACE = 2.0
+"""x real time: the pace of the tests' lockstep runs.  Lockstep results do not depend on it;
+the probe's taking thread keeps up with it on a busy machine (the simulator's history of
+1000 samples is 2.5 s of wall time at this pace)."""
 TAKE_WAIT = 0.005
 """s: the longest a probe's taking thread waits for a message before it lets the test go on."""
 _DOMAINS = itertools.count((os.getpid() * 7) % 90 + 1)
@@ -280,6 +284,11 @@ class Probe:
             self.spin_once(0.05)
         return bool(predicate())
 
+    def wait_for_publishers(self, timeout: float = 30.0) -> bool:
+        """Wait until every subscription of the probe is matched by a publisher."""
+        return self.spin_until(lambda: all(entry[0].get_publisher_count() > 0
+                                           for entry in self._callbacks), timeout)
+
     def collect(self, msg_type, topic: str, qos=DEEP):
         """Subscribe and return the list that receives every message."""
         received = []
@@ -335,8 +344,8 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
 
     The simulator starts paused; the probe, the controllers (one per robot, in the robot's
     namespace) and the drive script (to the first robot, sending everything ahead) connect;
-    once the probe has the first sample, the controllers have answered it and the script is
-    acknowledged, the simulation resumes, paced at twice real time (lockstep results do not
+    once the probe has the first sample and every subscription of the probe its publisher,
+    the controllers have answered it and the script is acknowledged, the simulation resumes, paced at `LOCKSTEP_PACE` (lockstep results do not
     depend on the pace; a probe that keeps up loses nothing on a busy machine), until
     simulation time ``until_ns``.  ``extra_files`` (names in config/ or paths) are given to
     both nodes after their default parameter files (e.g. ``('realistic.yaml',)``).
@@ -350,7 +359,7 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
     """
     from nav_msgs.msg import Odometry
     from std_srvs.srv import SetBool
-    params = {'lockstep': True, 'real_time_factor': 2.0, 'start_paused': True}
+    params = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE, 'start_paused': True}
     if robots != ('',):
         params['robots'] = list(robots)
     sim = session.start('simulator', params=dict(params, **(simulator_params or {})),
@@ -380,6 +389,8 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
     assert drive.wait_exit(60.0) == 0, drive.output()
     assert probe.spin_until(lambda: 'answered the first sample' in sim.output(), 30.0), \
         sim.output() + ''.join(c.output() for c in controllers)
+    # Every subscription of the probe (the test's too) hears its publisher before time runs.
+    assert probe.wait_for_publishers(), sim.output()
     resume = probe.node.create_client(SetBool, '/twbmr_simulator/pause')
     response = probe.call(resume, SetBool.Request(data=False))
     assert response is not None and response.success, response

@@ -312,13 +312,13 @@ def other_kernels():
     return next(core for core in ('Nehalem', 'Sandybridge') if core not in cores)
 
 
-@pytest.mark.ros
-def test_with_the_blas_kernels_of_another_cpu_the_goldens_hold_to_tolerance(ros, tmp_path):
+def test_with_the_blas_kernels_of_another_cpu_the_goldens_hold_to_tolerance():
     """
     The other-CPU path, on this machine: OpenBLAS made to pick another CPU's kernels.
 
     ``OPENBLAS_CORETYPE`` selects the kernels of another x86 CPU: the fingerprint changes,
-    so the digests are not compared, and the results must still agree to the tolerance.
+    so the digests are not compared, and the sweep's results must still agree to the
+    tolerance.  (``OPENBLAS_CORETYPE=Nehalem make test`` runs every golden test so.)
     """
     core = other_kernels()
     if RECORD:
@@ -327,30 +327,17 @@ def test_with_the_blas_kernels_of_another_cpu_the_goldens_hold_to_tolerance(ros,
         pytest.skip('no x86 OpenBLAS with selectable kernels here')
     env = dict(os.environ, OPENBLAS_CORETYPE=core)
     script = ('import json, sys; sys.path.insert(0, sys.argv[1]); import test_golden as g; '
-              'print(json.dumps({"here": g.fingerprint(), "reproduce_paper": '
-              'g.paper_values(sys.argv[2]), "sweep": g.sweep_values()}))')
-    done = subprocess.run([sys.executable, '-c', script, TEST_DIR, str(tmp_path)],
-                          env=env, capture_output=True, text=True, check=True)
+              'print(json.dumps({"here": g.fingerprint(), "sweep": g.sweep_values()}))')
+    done = subprocess.run([sys.executable, '-c', script, TEST_DIR], env=env,
+                          capture_output=True, text=True, check=True)
     foreign = json.loads(done.stdout.strip().splitlines()[-1])
     here = foreign['here']
     assert here != fingerprint() and any(core in entry for entry in here['blas']), here
-    checks = {section: compare(section, foreign[section], here=here)
-              for section in ('reproduce_paper', 'sweep')}
-    previous = os.environ.get('OPENBLAS_CORETYPE')
-    os.environ['OPENBLAS_CORETYPE'] = core       # for the node processes started now
-    try:
-        checks['lockstep'] = compare('lockstep', lockstep_values(ros), here=here)
-    finally:
-        if previous is None:
-            del os.environ['OPENBLAS_CORETYPE']
-        else:
-            os.environ['OPENBLAS_CORETYPE'] = previous
-    assert set(checks.values()) == {'tolerance'}, checks
+    assert compare('sweep', foreign['sweep'], here=here) == 'tolerance'
     recorded = platform_digests(load(), fingerprint())
     if recorded is not None:
-        changed = sorted(key for section in ('reproduce_paper', 'sweep')
-                         for key, value in recorded[section].items()
-                         if foreign[section][key] != value)
+        changed = sorted(key for key, value in recorded['sweep'].items()
+                         if foreign['sweep'][key] != value)
         print(f'\n[golden] with the {core} kernels {len(changed)} of the digests differ '
               "from this platform's")
 

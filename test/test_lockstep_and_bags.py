@@ -31,7 +31,8 @@ from geometry_msgs.msg import Twist
 from helpers import pitch_of, stamp_ns, stamp_seconds
 from nav_msgs.msg import Odometry
 import pytest
-from ros_harness import BEST_EFFORT, deterministic_run, next_domain_id, RELIABLE
+from ros_harness import (BEST_EFFORT, deterministic_run, LOCKSTEP_PACE, next_domain_id,
+                         RELIABLE)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
@@ -39,8 +40,8 @@ from std_srvs.srv import SetBool, Trigger
 
 
 LOCKSTEP = {'lockstep': True, 'real_time_factor': 0.0}
-PACED_LOCKSTEP = {'lockstep': True, 'real_time_factor': 2.0}
-"""Lockstep at twice real time: the probe keeps up (its samples are the newest ones)."""
+PACED_LOCKSTEP = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE}
+"""Paced lockstep: the probe keeps up."""
 HOLD_COMMAND = {'cmd_vel_timeout': 5.0}
 NS = 1_000_000_000
 

@@ -33,7 +33,8 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_harness import BEST_EFFORT, DEEP, deterministic_run, next_domain_id, RELIABLE
+from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, next_domain_id,
+                         RELIABLE)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
@@ -291,7 +292,7 @@ def test_a_publish_orientation_false_imu_with_the_default_controller(ros):
     clock = []
     probe.subscribe(Clock, '/clock', clock.append, BEST_EFFORT)
     sim = ros.start('simulator', params={'publish_orientation': False, 'lockstep': True,
-                                         'real_time_factor': 2.0,
+                                         'real_time_factor': LOCKSTEP_PACE,
                                          'initial_state.pitch': 0.05})
     ctl = ros.start('controller')
     assert probe.spin_until(lambda: joints and max(joints) >= 3 * NS, 60.0), \

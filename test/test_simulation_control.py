@@ -17,7 +17,7 @@ Reset, pause and step, a start the user can rely on, and restarts, over real DDS
 
 The simulator and the controller run as separate processes, as a user starts them.  The
 closed-loop assertions read samples by their stamps (simulation time) and run in lockstep,
-paced at twice real time, so that neither the closed loop nor the probe depends on the load;
+paced (`LOCKSTEP_PACE`), so that neither the closed loop nor the probe depends on the load;
 free running is tested for what it does, not for how well the robot balances in it.
 """
 
@@ -30,14 +30,14 @@ from geometry_msgs.msg import Twist
 from helpers import pitch_of, stamp_ns
 from nav_msgs.msg import Odometry
 import pytest
-from ros_harness import BEST_EFFORT, DEEP, next_domain_id, RELIABLE
+from ros_harness import BEST_EFFORT, DEEP, LOCKSTEP_PACE, next_domain_id, RELIABLE
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import SetBool, Trigger
 
 NS = 1_000_000_000
 PERIOD_NS = 5_000_000
-LOCKSTEP = {'lockstep': True, 'real_time_factor': 2.0}
+LOCKSTEP = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE}
 """Paced lockstep: every closed-loop assertion holds whatever the load (the probe keeps up)."""
 
 
@@ -274,7 +274,7 @@ def test_lockstep_runs_the_same_whatever_the_start_order(ros):
         probe = ros.probe()
         odom = {}
         probe.subscribe(Odometry, 'odom', Pair._keep(odom), DEEP)
-        params = {'lockstep': True, 'real_time_factor': 2.0, 'start_paused': True,
+        params = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE, 'start_paused': True,
                   'initial_state.pitch': 0.05}
         order = [('controller', None), ('simulator', params)]
         if not controller_first:

@@ -30,7 +30,8 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import BEST_EFFORT, DEEP, deterministic_run, next_domain_id, RELIABLE
+from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, next_domain_id,
+                         RELIABLE)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
@@ -40,7 +41,7 @@ urdf_parser = pytest.importorskip('urdf_parser_py.urdf')
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 NS = 1_000_000_000
-PACED_LOCKSTEP = {'lockstep': True, 'real_time_factor': 2.0}
+PACED_LOCKSTEP = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE}
 
 
 def transform(xyz, rotation):
