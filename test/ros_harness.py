@@ -347,8 +347,9 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
     once the probe has the first sample and every subscription of the probe its publisher,
     the controllers have answered it and the script is acknowledged, the simulation resumes,
     paced at `LOCKSTEP_PACE` (lockstep results do not depend on the pace; a probe that keeps
-    up loses nothing on a busy machine), until simulation time ``until_ns``.  ``extra_files`` (names in config/ or paths) are given to
-    both nodes after their default parameter files (e.g. ``('realistic.yaml',)``).
+    up loses nothing on a busy machine), until simulation time ``until_ns``.  ``extra_files``
+    (names in config/ or paths) are given to both nodes after their default parameter files
+    (e.g. ``('realistic.yaml',)``).
 
     Returns
     -------

@@ -257,8 +257,14 @@ def test_a_simulator_restarted_under_a_running_controller(ros):
     assert pair.sim.stop() == 0
     pair.odom.clear()
     pair.imu.clear()
-    pair.sim = ros.start('simulator', params=dict(LOCKSTEP, **{'initial_state.pitch': 0.02}))
+    # Paused until the probe hears the new simulator, so that it sees the run from t = 0.
+    pair.sim = ros.start('simulator', params=dict(LOCKSTEP, start_paused=True,
+                                                  **{'initial_state.pitch': 0.02}))
     pair.command = None
+    assert pair.probe.spin_until(lambda: 'answered the first sample' in pair.sim.output(),
+                                 30.0), pair.logs()
+    assert pair.probe.wait_for_publishers(), pair.logs()
+    assert pair.call('pause', SetBool, SetBool.Request(data=False)).success
     assert pair.wait_until(4.0), pair.logs()
     rows = pair.window(0, 4.0)
     assert max(abs(pitch_of(imu)) for _, _, imu in rows) < 0.1, pair.logs()
