@@ -223,17 +223,25 @@ class Probe:
                     self._turn.notify_all()
 
     def _take(self, ready):
-        """Take every message waiting in the ready subscriptions; run their callbacks."""
+        """
+        Take every message waiting in the ready subscriptions; run their callbacks.
+
+        In the order the messages were received, whatever their topics.
+        """
+        taken = []
         for index in ready:
-            _, callback, with_info = self._callbacks[index]
             while True:
-                taken = self._wait.take_info(index)
-                if taken is None:
+                message = self._wait.take_info(index)
+                if message is None:
                     break
-                if with_info:
-                    callback(*taken)
-                else:
-                    callback(taken[0])
+                taken.append((message[1]['received_timestamp'], len(taken), index, message))
+        taken.sort()
+        for _, _, index, (msg, info) in taken:
+            _, callback, with_info = self._callbacks[index]
+            if with_info:
+                callback(msg, info)
+            else:
+                callback(msg)
 
     def spin_once(self, timeout: float):
         """Run the callbacks of what arrived, and the executor's work, for up to ``timeout`` s."""

@@ -286,16 +286,15 @@ def test_messages_frames_and_conventions(ros):
     probe = ros.probe()
     moving = Recorder(probe)
     rest = Recorder(probe, 'rest')
-    clocks, clock_at_odom, latest = [], [], [-1]
+    clocks, clock_sent, odom_sent = [], {}, {}    # stamp -> DDS source timestamp
 
-    def on_clock(msg):
+    def on_clock(msg, info):
         clocks.append(stamp_ns(msg.clock))
-        latest[0] = max(latest[0], clocks[-1])
+        clock_sent[clocks[-1]] = info['source_timestamp']
 
     probe.subscribe(Clock, '/clock', on_clock, BEST_EFFORT)
-    probe.subscribe(
-        Odometry, 'odom', lambda m: clock_at_odom.append((stamp_ns(m.header.stamp),
-                                                          latest[0])), DEEP)
+    probe.subscribe(Odometry, 'odom', lambda m, info: odom_sent.setdefault(
+        stamp_ns(m.header.stamp), info['source_timestamp']), DEEP)
     sim = start_simulator(ros, dict(MOVING, real_time_factor=0.01))
     start_simulator(ros, {'publish_clock': False}, 'rest')
     start_paced(probe, NODE, [moving])
@@ -397,13 +396,16 @@ def test_messages_frames_and_conventions(ros):
     for msg in rest.messages['joint_states']:
         assert list(msg.position[:2]) == [0.0, 0.0] and list(msg.velocity[:2]) == [0.0, 0.0]
 
-    # /clock (best effort): simulation time on the same grid, increasing, never behind.
+    # /clock (best effort): simulation time on the same grid, increasing, never behind: the
+    # /clock of an instant is published before its samples (by the DDS source timestamps;
+    # a /clock message lost on the way says nothing).
     assert len(clocks) >= 0.8 * (clocks[-1] - clocks[0]) / PERIOD_NS, len(clocks)
     assert all(b > a for a, b in zip(clocks, clocks[1:]))
     assert all(c % PERIOD_NS == 0 for c in clocks)
     assert clocks[0] <= 200_000_000
-    behind = [(stamp, clock) for stamp, clock in clock_at_odom
-              if clock >= 0 and clock < stamp - 2 * PERIOD_NS]
+    both = sorted(clock_sent.keys() & odom_sent.keys())
+    assert len(both) > 0.5 * len(odom_sent), (len(both), len(odom_sent))
+    behind = [stamp for stamp in both if clock_sent[stamp] > odom_sent[stamp]]
     assert not behind, behind[:5]
     assert_clean_stop(sim)
 
@@ -431,7 +433,9 @@ def test_zero_torque_motion_matches_core_integration(ros):
     refs = {}
     for name, (_, model, rate) in cases.items():
         samples = recorders[name].samples()
-        steps = max(round(t * rate / NS) for t in samples)
+        # (to the newest stamp of any topic: joint_states may have come a sample further)
+        steps = max(round(t * rate / NS)
+                    for t in list(samples) + recorders[name].stamps('joint_states'))
         ref = reference(Dynamics(ROBOT, model), INITIAL, steps, 1.0 / rate)
         refs[name] = ref
         errors = [sample_error(o, i, ref[round(t * rate / NS)]) for t, (o, i) in

@@ -28,6 +28,7 @@ import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
@@ -262,6 +263,32 @@ def reset_event_msg(stamp_ns: int, frame_id: str) -> Header:
 def paused_msg(paused: bool) -> Bool:
     """Return the sim_paused state."""
     return Bool(data=bool(paused))
+
+
+DIAGNOSTIC_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
+                     'error': DiagnosticStatus.ERROR}
+
+
+def diagnostics_msg(stamp_ns: int, statuses) -> DiagnosticArray:
+    """
+    Return a diagnostic_msgs/DiagnosticArray.
+
+    Parameters
+    ----------
+    stamp_ns : int
+        Its stamp (ns).
+    statuses : sequence of tuple
+        ``(name, hardware_id, level, message, values)``: ``level`` one of 'ok', 'warn',
+        'error', ``values`` a mapping of str to str.
+
+    """
+    msg = DiagnosticArray(status=[
+        DiagnosticStatus(name=name, hardware_id=hardware_id, level=DIAGNOSTIC_LEVELS[level],
+                         message=message,
+                         values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        for name, hardware_id, level, message, values in statuses])
+    msg.header.stamp = stamp_from_nanoseconds(stamp_ns)
+    return msg
 
 
 def description_msg(urdf: str) -> String:

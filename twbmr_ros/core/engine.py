@@ -1,0 +1,323 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The simulator's engine: the robots, their sensors and motors, and the schedule of samples.
+
+What the ``simulator`` node does, without ROS and without a clock, for one robot or several
+(each with its own configuration): an `Engine` holds what does not change (the
+configurations, the dynamics), an `EngineState` everything that does (each robot's
+`SimulationState`, its sensor models and random stream, the commands in force, the lockstep
+answer held, the resets asked for, pause and step).  Every method returns a new state.
+
+The schedule, in physics steps of ``1 / physics_rate``:
+
+* a *sample* every ``steps_per_imu`` steps (the IMU's own rate): `sample` measures it, and
+  every ``steps_per_publish`` steps (a *publish period*) odom, joint_states and the wheel
+  odometry come with it, late by ``sensor_delay`` publish periods;
+* the answer rule of lockstep: the torques answering the sample at step k are held
+  (`take_torques`) and act from step k + 1 (`integrate`); in real time a command acts from
+  the step the caller says (the first one after it arrived);
+* resets (`request_reset`) and pause and step (`pause`, `request_step`, `begin_period`) act
+  at publish periods.
+
+The node only paces this against the wall clock and publishes what `sample` returns; the
+in-process loops (`twbmr_ros.core.loops.closed_loop`) call the same methods.  For N robots at
+once (``xp = ARRAY``, exact sensors) the engine holds one robot whose fields are arrays.
+"""
+
+from typing import NamedTuple, Optional, Sequence, Tuple
+
+from .physics.model import Dynamics
+from .physics.sensing import initial_sensor_state, robot_generators, sample_imu, sample_wheels
+from .physics.simulation import (initial_simulation, physics_step, sensor_reading,
+                                 SimulationState, SimulatorConfig, TimedInput)
+from .xp import SCALAR
+
+
+class RobotState(NamedTuple):
+    """One robot's part of an `EngineState`."""
+
+    sim: SimulationState
+    """The mechanics and the motors."""
+    sensing: object
+    """The sensor models' `SensorState` (with the robot's random stream); None for exact
+    sensors read in-process."""
+    command: TimedInput = TimedInput()
+    """The motor command in force."""
+    answer: Optional[tuple] = None
+    """``(torques, stamp [ns])``: the newest lockstep answer, held until its step."""
+    answered_ns: int = -1
+    """Stamp of the newest torque command taken (ns)."""
+    disturbance: TimedInput = TimedInput()
+    """The disturbance torques in force."""
+    reading: Optional[tuple] = None
+    """``(step, ImuMeasured, WheelMeasured)`` of the last sample measured."""
+    saturation: Tuple[int, int] = (0, 0)
+    """Physics steps with a saturated motor, and all physics steps (motor model on)."""
+
+
+class EngineState(NamedTuple):
+    """Everything that changes while the engine runs; start from `Engine.start`."""
+
+    step: int
+    """Physics steps since the start: simulation time is ``step / physics_rate``."""
+    robots: Tuple[RobotState, ...]
+    """Each robot, in the order of `Engine.robots`."""
+    resets: frozenset = frozenset()
+    """Indices of the robots to put back to their initial state at the next publish period."""
+    paused: bool = False
+    """Paused: `begin_period` holds the simulation at publish periods."""
+    steps_requested: int = 0
+    """Publish periods asked for by `request_step` while paused, since the start."""
+    steps_done: int = 0
+    """Those of them done."""
+    stepping: bool = False
+    """The publish period under way is a requested step."""
+
+
+class Sample(NamedTuple):
+    """What the simulator publishes at one sample, as core values."""
+
+    step: int
+    """Physics step of the sample."""
+    full: bool
+    """A publish period: odom, joint_states, wheel_odom and /tf come with the imu."""
+    imu: Tuple[object, ...]
+    """Per robot the `ImuMeasured` due now (its ``step`` is its stamp; older with
+    ``sensor_delay``)."""
+    wheels: Tuple[object, ...]
+    """Per robot the `WheelMeasured` due now (its ``truth`` is the exact reading of odom and
+    /tf); published where ``full``."""
+    reset: Tuple[bool, ...]
+    """Per robot: put back to its initial state at this sample."""
+
+
+class Engine:
+    """
+    The fixed part of a simulation: the global configuration and each robot's.
+
+    Parameters
+    ----------
+    config : SimulatorConfig
+        The global settings (rates, lockstep, ``start_paused``, the noise seed).
+    robots : sequence of (str, SimulatorConfig)
+        Each robot's name and configuration (`robot_configs`).
+    xp : ScalarMath or ArrayMath
+        `SCALAR` for robots of floats; `ARRAY` for one robot whose fields are arrays of
+        shape (N,) (exact sensors only, read by the caller from the state).
+    coefficients : sequence, optional
+        The model constants of each robot (default from its configuration); stacked arrays
+        for `ARRAY`.
+
+    """
+
+    def __init__(self, config: SimulatorConfig, robots: Sequence[Tuple[str, SimulatorConfig]],
+                 xp=SCALAR, coefficients: Optional[Sequence] = None):
+        self.config = config
+        self.names = tuple(name for name, _ in robots)
+        self.configs = tuple(robot for _, robot in robots)
+        self.xp = xp
+        self.dynamics = tuple(Dynamics(c.robot, c.model) for c in self.configs) \
+            if xp is SCALAR else ()
+        self.coefficients = tuple(coefficients) if coefficients is not None else tuple(
+            d.co for d in self.dynamics)
+        self.limits = tuple(c.step_limits for c in self.configs)
+        self.steps_per_imu = config.steps_per_imu
+        self.steps_per_publish = config.steps_per_publish
+        self.steps_per_clock = config.steps_per_clock
+        self.lockstep = config.lockstep
+
+    def reconfigured(self, robots: Sequence[Tuple[str, SimulatorConfig]],
+                     config: Optional[SimulatorConfig] = None) -> 'Engine':
+        """Return the engine with new configurations (call it at a publish period)."""
+        return Engine(self.config if config is None else config, robots, self.xp)
+
+    # ---- start and reset -------------------------------------------------------------
+    def start(self, initial: Optional[Sequence[SimulationState]] = None,
+              sensors: bool = True) -> EngineState:
+        """
+        Return the state at step 0 (paused with ``start_paused``).
+
+        ``initial`` gives each robot's `SimulationState` (default its configured initial
+        state); ``sensors`` False leaves the sensor models out (exact sensors read from the
+        state in-process).
+        """
+        generators = robot_generators(self.config.sensors.noise_seed, len(self.configs))
+        robots = tuple(
+            RobotState(sim=initial_simulation(c) if initial is None else initial[i],
+                       sensing=self._initial_sensing(c, rng) if sensors else None)
+            for i, (c, rng) in enumerate(zip(self.configs, generators)))
+        return EngineState(step=0, robots=robots, paused=self.config.start_paused)
+
+    def _initial_sensing(self, config: SimulatorConfig, rng):
+        start = config.start
+        return initial_sensor_state(config.sensors, rng, config.imu_per_publish,
+                                    (start.x, start.y, start.yaw))
+
+    def request_reset(self, state: EngineState, indices=None) -> EngineState:
+        """Ask for robots (default all) to be put back at the next publish period."""
+        indices = range(len(self.configs)) if indices is None else indices
+        return state._replace(resets=state.resets | frozenset(indices))
+
+    def _reset(self, state: EngineState) -> Tuple[EngineState, Tuple[bool, ...]]:
+        """Put the robots asked for back to their initial state, at ``state.step``."""
+        if not state.resets:
+            return state, (False,) * len(state.robots)
+        robots, done = [], []
+        for i, robot in enumerate(state.robots):
+            if i in state.resets:
+                config = self.configs[i]
+                sensing = robot.sensing
+                if sensing is not None:
+                    sensing = self._initial_sensing(config, sensing.rng)
+                robot = RobotState(sim=initial_simulation(config, state.step),
+                                   sensing=sensing, answered_ns=robot.answered_ns,
+                                   saturation=robot.saturation)
+            robots.append(robot)
+            done.append(i in state.resets)
+        return state._replace(robots=tuple(robots), resets=frozenset()), tuple(done)
+
+    # ---- pause and step --------------------------------------------------------------
+    def pause(self, state: EngineState, paused: bool) -> EngineState:
+        """Pause or resume (a resume forgets the steps asked for and not done)."""
+        if paused:
+            return state._replace(paused=True)
+        return state._replace(paused=False, steps_requested=state.steps_done)
+
+    def request_step(self, state: EngineState) -> Tuple[EngineState, int]:
+        """Ask for one publish period while paused; return the state and its number."""
+        requested = state.steps_requested + 1
+        return state._replace(steps_requested=requested), requested
+
+    def begin_period(self, state: EngineState) -> EngineState:
+        """At a publish period: count the step just done, grant the next one asked for."""
+        done = state.steps_done + (1 if state.stepping else 0)
+        stepping = state.paused and state.steps_requested > done
+        return state._replace(steps_done=done, stepping=stepping)
+
+    def held(self, state: EngineState) -> bool:
+        """Whether the simulation waits here: paused at a publish period, no step granted."""
+        return (state.paused and not state.stepping
+                and state.step % self.steps_per_publish == 0)
+
+    # ---- commands --------------------------------------------------------------------
+    def take_torques(self, state: EngineState, index: int, torques, stamp_ns: int,
+                     from_step: int) -> EngineState:
+        """
+        Take a torque command for robot ``index``, stamped with the sample it answers.
+
+        In lockstep it is held (the newest answer wins; an older one comes too late) and acts
+        from the step after its sample (`integrate`); otherwise it is in force from
+        ``from_step``.
+        """
+        robot = state.robots[index]
+        robot = robot._replace(answered_ns=max(robot.answered_ns, stamp_ns))
+        if self.lockstep:
+            if robot.answer is None or stamp_ns >= robot.answer[1]:
+                robot = robot._replace(answer=(torques, stamp_ns))
+        else:
+            robot = robot._replace(command=TimedInput(torques, from_step))
+        return self._with_robot(state, index, robot)
+
+    def take_disturbance(self, state: EngineState, index: int, torques,
+                         from_step: int) -> EngineState:
+        """Put disturbance torques on robot ``index`` from ``from_step``."""
+        robot = state.robots[index]._replace(disturbance=TimedInput(torques, from_step))
+        return self._with_robot(state, index, robot)
+
+    def waiting(self, state: EngineState, index: int) -> bool:
+        """Whether robot ``index`` has not yet answered the imu sample published last."""
+        robot = state.robots[index]
+        if robot.reading is None:
+            return True
+        return robot.answered_ns < self.config.step_nanoseconds(robot.reading[1].step)
+
+    @staticmethod
+    def _with_robot(state: EngineState, index: int, robot: RobotState) -> EngineState:
+        robots = state.robots
+        return state._replace(robots=robots[:index] + (robot,) + robots[index + 1:])
+
+    # ---- time ------------------------------------------------------------------------
+    def integrate(self, state: EngineState, count: int = 1) -> EngineState:
+        """
+        Take ``count`` physics steps of every robot (pure: a new state).
+
+        The lockstep answer rule is applied here, once: after the step that starts at a
+        sample, the held answer to it is in force.
+        """
+        step, end = state.step, state.step + count
+        robots = []
+        for robot, co, limits in zip(state.robots, self.coefficients, self.limits):
+            sim, command, answer = robot.sim, robot.command, robot.answer
+            disturbance, saturation = robot.disturbance, robot.saturation
+            motor = limits.motor.enabled
+            for k in range(step, end):
+                sim = physics_step(co, limits, sim, command, disturbance, self.xp)
+                if motor:
+                    saturated, steps = saturation
+                    saturation = (saturated + bool(sim.saturated[0] or sim.saturated[1]),
+                                  steps + 1)
+                if answer is not None and k % self.steps_per_imu == 0:
+                    command, answer = TimedInput(answer[0], k + 1), None
+            robots.append(robot._replace(sim=sim, command=command, answer=answer,
+                                         saturation=saturation))
+        return state._replace(step=end, robots=tuple(robots))
+
+    def clock_due(self, step: int) -> bool:
+        """Whether /clock is published at ``step``."""
+        return step % self.steps_per_clock == 0
+
+    def sample(self, state: EngineState) -> Tuple[EngineState, Sample]:
+        """
+        Measure the sample at ``state.step`` (an IMU sample step); return it.
+
+        At a publish period the resets asked for are done first (the sample is then that of
+        the initial state) and the wheel sensors are measured too.  A sample measured
+        already (paused) is returned again unchanged.
+        """
+        step = state.step
+        full = step % self.steps_per_publish == 0
+        reset = (False,) * len(state.robots)
+        if full:
+            state, reset = self._reset(state)
+        robots = []
+        for robot, config, dynamics in zip(state.robots, self.configs, self.dynamics):
+            if robot.reading is None or robot.reading[0] != step:
+                robot = self._measure(robot, config, dynamics, step, full)
+            robots.append(robot)
+        state = state._replace(robots=tuple(robots))
+        return state, Sample(step=step, full=full, imu=tuple(r.reading[1] for r in robots),
+                             wheels=tuple(r.reading[2] for r in robots), reset=reset)
+
+    @staticmethod
+    def _measure(robot: RobotState, config: SimulatorConfig, dynamics: Dynamics, step: int,
+                 full: bool) -> RobotState:
+        reading = sensor_reading(dynamics, robot.sim)
+        sensing, imu = sample_imu(config.sensors, robot.sensing, reading, step,
+                                  config.steps_per_imu / config.physics_rate)
+        wheels = robot.reading[2] if robot.reading is not None else None
+        if full:
+            sensing, wheels = sample_wheels(config.sensors, config.robot, sensing, reading,
+                                            step, 1.0 / config.publish_rate)
+        return robot._replace(sensing=sensing, reading=(step, imu, wheels))
+
+    def last_sample(self, state: EngineState) -> Sample:
+        """Return the sample measured last (to publish it again)."""
+        robots = state.robots
+        step = robots[0].reading[0]
+        return Sample(step=step, full=step % self.steps_per_publish == 0,
+                      imu=tuple(r.reading[1] for r in robots),
+                      wheels=tuple(r.reading[2] for r in robots),
+                      reset=(False,) * len(robots))
