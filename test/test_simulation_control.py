@@ -24,6 +24,7 @@ free running is tested for what it does, not for how well the robot balances in 
 import math
 import subprocess
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
@@ -50,6 +51,7 @@ class Pair:
         self.probe = ros.probe()
         node = self.probe.node
         self.odom, self.imu, self.clock = {}, {}, []
+        self.since_ns = 0                   # samples published before this wall time are dropped
         self.probe.subscribe(Odometry, 'odom', self._keep(self.odom), DEEP)
         self.probe.subscribe(Imu, 'imu', self._keep(self.imu), DEEP)
         self.probe.subscribe(Clock, '/clock', lambda m: self.clock.append(stamp_ns(m.clock)),
@@ -68,9 +70,11 @@ class Pair:
             assert self.probe.wait_for_subscriber(self.push_pub), self.logs()
             assert not running or self.wait_until(0.5), self.logs()
 
-    @staticmethod
-    def _keep(store):
-        return lambda msg: store.__setitem__(stamp_ns(msg.header.stamp), msg)
+    def _keep(self, store):
+        def keep(msg, info):
+            if info['source_timestamp'] >= self.since_ns:
+                store[stamp_ns(msg.header.stamp)] = msg
+        return keep
 
     def _send(self):
         if self.command is not None:
@@ -255,6 +259,9 @@ def test_a_simulator_restarted_under_a_running_controller(ros):
     pair.command = (0.5, 0.0)
     pair.run_for(3.0)
     assert pair.sim.stop() == 0
+    # What the old simulator sent may still wait in the probe's readers: drop it by when it
+    # was sent, not by when the probe takes it.
+    pair.since_ns = time.time_ns()
     pair.odom.clear()
     pair.imu.clear()
     # Paused until the probe hears the new simulator, so that it sees the run from t = 0.
@@ -279,7 +286,8 @@ def test_lockstep_runs_the_same_whatever_the_start_order(ros):
         ros.domain_id = next_domain_id()      # a fresh graph for each run
         probe = ros.probe()
         odom = {}
-        probe.subscribe(Odometry, 'odom', Pair._keep(odom), DEEP)
+        probe.subscribe(Odometry, 'odom', lambda m: odom.__setitem__(stamp_ns(m.header.stamp), m),
+                        DEEP)
         params = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE, 'start_paused': True,
                   'initial_state.pitch': 0.05}
         order = [('controller', None), ('simulator', params)]

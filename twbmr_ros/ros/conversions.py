@@ -36,9 +36,10 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header, String
 
 from .cdr import CdrError, CdrReader, Template
+from ..core.control.controller import ImuSample, OdometrySample, WheelRatesSample
 from ..core.physics.sensing import (ANGULAR_VELOCITY_VARIANCE, LINEAR_ACCELERATION_VARIANCE,
                                     ORIENTATION_VARIANCE, POSE_VARIANCE, TWIST_VARIANCE)
-from ..core.physics.sensors import ImuMeasurement, InvalidImuError, measurement_from_imu
+from ..core.physics.sensors import InvalidImuError
 from ..core.physics.simulation import Frames, SensorReading
 
 LEFT_WHEEL_JOINT = 'left_wheel_joint'
@@ -305,28 +306,6 @@ def _reader(data, what: str) -> CdrReader:
         raise MalformedMessageError(f'{what}: {err}') from None
 
 
-class ImuSample(NamedTuple):
-    """One imu message as core values."""
-
-    stamp_ns: int
-    """Header stamp (ns)."""
-    frame_id: str
-    """Header frame id."""
-    orientation: Tuple[float, float, float, float]
-    """Quaternion (x, y, z, w)."""
-    orientation_known: bool
-    """False where orientation_covariance[0] is -1 (REP 145: no orientation estimate)."""
-    angular_velocity: Tuple[float, float, float]
-    """Body rates (rad/s)."""
-    linear_acceleration: Tuple[float, float, float]
-    """Specific force (m/s^2)."""
-
-    @property
-    def measurement(self) -> ImuMeasurement:
-        """Return pitch, pitch rate and yaw rate from the orientation and the rates."""
-        return measurement_from_imu(self.orientation, self.angular_velocity)
-
-
 def imu_sample(data) -> ImuSample:
     """
     Read a serialized sensor_msgs/Imu.
@@ -357,19 +336,6 @@ def imu_sample(data) -> ImuSample:
         except InvalidImuError as err:
             raise MalformedMessageError(f'imu: {err}') from None
     return sample
-
-
-class OdometrySample(NamedTuple):
-    """One odom message as core values."""
-
-    stamp_ns: int
-    """Header stamp (ns)."""
-    position: Tuple[float, float]
-    """(x, y) in the odom frame (m)."""
-    velocity: float
-    """twist.linear.x (m/s)."""
-    yaw_rate: float
-    """twist.angular.z (rad/s)."""
 
 
 def odometry_sample(data) -> OdometrySample:
@@ -490,6 +456,28 @@ def wheel_torques_sample(data, what: str = 'wheel_torques') -> Tuple[int, Tuple[
     return sample.stamp_ns, wheel_efforts(sample.names, sample.efforts, what)
 
 
+def reset_event_stamp(data) -> int:
+    """
+    Read a serialized sim_reset event (std_msgs/Header): the stamp from which it holds (ns).
+
+    Raises
+    ------
+    MalformedMessageError
+        Bytes that are not a Header.
+
+    """
+    reader = _reader(data, 'sim_reset')
+    try:
+        return reader.header()[0]
+    except CdrError as err:
+        raise MalformedMessageError(f'sim_reset: {err}') from None
+
+
+def paused_state(data) -> bool:
+    """Read a serialized sim_paused (std_msgs/Bool); a malformed one reads as False."""
+    return bool(data[4]) if len(data) > 4 else False
+
+
 def twist_command(data, stamped: bool) -> Tuple[Optional[int], float, float]:
     """
     Read a serialized cmd_vel: ``(stamp [ns] or None, linear.x [m/s], angular.z [rad/s])``.
@@ -520,15 +508,6 @@ def twist_command(data, stamped: bool) -> Tuple[Optional[int], float, float]:
         raise NonFiniteValueError(
             f'cmd_vel: linear.x = {v} and angular.z = {w} must both be finite')
     return stamp_ns, float(v), float(w)
-
-
-class WheelRatesSample(NamedTuple):
-    """The wheel encoders of one joint_states message."""
-
-    stamp_ns: int
-    """Header stamp (ns)."""
-    velocities: Tuple[float, float]
-    """``(left, right)`` wheel rates (rad/s)."""
 
 
 def wheel_rates_sample(data) -> WheelRatesSample:
