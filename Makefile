@@ -17,7 +17,7 @@ build:
 # Every test that asserts closed-loop behaviour runs in lockstep or on simulation time, so
 # the suite needs no reruns: a failure is a failure.
 test:
-	$(WITH_ROS) python3 -m pytest -p no:cacheprovider test $(PYTEST_ARGS)
+	$(WITH_ROS) tools/run_tests.sh test $(PYTEST_ARGS)
 
 demo:
 	$(WITH_ROS) python3 -m twbmr_ros.apps.demo --output $(DEMO_OUTPUT) $(if $(CONFIG),--config $(CONFIG))

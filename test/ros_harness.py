@@ -45,7 +45,21 @@ the probe's taking thread keeps up with it on a busy machine (the simulator's hi
 1000 samples is 2.5 s of wall time at this pace)."""
 TAKE_WAIT = 0.005
 """s: the longest a probe's taking thread waits for a message before it lets the test go on."""
-_DOMAINS = itertools.count((os.getpid() * 7) % 90 + 1)
+DOMAINS_PER_TEST = 5
+"""The most ROS domains one test uses (the benchmark's groups run in domain d .. d + 4)."""
+
+
+def _domain_block() -> range:
+    """Return this pytest process's ROS domains: all of 1..225, or one slice per xdist worker."""
+    workers = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    worker = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
+    size = 225 // max(workers, 1)
+    first = 1 + size * (worker % max(workers, 1))
+    return range(first, first + size - DOMAINS_PER_TEST + 1)
+
+
+_BLOCK = _domain_block()
+_DOMAINS = itertools.count(os.getpid() * 7)
 
 
 def package_prefix() -> str:
@@ -68,8 +82,12 @@ def executable(name: str) -> str:
 
 
 def next_domain_id() -> int:
-    """Return a domain id for one test (1..101), different for each call in this process."""
-    return (next(_DOMAINS) - 1) % 101 + 1
+    """
+    Return a domain id for one test, different for each call and from other xdist workers.
+
+    Domains d .. d + DOMAINS_PER_TEST - 1 are the test's own.
+    """
+    return _BLOCK[next(_DOMAINS) * DOMAINS_PER_TEST % len(_BLOCK)]
 
 
 def ros_env(domain_id: int) -> dict:

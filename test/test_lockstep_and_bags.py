@@ -98,7 +98,9 @@ def test_lockstep_without_a_controller_runs_free(ros):
 def test_bag_of_a_closed_loop_run(ros, tmp_path):
     rosbags = pytest.importorskip('rosbags.highlevel')
     from rosbags.typesys import get_typestore, Stores
-    sim = ros.start('simulator')
+    # In lockstep (at real time, no faster), so that a busy machine cannot make the
+    # controller skip samples: every count below is then a count of the recorder's.
+    sim = ros.start('simulator', params={'lockstep': True, 'real_time_factor': 1.0})
     ctl = ros.start('controller')
     probe = ros.probe()
     odom = probe.collect(Odometry, 'odom')

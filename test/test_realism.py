@@ -38,6 +38,9 @@ from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, ne
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
+from twbmr_ros.apps.drive import stamped_script
+from twbmr_ros.apps.params_file import node_configs
+from twbmr_ros.core.loops.closed_loop import run_nodes
 from twbmr_ros.core.physics.actuators import envelope, MotorConfig
 
 NS = 1_000_000_000
@@ -191,15 +194,18 @@ def test_bad_estimator_parameters_are_refused_at_start(ros, name, value):
     assert name in ctl.output() and 'Traceback' not in ctl.output(), ctl.output()
 
 
-def figures(odom, joints):
-    """Pitch RMS standing still, speed and yaw-rate tracking errors, worst pitch."""
-    pitch = {s: dict(zip(m.name, m.position))['body_pitch_joint'] for s, m in joints.items()}
+def figures(pitch, twist):
+    """
+    Pitch RMS standing still, speed and yaw-rate tracking errors, worst pitch.
+
+    ``pitch``: {stamp: body pitch (rad)} of joint_states; ``twist``: {stamp: (v, w)} of odom.
+    """
     still = [p for s, p in pitch.items() if 1 * NS <= s <= 3 * NS]
 
     def mean_error(t0, t1, v, w):
-        rows = [m.twist.twist for s, m in odom.items() if t0 <= s <= t1]
-        return (abs(statistics.fmean(r.linear.x for r in rows) - v),
-                abs(statistics.fmean(r.angular.z for r in rows) - w))
+        rows = [r for s, r in twist.items() if t0 <= s <= t1]
+        return (abs(statistics.fmean(r[0] for r in rows) - v),
+                abs(statistics.fmean(r[1] for r in rows) - w))
 
     speed_error, _ = mean_error(5 * NS, 7 * NS, 0.5, 0.0)
     turn_speed_error, yaw_error = mean_error(9 * NS, 10 * NS, 0.5, 0.5)
@@ -211,11 +217,12 @@ def figures(odom, joints):
 def realistic_run(ros, seed=None, files=('realistic.yaml',)):
     ros.domain_id = next_domain_id()
     probe = ros.probe()
-    joints, imu, wheel_odom, diagnostics = {}, {}, {}, []
+    joints, imu, wheel_odom, torques, diagnostics = {}, {}, {}, {}, []
     probe.subscribe(DiagnosticArray, '/diagnostics', diagnostics.append, DEEP)
     probe.subscribe(JointState, 'joint_states', keep(joints), DEEP)
     probe.subscribe(Imu, 'imu', keep(imu), DEEP)
     probe.subscribe(Odometry, 'wheel_odom', keep(wheel_odom), DEEP)
+    probe.subscribe(JointState, 'wheel_torques', keep(torques), DEEP)
     params = {} if seed is None else {'noise_seed': seed}
     odom = deterministic_run(ros, probe, END_NS, simulator_params=params, script=SCRIPT,
                              extra_files=files)
@@ -223,27 +230,74 @@ def realistic_run(ros, seed=None, files=('realistic.yaml',)):
         assert probe.spin_until(lambda: saturation(diagnostics, 'motor_saturated_share_total')
                                 is not None, 10.0)
         assert saturation(diagnostics, 'motor_saturated_share_total') == 0.0
-    return odom, joints, imu, wheel_odom
+    return odom, joints, imu, wheel_odom, torques
+
+
+def in_process_run(seed=None, files=('realistic.yaml',)):
+    """
+    Run the same in one process: the engine and the controller core (`run_nodes`).
+
+    Returns ``{stamp: (x, y, v, w)}`` of odom, ``{stamp: pitch}`` of joint_states and
+    ``{stamp: (T_L, T_R)}`` of wheel_torques, up to `END_NS`.
+    """
+    engine, controllers = node_configs(files, simulator=dict(
+        {'lockstep': True}, **({} if seed is None else {'noise_seed': seed})))
+    start_at, steps = drive_steps(SCRIPT)
+    commands = [(stamp, v, w) for stamp, _, v, w in
+                stamped_script(steps, int(round(start_at * NS)), int(round(NS / 20.0)))]
+    odom, pitch, torques = {}, {}, {}
+
+    def observe(record):
+        stamp = engine.config.step_nanoseconds
+        if record.sample.full:
+            wheels = record.sample.wheels[0]
+            truth = wheels.truth
+            odom[stamp(wheels.step)] = (*truth.position, truth.velocity, truth.yaw_rate)
+            pitch[stamp(wheels.step)] = wheels.pitch
+        for answer_ns, answer in record.answers[0]:
+            torques[answer_ns] = tuple(answer)
+
+    # (0.1 s more: odom comes sensor_delay publish periods after its stamp)
+    end_step = (END_NS + NS // 10) * int(engine.config.physics_rate) // NS
+    run_nodes(engine, controllers, end_step, commands, observe)
+    return ({s: v for s, v in odom.items() if s <= END_NS},
+            {s: v for s, v in pitch.items() if s <= END_NS},
+            {s: v for s, v in torques.items() if s <= END_NS})
+
+
+def drive_steps(script):
+    """Return ``(start_at [s], steps)`` of the drive arguments in ``script``."""
+    args = list(script)
+    start_at = float(args[args.index('--start-at') + 1])
+    steps = [(float(args[i + 1]), float(args[i + 2]), float(args[i + 3]), f'step {n}')
+             for n, i in enumerate(i for i, a in enumerate(args) if a == '--step')]
+    return start_at, tuple(steps)
 
 
 def test_realistic_yaml_balances_tracks_and_is_reproducible_for_a_seed(ros):
-    odom, joints, imu, wheel_odom = realistic_run(ros)
-    again = realistic_run(ros)[0]
-    other_seed = realistic_run(ros, seed=2)[0]
-    exact_odom, exact_joints, _, _ = realistic_run(ros, files=())
-
-    def rows(run):
-        return {s: (m.pose.pose.position.x, m.pose.pose.position.y, m.twist.twist.linear.x)
-                for s, m in run.items()}
-
+    odom, joints, imu, wheel_odom, torques = realistic_run(ros)
+    pitch = {s: dict(zip(m.name, m.position))['body_pitch_joint'] for s, m in joints.items()}
+    twist = {s: (m.twist.twist.linear.x, m.twist.twist.angular.z) for s, m in odom.items()}
     assert len(odom) == END_NS // PERIOD_NS + 1
-    assert rows(odom) == rows(again)                   # same seed: bit-identical
-    assert rows(odom) != rows(other_seed)              # another seed: other noise
-    real, exact = figures(odom, joints), figures(exact_odom, exact_joints)
-    print(f'\n[realistic.yaml, lockstep] {real}\n[exact sensors, same script] {exact}')
+    # One engine: the two nodes over DDS are the in-process loop, bit for bit (states and
+    # torques), noise, delay, IMU, estimator and motors included.
+    in_process, in_process_pitch, in_process_torques = in_process_run()
+    assert {s: (m.pose.pose.position.x, m.pose.pose.position.y) + twist[s]
+            for s, m in odom.items()} == in_process
+    assert pitch == in_process_pitch
+    sent = {s: (m.effort[0], m.effort[1]) for s, m in torques.items() if s <= END_NS}
+    assert len(sent) > 0.99 * len(in_process_torques) and \
+        sent == {s: t for s, t in in_process_torques.items() if s in sent}
+    # Same seed: the same bytes again; another seed: other noise; exact sensors: other runs.
+    assert in_process_run() == (in_process, in_process_pitch, in_process_torques)
+    assert in_process_run(seed=2)[0] != in_process
+    exact, exact_pitch, _ = in_process_run(files=())
+    real = figures(pitch, twist)
+    exact_figures = figures(exact_pitch, {s: r[2:] for s, r in exact.items()})
+    print(f'\n[realistic.yaml, lockstep] {real}\n[exact sensors, same script] {exact_figures}')
     assert real['worst_pitch'] < 0.3 and real['speed_error'] < 0.025
     assert real['yaw_rate_error'] < 0.025 and real['pitch_rms_still_mrad'] < 20.0
-    assert exact['worst_pitch'] < 0.3 and exact['speed_error'] < 0.01
+    assert exact_figures['worst_pitch'] < 0.3 and exact_figures['speed_error'] < 0.01
     # An IMU without orientation (REP 145), encoders counting whole counts, the motors'
     # torque in effort, wheel odometry that drifts with its radius error and knows it.
     last = imu[max(imu)]

@@ -135,6 +135,33 @@ def command_at(steps, elapsed):
     return None
 
 
+STOPS = 5
+"""Zero commands sent after the script (a lost one does not leave the robot driving)."""
+
+
+def stamped_script(steps, start_ns: int, period_ns: int) -> tuple:
+    """
+    Return every command of a script on its grid of stamps, as ``--lookahead`` sends them.
+
+    Returns
+    -------
+    tuple
+        ``((stamp [ns], index, v [m/s], w [rad/s]), ...)`` every ``period_ns`` from
+        ``start_ns``; after the last step `STOPS` stops with index None.
+
+    """
+    commands, stamp_ns, stops = [], start_ns, 0
+    while stops < STOPS:
+        step = command_at(steps, (stamp_ns - start_ns) * 1e-9)
+        if step is None:
+            commands.append((stamp_ns, None, 0.0, 0.0))
+            stops += 1
+        else:
+            commands.append((stamp_ns, step[0], step[2], step[3]))
+        stamp_ns += period_ns
+    return tuple(commands)
+
+
 class DriveNode(Node):
     """Publish the scripted commands on cmd_vel, following the node clock."""
 
@@ -147,11 +174,11 @@ class DriveNode(Node):
         self._quiet = quiet
         self._start_ns = None
         self._current = None
-        self._stops_left = 5
+        self._stops_left = STOPS
         self._start_at = start_at
         self._lookahead_ns = int(round(lookahead * 1e9))
         self._period_ns = int(round(1e9 / rate))
-        self._next_ns = None            # stamp of the next command to send (lookahead mode)
+        self._ahead = None              # the commands not yet sent (lookahead mode)
         self.done = False
         msg_type = TwistStamped if stamped else Twist
         self._pub = self.create_publisher(msg_type, 'cmd_vel',
@@ -186,39 +213,40 @@ class DriveNode(Node):
                         f'{self._start_at} s: the script starts late')
             else:
                 self._start_ns = now_ns
-            self._next_ns = self._start_ns
             self.get_logger().info(f'a {len(self._steps)}-step drive script starts at '
                                    f't = {self._start_ns * 1e-9:.3f} s')
         if self._lookahead_ns > 0:
             # Stamped commands sent ahead of their time, on a fixed grid of stamps: the
             # controller applies each from its stamp, whenever it arrived.
-            while self._next_ns <= now_ns + self._lookahead_ns and not self.done:
-                self._publish_at(self._next_ns)
-                self._next_ns += self._period_ns
+            if self._ahead is None:
+                self._ahead = list(stamped_script(self._steps, self._start_ns,
+                                                  self._period_ns))
+            while self._ahead and self._ahead[0][0] <= now_ns + self._lookahead_ns:
+                self._publish(*self._ahead.pop(0))
         elif now_ns >= self._start_ns:
-            self._publish_at(now_ns)
+            step = command_at(self._steps, (now_ns - self._start_ns) * 1e-9)
+            self._publish(now_ns, *((None, 0.0, 0.0) if step is None
+                                    else (step[0], step[2], step[3])))
 
-    def _publish_at(self, stamp_ns):
-        elapsed = (stamp_ns - self._start_ns) * 1e-9
-        step = command_at(self._steps, elapsed)
-        if step is None:
-            self._send(0.0, 0.0, stamp_ns)
+    def _publish(self, stamp_ns, index, linear, angular):
+        """Send one command of the script (``index`` None: a stop after its end)."""
+        self._send(linear, angular, stamp_ns)
+        if index is None:
             self._stops_left -= 1
             if self._stops_left <= 0 and not self.done:
                 if not self._pub.wait_for_all_acked(Duration(seconds=ACK_WAIT)):
                     self.get_logger().warning('not every command was acknowledged by the '
                                               f'subscribers within {ACK_WAIT:g} s')
                 self.done = True
-                self.get_logger().info(f'drive script finished after {elapsed:.2f} s')
-            return
-        index, duration, linear, angular, label = step
-        if index != self._current:
+                self.get_logger().info('drive script finished after '
+                                       f'{(stamp_ns - self._start_ns) * 1e-9:.2f} s')
+        elif index != self._current:
             self._current = index
+            duration, _, _, label = self._steps[index]
             if not self._quiet:
                 self.get_logger().info(
                     f'[{index + 1}/{len(self._steps)}] {label}: v = {linear:+.3f} m/s, '
                     f'w = {angular:+.3f} rad/s for {duration:g} s')
-        self._send(linear, angular, stamp_ns)
 
 
 def build_parser():

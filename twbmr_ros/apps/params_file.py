@@ -120,3 +120,58 @@ def load_robot(path: str) -> RobotParams:
     if not values:
         raise ConfigFileError(f'{path} has no robot.* entries under ros__parameters')
     return robot_params_from_mapping(values)
+
+
+NODE_FILES = {'simulator': ('robot.yaml', 'simulator.yaml'),
+              'controller': ('robot.yaml', 'controller.yaml')}
+"""The parameter files each node is started with (README: Running the nodes)."""
+
+
+def node_parameters(node: str, files=(), overrides=None) -> dict:
+    """
+    Return the parameters that ``node`` ('simulator' or 'controller') sees, by name.
+
+    As the README starts it: its own files, then ``files`` (names in config/ or paths;
+    later files win), then ``overrides`` (``-p name:=value``).
+    """
+    paths = [config_path(name) for name in NODE_FILES[node]]
+    paths += [name if os.path.sep in name or os.path.isfile(name) else config_path(name)
+              for name in files]
+    values = read_parameters(*paths)
+    values.update(overrides or {})
+    return values
+
+
+def node_configs(files=(), simulator=None, controller=None):
+    """
+    Return the engine and the controllers' configurations of the two nodes, in-process.
+
+    Parameters
+    ----------
+    files : sequence of str
+        Parameter files given to both nodes after their own (e.g. ``['realistic.yaml']``).
+    simulator, controller : dict, optional
+        Each node's ``-p`` overrides.
+
+    Returns
+    -------
+    engine : Engine
+        The simulator's engine (one robot per name in ``robots``).
+    configs : tuple of ControllerNodeConfig
+        The controller of each robot (the same parameters for every robot).
+
+    Raises
+    ------
+    ConfigFileError, ParameterError
+        A file that cannot be read, a value a node would refuse.
+
+    """
+    from ..core.control.supervisor import ControllerNodeConfig
+    from ..core.engine import Engine
+    from ..core.physics.simulation import robot_configs, simulator_config_from_mapping
+    from ..core.settings import build
+    values = node_parameters('simulator', files, simulator)
+    config = simulator_config_from_mapping(values)
+    robots = robot_configs(config, values)
+    control = build(ControllerNodeConfig, node_parameters('controller', files, controller))
+    return Engine(config, robots), (control,) * len(robots)

@@ -25,11 +25,22 @@ as a drive script's stamped cmd_vel would.
 
 For one robot (`SCALAR`, `twbmr_ros.core.loops.scenario`) the state is a `State`; for N
 (`ARRAY`, `twbmr_ros.core.loops.batch`) an array of shape (8, N).
+
+`run_nodes` is the loop of the two nodes themselves, message for message: the simulator's
+`twbmr_ros.core.engine.Engine` (every sensor and motor model, the delay, the IMU's own rate,
+the lockstep answer rule) and each robot's controller core
+(`twbmr_ros.core.control.controller`: pairing, estimator, supervisor), fed what the
+simulator publishes in the order it publishes it.  With the same parameter files and
+commands it gives what the ``simulator`` and ``controller`` nodes give in lockstep, bit for
+bit (a test compares them over DDS).
 """
 
-from typing import Callable, NamedTuple, Tuple
+from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
-from ..control.supervisor import add_command, initial_state, supervise, SupervisorState
+from ..control import controller as node
+from ..control.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
+                                  SupervisorState)
+from ..engine import Engine, EngineState, Sample
 from ..physics.model import State
 from ..physics.sensors import body_orientation, body_rates, measurement_from_imu
 from ..physics.simulation import physics_step, SimulationState, StepLimits, TimedInput
@@ -133,3 +144,119 @@ def run(co, limits: StepLimits, step_nanoseconds: Callable[[int], int], gains, c
             command = TimedInput(pending, sim.step)     # in force from t_k + 1 step
         observe(n + 1, sim, supervisor)
     return sim, supervisor
+
+
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+
+def received(engine: Engine, sample: Sample, index: int) -> tuple:
+    """
+    Return what robot ``index``'s controller receives of a sample, as the node decodes it.
+
+    Returns
+    -------
+    odometry : OdometrySample or None
+        odom (ground truth), at a publish period.
+    wheels : WheelRatesSample or None
+        The encoders' rates of joint_states, at a publish period.
+    imu : ImuSample
+        The imu (identity orientation and ``orientation_known`` False without one, REP 145).
+
+    """
+    stamp = engine.config.step_nanoseconds
+    imu = sample.imu[index]
+    orientation = imu.orientation
+    imu_sample = node.ImuSample(
+        stamp(imu.step), engine.configs[index].frames.imu,
+        IDENTITY if orientation is None else tuple(float(q) for q in orientation),
+        orientation is not None, tuple(float(v) for v in imu.angular_velocity),
+        tuple(float(a) for a in imu.linear_acceleration))
+    if not sample.full:
+        return None, None, imu_sample
+    wheels = sample.wheels[index]
+    truth, wheel_stamp = wheels.truth, stamp(wheels.step)
+    odometry = node.OdometrySample(wheel_stamp, tuple(float(p) for p in truth.position),
+                                   float(truth.velocity), float(truth.yaw_rate))
+    rates = node.WheelRatesSample(wheel_stamp, tuple(float(r) for r in wheels.velocities))
+    return odometry, rates, imu_sample
+
+
+class NodesStep(NamedTuple):
+    """One sample of `run_nodes`, as the two nodes see it."""
+
+    sample: Sample
+    """What the simulator published."""
+    answers: Tuple[Tuple[Tuple[int, Tuple[float, float]], ...], ...]
+    """Per robot the wheel_torques its controller sent: ``((stamp [ns], (T_L, T_R)), ...)``."""
+    engine: EngineState
+    """The engine after the answers were taken, before the physics steps to the next sample."""
+
+
+def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: int,
+              commands: Sequence[Tuple[int, float, float]] = (),
+              observe: Optional[Callable[[NodesStep], None]] = None,
+              state: Optional[EngineState] = None) -> Tuple[EngineState, tuple]:
+    """
+    Run the simulator's engine and one controller per robot, as the nodes run in lockstep.
+
+    At every sample the simulator publishes, per robot, odom and joint_states (at a publish
+    period) and then the imu; the controller answers (`twbmr_ros.core.control.controller`)
+    and the engine holds the answer (`Engine.take_torques`) until the physics steps to the
+    next sample (`Engine.integrate`), where the answer rule puts it in force.
+
+    Parameters
+    ----------
+    engine : Engine
+        The simulator (`SCALAR` robots with their sensor models), lockstep.
+    configs : sequence of ControllerNodeConfig
+        Each robot's controller.
+    steps : int
+        Physics steps to run (a whole number of IMU samples is run).
+    commands : sequence of (int, float, float)
+        Stamped cmd_vel ``(stamp [ns], v [m/s], w [rad/s])`` sent to every controller before
+        the start, as a drive script sends them ahead (``drive --stamped --lookahead``).
+    observe : callable, optional
+        ``observe(NodesStep)`` at every sample.
+    state : EngineState, optional
+        Where to start (default `Engine.start`).
+
+    Returns
+    -------
+    state : EngineState
+        At the end.
+    controllers : tuple of ControllerNodeState
+        Each controller at the end.
+
+    """
+    state = engine.start() if state is None else state
+    controllers = []
+    for config in configs:
+        controller = node.initial_controller(config)
+        for stamp_ns, v, w in commands:
+            controller, _ = node.receive_command(config, controller, stamp_ns, v, w, 0)
+        controllers.append(controller)
+    end = state.step + steps
+    while state.step < end:
+        if state.step % engine.steps_per_publish == 0:
+            state = engine.begin_period(state)
+        state, sample = engine.sample(state)
+        answers = []
+        for index, config in enumerate(configs):
+            odometry, wheels, imu = received(engine, sample, index)
+            controller, sent = controllers[index], ()
+            for receive, message in ((node.receive_odometry, odometry),
+                                     (node.receive_wheels, wheels),
+                                     (node.receive_imu, imu)):
+                if message is not None:
+                    controller, output = receive(config, controller, message)
+                    sent += output.answers
+            controller, output = node.poll(config, controller, waited=True)
+            sent += output.answers
+            controllers[index] = controller
+            for stamp_ns, torques in sent:
+                state = engine.take_torques(state, index, torques, stamp_ns, state.step + 1)
+            answers.append(sent)
+        if observe is not None:
+            observe(NodesStep(sample, tuple(answers), state))
+        state = engine.integrate(state, engine.steps_per_imu)
+    return state, tuple(controllers)
