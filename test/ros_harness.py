@@ -363,6 +363,21 @@ DETERMINISTIC_SCRIPT = ('--stamped', '--lookahead', '10', '--start-at', '2.0', '
 """A drive script sent ahead of time: every command is in the controller before it is due."""
 
 
+def script_commands(script=DETERMINISTIC_SCRIPT):
+    """
+    Return the stamped cmd_vel ``(stamp [ns], v, w)`` that ``drive`` sends for ``script``.
+
+    For the in-process loop (`run_nodes`): the arguments ``--start-at`` and ``--step`` of a
+    ``--stamped --lookahead`` script, on drive's default grid of 20 Hz.
+    """
+    from twbmr_ros.apps.drive import stamped_script
+    args = list(script)
+    start_ns = int(round(float(args[args.index('--start-at') + 1]) * 1e9))
+    steps = tuple((float(args[i + 1]), float(args[i + 2]), float(args[i + 3]), f'step {i}')
+                  for i, arg in enumerate(args) if arg == '--step')
+    return [(stamp, v, w) for stamp, _, v, w in stamped_script(steps, start_ns, 50_000_000)]
+
+
 def deterministic_run(session, probe, until_ns, controller_params=None, simulator_params=None,
                       script=DETERMINISTIC_SCRIPT, robots=('',), extra_files=()):
     """

@@ -282,9 +282,31 @@ def lockstep_odom(ros):
     return rows, stamps
 
 
-def lockstep_values(ros):
-    """Return the digest and subsample of the lockstep odom sequence."""
-    rows, stamps = lockstep_odom(ros)
+def in_process_odom():
+    """The same run in one process (`run_nodes`): the odom rows and their stamps."""
+    from ros_harness import script_commands
+    from twbmr_ros.apps.params_file import node_configs
+    from twbmr_ros.core.loops.closed_loop import run_nodes
+    engine, controllers = node_configs(simulator={'lockstep': True},
+                                       controller=LEGACY_CONTROLLER)
+    odom = {}
+
+    def observe(record):
+        if record.sample.full:
+            wheels = record.sample.wheels[0]
+            truth = wheels.truth
+            odom[engine.config.step_nanoseconds(wheels.step)] = (
+                *truth.position, *truth.yaw_orientation[2:], truth.velocity, truth.yaw_rate)
+
+    end_step = int(LOCKSTEP_END_NS * engine.config.physics_rate) // 1_000_000_000
+    run_nodes(engine, controllers, end_step + 1, script_commands(), observe)
+    stamps = sorted(s for s in odom if s <= LOCKSTEP_END_NS)
+    return [odom[s] for s in stamps], stamps
+
+
+def lockstep_values(ros=None):
+    """Return the digest and subsample of the lockstep odom sequence (in-process: no ros)."""
+    rows, stamps = lockstep_odom(ros) if ros is not None else in_process_odom()
     assert stamps == [i * 5_000_000 for i in range(LOCKSTEP_END_NS // 5_000_000 + 1)]
     array = np.array(rows)
     assert math.isfinite(array.sum())
@@ -302,6 +324,11 @@ def test_sweep_is_unchanged():
 @pytest.mark.ros
 def test_lockstep_closed_loop_is_unchanged(ros):
     compare('lockstep', lockstep_values(ros))
+
+
+def test_the_nodes_loop_in_one_process_gives_the_lockstep_goldens():
+    """The lockstep goldens came from the two processes: the engine in-process gives them."""
+    compare('lockstep', lockstep_values())
 
 
 def other_kernels():

@@ -34,11 +34,10 @@ import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, next_domain_id,
-                         RELIABLE)
+                         RELIABLE, script_commands)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
-from twbmr_ros.apps.drive import stamped_script
 from twbmr_ros.apps.params_file import node_configs
 from twbmr_ros.core.loops.closed_loop import run_nodes
 from twbmr_ros.core.physics.actuators import envelope, MotorConfig
@@ -242,9 +241,7 @@ def in_process_run(seed=None, files=('realistic.yaml',)):
     """
     engine, controllers = node_configs(files, simulator=dict(
         {'lockstep': True}, **({} if seed is None else {'noise_seed': seed})))
-    start_at, steps = drive_steps(SCRIPT)
-    commands = [(stamp, v, w) for stamp, _, v, w in
-                stamped_script(steps, int(round(start_at * NS)), int(round(NS / 20.0)))]
+    commands = script_commands(SCRIPT)
     odom, pitch, torques = {}, {}, {}
 
     def observe(record):
@@ -263,15 +260,6 @@ def in_process_run(seed=None, files=('realistic.yaml',)):
     return ({s: v for s, v in odom.items() if s <= END_NS},
             {s: v for s, v in pitch.items() if s <= END_NS},
             {s: v for s, v in torques.items() if s <= END_NS})
-
-
-def drive_steps(script):
-    """Return ``(start_at [s], steps)`` of the drive arguments in ``script``."""
-    args = list(script)
-    start_at = float(args[args.index('--start-at') + 1])
-    steps = [(float(args[i + 1]), float(args[i + 2]), float(args[i + 3]), f'step {n}')
-             for n, i in enumerate(i for i, a in enumerate(args) if a == '--step')]
-    return start_at, tuple(steps)
 
 
 def test_realistic_yaml_balances_tracks_and_is_reproducible_for_a_seed(ros):

@@ -195,12 +195,14 @@ class NodesStep(NamedTuple):
 def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: int,
               commands: Sequence[Tuple[int, float, float]] = (),
               observe: Optional[Callable[[NodesStep], None]] = None,
-              state: Optional[EngineState] = None) -> Tuple[EngineState, tuple]:
+              state: Optional[EngineState] = None,
+              controllers: Optional[Sequence] = None) -> Tuple[EngineState, tuple]:
     """
     Run the simulator's engine and one controller per robot, as the nodes run in lockstep.
 
-    At every sample the simulator publishes, per robot, odom and joint_states (at a publish
-    period) and then the imu; the controller answers (`twbmr_ros.core.control.controller`)
+    At every sample the simulator publishes, per robot, its reset event (when the robot was
+    put back), odom and joint_states (at a publish period) and then the imu; the controller
+    answers (`twbmr_ros.core.control.controller`)
     and the engine holds the answer (`Engine.take_torques`) until the physics steps to the
     next sample (`Engine.integrate`), where the answer rule puts it in force.
 
@@ -213,12 +215,15 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
     steps : int
         Physics steps to run (a whole number of IMU samples is run).
     commands : sequence of (int, float, float)
-        Stamped cmd_vel ``(stamp [ns], v [m/s], w [rad/s])`` sent to every controller before
-        the start, as a drive script sends them ahead (``drive --stamped --lookahead``).
+        Stamped cmd_vel ``(stamp [ns], v [m/s], w [rad/s])`` sent to every new controller
+        before the start, as a drive script sends them ahead (``drive --stamped
+        --lookahead``).
     observe : callable, optional
         ``observe(NodesStep)`` at every sample.
     state : EngineState, optional
         Where to start (default `Engine.start`).
+    controllers : sequence of ControllerNodeState, optional
+        The controllers to go on with (default: new ones, given ``commands``).
 
     Returns
     -------
@@ -229,12 +234,14 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
 
     """
     state = engine.start() if state is None else state
-    controllers = []
-    for config in configs:
-        controller = node.initial_controller(config)
-        for stamp_ns, v, w in commands:
-            controller, _ = node.receive_command(config, controller, stamp_ns, v, w, 0)
-        controllers.append(controller)
+    if controllers is None:
+        controllers = []
+        for config in configs:
+            controller = node.initial_controller(config)
+            for stamp_ns, v, w in commands:
+                controller, _ = node.receive_command(config, controller, stamp_ns, v, w, 0)
+            controllers.append(controller)
+    controllers = list(controllers)
     end = state.step + steps
     while state.step < end:
         if state.step % engine.steps_per_publish == 0:
@@ -244,6 +251,9 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
         for index, config in enumerate(configs):
             odometry, wheels, imu = received(engine, sample, index)
             controller, sent = controllers[index], ()
+            if sample.reset[index]:
+                controller, _ = node.receive_reset(
+                    controller, engine.config.step_nanoseconds(sample.step))
             for receive, message in ((node.receive_odometry, odometry),
                                      (node.receive_wheels, wheels),
                                      (node.receive_imu, imu)):

@@ -1,0 +1,155 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The simulator's engine and the nodes' loop in one process, without DDS.
+
+What the simulator node does is the engine's (`twbmr_ros.core.engine`): the answer rule,
+resets, pause and step, the start-up wait, the sensor delay, the IMU's own rate, several
+robots.  Here each is checked on the engine itself and through `run_nodes` (the engine and
+the controller core as the nodes run them); the DDS tests keep the wiring, QoS, services and
+processes.
+"""
+
+import math
+
+import pytest
+
+from twbmr_ros.apps.params_file import node_configs
+from twbmr_ros.core.loops.closed_loop import run_nodes
+
+NS = 1_000_000_000
+
+
+def drive(v, w, until_s, every_ns=NS // 10):
+    """Stamped cmd_vel ``(stamp, v, w)`` from 0 to ``until_s`` (s)."""
+    return [(stamp, v, w) for stamp in range(0, int(until_s * NS), every_ns)]
+
+
+def lockstep(files=(), **simulator):
+    return node_configs(files, simulator=dict({'lockstep': True}, **simulator))
+
+
+def test_the_answer_to_a_sample_acts_from_the_next_physics_step():
+    engine, _ = lockstep(**{'initial_state.pitch': 0.05})
+    start = engine.start()
+    start, _ = engine.sample(start)
+    answered = engine.take_torques(start, 0, (5.0, 5.0), 0, 1)
+    assert not engine.waiting(answered, 0) and engine.waiting(start, 0)
+    idle = engine.integrate(start, 2)
+    one, two = engine.integrate(answered, 1), engine.integrate(answered, 2)
+    # The first step (from the sample) runs on the old command; the second on the answer.
+    assert one.robots[0].sim.state == engine.integrate(start, 1).robots[0].sim.state
+    assert two.robots[0].sim.state.velocity > idle.robots[0].sim.state.velocity
+    # An older answer that comes late does not replace a newer one.
+    newer = engine.take_torques(answered, 0, (1.0, 1.0), -1, 1)
+    assert newer.robots[0].answer == ((5.0, 5.0), 0)
+
+
+def test_the_nodes_loop_balances_tracks_and_a_reset_is_a_fresh_start():
+    engine, controllers = lockstep()
+    fresh = []
+    state, ctl = run_nodes(engine, controllers, 3000, drive(0.5, 0.5, 10.0),
+                           observe=fresh.append)
+    robot = state.robots[0].sim.state
+    assert robot.velocity == pytest.approx(0.5, abs=0.02)
+    assert robot.yaw_rate == pytest.approx(0.5, abs=0.02)
+    samples = []
+    state = engine.request_reset(state)
+    state, ctl = run_nodes(engine, controllers, 2000, state=state, controllers=ctl,
+                           observe=samples.append)
+    first = samples[0]
+    assert first.sample.reset == (True,) and first.sample.step == 3000
+    truth = first.sample.wheels[0].truth
+    assert truth.position == (0.0, 0.0) and truth.velocity == 0.0
+    # The controller started afresh: its answer is the one to the first sample of the run
+    # (the same state, the same command), and time runs on.
+    assert first.answers[0][0][1] == fresh[0].answers[0][0][1]
+    assert first.answers[0][0][0] == engine.config.step_nanoseconds(3000)
+    robot = state.robots[0].sim.state
+    assert state.step == 5000 and robot.velocity == pytest.approx(0.5, abs=0.02)
+
+
+def test_pause_holds_at_a_publish_period_and_a_step_runs_exactly_one():
+    engine, _ = lockstep()
+    state = engine.pause(engine.begin_period(engine.start()), True)
+    state = engine.begin_period(state)
+    assert engine.held(state)
+    state, number = engine.request_step(state)
+    state = engine.begin_period(state)
+    assert number == 1 and not engine.held(state) and state.stepping
+    steps = 0
+    while True:
+        state = engine.integrate(state, 1)
+        steps += 1
+        if state.step % engine.steps_per_publish == 0:
+            state = engine.begin_period(state)
+            if engine.held(state):
+                break
+    assert steps == engine.steps_per_publish and state.steps_done == 1
+    resumed = engine.begin_period(engine.pause(state, False))
+    assert not engine.held(resumed)
+
+
+def test_the_sensor_delay_is_whole_publish_periods_of_the_same_samples():
+    fast = {'physics_rate': 2000.0, 'imu_rate': 400.0, 'initial_state.pitch': 0.05}
+    now, _ = lockstep(**fast)
+    late, _ = lockstep(sensor_delay=2, **fast)
+    assert now.steps_per_imu == 5 and now.steps_per_publish == 10
+    a, b = now.start(), late.start()
+    seen_now, seen_late = {}, {}
+    for _ in range(200):                   # open loop: the robot falls, the samples move
+        a, sample_a = now.sample(a)
+        b, sample_b = late.sample(b)
+        assert sample_a.full == (a.step % 10 == 0)
+        seen_now[sample_a.imu[0].step] = sample_a.imu[0]
+        seen_late[sample_b.step] = sample_b.imu[0]
+        if sample_b.full:
+            assert sample_b.wheels[0].step == max(b.step - 20, 0)
+        a, b = now.integrate(a, 5), late.integrate(b, 5)
+    # The delayed IMU sample at step k is the undelayed one of step k - 2 periods.
+    for step, imu in seen_late.items():
+        if step >= 20:
+            assert imu == seen_now[step - 20]
+
+
+def test_two_robots_run_each_as_it_runs_alone_noise_included():
+    alone_engine, alone_ctl = lockstep(('realistic.yaml',))
+    pair_engine, pair_ctl = lockstep(('realistic.yaml',), robots=['r1', 'r2'])
+    commands = drive(0.3, 0.0, 2.0)
+    alone, _ = run_nodes(alone_engine, alone_ctl, 1500, commands)
+    pair, _ = run_nodes(pair_engine, pair_ctl, 1500, commands)
+    assert pair.robots[0].sim == alone.robots[0].sim          # bit for bit
+    assert pair.robots[1].sim != pair.robots[0].sim           # a noise stream of its own
+    assert abs(pair.robots[1].sim.state.pitch) < 0.1 and \
+        pair.robots[1].sim.state.velocity == pytest.approx(0.3, abs=0.05)
+
+
+def test_the_first_sample_waits_for_every_robot():
+    engine, controllers = lockstep(robots=['r1', 'r2', 'r3'])
+    state, _ = engine.sample(engine.start())
+    assert [engine.waiting(state, i) for i in range(3)] == [True] * 3
+    state = engine.take_torques(state, 1, (0.0, 0.0), 0, 1)
+    assert [engine.waiting(state, i) for i in range(3)] == [True, False, True]
+    # A republished sample is the same sample (its controller's answer repeats).
+    assert engine.last_sample(state).imu == engine.sample(state)[1].imu
+
+
+def test_a_fallen_robot_stays_down_and_time_runs_on():
+    engine, controllers = lockstep(**{'initial_state.pitch': 1.0})
+    state, ctl = run_nodes(engine, controllers, 2000)
+    sim = state.robots[0].sim
+    assert sim.fallen and abs(sim.state.pitch) > 1.0 and state.step == 2000
+    assert ctl[0].supervisor.fallen
+    assert math.isfinite(sim.state.x)
