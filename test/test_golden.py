@@ -283,7 +283,7 @@ def lockstep_odom(ros):
 
 
 def in_process_odom():
-    """The same run in one process (`run_nodes`): the odom rows and their stamps."""
+    """Return the odom rows and their stamps of the same run in one process (`run_nodes`)."""
     from ros_harness import script_commands
     from twbmr_ros.apps.params_file import node_configs
     from twbmr_ros.core.loops.closed_loop import run_nodes

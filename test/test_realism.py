@@ -264,7 +264,8 @@ def in_process_run(seed=None, files=('realistic.yaml',)):
 
 def test_realistic_yaml_balances_tracks_and_is_reproducible_for_a_seed(ros):
     odom, joints, imu, wheel_odom, torques = realistic_run(ros)
-    pitch = {s: dict(zip(m.name, m.position))['body_pitch_joint'] for s, m in joints.items()}
+    pitch = {s: dict(zip(m.name, m.position))['body_pitch_joint'] for s, m in joints.items()
+             if s <= END_NS}
     twist = {s: (m.twist.twist.linear.x, m.twist.twist.angular.z) for s, m in odom.items()}
     assert len(odom) == END_NS // PERIOD_NS + 1
     # One engine: the two nodes over DDS are the in-process loop, bit for bit (states and

@@ -42,6 +42,12 @@ LOCKSTEP = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE}
 """Paced lockstep: every closed-loop assertion holds whatever the load (the probe keeps up)."""
 
 
+HOLD_COMMAND = {'cmd_vel_timeout': 5.0}
+"""The probe sends cmd_vel on a wall-clock timer, which a busy machine may hold up for longer
+than the default cmd_vel_timeout on both clocks: a long one keeps the command in force
+(timeouts are tested in test_controller_node.py and in-process)."""
+
+
 class Pair:
     """A simulator and a controller, and a probe that drives and records them by stamp."""
 
@@ -64,7 +70,8 @@ class Pair:
         node.create_timer(0.02, self._send)
         self.sim = self.ctl = None
         if start:
-            self.ctl = ros.start('controller', params=controller_params)
+            self.ctl = ros.start('controller', params=dict(HOLD_COMMAND,
+                                                           **(controller_params or {})))
             self.sim = ros.start('simulator', params=simulator_params)
             assert self.probe.wait_for_subscriber(self.cmd_pub), self.logs()
             assert self.probe.wait_for_subscriber(self.push_pub), self.logs()

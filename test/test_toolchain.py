@@ -193,7 +193,10 @@ def test_two_robots_in_one_simulation_balance_side_by_side(ros):
     params = dict(PACED_LOCKSTEP, robots=['r1', 'r2'])
     params['r2.initial_state.y'] = 1.0
     sim = ros.start('simulator', params=params)
-    controllers = [ros.start('controller', extra_args=['--ros-args', '-r', f'__ns:=/{name}'])
+    # (cmd_vel comes on a wall-clock timer that a busy machine may hold up: a long
+    # cmd_vel_timeout keeps it in force)
+    controllers = [ros.start('controller', params={'cmd_vel_timeout': 5.0},
+                             extra_args=['--ros-args', '-r', f'__ns:=/{name}'])
                    for name in ('r1', 'r2')]
     probe = ros.probe()
     recs = {name: Recorder(probe, f'/{name}/') for name in ('r1', 'r2')}
