@@ -2,7 +2,7 @@
 # The LQR is designed at start-up from the robot.* parameters; these are its weights and limits.
 /**:  # keyed by wildcard so that `-p name:=value` on the command line overrides this file
   ros__parameters:
-    use_sim_time: true          # follow the simulator's /clock
+    use_sim_time: true          # override: follow the simulator's /clock (ROS default false)
     cmd_vel_stamped: false      # cmd_vel is geometry_msgs/Twist (true: TwistStamped)
     # Discrete LQR cost sum z'Qz + u'Ru, z = (pitch, speed error, pitch rate, yaw-rate error,
     # integral of speed error, integral of yaw-rate error), u = (T_L, T_R) in N m

@@ -48,3 +48,34 @@ def test_every_executable_is_in_the_readme():
     assert {'simulator', 'controller', 'drive'} <= set(scripts)
     for name in scripts:
         assert name in readme, name
+
+
+OVERRIDE = '# override:'
+"""Marks a value in a default config file that differs from its default, and says why."""
+
+
+def test_the_default_config_files_show_the_defaults_or_a_marked_override():
+    """
+    robot.yaml, simulator.yaml and controller.yaml show each value the node would take anyway.
+
+    A value there that is not its `Spec` default (or a ROS parameter of the node, such as
+    use_sim_time) is a deliberate override, marked on its line with `OVERRIDE` and a reason.
+    """
+    from twbmr_ros.apps.params_file import read_parameters
+    for settings, config in ((SIMULATOR_SETTINGS, 'simulator.yaml'),
+                             (CONTROLLER_NODE_SETTINGS, 'controller.yaml'),
+                             (SIMULATOR_SETTINGS, 'robot.yaml')):
+        specs = {setting.name: setting for setting in settings}
+        lines = read('config', config).splitlines()
+        values = read_parameters(os.path.join(ROOT, 'config', config))
+        assert values, config
+        for name, value in values.items():
+            line = next(line for line in lines if re.match(
+                rf'^\s+({re.escape(name)}|{re.escape(name.split(".")[-1])}):', line))
+            default = specs[name].default if name in specs else None
+            if isinstance(default, tuple):
+                default = list(default)
+            same = name in specs and value == default and type(value) is type(default)
+            assert same != (OVERRIDE in line), (
+                f'{config}: {name}: {value!r} (default {default!r}) '
+                + ('is marked as an override' if same else f'needs "{OVERRIDE} <why>"'))

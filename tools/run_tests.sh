@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
-# Run the suite (the Makefile's `make test`, inside tools/with_ros.sh): on PYTEST_JOBS pytest
-# workers (default: one per core, at most 4) where pytest-xdist is installed, else in one
-# process.  Every test has its own ROS domains (test/ros_harness.py gives each worker its
-# own slice of them), so the workers do not see each other's processes.
+# Run the suite (the Makefile's `make test`, inside tools/with_ros.sh): in one process, or on
+# PYTEST_JOBS pytest workers where pytest-xdist is installed (PYTEST_JOBS=auto: one per core,
+# at most 4).  Every test has its own ROS domains (test/ros_harness.py gives each worker its
+# own slice of them), so the workers do not see each other's processes.  One process is the
+# default: on 2 cores two workers double the load, and a few DDS tests that read real-time
+# streams through the probe (the bag, /tf, a wall-clock cmd_vel) are not yet proof against it.
 set -euo pipefail
-jobs="${PYTEST_JOBS:-$(python3 -c 'import os; print(min(len(os.sched_getaffinity(0)), 4))')}"
+jobs="${PYTEST_JOBS:-1}"
+if [ "$jobs" = auto ]; then
+  jobs="$(python3 -c 'import os; print(min(len(os.sched_getaffinity(0)), 4))')"
+fi
 if [ "$jobs" != 1 ] && python3 -c 'import xdist' 2>/dev/null; then
   exec python3 -m pytest -p no:cacheprovider -n "$jobs" --dist worksteal "$@"
 fi
