@@ -5,12 +5,13 @@
 # own slice of them), so the workers do not see each other's processes.  One process is the
 # default: on 2 cores two workers double the load, and a few DDS tests that read real-time
 # streams through the probe (the bag, /tf, a wall-clock cmd_vel) are not yet proof against it.
+# The ten slowest tests are listed at the end.
 set -euo pipefail
 jobs="${PYTEST_JOBS:-1}"
 if [ "$jobs" = auto ]; then
   jobs="$(python3 -c 'import os; print(min(len(os.sched_getaffinity(0)), 4))')"
 fi
 if [ "$jobs" != 1 ] && python3 -c 'import xdist' 2>/dev/null; then
-  exec python3 -m pytest -p no:cacheprovider -n "$jobs" --dist worksteal "$@"
+  exec python3 -m pytest -p no:cacheprovider --durations=10 -n "$jobs" --dist worksteal "$@"
 fi
-exec python3 -m pytest -p no:cacheprovider "$@"
+exec python3 -m pytest -p no:cacheprovider --durations=10 "$@"
