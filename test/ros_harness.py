@@ -378,6 +378,49 @@ def script_commands(script=DETERMINISTIC_SCRIPT):
     return [(stamp, v, w) for stamp, _, v, w in stamped_script(steps, start_ns, 50_000_000)]
 
 
+def in_process_run(until_ns, controller_params=None, simulator_params=None,
+                   script=DETERMINISTIC_SCRIPT, robots=('',), extra_files=()):
+    """
+    Run what `deterministic_run` runs, in one process (`run_nodes`); return odom by stamp.
+
+    Returns
+    -------
+    dict
+        ``{stamp [ns]: (x, y, orientation z, orientation w, v, w)}`` of odom up to
+        ``until_ns`` (one robot), or ``{robot: {...}}`` for named robots.
+
+    """
+    from twbmr_ros.apps.params_file import node_configs
+    from twbmr_ros.core.loops.closed_loop import run_nodes
+    simulator = dict({'lockstep': True}, **(simulator_params or {}))
+    if robots != ('',):
+        simulator['robots'] = list(robots)
+    controller = dict({'cmd_vel_stamped': True}, **(controller_params or {}))
+    engine, controllers = node_configs(extra_files, simulator, controller)
+    odom = {robot: {} for robot in robots}
+
+    def observe(record):
+        if record.sample.full:
+            for robot, wheels in zip(robots, record.sample.wheels):
+                stamp = engine.config.step_nanoseconds(wheels.step)
+                truth = wheels.truth
+                if stamp <= until_ns:
+                    odom[robot][stamp] = (*truth.position, *truth.yaw_orientation[2:],
+                                          truth.velocity, truth.yaw_rate)
+
+    # (a second more: odom comes sensor_delay publish periods after its stamp)
+    steps = int((until_ns + 1_000_000_000) * engine.config.physics_rate) // 1_000_000_000
+    run_nodes(engine, controllers, steps, {0: script_commands(script)}, observe)
+    return odom[''] if robots == ('',) else odom
+
+
+def odom_values(msg) -> tuple:
+    """Return ``(x, y, orientation z, orientation w, v, w)`` of a nav_msgs/Odometry."""
+    pose, twist = msg.pose.pose, msg.twist.twist
+    return (pose.position.x, pose.position.y, pose.orientation.z, pose.orientation.w,
+            twist.linear.x, twist.angular.z)
+
+
 def deterministic_run(session, probe, until_ns, controller_params=None, simulator_params=None,
                       script=DETERMINISTIC_SCRIPT, robots=('',), extra_files=()):
     """

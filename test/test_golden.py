@@ -284,23 +284,9 @@ def lockstep_odom(ros):
 
 def in_process_odom():
     """Return the odom rows and their stamps of the same run in one process (`run_nodes`)."""
-    from ros_harness import script_commands
-    from twbmr_ros.apps.params_file import node_configs
-    from twbmr_ros.core.loops.closed_loop import run_nodes
-    engine, controllers = node_configs(simulator={'lockstep': True},
-                                       controller=LEGACY_CONTROLLER)
-    odom = {}
-
-    def observe(record):
-        if record.sample.full:
-            wheels = record.sample.wheels[0]
-            truth = wheels.truth
-            odom[engine.config.step_nanoseconds(wheels.step)] = (
-                *truth.position, *truth.yaw_orientation[2:], truth.velocity, truth.yaw_rate)
-
-    end_step = int(LOCKSTEP_END_NS * engine.config.physics_rate) // 1_000_000_000
-    run_nodes(engine, controllers, end_step + 1, script_commands(), observe)
-    stamps = sorted(s for s in odom if s <= LOCKSTEP_END_NS)
+    from ros_harness import in_process_run
+    odom = in_process_run(LOCKSTEP_END_NS, LEGACY_CONTROLLER)
+    stamps = sorted(odom)
     return [odom[s] for s in stamps], stamps
 
 

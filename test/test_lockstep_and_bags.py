@@ -31,8 +31,8 @@ from geometry_msgs.msg import Twist
 from helpers import pitch_of, stamp_ns, stamp_seconds
 from nav_msgs.msg import Odometry
 import pytest
-from ros_harness import (BEST_EFFORT, deterministic_run, LOCKSTEP_PACE, next_domain_id,
-                         RELIABLE)
+from ros_harness import (BEST_EFFORT, deterministic_run, in_process_run, LOCKSTEP_PACE,
+                         odom_values, RELIABLE)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
@@ -55,34 +55,24 @@ def wait_sim_time(probe, odom, seconds, timeout):
         lambda: odom and stamp_seconds(odom[-1].header.stamp) >= seconds, timeout)
 
 
-def lockstep_run(ros, run):
-    """One deterministic lockstep closed-loop run; return ({stamp_ns: odom values}, wall s)."""
-    started = time.monotonic()
-    received = deterministic_run(ros, ros.probe(f'probe_{run}'), 5_500_000_000)
-    wall = time.monotonic() - started
-    states = {stamp: (m.pose.pose.position.x, m.pose.pose.position.y,
-                      m.pose.pose.orientation.z, m.pose.pose.orientation.w,
-                      m.twist.twist.linear.x, m.twist.twist.angular.z)
-              for stamp, m in received.items()}
-    assert min(states) == 0, 'the first sample was missed'
-    return states, wall
-
-
 def test_lockstep_runs_are_bit_identical(ros):
-    first, wall_first = lockstep_run(ros, 1)
-    ros.domain_id = next_domain_id()       # a fresh graph for the second run
-    second, wall_second = lockstep_run(ros, 2)
-    common = sorted(set(first) & set(second))
-    assert len(common) > 0.9 * 1100, (len(first), len(second), len(common))
-    differences = [t for t in common if first[t] != second[t]]
-    assert not differences, f'{len(differences)} of {len(common)} samples differ, first at ' \
+    # The processes over DDS, and the same in one process (the engine and the controller
+    # core, `run_nodes`): bit for bit, so every lockstep run of the processes is the same.
+    started = time.monotonic()
+    received = deterministic_run(ros, ros.probe(), 5_500_000_000)
+    wall = time.monotonic() - started
+    first = {stamp: odom_values(m) for stamp, m in received.items()}
+    assert min(first) == 0, 'the first sample was missed'
+    second = in_process_run(5_500_000_000)
+    assert len(first) == len(second) == 1101, (len(first), len(second))
+    differences = [t for t in sorted(first) if first[t] != second[t]]
+    assert not differences, f'{len(differences)} of {len(first)} samples differ, first at ' \
         f't = {differences[0] * 1e-9:.3f} s: {first[differences[0]]} vs {second[differences[0]]}'
     # The robot really drove: the script moved it forward and turned it.
-    final = first[common[-1]]
+    final = first[max(first)]
     assert final[0] > 0.3, final
-    assert max(abs(first[t][5]) for t in common) > 1.0
-    print(f'lockstep free-running: 5.5 s of simulation in {wall_first:.2f} s and '
-          f'{wall_second:.2f} s of wall time')
+    assert max(abs(values[5]) for values in first.values()) > 1.0
+    print(f'lockstep: 5.5 s of simulation in {wall:.2f} s of wall time')
 
 
 def test_lockstep_without_a_controller_runs_free(ros):

@@ -398,12 +398,14 @@ def test_messages_frames_and_conventions(ros):
 
     # /clock (best effort): simulation time on the same grid, increasing, never behind: the
     # /clock of an instant is published before its samples (by the DDS source timestamps;
-    # a /clock message lost on the way says nothing).
+    # a /clock message lost on the way says nothing), except the first sample's: that one
+    # is published at start-up, and /clock only after the wait for the controllers (a
+    # probe that matches early enough sees it).
     assert len(clocks) >= 0.8 * (clocks[-1] - clocks[0]) / PERIOD_NS, len(clocks)
     assert all(b > a for a, b in zip(clocks, clocks[1:]))
     assert all(c % PERIOD_NS == 0 for c in clocks)
     assert clocks[0] <= 200_000_000
-    both = sorted(clock_sent.keys() & odom_sent.keys())
+    both = sorted(s for s in clock_sent.keys() & odom_sent.keys() if s > 0)
     assert len(both) > 0.5 * len(odom_sent), (len(both), len(odom_sent))
     behind = [stamp for stamp in both if clock_sent[stamp] > odom_sent[stamp]]
     assert not behind, behind[:5]

@@ -30,8 +30,8 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, next_domain_id,
-                         RELIABLE)
+from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, in_process_run, LOCKSTEP_PACE,
+                         odom_values, RELIABLE)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
@@ -265,18 +265,16 @@ def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_wait
 
 
 def test_lockstep_with_two_robots_is_bit_identical(ros):
-    runs = []
-    for _ in range(2):
-        ros.domain_id = next_domain_id()
-        runs.append(deterministic_run(ros, ros.probe(), 4 * NS, robots=('r1', 'r2')))
+    # Over DDS and in one process (the engine and the controller core): the same, bit for
+    # bit, so the two processes' run is reproducible too.
+    received = deterministic_run(ros, ros.probe(), 4 * NS, robots=('r1', 'r2'))
+    in_process = in_process_run(4 * NS, robots=('r1', 'r2'))
     for name in ('r1', 'r2'):
-        first, second = ({s: (m.pose.pose.position.x, m.pose.pose.position.y,
-                              m.twist.twist.linear.x, m.twist.twist.angular.z)
-                          for s, m in run[name].items()} for run in runs)
-        assert len(first) == len(second) == 801, name
-        assert first == second, name
-    assert runs[0]['r1'][4 * NS].pose.pose.position.x > 0.3       # the script drove r1
-    assert abs(runs[0]['r2'][4 * NS].pose.pose.position.x) < 0.01
+        over_dds = {s: odom_values(m) for s, m in received[name].items()}
+        assert len(over_dds) == len(in_process[name]) == 801, name
+        assert over_dds == in_process[name], name
+    assert received['r1'][4 * NS].pose.pose.position.x > 0.3       # the script drove r1
+    assert abs(received['r2'][4 * NS].pose.pose.position.x) < 0.01
 
 
 def test_a_second_simulator_does_not_publish_clock(ros):

@@ -35,7 +35,7 @@ commands it gives what the ``simulator`` and ``controller`` nodes give in lockst
 bit (a test compares them over DDS).
 """
 
-from typing import Callable, NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from ..control import controller as node
 from ..control.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
@@ -193,7 +193,7 @@ class NodesStep(NamedTuple):
 
 
 def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: int,
-              commands: Sequence[Tuple[int, float, float]] = (),
+              commands=(),
               observe: Optional[Callable[[NodesStep], None]] = None,
               state: Optional[EngineState] = None,
               controllers: Optional[Sequence] = None) -> Tuple[EngineState, tuple]:
@@ -214,10 +214,10 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
         Each robot's controller.
     steps : int
         Physics steps to run (a whole number of IMU samples is run).
-    commands : sequence of (int, float, float)
+    commands : sequence of (int, float, float), or mapping of int to such a sequence
         Stamped cmd_vel ``(stamp [ns], v [m/s], w [rad/s])`` sent to every new controller
-        before the start, as a drive script sends them ahead (``drive --stamped
-        --lookahead``).
+        (or, keyed by robot index, to the robots named) before the start, as a drive script
+        sends them ahead (``drive --stamped --lookahead``).
     observe : callable, optional
         ``observe(NodesStep)`` at every sample.
     state : EngineState, optional
@@ -236,9 +236,10 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
     state = engine.start() if state is None else state
     if controllers is None:
         controllers = []
-        for config in configs:
+        for index, config in enumerate(configs):
             controller = node.initial_controller(config)
-            for stamp_ns, v, w in commands:
+            mine = commands.get(index, ()) if isinstance(commands, Mapping) else commands
+            for stamp_ns, v, w in mine:
                 controller, _ = node.receive_command(config, controller, stamp_ns, v, w, 0)
             controllers.append(controller)
     controllers = list(controllers)
