@@ -176,21 +176,24 @@ def receive_command(config: ControllerNodeConfig, state: ControllerNodeState,
         NOTHING
 
 
+def _period(previous, sample, period: int) -> int:
+    """Return a companion's period (ns): the step between its last two stamps, once known."""
+    if previous is not None and sample.stamp_ns > previous.stamp_ns:
+        return sample.stamp_ns - previous.stamp_ns
+    return period
+
+
 def receive_odometry(config: ControllerNodeConfig, state: ControllerNodeState,
                      odom: OdometrySample) -> Tuple[ControllerNodeState, Output]:
     """Take an odom sample; answer the imu sample waiting for it."""
-    period = state.odom_period
-    if state.odom is not None and odom.stamp_ns > state.odom.stamp_ns:
-        period = odom.stamp_ns - state.odom.stamp_ns
+    period = _period(state.odom, odom, state.odom_period)
     return _try_answer(config, state._replace(odom=odom, odom_period=period))
 
 
 def receive_wheels(config: ControllerNodeConfig, state: ControllerNodeState,
                    wheels: WheelRatesSample) -> Tuple[ControllerNodeState, Output]:
     """Take a joint_states sample (the encoders); answer the imu sample waiting for it."""
-    period = state.wheels_period
-    if state.wheels is not None and wheels.stamp_ns > state.wheels.stamp_ns:
-        period = wheels.stamp_ns - state.wheels.stamp_ns
+    period = _period(state.wheels, wheels, state.wheels_period)
     return _try_answer(config, state._replace(wheels=wheels, wheels_period=period))
 
 
