@@ -125,9 +125,9 @@ def test_sigterm_stops_the_benchmark_and_its_processes_cleanly(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = []
     try:
-        for line in proc.stdout:            # until the ping-pong group is done: the free
-            lines.append(line)              # running group is starting its processes
-            if 'pingpong_hotwait:' in line:
+        for line in proc.stdout:            # until the in-process figures are done: the
+            lines.append(line)              # ping-pong group is starting its processes
+            if 'batch_closed_loop:' in line:
                 break
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)

@@ -16,8 +16,8 @@
 Closed-loop tests of the installed controller over real DDS, with real processes.
 
 The installed ``simulator`` and ``controller`` run with the installed default config files
-(``real_time_factor`` 1.0, in lockstep so that machine load cannot change the closed loop,
-the controller on ``use_sim_time``), a probe node publishes
+(in lockstep so that machine load cannot change the closed loop, paced at
+``LOCKSTEP_PACE`` x real time, the controller on ``use_sim_time``), a probe node publishes
 cmd_vel at about 20 Hz of wall time and records odom, imu, joint_states, wheel_torques and
 /diagnostics.  Every time and every performance window is measured on simulation time, i.e.
 on the message stamps.  Several checks share one closed-loop run to keep the file short.
@@ -37,7 +37,7 @@ from nav_msgs.msg import Odometry
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.time import Time
-from ros_harness import DEEP, RELIABLE
+from ros_harness import DEEP, LOCKSTEP_PACE, RELIABLE
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import SetBool
 
@@ -98,10 +98,13 @@ class Loop:
     """A simulator, a controller and a probe that drives cmd_vel and records the answers."""
 
     def __init__(self, ros, controller_params=None, simulator_params=None, stamped=False):
-        # Lockstep, paced at real time: the closed loop is the same however loaded the
-        # machine is (cmd_vel still comes in wall time, as from a user's node).
+        # Lockstep, paced at LOCKSTEP_PACE x real time: the closed loop is the same however
+        # loaded the machine is.  cmd_vel still comes in wall time, as from a user's node; a
+        # cmd_vel without a stamp goes stale only once cmd_vel_timeout has passed on the wall
+        # clock too, so the pace does not age it.
         self.sim = ros.start('simulator', params=node_params('twbmr_simulator', dict(
-            {'lockstep': True, 'lockstep_timeout': 0.0}, **(simulator_params or {}))))
+            {'lockstep': True, 'lockstep_timeout': 0.0, 'real_time_factor': LOCKSTEP_PACE},
+            **(simulator_params or {}))))
         self.ctl = ros.start('controller', params=node_params(CONTROLLER,
                                                               controller_params or {}))
         self.probe = ros.probe()
@@ -346,7 +349,10 @@ def test_drives_at_2_m_per_s_within_the_default_torque_limit(ros):
 
 
 def test_tracks_twist_stamped_and_refuses_stamps_from_another_clock(ros):
-    loop = Loop(ros, controller_params={'cmd_vel_stamped': True}, stamped=True)
+    # At real time: a stamped command ages on simulation time only, so a faster pace would
+    # shorten the probe stall that makes it stale.
+    loop = Loop(ros, controller_params={'cmd_vel_stamped': True},
+                simulator_params={'real_time_factor': 1.0}, stamped=True)
     wall_stamp = Time(nanoseconds=time.time_ns()).to_msg()   # wall time, not sim time
     t0 = loop.now()
     loop.run(0.5, lambda t: (0.3, 0.0, wall_stamp))

@@ -234,12 +234,11 @@ def compare(section, values, golden=None, here=None):
 
 def paper_values(folder):
     """Return the digests and subsamples of the paper's runs (CSV files into ``folder``)."""
-    from twbmr_ros.apps.reproduce_paper import reproduce, run_fig4, run_fig5
-    config = legacy_config()
-    data = reproduce(str(folder), config=config)
+    from twbmr_ros.apps.reproduce_paper import reproduce
+    data = reproduce(str(folder), config=legacy_config())
     values = {f'sha256_{name}': text_digest(data['files'][name])
               for name in ('fig4.csv', 'fig5.csv', 'summary.csv')}
-    for figure in (run_fig4(config=config), run_fig5(config=config)):
+    for figure in data['runs'].values():
         for key, trace in figure['traces'].items():
             values[f'sha256_trace_{key}'] = digest(
                 trace.t, trace.states, trace.motor, trace.disturbance, trace.reference)

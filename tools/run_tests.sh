@@ -12,6 +12,6 @@ if [ "$jobs" = auto ]; then
   jobs="$(python3 -c 'import os; print(min(len(os.sched_getaffinity(0)), 4))')"
 fi
 if [ "$jobs" != 1 ] && python3 -c 'import xdist' 2>/dev/null; then
-  exec python3 -m pytest -p no:cacheprovider --durations=10 -n "$jobs" --dist worksteal "$@"
+  exec python3 -m pytest -p no:cacheprovider -p no:rerunfailures --durations=10 -n "$jobs" --dist worksteal "$@"
 fi
-exec python3 -m pytest -p no:cacheprovider --durations=10 "$@"
+exec python3 -m pytest -p no:cacheprovider -p no:rerunfailures --durations=10 "$@"

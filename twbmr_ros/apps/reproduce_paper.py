@@ -501,7 +501,8 @@ def reproduce(output: str, config: Optional[ControllerConfig] = None) -> dict:
     Returns
     -------
     dict
-        The summary (see `summary`), plus ``files``: the paths written.
+        The summary (see `summary`), plus ``files``: the paths written, and ``runs``: the
+        results of `run_fig4` and `run_fig5` (keys ``fig4`` and ``fig5``).
 
     """
     os.makedirs(output, exist_ok=True)
@@ -518,6 +519,7 @@ def reproduce(output: str, config: Optional[ControllerConfig] = None) -> dict:
     with open(files['summary.json'], 'w') as handle:
         json.dump(data, handle, indent=2)
     data['files'] = files
+    data['runs'] = {'fig4': fig4, 'fig5': fig5}
     return data
 
 

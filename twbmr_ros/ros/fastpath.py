@@ -105,14 +105,15 @@ class HotWait:
 
         """
         wait_set = self._wait_set
-        wait_set.clear_entities()
         indices = self._indices if only is None else only
-        for index in indices:
-            wait_set.add_subscription(self._handles[index])
-        wait_set.add_guard_condition(self._guard.handle)
-        wait_set.wait(-1 if timeout < 0 else int(timeout * 1e9))
-        return [index for position, index in enumerate(indices)
-                if wait_set.is_ready('subscription', position)]
+        with wait_set:                  # a `close` from another thread waits for this
+            wait_set.clear_entities()
+            for index in indices:
+                wait_set.add_subscription(self._handles[index])
+            wait_set.add_guard_condition(self._guard.handle)
+            wait_set.wait(-1 if timeout < 0 else int(timeout * 1e9))
+            return [index for position, index in enumerate(indices)
+                    if wait_set.is_ready('subscription', position)]
 
     def take(self, index: int):
         """Return the next message of subscription ``index`` (bytes if raw), or None."""
@@ -178,6 +179,16 @@ class HotWait:
         self.close()
 
     def close(self) -> None:
-        """Release the handles (the node may then be destroyed)."""
+        """
+        Destroy the wait set and release the handles (the node may then be destroyed).
+
+        The rcl wait set still points at the entities of its last `wait`: it goes first,
+        before they (and the node and context they belong to) can be finalised.  No thread
+        may be in `wait` (see `stop_thread`).  A second call does nothing.
+        """
+        if self._wait_set is None:
+            return
+        self._wait_set.destroy_when_not_in_use()
+        self._wait_set = None
         self._stack.close()
         self._node.destroy_guard_condition(self._guard)
