@@ -46,6 +46,27 @@ from .physics.simulation import (initial_simulation, physics_step, sensor_readin
 from .xp import SCALAR
 
 
+def answer_in_force(torques, sample_step: int) -> TimedInput:
+    """
+    Return the lockstep answer rule applied: the torques answering a sample, as a command.
+
+    Parameters
+    ----------
+    torques : tuple
+        ``(T_L, T_R)`` (N m; floats, or arrays of N robots).
+    sample_step : int
+        The physics step of the sample they answer.
+
+    Returns
+    -------
+    TimedInput
+        In force from the step after the sample (``sample_step + 1``): the controller
+        computes while the step that starts at its sample is taken.
+
+    """
+    return TimedInput(torques, sample_step + 1)
+
+
 class RobotState(NamedTuple):
     """One robot's part of an `EngineState`."""
 
@@ -254,8 +275,8 @@ class Engine:
         """
         Take ``count`` physics steps of every robot (pure: a new state).
 
-        The lockstep answer rule is applied here, once: after the step that starts at a
-        sample, the held answer to it is in force.
+        The lockstep answer rule (`answer_in_force`) is applied here: after the step that
+        starts at a sample, the held answer to it is in force.
         """
         step, end = state.step, state.step + count
         robots = []
@@ -270,7 +291,7 @@ class Engine:
                     saturation = (saturated + bool(sim.saturated[0] or sim.saturated[1]),
                                   steps + 1)
                 if answer is not None and k % self.steps_per_imu == 0:
-                    command, answer = TimedInput(answer[0], k + 1), None
+                    command, answer = answer_in_force(answer[0], k), None
             robots.append(robot._replace(sim=sim, command=command, answer=answer,
                                          saturation=saturation))
         return state._replace(step=end, robots=tuple(robots))

@@ -40,7 +40,7 @@ from typing import Callable, Mapping, NamedTuple, Optional, Sequence, Tuple
 from ..control import controller as node
 from ..control.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
                                   SupervisorState)
-from ..engine import Engine, EngineState, Sample
+from ..engine import answer_in_force, Engine, EngineState, Sample
 from ..physics.model import State
 from ..physics.sensors import body_orientation, body_rates, measurement_from_imu
 from ..physics.simulation import physics_step, SimulationState, StepLimits, TimedInput
@@ -141,7 +141,7 @@ def run(co, limits: StepLimits, step_nanoseconds: Callable[[int], int], gains, c
                                                measure(sim.state), xp=xp)
         sim = physics_step(co, limits, sim, command, disturbance, xp)
         if sample:
-            command = TimedInput(pending, sim.step)     # in force from t_k + 1 step
+            command = answer_in_force(pending, sim.step - 1)    # the sample's step
         observe(n + 1, sim, supervisor)
     return sim, supervisor
 
