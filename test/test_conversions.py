@@ -172,6 +172,16 @@ def test_twist_commands():
         cv.twist_command(b'\x00\x01\x00\x00\x00', stamped=True)
 
 
+def test_cmd_vel_messages_read_back_as_sent():
+    plain = cv.cmd_vel_msg(0.25, -0.75)
+    assert isinstance(plain, Twist)
+    assert cv.twist_command(serialize_message(plain), stamped=False) == (None, 0.25, -0.75)
+    stamped = cv.cmd_vel_msg(0.25, -0.75, 4_005_000_000)
+    assert isinstance(stamped, TwistStamped) and stamped.header.frame_id == 'base_link'
+    read = cv.twist_command(serialize_message(stamped), stamped=True)
+    assert read == (4_005_000_000, 0.25, -0.75)
+
+
 def test_bad_imu_and_odom_are_refused():
     msg = deserialize_message(ENCODER.imu(reading(), 0), Imu)
     msg.orientation.x = msg.orientation.y = msg.orientation.z = msg.orientation.w = 0.0

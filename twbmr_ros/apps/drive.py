@@ -34,8 +34,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 
+from ..ros.conversions import cmd_vel_msg
 from ..ros.node_main import run_node
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -189,15 +189,7 @@ class DriveNode(Node):
         self.create_timer(1.0 / rate, self._tick, clock=ahead)
 
     def _send(self, linear, angular, stamp_ns):
-        twist = Twist()
-        twist.linear.x, twist.angular.z = linear, angular
-        if self._stamped:
-            msg = TwistStamped()
-            msg.header.stamp = Time(nanoseconds=stamp_ns).to_msg()
-            msg.header.frame_id = 'base_link'
-            msg.twist = twist
-            twist = msg
-        self._pub.publish(twist)
+        self._pub.publish(cmd_vel_msg(linear, angular, stamp_ns if self._stamped else None))
 
     def _tick(self):
         now_ns = self.get_clock().now().nanoseconds

@@ -29,7 +29,7 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TransformStamped
+from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -508,6 +508,32 @@ def twist_command(data, stamped: bool) -> Tuple[Optional[int], float, float]:
         raise NonFiniteValueError(
             f'cmd_vel: linear.x = {v} and angular.z = {w} must both be finite')
     return stamp_ns, float(v), float(w)
+
+
+def cmd_vel_msg(linear: float, angular: float, stamp_ns: Optional[int] = None,
+                frame_id: str = 'base_link'):
+    """
+    Return a cmd_vel: a geometry_msgs/Twist, or a TwistStamped when ``stamp_ns`` is given.
+
+    Parameters
+    ----------
+    linear, angular : float
+        ``linear.x`` (m/s) and ``angular.z`` (rad/s).
+    stamp_ns : int, optional
+        The header stamp (ns of the sender's clock); None for a plain Twist.
+    frame_id : str
+        The header frame of a TwistStamped.
+
+    """
+    twist = Twist()
+    twist.linear.x, twist.angular.z = float(linear), float(angular)
+    if stamp_ns is None:
+        return twist
+    msg = TwistStamped()
+    msg.header.stamp = stamp_from_nanoseconds(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.twist = twist
+    return msg
 
 
 def wheel_rates_sample(data) -> WheelRatesSample:
