@@ -48,6 +48,8 @@ TRACKING = 0.05            # relative tracking tolerance of the mean over the wi
 WINDOW = 3.0               # s: the tracking window is the last WINDOW s of a command
 STOPPED = 0.05             # m/s: "stopped"
 SAMPLE_PERIOD = 0.005      # s: the simulator's default publish period
+HOLD_COMMAND = {'cmd_vel_timeout': 5.0}
+"""A cmd_vel in force for 5 s: a wall-clock probe held up on a busy machine cannot age it."""
 
 
 @pytest.fixture(autouse=True)
@@ -95,18 +97,25 @@ def controller_status(diagnostics):
 
 
 class Loop:
-    """A simulator, a controller and a probe that drives cmd_vel and records the answers."""
+    """
+    A simulator, a controller and a probe that drives cmd_vel and records the answers.
 
-    def __init__(self, ros, controller_params=None, simulator_params=None, stamped=False):
-        # Lockstep, paced at LOCKSTEP_PACE x real time: the closed loop is the same however
-        # loaded the machine is.  cmd_vel still comes in wall time, as from a user's node; a
-        # cmd_vel without a stamp goes stale only once cmd_vel_timeout has passed on the wall
-        # clock too, so the pace does not age it.
+    In lockstep, so that the closed loop is the same however loaded the machine is; paced at
+    ``pace`` x real time.  cmd_vel comes in wall time, as from a user's node, and a cmd_vel
+    without a stamp goes stale once cmd_vel_timeout has passed on both clocks: the wall
+    clock's share is a stall of the probe, which a busy machine may cause.  A run that
+    checks the timeout itself runs at real time (``pace`` 1, both clocks alike); the others
+    keep the command in force with a long `HOLD_COMMAND` and run faster.
+    """
+
+    def __init__(self, ros, controller_params=None, simulator_params=None, stamped=False,
+                 pace=LOCKSTEP_PACE):
         self.sim = ros.start('simulator', params=node_params('twbmr_simulator', dict(
-            {'lockstep': True, 'lockstep_timeout': 0.0, 'real_time_factor': LOCKSTEP_PACE},
+            {'lockstep': True, 'lockstep_timeout': 0.0, 'real_time_factor': pace},
             **(simulator_params or {}))))
-        self.ctl = ros.start('controller', params=node_params(CONTROLLER,
-                                                              controller_params or {}))
+        held = {} if pace == 1.0 else HOLD_COMMAND
+        self.ctl = ros.start('controller', params=node_params(CONTROLLER, dict(
+            held, **(controller_params or {}))))
         self.probe = ros.probe()
         node = self.probe.node
         self.odom, self.imu, self.joints, self.torques, self.diagnostics = [], [], [], [], []
@@ -225,7 +234,7 @@ def test_tracks_cmd_vel_ignores_bad_input_stops_and_detects_a_dead_simulator(ros
     latency, the compute time in /diagnostics, and the controller's reaction to a simulator
     that stops (with use_sim_time its /clock stops too).
     """
-    loop = Loop(ros)
+    loop = Loop(ros, pace=1.0)          # it checks cmd_vel_timeout: at real time
     t0 = loop.now()
     bad_from, bad_to = t0 + 4.0, t0 + 4.3
     bad = iter([(math.nan, 0.5), (0.5, math.inf), (-math.inf, math.nan)] * 100)
@@ -257,8 +266,10 @@ def test_tracks_cmd_vel_ignores_bad_input_stops_and_detects_a_dead_simulator(ros
     t0 = max(t0, min(loop.imu_sent) * 1e-9)
     imu_stamps = {stamp_ns(m.header.stamp) for m in loop.imu
                   if stamp_seconds(m.header.stamp) >= t0}
+    # (up to the newest imu the probe has taken: its readers are not in step with each other)
     torque_stamps = [stamp_ns(m.header.stamp) for m in loop.torques
-                     if stamp_seconds(m.header.stamp) >= t0]
+                     if t0 <= stamp_seconds(m.header.stamp)
+                     and stamp_ns(m.header.stamp) <= max(loop.imu_sent)]
     assert set(torque_stamps) <= set(loop.imu_sent), 'a wheel_torques stamp is no imu stamp'
     # Once per publication: a lockstep simulator publishes an unanswered sample again.
     published = collections.Counter(stamp_ns(m.header.stamp) for m in loop.imu)
@@ -351,8 +362,7 @@ def test_drives_at_2_m_per_s_within_the_default_torque_limit(ros):
 def test_tracks_twist_stamped_and_refuses_stamps_from_another_clock(ros):
     # At real time: a stamped command ages on simulation time only, so a faster pace would
     # shorten the probe stall that makes it stale.
-    loop = Loop(ros, controller_params={'cmd_vel_stamped': True},
-                simulator_params={'real_time_factor': 1.0}, stamped=True)
+    loop = Loop(ros, controller_params={'cmd_vel_stamped': True}, stamped=True, pace=1.0)
     wall_stamp = Time(nanoseconds=time.time_ns()).to_msg()   # wall time, not sim time
     t0 = loop.now()
     loop.run(0.5, lambda t: (0.3, 0.0, wall_stamp))
