@@ -39,11 +39,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-LOCKSTEP_PACE = 3.0
+LOCKSTEP_PACE = 2.0
 """x real time: the pace of the tests' lockstep runs.  Lockstep results do not depend on it
-(a loaded machine that cannot keep it runs them slower); the probe's taking thread keeps up
-with it on a busy machine (the simulator's history of 1000 samples is 1.7 s of wall time at
-this pace)."""
+(a loaded machine that cannot keep it runs them slower), but the probe is an observer the
+lockstep does not wait for: it must keep within the simulator's history of 1000 samples,
+2.5 s of wall time at this pace.  (At 3x, 1.7 s, a probe lost samples of a realistic.yaml
+run while a fresh venv was being built beside it.)"""
 TAKE_WAIT = 0.005
 """s: the longest a probe's taking thread waits for a message before it lets the test go on."""
 DOMAINS_PER_TEST = 5
