@@ -103,9 +103,10 @@ class Loop:
     In lockstep, so that the closed loop is the same however loaded the machine is; paced at
     ``pace`` x real time.  cmd_vel comes in wall time, as from a user's node, and a cmd_vel
     without a stamp goes stale once cmd_vel_timeout has passed on both clocks: the wall
-    clock's share is a stall of the probe, which a busy machine may cause.  A run that
-    checks the timeout itself runs at real time (``pace`` 1, both clocks alike); the others
-    keep the command in force with a long `HOLD_COMMAND` and run faster.
+    clock's share is a stall of the probe, which a busy machine may cause.  So a faster run
+    keeps the command in force while it is tracked (`HOLD_COMMAND`, which a test may set
+    back to check the timeout), and a run of stamped commands, which age on simulation time
+    only, runs at real time (``pace`` 1).
     """
 
     def __init__(self, ros, controller_params=None, simulator_params=None, stamped=False,
@@ -234,7 +235,7 @@ def test_tracks_cmd_vel_ignores_bad_input_stops_and_detects_a_dead_simulator(ros
     latency, the compute time in /diagnostics, and the controller's reaction to a simulator
     that stops (with use_sim_time its /clock stops too).
     """
-    loop = Loop(ros, pace=1.0)          # it checks cmd_vel_timeout: at real time
+    loop = Loop(ros)            # the command held (HOLD_COMMAND) while it is tracked
     t0 = loop.now()
     bad_from, bad_to = t0 + 4.0, t0 + 4.3
     bad = iter([(math.nan, 0.5), (0.5, math.inf), (-math.inf, math.nan)] * 100)
@@ -244,6 +245,9 @@ def test_tracks_cmd_vel_ignores_bad_input_stops_and_detects_a_dead_simulator(ros
 
     loop.run(8.0, command)
     t_end = loop.last_command
+    # The default cmd_vel_timeout again, at run time: no more cmd_vel, and it stops.
+    (result,) = loop.probe.set_parameters(CONTROLLER, {'cmd_vel_timeout': 0.5})
+    assert result.successful, result.reason
     loop.run(6.0)
     v, w, v_err, w_err = loop.tracking(t_end, 0.5, 0.5)
     during_bad = loop.twists(bad_from, bad_to + 0.5)

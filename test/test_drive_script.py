@@ -18,7 +18,7 @@ import math
 
 import pytest
 
-from twbmr_ros.apps.drive import command_at, load_script, parse_steps, ScriptError
+from twbmr_ros.apps.drive import command_at, load_script, main, parse_steps, ScriptError
 
 
 def test_steps_from_mappings_and_rows():
@@ -72,3 +72,13 @@ def test_the_shipped_demo_script_is_valid():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     steps = load_script(os.path.join(root, 'config', 'demo_drive.yaml'))
     assert len(steps) >= 3 and sum(step[0] for step in steps) > 10.0
+
+
+@pytest.mark.parametrize('option, value, text', [
+    ('--rate', '0', '--rate must be > 0 Hz'),
+    ('--lookahead', '-1', '--lookahead must be >= 0 s'),
+    ('--subscribers', '0', '--subscribers must be >= 1'),
+])
+def test_bad_options_exit_2_naming_the_option(capsys, option, value, text):
+    assert main(['drive', '--step', '1', '0.5', '0', option, value]) == 2
+    assert text in capsys.readouterr().err

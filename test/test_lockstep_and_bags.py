@@ -105,7 +105,8 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
 
     assert probe.spin_until(lambda: all(recording(t) for t in (
         '/clock', '/odom', '/imu', '/joint_states', '/wheel_torques')), 30.0), record.output()
-    drive = start_drive(ros, '--step', '3.0', '0.5', '0.5', '--quiet')
+    # (the recorder must hear the whole script: the drive starts once both listen)
+    drive = start_drive(ros, '--step', '3.0', '0.5', '0.5', '--quiet', '--subscribers', '2')
     assert drive.wait_exit(60.0) == 0, drive.output()
     assert record.stop() == 0, record.output()
     expected = {'/clock': 'rosgraph_msgs/msg/Clock', '/odom': 'nav_msgs/msg/Odometry',

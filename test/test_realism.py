@@ -274,8 +274,10 @@ def test_realistic_yaml_balances_tracks_and_is_reproducible_for_a_seed(ros):
     assert {s: (m.pose.pose.position.x, m.pose.pose.position.y) + twist[s]
             for s, m in odom.items()} == in_process
     assert pitch == in_process_pitch
+    # (every answer the probe heard: the controller's wheel_torques has a depth of 10, 25 ms
+    # at this pace, so a probe held up on a busy machine may miss some the simulator took)
     sent = {s: (m.effort[0], m.effort[1]) for s, m in torques.items() if s <= END_NS}
-    assert len(sent) > 0.99 * len(in_process_torques) and \
+    assert len(sent) > 0.9 * len(in_process_torques) and \
         sent == {s: t for s, t in in_process_torques.items() if s in sent}
     # Same seed: the same bytes (the two runs above, by processes and in one process, are
     # two runs of seed 1); another seed: other noise; exact sensors: other runs.

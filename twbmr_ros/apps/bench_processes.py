@@ -39,14 +39,15 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from ..core.physics.simulation import SimulatorConfig
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import tf_message_type, wheel_torques_bytes
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import STOPPING
 
-PUBLISH_RATE = 200.0
-"""Hz: samples (odom, imu, joint_states, /tf) and /clock per simulated second, as in
-config/simulator.yaml."""
+PUBLISH_RATE = SimulatorConfig.publish_rate
+"""Hz: samples (odom, imu, joint_states, /tf) and /clock per simulated second: the default,
+which the benchmark's simulators run at."""
 RECORDED_TOPICS = ('/odom', '/imu', '/joint_states', '/clock', '/tf')
 """What the recorder records in the figures "with a recorder" (of these, what the simulator
 publishes here: `recorded_topics`)."""

@@ -166,7 +166,7 @@ class DriveNode(Node):
     """Publish the scripted commands on cmd_vel, following the node clock."""
 
     def __init__(self, steps, rate, stamped, sim_time, quiet=False, start_at=None,
-                 lookahead=0.0):
+                 lookahead=0.0, subscribers=1):
         super().__init__('twbmr_drive', parameter_overrides=[
             Parameter('use_sim_time', value=sim_time)])
         self._steps = steps
@@ -176,6 +176,7 @@ class DriveNode(Node):
         self._current = None
         self._stops_left = STOPS
         self._start_at = start_at
+        self._subscribers = subscribers
         self._lookahead_ns = int(round(lookahead * 1e9))
         self._period_ns = int(round(1e9 / rate))
         self._ahead = None              # the commands not yet sent (lookahead mode)
@@ -195,8 +196,8 @@ class DriveNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
             if (now_ns <= 0 and self._start_at is None) or \
-                    self._pub.get_subscription_count() == 0:
-                return                      # no clock yet, or nobody listening yet
+                    self._pub.get_subscription_count() < self._subscribers:
+                return                      # no clock yet, or not everyone listening yet
             if self._start_at is not None:
                 self._start_ns = int(round(self._start_at * 1e9))
                 if now_ns > self._start_ns:
@@ -259,7 +260,10 @@ def build_parser():
     parser.add_argument('--quiet', action='store_true', help='do not log each step')
     parser.add_argument('--start-at', type=float, default=None, metavar='T',
                         help='start the script at clock time T (s) instead of as soon as the '
-                        'clock runs and cmd_vel has a subscriber (for reproducible runs)')
+                        'clock runs and cmd_vel has its subscribers (for reproducible runs)')
+    parser.add_argument('--subscribers', type=int, default=1, metavar='N',
+                        help='start once cmd_vel has N subscribers, e.g. 2 for a controller '
+                        'and a recorder that must record the whole script (default 1)')
     parser.add_argument('--lookahead', type=float, default=0.0, metavar='S',
                         help='with --stamped: send each command S seconds before its stamp, '
                         'on a fixed grid of stamps (deterministic with a controller that '
@@ -284,6 +288,8 @@ def main(args=None):
             raise ScriptError(f'--rate must be > 0 Hz, got {options.rate}')
         if not (math.isfinite(options.lookahead) and options.lookahead >= 0.0):
             raise ScriptError(f'--lookahead must be >= 0 s, got {options.lookahead}')
+        if options.subscribers < 1:
+            raise ScriptError(f'--subscribers must be >= 1, got {options.subscribers}')
         if options.lookahead > 0.0 and not options.stamped:
             raise ScriptError('--lookahead needs --stamped (a Twist has no stamp)')
     except ScriptError as err:
@@ -291,7 +297,7 @@ def main(args=None):
         return 2
     return run_node(lambda: DriveNode(steps, options.rate, options.stamped,
                                       not options.wall_time, options.quiet, options.start_at,
-                                      options.lookahead),
+                                      options.lookahead, options.subscribers),
                     'twbmr_drive', argv, until=lambda node: node.done)
 
 

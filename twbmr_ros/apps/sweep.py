@@ -34,6 +34,7 @@ Axes are ``I1``, ``I2``, ``I3`` (the body inertia), any other `RobotParams` fiel
 
 import argparse
 import csv
+import inspect
 import math
 import os
 import sys
@@ -408,10 +409,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help="sample COUNT random points in the axes' ranges instead of a grid")
     parser.add_argument('--seed', type=int, default=0, help='seed of --random')
     parser.add_argument('--model', default='exact', help='model variant')
-    parser.add_argument('--spin-rate', type=float, default=math.pi, help='rad/s')
-    parser.add_argument('--impulse', type=float, default=10.0, help='N m on each wheel')
-    parser.add_argument('--impulse-time', type=float, default=3.0, help='s')
-    parser.add_argument('--duration', type=float, default=6.0, help='s')
+    manoeuvre_default = {name: parameter.default for name, parameter in
+                         inspect.signature(spin_impulse).parameters.items()}
+    parser.add_argument('--spin-rate', type=float, default=manoeuvre_default['spin_rate'],
+                        help='rad/s')
+    parser.add_argument('--impulse', type=float, default=manoeuvre_default['torque'],
+                        help='N m on each wheel')
+    parser.add_argument('--impulse-time', type=float,
+                        default=manoeuvre_default['impulse_time'], help='s')
+    parser.add_argument('--duration', type=float, default=manoeuvre_default['duration'],
+                        help='s')
     parser.add_argument('--metric', default='rms_deviation', choices=METRICS)
     options = parser.parse_args(argv)
     try:

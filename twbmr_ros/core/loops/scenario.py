@@ -92,7 +92,7 @@ class Manoeuvre:
     disturbance_torques: Tuple[float, float] = (0.0, 0.0)
     """Disturbance ``(left, right)`` added to the clipped motor torques (N m)."""
 
-    disturbance_duration: float = 0.01
+    disturbance_duration: float = SimulatorConfig.disturbance_duration
     """Length of the pulse (s), the simulator's ``disturbance_duration``; > 0."""
 
     initial_state: State = State()
@@ -145,7 +145,7 @@ class Manoeuvre:
 
 def spin_impulse(spin_rate: float = math.pi, impulse_time: float = 3.0,
                  duration: float = 6.0, torque: float = 10.0,
-                 impulse_duration: float = 0.01) -> Manoeuvre:
+                 impulse_duration: float = SimulatorConfig.disturbance_duration) -> Manoeuvre:
     """
     Return a spin on the spot from 0 s with a torque impulse on both wheels (Fig. 4).
 

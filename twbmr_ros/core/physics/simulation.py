@@ -164,8 +164,9 @@ class SimulatorConfig:
     """
     Validated simulator configuration; each field's setting gives its unit and rule.
 
-    Derived on construction: ``step_limits`` (`StepLimits`, what `physics_step` needs) and
-    ``steps_per_imu`` (int, physics steps between two IMU samples).
+    Derived on construction: ``step_limits`` (`StepLimits`, what `physics_step` needs),
+    ``steps_per_publish``, ``steps_per_clock`` and ``steps_per_imu`` (int: physics steps
+    between two publish periods, two /clock messages and two IMU samples).
     """
 
     robot: RobotParams = nested(RobotParams, per_robot=True)
@@ -237,8 +238,11 @@ class SimulatorConfig:
 
     def __post_init__(self):
         validate_fields(self)
-        steps_between('publish_rate', self.publish_rate, self.physics_rate)
-        steps_between('clock_rate', self.clock_rate, self.physics_rate)
+        # The number of physics steps between two publish periods and two /clock messages.
+        object.__setattr__(self, 'steps_per_publish',
+                           steps_between('publish_rate', self.publish_rate, self.physics_rate))
+        object.__setattr__(self, 'steps_per_clock',
+                           steps_between('clock_rate', self.clock_rate, self.physics_rate))
         # The number of physics steps between two IMU samples (int).
         object.__setattr__(self, 'steps_per_imu', imu_steps(self.sensors.imu, self.physics_rate,
                                                             self.publish_rate))
@@ -276,19 +280,9 @@ class SimulatorConfig:
         return 1.0 / self.physics_rate
 
     @property
-    def steps_per_publish(self) -> int:
-        """Return the number of physics steps between two sensor samples."""
-        return int(round(self.physics_rate / self.publish_rate))
-
-    @property
     def imu_per_publish(self) -> int:
         """Return the number of IMU samples per publish period (1: the same rate)."""
         return self.steps_per_publish // self.steps_per_imu
-
-    @property
-    def steps_per_clock(self) -> int:
-        """Return the number of physics steps between two /clock messages."""
-        return int(round(self.physics_rate / self.clock_rate))
 
     def step_nanoseconds(self, step: int) -> int:
         """Return the simulation time of physics step ``step`` in integer nanoseconds."""
