@@ -424,7 +424,7 @@ def odom_values(msg) -> tuple:
 
 
 def deterministic_run(session, probe, until_ns, controller_params=None, simulator_params=None,
-                      script=DETERMINISTIC_SCRIPT, robots=('',), extra_files=()):
+                      script=DETERMINISTIC_SCRIPT, robots=('',), extra_files=(), complete=()):
     """
     Run a reproducible lockstep closed loop of the real processes; return odom by stamp.
 
@@ -435,7 +435,9 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
     paced at `LOCKSTEP_PACE` (lockstep results do not depend on the pace; a probe that keeps
     up loses nothing on a busy machine), until simulation time ``until_ns``.  ``extra_files``
     (names in config/ or paths) are given to both nodes after their default parameter files
-    (e.g. ``('realistic.yaml',)``).
+    (e.g. ``('realistic.yaml',)``).  ``complete``: stores (``{stamp [ns]: msg}``) that the
+    test's own subscriptions fill, which must reach ``until_ns`` too before the processes
+    stop (the probe's readers are not in step with each other).
 
     Returns
     -------
@@ -481,8 +483,8 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
     resume = probe.node.create_client(SetBool, '/twbmr_simulator/pause')
     response = probe.call(resume, SetBool.Request(data=False))
     assert response is not None and response.success, response
-    assert probe.spin_until(lambda: all(r and max(r) >= until_ns
-                                        for r in received.values()), 120.0), \
+    stores = list(received.values()) + list(complete)
+    assert probe.spin_until(lambda: all(r and max(r) >= until_ns for r in stores), 120.0), \
         sim.output() + ''.join(c.output() for c in controllers)
     if os.environ.get('TWBMR_DEBUG_RUN'):
         print(sim.output(), ''.join(c.output() for c in controllers), drive.output())

@@ -224,7 +224,7 @@ def realistic_run(ros, seed=None, files=('realistic.yaml',)):
     probe.subscribe(JointState, 'wheel_torques', keep(torques), DEEP)
     params = {} if seed is None else {'noise_seed': seed}
     odom = deterministic_run(ros, probe, END_NS, simulator_params=params, script=SCRIPT,
-                             extra_files=files)
+                             extra_files=files, complete=(joints, imu))
     if files:       # the motors never saturated: the demand stayed inside the envelope
         assert probe.spin_until(lambda: saturation(diagnostics, 'motor_saturated_share_total')
                                 is not None, 10.0)
