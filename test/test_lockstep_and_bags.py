@@ -147,9 +147,11 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
     # Sensor stamps are the simulation time they describe: the bag's receive times (the
     # recorder's clock follows /clock, as ros2 bag record --use-sim-time) are not earlier.
     for topic in ('/odom', '/imu'):
-        lags = [(r - s) * 1e-9 for s, r in zip(stamps[topic], received[topic])]
-        # (a best-effort /clock message lost now and then lets the recorder's clock lag)
-        assert min(lags) >= -0.0251 and sorted(lags)[len(lags) // 2] < 0.05, (topic, min(lags))
+        lags = sorted((r - s) * 1e-9 for s, r in zip(stamps[topic], received[topic]))
+        # (/clock is best effort: a burst of it lost while the recorder was held up lets the
+        # recorder's clock lag behind for that long, so 1 % of the samples may come early)
+        assert lags[len(lags) // 100] >= -0.0251 and lags[len(lags) // 2] < 0.05, \
+            (topic, lags[:5], lags[len(lags) // 100])
     # The controller answers samples: its stamps are imu stamps (it also sends zero torques
     # stamped "now" while its sensors are stale, which may happen while things start).
     imu = set(stamps['/imu'])
