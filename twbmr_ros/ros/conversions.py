@@ -36,7 +36,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header, String
 
 from .cdr import CdrError, CdrReader, Template
-from ..core.control.controller import ImuSample, OdometrySample, WheelRatesSample
+from ..core.control.samples import ImuSample, OdometrySample, WheelRatesSample
 from ..core.physics.sensing import (ANGULAR_VELOCITY_VARIANCE, LINEAR_ACCELERATION_VARIANCE,
                                     ORIENTATION_VARIANCE, POSE_VARIANCE, TWIST_VARIANCE)
 from ..core.physics.sensors import InvalidImuError

@@ -35,59 +35,15 @@ returns a new `ControllerNodeState`.
 from typing import NamedTuple, Optional, Tuple
 
 from .estimation import estimate, initial_estimator_state
+from .samples import ImuSample, OdometrySample, WheelRatesSample
 from .supervisor import (add_command, ControllerNodeConfig, enable, initial_state, mark_stale,
                          note_reset, restarts, supervise, SupervisorState)
-from ..physics.sensors import ImuMeasurement, measurement_from_imu
 
 PAIRING_WAIT = 0.02
 """s of wall time an imu sample waits for a companion whose period is not known yet."""
 SCHEDULE_HORIZON = 60.0
 """s: a stamped cmd_vel may be sent this far ahead of its time."""
 ZERO = (0.0, 0.0)
-
-
-class ImuSample(NamedTuple):
-    """One imu message as core values."""
-
-    stamp_ns: int
-    """Header stamp (ns)."""
-    frame_id: str
-    """Header frame id."""
-    orientation: Tuple[float, float, float, float]
-    """Quaternion (x, y, z, w)."""
-    orientation_known: bool
-    """False where orientation_covariance[0] is -1 (REP 145: no orientation estimate)."""
-    angular_velocity: Tuple[float, float, float]
-    """Body rates (rad/s)."""
-    linear_acceleration: Tuple[float, float, float]
-    """Specific force (m/s^2)."""
-
-    @property
-    def measurement(self) -> ImuMeasurement:
-        """Return pitch, pitch rate and yaw rate from the orientation and the rates."""
-        return measurement_from_imu(self.orientation, self.angular_velocity)
-
-
-class OdometrySample(NamedTuple):
-    """One odom message as core values."""
-
-    stamp_ns: int
-    """Header stamp (ns)."""
-    position: Tuple[float, float]
-    """(x, y) in the odom frame (m)."""
-    velocity: float
-    """twist.linear.x (m/s)."""
-    yaw_rate: float
-    """twist.angular.z (rad/s)."""
-
-
-class WheelRatesSample(NamedTuple):
-    """The wheel encoders of one joint_states message."""
-
-    stamp_ns: int
-    """Header stamp (ns)."""
-    velocities: Tuple[float, float]
-    """``(left, right)`` wheel rates (rad/s)."""
 
 
 class ControllerNodeState(NamedTuple):

@@ -95,6 +95,7 @@ import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
+import scipy.linalg
 
 from ..physics.params import RobotParams
 from ..physics.sensors import measurement_from_imu
@@ -324,7 +325,6 @@ class FilterGains(NamedTuple):
 
 def _van_loan(f, qc, period):
     """Return ``(A, Q_d)`` of ``e' = F e + w``, ``E[w w'] = Q_c delta``, over ``period``."""
-    import scipy.linalg      # here, not at the top: the simulator imports this module's types
     n = f.shape[0]
     block = np.zeros((2 * n, 2 * n))
     block[:n, :n] = -f
@@ -337,7 +337,6 @@ def _van_loan(f, qc, period):
 
 
 def _kalman(f, qc, h, r, period, p0, what) -> LinearFilter:
-    import scipy.linalg      # (see _van_loan)
     a, qd = _van_loan(f, qc, period)
     try:
         prior = scipy.linalg.solve_discrete_are(a.T, h[:, None], qd, np.array([[r]]))

@@ -42,6 +42,7 @@ import math
 from typing import Optional, Tuple
 
 import numpy as np
+import scipy.linalg
 
 from .config import ControllerConfig
 from ..physics.model import Dynamics, State
@@ -136,7 +137,6 @@ def discretize_zoh(state_matrix: np.ndarray, input_matrix: np.ndarray,
     Bd : ndarray, shape (n, m)
 
     """
-    import scipy.linalg      # here, not at the top: the simulator imports this package's types
     n, m = input_matrix.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n] = state_matrix
@@ -246,7 +246,6 @@ def dlqr(ad: np.ndarray, bd: np.ndarray, q: np.ndarray,
         raise NotStabilisableError(
             'the linearised robot model (A, B) is not stabilisable: an unstable or marginal '
             'mode cannot be reached by the wheel torques; check the robot parameters')
-    import scipy.linalg      # (see discretize_zoh)
     try:
         riccati = scipy.linalg.solve_discrete_are(ad, bd, q, r)
     except (np.linalg.LinAlgError, ValueError) as error:
