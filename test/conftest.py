@@ -14,6 +14,7 @@
 
 """Fixtures for the tests that start real processes: a domain per test, cleanup by pid."""
 
+import gc
 import os
 
 import pytest
@@ -50,3 +51,4 @@ def ros():
         process.kill()
     for probe in session.probes:
         probe.close()
+    gc.collect()        # what the test left in reference cycles goes now, not in the next test

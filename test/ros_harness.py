@@ -286,16 +286,26 @@ class Probe:
             raise self.error
 
     def close(self):
-        """Stop the taking thread, destroy the node and shut the context down."""
+        """
+        Stop the taking thread, destroy the node, shut the context down and destroy it.
+
+        The context (its DDS participant) is destroyed here, not when Python collects it: the
+        callbacks of a test (a recorder that holds the probe) make reference cycles, which
+        the cyclic garbage collector would free at any moment of a later test, in whatever
+        thread allocated then, while that test's participant and processes run.
+        """
         with self._turn:
             self._stop = True
             self._turn.notify_all()
         self._thread.join()
         if self._wait is not None:
             self._wait.close()
+            self._wait = None
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+        self.context.destroy()
+        self._callbacks = []
 
     def spin_for(self, seconds: float):
         """Process callbacks for ``seconds`` of wall time."""

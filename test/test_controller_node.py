@@ -105,16 +105,16 @@ class Loop:
     without a stamp goes stale once cmd_vel_timeout has passed on both clocks: the wall
     clock's share is a stall of the probe, which a busy machine may cause.  So a faster run
     keeps the command in force while it is tracked (`HOLD_COMMAND`, which a test may set
-    back to check the timeout), and a run of stamped commands, which age on simulation time
-    only, runs at real time (``pace`` 1).
+    back to check the timeout: ``hold``), and a run of stamped commands, which age on
+    simulation time only, runs at real time (``pace`` 1, ``hold`` False).
     """
 
     def __init__(self, ros, controller_params=None, simulator_params=None, stamped=False,
-                 pace=LOCKSTEP_PACE):
+                 pace=LOCKSTEP_PACE, hold=True):
         self.sim = ros.start('simulator', params=node_params('twbmr_simulator', dict(
             {'lockstep': True, 'lockstep_timeout': 0.0, 'real_time_factor': pace},
             **(simulator_params or {}))))
-        held = {} if pace == 1.0 else HOLD_COMMAND
+        held = HOLD_COMMAND if hold else {}
         self.ctl = ros.start('controller', params=node_params(CONTROLLER, dict(
             held, **(controller_params or {}))))
         self.probe = ros.probe()
@@ -366,7 +366,8 @@ def test_drives_at_2_m_per_s_within_the_default_torque_limit(ros):
 def test_tracks_twist_stamped_and_refuses_stamps_from_another_clock(ros):
     # At real time: a stamped command ages on simulation time only, so a faster pace would
     # shorten the probe stall that makes it stale.
-    loop = Loop(ros, controller_params={'cmd_vel_stamped': True}, stamped=True, pace=1.0)
+    loop = Loop(ros, controller_params={'cmd_vel_stamped': True}, stamped=True, pace=1.0,
+                hold=False)
     wall_stamp = Time(nanoseconds=time.time_ns()).to_msg()   # wall time, not sim time
     t0 = loop.now()
     loop.run(0.5, lambda t: (0.3, 0.0, wall_stamp))

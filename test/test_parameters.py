@@ -45,6 +45,7 @@ def context():
     rclpy.init(context=context, domain_id=next_domain_id())
     yield context
     context.try_shutdown()
+    context.destroy()           # its participant now, not when the garbage collector runs
 
 
 def make_node(context, overrides=()):

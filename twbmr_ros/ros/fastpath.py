@@ -106,7 +106,7 @@ class HotWait:
         """
         wait_set = self._wait_set
         indices = self._indices if only is None else only
-        with wait_set:                  # a `close` from another thread waits for this
+        with wait_set:                  # in use: not destroyed under the wait (see `close`)
             wait_set.clear_entities()
             for index in indices:
                 wait_set.add_subscription(self._handles[index])
