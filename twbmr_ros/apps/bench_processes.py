@@ -248,12 +248,18 @@ class Group:
         return status
 
     def close(self):
-        """Stop every process (by pid, SIGINT first) and shut the benchmark node down."""
+        """
+        Stop every process (by pid, SIGINT first) and destroy the benchmark node and context.
+
+        The context's DDS participant goes now, not whenever the garbage collector reaches it
+        during a later group.
+        """
         statuses = {}
         for process in reversed(self.processes):
             statuses[process.name] = process.stop()
         self.node.destroy_node()
         self.context.try_shutdown()
+        self.context.destroy()
         return statuses
 
 
