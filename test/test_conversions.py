@@ -22,6 +22,7 @@ serialized messages and malformed ones.
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from helpers import quaternion_matrix, rot_y, rot_z
 from nav_msgs.msg import Odometry
@@ -205,3 +206,16 @@ def test_an_imu_without_orientation_is_read():
     msg.orientation.x = msg.orientation.y = msg.orientation.z = msg.orientation.w = 0.0
     sample = cv.imu_sample(serialize_message(msg))
     assert not sample.orientation_known and sample.angular_velocity[1] == -0.4
+
+
+def test_diagnostics_read_back_as_sent():
+    statuses = [('r1: simulation', cv.SIMULATION_HARDWARE_ID, 'error', 'fallen',
+                 {'overruns': '2'}),
+                ('twbmr_controller: control', 'twbmr_controller', 'warn', '', {})]
+    data = serialize_message(cv.diagnostics_msg(7, statuses))
+    assert deserialize_message(data, DiagnosticArray).status[1].level == DiagnosticStatus.WARN
+    assert [tuple(status) for status in cv.diagnostic_statuses(data)] == statuses
+    stale = DiagnosticArray(status=[DiagnosticStatus(name='x', level=DiagnosticStatus.STALE)])
+    assert cv.diagnostic_statuses(serialize_message(stale))[0].level == 'stale'
+    with pytest.raises(cv.MessageError, match='diagnostics'):
+        cv.diagnostic_statuses(b'\x00\x01\x00')

@@ -46,7 +46,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 
 from .bench_core import core_figures, measure_bag_write, measure_supervise
@@ -57,6 +56,7 @@ from .bench_processes import (around_recorder, benchmark_command, BenchmarkError
                               STARTUP_TIMEOUT, thread_seconds, wait_clock)
 from .bench_report import clean, fmt, machine_info, percentile, print_table, Report, TARGETS
 from ..ros.cdr import first_stamp_ns
+from ..ros.conversions import diagnostic_statuses, SIMULATION_HARDWARE_ID
 from ..ros.node_main import run_node
 
 GROUPS = ('pingpong', 'free', 'lockstep', 'realtime', 'fleet')
@@ -249,11 +249,10 @@ def lockstep_figures(report, durations, domain, logdir, pingpong):
 
 def simulator_counters(data: bytes):
     """Return the simulator's /diagnostics counters (dict of int), or None for another node."""
-    for status in deserialize_message(data, DiagnosticArray).status:
-        if status.hardware_id == 'twbmr_sim':
-            values = {kv.key: kv.value for kv in status.values}
-            return {key: int(values[key]) for key in ('overruns', 'resyncs')
-                    if key in values}
+    for status in diagnostic_statuses(data):
+        if status.hardware_id == SIMULATION_HARDWARE_ID:
+            return {key: int(status.values[key]) for key in ('overruns', 'resyncs')
+                    if key in status.values}
     return None
 
 

@@ -47,8 +47,9 @@ from ..core.physics.sensing import imu_covariances
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS)
 from ..ros.conversions import (clock_bytes, description_msg, diagnostics_msg, MessageError,
-                               paused_msg, reset_event_msg, SensorEncoder, tf_message_type,
-                               TransformEncoder, wheel_torques_sample)
+                               paused_msg, reset_event_msg, SensorEncoder,
+                               SIMULATION_HARDWARE_ID, tf_message_type, TransformEncoder,
+                               wheel_torques_sample)
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import run_node, STOPPING
 from ..ros.parameters import ParameterTable
@@ -330,7 +331,7 @@ class SimulatorNode(Node):
                 values['motor_saturated_share_total'] = (f'{saturated / steps:.4f}' if steps
                                                          else 'n/a')
             values.update({k: str(v) for k, v in self._stats.items()})
-            statuses.append((f'{robot.label}: simulation', 'twbmr_sim',
+            statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID,
                              'error' if sim.fallen else 'ok',
                              'fallen: lying on the ground' if sim.fallen else 'upright',
                              values))

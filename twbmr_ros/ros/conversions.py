@@ -31,6 +31,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header, String
@@ -268,6 +269,20 @@ def paused_msg(paused: bool) -> Bool:
 
 DIAGNOSTIC_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
                      'error': DiagnosticStatus.ERROR}
+SIMULATION_HARDWARE_ID = 'twbmr_sim'
+"""The ``hardware_id`` of the simulator's status of each robot on /diagnostics."""
+
+
+class Status(NamedTuple):
+    """One diagnostic_msgs/DiagnosticStatus, as `diagnostics_msg` takes it."""
+
+    name: str
+    hardware_id: str
+    level: str
+    """'ok', 'warn', 'error' or 'stale'."""
+    message: str
+    values: dict
+    """Key to value, both str."""
 
 
 def diagnostics_msg(stamp_ns: int, statuses) -> DiagnosticArray:
@@ -290,6 +305,20 @@ def diagnostics_msg(stamp_ns: int, statuses) -> DiagnosticArray:
         for name, hardware_id, level, message, values in statuses])
     msg.header.stamp = stamp_from_nanoseconds(stamp_ns)
     return msg
+
+
+def diagnostic_statuses(data) -> Tuple[Status, ...]:
+    """Return the statuses of a serialized diagnostic_msgs/DiagnosticArray."""
+    levels = {ord(value): name for name, value in DIAGNOSTIC_LEVELS.items()}
+    levels[ord(DiagnosticStatus.STALE)] = 'stale'
+    try:
+        msg = deserialize_message(data, DiagnosticArray)
+    except Exception as error:      # noqa: B902 - rclpy raises several types for bad bytes
+        raise MalformedMessageError(f'diagnostics: not a DiagnosticArray ({error})') from None
+    return tuple(Status(status.name, status.hardware_id,
+                        levels.get(ord(status.level), str(ord(status.level))), status.message,
+                        {kv.key: kv.value for kv in status.values})
+                 for status in msg.status)
 
 
 def description_msg(urdf: str) -> String:
