@@ -31,7 +31,7 @@ from geometry_msgs.msg import Twist
 from helpers import pitch_of, stamp_ns, stamp_seconds
 from nav_msgs.msg import Odometry
 import pytest
-from ros_harness import (BEST_EFFORT, deterministic_run, in_process_run, LOCKSTEP_PACE,
+from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, in_process_run, LOCKSTEP_PACE,
                          odom_values, RELIABLE)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -233,13 +233,42 @@ def test_impulse_while_spinning_reset_and_controller_restart(ros):
     assert sim.stop() == 0 and 'Traceback' not in sim.output()
 
 
+def simulator_counters(diagnostics) -> dict:
+    """Return the newest overruns and resyncs of the simulator's /diagnostics."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if 'resyncs' in values:
+                return {key: int(values[key]) for key in ('overruns', 'resyncs')}
+    return None
+
+
 def test_real_time_factor_five(ros):
+    # The pacing is judged on when the simulator published each /clock (its DDS source
+    # timestamp), not on when this probe got it.  `lateness` is that wall time minus the
+    # time the schedule of real_time_factor 5 gives the stamp, up to a constant.  Its lower
+    # envelope (the samples on time) is flat at 5x; it falls if the simulator runs ahead, and
+    # rises only if it falls behind for a whole stretch, which it must then report
+    # (overruns or resyncs in /diagnostics): a loaded machine may slow it, never speed it up.
     sim = ros.start('simulator', params={'real_time_factor': 5.0, 'startup_timeout': 0.0})
     probe = ros.probe()
-    clock = probe.collect(Clock, '/clock', BEST_EFFORT)
-    assert probe.spin_until(lambda: len(clock) > 10, 30.0), sim.output()
-    start_wall, start_sim = time.monotonic(), stamp_seconds(clock[-1].clock)
-    probe.spin_for(3.0)
-    factor = (stamp_seconds(clock[-1].clock) - start_sim) / (time.monotonic() - start_wall)
-    assert abs(factor - 5.0) < 0.25, factor
+    clock, diagnostics = [], []
+    probe.subscribe(Clock, '/clock', lambda msg, info: clock.append(
+        (info['source_timestamp'], stamp_ns(msg.clock))), BEST_EFFORT)
+    probe.subscribe(DiagnosticArray, '/diagnostics', lambda msg, info: diagnostics.append(
+        (info['source_timestamp'], msg)), DEEP)
+    assert probe.spin_until(lambda: len(clock) > 10 and diagnostics, 30.0), sim.output()
+    first_wall, first = diagnostics[-1][0], simulator_counters([diagnostics[-1][1]])
+    assert probe.spin_until(lambda: diagnostics[-1][0] - first_wall > 3 * NS, 20.0)
+    last_wall, last = diagnostics[-1][0], simulator_counters([diagnostics[-1][1]])
+    window = [(wall, stamp) for wall, stamp in clock if first_wall <= wall <= last_wall]
+    assert len(window) > 30, len(window)
+    lateness = [(wall - stamp / 5.0) / NS for wall, stamp in window]
+    third = len(lateness) // 3
+    drift = min(lateness[-third:]) - min(lateness[:third])      # s over about 3 s
+    assert drift > -0.005, ('ran ahead of 5x', drift)
+    behind = last['overruns'] > first['overruns'] or last['resyncs'] > first['resyncs']
+    assert drift < 0.005 or behind, ('fell behind 5x without saying so', drift, first, last)
+    factor = (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+    assert factor < 5.25 and (factor > 4.75 or behind), (factor, first, last)
     assert sim.stop() == 0
