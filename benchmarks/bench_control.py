@@ -20,8 +20,9 @@ It prints
 
 * the time of `design_lqr` for the default robot and configuration (linearisation, ZOH,
   Riccati), mean and worst over 50 designs,
-* the wall time of one `control_step` call, mean and 99th percentile over 10000 calls
-  on measurements along a closed-loop run (so the saturation and anti-windup branches are
+* the wall time of one call of the control law (`twbmr_ros.core.control.law.law`, what the
+  supervisor runs at every sample), mean and 99th percentile over 10000 calls on
+  measurements along a closed-loop run (so the saturation and anti-windup branches are
   taken as they would be), in microseconds,
 * the same for `measurement_from_imu`.
 """
@@ -35,7 +36,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from twbmr_ros.apps.bench_report import percentile  # noqa: E402
 from twbmr_ros.core.control.config import ControllerConfig  # noqa: E402
-from twbmr_ros.core.control.law import control_step, ControllerState  # noqa: E402
+from twbmr_ros.core.control.law import ControllerState, law  # noqa: E402
 from twbmr_ros.core.control.lqr import design_lqr  # noqa: E402
 from twbmr_ros.core.physics.model import Dynamics, State  # noqa: E402
 from twbmr_ros.core.physics.params import RobotParams  # noqa: E402
@@ -67,21 +68,20 @@ def closed_loop_samples(params, config, gains):
         target = (1.5 if (t % 8.0) < 4.0 else -0.5, 2.0 if (t % 6.0) < 3.0 else 0.0)
         measurement = (state.pitch, state.velocity, state.pitch_rate, state.yaw_rate)
         samples.append((state, measurement, target))
-        ctrl_state, torques, _ = control_step(gains, config, ctrl_state, measurement, target,
-                                              config.period)
+        ctrl_state, torques, _ = law(gains, config, ctrl_state, measurement, target,
+                                     config.period)
         state = dynamics.integrate(state, torques, 0.001, steps)
     return samples
 
 
 def step_times(gains, config, samples):
-    """Return the wall time (s) of each `control_step` call over ``samples``."""
+    """Return the wall time (s) of each `law` call over ``samples``."""
     ctrl_state = ControllerState()
     times = []
     clock = time.perf_counter
     for _, measurement, target in samples:
         start = clock()
-        ctrl_state, _, _ = control_step(gains, config, ctrl_state, measurement, target,
-                                        config.period)
+        ctrl_state, _, _ = law(gains, config, ctrl_state, measurement, target, config.period)
         times.append(clock() - start)
     return times
 
@@ -108,14 +108,14 @@ def main():
     gains = design_lqr(params, config)
     samples = closed_loop_samples(params, config, gains)
     steps = step_times(gains, config, samples)
-    print(f'  control_step per sample    : mean {1e6 * statistics.mean(steps):7.2f} us, '
+    print(f'  law per sample             : mean {1e6 * statistics.mean(steps):7.2f} us, '
           f'p99 {1e6 * percentile(steps, 0.99):7.2f} us over {CALLS} calls '
           f'(budget {1e6 * config.period:.0f} us)')
     imu = imu_times(samples)
     print(f'  measurement_from_imu       : mean {1e6 * statistics.mean(imu):7.2f} us, '
           f'p99 {1e6 * percentile(imu, 0.99):7.2f} us over {CALLS} calls')
     if percentile(steps, 0.99) > 0.1 * config.period:
-        print('  WARNING: control_step takes more than 10 % of the control period',
+        print('  WARNING: the law takes more than 10 % of the control period',
               file=sys.stderr)
         return 1
     return 0

@@ -18,8 +18,9 @@ Benchmark of the vectorised integrator and closed loop (`twbmr_ros.core.loops.ba
 Run as ``python3 benchmarks/bench_sweep.py [--robots N]`` from the package root (about
 20 s).  It prints, side by side,
 
-* the robot-steps per second of `batch.step` (RK4) for N robots (default 10,000) and of the
-  single-robot `Dynamics.step`, and their ratio;
+* the robot-steps per second of the RK4 integrator `rk4_step` on arrays for N robots
+  (default 10,000; the integration of the batch's physics step) and of the single-robot
+  `Dynamics.step`, and their ratio;
 * the same for the closed loop: `batch.simulate_batch` (physics, 200 Hz controller, delay,
   clipping) against `scenario.simulate`, the single-robot loop of the nodes' code;
 * the largest difference between the vectorised and the single-robot results (100 robots
@@ -41,8 +42,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from twbmr_ros.core.loops import batch  # noqa: E402
 from twbmr_ros.core.loops.scenario import Manoeuvre, simulate  # noqa: E402
-from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, State  # noqa: E402
+from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State  # noqa: E402
 from twbmr_ros.core.physics.params import RobotParams  # noqa: E402
+from twbmr_ros.core.xp import ARRAY  # noqa: E402
 
 DT = 1e-3
 TARGET = 1_000_000
@@ -74,18 +76,24 @@ def single_rate(seconds):
     return steps / (time.perf_counter() - start)
 
 
+def batch_step(co, states, torques, dt):
+    """Return N robots after one RK4 step as the batch's physics step integrates them."""
+    return ARRAY.pack(rk4_step(co, states, torques[0], torques[1], dt, ARRAY.sin, ARRAY.cos),
+                      states)
+
+
 def batch_rate(count, seconds):
-    """Return the robot-steps per second of `batch.step` on ``count`` robots."""
+    """Return the robot-steps per second of `batch_step` on ``count`` robots."""
     co = batch.batch_coefficients([RobotParams()] * count)
     states = np.zeros((8, count))
     states[3], states[5], states[7] = 0.05, 0.3, 0.5
     torques = np.tile([[0.5], [0.4]], (1, count))
-    batch.step(co, states, torques, DT)
+    batch_step(co, states, torques, DT)
     steps = 0
     start = time.perf_counter()
     while time.perf_counter() - start < seconds:
         for _ in range(10):
-            states = batch.step(co, states, torques, DT)
+            states = batch_step(co, states, torques, DT)
         steps += 10
     return steps * count / (time.perf_counter() - start)
 
@@ -122,7 +130,7 @@ def agreement():
     stacked = batch.stack_states(states)
     worst_dynamics = 0.0
     for _ in range(1000):
-        stacked = batch.step(co, stacked, torques, DT)
+        stacked = batch_step(co, stacked, torques, DT)
         states = [d.step(s, tuple(torques[:, i]), DT) for i, (d, s) in
                   enumerate(zip(singles, states))]
         worst_dynamics = max(worst_dynamics,
@@ -151,7 +159,7 @@ def main():
     single = single_rate(options.seconds)
     vectorised = batch_rate(options.robots, options.seconds)
     print(f'RK4 step, 1 robot (Dynamics.step):      {single:12,.0f} robot-steps/s')
-    print(f'RK4 step, {options.robots:,} robots (batch.step): {vectorised:12,.0f} '
+    print(f'RK4 step, {options.robots:,} robots (rk4_step): {vectorised:12,.0f} '
           f'robot-steps/s  (x{vectorised / single:.1f})')
     loop_vectorised, loop_single = closed_loop_rates(options.robots, 1.0)
     print(f'closed loop, 1 robot (scenario.simulate): {loop_single:12,.0f} robot-steps/s')

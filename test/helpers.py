@@ -15,15 +15,20 @@
 """
 Helpers shared by the tests: stamps, rotations, pitch, random robots and states.
 
-Written independently of the package's code, so that tests can hold the package to them.
+Written independently of the package's code, so that tests can hold the package to them;
+except `batch_law`, which only calls the package's law on arrays for N robots as the batch's
+supervisor does, to compare it with the law of each robot.
 """
 
 import math
 
 import numpy as np
 
+from twbmr_ros.core.control.law import ControllerState, law
+from twbmr_ros.core.loops.batch import stack_gains
 from twbmr_ros.core.physics.model import State
 from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.xp import ARRAY
 
 
 def stamp_ns(stamp) -> int:
@@ -97,3 +102,45 @@ def random_robots(count, seed=0):
                                   axle_damping=rng.uniform(0.0, 0.2),
                                   body_inertia=(i1, i2, i3)))
     return robots
+
+
+def batch_law(gains_list, config, states, measurements, targets, dt):
+    """
+    Run `law` on arrays for N robots (gains stacked, `ARRAY`), as the supervisor of a batch does.
+
+    Parameters
+    ----------
+    gains_list : sequence of Gains
+        One per robot, N.
+    config : ControllerConfig
+        Shared by all robots.
+    states : sequence of ControllerState
+        Each robot's memory (floats).
+    measurements : sequence of 4-tuples
+        Each robot's ``(pitch [rad], velocity [m/s], pitch_rate [rad/s], yaw_rate [rad/s])``.
+    targets : sequence of 2-tuples
+        Each robot's command ``(v [m/s], w [rad/s])``.
+    dt : float
+        Time since the previous sample (s).
+
+    Returns
+    -------
+    new : ControllerState
+        Fields of shape (N,).
+    torques : ndarray, shape (2, N)
+        ``(T_L, T_R)`` (N m).
+    info : dict
+        The law's info, every value of shape (N,) or, for pairs, (2, N).
+
+    """
+    n = len(states)
+    ctrl = ControllerState(*(np.array([getattr(s, name) for s in states])
+                             for name in ControllerState._fields))
+    new, torques, info = law(stack_gains(gains_list), config, ctrl,
+                             tuple(np.array(measurements, dtype=float).T),
+                             tuple(np.array(targets, dtype=float).T), dt, ARRAY)
+    pairs = ('saturated', 'unclipped_torques', 'reference')
+    return (ControllerState(*(np.broadcast_to(value, (n,)) for value in new)),
+            np.broadcast_to(np.array(torques), (2, n)),
+            {key: np.broadcast_to(np.array(value), (2, n) if key in pairs else (n,))
+             for key, value in info.items()})

@@ -13,38 +13,49 @@
 # limitations under the License.
 
 """
-The vectorised core (`twbmr_ros.core.loops.batch`) against the single-robot code, to 1e-12.
+The vectorised core against the single-robot code, to 1e-12.
 
-Dynamics: `batch.step` against `Dynamics.step` for robots of all model variants at once;
-physics: `batch.physics_step` against `simulation.advance` (clipping, disturbance, fall);
-controller: `batch.batch_control_step` against `control_step` (saturation and anti-windup,
-fall, invalid measurements); closed loop: `batch.simulate_batch` against
-`scenario.simulate`.  Plus the marking of impossible robots and the shape errors.
+The batch runs the single-robot functions on arrays (`ARRAY`, one column per robot) with the
+constants and gains stacked by `twbmr_ros.core.loops.batch`.  Dynamics: `second_derivatives`
+and `rk4_step` on arrays against `Dynamics.accelerations` and `Dynamics.step` for robots of
+all model variants at once; physics: `simulation.physics_step` on arrays against
+`simulation.physics_step` of one robot (clipping, disturbance, fall); controller: `law` on
+arrays against `law` of one robot (saturation and anti-windup, fall, invalid measurements);
+closed loop: `batch.simulate_batch` against `scenario.simulate`.  Plus the marking of
+impossible robots and the shape errors.
 """
 
 import math
 
-from helpers import random_robots, random_states
+from helpers import batch_law, random_robots, random_states
 import numpy as np
 import pytest
 
 from twbmr_ros.core.control.config import ControllerConfig
-from twbmr_ros.core.control.law import (control_step, ControllerState, InvalidMeasurementError,
-                                        InvalidTimeStepError)
+from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
 from twbmr_ros.core.loops import batch
 from twbmr_ros.core.loops.scenario import (InvalidCommandError, InvalidDisturbanceError,
                                            InvalidDurationError, Manoeuvre, simulate)
-from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS
+from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, second_derivatives
 from twbmr_ros.core.physics.params import RobotParams
-from twbmr_ros.core.physics.simulation import (advance, SimulationState, SimulatorConfig,
+from twbmr_ros.core.physics.simulation import (physics_step, SimulationState, SimulatorConfig,
                                                TimedInput)
+from twbmr_ros.core.xp import ARRAY
 
 TOLERANCE = 1e-12
 DT = 1e-3
 
 
 VARIANTS = [MODEL_VARIANTS[i % len(MODEL_VARIANTS)] for i in range(24)]
+PITCH, VELOCITY, PITCH_RATE, YAW_RATE = (batch.STATE_ROWS.index(name) for name in (
+    'pitch', 'velocity', 'pitch_rate', 'yaw_rate'))
+
+
+def batch_rk4(co, states, torques, dt):
+    """One RK4 step of N robots as `physics_step` takes it on arrays, shape (8, N)."""
+    return ARRAY.pack(rk4_step(co, states, torques[0], torques[1], dt, ARRAY.sin, ARRAY.cos),
+                      states)
 
 
 def test_stack_and_unstack_states_round_trip():
@@ -67,7 +78,10 @@ def test_accelerations_equal_the_single_robot_model():
     robots, states = random_robots(len(VARIANTS)), random_states(len(VARIANTS), pitch_max=0.4)
     torques = np.random.default_rng(3).uniform(-10, 10, (2, len(robots)))
     co = batch.batch_coefficients(robots, VARIANTS)
-    got = batch.accelerations(co, batch.stack_states(states), torques)
+    stacked = batch.stack_states(states)
+    got = second_derivatives(co, ARRAY.sin(stacked[PITCH]), ARRAY.cos(stacked[PITCH]),
+                             stacked[VELOCITY], stacked[PITCH_RATE], stacked[YAW_RATE],
+                             torques[0], torques[1])
     for i, (robot, variant, state) in enumerate(zip(robots, VARIANTS, states)):
         expected = Dynamics(robot, variant).accelerations(state, tuple(torques[:, i]))
         for axis in range(3):
@@ -82,7 +96,7 @@ def test_rk4_equals_dynamics_step_for_every_variant_over_1000_steps():
     stacked = batch.stack_states(states)
     worst = 0.0
     for _ in range(1000):
-        stacked = batch.step(co, stacked, torques, DT)
+        stacked = batch_rk4(co, stacked, torques, DT)
         states = [d.step(s, tuple(torques[:, i]), DT)
                   for i, (d, s) in enumerate(zip(singles, states))]
         worst = max(worst, float(np.max(np.abs(stacked - batch.stack_states(states)))))
@@ -93,11 +107,19 @@ def test_rk4_broadcasts_one_torque_pair_to_all_robots():
     robots = random_robots(3)
     co = batch.batch_coefficients(robots)
     stacked = batch.stack_states(random_states(3, pitch_max=0.4))
-    assert np.array_equal(batch.step(co, stacked, (1.0, -2.0), DT),
-                          batch.step(co, stacked, np.tile([[1.0], [-2.0]], (1, 3)), DT))
+    assert np.array_equal(batch_rk4(co, stacked, (1.0, -2.0), DT),
+                          batch_rk4(co, stacked, np.tile([[1.0], [-2.0]], (1, 3)), DT))
+    # So does the physics step (the disturbance of a manoeuvre is one pair for all robots).
+    limits = SimulatorConfig().step_limits
+    sim = SimulationState(step=0, state=stacked, fallen=np.zeros(3, dtype=bool))
+    one = physics_step(co, limits, sim, TimedInput((1.0, -2.0), 0), TimedInput((0.5, 0.5), 0),
+                       ARRAY)
+    each = physics_step(co, limits, sim, TimedInput((np.full(3, 1.0), np.full(3, -2.0)), 0),
+                        TimedInput((np.full(3, 0.5), np.full(3, 0.5)), 0), ARRAY)
+    assert np.array_equal(one.state, each.state)
 
 
-def test_physics_step_equals_advance_with_clipping_disturbance_and_fall():
+def test_physics_step_on_arrays_equals_one_robot_with_clipping_disturbance_and_fall():
     robots = random_robots(6)
     states = random_states(6, pitch_max=0.4)
     states[5] = states[5]._replace(pitch=1.568, pitch_rate=5.0)    # falls in the first step
@@ -105,32 +127,30 @@ def test_physics_step_equals_advance_with_clipping_disturbance_and_fall():
                          [25.0, 2.0, -40.0, 0.0, 3.0, 1.0]])
     disturbance = (10.0, 10.0)
     co = batch.batch_coefficients(robots)
-    stacked, fallen = batch.stack_states(states), np.zeros(6, dtype=bool)
+    limits = SimulatorConfig(max_wheel_torque=20.0).step_limits
+    stacked = SimulationState(step=0, state=batch.stack_states(states),
+                              fallen=np.zeros(6, dtype=bool))
     sims = [SimulationState(step=0, state=s) for s in states]
     configs = [SimulatorConfig(robot=r, max_wheel_torque=20.0) for r in robots]
     for _ in range(3):
-        stacked, fallen = batch.physics_step(co, stacked, fallen, commands, disturbance, DT,
-                                             20.0)
-        sims = [advance(Dynamics(r), c, sim, TimedInput(tuple(commands[:, i]), 0),
-                        TimedInput(disturbance, 0))
+        stacked = physics_step(co, limits, stacked, TimedInput((commands[0], commands[1]), 0),
+                               TimedInput(disturbance, 0), ARRAY)
+        sims = [physics_step(Dynamics(r).co, c.step_limits, sim,
+                             TimedInput(tuple(commands[:, i]), 0), TimedInput(disturbance, 0))
                 for i, (r, c, sim) in enumerate(zip(robots, configs, sims))]
-        assert np.max(np.abs(stacked - batch.stack_states([sim.state for sim in sims]))) \
+        assert np.max(np.abs(stacked.state - batch.stack_states([sim.state for sim in sims]))) \
             <= TOLERANCE
-        assert list(fallen) == [sim.fallen for sim in sims]
+        assert list(stacked.fallen) == [sim.fallen for sim in sims]
+    fallen = stacked.fallen
     assert fallen[5] and not fallen[:5].any()
-    assert stacked[batch.PITCH, 5] == pytest.approx(0.5 * math.pi)
-    assert stacked[batch.YAW_RATE, 5] == 0.0
+    assert stacked.state[PITCH, 5] == pytest.approx(0.5 * math.pi)
+    assert stacked.state[YAW_RATE, 5] == 0.0
 
 
 def _compare_controller(gains_list, config, states, measurements, targets, dt):
-    stacked = batch.stack_gains(gains_list)
-    ctrl = batch.BatchControllerState(*(np.array([getattr(s, name) for s in states])
-                                        for name in ControllerState._fields))
-    new, torques, info = batch.batch_control_step(stacked, config, ctrl,
-                                                  np.array(measurements).T,
-                                                  np.array(targets).T, dt)
+    new, torques, info = batch_law(gains_list, config, states, measurements, targets, dt)
     for i, (gains, state) in enumerate(zip(gains_list, states)):
-        expected_state, expected_torques, expected_info = control_step(
+        expected_state, expected_torques, expected_info = law(
             gains, config, state, measurements[i], targets[i], dt)
         for name in ControllerState._fields[:4]:
             assert abs(getattr(new, name)[i] - getattr(expected_state, name)) <= TOLERANCE, name
@@ -145,7 +165,7 @@ def _compare_controller(gains_list, config, states, measurements, targets, dt):
                                                            abs=TOLERANCE)
 
 
-def test_controller_step_equals_control_step_including_saturation_fall_and_nan():
+def test_law_on_arrays_equals_one_robot_including_saturation_fall_and_nan():
     config = ControllerConfig()
     robots = random_robots(8)
     gains = [design_lqr(r, config) for r in robots]
@@ -163,17 +183,6 @@ def test_controller_step_equals_control_step_including_saturation_fall_and_nan()
     targets[5] = (math.inf, math.nan)
     for dt in (0.005, 0.0, 0.02):
         _compare_controller(gains, config, states, measurements, targets, dt)
-
-
-def test_controller_step_rejects_bad_dt_and_measurement_shape():
-    stacked = batch.stack_gains([design_lqr(RobotParams())])
-    ctrl = batch.initial_controller_state(1)
-    with pytest.raises(InvalidTimeStepError, match='dt'):
-        batch.batch_control_step(stacked, ControllerConfig(), ctrl, np.zeros((4, 1)),
-                                 (0.0, 0.0), -0.1)
-    with pytest.raises(InvalidMeasurementError, match=r'\(4, N\)'):
-        batch.batch_control_step(stacked, ControllerConfig(), ctrl, np.zeros((3, 1)),
-                                 (0.0, 0.0), 0.005)
 
 
 MANOEUVRE = Manoeuvre(duration=3.0, commands=((0.0, 0.8, 0.5), (1.0, 0.0, math.pi),
@@ -238,11 +247,13 @@ def test_design_each_shares_designs_that_differ_only_in_i1():
 
 
 def test_shape_errors_name_the_array():
-    co = batch.batch_coefficients(random_robots(2))
+    robots = random_robots(2)
     with pytest.raises(batch.BatchShapeError, match='states'):
-        batch.step(co, np.zeros((8, 3)), (0.0, 0.0), DT)
-    with pytest.raises(batch.BatchShapeError, match='torques'):
-        batch.step(co, np.zeros((8, 2)), np.zeros((3, 2)), DT)
+        batch.simulate_batch(robots, MANOEUVRE, initial_states=np.zeros((8, 3)))
+    with pytest.raises(InvalidDisturbanceError, match='disturbance_torques'):
+        Manoeuvre(duration=1.0, disturbance_torques=(0.0, 0.0, 0.0))
+    with pytest.raises(batch.BatchShapeError, match='gains'):
+        batch.simulate_batch(robots, MANOEUVRE, gains=batch.design_gains(robots[:1]))
     with pytest.raises(batch.BatchShapeError, match='variant'):
         batch.batch_coefficients(random_robots(2), ['exact'])
     with pytest.raises(batch.BatchShapeError, match='at least one'):

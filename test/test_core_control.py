@@ -35,8 +35,7 @@ from twbmr_ros.core.control.commands import command_target, is_stale, shape_refe
 from twbmr_ros.core.control.config import (controller_config_from_mapping, CONTROLLER_SETTINGS,
                                            ControllerConfig, ControllerConfigError,
                                            NonFiniteConfigError, OutOfRangeConfigError)
-from twbmr_ros.core.control.law import (control_step, ControllerState, InvalidMeasurementError,
-                                        InvalidTimeStepError)
+from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import (ControlDesignError, design_lqr, discretize_zoh, dlqr,
                                         linearize, NotStabilisableError,
                                         UnstableClosedLoopError)
@@ -402,20 +401,20 @@ def test_command_target_and_timeouts():
 UPRIGHT = (0.0, 0.0, 0.0, 0.0)
 
 
-def test_control_step_at_rest_gives_zero_torque(gains):
-    state, torques, info = control_step(gains, CONFIG, ControllerState(), UPRIGHT, (0.0, 0.0),
-                                        CONFIG.period)
+def test_the_law_at_rest_gives_zero_torque(gains):
+    state, torques, info = law(gains, CONFIG, ControllerState(), UPRIGHT, (0.0, 0.0),
+                               CONFIG.period)
     assert torques == (0.0, 0.0)
     assert state == ControllerState()
     assert not info['fallen'] and not info['invalid_measurement']
 
 
-def test_control_step_matches_the_gain_formula(gains):
+def test_the_law_matches_the_gain_formula(gains):
     ctrl_state = ControllerState(v_ref=0.3, w_ref=0.2, integral_v=0.01, integral_w=-0.02)
     measurement = [0.05, 0.2, -0.1, 0.25]
     target = (0.3, 0.2)
-    new_state, torques, info = control_step(gains, CONFIG, ctrl_state, measurement, target,
-                                            CONFIG.period)
+    new_state, torques, info = law(gains, CONFIG, ctrl_state, measurement, target,
+                                   CONFIG.period)
     feedforward = gains.feedforward @ np.array(target)
     error = np.array([0.05 - feedforward[0], 0.2 - 0.3, -0.1, 0.25 - 0.2, 0.01, -0.02])
     expected = feedforward[1:] - gains.gain @ error
@@ -428,17 +427,17 @@ def test_control_step_matches_the_gain_formula(gains):
 
 
 def test_leaning_forward_drives_forward_and_turning_left_is_right_wheel_forward(gains):
-    _, torques, _ = control_step(gains, CONFIG, ControllerState(), (0.05, 0.0, 0.0, 0.0),
-                                 (0.0, 0.0), CONFIG.period)
+    _, torques, _ = law(gains, CONFIG, ControllerState(), (0.05, 0.0, 0.0, 0.0),
+                        (0.0, 0.0), CONFIG.period)
     assert torques[0] > 0.0 and torques[1] > 0.0
     state = ControllerState(w_ref=1.0)
-    _, torques, _ = control_step(gains, CONFIG, state, UPRIGHT, (0.0, 1.0), CONFIG.period)
+    _, torques, _ = law(gains, CONFIG, state, UPRIGHT, (0.0, 1.0), CONFIG.period)
     assert torques[1] > 0.0 > torques[0]
 
 
 def test_torques_are_clipped(gains):
-    _, torques, info = control_step(gains, CONFIG, ControllerState(), (0.6, 0.0, 2.0, 0.0),
-                                    (0.0, 0.0), CONFIG.period)
+    _, torques, info = law(gains, CONFIG, ControllerState(), (0.6, 0.0, 2.0, 0.0),
+                           (0.0, 0.0), CONFIG.period)
     assert torques == (CONFIG.max_wheel_torque, CONFIG.max_wheel_torque)
     assert info['saturated'] == (True, True)
     assert info['unclipped_torques'][0] > CONFIG.max_wheel_torque
@@ -448,15 +447,15 @@ def test_anti_windup_stops_the_integral_while_saturated(gains):
     config = CONFIG.replace(max_wheel_torque=0.5)
     state = ControllerState(v_ref=0.5)
     for _ in range(200):
-        state, torques, info = control_step(gains, config, state, UPRIGHT, (0.5, 0.0),
-                                            config.period)
+        state, torques, info = law(gains, config, state, UPRIGHT, (0.5, 0.0),
+                                   config.period)
         assert info['saturated'] == (True, True)
         assert abs(torques[0]) == 0.5
     assert state.integral_v == 0.0
     # The same without saturation integrates: 10 samples of -0.5 m/s.
     free = ControllerState(v_ref=0.5)
     for _ in range(10):
-        free, _, info = control_step(gains, CONFIG, free, UPRIGHT, (0.5, 0.0), CONFIG.period)
+        free, _, info = law(gains, CONFIG, free, UPRIGHT, (0.5, 0.0), CONFIG.period)
         assert info['saturated'] == (False, False)
     assert free.integral_v == pytest.approx(-0.5 * 10 * CONFIG.period)
 
@@ -466,8 +465,8 @@ def test_anti_windup_lets_the_integral_unwind(gains):
     # than the reference shrinks the integral's push, so it is allowed.
     config = CONFIG.replace(max_wheel_torque=1.0)
     state = ControllerState(integral_v=-1.0)
-    new_state, _, info = control_step(gains, config, state, (0.0, 0.3, 0.0, 0.0), (0.0, 0.0),
-                                      config.period)
+    new_state, _, info = law(gains, config, state, (0.0, 0.3, 0.0, 0.0), (0.0, 0.0),
+                             config.period)
     assert info['unclipped_torques'][0] < -config.max_wheel_torque
     assert new_state.integral_v == pytest.approx(-1.0 + config.period * 0.3)
 
@@ -475,14 +474,14 @@ def test_anti_windup_lets_the_integral_unwind(gains):
 @pytest.mark.parametrize('pitch', [0.71, -0.71, 3.0])
 def test_fallen_robot_gets_zero_torque_and_a_reset(gains, pitch):
     state = ControllerState(v_ref=1.0, w_ref=0.5, integral_v=0.3, integral_w=0.1)
-    new_state, torques, info = control_step(gains, CONFIG, state, (pitch, 1.0, 0.0, 0.0),
-                                            (1.0, 0.5), CONFIG.period)
+    new_state, torques, info = law(gains, CONFIG, state, (pitch, 1.0, 0.0, 0.0),
+                                   (1.0, 0.5), CONFIG.period)
     assert torques == (0.0, 0.0)
     assert info['fallen']
     assert new_state == ControllerState(fallen=True)
     # Just inside the fall angle the controller acts.
-    _, torques, info = control_step(gains, CONFIG, new_state, (0.69, 0.0, 0.0, 0.0),
-                                    (0.0, 0.0), CONFIG.period)
+    _, torques, info = law(gains, CONFIG, new_state, (0.69, 0.0, 0.0, 0.0),
+                           (0.0, 0.0), CONFIG.period)
     assert not info['fallen'] and torques[0] > 0.0
 
 
@@ -491,29 +490,16 @@ def test_non_finite_measurement_gives_zero_torque_and_keeps_the_state(gains, ind
     measurement = [0.01, 0.1, 0.0, 0.0]
     measurement[index] = float('nan')
     state = ControllerState(v_ref=0.2, integral_v=0.1)
-    new_state, torques, info = control_step(gains, CONFIG, state, measurement, (0.2, 0.0),
-                                            CONFIG.period)
+    new_state, torques, info = law(gains, CONFIG, state, measurement, (0.2, 0.0),
+                                   CONFIG.period)
     assert torques == (0.0, 0.0)
     assert info['invalid_measurement']
     assert new_state is state
 
 
-@pytest.mark.parametrize('measurement', [(0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0), None,
-                                         ('a', 0.0, 0.0, 0.0)])
-def test_malformed_measurement_is_refused(gains, measurement):
-    with pytest.raises(InvalidMeasurementError, match='4 numbers'):
-        control_step(gains, CONFIG, ControllerState(), measurement, (0.0, 0.0), CONFIG.period)
-
-
-@pytest.mark.parametrize('dt', [-0.001, float('nan'), float('inf'), None, 'x', True])
-def test_invalid_time_step_is_refused(gains, dt):
-    with pytest.raises(InvalidTimeStepError, match='dt must be'):
-        control_step(gains, CONFIG, ControllerState(), UPRIGHT, (0.0, 0.0), dt)
-
-
 def test_zero_time_step_integrates_nothing(gains):
     state = ControllerState(integral_v=0.1)
-    new_state, _, _ = control_step(gains, CONFIG, state, (0.0, 0.5, 0.0, 0.0), (1.0, 0.0), 0.0)
+    new_state, _, _ = law(gains, CONFIG, state, (0.0, 0.5, 0.0, 0.0), (1.0, 0.0), 0.0)
     assert new_state.integral_v == 0.1 and new_state.v_ref == 0.0
 
 

@@ -26,7 +26,7 @@ import pytest
 
 from twbmr_ros.core.control import supervisor as sv
 from twbmr_ros.core.control.config import ControllerConfig
-from twbmr_ros.core.control.law import control_step, ControllerState
+from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
 from twbmr_ros.core.loops.batch import stack_gains
 from twbmr_ros.core.physics.params import RobotParams
@@ -44,12 +44,12 @@ def answer(state, stamp_ns, measurement=LEAN, **kwargs):
 
 def test_the_law_runs_with_the_sample_time_step_and_the_command_in_force():
     state = sv.add_command(sv.initial_state(), 0, 1.0, 0.5)
-    law = ControllerState()
+    memory = ControllerState()
     for k in range(4):
         state, torques, decision = answer(state, k * PERIOD_NS)
         dt = CONFIG.period      # the first sample uses the design period, then 5 ms stamps
-        law, expected, _ = control_step(GAINS, CONFIG, law, LEAN, (1.0, 0.5), dt)
-        assert torques == expected and state.law == law
+        memory, expected, _ = law(GAINS, CONFIG, memory, LEAN, (1.0, 0.5), dt)
+        assert torques == expected and state.law == memory
         assert decision.events == () and decision.info is not None
 
 
@@ -58,6 +58,14 @@ def test_time_step_is_the_stamp_difference_limited_to_four_periods():
     assert sv.sample_dt(0.005, 0, 7_000_000) == pytest.approx(0.007)
     assert sv.sample_dt(0.005, 0, 1_000_000_000) == 0.02
     assert sv.sample_dt(0.005, 10, 5) == 0.0
+
+
+@pytest.mark.parametrize('previous_ns', [None, 0, 4_999_999, 10**18, -10**18])
+def test_the_law_gets_a_finite_time_step_of_zero_to_four_periods(previous_ns):
+    # The law takes dt as it comes (finite and >= 0): from any stamps, sample_dt gives one.
+    for stamp_ns in (0, 1, 5_000_000, 10**18, -10**18):
+        dt = sv.sample_dt(0.005, previous_ns, stamp_ns)
+        assert math.isfinite(dt) and 0.0 <= dt <= 4 * 0.005
 
 
 def test_a_command_goes_stale_after_the_timeout():

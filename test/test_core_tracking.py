@@ -24,16 +24,15 @@ goldens hold).  A step is commanded from rest at 0 s and the command drops to ze
 
 import math
 
-from helpers import random_robots
+from helpers import batch_law, random_robots
 import numpy as np
 import pytest
 import scipy.optimize
 
 from twbmr_ros.core.control.commands import Profile, s_curve, shape_profile_of
 from twbmr_ros.core.control.config import ControllerConfig
-from twbmr_ros.core.control.law import control_step, ControllerState
+from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
-from twbmr_ros.core.loops import batch
 from twbmr_ros.core.loops.scenario import STEP_BAND, step_response
 from twbmr_ros.core.physics.model import Dynamics, State
 from twbmr_ros.core.physics.params import RobotParams
@@ -236,24 +235,21 @@ def test_the_law_applies_the_feedforward_along_a_constant_acceleration():
     feedforward = (np.array(gains.feedforward) @ [v_ref, 0.0]
                    + np.array(gains.acceleration_feedforward) @ [a, 0.0])
     on_reference = (feedforward[0], v_ref, 0.0, 0.0)
-    new, torques, info = control_step(gains, CONFIG, ctrl, on_reference, (2.0, 0.0),
-                                      CONFIG.period)
+    new, torques, info = law(gains, CONFIG, ctrl, on_reference, (2.0, 0.0), CONFIG.period)
     assert new.a_ref == a and new.v_ref == pytest.approx(v_ref)
     assert info['pitch_reference'] == pytest.approx(feedforward[0])
     assert info['pitch_reference'] == pytest.approx(0.27 * a, rel=0.01)
     np.testing.assert_allclose(torques, feedforward[1:], rtol=1e-9)
     assert new.integral_v == pytest.approx(0.0, abs=1e-15)
     # The legacy law only balances the friction: no lean, and it would wind up.
-    _, legacy, info = control_step(gains, LEGACY, ctrl, on_reference, (2.0, 0.0),
-                                   LEGACY.period)
+    _, legacy, info = law(gains, LEGACY, ctrl, on_reference, (2.0, 0.0), LEGACY.period)
     assert info['pitch_reference'] == pytest.approx(0.0, abs=1e-12)
     assert not np.allclose(legacy, feedforward[1:], rtol=0.1)
 
 
 def test_while_the_acceleration_ramps_the_law_leads_the_pitch_rate_and_backs_the_speed():
     gains = design_lqr(PARAMS, CONFIG)
-    _, _, info = control_step(gains, CONFIG, ControllerState(), (0.0,) * 4, (1.0, 0.0),
-                              CONFIG.period)
+    _, _, info = law(gains, CONFIG, ControllerState(), (0.0,) * 4, (1.0, 0.0), CONFIG.period)
     lean = gains.acceleration_feedforward[0][0]
     assert info['pitch_rate_reference'] == pytest.approx(lean * CONFIG.max_jerk)
     assert info['speed_reference'] == pytest.approx(
@@ -276,15 +272,10 @@ def test_the_batch_law_equals_the_single_robot_law_with_accelerating_references(
     measurements = [tuple(rng.uniform(-0.2, 0.2, 4)) for _ in robots]
     measurements[2] = (0.9, 0.0, 0.0, 0.0)                      # fallen
     targets = [(rng.uniform(-3, 3), rng.uniform(-5, 5)) for _ in robots]
-    stacked = batch.stack_gains(gains)
-    ctrl = batch.BatchControllerState(*(np.array([getattr(s, name) for s in states])
-                                        for name in ControllerState._fields))
-    new, torques, info = batch.batch_control_step(stacked, CONFIG, ctrl,
-                                                  np.array(measurements).T,
-                                                  np.array(targets).T, CONFIG.period)
+    new, torques, info = batch_law(gains, CONFIG, states, measurements, targets, CONFIG.period)
     for i, (g, state) in enumerate(zip(gains, states)):
-        expected, expected_torques, expected_info = control_step(
-            g, CONFIG, state, measurements[i], targets[i], CONFIG.period)
+        expected, expected_torques, expected_info = law(g, CONFIG, state, measurements[i],
+                                                        targets[i], CONFIG.period)
         assert tuple(getattr(new, name)[i] for name in ControllerState._fields) == expected
         assert tuple(torques[:, i]) == expected_torques
         for key in ('pitch_reference', 'pitch_rate_reference', 'speed_reference'):
@@ -294,8 +285,8 @@ def test_the_batch_law_equals_the_single_robot_law_with_accelerating_references(
 def test_a_fall_resets_the_reference_accelerations():
     gains = design_lqr(PARAMS, CONFIG)
     state = ControllerState(v_ref=1.0, a_ref=0.5, alpha_ref=-2.0)
-    new, torques, _ = control_step(gains, CONFIG, state, (0.9, 0.0, 0.0, 0.0), (1.0, 0.0),
-                                   CONFIG.period)
+    new, torques, _ = law(gains, CONFIG, state, (0.9, 0.0, 0.0, 0.0), (1.0, 0.0),
+                          CONFIG.period)
     assert new == ControllerState(fallen=True) and torques == (0.0, 0.0)
 
 

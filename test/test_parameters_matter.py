@@ -20,7 +20,7 @@ import pytest
 
 from twbmr_ros.core.control.commands import command_target
 from twbmr_ros.core.control.config import CONTROLLER_SETTINGS, ControllerConfig
-from twbmr_ros.core.control.law import control_step, ControllerState
+from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
 from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS, ControllerNodeConfig
 from twbmr_ros.core.physics.params import RobotParams
@@ -42,8 +42,7 @@ def response(config, measurement=(0.05, 0.2, 0.1, 0.3), target=(1.0, 1.0), steps
     gains = design_lqr(RobotParams(), config)
     state, torques = ControllerState(), None
     for _ in range(steps):
-        state, torques, _ = control_step(gains, config, state, measurement, target,
-                                         config.period)
+        state, torques, _ = law(gains, config, state, measurement, target, config.period)
     return torques, (state.v_ref, state.w_ref)
 
 

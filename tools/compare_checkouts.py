@@ -19,8 +19,9 @@ The in-process benchmark figures of two checkouts, side by side, best of several
 in a process of its own (importing that checkout's package), alternately, ``N`` rounds:
 
 * ``Dynamics.step`` (steps/s) and one physics step of the simulator (us);
-* ``control_step`` per sample (us), the law of benchmarks/bench_control.py; and from the
-  redesign on the supervisor around it (``add_command`` + ``supervise``, what the in-process
+* the control law per sample (us), that of benchmarks/bench_control.py (``control_step``,
+  from the cleanup on ``law`` itself, what the supervisor calls); and from the redesign on
+  the supervisor around it (``add_command`` + ``supervise``, what the in-process
   closed loop calls per sample: before the redesign that work was done in the node and the
   scenario, and has no figure of its own);
 * ``scenario.simulate`` of one robot, the spin with a wheel impulse of
@@ -51,7 +52,7 @@ LEGACY_LAW = {'max_jerk': 0.0, 'max_yaw_jerk': 0.0, 'acceleration_feedforward': 
 FIGURES = (
     ('dynamics_step', 'Dynamics.step', 'steps/s', True),
     ('physics_step', 'physics step of the simulator', 'us', False),
-    ('control_step', 'control_step per sample', 'us', False),
+    ('control_step', 'control law per sample', 'us', False),
     ('supervised_sample', 'add_command + supervise per sample', 'us', False),
     ('closed_loop_1', 'closed loop, 1 robot (scenario.simulate)', 'steps/s', True),
     ('closed_loop_2000', 'closed loop, 2,000 robots (simulate_batch)', 'robot-steps/s', True),
@@ -102,7 +103,10 @@ def _modules(root):
         def physics(sim, command):
             return physics_step(dynamics.co, limits, sim, command)
 
-        from twbmr_ros.core.control.law import control_step, ControllerState
+        from twbmr_ros.core.control import law as law_module
+        from twbmr_ros.core.control.law import ControllerState
+        # The checked single-robot entry point until the cleanup, then the law it called.
+        control_step = getattr(law_module, 'control_step', law_module.law)
 
         def supervisor():
             memory = {'state': initial_state(), 'stamp': 0}

@@ -16,8 +16,8 @@
 ``reproduce_paper --output DIR``: the two numerical experiments of Kim & Kwon (2015), sec. 5.
 
 Both run in-process on the nodes' core (`twbmr_ros.core.loops.scenario.simulate`: the simulator's
-`advance` at 1 kHz, the controller's `control_step` at 200 Hz with one physics step of delay,
-torques clipped to 20 N m) with the LQR the controller node designs from each robot's
+`physics_step` at 1 kHz, the controller's `supervise` and `law` at 200 Hz with one physics step
+of delay, torques clipped to 20 N m) with the LQR the controller node designs from each robot's
 parameters.  Deterministic; a few seconds.
 
 * Fig. 4 (sec. 5.1): spinning on the spot at 180 deg/s, an impulse of 10 N m on both wheels

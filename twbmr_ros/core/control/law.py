@@ -36,25 +36,16 @@ The integrals are those of ``v - v_ff`` and ``psi' - psi'_ref``.  Each torque is
 the motor limit with conditional-integration anti-windup, and the torque is cut when the
 pitch is beyond ``fall_angle``.
 
-`law` is written once for one robot (`SCALAR`) and for N robots (`ARRAY`, gains stacked);
-`control_step` is its validated single-robot entry point.  Every function is pure.
+`law` is written once for one robot (`SCALAR`) and for N robots (`ARRAY`, gains stacked):
+the supervisor (`twbmr_ros.core.control.supervisor.supervise`) calls it at every sample of the
+controller node and of the in-process loops.  Every function is pure.
 """
 
-import math
-from typing import NamedTuple, Sequence, Tuple
+from typing import NamedTuple
 
 from .commands import finite_target, Profile, shape_profile
 from .config import ControllerConfig
-from .lqr import Gains
 from ..xp import SCALAR
-
-
-class InvalidTimeStepError(ValueError):
-    """A time step passed to `control_step` is not a finite positive number."""
-
-
-class InvalidMeasurementError(ValueError):
-    """A measurement passed to `control_step` that is not 4 numbers."""
 
 
 class ControllerState(NamedTuple):
@@ -98,14 +89,34 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
     target : sequence of 2
         Commanded ``(v [m/s], w [rad/s])``; non-finite values count as 0.
     dt : float
-        Time since the previous sample (s), finite and >= 0.
+        Time since the previous sample (s), finite and >= 0 (the supervisor's `sample_dt`).
     xp : ScalarMath or ArrayMath
         See `twbmr_ros.core.xp`.
 
     Returns
     -------
-    new_state, torques, info
-        As `control_step`.
+    new_state : ControllerState
+        Memory for the next sample.
+    torques : tuple
+        ``(T_L, T_R)`` in N m, each within ``+-config.max_wheel_torque``.
+    info : dict
+        ``'fallen'`` (bool): ``|pitch| > fall_angle``; torques are zero and the references
+        and integrals are reset, so balancing resumes from rest if the robot is put upright
+        again (the decision is per sample; the supervisor latches it).
+        ``'invalid_measurement'`` (bool): some measurement is NaN or infinite; torques are
+        zero and ``new_state`` is ``ctrl``.
+        ``'saturated'`` (tuple of 2 bools): which wheel command was clipped.
+        ``'unclipped_torques'`` (tuple of 2, N m), ``'reference'`` ``(v_ref, w_ref)`` (the
+        shaped references), ``'speed_reference'`` (m/s, the speed the law tracks: ``v_ref``
+        plus the non-minimum-phase correction), ``'pitch_reference'`` (rad) and
+        ``'pitch_rate_reference'`` (rad/s).  For N robots each value is an array (N,) or a
+        pair of them, or a scalar where it is the same for every robot.
+
+    Notes
+    -----
+    Anti-windup by conditional integration: while a wheel is saturated, an integral does not
+    move in the direction that would push that wheel's unclipped command further beyond the
+    limit.  The arguments are never changed.
 
     """
     pitch, velocity, pitch_rate, yaw_rate = measurement
@@ -193,81 +204,8 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
 
 def _info(fallen, invalid, saturated, unclipped, reference, pitch_reference,
           pitch_rate_reference, speed_reference) -> dict:
-    """Return the law's ``info`` (see `control_step`)."""
+    """Return the law's ``info`` (see `law`)."""
     return {'fallen': fallen, 'invalid_measurement': invalid, 'saturated': saturated,
             'unclipped_torques': unclipped, 'reference': reference,
             'pitch_reference': pitch_reference, 'pitch_rate_reference': pitch_rate_reference,
             'speed_reference': speed_reference}
-
-
-def control_step(gains: Gains, config: ControllerConfig, ctrl_state: ControllerState,
-                 measurement: Sequence[float], target: Sequence[float],
-                 dt: float) -> Tuple[ControllerState, Tuple[float, float], dict]:
-    """
-    One controller sample of one robot: shape the reference, compute and clip the torques.
-
-    Parameters
-    ----------
-    gains : Gains
-        From `twbmr_ros.core.control.lqr.design_lqr`.
-    config : ControllerConfig
-        Limits (the same config the gains were designed with).
-    ctrl_state : ControllerState
-        The controller memory from the previous sample.
-    measurement : sequence of 4 floats
-        ``(pitch [rad], velocity [m/s], pitch_rate [rad/s], yaw_rate [rad/s])``.
-    target : sequence of 2 floats
-        Commanded ``(v [m/s], w [rad/s])`` (see `command_target`); non-finite values count
-        as 0.
-    dt : float
-        Time since the previous sample (s); normally ``gains.period``.
-
-    Returns
-    -------
-    new_state : ControllerState
-        Memory for the next sample.
-    torques : tuple of float
-        ``(T_L, T_R)`` in N m, each within ``+-config.max_wheel_torque``.
-    info : dict
-        ``'fallen'`` (bool): ``|pitch| > fall_angle``; torques are zero and the references
-        and integrals are reset, so balancing resumes from rest if the robot is put upright
-        again (the decision is per sample; the supervisor latches it).
-        ``'invalid_measurement'`` (bool): some measurement is NaN or infinite; torques are
-        zero and ``new_state`` is ``ctrl_state``.
-        ``'saturated'`` (tuple of 2 bools): which wheel command was clipped.
-        ``'unclipped_torques'`` (tuple of 2 floats, N m), ``'reference'``
-        ``(v_ref, w_ref)`` (the shaped references), ``'speed_reference'`` (m/s, the speed
-        the law tracks: ``v_ref`` plus the non-minimum-phase correction),
-        ``'pitch_reference'`` (rad) and ``'pitch_rate_reference'`` (rad/s).
-
-    Raises
-    ------
-    InvalidTimeStepError
-        If ``dt`` is not finite or is negative (zero is allowed: nothing integrates).
-    InvalidMeasurementError
-        If ``measurement`` is not a sequence of 4 numbers (non-finite numbers are not an
-        error, see ``'invalid_measurement'``).
-
-    Notes
-    -----
-    Anti-windup by conditional integration: while a wheel is saturated, an integral does not
-    move in the direction that would push that wheel's unclipped command further beyond the
-    limit.  The arguments are never changed.
-
-    """
-    try:
-        step = float(dt)
-    except (TypeError, ValueError):
-        step = math.nan
-    if isinstance(dt, bool) or not (math.isfinite(step) and step >= 0.0):
-        raise InvalidTimeStepError(f'dt must be a finite number >= 0 s, got {dt!r}')
-    try:
-        values = tuple(float(value) for value in measurement)
-    except (TypeError, ValueError):
-        values = ()
-    if len(values) != 4:
-        raise InvalidMeasurementError(
-            'measurement must be 4 numbers (pitch, velocity, pitch_rate, yaw_rate), got '
-            f'{measurement!r}')
-    v, w = target
-    return law(gains, config, ctrl_state, values, (float(v), float(w)), step)

@@ -28,7 +28,7 @@ and the heading ``psi`` are not controlled, the robot tracks a speed and a yaw-r
    exponential of the block matrix ``[[A, B], [0, 0]] T``).
 3. Augment with the integrals ``xi_v`` of ``v - v_ref`` and ``xi_w`` of ``psi' - psi'_ref``,
    integrated by **forward Euler**, ``xi[k+1] = xi[k] + T (v[k] - v_ref[k])``, which is exactly
-   what `twbmr_ros.core.control.law.control_step` computes, so the design model and the
+   what `twbmr_ros.core.control.law.law` computes, so the design model and the
    implementation agree.
 4. Solve the discrete algebraic Riccati equation and take ``K = (R + B'PB)^-1 B'PA``.
 5. The feedforward, from the same linear model: the pitch and torques that hold a constant

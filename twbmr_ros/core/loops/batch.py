@@ -13,20 +13,20 @@
 # limitations under the License.
 
 """
-N robots at once: the vectorised RK4, physics step, controller update and closed loop.
+N robots at once: the stacked constants and gains, and the vectorised closed loop.
 
 Everything here works on numpy arrays with one column per robot.  States are arrays of shape
 ``(8, N)`` whose rows are the fields of `twbmr_ros.core.physics.model.State` (``x_c, y_c, x,
-pitch, yaw, velocity, pitch_rate, yaw_rate``); torques are ``(2, N)`` (``T_L, T_R`` in N m) or
-``(2,)`` for the same torques on every robot.
+pitch, yaw, velocity, pitch_rate, yaw_rate``).
 
 Nothing is written again: `batch_coefficients` stacks the per-robot
-`twbmr_ros.core.physics.model.coefficients` (of any model variant, even mixed) into arrays;
-`step`, `physics_step`, `batch_control_step` and `simulate_batch` call the single-robot code
-(`rk4_step`, `twbmr_ros.core.physics.simulation.physics_step`,
-`twbmr_ros.core.control.law.law` and the closed loop `twbmr_ros.core.loops.closed_loop.run`
-with its supervisor) with the array namespace `ARRAY` instead of `SCALAR`.  The tests hold
-each of them to the single-robot code to 1e-12 (in fact they agree bit for bit).
+`twbmr_ros.core.physics.model.coefficients` (of any model variant, even mixed) into arrays
+and `stack_gains` the per-robot `Gains`; `simulate_batch` runs the single-robot closed loop
+`twbmr_ros.core.loops.closed_loop.run` (its physics step
+`twbmr_ros.core.physics.simulation.physics_step`, with `rk4_step`, and its supervisor and
+`twbmr_ros.core.control.law.law`) with the array namespace `ARRAY` instead of `SCALAR`.  The
+tests hold each of these functions on arrays to the single-robot code to 1e-12 (in fact they
+agree bit for bit).
 
 `build_robots` turns columns of parameter values into `RobotParams`, marking impossible
 robots (for example body inertias that break the triangle inequality) instead of raising;
@@ -42,19 +42,17 @@ import numpy as np
 from .closed_loop import run
 from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
-from ..control.law import ControllerState, InvalidMeasurementError, InvalidTimeStepError, law
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
-from ..physics.model import Coefficients, coefficients, rk4_step, second_derivatives, State
+from ..physics.model import Coefficients, coefficients, State
 from ..physics.params import ParameterError, RobotParams
-from ..physics.simulation import physics_step as _physics_step
-from ..physics.simulation import SimulationState, StepLimits, TimedInput
+from ..physics.simulation import SimulationState
 from ..xp import ARRAY
 
 STATE_ROWS = State._fields
 """Row names of a batch state array, shape (8, N)."""
 
-PITCH, YAW, VELOCITY, PITCH_RATE, YAW_RATE = (STATE_ROWS.index(name) for name in (
-    'pitch', 'yaw', 'velocity', 'pitch_rate', 'yaw_rate'))
+PITCH = STATE_ROWS.index('pitch')
+"""Row of the pitch in a batch state array (the pitch metrics of `simulate_batch`)."""
 
 
 class BatchShapeError(ValueError):
@@ -191,11 +189,6 @@ def batch_coefficients(robots: Sequence[RobotParams],
     return stack_coefficients([coefficients(p, v) for p, v in zip(robots, variants)])
 
 
-def batch_size(co: Coefficients) -> int:
-    """Return the number of robots N of stacked coefficients."""
-    return int(np.shape(co.a11)[0])
-
-
 def stack_states(states: Sequence[State]) -> np.ndarray:
     """Return N `State` tuples as a batch state array, shape (8, N)."""
     if len(states) == 0:
@@ -215,122 +208,6 @@ def _check_states(states, n: int) -> np.ndarray:
             f'states must have shape (8, N) = (8, {n}) with rows {", ".join(STATE_ROWS)}; '
             f'got {states.shape}')
     return states
-
-
-def _check_pair(name: str, values, n: int) -> np.ndarray:
-    values = np.asarray(values, dtype=float)
-    if values.shape not in ((2,), (2, n), (2, 1)):
-        raise BatchShapeError(f'{name} must have shape (2,) or (2, N) = (2, {n}); '
-                              f'got {values.shape}')
-    return values.reshape(2, -1)
-
-
-# --------------------------------------------------------------------------------------------
-# Dynamics
-# --------------------------------------------------------------------------------------------
-
-def accelerations(co: Coefficients, states: np.ndarray, torques) -> Tuple[np.ndarray, ...]:
-    """
-    Accelerations of N robots, eqs. (25)-(27).
-
-    Parameters
-    ----------
-    co : Coefficients
-        Stacked, fields of shape (N,) (`batch_coefficients`).
-    states : ndarray, shape (8, N)
-        Batch state.
-    torques : array_like, shape (2, N) or (2,)
-        ``(T_L, T_R)`` (N m).
-
-    Returns
-    -------
-    tuple of ndarray
-        ``(x'' [m/s^2], theta'' [rad/s^2], psi'' [rad/s^2])``, each shape (N,).
-
-    """
-    n = batch_size(co)
-    states = _check_states(states, n)
-    torques = _check_pair('torques', torques, n)
-    th = states[PITCH]
-    return second_derivatives(co, np.sin(th), np.cos(th), states[VELOCITY],
-                              states[PITCH_RATE], states[YAW_RATE], torques[0], torques[1])
-
-
-def step(co: Coefficients, states: np.ndarray, torques, dt: float) -> np.ndarray:
-    """
-    Advance N robots by one classical Runge-Kutta (RK4) step, as `Dynamics.step` does one.
-
-    Parameters
-    ----------
-    co : Coefficients
-        Stacked, fields of shape (N,) (`batch_coefficients`).
-    states : ndarray, shape (8, N)
-        Batch state at time t.
-    torques : array_like, shape (2, N) or (2,)
-        ``(T_L, T_R)`` in N m, held over the step.
-    dt : float
-        Step (s).
-
-    Returns
-    -------
-    ndarray, shape (8, N)
-        The states at t + dt (a new array; ``states`` is unchanged).
-
-    """
-    n = batch_size(co)
-    states = _check_states(states, n)
-    torques = _check_pair('torques', torques, n)
-    return np.array(rk4_step(co, states, torques[0], torques[1], float(dt), np.sin,
-                             np.cos))
-
-
-def physics_step(co: Coefficients, states: np.ndarray, fallen: np.ndarray, motor, disturbance,
-                 dt: float, max_wheel_torque: float) -> Tuple[np.ndarray, np.ndarray]:
-    """
-    One simulator physics step of N robots: `twbmr_ros.core.physics.simulation.physics_step`.
-
-    The motor commands are clipped to ``+-max_wheel_torque``, the disturbance is added, the
-    robots take one RK4 step; a robot whose state is no longer finite or whose ``|pitch|``
-    reached pi/2 lies on the ground from then on (pitch +-pi/2, rates zero, frozen).
-
-    Parameters
-    ----------
-    co : Coefficients
-        Stacked, fields of shape (N,).
-    states : ndarray, shape (8, N)
-        Batch state.
-    fallen : ndarray of bool, shape (N,)
-        Robots already on the ground (not integrated).
-    motor : array_like, shape (2, N) or (2,)
-        Motor commands (N m), before clipping.
-    disturbance : array_like, shape (2, N) or (2,)
-        Disturbance torques (N m), added after clipping.
-    dt : float
-        Step (s).
-    max_wheel_torque : float
-        Motor limit (N m).
-
-    Returns
-    -------
-    states : ndarray, shape (8, N)
-        New states.
-    fallen : ndarray of bool, shape (N,)
-        New fall flags.
-
-    """
-    n = batch_size(co)
-    states = _check_states(states, n)
-    fallen = np.asarray(fallen, dtype=bool)
-    if fallen.shape != (n,):
-        raise BatchShapeError(f'fallen must have shape (N,) = ({n},); got {fallen.shape}')
-    motor = _check_pair('motor', motor, n)
-    disturbance = _check_pair('disturbance', disturbance, n)
-    limits = StepLimits(physics_period=float(dt), max_wheel_torque=float(max_wheel_torque),
-                        torque_timeout_steps=1, disturbance_duration=0.0, disturbance_steps=0)
-    sim = _physics_step(co, limits, SimulationState(step=0, state=states, fallen=fallen),
-                        TimedInput((motor[0], motor[1]), 0),
-                        TimedInput((disturbance[0], disturbance[1]), 0), ARRAY)
-    return np.broadcast_to(sim.state, states.shape).copy(), np.asarray(sim.fallen, dtype=bool)
 
 
 # --------------------------------------------------------------------------------------------
@@ -362,7 +239,7 @@ class BatchGains(NamedTuple):
 
 def stack_gains(per_robot: Sequence[Gains]) -> BatchGains:
     """
-    Stack the gains of N robots for `batch_control_step`.
+    Stack the gains of N robots for `twbmr_ros.core.control.law.law` on arrays.
 
     Raises
     ------
@@ -452,95 +329,6 @@ def design_gains(robots: Sequence[RobotParams],
         if error is not None:
             raise type(error)(f'robot {index} ({robots[index]}): {error}')
     return stack_gains(designs)
-
-
-class BatchControllerState(NamedTuple):
-    """The memory of N controllers, fields as `ControllerState`, each of shape (N,)."""
-
-    v_ref: np.ndarray
-    """Shaped forward-speed references (m/s)."""
-    w_ref: np.ndarray
-    """Shaped yaw-rate references (rad/s)."""
-    integral_v: np.ndarray
-    """Integrals of ``v - v_ref`` (m)."""
-    integral_w: np.ndarray
-    """Integrals of ``psi' - w_ref`` (rad)."""
-    fallen: np.ndarray
-    """Whether the previous sample found the robot fallen (bool)."""
-    a_ref: np.ndarray
-    """Accelerations of the forward-speed references (m/s^2)."""
-    alpha_ref: np.ndarray
-    """Accelerations of the yaw-rate references (rad/s^2)."""
-
-
-def initial_controller_state(n: int) -> BatchControllerState:
-    """Return N controllers at rest, like ``ControllerState()``."""
-    return BatchControllerState(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
-                                np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n))
-
-
-def batch_control_step(gains: BatchGains, config: ControllerConfig,
-                       ctrl: BatchControllerState, measurement, target, dt: float,
-                       ) -> Tuple[BatchControllerState, np.ndarray, dict]:
-    """
-    One controller sample of N robots: `control_step` on arrays.
-
-    Parameters
-    ----------
-    gains : BatchGains
-        Stacked gains, N robots.
-    config : ControllerConfig
-        Limits shared by all robots (``max_speed``, rate limits, ``max_wheel_torque``,
-        ``fall_angle``); the weights only matter through ``gains``.
-    ctrl : BatchControllerState
-        Memory from the previous sample.
-    measurement : array_like, shape (4, N)
-        Rows ``pitch [rad], velocity [m/s], pitch_rate [rad/s], yaw_rate [rad/s]``.
-    target : array_like, shape (2, N) or (2,)
-        Commanded ``(v [m/s], w [rad/s])``; non-finite values count as 0.
-    dt : float
-        Time since the previous sample (s), >= 0.
-
-    Returns
-    -------
-    new_state : BatchControllerState
-        Memory for the next sample.
-    torques : ndarray, shape (2, N)
-        ``(T_L, T_R)`` (N m), within ``+-config.max_wheel_torque``.
-    info : dict
-        Arrays as the keys of `control_step`'s info: ``'fallen'`` (N,), ``'invalid_measurement'``
-        (N,), ``'saturated'`` (2, N), ``'unclipped_torques'`` (2, N), ``'reference'`` (2, N),
-        ``'pitch_reference'`` (N,), ``'pitch_rate_reference'`` (N,).
-
-    Raises
-    ------
-    InvalidTimeStepError
-        If ``dt`` is not a finite number >= 0.
-    InvalidMeasurementError
-        If ``measurement`` does not have shape (4, N).
-
-    """
-    try:
-        step_ = float(dt)
-    except (TypeError, ValueError):
-        step_ = math.nan
-    if isinstance(dt, bool) or not (math.isfinite(step_) and step_ >= 0.0):
-        raise InvalidTimeStepError(f'dt must be a finite number >= 0 s, got {dt!r}')
-    n = gains.gain.shape[0]
-    measurement = np.asarray(measurement, dtype=float)
-    if measurement.shape != (4, n):
-        raise InvalidMeasurementError(
-            'measurement must have shape (4, N) = (4, %d) with rows pitch, velocity, '
-            'pitch_rate, yaw_rate; got %s' % (n, measurement.shape))
-    target = _check_pair('target', target, n)
-    new, torques, info = law(gains, config, ControllerState(*ctrl), tuple(measurement),
-                             (target[0], target[1]), step_, ARRAY)
-    shape = (n,)
-    new = BatchControllerState(*(np.broadcast_to(value, shape).copy() for value in new))
-    info = {key: np.broadcast_to(np.array(value), (2, n) if key in (
-        'saturated', 'unclipped_torques', 'reference') else shape).copy()
-        for key, value in info.items()}
-    return new, np.broadcast_to(np.array(torques), (2, n)).copy(), info
 
 
 # --------------------------------------------------------------------------------------------

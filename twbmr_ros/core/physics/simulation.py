@@ -461,12 +461,6 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
                            disturbance=extra, fallen=fallen, motor=motor, saturated=saturated)
 
 
-def advance(dynamics: Dynamics, config: SimulatorConfig, sim: SimulationState,
-            command: TimedInput, disturbance: TimedInput = TimedInput()) -> SimulationState:
-    """One physics step of one robot: `physics_step` with ``dynamics.co``."""
-    return physics_step(dynamics.co, config.step_limits, sim, command, disturbance)
-
-
 class SensorReading(NamedTuple):
     """What the simulated sensors read at one instant (SI units, REP 103/145 axes)."""
 
