@@ -38,10 +38,10 @@ from twbmr_ros.apps.bench_report import percentile  # noqa: E402
 from twbmr_ros.core.control.config import ControllerConfig  # noqa: E402
 from twbmr_ros.core.control.law import ControllerState, law  # noqa: E402
 from twbmr_ros.core.control.lqr import design_lqr  # noqa: E402
+from twbmr_ros.core.physics.ideal_sensors import (  # noqa: E402
+    body_orientation, body_rates, measurement_from_imu)
 from twbmr_ros.core.physics.model import Dynamics, State  # noqa: E402
 from twbmr_ros.core.physics.params import RobotParams  # noqa: E402
-from twbmr_ros.core.physics.sensors import (  # noqa: E402
-    body_orientation, body_rates, measurement_from_imu)
 
 CALLS = 10000
 DESIGNS = 50

@@ -42,10 +42,10 @@ from twbmr_ros.core.control.lqr import (ControlDesignError, design_lqr, discreti
 from twbmr_ros.core.loops import scenario
 from twbmr_ros.core.loops.closed_loop import exact_measurement, imu_measurement
 from twbmr_ros.core.loops.scenario import Manoeuvre
+from twbmr_ros.core.physics.ideal_sensors import (body_orientation, body_rates,
+                                                  InvalidImuError, measurement_from_imu)
 from twbmr_ros.core.physics.model import State
 from twbmr_ros.core.physics.params import ParameterError, RobotParams
-from twbmr_ros.core.physics.sensors import (body_orientation, body_rates, InvalidImuError,
-                                            measurement_from_imu)
 
 PHYSICS_STEP = 0.001
 """Simulation step (s): 1 kHz."""

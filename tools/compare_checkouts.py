@@ -38,6 +38,7 @@ design.
 """
 
 import argparse
+import importlib
 import json
 import math
 import os
@@ -60,6 +61,14 @@ FIGURES = (
     ('design_lqr', 'design_lqr', 'ms', False),
 )
 """``(key, what, unit, higher is better)`` of every figure."""
+
+
+def _module(root, *names):
+    """Import the first of the module ``names`` the checkout at ``root`` has (renamed since)."""
+    for name in names:
+        if os.path.exists(os.path.join(root, *name.split('.')) + '.py'):
+            return importlib.import_module(name)
+    raise ImportError(f'{root} has none of the modules {", ".join(names)}')
 
 
 def _modules(root):
@@ -91,8 +100,10 @@ def _modules(root):
         from twbmr_ros.core.loops.scenario import Manoeuvre, simulate
         from twbmr_ros.core.physics.model import Dynamics, State
         from twbmr_ros.core.physics.params import RobotParams
-        from twbmr_ros.core.physics.sensors import body_orientation, body_rates, \
-            measurement_from_imu
+        sensors = _module(root, 'twbmr_ros.core.physics.ideal_sensors',
+                          'twbmr_ros.core.physics.sensors')
+        body_orientation, body_rates = sensors.body_orientation, sensors.body_rates
+        measurement_from_imu = sensors.measurement_from_imu
         from twbmr_ros.core.physics.simulation import physics_step, SimulationState, \
             SimulatorConfig, TimedInput
         config = ControllerConfig(**LEGACY_LAW)

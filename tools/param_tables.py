@@ -24,7 +24,7 @@ sys.path.insert(0, ROOT)
 from twbmr_ros.core.control.estimation import ESTIMATOR_SETTINGS  # noqa: E402
 from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS  # noqa: E402
 from twbmr_ros.core.physics.actuators import MOTOR_SETTINGS  # noqa: E402
-from twbmr_ros.core.physics.sensing import SENSING_SETTINGS  # noqa: E402
+from twbmr_ros.core.physics.sensor_models import SENSING_SETTINGS  # noqa: E402
 from twbmr_ros.core.physics.simulation import SIMULATOR_SETTINGS  # noqa: E402
 
 REALISM = {s.name for s in SENSING_SETTINGS + MOTOR_SETTINGS}

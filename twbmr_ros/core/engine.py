@@ -40,7 +40,8 @@ once (``xp = ARRAY``, exact sensors) the engine holds one robot whose fields are
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from .physics.model import Dynamics
-from .physics.sensing import initial_sensor_state, robot_generators, sample_imu, sample_wheels
+from .physics.sensor_models import (initial_sensor_state, robot_generators, sample_imu,
+                                    sample_wheels)
 from .physics.simulation import (initial_simulation, physics_step, sensor_reading,
                                  SimulationState, SimulatorConfig, TimedInput)
 from .xp import SCALAR

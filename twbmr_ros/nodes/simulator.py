@@ -43,7 +43,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from ..core.engine import Engine
 from ..core.physics.description import robot_description
-from ..core.physics.sensing import imu_covariances
+from ..core.physics.sensor_models import imu_covariances
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS)
 from ..ros.conversions import (clock_bytes, description_msg, diagnostics_msg, MessageError,

@@ -37,9 +37,10 @@ from std_msgs.msg import Bool, Header, String
 
 from .cdr import CdrError, CdrReader, Template
 from ..core.control.samples import ImuSample, OdometrySample, WheelRatesSample
-from ..core.physics.sensing import (ANGULAR_VELOCITY_VARIANCE, LINEAR_ACCELERATION_VARIANCE,
-                                    ORIENTATION_VARIANCE, POSE_VARIANCE, TWIST_VARIANCE)
-from ..core.physics.sensors import InvalidImuError
+from ..core.physics.ideal_sensors import InvalidImuError
+from ..core.physics.sensor_models import (ANGULAR_VELOCITY_VARIANCE,
+                                          LINEAR_ACCELERATION_VARIANCE, ORIENTATION_VARIANCE,
+                                          POSE_VARIANCE, TWIST_VARIANCE)
 from ..core.physics.simulation import Frames, SensorReading
 
 LEFT_WHEEL_JOINT = 'left_wheel_joint'

@@ -97,8 +97,8 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 import numpy as np
 import scipy.linalg
 
+from ..physics.ideal_sensors import measurement_from_imu
 from ..physics.params import RobotParams
-from ..physics.sensors import measurement_from_imu
 from ..settings import (at_least, between, build, ErrorFamily, nested, NON_NEGATIVE,
                         NonFiniteParameterError, one_of, OutOfRangeParameterError,
                         ParameterError, POSITIVE, setting, specs, validate_fields)

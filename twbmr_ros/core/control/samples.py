@@ -23,7 +23,7 @@ scipy).
 
 from typing import NamedTuple, Tuple
 
-from ..physics.sensors import ImuMeasurement, measurement_from_imu
+from ..physics.ideal_sensors import ImuMeasurement, measurement_from_imu
 
 
 class ImuSample(NamedTuple):

@@ -41,8 +41,8 @@ from ..control import controller as node
 from ..control.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
                                   SupervisorState)
 from ..engine import answer_in_force, Engine, EngineState, Sample
+from ..physics.ideal_sensors import body_orientation, body_rates, measurement_from_imu
 from ..physics.model import State
-from ..physics.sensors import body_orientation, body_rates, measurement_from_imu
 from ..physics.simulation import physics_step, SimulationState, StepLimits, TimedInput
 from ..xp import SCALAR
 

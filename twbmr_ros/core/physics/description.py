@@ -32,7 +32,7 @@ yaw psi only.  The wheel joints hang from it, not from the pitching body, becaus
 angles of eq. (6) (``joint_states``) are measured relative to {C}.  A positive pitch leans
 the body forward (+x), a positive wheel angle rolls the robot forward: both joints turn
 about +y, so the orientation of imu_link in the world is Rz(psi) Ry(theta), as
-`twbmr_ros.core.physics.sensors.body_orientation`.
+`twbmr_ros.core.physics.ideal_sensors.body_orientation`.
 
 Masses and inertias are exactly those of `RobotParams`; the axle damping c_alpha acts on the
 wheel rate relative to the pitching body, which is the rate of no joint of this tree, so it

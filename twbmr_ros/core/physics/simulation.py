@@ -29,10 +29,10 @@ import math
 from typing import NamedTuple, Optional, Tuple
 
 from .actuators import check_motor_delay, drive, initial_motor_state, MotorConfig, MotorState
+from .ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
 from .model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
 from .params import RobotParams
-from .sensing import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
-from .sensors import body_orientation, body_rates, specific_force, yaw_orientation
+from .sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
                         NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,
                         validate_fields)

@@ -32,14 +32,14 @@ import pytest
 from twbmr_ros.apps.params_file import read_parameters
 from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.physics.actuators import check_motor_delay, MOTOR_SETTINGS, MotorConfig
+from twbmr_ros.core.physics.ideal_sensors import body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
 from twbmr_ros.core.physics.params import RobotParams
-from twbmr_ros.core.physics.sensing import (
+from twbmr_ros.core.physics.sensor_models import (
     body_angular_acceleration, delay_line, encoder_reading, EncoderConfig, EncoderState,
     imu_covariances, imu_reading, imu_steps, ImuConfig, initial_imu_state, LatencyConfig,
     OdometryConfig, push, quantise, robot_generators, SENSING_SETTINGS, SensingConfig,
     wheel_odometry, WheelOdometryState)
-from twbmr_ros.core.physics.sensors import body_rates, specific_force
 from twbmr_ros.core.physics.simulation import simulator_config_from_mapping, SIMULATOR_SETTINGS
 from twbmr_ros.core.settings import (build, InconsistentParametersError,
                                      OutOfRangeParameterError, ParameterError)

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-What a real IMU and real wheel encoders report, from the exact values of `sensors`.
+What a real IMU and real wheel encoders report, from the exact values of `ideal_sensors`.
 
 * IMU (`imu_reading`): white noise of a given density, a bias that is constant plus a random
   walk, and the lever arm of an IMU mounted away from the body's centre of mass
