@@ -41,7 +41,7 @@ from twbmr_ros.core.control.lqr import design_lqr  # noqa: E402
 from twbmr_ros.core.physics.ideal_sensors import (  # noqa: E402
     body_orientation, body_rates, measurement_from_imu)
 from twbmr_ros.core.physics.model import Dynamics, State  # noqa: E402
-from twbmr_ros.core.physics.params import RobotParams  # noqa: E402
+from twbmr_ros.core.physics.robot_params import RobotParams  # noqa: E402
 
 CALLS = 10000
 DESIGNS = 50

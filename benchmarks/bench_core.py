@@ -34,7 +34,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from twbmr_ros.core.physics.energy import total_energy  # noqa: E402
 from twbmr_ros.core.physics.model import Dynamics, State  # noqa: E402
-from twbmr_ros.core.physics.params import RobotParams  # noqa: E402
+from twbmr_ros.core.physics.robot_params import RobotParams  # noqa: E402
 
 DT = 1e-3
 

@@ -43,7 +43,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from twbmr_ros.core.loops import batch  # noqa: E402
 from twbmr_ros.core.loops.scenario import Manoeuvre, simulate  # noqa: E402
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State  # noqa: E402
-from twbmr_ros.core.physics.params import RobotParams  # noqa: E402
+from twbmr_ros.core.physics.robot_params import RobotParams  # noqa: E402
 from twbmr_ros.core.xp import ARRAY  # noqa: E402
 
 DT = 1e-3

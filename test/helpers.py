@@ -27,7 +27,7 @@ import numpy as np
 from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.loops.batch import stack_gains
 from twbmr_ros.core.physics.model import State
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.xp import ARRAY
 
 

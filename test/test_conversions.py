@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from twbmr_ros.core.physics.model import Dynamics, State
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.physics.simulation import Frames, sensor_reading, SimulationState
 from twbmr_ros.ros import conversions as cv
 

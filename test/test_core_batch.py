@@ -38,7 +38,7 @@ from twbmr_ros.core.loops import batch
 from twbmr_ros.core.loops.scenario import (InvalidCommandError, InvalidDisturbanceError,
                                            InvalidDurationError, Manoeuvre, simulate)
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, second_derivatives
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.physics.simulation import (physics_step, SimulationState, SimulatorConfig,
                                                TimedInput)
 from twbmr_ros.core.xp import ARRAY

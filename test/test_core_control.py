@@ -45,7 +45,7 @@ from twbmr_ros.core.loops.scenario import Manoeuvre
 from twbmr_ros.core.physics.ideal_sensors import (body_orientation, body_rates,
                                                   InvalidImuError, measurement_from_imu)
 from twbmr_ros.core.physics.model import State
-from twbmr_ros.core.physics.params import ParameterError, RobotParams
+from twbmr_ros.core.physics.robot_params import ParameterError, RobotParams
 
 PHYSICS_STEP = 0.001
 """Simulation step (s): 1 kHz."""

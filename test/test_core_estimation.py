@@ -44,7 +44,7 @@ from twbmr_ros.core.loops.closed_loop import imu_measurement
 from twbmr_ros.core.loops.scenario import Manoeuvre
 from twbmr_ros.core.physics.ideal_sensors import body_orientation, body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 
 PARAMS = RobotParams()
 DEG = math.pi / 180.0

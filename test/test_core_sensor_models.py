@@ -34,7 +34,7 @@ from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.physics.actuators import check_motor_delay, MOTOR_SETTINGS, MotorConfig
 from twbmr_ros.core.physics.ideal_sensors import body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.physics.sensor_models import (
     body_angular_acceleration, delay_line, encoder_reading, EncoderConfig, EncoderState,
     imu_covariances, imu_reading, imu_steps, ImuConfig, initial_imu_state, LatencyConfig,

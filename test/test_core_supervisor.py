@@ -29,7 +29,7 @@ from twbmr_ros.core.control.config import ControllerConfig
 from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
 from twbmr_ros.core.loops.batch import stack_gains
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.xp import ARRAY
 
 CONFIG = ControllerConfig()

@@ -35,7 +35,7 @@ from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
 from twbmr_ros.core.loops.scenario import STEP_BAND, step_response
 from twbmr_ros.core.physics.model import Dynamics, State
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 
 CONFIG = ControllerConfig()
 LEGACY = ControllerConfig(max_jerk=0.0, max_yaw_jerk=0.0, acceleration_feedforward=False)

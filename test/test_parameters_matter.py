@@ -23,7 +23,7 @@ from twbmr_ros.core.control.config import CONTROLLER_SETTINGS, ControllerConfig
 from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
 from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS, ControllerNodeConfig
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.settings import build
 
 ROS_NAMES = {s.field: s.name for s in CONTROLLER_SETTINGS if s.field != s.name}

@@ -39,7 +39,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from twbmr_ros.core.physics.model import Dynamics, State
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 
 NODE = 'twbmr_simulator'
 LEFT, RIGHT = 'left_wheel_joint', 'right_wheel_joint'

@@ -27,7 +27,7 @@ import pytest
 
 from twbmr_ros.apps import sweep as sw
 from twbmr_ros.core.loops.scenario import simulate
-from twbmr_ros.core.physics.params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams
 
 MANOEUVRE = sw.spin_impulse(impulse_time=2.0, duration=4.0)
 

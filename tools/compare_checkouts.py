@@ -99,7 +99,8 @@ def _modules(root):
         from twbmr_ros.core.loops import batch
         from twbmr_ros.core.loops.scenario import Manoeuvre, simulate
         from twbmr_ros.core.physics.model import Dynamics, State
-        from twbmr_ros.core.physics.params import RobotParams
+        RobotParams = _module(root, 'twbmr_ros.core.physics.robot_params',
+                              'twbmr_ros.core.physics.params').RobotParams
         sensors = _module(root, 'twbmr_ros.core.physics.ideal_sensors',
                           'twbmr_ros.core.physics.sensors')
         body_orientation, body_rates = sensors.body_orientation, sensors.body_rates

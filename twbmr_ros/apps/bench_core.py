@@ -31,7 +31,7 @@ from ..core.control.supervisor import add_command, initial_state, supervise
 from ..core.loops import batch
 from ..core.loops.scenario import simulate, spin_impulse
 from ..core.physics.model import Dynamics, State
-from ..core.physics.params import RobotParams
+from ..core.physics.robot_params import RobotParams
 from ..core.physics.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
 
 BATCH_ROBOTS = 256

@@ -16,7 +16,7 @@
 
 import os
 
-from ..core.physics.params import robot_params_from_mapping, RobotParams
+from ..core.physics.robot_params import robot_params_from_mapping, RobotParams
 
 
 class ConfigFileError(ValueError):

@@ -46,7 +46,7 @@ from .params_file import config_path, ConfigFileError, load_robot
 from ..core.control.config import ControllerConfig
 from ..core.loops.scenario import Manoeuvre, simulate, spin_impulse, Trace
 from ..core.physics.model import coefficients
-from ..core.physics.params import ParameterError, RobotParams
+from ..core.physics.robot_params import ParameterError, RobotParams
 
 SPIN_RATE = math.pi
 """Fig. 4: yaw rate of the spin on the spot, 180 deg/s (rad/s)."""

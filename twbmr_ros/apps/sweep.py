@@ -47,7 +47,7 @@ from ..core.control.config import ControllerConfig
 from ..core.loops.batch import (build_robots, design_each, ROBOT_COLUMNS, simulate_batch,
                                 stack_gains)
 from ..core.loops.scenario import Manoeuvre, schedule, simulator_config, spin_impulse
-from ..core.physics.params import ParameterError, RobotParams
+from ..core.physics.robot_params import ParameterError, RobotParams
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque')

@@ -56,7 +56,7 @@ from ..ros.conversions import (diagnostics_msg, imu_sample, MessageError, odomet
                                wheel_rates_sample, wheel_torques_bytes)
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import run_node, STOPPING
-from ..ros.parameters import ParameterTable
+from ..ros.parameter_table import ParameterTable
 
 NODE_NAME = 'twbmr_controller'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -51,7 +51,7 @@ from ..ros.conversions import (clock_bytes, description_msg, diagnostics_msg, Me
                                TransformEncoder, wheel_torques_sample)
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import run_node, STOPPING
-from ..ros.parameters import ParameterTable
+from ..ros.parameter_table import ParameterTable
 
 NODE_NAME = 'twbmr_simulator'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -98,7 +98,7 @@ import numpy as np
 import scipy.linalg
 
 from ..physics.ideal_sensors import measurement_from_imu
-from ..physics.params import RobotParams
+from ..physics.robot_params import RobotParams
 from ..settings import (at_least, between, build, ErrorFamily, nested, NON_NEGATIVE,
                         NonFiniteParameterError, one_of, OutOfRangeParameterError,
                         ParameterError, POSITIVE, setting, specs, validate_fields)

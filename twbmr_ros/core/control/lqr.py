@@ -46,7 +46,7 @@ import scipy.linalg
 
 from .config import ControllerConfig
 from ..physics.model import Dynamics, State
-from ..physics.params import RobotParams
+from ..physics.robot_params import RobotParams
 
 
 class ControlDesignError(ValueError):

@@ -37,7 +37,7 @@ from .config import ControllerConfig
 from .estimation import design_filter, EstimatorConfig, EstimatorDesignError
 from .law import ControllerState, law
 from .lqr import ControlDesignError, design_lqr, Gains
-from ..physics.params import RobotParams
+from ..physics.robot_params import RobotParams
 from ..settings import nested, ParameterError, POSITIVE, setting, specs, validate_fields
 from ..xp import SCALAR
 

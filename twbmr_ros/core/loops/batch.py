@@ -44,7 +44,7 @@ from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..physics.model import Coefficients, coefficients, State
-from ..physics.params import ParameterError, RobotParams
+from ..physics.robot_params import ParameterError, RobotParams
 from ..physics.simulation import SimulationState
 from ..xp import ARRAY
 

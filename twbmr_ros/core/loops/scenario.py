@@ -37,7 +37,7 @@ from .closed_loop import exact_measurement, Plan, run, target_at
 from ..control.config import ControllerConfig
 from ..control.lqr import design_lqr, Gains
 from ..physics.model import Dynamics, State
-from ..physics.params import RobotParams
+from ..physics.robot_params import RobotParams
 from ..physics.simulation import InitialState, SimulationState, SimulatorConfig
 
 __all__ = ['InvalidCommandError', 'InvalidDisturbanceError', 'InvalidDurationError',

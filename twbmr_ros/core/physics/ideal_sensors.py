@@ -26,7 +26,7 @@ import math
 from typing import NamedTuple, Sequence
 
 from .model import State
-from .params import RobotParams
+from .robot_params import RobotParams
 
 
 class InvalidImuError(ValueError):

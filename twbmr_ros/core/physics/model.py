@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .params import RobotParams
+from .robot_params import RobotParams
 
 
 class State(NamedTuple):

@@ -31,7 +31,7 @@ from typing import NamedTuple, Optional, Tuple
 from .actuators import check_motor_delay, drive, initial_motor_state, MotorConfig, MotorState
 from .ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
 from .model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
-from .params import RobotParams
+from .robot_params import RobotParams
 from .sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
                         NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,

@@ -25,7 +25,7 @@ import os
 
 import pytest
 
-from twbmr_ros.core.physics.params import (
+from twbmr_ros.core.physics.robot_params import (
     InconsistentParametersError, NonFiniteParameterError, OutOfRangeParameterError,
     ParameterError, ROBOT_PARAMETERS, robot_params_from_mapping, RobotParams)
 
