@@ -49,7 +49,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 
-from .bench_core import core_figures, measure_bag_write, measure_supervise
+from .bench_in_process import core_figures, measure_bag_write, measure_supervise
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
                               clock_subscription, config_file, EchoNode, executable, Group,
                               measure_rtf, newest_clock, ping_executor,

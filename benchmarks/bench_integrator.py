@@ -15,7 +15,7 @@
 """
 Benchmark of the pure dynamics core: speed, energy drift and accuracy of the RK4 step.
 
-Run as ``python3 benchmarks/bench_core.py`` from the package root (takes a few seconds).
+Run as ``python3 benchmarks/bench_integrator.py`` from the package root (takes a few seconds).
 It prints
 
 * the physics steps per second of `Dynamics.step` on one robot (about 2 s of stepping),
@@ -86,7 +86,7 @@ def main():
     """Run the three measurements and print them."""
     params = RobotParams()
     dyn = Dynamics(params)
-    print('twbmr_ros core benchmark (default robot, RK4)')
+    print('twbmr_ros integrator benchmark (default robot, RK4)')
     rate = steps_per_second(dyn)
     print(f'  Dynamics.step speed                   : {rate:10,.0f} steps/s '
           f'({rate * DT:,.0f}x real time at physics_rate 1000 Hz)')
