@@ -1,6 +1,7 @@
 # Kim & Kwon (2015), sec. 5.1, Case 2: I3 < I1, a body of high slenderness.
-# Table 2 of the paper plus a body inertia of ours; the same format as robot.yaml, so it can be
-# given to both nodes (--params-file config/paper_case2.yaml) instead of robot.yaml.
+# Table 2 of the paper (the defaults, as in robot.yaml) plus a body inertia of ours, the only
+# value set here; the same format as robot.yaml, so it can be given to both nodes
+# (--params-file config/paper_case2.yaml) instead of robot.yaml or after it.
 #
 # Inertia [I1, I2, I3] = [2.0, 1.9, 0.4] kg m^2 about the body's centre of mass, axes of {B}
 # (b1 forward = roll axis, b2 along the axle = pitch axis, b3 up the pendulum = yaw axis):
@@ -16,13 +17,4 @@
 #   * I2 = 1.9 is the same as in paper_case1.yaml (see there).
 /**:
   ros__parameters:
-    robot.wheel_distance: 0.59          # d (m), Table 2
-    robot.pendulum_length: 0.14         # l (m), Table 2
-    robot.wheel_radius: 0.2             # r (m), Table 2
-    robot.body_mass: 41.0               # m_B (kg), Table 2
-    robot.wheel_mass: 2.0               # m_W (kg), Table 2
-    robot.wheel_inertia_axle: 0.04      # J (kg m^2), Table 2
-    robot.wheel_inertia_vertical: 0.02  # K (kg m^2), Table 2
-    robot.body_inertia: [2.0, 1.9, 0.4] # [I1, I2, I3] (kg m^2): Case 2, see above
-    robot.axle_damping: 0.05            # c_alpha (N m s/rad): ours, as robot.yaml
-    robot.gravity: 9.81                 # g (m/s^2)
+    robot.body_inertia: [2.0, 1.9, 0.4] # override: [I1, I2, I3] (kg m^2) of Case 2, see above

@@ -7,24 +7,15 @@
 # Keyed by wildcard, valid for both nodes: the controller reads the IMU's noise figures,
 # imu_rate, imu_position and the encoder resolution to design its estimator.
 # SI units; floats written as floats.
+# override-all: every value differs from the default of a node that reads it, on purpose
+# (test/test_docs.py checks that none is a default).
 /**:
   ros__parameters:
-    physics_rate: 1000.0              # Hz (as simulator.yaml): imu_rate must divide it
-    publish_rate: 200.0               # Hz (as simulator.yaml)
-
-    # --- Motors: maxon RE 50, 200 W, graphite brushes, 24 V winding (order no. 370354),
-    # maxon catalogue data sheet; gearhead maxon GP 52 C, 2 stages, nominal 26:1; drive
-    # maxon ESCON 70/10.  Stall torque at the wheel 0.83 * 26 * 0.0385 * 30 A = 24.9 N m,
-    # no-load wheel speed 24 V / (0.0385 * 26) = 24.0 rad/s (4.8 m/s with r = 0.2 m).
+    # --- Motors: the motor_* defaults are already a real drive, maxon RE 50 (200 W, 24 V,
+    # order no. 370354) with a GP 52 C 26:1 gearhead and an ESCON 70/10 (30 A peak): 24.9 N m
+    # stall torque and 24.0 rad/s no-load speed at the wheel (the data sheet figures are in
+    # core/physics/actuators.py).  Here the model is switched on, with a command delay.
     motor_enabled: true
-    motor_torque_constant: 0.0385     # N m/A: data sheet 38.5 mNm/A
-    motor_back_emf_constant: 0.0385   # V s/rad: speed constant 248 rpm/V -> 60 / (2 pi 248)
-    motor_resistance: 0.103           # ohm: terminal resistance (stall current 232 A at 24 V)
-    motor_gear_ratio: 26.0            # motor turns per wheel turn: GP 52 C, 26:1
-    motor_efficiency: 0.83            # GP 52 C max. efficiency, 2 stages: 83 %
-    motor_supply_voltage: 24.0        # V: nominal voltage of the winding
-    motor_current_limit: 30.0         # A: ESCON 70/10 peak output current (10 A continuous)
-    motor_time_constant: 0.0007       # s: electrical time constant L/R = 0.072 mH / 0.103 ohm
     motor_delay_steps: 2              # physics steps (2 ms): assumed bus round trip to the drive
 
     # --- IMU: TDK InvenSense ICM-42688-P, data sheet DS-000347 (low-noise mode).
@@ -44,8 +35,8 @@
     # is -1 and the controller estimates the pitch itself (estimator below).
     publish_orientation: false
     imu_rate: 200.0                   # Hz: an ICM-42688-P ODR; a whole multiple of publish_rate
-                                      # dividing physics_rate; the controller's sample_period
-                                      # (0.005 s) is its period (400.0 needs 0.0025)
+                                      # (200 Hz) dividing physics_rate (1000 Hz); the controller's
+                                      # sample_period (0.005 s) is its period (400.0 needs 0.0025)
 
     # --- The controller's estimator: pitch, speed and rates from the gyro, the accelerometer
     # and the encoders, designed from the noise figures above (the same parameter names, read

@@ -14,6 +14,7 @@
 
 """The README documents every parameter, executable and config file the package has."""
 
+import itertools
 import os
 import re
 
@@ -28,18 +29,11 @@ def read(*parts):
         return handle.read()
 
 
-def test_every_parameter_is_in_the_readme_and_its_config_file():
+def test_every_parameter_is_in_the_readme():
     readme = read('README.md')
-    for settings, config in ((SIMULATOR_SETTINGS, 'simulator.yaml'),
-                             (CONTROLLER_NODE_SETTINGS, 'controller.yaml')):
-        text = read('config', config) + read('config', 'robot.yaml')
+    for settings in (SIMULATOR_SETTINGS, CONTROLLER_NODE_SETTINGS):
         for setting in settings:
             assert f'`{setting.name}`' in readme, setting.name
-            # A setting unset by default is there as a comment (YAML has no "unset", and an
-            # empty list no type).
-            comment = r'#\s*' if setting.default in (None, []) else ''
-            assert re.search(rf'^\s+{comment}{re.escape(setting.name)}:', text, re.M), \
-                (config, setting.name)
 
 
 def test_every_executable_is_in_the_readme():
@@ -50,32 +44,88 @@ def test_every_executable_is_in_the_readme():
         assert name in readme, name
 
 
+CONFIG_FILES = {'robot.yaml': ('simulator', 'controller'),
+                'simulator.yaml': ('simulator',),
+                'controller.yaml': ('controller',),
+                'realistic.yaml': ('simulator', 'controller'),
+                'paper_case1.yaml': ('simulator', 'controller'),
+                'paper_case2.yaml': ('simulator', 'controller')}
+"""The parameter files of config/ and the nodes that read them (README: Running the nodes)."""
+
+NODE_SETTINGS = {'simulator': SIMULATOR_SETTINGS, 'controller': CONTROLLER_NODE_SETTINGS}
+
+ROS_DEFAULTS = {'use_sim_time': False}
+"""Parameters every ROS node has that a config file may set, with their ROS defaults."""
+
 OVERRIDE = '# override:'
-"""Marks a value in a default config file that differs from its default, and says why."""
+"""Marks a value in a config file that differs from its default, and says why."""
+
+OVERRIDE_ALL = '# override-all:'
+"""Starts a line of a config file's header: every value of the file is a deliberate override."""
 
 
-def test_the_default_config_files_show_the_defaults_or_a_marked_override():
+def _is(value, default) -> bool:
+    """Return whether a parameter value is ``default``, in value and in ROS type."""
+    if isinstance(default, tuple):
+        default = list(default)
+    if isinstance(default, list):
+        return (isinstance(value, list) and len(value) == len(default)
+                and all(_is(v, d) for v, d in zip(value, default)))
+    return value == default and type(value) is type(default)
+
+
+def _defaults(name, nodes):
+    """Return the defaults of parameter ``name`` in each of ``nodes`` that has it."""
+    found = [spec.default for node in nodes for spec in NODE_SETTINGS[node]
+             if spec.name == name]
+    return found or ([ROS_DEFAULTS[name]] if name in ROS_DEFAULTS else [])
+
+
+def test_every_config_value_is_its_default_or_a_marked_override():
     """
-    robot.yaml, simulator.yaml and controller.yaml show each value the node would take anyway.
+    A config file shows a value the nodes take anyway, or a deliberate override, marked so.
 
-    A value there that is not its `Spec` default (or a ROS parameter of the node, such as
-    use_sim_time) is a deliberate override, marked on its line with `OVERRIDE` and a reason.
+    simulator.yaml, controller.yaml and robot.yaml (and the paper cases) show settings a user
+    looks for at their `Spec` defaults; a value there that is not the default of every node
+    reading the file is marked on its line with `OVERRIDE` and a reason.  A file whose header
+    has an `OVERRIDE_ALL` line (realistic.yaml) holds only overrides: no value of it may be
+    the default of every node that reads it.  Every name is a parameter of such a node.
     """
     from twbmr_ros.apps.params_file import read_parameters
-    for settings, config in ((SIMULATOR_SETTINGS, 'simulator.yaml'),
-                             (CONTROLLER_NODE_SETTINGS, 'controller.yaml'),
-                             (SIMULATOR_SETTINGS, 'robot.yaml')):
-        specs = {setting.name: setting for setting in settings}
+    for config, nodes in CONFIG_FILES.items():
         lines = read('config', config).splitlines()
+        header = itertools.takewhile(lambda line: not line.strip() or line.startswith('#'),
+                                     lines)
+        whole_file = any(line.startswith(OVERRIDE_ALL) for line in header)
         values = read_parameters(os.path.join(ROOT, 'config', config))
         assert values, config
         for name, value in values.items():
+            defaults = _defaults(name, nodes)
+            assert defaults, f'{config}: {name} is not a parameter of the {" or ".join(nodes)}'
+            default = all(_is(value, d) for d in defaults)
+            if whole_file:
+                assert not default, (f'{config} holds overrides ({OVERRIDE_ALL}), but {name}: '
+                                     f'{value!r} is the default')
+                continue
             line = next(line for line in lines if re.match(
                 rf'^\s+({re.escape(name)}|{re.escape(name.split(".")[-1])}):', line))
-            default = specs[name].default if name in specs else None
-            if isinstance(default, tuple):
-                default = list(default)
-            same = name in specs and value == default and type(value) is type(default)
-            assert same != (OVERRIDE in line), (
-                f'{config}: {name}: {value!r} (default {default!r}) '
-                + ('is marked as an override' if same else f'needs "{OVERRIDE} <why>"'))
+            marked = re.search(rf'{OVERRIDE}\s*(\S?)', line)
+            shown = defaults[0] if all(d == defaults[0] for d in defaults) else defaults
+            problem = f'{config}: {name}: {value!r} (default {shown!r})'
+            if default:
+                assert marked is None, f'{problem} is marked as an override'
+            else:
+                assert marked and marked.group(1), f'{problem} needs "{OVERRIDE} <why>"'
+
+
+def test_the_config_files_leave_the_nodes_at_their_defaults():
+    """robot.yaml with simulator.yaml or controller.yaml configure what no file would."""
+    from twbmr_ros.apps.params_file import node_parameters
+    from twbmr_ros.core.control.supervisor import ControllerNodeConfig
+    from twbmr_ros.core.physics.simulation import simulator_config_from_mapping
+    from twbmr_ros.core.settings import build
+    assert simulator_config_from_mapping(node_parameters('simulator')) \
+        == simulator_config_from_mapping({})
+    controller = node_parameters('controller')
+    assert controller.pop('use_sim_time') is True
+    assert build(ControllerNodeConfig, controller) == build(ControllerNodeConfig, {})

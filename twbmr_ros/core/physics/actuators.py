@@ -89,7 +89,7 @@ class MotorConfig:
 
     current_limit: float = setting(30.0, 'A', 'current limit I_max of the drive', POSITIVE,
                                    name='motor_current_limit', per_robot=True)
-    """Current limit I_max (A); maxon ESCON 70/10 peak output current, 30 A."""
+    """Current limit I_max (A); maxon ESCON 70/10 peak output current, 30 A (10 A continuous)."""
 
     time_constant: float = setting(0.0007, 's', 'first-order lag of the motor torque (0: '
                                    'none)', NON_NEGATIVE, name='motor_time_constant',
