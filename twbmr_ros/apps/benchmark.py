@@ -48,7 +48,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
 
-from .bench_core import core_figures, measure_bag_write, measure_supervise
+from .bench_in_process import core_figures, measure_bag_write, measure_supervise
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
                               clock_subscription, config_file, EchoNode, executable, Group,
                               measure_rtf, newest_clock, ping_executor,
