@@ -26,7 +26,7 @@ import math
 
 import pytest
 
-from twbmr_ros.apps.params_file import node_configs
+from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.loops.closed_loop import run_nodes
 
 NS = 1_000_000_000

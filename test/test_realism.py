@@ -38,7 +38,7 @@ from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, ne
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
-from twbmr_ros.apps.params_file import node_configs
+from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.loops.closed_loop import run_nodes
 from twbmr_ros.core.physics.actuators import envelope, MotorConfig
 

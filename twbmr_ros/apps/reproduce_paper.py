@@ -42,7 +42,7 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
-from .params_file import config_path, ConfigFileError, load_robot
+from .parameter_files import config_path, ConfigFileError, load_robot
 from ..core.control.config import ControllerConfig
 from ..core.loops.scenario import Manoeuvre, simulate, spin_impulse, Trace
 from ..core.physics.model import coefficients
