@@ -28,6 +28,8 @@ import pytest
 
 from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.loops.closed_loop import run_nodes
+from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
+from twbmr_ros.core.physics.model import State
 
 NS = 1_000_000_000
 
@@ -153,3 +155,35 @@ def test_a_fallen_robot_stays_down_and_time_runs_on():
     assert sim.fallen and abs(sim.state.pitch) > 1.0 and state.step == 2000
     assert ctl[0].supervisor.fallen
     assert math.isfinite(sim.state.x)
+
+
+def test_a_disturbance_taken_ahead_acts_from_its_step_for_its_duration():
+    engine, _ = lockstep(disturbance_duration=0.004)
+    state = engine.take_disturbance(engine.start(), 0, (3.0, -2.0), 5)
+    applied = []
+    for _ in range(12):
+        state = engine.integrate(state)
+        applied.append(state.robots[0].sim.disturbance)
+    assert applied == [(0.0, 0.0)] * 5 + [(3.0, -2.0)] * 4 + [(0.0, 0.0)] * 3
+
+
+def test_a_manoeuvre_through_the_nodes_loop_is_the_single_robot_scenario():
+    # run_manoeuvre (engine, controller core, stamped cmd_vel sent ahead, the pitch inverted
+    # from the IMU quaternion) against scenario.simulate (the state read directly): one robot,
+    # the same to the rounding of the inversion, step by step through a spin and an impulse.
+    manoeuvre = spin_impulse(impulse_time=1.0, duration=2.0)
+    engine, controllers = node_configs((), {'lockstep': True}, {'cmd_vel_stamped': True})
+    states = []
+    state, _ = run_manoeuvre(engine, controllers, manoeuvre,
+                             observe_step=lambda s: states.append(s.robots[0].sim.state))
+    assert state.step == len(states) == 2000
+    trace = simulate(engine.configs[0].robot, manoeuvre).states[1:]
+    pitch, yaw_rate = State._fields.index('pitch'), State._fields.index('yaw_rate')
+    assert abs(trace[-1][yaw_rate] - math.pi) < 0.01            # spinning at 180 deg/s
+    assert max(abs(row[pitch]) for row in trace[1000:]) > 0.005     # the impulse moved it
+    for name in ('pitch', 'velocity', 'pitch_rate', 'yaw_rate'):
+        column = State._fields.index(name)
+        worst = max(abs(s[column] - row[column]) for s, row in zip(states, trace))
+        assert worst < 1e-12, (name, worst)
+    with pytest.raises(ManoeuvreError, match='cmd_vel_stamped'):
+        run_manoeuvre(engine, node_configs()[1], manoeuvre)

@@ -146,3 +146,78 @@ def test_bad_specifications_are_reported(tmp_path, capsys):
         sw.random_points({'I1': (0.5, 1.0)}, 0)
     assert sw.main(['--output', str(tmp_path), '--axis', 'I9', '0', '1', '2']) == 2
     assert 'I9' in capsys.readouterr().err
+
+
+# ---- the nodes' loop: --params-file and --seed ----------------------------------------------
+NODES_POINTS = {'I1': [0.6, 2.0], 'I3': [2.0, 0.4]}       # about the paper's Case 1, Case 2
+NODES_MANOEUVRE = sw.spin_impulse(impulse_time=1.0, duration=2.0)
+
+
+def nodes_sweep(files, seed=0, points=NODES_POINTS):
+    return sw.sweep(points, manoeuvre=NODES_MANOEUVRE, fixed={'I2': 1.9}, files=files,
+                    seed=seed)
+
+
+def test_the_nodes_loop_on_exact_sensors_is_the_vectorised_sweep():
+    # Two implementations of one robot: the nodes' own loop (engine, controller core, stamped
+    # cmd_vel, the pitch inverted from the IMU's quaternion) and the vectorised loop reading
+    # the state.  They agree to the rounding of that inversion.
+    nodes = nodes_sweep(['robot.yaml'])
+    batch = sw.sweep(NODES_POINTS, manoeuvre=NODES_MANOEUVRE, fixed={'I2': 1.9})
+    assert nodes.valid.all() and batch.valid.all() and not nodes.fell.any()
+    for name in sw.METRICS:
+        assert np.allclose(getattr(nodes, name), getattr(batch, name), rtol=1e-9, atol=0.0), \
+            name
+    assert nodes.robot_steps == batch.robot_steps == 2 * 2000
+
+
+def test_realistic_sweeps_are_reproducible_by_seed_and_differ_from_exact_sensors(tmp_path):
+    files = ['realistic.yaml']
+    runs = {name: nodes_sweep(files, seed) for name, seed in (('a', 1), ('b', 1), ('c', 2))}
+    exact = sw.sweep(NODES_POINTS, manoeuvre=NODES_MANOEUVRE, fixed={'I2': 1.9})
+    texts = {}
+    for name, result in runs.items():
+        assert result.valid.all() and not result.fell.any(), name
+        path = tmp_path / f'{name}.csv'
+        sw.write_csv(str(path), result)
+        texts[name] = path.read_bytes()
+    assert texts['a'] == texts['b']                 # the same seed: the same bytes
+    assert texts['a'] != texts['c']
+    assert not np.array_equal(runs['a'].rms_deviation, runs['c'].rms_deviation)
+    # Noise, bias, encoders, the estimator and the motors: another robot than the exact one,
+    # with the same ordering of the two cases (the slender body fluctuates more).
+    assert np.all(np.abs(runs['a'].rms_deviation - exact.rms_deviation)
+                  > 1e-3 * exact.rms_deviation)
+    for result in (runs['a'], runs['c'], exact):
+        assert result.rms_deviation[1] > result.rms_deviation[0]
+
+
+def test_each_point_has_its_own_noise_stream_whatever_the_points_around_it():
+    both = nodes_sweep(['realistic.yaml'], seed=3)
+    assert sw.point_seed(3, 0) != sw.point_seed(3, 1) != sw.point_seed(4, 1)
+    # Point 1 alone is point 1 of the pair only with its index: run it as point 1 of a pair
+    # whose point 0 is impossible (not simulated).
+    alone = nodes_sweep(['realistic.yaml'], seed=3,
+                        points={'I1': [0.2, 2.0], 'I3': [0.2, 0.4]})
+    assert not alone.valid[0] and alone.valid[1]
+    assert alone.rms_deviation[1] == both.rms_deviation[1]
+    assert alone.peak_pitch[1] == both.peak_pitch[1]
+
+
+def test_main_takes_params_files_and_refuses_bad_ones(tmp_path, capsys):
+    out = tmp_path / 'nodes'
+    assert sw.main(['--output', str(out), '--axis', 'I1', '0.6', '2.0', '2', '--fixed',
+                    'I2=1.9', '--fixed', 'I3=2.0', '--impulse-time', '1', '--duration', '2',
+                    '--params-file', 'realistic.yaml', '--seed', '5']) == 0
+    with open(out / 'sweep_custom.csv') as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 2 and all(row['valid'] == '1' for row in rows)
+    capsys.readouterr()
+    assert sw.main(['--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
+                    '--params-file', str(tmp_path / 'missing.yaml')]) == 2
+    assert 'missing.yaml' in capsys.readouterr().err
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    robot.wheel_radius: -1.0\n')
+    assert sw.main(['--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
+                    '--params-file', str(bad)]) == 2
+    assert 'robot.wheel_radius' in capsys.readouterr().err

@@ -30,6 +30,11 @@ not simulated.
 
 Axes are ``I1``, ``I2``, ``I3`` (the body inertia), any other `RobotParams` field
 (``pendulum_length``, ``body_mass``, ...) and the LQR weights ``q_*`` and ``r_torque``.
+
+With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml``) every point
+runs through the two nodes' own loop instead (`twbmr_ros.core.loops.scenario.run_manoeuvre`:
+the simulator's engine with its sensor and motor models, the controller core with its
+estimator), one robot after another, point i with the noise stream ``point_seed(--seed, i)``.
 """
 
 import argparse
@@ -43,11 +48,14 @@ from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .parameter_files import ConfigFileError, node_configs
 from ..core.control.config import ControllerConfig
-from ..core.loops.batch import (build_robots, design_each, ROBOT_COLUMNS, simulate_batch,
-                                stack_gains)
-from ..core.loops.scenario import Manoeuvre, schedule, simulator_config, spin_impulse
+from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_COLUMNS,
+                                simulate_batch, stack_gains)
+from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
+                                   simulator_config, spin_impulse)
 from ..core.physics.robot_params import ParameterError, RobotParams
+from ..core.settings import values_of
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque')
@@ -181,12 +189,35 @@ class SweepResult(NamedTuple):
     """Wall time of the LQR designs (s)."""
 
 
+def point_seed(seed: int, index: int) -> int:
+    """
+    Return the ``noise_seed`` of point ``index`` of a sweep seeded with ``seed``.
+
+    It depends only on the two (`numpy.random.SeedSequence` of both), never on how the
+    points are split or ordered.
+    """
+    return int(np.random.SeedSequence((int(seed), int(index))).generate_state(1)[0])
+
+
+NODES_SIMULATOR = {'lockstep': True}
+NODES_CONTROLLER = {'cmd_vel_stamped': True}
+"""What the nodes' loop of a sweep sets over the parameter files: lockstep, and the
+manoeuvre's commands sent ahead as stamped cmd_vel (`command_stream`)."""
+
+
 def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = None,
           config: Optional[ControllerConfig] = None, manoeuvre: Optional[Manoeuvre] = None,
-          variant: str = 'exact', fixed: Optional[Mapping[str, float]] = None,
-          shape: Optional[Tuple[int, ...]] = None, chunk: int = 20000) -> SweepResult:
+          variant: Optional[str] = None, fixed: Optional[Mapping[str, float]] = None,
+          shape: Optional[Tuple[int, ...]] = None, chunk: int = 20000,
+          files: Optional[Sequence[str]] = None, seed: int = 0) -> SweepResult:
     """
-    Simulate every point of a sweep, vectorised, and measure the pitch after the impulse.
+    Simulate every point of a sweep and measure the pitch after the impulse.
+
+    Without ``files`` all robots run at once, vectorised, on exact sensors
+    (`simulate_batch`).  With ``files`` (the nodes' parameter files) each point runs through
+    the two nodes' own loop (`run_manoeuvre`: the simulator's engine with every sensor and
+    motor model the files turn on, and the controller node's core with its estimator), one
+    robot after another, each with its own noise stream (`point_seed`).
 
     Parameters
     ----------
@@ -200,14 +231,20 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     manoeuvre : Manoeuvre, optional
         Default `spin_impulse()`.  The metric window runs from its disturbance (or from 0 s
         without one) to its end.
-    variant : str
-        Model variant of all robots.
+    variant : str, optional
+        Model variant of all robots (default: 'exact', or the files' ``model``).
     fixed : mapping of str to float, optional
         Axis values held for every point (e.g. ``{'I2': 1.9}``).
     shape : tuple of int, optional
         Grid shape of the points, stored in the result for plotting.
     chunk : int
         Largest number of robots simulated in one batch (bounds the memory).
+    files : sequence of str, optional
+        Parameter files given to both nodes after their own (names in config/ or paths;
+        later files win), e.g. ``['realistic.yaml']``.  ``base`` and ``config`` then default
+        to the files' robot and controller.
+    seed : int
+        Seed of the sensor noise with ``files``: point i draws from ``point_seed(seed, i)``.
 
     Returns
     -------
@@ -219,9 +256,17 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         For a bad specification (not for impossible robots: those are marked invalid).
 
     """
+    manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
+    if files is not None:
+        simulator = dict(NODES_SIMULATOR, **({} if variant is None else {'model': variant}))
+        engine, controls = node_configs(files, simulator, NODES_CONTROLLER)
+        if len(engine.configs) != 1:
+            raise SweepError(f'the parameter files name {len(engine.configs)} robots '
+                             f'({", ".join(engine.names)}): a point of a sweep is one robot')
+        base = engine.configs[0].robot if base is None else base
+        config = controls[0].control if config is None else config
     base = RobotParams() if base is None else base
     config = ControllerConfig() if config is None else config
-    manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
     checked = _check_axes(points)
     constant = _check_axes({name: [value] for name, value in (fixed or {}).items()})\
         if fixed else {}
@@ -255,6 +300,9 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         k[i] = robot.inertia_difference
         robots.append((i, robot))
         configs.append(robot_config)
+    if files is not None:
+        return _sweep_nodes(checked, shape, robots, configs, reason, k, manoeuvre, files,
+                            simulator, seed)
     started = time.perf_counter()
     designs, errors = design_each([robot for _, robot in robots], configs)
     design_seconds = time.perf_counter() - started
@@ -275,7 +323,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     for first in range(0, len(runs), max(1, int(chunk))):
         part = runs[first:first + max(1, int(chunk))]
         index = np.array([i for i, _, _ in part])
-        result = simulate_batch([robot for _, robot, _ in part], manoeuvre, variant, config,
+        result = simulate_batch([robot for _, robot, _ in part], manoeuvre,
+                                'exact' if variant is None else variant, config,
                                 stack_gains([gains for _, _, gains in part]), record=(),
                                 record_every=steps + 1,
                                 window=(window_start, manoeuvre.duration))
@@ -286,6 +335,55 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     seconds = time.perf_counter() - started
     return SweepResult(points=checked, shape=shape, valid=valid, reason=tuple(reason),
                        fell=fell, fall_time=fall_time, k=k, robot_steps=len(runs) * steps,
+                       seconds=seconds, design_seconds=design_seconds, **metrics)
+
+
+def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, simulator,
+                 seed) -> SweepResult:
+    """Run each valid point through the nodes' loop (see `sweep`)."""
+    count = len(reason)
+    valid = np.zeros(count, dtype=bool)
+    nan = np.full(count, math.nan)
+    fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
+    metrics = {name: nan.copy() for name in METRICS}
+    window = (manoeuvre.disturbance_time if manoeuvre.disturbance_time is not None else 0.0,
+              manoeuvre.duration)
+    robot_steps, design_seconds, started = 0, 0.0, time.perf_counter()
+    for (i, robot), control in zip(robots, configs):
+        robot_values = values_of(robot)
+        weights = {name: getattr(control, name) for name in WEIGHT_AXES}
+        designed = time.perf_counter()
+        try:
+            engine, controllers = node_configs(
+                files, dict(simulator, noise_seed=point_seed(seed, i), **robot_values),
+                dict(NODES_CONTROLLER, **robot_values, **weights))
+        except ParameterError as error:
+            reason[i] = str(error)
+            continue
+        finally:
+            design_seconds += time.perf_counter() - designed
+        valid[i] = True
+        window_metrics = PitchWindow(np.array([manoeuvre.initial_state.pitch]),
+                                     engine.config.physics_period, window)
+        latched = [False]           # the controller's fall latch, at its newest sample
+
+        def observe(record, latched=latched):
+            latched[0] = bool(record.controllers[0].supervisor.fallen)
+
+        def observe_step(state, latched=latched, window_metrics=window_metrics):
+            sim = state.robots[0].sim
+            window_metrics.observe(state.step, np.array([sim.state.pitch]),
+                                   np.array([sim.fallen or latched[0]]))
+
+        state, _ = run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
+        robot_steps += state.step
+        result = window_metrics.result()
+        fell[i], fall_time[i] = result['fallen'][0], result['fall_time'][0]
+        for name in METRICS:
+            metrics[name][i] = result[name][0]
+    seconds = time.perf_counter() - started - design_seconds
+    return SweepResult(points=points, shape=shape, valid=valid, reason=tuple(reason),
+                       fell=fell, fall_time=fall_time, k=k, robot_steps=robot_steps,
                        seconds=seconds, design_seconds=design_seconds, **metrics)
 
 
@@ -407,8 +505,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='hold an axis at a value, e.g. I2=1.9')
     parser.add_argument('--random', type=int, metavar='COUNT',
                         help="sample COUNT random points in the axes' ranges instead of a grid")
-    parser.add_argument('--seed', type=int, default=0, help='seed of --random')
-    parser.add_argument('--model', default='exact', help='model variant')
+    parser.add_argument('--params-file', action='append', metavar='FILE',
+                        help="the nodes' parameter file (in config/ or a path; repeatable, "
+                        "later files win): every point runs through the two nodes' own "
+                        'loop with the sensor and motor models the files turn on')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='seed of --random and of the sensor noise (point i draws from '
+                        'its own stream of the seed)')
+    parser.add_argument('--model', help="model variant (default 'exact', or the files')")
     manoeuvre_default = {name: parameter.default for name, parameter in
                          inspect.signature(spin_impulse).parameters.items()}
     parser.add_argument('--spin-rate', type=float, default=manoeuvre_default['spin_rate'],
@@ -448,14 +552,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             else:
                 points, shape = grid(axes)
             result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
-                           shape=shape)
+                           shape=shape, files=options.params_file, seed=options.seed)
             write_csv(os.path.join(options.output, f'sweep_{name}.csv'), result)
             plot(os.path.join(options.output, f'sweep_{name}.png'), result, options.metric,
                  title=f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
                  f'{options.impulse:g} N m impulse at {options.impulse_time:g} s'
                  + (f' ({", ".join(f"{k}={v:g}" for k, v in held.items())})' if held else ''))
             print(describe(name, result))
-    except (SweepError, ParameterError) as error:
+    except (SweepError, ParameterError, ConfigFileError, ManoeuvreError) as error:
         print(f'sweep: {error}', file=sys.stderr)
         return 2
     print(f'wrote {options.output}/sweep_*.csv and .png')

@@ -357,6 +357,56 @@ class BatchResult(NamedTuple):
     """Largest ``|pitch|`` over the metric window (rad), shape (N,)."""
 
 
+class PitchWindow:
+    """
+    The falls and the pitch metrics of N robots, taken physics step by physics step.
+
+    Parameters
+    ----------
+    initial_pitch : ndarray, shape (N,)
+        The pitch at step 0 (rad).
+    dt : float
+        The physics period (s).
+    window : (float, float), optional
+        ``(t0, t1)`` (s): the metrics are those of ``pitch(t) - pitch(t0)`` over
+        ``t0 < t <= t1``; without a window they are NaN.
+
+    """
+
+    def __init__(self, initial_pitch, dt: float, window: Optional[Tuple[float, float]] = None):
+        n = initial_pitch.shape[0]
+        self.dt = dt
+        self.first, self.last = (-1, -1) if window is None else (
+            int(round(window[0] / dt)), int(round(window[1] / dt)))
+        self.fall_time = np.full(n, math.nan)
+        self.reference_pitch = initial_pitch.copy()
+        self.peak, self.peak_abs, self.squares = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.count = 0
+
+    def observe(self, step_index: int, pitch, fallen) -> None:
+        """Take the pitch (rad, shape (N,)) and the falls (bool, (N,)) after a physics step."""
+        new_fall = fallen & np.isnan(self.fall_time)
+        if new_fall.any():
+            self.fall_time[new_fall] = step_index * self.dt
+        if self.first >= 0:
+            if step_index == self.first:
+                self.reference_pitch = pitch.copy()
+            elif self.first < step_index <= self.last:
+                deviation = pitch - self.reference_pitch
+                np.maximum(self.peak, np.abs(deviation), out=self.peak)
+                np.maximum(self.peak_abs, np.abs(pitch), out=self.peak_abs)
+                self.squares += deviation * deviation
+                self.count += 1
+
+    def result(self) -> dict:
+        """Return ``fallen``, ``fall_time`` and the metrics, as the fields of `BatchResult`."""
+        nan, count = np.full(self.fall_time.shape, math.nan), self.count
+        return {'fallen': ~np.isnan(self.fall_time), 'fall_time': self.fall_time,
+                'peak_deviation': self.peak if count else nan,
+                'rms_deviation': np.sqrt(self.squares / count) if count else nan,
+                'peak_pitch': self.peak_abs if count else nan}
+
+
 def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
                    variant: Union[str, Sequence[str]] = 'exact',
                    config: Optional[ControllerConfig] = None,
@@ -418,39 +468,20 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
         states = np.repeat(np.array(manoeuvre.initial_state, dtype=float)[:, None], n, axis=1)
     else:
         states = _check_states(initial_states, n).copy()
-    fall_time = np.full(n, math.nan)
-    w0, w1 = (-1, -1) if window is None else (int(round(window[0] / dt)),
-                                              int(round(window[1] / dt)))
-    metrics = {'reference_pitch': states[PITCH].copy(), 'peak': np.zeros(n),
-               'peak_abs': np.zeros(n), 'squares': np.zeros(n), 'count': 0}
+    metrics = PitchWindow(states[PITCH], dt, window)
     times, recorded = [0.0], [states[rows].copy()]
 
     def observe(step_index, sim, supervisor):
         states = sim.state
-        new_fall = (sim.fallen | supervisor.fallen) & np.isnan(fall_time)
-        if new_fall.any():
-            fall_time[new_fall] = step_index * dt
+        metrics.observe(step_index, states[PITCH], sim.fallen | supervisor.fallen)
         if step_index % every == 0:
             times.append(step_index * dt)
             recorded.append(states[rows].copy())
-        if w0 >= 0:
-            if step_index == w0:
-                metrics['reference_pitch'] = states[PITCH].copy()
-            elif w0 < step_index <= w1:
-                deviation = states[PITCH] - metrics['reference_pitch']
-                np.maximum(metrics['peak'], np.abs(deviation), out=metrics['peak'])
-                np.maximum(metrics['peak_abs'], np.abs(states[PITCH]), out=metrics['peak_abs'])
-                metrics['squares'] += deviation * deviation
-                metrics['count'] += 1
 
     sim, _ = run(co, sim_config.step_limits, sim_config.step_nanoseconds, gains, config, plan,
                  SimulationState(step=0, state=states, fallen=np.zeros(n, dtype=bool)),
                  manoeuvre.disturbance_torques, observe, xp=ARRAY)
-    nan, count = np.full(n, math.nan), metrics['count']
     return BatchResult(
         t=np.array(times), records={name: np.array([r[i] for r in recorded])
                                     for i, name in enumerate(record)},
-        final_states=sim.state, fallen=~np.isnan(fall_time), fall_time=fall_time,
-        peak_deviation=metrics['peak'] if count else nan,
-        rms_deviation=np.sqrt(metrics['squares'] / count) if count else nan,
-        peak_pitch=metrics['peak_abs'] if count else nan)
+        final_states=sim.state, **metrics.result())

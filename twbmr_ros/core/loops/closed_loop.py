@@ -190,13 +190,17 @@ class NodesStep(NamedTuple):
     """Per robot the wheel_torques its controller sent: ``((stamp [ns], (T_L, T_R)), ...)``."""
     engine: EngineState
     """The engine after the answers were taken, before the physics steps to the next sample."""
+    controllers: tuple = ()
+    """Each robot's `ControllerNodeState` after it answered."""
 
 
 def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: int,
               commands=(),
               observe: Optional[Callable[[NodesStep], None]] = None,
               state: Optional[EngineState] = None,
-              controllers: Optional[Sequence] = None) -> Tuple[EngineState, tuple]:
+              controllers: Optional[Sequence] = None,
+              observe_step: Optional[Callable[[EngineState], None]] = None,
+              ) -> Tuple[EngineState, tuple]:
     """
     Run the simulator's engine and one controller per robot, as the nodes run in lockstep.
 
@@ -224,6 +228,8 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
         Where to start (default `Engine.start`).
     controllers : sequence of ControllerNodeState, optional
         The controllers to go on with (default: new ones, given ``commands``).
+    observe_step : callable, optional
+        ``observe_step(EngineState)`` after every physics step.
 
     Returns
     -------
@@ -268,6 +274,11 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
                 state = engine.take_torques(state, index, torques, stamp_ns, state.step + 1)
             answers.append(sent)
         if observe is not None:
-            observe(NodesStep(sample, tuple(answers), state))
-        state = engine.integrate(state, engine.steps_per_imu)
+            observe(NodesStep(sample, tuple(answers), state, tuple(controllers)))
+        if observe_step is None:
+            state = engine.integrate(state, engine.steps_per_imu)
+        else:
+            for _ in range(engine.steps_per_imu):
+                state = engine.integrate(state)
+                observe_step(state)
     return state, tuple(controllers)

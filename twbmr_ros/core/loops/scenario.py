@@ -26,14 +26,14 @@ node gets them from the IMU quaternion and odometry, which reproduces them to ro
 robots at once.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import itertools
 import math
 from typing import Callable, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from .closed_loop import exact_measurement, Plan, run, target_at
+from .closed_loop import exact_measurement, Plan, run, run_nodes, target_at
 from ..control.config import ControllerConfig
 from ..control.lqr import design_lqr, Gains
 from ..physics.model import Dynamics, State
@@ -41,8 +41,8 @@ from ..physics.robot_params import RobotParams
 from ..physics.simulation import InitialState, SimulationState, SimulatorConfig
 
 __all__ = ['InvalidCommandError', 'InvalidDisturbanceError', 'InvalidDurationError',
-           'Manoeuvre', 'ManoeuvreError', 'Plan', 'schedule', 'simulate', 'simulator_config',
-           'spin_impulse', 'target_at', 'Trace']
+           'command_stream', 'Manoeuvre', 'ManoeuvreError', 'Plan', 'run_manoeuvre', 'schedule',
+           'simulate', 'simulator_config', 'spin_impulse', 'target_at', 'Trace']
 
 
 class ManoeuvreError(ValueError):
@@ -212,6 +212,79 @@ def schedule(manoeuvre: Manoeuvre, config: SimulatorConfig) -> Plan:
                 command_steps=tuple(int(round(row[0] * rate)) for row in manoeuvre.commands),
                 commands=tuple((row[1], row[2]) for row in manoeuvre.commands),
                 disturbance_step=disturbance)
+
+
+def command_stream(manoeuvre: Manoeuvre, period_ns: int = 50_000_000) -> Tuple[tuple, ...]:
+    """
+    Return a manoeuvre's commands as stamped cmd_vel sent ahead of time.
+
+    One ``(stamp [ns], v [m/s], w [rad/s])`` every ``period_ns`` (default 20 Hz, ``drive``'s
+    rate) from 0 to the end of the manoeuvre, each the command in force at its stamp (zero
+    before the first row): what ``drive --stamped --lookahead`` sends for a script.
+    """
+    stream = []
+    for k in range(int(manoeuvre.duration * 1e9) // period_ns + 1):
+        stamp = k * period_ns
+        v = w = 0.0
+        for t_from, row_v, row_w in manoeuvre.commands:
+            if int(round(t_from * 1e9)) <= stamp:
+                v, w = row_v, row_w
+        stream.append((stamp, v, w))
+    return tuple(stream)
+
+
+def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, observe_step=None):
+    """
+    Run a manoeuvre through the two nodes' own loop in one process, on every robot of a fleet.
+
+    The engine of the ``simulator`` node with its sensor and motor models, and each robot's
+    controller core (`twbmr_ros.core.loops.closed_loop.run_nodes`), in lockstep: what the two
+    nodes give for the same parameters over DDS.  Each robot starts from the manoeuvre's
+    initial state and takes its disturbance (with the manoeuvre's pulse length); each
+    controller gets the commands as stamped cmd_vel sent ahead (`command_stream`), so it must
+    take stamped commands (``cmd_vel_stamped``).
+
+    Parameters
+    ----------
+    engine : twbmr_ros.core.engine.Engine
+        The simulator (`SCALAR`); run in lockstep whatever its ``lockstep`` setting.
+    controllers : sequence of ControllerNodeConfig
+        Each robot's controller.
+    manoeuvre : Manoeuvre
+        What to run; its end is rounded up to a whole controller sample.
+    observe, observe_step : callable, optional
+        As `run_nodes`: at every sample, after every physics step.
+
+    Returns
+    -------
+    state : EngineState
+        At the end.
+    controllers : tuple of ControllerNodeState
+        Each controller at the end.
+
+    Raises
+    ------
+    ManoeuvreError
+        If a controller does not take stamped cmd_vel.
+
+    """
+    for index, control in enumerate(controllers):
+        if not control.cmd_vel_stamped:
+            raise ManoeuvreError(f'the controller of robot {index} takes unstamped cmd_vel '
+                                 '(cmd_vel_stamped false): a manoeuvre sends stamped ones')
+    start = InitialState.of(manoeuvre.initial_state)
+    robots = [(name, replace(config, start=start,
+                             disturbance_duration=manoeuvre.disturbance_duration))
+              for name, config in zip(engine.names, engine.configs)]
+    engine = engine.reconfigured(robots, replace(engine.config, lockstep=True))
+    plan = schedule(manoeuvre, engine.config)
+    state = engine.start()
+    if plan.disturbance_step >= 0:
+        for index in range(len(robots)):
+            state = engine.take_disturbance(state, index, manoeuvre.disturbance_torques,
+                                            plan.disturbance_step)
+    return run_nodes(engine, controllers, plan.steps, command_stream(manoeuvre), observe,
+                     state=state, observe_step=observe_step)
 
 
 class Trace(NamedTuple):

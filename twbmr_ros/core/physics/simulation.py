@@ -390,8 +390,8 @@ def motor_torques(limits: StepLimits, command: TimedInput, step: int, xp=SCALAR)
 
 
 def disturbance_torques(limits: StepLimits, disturbance: TimedInput, step: int):
-    """Disturbance torques in force at ``step`` (zero once older than the duration)."""
-    if disturbance.step < 0:
+    """Disturbance torques in force at ``step`` (zero before its step and after the duration)."""
+    if disturbance.step < 0 or step < disturbance.step:
         return ZERO_TORQUES
     if limits.disturbance_duration > 0.0 and (
             step - disturbance.step) >= limits.disturbance_steps:
