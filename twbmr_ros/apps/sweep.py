@@ -184,7 +184,7 @@ class SweepResult(NamedTuple):
     robot_steps: int
     """Physics steps simulated, summed over the robots."""
     seconds: float
-    """Wall time of the vectorised simulation (s), without the LQR designs."""
+    """Wall time of the simulation (s), without the LQR designs."""
     design_seconds: float
     """Wall time of the LQR designs (s)."""
 
