@@ -22,6 +22,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
+  <!-- The ROS 2 simulation standard the simulator serves (ros-jazzy-simulation-interfaces);
+       without it the simulator runs on without those services. -->
+  <depend>simulation_interfaces</depend>
   <!-- To see the robot: robot_state_publisher for the body and wheel frames, rviz2 with
        config/twbmr.rviz (see the README). -->
   <exec_depend>robot_state_publisher</exec_depend>

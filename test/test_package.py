@@ -46,8 +46,9 @@ def imported_modules(directory):
 
 
 def dependencies(kind):
+    """Return the keys of package.xml's ``kind`` tags (a ``depend`` is every kind)."""
     root = ET.parse(os.path.join(ROOT, 'package.xml')).getroot()
-    return {element.text.strip() for element in root.iter(kind)}
+    return {element.text.strip() for tag in (kind, 'depend') for element in root.iter(tag)}
 
 
 def test_every_import_of_the_package_is_an_exec_depend():

@@ -2,11 +2,18 @@
 # Generate and build the ROS 2 interface packages that have no PyPI wheel into a venv of the
 # PyPI ROS 2 Jazzy wheels:  tools/build_interfaces.sh VENV
 #
-# For now that is tf2_msgs with its one message TFMessage (what /tf carries); TF2Error and the
-# services are left out.  Called by tools/with_ros.sh only when no ROS is sourced: on a ROS 2
-# machine the real tf2_msgs is used.  The package's sources are written into the venv, never into
-# the repository, so that a ROS user's `colcon build` of a workspace holding this repository does
-# not build a fake tf2_msgs next to the real one.
+# Two packages, each with only the types the package uses:
+# * tf2_msgs with its one message TFMessage (what /tf carries); TF2Error and the services are
+#   left out;
+# * simulation_interfaces 1.5.1 (the Jazzy release of the ROS 2 simulation standard): the types
+#   of the services and the action the simulator serves, and the types nested in them.  A type's
+#   hash depends only on its own fields and those of its nested types, so the subset hashes as
+#   the whole package does; the constants and defaults are the standard's too (they are not in
+#   the hash, but a client relies on them).  test/test_simulation_interfaces.py checks the hashes.
+# Called by tools/with_ros.sh only when no ROS is sourced: on a ROS 2 machine the real packages
+# are used.  The packages' sources are written into the venv, never into the repository, so that
+# a ROS user's `colcon build` of a workspace holding this repository does not build a fake
+# tf2_msgs or simulation_interfaces next to the real one.
 #
 # Result: the colcon install tree VENV/interfaces/install (source its setup.bash).  It is built
 # once and then reused while its stamp (requirements-ros.txt, requirements-interfaces.txt, this
@@ -25,7 +32,8 @@ if [ -f "$dir/install/setup.bash" ] && [ "$(cat "$stamp" 2>/dev/null)" = "$want"
   exit 0
 fi
 
-echo "[build_interfaces] building tf2_msgs (TFMessage) into $dir/install" >&2
+echo "[build_interfaces] building tf2_msgs and simulation_interfaces (the types used) into" \
+  "$dir/install" >&2
 for tool in cmake cc c++; do
   if ! command -v "$tool" >/dev/null; then
     echo "[build_interfaces] '$tool' is missing: building an interface package needs" \
@@ -39,7 +47,7 @@ done
 # Start from nothing, so that a failed or older build leaves no trace in the new one; the stamp
 # is written last, so a failure is built again next time.
 rm -rf "$dir"
-mkdir -p "$dir/src/tf2_msgs/msg"
+mkdir -p "$dir/src/tf2_msgs/msg" "$dir/src/simulation_interfaces/"{msg,srv,action}
 # A workspace crawl that reaches the venv must not find this package either.
 touch "$dir/COLCON_IGNORE"
 
@@ -73,7 +81,7 @@ cat >"$dir/src/tf2_msgs/package.xml" <<'EOF'
 </package>
 EOF
 
-# cmake_minimum_required 3.21: the DIRECTORY property IMPORTED_TARGETS used below.
+# cmake_minimum_required 3.21: the DIRECTORY property IMPORTED_TARGETS used by fix_include_dirs.
 cat >"$dir/src/tf2_msgs/CMakeLists.txt" <<'EOF'
 cmake_minimum_required(VERSION 3.21)
 project(tf2_msgs)
@@ -90,6 +98,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()
 
+include(${CMAKE_CURRENT_LIST_DIR}/../fix_include_dirs.cmake)
+EOF
+
+# The include-directory fix that both packages' CMakeLists.txt include after ament_package().
+cat >"$dir/src/fix_include_dirs.cmake" <<'EOF'
 # The wheels' *__rosidl_generator_pyExport.cmake files give their imported targets the include
 # directories of the machine the wheels were built on (/opt/python/cp311-cp311/...), and CMake's
 # generate step fails on a directory that does not exist.  Those targets are all imported by
@@ -121,6 +134,263 @@ foreach(_target IN LISTS _imported_targets)
 endforeach()
 EOF
 
+# simulation_interfaces 1.5.1: the types the simulator serves and their nested types, with the
+# standard's fields (in order), constants and defaults; the comments here are short, the
+# standard's own definitions document them.
+si="$dir/src/simulation_interfaces"
+cat >"$si/msg/Result.msg" <<'EOF'
+# Result code and message of a service call; services add their own codes from 101 on.
+uint8 RESULT_FEATURE_UNSUPPORTED   = 0
+uint8 RESULT_OK                    = 1
+uint8 RESULT_NOT_FOUND             = 2
+uint8 RESULT_INCORRECT_STATE       = 3
+uint8 RESULT_OPERATION_FAILED      = 4
+
+uint8 result
+string error_message
+EOF
+cat >"$si/msg/SimulationState.msg" <<'EOF'
+# The simulation's state, in SetSimulationState and GetSimulationState.
+uint8 STATE_STOPPED          = 0
+uint8 STATE_PLAYING          = 1
+uint8 STATE_PAUSED           = 2
+uint8 STATE_QUITTING         = 3
+uint8 STATE_NO_WORLD         = 4
+uint8 STATE_LOADING_WORLD    = 5
+uint8 state
+EOF
+cat >"$si/msg/SimulatorFeatures.msg" <<'EOF'
+# The features a simulator supports.
+uint8 SPAWNING                  = 0
+uint8 DELETING                  = 1
+uint8 NAMED_POSES               = 2
+uint8 POSE_BOUNDS               = 3
+uint8 ENTITY_TAGS               = 4
+uint8 ENTITY_BOUNDS             = 5
+uint8 ENTITY_BOUNDS_BOX         = 6
+uint8 ENTITY_BOUNDS_CONVEX      = 7
+uint8 ENTITY_CATEGORIES         = 8
+uint8 SPAWNING_RESOURCE_STRING  = 9
+
+uint8 ENTITY_STATE_GETTING      = 10
+uint8 ENTITY_STATE_SETTING      = 11
+uint8 ENTITY_INFO_GETTING       = 12
+uint8 ENTITY_INFO_SETTING       = 13
+uint8 SPAWNABLES                = 14
+
+uint8 SIMULATION_RESET          = 20
+uint8 SIMULATION_RESET_TIME     = 21
+uint8 SIMULATION_RESET_STATE    = 22
+uint8 SIMULATION_RESET_SPAWNED  = 23
+uint8 SIMULATION_STATE_GETTING  = 24
+uint8 SIMULATION_STATE_SETTING  = 25
+uint8 SIMULATION_STATE_PAUSE    = 26
+
+uint8 STEP_SIMULATION_SINGLE    = 31
+uint8 STEP_SIMULATION_MULTIPLE  = 32
+uint8 STEP_SIMULATION_ACTION    = 33
+
+uint8 WORLD_LOADING             = 40
+uint8 WORLD_RESOURCE_STRING     = 41
+uint8 WORLD_TAGS                = 42
+uint8 WORLD_UNLOADING           = 43
+uint8 WORLD_INFO_GETTING        = 44
+uint8 AVAILABLE_WORLDS          = 45
+
+uint16[] features
+string[] spawn_formats
+string custom_info
+EOF
+cat >"$si/msg/Bounds.msg" <<'EOF'
+# A volume: empty (unbounded), a box, a convex hull or a sphere.
+uint8 TYPE_EMPTY         = 0
+uint8 TYPE_BOX           = 1
+uint8 TYPE_CONVEX_HULL   = 2
+uint8 TYPE_SPHERE        = 3
+
+uint8 type
+geometry_msgs/Vector3[] points
+EOF
+cat >"$si/msg/EntityCategory.msg" <<'EOF'
+# An entity's major category.
+uint8 CATEGORY_OBJECT         = 0
+uint8 CATEGORY_ROBOT          = 1
+uint8 CATEGORY_HUMAN          = 2
+uint8 CATEGORY_DYNAMIC_OBJECT = 4
+uint8 CATEGORY_STATIC_OBJECT  = 5
+
+uint8 category
+EOF
+cat >"$si/msg/TagsFilter.msg" <<'EOF'
+# Tag-based filtering.
+string[] tags
+
+uint8 FILTER_MODE_ANY    = 0
+uint8 FILTER_MODE_ALL    = 1
+
+uint8 filter_mode
+EOF
+cat >"$si/msg/EntityFilters.msg" <<'EOF'
+# Filters of entity queries (GetEntities, GetEntitiesStates); filter is a POSIX extended
+# regular expression matched against the entities' names, empty for all.
+string filter
+EntityCategory[] categories
+TagsFilter tags
+Bounds bounds
+EOF
+cat >"$si/msg/EntityState.msg" <<'EOF'
+# An entity's ground-truth state: pose and velocities, in the frame of header.frame_id.
+std_msgs/Header header
+geometry_msgs/Pose pose
+geometry_msgs/Twist twist
+geometry_msgs/Accel acceleration
+EOF
+cat >"$si/srv/GetSimulatorFeatures.srv" <<'EOF'
+# The features the simulator supports.
+---
+SimulatorFeatures features
+EOF
+cat >"$si/srv/GetSimulationState.srv" <<'EOF'
+# The simulation's state.
+---
+SimulationState state
+Result result
+EOF
+cat >"$si/srv/SetSimulationState.srv" <<'EOF'
+# Change the simulation's state.
+SimulationState state
+---
+uint8 ALREADY_IN_TARGET_STATE   = 101
+uint8 STATE_TRANSITION_ERROR    = 102
+uint8 INCORRECT_TRANSITION      = 103
+
+Result result
+EOF
+cat >"$si/srv/StepSimulation.srv" <<'EOF'
+# Simulate steps of a paused simulation; answered once they are done.
+uint64 steps 1
+---
+Result result
+EOF
+cat >"$si/srv/ResetSimulation.srv" <<'EOF'
+# Reset the simulation; scope is a bit field.
+uint8 SCOPE_DEFAULT       = 0
+uint8 SCOPE_TIME          = 1
+uint8 SCOPE_STATE         = 2
+uint8 SCOPE_SPAWNED       = 4
+uint8 SCOPE_ALL           = 255
+
+uint8 scope
+---
+Result result
+EOF
+cat >"$si/srv/GetEntities.srv" <<'EOF'
+# The names of the entities matching the filters.
+EntityFilters filters
+---
+Result result
+string[] entities
+EOF
+cat >"$si/srv/GetEntityState.srv" <<'EOF'
+# One entity's state.
+string entity
+---
+Result result
+EntityState state
+EOF
+cat >"$si/srv/GetEntitiesStates.srv" <<'EOF'
+# The states of the entities matching the filters.
+EntityFilters filters
+---
+Result result
+string[] entities
+EntityState[] states
+EOF
+cat >"$si/srv/SetEntityState.srv" <<'EOF'
+# Set one entity's state at once.
+string entity
+EntityState state
+---
+uint8 INVALID_POSE          = 101
+
+Result result
+EOF
+cat >"$si/action/SimulateSteps.action" <<'EOF'
+# Simulate steps of a paused simulation, with feedback after each step.
+uint64 steps
+---
+Result result
+---
+uint64 completed_steps
+uint64 remaining_steps
+EOF
+
+cat >"$si/package.xml" <<'EOF'
+<?xml version="1.0"?>
+<package format="3">
+  <name>simulation_interfaces</name>
+  <version>1.5.1</version>
+  <description>
+    The simulation_interfaces 1.5.1 types that twbmr_ros serves (and their nested types),
+    generated by twbmr_ros's tools/build_interfaces.sh for ROS 2 Jazzy from PyPI wheels (which
+    have no simulation_interfaces).
+  </description>
+  <maintainer email="nobody@localhost.localdomain">twbmr_ros tools/build_interfaces.sh</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+  <depend>builtin_interfaces</depend>
+  <depend>geometry_msgs</depend>
+  <depend>std_msgs</depend>
+  <depend>action_msgs</depend>
+  <exec_depend>rosidl_default_runtime</exec_depend>
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>
+EOF
+
+cat >"$si/CMakeLists.txt" <<'EOF'
+cmake_minimum_required(VERSION 3.21)
+project(simulation_interfaces)
+
+find_package(ament_cmake REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Bounds.msg"
+  "msg/EntityCategory.msg"
+  "msg/EntityFilters.msg"
+  "msg/EntityState.msg"
+  "msg/Result.msg"
+  "msg/SimulationState.msg"
+  "msg/SimulatorFeatures.msg"
+  "msg/TagsFilter.msg"
+  "srv/GetEntities.srv"
+  "srv/GetEntitiesStates.srv"
+  "srv/GetEntityState.srv"
+  "srv/GetSimulationState.srv"
+  "srv/GetSimulatorFeatures.srv"
+  "srv/ResetSimulation.srv"
+  "srv/SetEntityState.srv"
+  "srv/SetSimulationState.srv"
+  "srv/StepSimulation.srv"
+  "action/SimulateSteps.action"
+  DEPENDENCIES builtin_interfaces geometry_msgs std_msgs action_msgs
+)
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
+
+include(${CMAKE_CURRENT_LIST_DIR}/../fix_include_dirs.cmake)
+EOF
+
 # The CMake configs and the ament index of the wheels lie in the venv root (share/), so both
 # CMAKE_PREFIX_PATH and AMENT_PREFIX_PATH name it, and nothing else: no COLCON_PREFIX_PATH, so
 # the install tree's setup scripts chain no other prefix.  colcon warns that the venv root has
@@ -135,7 +405,7 @@ if ! (cd "$dir" && env -u COLCON_PREFIX_PATH \
     --cmake-args "-DPython3_EXECUTABLE=$venv/bin/python" -DBUILD_TESTING=OFF) >"$log" 2>&1
 then
   cat "$log" >&2
-  echo "[build_interfaces] building tf2_msgs failed (log: $log)" >&2
+  echo "[build_interfaces] building the interface packages failed (log: $log)" >&2
   exit 1
 fi
 # The build tree is only needed for incremental builds, and every build here starts afresh.

@@ -4,8 +4,8 @@
 # Where ROS is already sourced (ROS_DISTRO set and rclpy importable) it is used as it is.
 # Otherwise a project-local venv (.venv) is created with the pinned ROS 2 Jazzy wheels from
 # PyPI (requirements-ros.txt), exactly once per change of that file, and the interface packages
-# that have no wheel (tf2_msgs) are built into it (tools/build_interfaces.sh, cached the same
-# way) and sourced.  Then the package is built with colcon into install/ and install/setup.bash
+# that have no wheel (tf2_msgs, simulation_interfaces) are built into it
+# (tools/build_interfaces.sh, cached the same way) and sourced.  Then the package is built with colcon into install/ and install/setup.bash
 # is sourced, the path a ROS user takes.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -25,8 +25,9 @@ else
   fi
   # shellcheck disable=SC1091
   source "$venv/bin/activate"
-  # tf2_msgs has no wheel: generate and build it into the venv (once; a no-op when cached), and
-  # source it before the package is built, so that install/setup.bash chains it too.
+  # tf2_msgs and simulation_interfaces have no wheel: generate and build them into the venv
+  # (once; a no-op when cached), and source them before the package is built, so that
+  # install/setup.bash chains them too.
   tools/build_interfaces.sh "$venv"
   set +u
   # shellcheck disable=SC1091
