@@ -19,12 +19,29 @@ First the types: every type the simulator uses must have the type hash of real R
 simulation_interfaces 1.5.1 (a client built against the apt package talks to the simulator
 only then), and the standard's constants and defaults.  On the PyPI path the types are built
 by tools/build_interfaces.sh; on a ROS 2 machine they are the apt package's.
+
+Then every service and the action, through rclpy clients over DDS against the simulator as a
+process: results and result codes, the states a pause, a stop and a step leave, exact step
+counts (in lockstep with a controller too), each reset scope, entity states that round-trip,
+bad requests refused with the standard's codes and the simulation unchanged, and a simulator
+without simulation_interfaces that runs on.  Simulation time is read from the stamps, so that
+nothing depends on the load.
 """
 
 import json
+import math
 import os
+import tempfile
 
+from helpers import pitch_of, stamp_ns
+from nav_msgs.msg import Odometry
 import pytest
+from ros_harness import DEEP, LOCKSTEP_PACE
+from sensor_msgs.msg import Imu
+from std_srvs.srv import SetBool, Trigger
+
+PERIOD_NS = 5_000_000
+"""One step: a publish period at the default 200 Hz."""
 
 HASHES = {
     'msg/Bounds':
@@ -129,3 +146,364 @@ def test_the_constants_and_defaults_are_the_standards():
             EntityCategory.CATEGORY_HUMAN, EntityCategory.CATEGORY_DYNAMIC_OBJECT,
             EntityCategory.CATEGORY_STATIC_OBJECT) == (0, 1, 2, 4, 5)
     assert (TagsFilter.FILTER_MODE_ANY, TagsFilter.FILTER_MODE_ALL) == (0, 1)
+
+
+# ---- the services and the action, over DDS -----------------------------------------------
+
+class Standard:
+    """A probe with clients of the simulator's standard services, and its odom by stamp."""
+
+    def __init__(self, ros, process, robots=('',)):
+        from simulation_interfaces import action, msg, srv
+        self.msg, self.srv, self.action = msg, srv, action
+        self.ros, self.sim = ros, process
+        self.probe = ros.probe()
+        self.odom, self.arrivals = {}, {}     # by stamp; the stamps in order of arrival
+        for robot in robots:
+            prefix = f'{robot}/' if robot else ''
+            self.probe.subscribe(Odometry, prefix + 'odom', self._keep(robot), DEEP)
+        self.imu = {}
+        self.probe.subscribe(Imu, robots[0] + ('/' if robots[0] else '') + 'imu',
+                             lambda m: self.imu.__setitem__(stamp_ns(m.header.stamp), m), DEEP)
+        self.clients = {}
+
+    def _keep(self, robot):
+        def keep(m):
+            self.odom.setdefault(robot, {})[stamp_ns(m.header.stamp)] = m
+            self.arrivals.setdefault(robot, []).append(stamp_ns(m.header.stamp))
+        return keep
+
+    def call(self, name, request, kind=None):
+        kind = kind or getattr(self.srv, ''.join(w.title() for w in name.split('_')))
+        if name not in self.clients:
+            self.clients[name] = self.probe.node.create_client(kind, f'/twbmr_simulator/{name}')
+        response = self.probe.call(self.clients[name], request, timeout=60.0)
+        assert response is not None, f'no answer from {name}\n' + self.sim.output()
+        return response
+
+    def state(self):
+        response = self.call('get_simulation_state', self.srv.GetSimulationState.Request())
+        assert response.result.result == self.msg.Result.RESULT_OK
+        return response.state.state
+
+    def set_state(self, state):
+        request = self.srv.SetSimulationState.Request()
+        request.state.state = state
+        return self.call('set_simulation_state', request).result
+
+    def entity(self, name):
+        response = self.call('get_entity_state', self.srv.GetEntityState.Request(entity=name))
+        assert response.result.result == self.msg.Result.RESULT_OK, response.result
+        return response.state
+
+    def time_ns(self, name):
+        """Return the simulation time now (the stamp of an entity's state)."""
+        return stamp_ns(self.entity(name).header.stamp)
+
+    def step(self, steps):
+        return self.call('step_simulation', self.srv.StepSimulation.Request(steps=steps)).result
+
+    def newest(self, robot=''):
+        odom = self.odom.get(robot, {})
+        return max(odom) if odom else -1
+
+    def wait_for_stamp(self, stamp, robot=''):
+        assert self.probe.spin_until(lambda: stamp in self.odom.get(robot, {}), 30.0), \
+            (stamp, self.newest(robot), self.sim.output())
+        return self.odom[robot][stamp]
+
+
+def place(standard, entity, x, y, yaw, v, w):
+    request = standard.srv.SetEntityState.Request(entity=entity)
+    pose, twist = request.state.pose, request.state.twist
+    pose.position.x, pose.position.y = x, y
+    pose.orientation.z, pose.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    twist.linear.x, twist.angular.z = v, w
+    return request
+
+
+def pose_of(state):
+    p, q, t = state.pose.position, state.pose.orientation, state.twist
+    return (p.x, p.y, p.z, q.x, q.y, q.z, q.w, t.linear.x, t.linear.y, t.linear.z,
+            t.angular.x, t.angular.y, t.angular.z)
+
+
+def close(a, b, tolerance=1e-12):
+    return all(abs(x - y) <= tolerance for x, y in zip(a, b))
+
+
+def test_features_and_the_simulation_states_play_pause_stop_and_quit(ros):
+    _share()
+    sim = ros.start('simulator', params={'startup_timeout': 0.0})
+    si = Standard(ros, sim)
+    State, Result = si.msg.SimulationState, si.msg.Result
+    features = si.call('get_simulator_features',
+                       si.srv.GetSimulatorFeatures.Request()).features
+    F = si.msg.SimulatorFeatures
+    assert sorted(features.features) == sorted([
+        F.SIMULATION_STATE_GETTING, F.SIMULATION_STATE_SETTING, F.SIMULATION_STATE_PAUSE,
+        F.STEP_SIMULATION_SINGLE, F.STEP_SIMULATION_MULTIPLE, F.STEP_SIMULATION_ACTION,
+        F.SIMULATION_RESET, F.SIMULATION_RESET_TIME, F.SIMULATION_RESET_STATE,
+        F.ENTITY_STATE_GETTING, F.ENTITY_STATE_SETTING])
+    assert list(features.spawn_formats) == [] and 'twbmr_ros 0.1.0' in features.custom_info
+    assert si.state() == State.STATE_PLAYING
+    assert si.set_state(State.STATE_PLAYING).result == \
+        si.srv.SetSimulationState.Response.ALREADY_IN_TARGET_STATE
+    assert si.probe.spin_until(lambda: si.newest() > 0, 30.0), sim.output()
+    # Paused: time stands still.
+    assert si.set_state(State.STATE_PAUSED).result == Result.RESULT_OK
+    assert si.state() == State.STATE_PAUSED
+    frozen = si.time_ns('robot')
+    si.probe.spin_for(0.5)
+    assert si.time_ns('robot') == frozen > 0
+    # Stopped: paused and reset, at t = 0 in the initial state; pausing it is incorrect.
+    assert si.set_state(State.STATE_STOPPED).result == Result.RESULT_OK
+    assert si.state() == State.STATE_STOPPED and si.time_ns('robot') == 0
+    assert pose_of(si.entity('robot')) == (0.0,) * 6 + (1.0,) + (0.0,) * 6
+    refused = si.set_state(State.STATE_PAUSED)
+    assert refused.result == si.srv.SetSimulationState.Response.INCORRECT_TRANSITION
+    assert 'stopped' in refused.error_message and si.state() == State.STATE_STOPPED
+    for unsupported in (State.STATE_NO_WORLD, State.STATE_LOADING_WORLD):
+        refused = si.set_state(unsupported)
+        assert refused.result == Result.RESULT_FEATURE_UNSUPPORTED and 'world' in \
+            refused.error_message
+    assert si.set_state(200).result == Result.RESULT_FEATURE_UNSUPPORTED
+    assert si.state() == State.STATE_STOPPED
+    # A step from stopped leaves it paused; stopping again goes back to t = 0.
+    assert si.step(2).result == Result.RESULT_OK
+    assert si.state() == State.STATE_PAUSED and si.time_ns('robot') == 2 * PERIOD_NS
+    assert si.set_state(State.STATE_STOPPED).result == Result.RESULT_OK
+    assert si.time_ns('robot') == 0
+    # Playing again from t = 0; the std_srvs alias pauses the same simulation.
+    assert si.set_state(State.STATE_PLAYING).result == Result.RESULT_OK
+    assert si.probe.spin_until(lambda: si.time_ns('robot') > 0, 30.0)
+    assert si.call('pause', SetBool.Request(data=True), SetBool).success
+    assert si.state() == State.STATE_PAUSED
+    # Quitting: the answer, then the simulator ends with 0.
+    assert si.set_state(State.STATE_QUITTING).result == Result.RESULT_OK
+    assert sim.wait_exit(30.0) == 0, sim.output()
+    assert 'quitting' in sim.output() and 'Traceback' not in sim.output()
+
+
+def test_steps_are_exact_in_lockstep_and_the_action_reports_and_cancels(ros):
+    _share()
+    ctl = ros.start('controller')
+    sim = ros.start('simulator', params={'lockstep': True, 'real_time_factor': LOCKSTEP_PACE,
+                                         'start_paused': True, 'initial_state.pitch': 0.02})
+    si = Standard(ros, sim)
+    Result = si.msg.Result
+    assert si.probe.spin_until(lambda: 'answered the first sample' in sim.output(), 30.0), \
+        sim.output()
+    assert si.probe.wait_for_publishers(), sim.output()
+    assert si.state() == si.msg.SimulationState.STATE_PAUSED     # start_paused: PAUSED
+    assert si.time_ns('robot') == 0
+    # StepSimulation: exactly N publish periods, each answered by the controller.
+    assert si.step(5).result == Result.RESULT_OK
+    assert si.time_ns('robot') == 5 * PERIOD_NS
+    si.wait_for_stamp(5 * PERIOD_NS)
+    si.probe.spin_for(0.3)
+    assert si.newest() == 5 * PERIOD_NS, 'the simulation went on after the steps'
+    refused = si.step(0)
+    assert refused.result == Result.RESULT_OPERATION_FAILED and 'steps' in \
+        refused.error_message and si.time_ns('robot') == 5 * PERIOD_NS
+    # The std_srvs alias: one step.
+    assert si.call('step', Trigger.Request(), Trigger).success
+    assert si.time_ns('robot') == 6 * PERIOD_NS
+    # SimulateSteps: feedback after each step, the result at the end.
+    from rclpy.action import ActionClient
+    client = ActionClient(si.probe.node, si.action.SimulateSteps,
+                          '/twbmr_simulator/simulate_steps')
+    assert client.wait_for_server(timeout_sec=30.0), sim.output()
+    feedback = []
+
+    def run_goal(steps, cancel_after=None):
+        feedback.clear()
+        sent = client.send_goal_async(
+            si.action.SimulateSteps.Goal(steps=steps),
+            feedback_callback=lambda m: feedback.append((m.feedback.completed_steps,
+                                                         m.feedback.remaining_steps)))
+        assert si.probe.spin_until(sent.done, 30.0)
+        handle = sent.result()
+        assert handle.accepted
+        if cancel_after is not None:
+            assert si.probe.spin_until(lambda: len(feedback) >= cancel_after, 60.0)
+            cancelling = handle.cancel_goal_async()
+            assert si.probe.spin_until(cancelling.done, 30.0)
+        result = handle.get_result_async()
+        assert si.probe.spin_until(result.done, 120.0), sim.output()
+        return result.result()
+
+    done = run_goal(10)
+    assert done.result.result.result == Result.RESULT_OK
+    assert si.probe.spin_until(lambda: len(feedback) == 10, 10.0)
+    assert feedback == [(k, 10 - k) for k in range(1, 11)]
+    assert si.time_ns('robot') == 16 * PERIOD_NS
+    cancelled = run_goal(1_000_000, cancel_after=3)
+    from action_msgs.msg import GoalStatus
+    assert cancelled.status == GoalStatus.STATUS_CANCELED
+    stepped = si.time_ns('robot') // PERIOD_NS - 16
+    assert 3 <= stepped < 1_000_000 and f'after {stepped} steps' in \
+        cancelled.result.result.error_message
+    si.probe.spin_for(0.3)
+    assert si.time_ns('robot') == (16 + stepped) * PERIOD_NS, 'steps went on after the cancel'
+    # Every step's samples were answered: the robot balances, no lockstep wait gave up.
+    assert 'lockstep: no wheel_torques' not in sim.output()
+    assert max(abs(pitch_of(m)) for m in si.imu.values()) < 0.05
+    # Playing: steps are refused with RESULT_INCORRECT_STATE, the simulation unchanged.
+    assert si.set_state(si.msg.SimulationState.STATE_PLAYING).result == Result.RESULT_OK
+    refused = si.step(1)
+    assert refused.result == Result.RESULT_INCORRECT_STATE and 'pause' in refused.error_message
+    aborted = run_goal(5)
+    assert aborted.status == GoalStatus.STATUS_ABORTED
+    assert aborted.result.result.result == Result.RESULT_INCORRECT_STATE and feedback == []
+    # A reset of everything while playing in lockstep: time back to 0, the controller
+    # starts afresh and balances from the initial state.
+    assert si.probe.spin_until(lambda: si.newest() >= 0.5e9, 60.0), sim.output()
+    before = len(si.arrivals[''])
+    reset = si.call('reset_simulation', si.srv.ResetSimulation.Request(
+        scope=si.srv.ResetSimulation.Request.SCOPE_ALL)).result
+    assert reset.result == Result.RESULT_OK
+
+    def run_after_reset():
+        stamps = si.arrivals[''][before:]
+        return stamps[stamps.index(0):] if 0 in stamps else []
+
+    assert si.probe.spin_until(lambda: run_after_reset() and run_after_reset()[-1] >= 2e9,
+                               120.0), sim.output()
+    stamps = run_after_reset()
+    assert all(b - a == PERIOD_NS for a, b in zip(stamps, stamps[1:])), 'time jumped'
+    assert max(abs(pitch_of(m)) for s, m in si.imu.items() if s <= 2_000_000_000) < 0.05
+    assert 'went backwards' in ctl.output() or 'starting afresh' in ctl.output()
+    assert 'lockstep: no wheel_torques' not in sim.output()
+    assert sim.stop() == 0 and 'Traceback' not in sim.output() + ctl.output()
+
+
+def test_entities_their_states_round_trip_and_the_reset_scopes(ros):
+    _share()
+    sim = ros.start('simulator', params={'robots': ['alpha', 'beta'], 'start_paused': True,
+                                         'startup_timeout': 0.0})
+    si = Standard(ros, sim, robots=('alpha', 'beta'))
+    Result, Reset = si.msg.Result, si.srv.ResetSimulation.Request
+    assert si.probe.spin_until(lambda: 0 in si.odom.get('alpha', {}), 30.0), sim.output()
+
+    def entities(pattern, **filters):
+        request = si.srv.GetEntities.Request()
+        request.filters.filter = pattern
+        for key, value in filters.items():
+            setattr(request.filters, key, value)
+        return si.call('get_entities', request)
+
+    assert list(entities('').entities) == ['alpha', 'beta']
+    assert list(entities('ph').entities) == ['alpha']
+    assert list(entities('^b.*a$').entities) == ['beta']
+    assert list(entities('gamma').entities) == []
+    bad = entities('(')
+    assert bad.result.result == Result.RESULT_OPERATION_FAILED and 'regular' in \
+        bad.result.error_message
+    unsupported = entities('', categories=[si.msg.EntityCategory(category=1)])
+    assert unsupported.result.result == Result.RESULT_FEATURE_UNSUPPORTED
+    # The state: base_link in the robot's odom frame, at the simulation time.
+    initial = si.entity('alpha')
+    assert initial.header.frame_id == 'alpha/odom' and stamp_ns(initial.header.stamp) == 0
+    assert pose_of(initial) == (0.0,) * 6 + (1.0,) + (0.0,) * 6
+    # Set and get round-trip; the other robot is untouched.
+    values = (1.25, -0.5, 0.7, 0.3, -0.2)
+    assert si.call('set_entity_state', place(si, 'alpha', *values)).result.result == \
+        Result.RESULT_OK
+    wanted = pose_of(place(si, 'alpha', *values).state)
+    got = pose_of(si.entity('alpha'))
+    assert close(got, wanted), (got, wanted)
+    assert pose_of(si.entity('beta')) == pose_of(initial)
+    both = si.call('get_entities_states', si.srv.GetEntitiesStates.Request())
+    assert list(both.entities) == ['alpha', 'beta'] and len(both.states) == 2
+    assert pose_of(both.states[0]) == got and both.states[1].header.frame_id == 'beta/odom'
+    # The placed state is published (odom of the sample at once, while paused).
+    assert si.probe.spin_until(lambda: any(
+        abs(m.pose.pose.position.x - 1.25) < 1e-12 for m in si.odom['alpha'].values()), 30.0)
+    # Bad requests: the standard's codes, a reason, the state unchanged.
+    for request, code, word in (
+            (place(si, 'gamma', *values), Result.RESULT_NOT_FOUND, 'gamma'),
+            (place(si, 'alpha', math.nan, 0.0, 0.0, 0.0, 0.0),
+             si.srv.SetEntityState.Response.INVALID_POSE, 'finite'),
+            (place(si, 'alpha', 0.0, math.inf, 0.0, 0.0, 0.0),
+             si.srv.SetEntityState.Response.INVALID_POSE, 'finite'),
+            (place(si, 'alpha', 0.0, 0.0, 0.0, math.nan, 0.0), Result.RESULT_OPERATION_FAILED,
+             'finite')):
+        refused = si.call('set_entity_state', request).result
+        assert refused.result == code and word in refused.error_message, refused
+    tilted = place(si, 'alpha', 0.0, 0.0, 0.0, 0.0, 0.0)
+    tilted.state.pose.orientation.x, tilted.state.pose.orientation.w = 0.6, 0.8
+    refused = si.call('set_entity_state', tilted).result
+    assert refused.result == si.srv.SetEntityState.Response.INVALID_POSE and 'about z' in \
+        refused.error_message
+    sideways = place(si, 'alpha', 0.0, 0.0, 0.0, 0.0, 0.0)
+    sideways.state.twist.linear.y = 1.0
+    refused = si.call('set_entity_state', sideways).result
+    assert refused.result == Result.RESULT_OPERATION_FAILED and 'sideways' in \
+        refused.error_message
+    assert si.call('get_entity_state', si.srv.GetEntityState.Request(
+        entity='gamma')).result.result == Result.RESULT_NOT_FOUND
+    assert pose_of(si.entity('alpha')) == got
+    # Three steps: the placed robot moves on from there.
+    assert si.step(3).result == Result.RESULT_OK
+    moved = si.entity('alpha')
+    assert stamp_ns(moved.header.stamp) == 3 * PERIOD_NS and moved.pose.position.x > 1.25
+    # SCOPE_STATE: the robots back to their initial state, time runs on.
+    assert si.call('reset_simulation', Reset(scope=Reset.SCOPE_STATE)).result.result == \
+        Result.RESULT_OK
+    state = si.entity('alpha')
+    assert pose_of(state) == pose_of(initial) and stamp_ns(state.header.stamp) == \
+        3 * PERIOD_NS
+    # SCOPE_TIME: time back to 0, the robots keep their state.
+    si.call('set_entity_state', place(si, 'alpha', *values))
+    assert si.step(2).result == Result.RESULT_OK
+    before = pose_of(si.entity('alpha'))
+    assert si.call('reset_simulation', Reset(scope=Reset.SCOPE_TIME)).result.result == \
+        Result.RESULT_OK
+    state = si.entity('alpha')
+    assert stamp_ns(state.header.stamp) == 0 and pose_of(state) == before
+    # SCOPE_ALL and SCOPE_DEFAULT: both.
+    for scope in (Reset.SCOPE_ALL, Reset.SCOPE_DEFAULT):
+        si.call('set_entity_state', place(si, 'beta', *values))
+        assert si.step(2).result == Result.RESULT_OK
+        assert si.call('reset_simulation', Reset(scope=scope)).result.result == \
+            Result.RESULT_OK
+        for name in ('alpha', 'beta'):
+            state = si.entity(name)
+            assert stamp_ns(state.header.stamp) == 0 and pose_of(state) == pose_of(initial)
+    # Scopes not supported: answered so, nothing reset.
+    si.call('set_entity_state', place(si, 'alpha', *values))
+    for scope, word in ((Reset.SCOPE_SPAWNED, 'SCOPE_SPAWNED'), (8, 'bits')):
+        refused = si.call('reset_simulation', Reset(scope=scope)).result
+        assert refused.result == Result.RESULT_FEATURE_UNSUPPORTED and word in \
+            refused.error_message
+    assert close(pose_of(si.entity('alpha')), wanted)
+    assert sim.stop() == 0 and 'Traceback' not in sim.output()
+
+
+def test_without_simulation_interfaces_the_simulator_runs_on(ros):
+    blocker = tempfile.mkdtemp(prefix='twbmr-no-simulation-interfaces-')
+    os.makedirs(os.path.join(blocker, 'simulation_interfaces'))
+    with open(os.path.join(blocker, 'simulation_interfaces', '__init__.py'), 'w') as handle:
+        handle.write("raise ImportError('simulation_interfaces hidden by the test')\n")
+    previous = os.environ.get('PYTHONPATH', '')
+    os.environ['PYTHONPATH'] = blocker + (os.pathsep + previous if previous else '')
+    try:
+        sim = ros.start('simulator', params={'startup_timeout': 0.0})
+    finally:
+        os.environ['PYTHONPATH'] = previous
+    probe = ros.probe()
+    odom = probe.collect(Odometry, 'odom')
+    assert probe.spin_until(lambda: len(odom) > 50, 30.0), sim.output()
+    assert 'simulation_interfaces) are off' in sim.output()
+    assert sim.output().count('simulation_interfaces) are off') == 1
+
+    def names():
+        return [name for name, _ in probe.node.get_service_names_and_types()]
+
+    assert probe.spin_until(lambda: '/twbmr_simulator/pause' in names(), 30.0)
+    assert not any(name.startswith('/twbmr_simulator/') and name.endswith('simulation_state')
+                   for name in names())
+    client = probe.node.create_client(Trigger, '/twbmr_simulator/reset')
+    assert probe.call(client, Trigger.Request()).success
+    assert sim.stop() == 0 and 'Traceback' not in sim.output()

@@ -29,14 +29,20 @@ The schedule, in physics steps of ``1 / physics_rate``:
 * the answer rule of lockstep: the torques answering the sample at step k are held
   (`take_torques`) and act from step k + 1 (`integrate`); in real time a command acts from
   the step the caller says (the first one after it arrived);
-* resets (`request_reset`) and pause and step (`pause`, `request_step`, `begin_period`) act
-  at publish periods.
+* resets (`request_reset`: the robots' states, or the simulation time back to 0, or both),
+  placements (`request_placement`: a robot's pose and velocities set at once) and pause and step
+  (`pause`, `request_step`, `begin_period`) act at publish periods.
+
+The simulation's state as the ROS 2 simulation standard names it (playing, paused, stopped,
+quitting) and its transitions are `transition`'s; what one step is, is the engine's: one
+publish period.
 
 The node only paces this against the wall clock and publishes what `sample` returns; the
 in-process loops (`twbmr_ros.core.loops.closed_loop`) call the same methods.  For N robots at
 once (``xp = ARRAY``, exact sensors) the engine holds one robot whose fields are arrays.
 """
 
+import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from .physics.model import Dynamics
@@ -65,6 +71,73 @@ def answer_in_force(torques, sample_step: int) -> TimedInput:
 
     """
     return TimedInput(torques, sample_step + 1)
+
+
+PLAYING, PAUSED, STOPPED, QUITTING = 'playing', 'paused', 'stopped', 'quitting'
+"""The simulation's states (the standard's STATE_PLAYING ... STATE_QUITTING).  Stopped is
+paused and reset (the robots' states and the simulation time), with no step since."""
+
+OK, ALREADY, INCORRECT = 'ok', 'already', 'incorrect'
+"""The outcomes of a `transition`."""
+
+
+class Transition(NamedTuple):
+    """What a change of the simulation's state does (`transition`)."""
+
+    outcome: str
+    """`OK`; `ALREADY` (in the target state: nothing to do); `INCORRECT` (not allowed)."""
+    paused: Optional[bool] = None
+    """Pause (True) or run (False); None: unchanged."""
+    reset: bool = False
+    """Reset everything (the robots' states and the simulation time), as a full restart."""
+    quits: bool = False
+    """Stop the simulation and end the simulator."""
+    message: str = ''
+    """What was done, or why not."""
+
+
+def transition(current: str, target: str) -> Transition:
+    """
+    Return what changing the simulation's state from ``current`` to ``target`` does.
+
+    Playing and paused map to run and pause; stopped is paused and reset (to the initial
+    state at t = 0); quitting stops and ends the simulator.  In the target state already:
+    `ALREADY`.  From stopped, pausing is `INCORRECT` (the standard's example of an
+    incorrect transition): play it, or step it (which leaves it paused).
+    """
+    if target == current:
+        return Transition(ALREADY, message=f'the simulation is {current} already')
+    if current == QUITTING:
+        return Transition(INCORRECT, message='the simulator is quitting')
+    if target == QUITTING:
+        return Transition(OK, paused=True, quits=True, message='quitting')
+    if target == PLAYING:
+        return Transition(OK, paused=False, message='playing')
+    if target == PAUSED:
+        if current == STOPPED:
+            return Transition(INCORRECT, message=(
+                'the simulation is stopped: pausing a stopped simulation is an incorrect '
+                'transition; play it, or step it (a step leaves it paused)'))
+        return Transition(OK, paused=True, message='paused')
+    if target == STOPPED:
+        return Transition(OK, paused=True, reset=True,
+                          message='stopped: paused, and reset to the initial state at t = 0')
+    return Transition(INCORRECT, message=f'unknown target state {target!r}')
+
+
+class Placement(NamedTuple):
+    """A robot's pose and velocities in its odom frame, set at once (`request_placement`)."""
+
+    x: float
+    """Axle centre position along the odom frame's x (m)."""
+    y: float
+    """Axle centre position along the odom frame's y (m)."""
+    yaw: float
+    """Yaw (rad)."""
+    velocity: float
+    """Forward speed (m/s)."""
+    yaw_rate: float
+    """Yaw rate (rad/s)."""
 
 
 class RobotState(NamedTuple):
@@ -106,6 +179,10 @@ class EngineState(NamedTuple):
     """Those of them done."""
     stepping: bool = False
     """The publish period under way is a requested step."""
+    time_reset: bool = False
+    """Put the simulation time back to 0 at the next publish period."""
+    placements: Tuple[Tuple[int, Placement], ...] = ()
+    """``(index, Placement)`` to apply at the next publish period, in the order asked."""
 
 
 class Sample(NamedTuple):
@@ -122,7 +199,9 @@ class Sample(NamedTuple):
     """Per robot the `WheelMeasured` due now (its ``truth`` is the exact reading of odom and
     /tf); published where ``full``."""
     reset: Tuple[bool, ...]
-    """Per robot: put back to its initial state at this sample."""
+    """Per robot: reset (its state, or the time) or placed at this sample."""
+    restarted: bool = False
+    """The simulation time went back to 0 at this sample (``step`` is 0)."""
 
 
 class Engine:
@@ -182,33 +261,78 @@ class Engine:
             for i, (c, rng) in enumerate(zip(self.configs, generators)))
         return EngineState(step=0, robots=robots, paused=self.config.start_paused)
 
-    def _initial_sensing(self, config: SimulatorConfig, rng):
+    def _initial_sensing(self, config: SimulatorConfig, rng, pose=None):
         start = config.start
         return initial_sensor_state(config.sensors, rng, config.imu_per_publish,
-                                    (start.x, start.y, start.yaw))
+                                    (start.x, start.y, start.yaw) if pose is None else pose)
 
-    def request_reset(self, state: EngineState, indices=None) -> EngineState:
-        """Ask for robots (default all) to be put back at the next publish period."""
+    def request_reset(self, state: EngineState, indices=None, time: bool = False
+                      ) -> EngineState:
+        """
+        Ask for a reset at the next publish period.
+
+        ``indices``: the robots put back to their initial state (default all; empty for
+        none).  ``time``: the simulation time goes back to 0; the robots not reset keep their
+        pose, velocities and pitch, and everything else starts afresh at t = 0 (sensors,
+        commands, the lockstep answers).
+        """
         indices = range(len(self.configs)) if indices is None else indices
-        return state._replace(resets=state.resets | frozenset(indices))
+        return state._replace(resets=state.resets | frozenset(indices),
+                              time_reset=state.time_reset or time)
+
+    def request_placement(self, state: EngineState, index: int,
+                          placement: Placement) -> EngineState:
+        """
+        Ask for robot ``index`` to be placed at the next publish period (`Placement`).
+
+        Its position, yaw, speed and yaw rate are set at once; its pitch, pitch rate, forward
+        travel (so the wheel angles follow the new yaw), motors and commands are kept; the
+        sensors start afresh at the new pose (the wheel odometry starts there), as at a reset.
+        """
+        return state._replace(placements=state.placements + ((index, placement),))
 
     def _reset(self, state: EngineState) -> Tuple[EngineState, Tuple[bool, ...]]:
-        """Put the robots asked for back to their initial state, at ``state.step``."""
-        if not state.resets:
+        """Do the resets and placements asked for, at ``state.step`` (or at 0: time reset)."""
+        if not (state.resets or state.time_reset or state.placements):
             return state, (False,) * len(state.robots)
+        step = 0 if state.time_reset else state.step
+        placed = dict(state.placements)
         robots, done = [], []
         for i, robot in enumerate(state.robots):
+            config = self.configs[i]
             if i in state.resets:
-                config = self.configs[i]
-                sensing = robot.sensing
-                if sensing is not None:
-                    sensing = self._initial_sensing(config, sensing.rng)
-                robot = RobotState(sim=initial_simulation(config, state.step),
-                                   sensing=sensing, answered_ns=robot.answered_ns,
+                robot = RobotState(sim=initial_simulation(config, step),
+                                   sensing=self._sensing_afresh(config, robot),
+                                   answered_ns=-1 if state.time_reset else robot.answered_ns,
                                    saturation=robot.saturation)
+            elif state.time_reset:
+                robot = RobotState(sim=robot.sim._replace(step=0),
+                                   sensing=self._sensing_afresh(config, robot, robot.sim),
+                                   saturation=robot.saturation)
+            if i in placed:
+                robot = self._placed(config, robot, placed[i])
             robots.append(robot)
-            done.append(i in state.resets)
-        return state._replace(robots=tuple(robots), resets=frozenset()), tuple(done)
+            done.append(i in state.resets or state.time_reset or i in placed)
+        return state._replace(step=step, robots=tuple(robots), resets=frozenset(),
+                              time_reset=False, placements=()), tuple(done)
+
+    def _sensing_afresh(self, config: SimulatorConfig, robot: RobotState, sim=None):
+        """Return the sensor models started afresh (at ``sim``'s pose, default the start)."""
+        if robot.sensing is None:
+            return None
+        pose = None if sim is None else (sim.state.x_c, sim.state.y_c, sim.state.yaw)
+        return self._initial_sensing(config, robot.sensing.rng, pose)
+
+    def _placed(self, config: SimulatorConfig, robot: RobotState,
+                placement: Placement) -> RobotState:
+        sim = robot.sim
+        # The yaw nearest the present one that is the same heading: the wheels turn least.
+        yaw = sim.state.yaw + math.remainder(placement.yaw - sim.state.yaw, 2.0 * math.pi)
+        sim = sim._replace(state=sim.state._replace(
+            x_c=placement.x, y_c=placement.y, yaw=yaw, velocity=placement.velocity,
+            yaw_rate=placement.yaw_rate))
+        return robot._replace(sim=sim, sensing=self._sensing_afresh(config, robot, sim),
+                              reading=None)
 
     # ---- pause and step --------------------------------------------------------------
     def pause(self, state: EngineState, paused: bool) -> EngineState:
@@ -221,6 +345,10 @@ class Engine:
         """Ask for one publish period while paused; return the state and its number."""
         requested = state.steps_requested + 1
         return state._replace(steps_requested=requested), requested
+
+    def cancel_steps(self, state: EngineState) -> EngineState:
+        """Forget the steps asked for and not begun (the one under way is finished)."""
+        return state._replace(steps_requested=state.steps_done + (1 if state.stepping else 0))
 
     def begin_period(self, state: EngineState) -> EngineState:
         """At a publish period: count the step just done, grant the next one asked for."""
@@ -241,8 +369,11 @@ class Engine:
 
         In lockstep it is held (the newest answer wins; an older one comes too late) and acts
         from the step after its sample (`integrate`); otherwise it is in force from
-        ``from_step``.
+        ``from_step``.  A command stamped after the current step answers a sample from before
+        a time reset: it is dropped.
         """
+        if stamp_ns > self.config.step_nanoseconds(state.step):
+            return state
         robot = state.robots[index]
         robot = robot._replace(answered_ns=max(robot.answered_ns, stamp_ns))
         if self.lockstep:
@@ -308,11 +439,12 @@ class Engine:
         the initial state) and the wheel sensors are measured too.  A sample measured
         already (paused) is returned again unchanged.
         """
-        step = state.step
-        full = step % self.steps_per_publish == 0
-        reset = (False,) * len(state.robots)
+        full = state.step % self.steps_per_publish == 0
+        reset, restarted = (False,) * len(state.robots), False
         if full:
+            restarted = state.time_reset
             state, reset = self._reset(state)
+        step = state.step
         robots = []
         for robot, config, dynamics in zip(state.robots, self.configs, self.dynamics):
             if robot.reading is None or robot.reading[0] != step:
@@ -320,7 +452,8 @@ class Engine:
             robots.append(robot)
         state = state._replace(robots=tuple(robots))
         return state, Sample(step=step, full=full, imu=tuple(r.reading[1] for r in robots),
-                             wheels=tuple(r.reading[2] for r in robots), reset=reset)
+                             wheels=tuple(r.reading[2] for r in robots), reset=reset,
+                             restarted=restarted)
 
     @staticmethod
     def _measure(robot: RobotState, config: SimulatorConfig, dynamics: Dynamics, step: int,
@@ -333,6 +466,11 @@ class Engine:
             sensing, wheels = sample_wheels(config.sensors, config.robot, sensing, reading,
                                             step, 1.0 / config.publish_rate)
         return robot._replace(sensing=sensing, reading=(step, imu, wheels))
+
+    def placement(self, state: EngineState, index: int) -> Placement:
+        """Return robot ``index``'s pose and velocities now (ground truth, odom frame)."""
+        sim = state.robots[index].sim.state
+        return Placement(sim.x_c, sim.y_c, sim.yaw, sim.velocity, sim.yaw_rate)
 
     def last_sample(self, state: EngineState) -> Sample:
         """Return the sample measured last (to publish it again)."""

@@ -20,13 +20,20 @@ resets, pause and step) is the engine's (`twbmr_ros.core.engine`).  This node pa
 against the wall clock (or not), takes the controllers' ``wheel_torques`` from a wait set
 (`twbmr_ros.ros.fastpath`), waits for them in lockstep, publishes what each sample measured
 (through `twbmr_ros.ros.conversions`) and ``/clock``, and maps its services to engine calls.
-A physics thread runs the engine; the executor in the main thread serves parameters,
-services, ``disturbance_torques`` and the timers.
+A physics thread runs the engine; a multi-threaded executor serves parameters, services,
+``disturbance_torques`` and the timers (a step, which waits for the physics, blocks none of
+the others).
+
+The simulation control is one set of methods (`simulation_state`, `set_simulation_state`,
+`run_steps`, `request_reset`, `place`), which both the ``std_srvs`` services (``~/pause``,
+``~/step``, ``~/reset``) and the ROS 2 simulation standard's services and action
+(`twbmr_ros.nodes.standard_services`, where simulation_interfaces is installed) call.
 
 Several robots (parameter ``robots``) share one simulation time and one ``/clock``; each has
 its own namespace ``<name>/`` for topics and services and its own frames ``<name>/...``.
 """
 
+import importlib.metadata
 import math
 import sys
 import threading
@@ -34,6 +41,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -41,7 +50,8 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header, String
 from std_srvs.srv import SetBool, Trigger
 
-from ..core.engine import Engine
+from ..core.engine import (Engine, INCORRECT, OK, PAUSED, PLAYING, QUITTING, STOPPED,
+                           transition)
 from ..core.physics.description import robot_description
 from ..core.physics.sensing import imu_covariances
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
@@ -52,6 +62,7 @@ from ..ros.conversions import (clock_bytes, description_msg, diagnostics_msg, Me
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import run_node, STOPPING
 from ..ros.parameters import ParameterTable
+from ..ros.standard import standard_types
 
 NODE_NAME = 'twbmr_simulator'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -65,7 +76,10 @@ WARN_PERIOD = 2.0        # s of wall time between two warnings about the same pr
 RESEND_PERIOD = 0.25     # s of wall time before an unanswered sample is published again
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
 IDLE_WAIT = 0.1          # s of wall time: the longest sleep, so that a stop is seen soon
-STEP_WAIT = 10.0         # s of wall time ~/step waits for the step to be done
+STEP_WAIT = 10.0         # s of wall time a step (or a reset) may take before it is given up
+FAILED = 'failed'         # a transition that was allowed but did not complete
+QUIT_GRACE = 0.5         # s of wall time between a quit request and the end (its answer goes out)
+EXECUTOR_THREADS = 4     # the executor's threads: steps and resets waiting block none of the rest
 PAUSED_REPUBLISH = 0.5   # s of wall time between two publications of the paused state
 
 
@@ -83,6 +97,21 @@ def realism(config) -> str:
     if models:
         models.append(f'noise_seed {sensors.noise_seed}')
     return ', '.join(models) or 'exact sensors, ideal torque'
+
+
+def package_version() -> str:
+    """Return the installed twbmr_ros's version ('unknown' where it is not installed)."""
+    try:
+        return importlib.metadata.version('twbmr_ros')
+    except importlib.metadata.PackageNotFoundError:
+        return 'unknown'
+
+
+class StepOutcome:
+    """What `SimulatorNode.run_steps` did: ``kind`` is 'ok', 'running', 'failed' or 'cancelled'."""
+
+    def __init__(self, kind, done, message):
+        self.kind, self.done, self.message = kind, done, message
 
 
 class RobotTopics:
@@ -109,6 +138,7 @@ class RobotTopics:
         if name:
             node.create_service(Trigger, prefix + 'reset', lambda request, response:
                                 node.on_reset(request, response, index))
+        self.entity = name or 'robot'   # its name in the simulation standard's services
         self.saturation_mark = (0, 0)   # the engine's saturation counts at the last diagnostics
         self.configure(config)
 
@@ -150,6 +180,14 @@ class SimulatorNode(Node):
         self._requests = threading.Condition()  # guards the requests below (executor thread)
         self._resets, self._disturbances = set(), []
         self._pause_request, self._step_requests = self._config.start_paused, 0
+        self._time_reset, self._placements = False, []
+        self._stopped, self._quit_at = False, None   # the standard's STOPPED, QUITTING
+        # Resets and placements asked for (executor threads), handed to the engine and done
+        # (physics thread): their services wait for theirs to be done.
+        self._edits_asked = self._edits_handed = self._edits_done = 0
+        self._handed_resets, self._handed_placements = set(), set()     # physics thread
+        self._step_lock = threading.Lock()      # one stepping request at a time
+        self.blocking_group = ReentrantCallbackGroup()  # services that wait for the physics
         self._stop = threading.Event()
         self._stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0,
                        'lockstep_timeouts': 0, 'resends': 0}
@@ -170,7 +208,18 @@ class SimulatorNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
-        self.create_service(Trigger, '~/step', self._on_step)
+        self.create_service(Trigger, '~/step', self._on_step, callback_group=self.blocking_group)
+        self.standard = None
+        self.version = package_version()
+        types, why = standard_types()
+        if types is None:
+            self.get_logger().warning(
+                'the services of the ROS 2 simulation standard (simulation_interfaces) are off: '
+                f'{why} (install ros-jazzy-simulation-interfaces); the simulator runs on with '
+                '~/pause, ~/step and ~/reset')
+        else:
+            from .standard_services import StandardServices
+            self.standard = StandardServices(self, types)
         self._hot = HotWait(self, [robot.torques for robot in self.robots])
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, self._check_clock)
@@ -258,42 +307,156 @@ class SimulatorNode(Node):
     # ---- services and disturbances (executor thread) -----------------------------------
     def on_reset(self, request, response, index=None):
         """Reset every robot (~/reset) or one (/<robot>/reset) at the next publish period."""
-        with self._requests:
-            self._resets.update(range(len(self.robots)) if index is None else (index,))
-        self._hot.wake()
+        self.request_reset(range(len(self.robots)) if index is None else (index,))
         response.success = True
         response.message = 'reset to the initial state at the next sample'
         return response
 
     def _on_pause(self, request, response):
-        with self._requests:
-            self._pause_request = bool(request.data)
-            if not self._pause_request:
-                self._step_requests = self.state.steps_done
-            self._requests.notify_all()
-        self._hot.wake()
-        response.success = True
-        response.message = 'paused' if request.data else 'running'
+        change = self.set_simulation_state(PAUSED if request.data else PLAYING)
+        response.success = change.outcome != INCORRECT or bool(request.data)
+        response.message = ('paused' if request.data else 'running') + (
+            '' if change.outcome == OK else f' ({change.message})')
         return response
 
     def _on_step(self, request, response):
-        with self._requests:
-            if not self._pause_request:
-                response.success = False
-                response.message = ('the simulation is running: pause it first '
-                                    '(~/pause true); ~/step advances a paused simulation')
-                return response
-            self._step_requests += 1
-            target = self._step_requests
-            self._hot.wake()
-            done = self._requests.wait_for(
-                lambda: self.state.steps_done >= target or not self._pause_request
-                or self._stop.is_set(), STEP_WAIT)
-        response.success = bool(done) and self.state.steps_done >= target
+        outcome = self.run_steps(1)
+        response.success = outcome.kind == 'ok'
         response.message = (f'stepped {1.0 / self._config.publish_rate:g} s to t = '
                             f'{self.state.step / self._config.physics_rate:.3f} s'
-                            if response.success else 'the step did not complete')
+                            if response.success else outcome.message)
         return response
+
+    # ---- the simulation control: one place for the std_srvs and the standard's services ---
+    def simulation_state(self):
+        """Return the simulation's state: PLAYING, PAUSED, STOPPED or QUITTING (engine's)."""
+        with self._requests:
+            return self._simulation_state()
+
+    def _simulation_state(self):
+        if self._quit_at is not None:
+            return QUITTING
+        if self._stopped:
+            return STOPPED
+        return PAUSED if self._pause_request else PLAYING
+
+    def set_simulation_state(self, target):
+        """
+        Change the simulation's state (`twbmr_ros.core.engine.transition`); return the change.
+
+        Stopping pauses and resets everything (the robots and the time) and returns once the
+        reset is done; quitting stops the physics and ends the node (exit 0) after
+        `QUIT_GRACE`, in which the answer goes out.
+        """
+        with self._requests:
+            change = transition(self._simulation_state(), target)
+            if change.outcome != OK:
+                return change
+            if change.paused is not None:
+                self._pause_request = change.paused
+                if not change.paused:
+                    self._step_requests = self.state.steps_done
+            if change.quits:
+                self._quit_at = time.monotonic()
+                self._stop.set()
+            self._stopped = target == STOPPED
+            self._requests.notify_all()
+        self._hot.wake()
+        if change.quits:
+            self.get_logger().info('quitting (SetSimulationState STATE_QUITTING): the '
+                                   'simulation stops and the simulator ends')
+        elif change.reset and not self.request_reset(None, time=True, wait=True):
+            return change._replace(outcome=FAILED, message='stopping: the reset did not '
+                                   f'complete within {STEP_WAIT:g} s')
+        else:
+            self.get_logger().info(f'simulation {change.message}')
+        return change
+
+    def finished(self):
+        """Whether the node is done: a quit was asked for `QUIT_GRACE` ago."""
+        return self._quit_at is not None and time.monotonic() - self._quit_at >= QUIT_GRACE
+
+    def run_steps(self, count, on_step=None, cancelled=None):
+        """
+        Step a paused simulation ``count`` publish periods; return a `StepOutcome`.
+
+        One step is one publish period (``1 / publish_rate`` of simulation time, the physics
+        steps and IMU samples in it; in lockstep every sample's answer is awaited as when
+        running).  Each step is asked for once the one before is done, so that ``on_step(n)``
+        (called after step n) and ``cancelled()`` (checked before each step) see every step.
+        Refused while running ('running'); a stopped simulation is stepped and left paused.
+        """
+        with self._step_lock:
+            done = 0
+            while done < count:
+                if cancelled is not None and cancelled():
+                    return StepOutcome('cancelled', done, f'cancelled after {done} steps')
+                with self._requests:
+                    if not self._pause_request or self._quit_at is not None:
+                        kind = 'running' if done == 0 and self._quit_at is None else 'failed'
+                        return StepOutcome(kind, done, (
+                            'the simulation is running: pause it first (~/pause true, or '
+                            'SetSimulationState STATE_PAUSED); a step advances a paused '
+                            'simulation') if kind == 'running' else
+                            f'the simulation left the pause after {done} steps')
+                    self._stopped = False
+                    self._step_requests += 1
+                    target = self._step_requests
+                    self._hot.wake()
+                    self._requests.wait_for(
+                        lambda: self.state.steps_done >= target or not self._pause_request
+                        or self._stop.is_set(), STEP_WAIT)
+                    if self.state.steps_done < target:
+                        return StepOutcome('failed', done, (
+                            f'step {done + 1} did not complete within {STEP_WAIT:g} s'
+                            if self._pause_request and not self._stop.is_set() else
+                            f'the simulation left the pause after {done} steps'))
+                done += 1
+                if on_step is not None:
+                    on_step(done)
+            return StepOutcome('ok', done, f'{done} steps of {1.0 / self._config.publish_rate:g}'
+                               f' s to t = {self.state.step / self._config.physics_rate:.3f} s')
+
+    def request_reset(self, indices=None, time=False, wait=False):
+        """
+        Reset robots (``indices``, None for all; empty for none) and or the time to 0.
+
+        Done at the next publish period (at once while paused).  With ``wait``, return
+        whether it was done within `STEP_WAIT`; otherwise True.
+        """
+        with self._requests:
+            self._resets.update(range(len(self.robots)) if indices is None else indices)
+            self._time_reset = self._time_reset or time
+            return self._edit(wait)
+
+    def place(self, index, placement):
+        """Set robot ``index``'s pose and velocities (`Placement`); True once it is done."""
+        with self._requests:
+            self._placements.append((index, placement))
+            self._stopped = False
+            return self._edit(True)
+
+    def _edit(self, wait):
+        """Count a reset or placement asked for (lock held); wait for it if ``wait``."""
+        self._edits_asked += 1
+        mine = self._edits_asked
+        self._hot.wake()
+        if not wait:
+            return True
+        return self._requests.wait_for(lambda: self._edits_done >= mine or self._stop.is_set(),
+                                       STEP_WAIT) and self._edits_done >= mine
+
+    def step_period(self):
+        """Return one step's simulation time: a publish period (s)."""
+        return 1.0 / self._config.publish_rate
+
+    def stamp(self, step):
+        """Return the stamp of physics step ``step`` (ns)."""
+        return self._stamp(step)
+
+    def make_executor(self):
+        """Return the executor `run_node` spins this node with (several threads)."""
+        return MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
 
     def on_disturbance(self, index, data):
         """Take a disturbance_torques message of robot ``index`` (executor thread)."""
@@ -360,18 +523,31 @@ class SimulatorNode(Node):
         return self._config.step_nanoseconds(step)
 
     def _sync(self):
-        """Hand the services' requests (resets, pause, steps) to the engine."""
+        """Hand the services' requests (resets, placements, pause, steps) to the engine."""
         with self._requests:
             resets, self._resets = self._resets, set()
+            time_reset, self._time_reset = self._time_reset, False
+            placements, self._placements = self._placements, []
             paused, steps = self._pause_request, self._step_requests
+            self._edits_handed = self._edits_asked
+        self._handed_resets |= resets
+        self._handed_placements |= {index for index, _ in placements}
         engine, state = self.engine, self.state
-        if resets:
-            state = engine.request_reset(state, resets)
+        if resets or time_reset:
+            state = engine.request_reset(state, resets, time=time_reset)
+        for index, placement in placements:
+            state = engine.request_placement(state, index, placement)
         if paused != state.paused:
             state = engine.pause(state, paused)
         while state.steps_requested < steps:
             state, _ = engine.request_step(state)
         self.state = state
+
+    def _edits_pending(self):
+        """Whether resets or placements wait (asked for, or handed to the engine)."""
+        state = self.state
+        return bool(self._resets or self._time_reset or self._placements or state.resets
+                    or state.time_reset or state.placements)
 
     def _begin_period(self):
         """At a publish period: count the step done, grant the next one asked for."""
@@ -388,25 +564,41 @@ class SimulatorNode(Node):
                 robot.configure(config)
 
     def _sample(self, clock=True):
-        """Measure the sample at the current step and publish it (and /clock)."""
-        self.state, sample = self.engine.sample(self.state)
+        """Measure the sample at the current step and publish it (and /clock); return it."""
+        state = self.state
+        edits = bool(state.resets or state.time_reset or state.placements)
+        self.state, sample = self.engine.sample(state)
+        if edits and sample.full:
+            with self._requests:
+                self._edits_done = self._edits_handed
+                self._requests.notify_all()
+            for robot in self.robots:
+                if sample.reset[robot.index]:
+                    self._falls.discard(robot.index)
+                    robot.reset.publish(reset_event_msg(self._stamp(sample.step),
+                                                        robot.config.frames.odom))
+                    self._log_reset(robot, sample.step)
+            self._handed_resets, self._handed_placements = set(), set()
         step = sample.step
+        if sample.restarted:
+            self.get_logger().info('simulation time reset to t = 0')
         if clock and self.engine.clock_due(step):
             self._send_clock(step)
-        for robot, imu, wheels, reset in zip(self.robots, sample.imu, sample.wheels,
-                                             sample.reset):
-            if reset:
-                self._falls.discard(robot.index)
-                robot.reset.publish(reset_event_msg(self._stamp(step),
-                                                    robot.config.frames.odom))
-                self.get_logger().info(f'{robot.name or "the robot"}: reset to the initial '
-                                       f'state at t = {step / self._config.physics_rate:.3f} s')
+        for robot, imu, wheels in zip(self.robots, sample.imu, sample.wheels):
             if sample.full:
                 self._publish_wheels(robot, wheels)
             robot.imu.publish(robot.encoder.imu_measured(imu, self._stamp(imu.step)))
         if sample.full and self._tf_pub is not None:
             self._tf_pub.publish(self._tf_encoder.transforms(
                 [w.truth for w in sample.wheels], self._stamp(sample.wheels[0].step)))
+        return sample
+
+    def _log_reset(self, robot, step):
+        what = ('reset to the initial state' if robot.index in self._handed_resets
+                else 'placed (SetEntityState)' if robot.index in self._handed_placements
+                else 'started afresh at the time reset')
+        self.get_logger().info(f'{robot.name or "the robot"}: {what} at t = '
+                               f'{step / self._config.physics_rate:.3f} s')
 
     def _publish_wheels(self, robot, wheels):
         """Publish odom, joint_states and wheel_odom of one (delayed) wheel sample."""
@@ -494,7 +686,7 @@ class SimulatorNode(Node):
         while not self._stop.is_set():
             waiting = [r for r in self.robots if self.engine.waiting(self.state, r.index)
                        and (everyone or r.has_controller())]
-            if not waiting or self._resets or self.state.resets:
+            if not waiting or self._edits_pending():
                 return True
             now = time.monotonic()
             if deadline is not None and now >= deadline:
@@ -560,7 +752,7 @@ class SimulatorNode(Node):
                     self._publish_paused(False)
                 return
             now = time.monotonic()
-            if self.state.resets or self._pending_configs is not None or now >= republish:
+            if self._edits_pending() or self._pending_configs is not None or now >= republish:
                 republish = now + PAUSED_REPUBLISH
                 self._reconfigure()
                 self._sample()
@@ -599,7 +791,8 @@ class SimulatorNode(Node):
             if self.state.step % self.engine.steps_per_publish == 0:
                 self._sync()                # resets and new parameters: at publish periods
                 self._reconfigure()
-            self._sample()
+            if self._sample().restarted:
+                anchor = None               # the time went back to 0: pace afresh
 
     def _period(self, anchor, config):
         """Integrate the physics steps to the next sample, paced; return the pacing anchor."""
@@ -645,8 +838,8 @@ class SimulatorNode(Node):
 
 
 def main(args=None):
-    """Run the simulator node until SIGINT/SIGTERM; return the exit status."""
-    return run_node(SimulatorNode, NODE_NAME, args)
+    """Run the simulator node until SIGINT/SIGTERM or a quit request; return the exit status."""
+    return run_node(SimulatorNode, NODE_NAME, args, until=lambda node: node.finished())
 
 
 if __name__ == '__main__':

@@ -51,7 +51,8 @@ def run_node(create_node, name, args=None, until=None) -> int:
     ----------
     create_node : callable
         Returns the node; may raise `ParameterError` for an invalid configuration.  A node
-        with ``start()``/``stop()`` methods has them called around the spin.
+        with ``start()``/``stop()`` methods has them called around the spin; one with
+        ``make_executor()`` is spun by the executor it returns (default: rclpy's global one).
     name : str
         Logger name for start-up errors.
     args : list of str, optional
@@ -68,17 +69,23 @@ def run_node(create_node, name, args=None, until=None) -> int:
     """
     install_stop_handlers()
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     status = 0
     try:
         node = create_node()
+        if hasattr(node, 'make_executor'):
+            executor = node.make_executor()
         if hasattr(node, 'start'):
             node.start()
         if until is None:
-            rclpy.spin(node)
-        else:
+            rclpy.spin(node, executor=executor)
+        elif executor is None:
             while rclpy.ok() and not until(node):
                 rclpy.spin_once(node, timeout_sec=0.05)
+        else:
+            executor.add_node(node)
+            while rclpy.ok() and not until(node):
+                executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as err:
@@ -94,6 +101,8 @@ def run_node(create_node, name, args=None, until=None) -> int:
         if node is not None:
             if hasattr(node, 'stop'):
                 node.stop()
+            if executor is not None:
+                executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
     return status
