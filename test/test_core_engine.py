@@ -153,3 +153,44 @@ def test_a_fallen_robot_stays_down_and_time_runs_on():
     assert sim.fallen and abs(sim.state.pitch) > 1.0 and state.step == 2000
     assert ctl[0].supervisor.fallen
     assert math.isfinite(sim.state.x)
+
+
+def test_the_simulation_states_and_their_transitions():
+    from twbmr_ros.core.engine import (ALREADY, INCORRECT, OK, PAUSED, PLAYING, QUITTING,
+                                       STOPPED, transition)
+    assert transition(PLAYING, PAUSED) == transition(PLAYING, PAUSED)._replace(
+        outcome=OK, paused=True, reset=False, quits=False)
+    assert transition(PAUSED, PLAYING).paused is False
+    stop = transition(PLAYING, STOPPED)
+    assert (stop.outcome, stop.paused, stop.reset) == (OK, True, True)
+    assert transition(STOPPED, PLAYING).outcome == OK
+    assert transition(STOPPED, PAUSED).outcome == INCORRECT
+    for state in (PLAYING, PAUSED, STOPPED):
+        assert transition(state, state).outcome == ALREADY
+        assert transition(state, QUITTING).quits
+    assert transition(QUITTING, PLAYING).outcome == INCORRECT
+
+
+def test_a_time_reset_and_a_placement():
+    from twbmr_ros.core.engine import Placement
+    engine, _ = lockstep(**{'initial_state.pitch': 0.05})
+    state, _ = engine.sample(engine.start())
+    state = engine.take_torques(state, 0, (1.0, 1.0), 0, 1)
+    state = engine.integrate(state, 10)
+    moved = state.robots[0].sim.state
+    # Time back to 0: the robot keeps its state, the answers start afresh.
+    state, sample = engine.sample(engine.request_reset(state, (), time=True))
+    assert sample.restarted and sample.step == 0 and state.step == 0 and sample.reset == (True,)
+    assert state.robots[0].sim.state == moved and state.robots[0].sim.step == 0
+    assert engine.waiting(state, 0) and state.robots[0].answered_ns == -1
+    # An answer stamped after the current step (from before the time reset) is dropped.
+    assert engine.take_torques(state, 0, (9.0, 9.0), 10 ** 9, 1) == state
+    # A placement: x, y, yaw, v and the yaw rate at once; the pitch is kept.
+    state, sample = engine.sample(engine.request_placement(
+        state, 0, Placement(1.0, -2.0, 0.5 + 2 * math.pi, 0.25, -0.5)))
+    placed = state.robots[0].sim.state
+    assert sample.reset == (True,) and not sample.restarted
+    assert engine.placement(state, 0) == Placement(1.0, -2.0, pytest.approx(0.5), 0.25, -0.5)
+    assert (placed.pitch, placed.pitch_rate, placed.x) == (moved.pitch, moved.pitch_rate,
+                                                           moved.x)
+    assert sample.wheels[0].truth.position == (1.0, -2.0)

@@ -346,10 +346,6 @@ class Engine:
         requested = state.steps_requested + 1
         return state._replace(steps_requested=requested), requested
 
-    def cancel_steps(self, state: EngineState) -> EngineState:
-        """Forget the steps asked for and not begun (the one under way is finished)."""
-        return state._replace(steps_requested=state.steps_done + (1 if state.stepping else 0))
-
     def begin_period(self, state: EngineState) -> EngineState:
         """At a publish period: count the step just done, grant the next one asked for."""
         done = state.steps_done + (1 if state.stepping else 0)
