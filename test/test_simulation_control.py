@@ -228,19 +228,21 @@ def test_pause_stops_time_step_advances_one_period_and_resume_balances(ros):
 @pytest.mark.parametrize('attempt', range(2))
 def test_a_tilted_start_under_load_waits_for_the_controller(ros, attempt):
     # Another process keeps one of the two cores busy, as RViz or a recorder would.
+    # The simulator first: it holds the tilted initial state at t = 0 until a controller
+    # answers, so the probe matches its publishers before anything moves (a probe that
+    # matched late under load would miss the start), then the controller starts, loaded.
     load = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
     try:
         pair = Pair(ros, start=False)
-        pair.ctl = ros.start('controller')
-        assert pair.probe.wait_for_node('twbmr_controller'), pair.logs()
         pair.sim = ros.start('simulator', params=dict(LOCKSTEP, **{'initial_state.pitch': 0.05}))
+        assert pair.probe.wait_for_publishers(), pair.logs()
+        pair.ctl = ros.start('controller')
         assert pair.wait_until(6.0), pair.logs()
     finally:
         load.kill()
         load.wait()
-    # (on a busy machine the probe may match the simulator's publishers a little late: the
-    # window is long enough that a robot that fell lies on the ground in what it received)
     rows = pair.window(0, 6.0)
+    assert rows and rows[0][0] == 0, pair.logs()        # the start itself was seen
     assert len(rows) > 200 and max(abs(pitch_of(imu)) for _, _, imu in rows) < 0.1, \
         (len(rows), pair.logs())
     assert 'answered the first sample' in pair.sim.output(), pair.logs()
