@@ -375,6 +375,7 @@ def test_steps_are_exact_in_lockstep_and_the_action_reports_and_cancels(ros):
     assert max(abs(pitch_of(m)) for s, m in si.imu.items() if s <= 2_000_000_000) < 0.05
     assert 'went backwards' in ctl.output() or 'starting afresh' in ctl.output()
     assert 'lockstep: no wheel_torques' not in sim.output()
+    client.destroy()
     assert sim.stop() == 0 and 'Traceback' not in sim.output() + ctl.output()
 
 
@@ -507,3 +508,33 @@ def test_without_simulation_interfaces_the_simulator_runs_on(ros):
     client = probe.node.create_client(Trigger, '/twbmr_simulator/reset')
     assert probe.call(client, Trigger.Request()).success
     assert sim.stop() == 0 and 'Traceback' not in sim.output()
+
+
+@pytest.mark.parametrize('signal_name', ['SIGINT', 'SIGTERM'])
+def test_a_signal_ends_the_simulator_cleanly_while_a_goal_and_a_call_wait_for_steps(
+        ros, signal_name):
+    _share()
+    import signal
+    from rclpy.action import ActionClient
+    from sensor_msgs.msg import JointState
+    sim = ros.start('simulator', params={'lockstep': True, 'start_paused': True,
+                                         'startup_timeout': 0.0})
+    si = Standard(ros, sim)
+    # A controller that never answers: in lockstep the steps wait for it.
+    silent = si.probe.node.create_publisher(JointState, 'wheel_torques', DEEP)
+    assert si.probe.wait_for_subscriber(silent), sim.output()
+    client = ActionClient(si.probe.node, si.action.SimulateSteps,
+                          '/twbmr_simulator/simulate_steps')
+    assert client.wait_for_server(timeout_sec=30.0), sim.output()
+    sent = client.send_goal_async(si.action.SimulateSteps.Goal(steps=10))
+    assert si.probe.spin_until(sent.done, 30.0) and sent.result().accepted
+    stepper = si.probe.node.create_client(si.srv.StepSimulation,
+                                          '/twbmr_simulator/step_simulation')
+    assert stepper.wait_for_service(timeout_sec=30.0)
+    stepper.call_async(si.srv.StepSimulation.Request(steps=3))
+    # The other services are served meanwhile (the waits block none of them).
+    assert si.state() == si.msg.SimulationState.STATE_PAUSED
+    si.probe.spin_for(0.2)
+    assert sim.stop(getattr(signal, signal_name)) == 0, sim.output()
+    client.destroy()
+    assert 'Traceback' not in sim.output() and '[ERROR]' not in sim.output(), sim.output()

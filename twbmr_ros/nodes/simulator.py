@@ -372,6 +372,10 @@ class SimulatorNode(Node):
             self.get_logger().info(f'simulation {change.message}')
         return change
 
+    def stopping(self):
+        """Whether the node is being stopped (a signal, a quit, or `stop`)."""
+        return self._stop.is_set() or STOPPING.is_set() or not self.context.ok()
+
     def finished(self):
         """Whether the node is done: a quit was asked for `QUIT_GRACE` ago."""
         return self._quit_at is not None and time.monotonic() - self._quit_at >= QUIT_GRACE
@@ -392,6 +396,8 @@ class SimulatorNode(Node):
                 if cancelled is not None and cancelled():
                     return StepOutcome('cancelled', done, f'cancelled after {done} steps')
                 with self._requests:
+                    if self._stop.is_set() and self._quit_at is None:
+                        return StepOutcome('failed', done, 'the simulator is stopping')
                     if not self._pause_request or self._quit_at is not None:
                         kind = 'running' if done == 0 and self._quit_at is None else 'failed'
                         return StepOutcome(kind, done, (
@@ -440,6 +446,8 @@ class SimulatorNode(Node):
         """Count a reset or placement asked for (lock held); wait for it if ``wait``."""
         self._edits_asked += 1
         mine = self._edits_asked
+        if self._stop.is_set():
+            return False                # the physics has stopped: nothing will do it
         self._hot.wake()
         if not wait:
             return True

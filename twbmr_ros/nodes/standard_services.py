@@ -109,6 +109,19 @@ class StandardServices:
         outcome = self.node.run_steps(step_count(request.steps))
         return set_result(response, *self._step_result(outcome))
 
+    def _settle(self, goal_handle, how):
+        """
+        End a goal (``how``: 'succeed', 'abort', 'canceled'); quietly if the node is stopping.
+
+        A SIGINT/SIGTERM shuts the context down before the goal's wait for its step ends: its
+        status can no longer be published, and that is part of the stop, not an error.
+        """
+        try:
+            getattr(goal_handle, how)()
+        except Exception as err:    # noqa: B902 - RCLError once the context is gone
+            if not self.node.stopping():
+                self.node.get_logger().error(f'simulate_steps: {how}: {err!r}')
+
     def _simulate_steps(self, goal_handle):
         action = self.types.action.SimulateSteps
         result = action.Result()
@@ -116,12 +129,16 @@ class StandardServices:
             steps = step_count(goal_handle.request.steps)
         except MessageError as err:
             result.result = result_msg(self.types, self.codes.failed, str(err))
-            goal_handle.abort()
+            self._settle(goal_handle, 'abort')
             return result
 
         def feedback(done):
-            goal_handle.publish_feedback(action.Feedback(completed_steps=done,
-                                                         remaining_steps=steps - done))
+            try:
+                goal_handle.publish_feedback(action.Feedback(completed_steps=done,
+                                                             remaining_steps=steps - done))
+            except Exception:   # noqa: B902 - the context is gone: the stop ends the goal
+                if not self.node.stopping():
+                    raise
 
         try:
             outcome = self.node.run_steps(steps, feedback,
@@ -131,15 +148,11 @@ class StandardServices:
             outcome = None
         if outcome is None:
             result.result = result_msg(self.types, self.codes.failed, 'simulate_steps failed')
-            goal_handle.abort()
+            self._settle(goal_handle, 'abort')
             return result
         result.result = result_msg(self.types, *self._step_result(outcome))
-        if outcome.kind == 'cancelled':
-            goal_handle.canceled()
-        elif outcome.kind == 'ok':
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
+        self._settle(goal_handle, {'cancelled': 'canceled', 'ok': 'succeed'}.get(
+            outcome.kind, 'abort'))
         return result
 
     def _reset(self, request, response):
