@@ -359,6 +359,11 @@ class SimulatorNode(Node):
             if change.quits:
                 self._quit_at = time.monotonic()
                 self._stop.set()
+                # The answer goes out meanwhile; then the context's shutdown ends the spin
+                # (as a signal does), and run_node stops the node and exits with 0.
+                quit_timer = threading.Timer(QUIT_GRACE, self.context.try_shutdown)
+                quit_timer.daemon = True
+                quit_timer.start()
             self._stopped = target == STOPPED
             self._requests.notify_all()
         self._hot.wake()
@@ -375,10 +380,6 @@ class SimulatorNode(Node):
     def stopping(self):
         """Whether the node is being stopped (a signal, a quit, or `stop`)."""
         return self._stop.is_set() or STOPPING.is_set() or not self.context.ok()
-
-    def finished(self):
-        """Whether the node is done: a quit was asked for `QUIT_GRACE` ago."""
-        return self._quit_at is not None and time.monotonic() - self._quit_at >= QUIT_GRACE
 
     def run_steps(self, count, on_step=None, cancelled=None):
         """
@@ -847,7 +848,7 @@ class SimulatorNode(Node):
 
 def main(args=None):
     """Run the simulator node until SIGINT/SIGTERM or a quit request; return the exit status."""
-    return run_node(SimulatorNode, NODE_NAME, args, until=lambda node: node.finished())
+    return run_node(SimulatorNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':
