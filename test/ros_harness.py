@@ -175,6 +175,20 @@ class RosProcess:
             pass
 
 
+def hide_package(package: str) -> str:
+    """
+    Return a PYTHONPATH that hides ``package``: it comes first and its import fails.
+
+    For starting an executable as on a machine where that package is not installed.
+    """
+    blocker = tempfile.mkdtemp(prefix=f'twbmr-no-{package}-')
+    os.makedirs(os.path.join(blocker, package))
+    with open(os.path.join(blocker, package, '__init__.py'), 'w') as handle:
+        handle.write(f"raise ImportError('{package} hidden by the test')\n")
+    previous = os.environ.get('PYTHONPATH', '')
+    return blocker + (os.pathsep + previous if previous else '')
+
+
 class Probe:
     """
     A test-side rclpy node in its own context and domain.

@@ -31,12 +31,11 @@ nothing depends on the load.
 import json
 import math
 import os
-import tempfile
 
 from helpers import pitch_of, stamp_ns
 from nav_msgs.msg import Odometry
 import pytest
-from ros_harness import DEEP, LOCKSTEP_PACE
+from ros_harness import DEEP, hide_package, LOCKSTEP_PACE
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
@@ -483,12 +482,8 @@ def test_entities_their_states_round_trip_and_the_reset_scopes(ros):
 
 
 def test_without_simulation_interfaces_the_simulator_runs_on(ros):
-    blocker = tempfile.mkdtemp(prefix='twbmr-no-simulation-interfaces-')
-    os.makedirs(os.path.join(blocker, 'simulation_interfaces'))
-    with open(os.path.join(blocker, 'simulation_interfaces', '__init__.py'), 'w') as handle:
-        handle.write("raise ImportError('simulation_interfaces hidden by the test')\n")
     previous = os.environ.get('PYTHONPATH', '')
-    os.environ['PYTHONPATH'] = blocker + (os.pathsep + previous if previous else '')
+    os.environ['PYTHONPATH'] = hide_package('simulation_interfaces')
     try:
         sim = ros.start('simulator', params={'startup_timeout': 0.0})
     finally:

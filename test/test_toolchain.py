@@ -22,7 +22,6 @@ orientation; several robots share one simulator, one simulation time and one /cl
 
 import math
 import os
-import tempfile
 
 from geometry_msgs.msg import Twist
 from helpers import pitch_of, quaternion_matrix, stamp_ns
@@ -30,8 +29,8 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, in_process_run, LOCKSTEP_PACE,
-                         odom_values, RELIABLE)
+from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, hide_package, in_process_run,
+                         LOCKSTEP_PACE, odom_values, RELIABLE)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
@@ -295,12 +294,8 @@ def test_a_second_simulator_does_not_publish_clock(ros):
 
 
 def test_without_tf2_msgs_the_simulator_runs_without_tf(ros):
-    blocker = tempfile.mkdtemp(prefix='twbmr-no-tf2-')
-    os.makedirs(os.path.join(blocker, 'tf2_msgs'))
-    with open(os.path.join(blocker, 'tf2_msgs', '__init__.py'), 'w') as handle:
-        handle.write("raise ImportError('tf2_msgs hidden by the test')\n")
     previous = os.environ.get('PYTHONPATH', '')
-    os.environ['PYTHONPATH'] = blocker + (os.pathsep + previous if previous else '')
+    os.environ['PYTHONPATH'] = hide_package('tf2_msgs')
     try:
         sim = ros.start('simulator', params={'startup_timeout': 0.0})
     finally:
