@@ -20,6 +20,12 @@ import os
 import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# The test process's own participants (the probes) on UDP only, not Fast DDS's shared memory:
+# deleting a participant whose shared-memory ports were shared with processes the test had
+# killed crashed pytest now and then (SIGSEGV in SharedMemTransport::CloseInputChannel, in an
+# interprocess mutex, from rcl_node_fini).  The nodes keep the default transports
+# (`ros_harness.ros_env` takes this out of their environment).
+os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
 
 
 @pytest.fixture

@@ -98,6 +98,7 @@ def ros_env(domain_id: int) -> dict:
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_STATIC_PEERS', None)
+    env.pop('FASTDDS_BUILTIN_TRANSPORTS', None)     # the nodes: default transports
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
     return env
