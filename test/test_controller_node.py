@@ -105,8 +105,8 @@ class Loop:
     without a stamp goes stale once cmd_vel_timeout has passed on both clocks: the wall
     clock's share is a stall of the probe, which a busy machine may cause.  So a faster run
     keeps the command in force while it is tracked (`HOLD_COMMAND`, which a test may set
-    back to check the timeout: ``hold``), and a run of stamped commands, which age on
-    simulation time only, runs at real time (``pace`` 1, ``hold`` False).
+    back to check the timeout: ``hold``); stamped commands age on simulation time only, and
+    a test sends them ahead of their time (``stamped``).
     """
 
     def __init__(self, ros, controller_params=None, simulator_params=None, stamped=False,
@@ -132,7 +132,7 @@ class Loop:
             # /clock.  (The newest odom this probe has taken may lag behind under load.)
             node.set_parameters([Parameter('use_sim_time', value=True)])
         self.cmd_pub = node.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel',
-                                             RELIABLE)
+                                             DEEP if stamped else RELIABLE)
         self.enable_client = node.create_client(SetBool, f'/{CONTROLLER}/enable')
         self.last_command = None     # simulation time of the last cmd_vel sent
         assert self.probe.wait_for_subscriber(self.cmd_pub, 30.0), self.logs()
@@ -364,18 +364,20 @@ def test_drives_at_2_m_per_s_within_the_default_torque_limit(ros):
 
 
 def test_tracks_twist_stamped_and_refuses_stamps_from_another_clock(ros):
-    # At real time: a stamped command ages on simulation time only, so a faster pace would
-    # shorten the probe stall that makes it stale.
-    loop = Loop(ros, controller_params={'cmd_vel_stamped': True}, stamped=True, pace=1.0,
-                hold=False)
+    loop = Loop(ros, controller_params={'cmd_vel_stamped': True}, stamped=True, hold=False)
     wall_stamp = Time(nanoseconds=time.time_ns()).to_msg()   # wall time, not sim time
     t0 = loop.now()
     loop.run(0.5, lambda t: (0.3, 0.0, wall_stamp))
     assert 'ignored a cmd_vel: its stamp' in loop.ctl.output(), loop.logs()
     assert max(abs(r[1]) for r in loop.twists(t0)) < 0.01
-    loop.run(5.0, lambda t: (0.3, -0.4))
-    t_end = loop.last_command
-    v, w, v_err, w_err = loop.tracking(t_end, 0.3, -0.4)
+    # Stamped on simulation time and sent ahead, as drive --stamped --lookahead sends a
+    # script: each acts at its stamp, however late the probe is on a busy machine.
+    start, grid = loop.now() + 0.1, 0.05       # s of simulation time: drive's 20 Hz grid
+    for k in range(101):
+        loop.publish(0.3, -0.4, Time(nanoseconds=int(round((start + k * grid) * 1e9))).to_msg())
+    loop.last_command = start + 100 * grid
+    loop.run(loop.last_command - loop.now())
+    v, w, v_err, w_err = loop.tracking(loop.last_command, 0.3, -0.4)
     pitch = loop.worst_pitch(t0)
     report('TwistStamped (0.3, -0.4)', v=v, w=w, v_err_pct=100 * v_err,
            w_err_pct=100 * w_err, worst_pitch=pitch)

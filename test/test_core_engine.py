@@ -27,7 +27,10 @@ import math
 import pytest
 
 from twbmr_ros.apps.parameter_files import node_configs
-from twbmr_ros.core.loops.closed_loop import run_nodes
+from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT, poll,
+                                               receive_imu, receive_odometry, receive_wheels)
+from twbmr_ros.core.control.samples import ImuSample, OdometrySample
+from twbmr_ros.core.loops.closed_loop import received, run_nodes
 from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
 from twbmr_ros.core.physics.model import State
 
@@ -136,6 +139,55 @@ def test_two_robots_run_each_as_it_runs_alone_noise_included():
     assert pair.robots[1].sim != pair.robots[0].sim           # a noise stream of its own
     assert abs(pair.robots[1].sim.state.pitch) < 0.1 and \
         pair.robots[1].sim.state.velocity == pytest.approx(0.3, abs=0.05)
+
+
+def test_a_sample_published_again_gets_the_same_answer_and_changes_nothing():
+    # A lockstep simulator publishes a sample again while its answer is not there (a busy
+    # machine): the controller answers it as before, and its state (the estimator's above
+    # all) is as it was.
+    engine, configs = lockstep(('realistic.yaml',))
+    config = configs[0]
+    seen = []
+    state, controllers = run_nodes(engine, configs, 600, drive(0.3, 0.0, 2.0),
+                                   observe=seen.append)
+    odometry, wheels, imu = received(engine, seen[-1].sample, 0)
+    again = controllers[0]
+    for receive, message in ((receive_wheels, wheels), (receive_imu, imu)):
+        again, output = receive(config, again, message)
+    again, more = poll(config, again, waited=True)
+    assert output.answers + more.answers == seen[-1].answers[0]
+    assert again.estimator is not None and again.estimator == controllers[0].estimator
+    # And the run goes on bit for bit as without the repeat (from a run of its own: the
+    # state holds the sensors' random streams, which a run draws from).
+    after, plain = [], []
+    run_nodes(engine, configs, 600, state=state, controllers=(again,), observe=after.append)
+    state, controllers = run_nodes(engine, configs, 600, drive(0.3, 0.0, 2.0))
+    run_nodes(engine, configs, 600, state=state, controllers=controllers,
+              observe=plain.append)
+    assert [r.answers for r in after] == [r.answers for r in plain]
+
+
+def test_an_imu_sample_before_the_odometry_period_is_known_waits_for_its_repeat():
+    # An imu faster than odom, at start-up (one odom stamp seen: its period unknown): the
+    # sample between two odom samples waits on the wall clock, and a lockstep simulator's
+    # resend of it ends the wait at once, whatever the wall clock says.
+    _, (config,) = lockstep()
+    state = initial_controller(config)
+    level = ImuSample(0, 'imu_link', (0.0, 0.0, 0.0, 1.0), True, (0.0, 0.0, 0.0),
+                      (0.0, 0.0, 9.81))
+    state, _ = receive_odometry(config, state, OdometrySample(0, (0.0, 0.0), 0.0, 0.0))
+    state, first = receive_imu(config, state, level, wall=10.0)
+    assert [stamp for stamp, _ in first.answers] == [0]
+    between = level._replace(stamp_ns=2_500_000)
+    state, output = receive_imu(config, state, between, wall=10.001)
+    assert output.answers == ()
+    assert poll(config, state, wall=10.002)[1].answers == ()    # still waiting
+    later, output = receive_imu(config, state, between, wall=10.003)
+    assert [stamp for stamp, _ in output.answers] == [2_500_000]
+    assert later.pending_imu is None
+    # Without the repeat, the wait ends on the wall clock, with the same answer.
+    _, timed_out = poll(config, state, wall=10.001 + PAIRING_WAIT)
+    assert timed_out.answers == output.answers
 
 
 def test_the_first_sample_waits_for_every_robot():

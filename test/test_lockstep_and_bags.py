@@ -64,7 +64,9 @@ def test_lockstep_runs_are_bit_identical(ros):
     first = {stamp: odom_values(m) for stamp, m in received.items()}
     assert min(first) == 0, 'the first sample was missed'
     second = in_process_run(5_500_000_000)
-    assert len(first) == len(second) == 1101, (len(first), len(second))
+    # (the probe is an observer that lockstep does not wait for: one starved of the CPU for
+    # longer than the simulator's history of 2.5 s of wall time loses samples)
+    assert len(second) == 1101 and len(first) > 0.95 * len(second), (len(first), len(second))
     differences = [t for t in sorted(first) if first[t] != second[t]]
     assert not differences, f'{len(differences)} of {len(first)} samples differ, first at ' \
         f't = {differences[0] * 1e-9:.3f} s: {first[differences[0]]} vs {second[differences[0]]}'
@@ -132,9 +134,14 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
             received[connection.topic].append(bag_time)
     for topic, rate in (('/odom', 200.0), ('/imu', 200.0), ('/joint_states', 200.0),
                         ('/wheel_torques', 200.0), ('/clock', 200.0)):
-        series = stamps[topic]
-        assert len(series) > 10, (topic, record.output()[:600])
-        assert all(b > a for a, b in zip(series, series[1:])), f'{topic} stamps not increasing'
+        # (a lockstep simulator publishes a sample again while its answer is late, 0.25 s of
+        # wall time on a busy machine, and the controller answers it again: a repeat is the
+        # stamp before it again)
+        published = stamps[topic]
+        assert len(published) > 10, (topic, record.output()[:600])
+        assert all(b >= a for a, b in zip(published, published[1:])), \
+            f'{topic} stamps not increasing'
+        series = sorted(set(published))
         span = (series[-1] - series[0]) * 1e-9
         assert span > 2.5, (topic, span)
         # The controller answers the newest sample and lets a backlog go when it is stalled

@@ -39,8 +39,11 @@ from .samples import ImuSample, OdometrySample, WheelRatesSample
 from .supervisor import (add_command, ControllerNodeConfig, enable, initial_state, mark_stale,
                          note_reset, restarts, supervise, SupervisorState)
 
-PAIRING_WAIT = 0.02
-"""s of wall time an imu sample waits for a companion whose period is not known yet."""
+PAIRING_WAIT = 0.5
+"""s of wall time an imu sample waits for a companion whose period is not known yet (at
+start-up: until two of its stamps came).  In real time the next imu sample ends the wait
+sooner; in lockstep the simulator's resend of the same sample does (after 0.25 s of wall
+time), so that however loaded the machine is, the answer does not depend on the wait."""
 SCHEDULE_HORIZON = 60.0
 """s: a stamped cmd_vel may be sent this far ahead of its time."""
 ZERO = (0.0, 0.0)
@@ -160,7 +163,8 @@ def receive_imu(config: ControllerNodeConfig, state: ControllerNodeState, imu: I
 
     A sample still waiting for its companion is answered first, with the newest one (its
     own never came).  ``wall`` (s) starts the wait for a companion of unknown period
-    (`PAIRING_WAIT`); without a wall clock, `poll` with ``waited`` ends it.
+    (`PAIRING_WAIT`); without a wall clock, `poll` with ``waited`` ends it, and so does the
+    same sample received again.
     """
     output = NOTHING
     pending = state.pending_imu
@@ -168,7 +172,11 @@ def receive_imu(config: ControllerNodeConfig, state: ControllerNodeState, imu: I
         state, output = _answer(config, state, pending, wall)
     if pending is None or pending.stamp_ns != imu.stamp_ns:
         state = state._replace(pending_until=None if wall is None else wall + PAIRING_WAIT)
-    state, more = _try_answer(config, state._replace(pending_imu=imu), wall=wall)
+    # The waiting sample published again: a lockstep simulator waits for its answer, so
+    # every companion of it has been published: the wait is over.
+    repeated = pending is not None and pending.stamp_ns == imu.stamp_ns
+    state, more = _try_answer(config, state._replace(pending_imu=imu), waited=repeated,
+                              wall=wall)
     return state, _merge(output, more)
 
 
