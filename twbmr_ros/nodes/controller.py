@@ -108,7 +108,8 @@ class ControllerNode(Node):
                         (Imu, 'imu', self._on_imu, RELIABLE)]
         self._subscriptions_hot = [self._subscribe(*topic) for topic in self._topics]
         self._waited = (0, 1, 2, 4)         # all but odom, which comes with its imu
-        self._subscribe_joint_states()
+        if self._state.wants_wheels:
+            self._subscribe_joint_states()
         self.create_service(SetBool, '~/enable', self._on_enable)
         # Wall-clock timers: they must keep running when /clock stops (module docstring).
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -125,18 +126,16 @@ class ControllerNode(Node):
 
     def _subscribe_joint_states(self):
         """
-        Take joint_states too (the encoders the estimator needs), from the next wake.
+        Take joint_states too (the encoders the estimator needs).
 
         It is read before the imu at each wake (it is published before it), so it goes in
-        before the imu's subscription, which stays last.
+        before the imu's subscription, which stays last.  Called before the wait set over
+        the subscriptions is made (at start-up, or by the hot thread as it makes it again).
         """
-        if not self._state.wants_wheels or len(self._topics) > 5:
-            return
         topic = (JointState, 'joint_states', self._on_joint_states, RELIABLE)
         self._topics.insert(4, topic)
         self._subscriptions_hot.insert(4, self._subscribe(*topic))
         self._waited = (0, 1, 2, 5)         # joint_states, like odom, comes with its imu
-        self._rebuild = True
 
     def _hot_wait(self):
         """Return the wait set over the hot subscriptions, polling rclpy's /clock one."""
@@ -195,8 +194,6 @@ class ControllerNode(Node):
                              total_answer + time.perf_counter() - started)
         for level, key, text in output.logs:
             self._log(level, key, text)
-        if self._state.wants_wheels:
-            self._subscribe_joint_states()
 
     def _now_ns(self):
         return core.node_time(self._state, self.get_clock().now().nanoseconds)
@@ -213,8 +210,12 @@ class ControllerNode(Node):
     def _run(self):
         try:
             while not self._stop.is_set():
-                if self._rebuild:
+                if self._rebuild or (self._state.wants_wheels and len(self._topics) == 5):
+                    # (the topics and the wait set over them change together, between wakes:
+                    # the messages of each slot are the types its handler decodes)
                     self._rebuild = False
+                    if self._state.wants_wheels and len(self._topics) == 5:
+                        self._subscribe_joint_states()
                     self._hot.close()
                     self._hot = self._hot_wait()
                 until = self._state.pending_until
