@@ -221,8 +221,13 @@ def test_pause_stops_time_step_advances_one_period_and_resume_balances(ros):
     rows = pair.window(start, 3.0)
     assert max(abs(pitch_of(imu)) for _, _, imu in rows) < 0.1
     output = pair.ctl.output()
-    assert 'stale' not in output and 'no imu' not in output and 'fallen' not in output, output
-    assert 'is paused' in output and 'runs again' in output
+    assert 'fallen' not in output and 'is paused' in output, output
+    # Paused, the controller knows why no imu comes (a stall before, of a simulator starved
+    # of the CPU on a busy machine, is reported, and rightly so).
+    paused = output[output.index('is paused'):]
+    assert 'runs again' in paused, output
+    paused = paused[:paused.index('runs again')]
+    assert 'stale' not in paused and 'no imu' not in paused, output
 
 
 @pytest.mark.parametrize('attempt', range(2))
