@@ -228,3 +228,101 @@ def test_a_time_reset_and_a_placement():
     assert (placed.pitch, placed.pitch_rate, placed.x) == (moved.pitch, moved.pitch_rate,
                                                            moved.x)
     assert sample.wheels[0].truth.position == (1.0, -2.0)
+
+
+def test_an_entity_s_acceleration_is_the_rate_of_change_of_its_twist():
+    # The model's accelerations (eqs. 25-27) against a central difference of the integrated
+    # velocity in odom over two physics steps of the same torques, turned into base_link's
+    # axes: the forward, the centripetal (v psi') and the yaw acceleration.
+    engine, _ = node_configs((), simulator={
+        'initial_state.pitch': 0.05, 'initial_state.velocity': 0.4, 'initial_state.yaw': 0.3,
+        'initial_state.yaw_rate': 0.8})
+    state = engine.take_torques(engine.start(), 0, (0.3, -0.2), 0, 0)
+    states = [state]
+    for _ in range(21):
+        states.append(engine.integrate(states[-1]))
+    dt = engine.config.physics_period
+    before, now, after = (s.robots[0].sim.state for s in states[19:22])
+
+    def velocity(s):
+        return (s.velocity * math.cos(s.yaw), s.velocity * math.sin(s.yaw))
+
+    rate = [(b - a) / (2.0 * dt) for a, b in zip(velocity(before), velocity(after))]
+    c, s = math.cos(now.yaw), math.sin(now.yaw)
+    acceleration = engine.acceleration(states[20], 0)
+    assert acceleration.forward == pytest.approx(c * rate[0] + s * rate[1], abs=1e-5)
+    assert acceleration.lateral == pytest.approx(-s * rate[0] + c * rate[1], abs=1e-5)
+    assert acceleration.yaw == pytest.approx((after.yaw_rate - before.yaw_rate) / (2.0 * dt),
+                                             abs=1e-5)
+    assert abs(acceleration.forward) > 0.05 and abs(acceleration.yaw) > 0.05
+    assert acceleration.lateral == pytest.approx(0.32, abs=0.01)     # v psi', turning
+    # A body lying on the ground is at rest.
+    down = states[20]._replace(robots=(states[20].robots[0]._replace(
+        sim=states[20].robots[0].sim._replace(fallen=True)),))
+    assert tuple(engine.acceleration(down, 0)) == (0.0, 0.0, 0.0)
+
+
+def test_the_control_s_requests_are_numbered_handed_over_and_counted_done():
+    from twbmr_ros.core.engine import (ask_placement, ask_reset, ask_step, change_state,
+                                       edits_waiting, PAUSED, Placement, PLACED, PLAYING,
+                                       QUITTING, Requests, RESET, RESTARTED, simulation_state,
+                                       step_refusal, STOPPED, unanswered_note)
+    engine, _ = lockstep(**{'initial_state.pitch': 0.05})
+    state, _ = engine.sample(engine.start())
+    asked = Requests(paused=False)
+    assert simulation_state(asked) == PLAYING
+    assert step_refusal(asked, 0).kind == 'running' and 'pause it first' in \
+        step_refusal(asked, 0).message
+
+    def period(state, asked):
+        """What the physics thread does at a publish period, then one period on."""
+        state, asked = engine.hand(state, asked)
+        state = engine.begin_period(state)
+        if not engine.held(state):
+            state = engine.integrate(state, engine.steps_per_publish)
+        state, sample = engine.sample(state)
+        return state, asked, sample
+
+    state, asked, _ = period(state, asked)
+    assert state.step == engine.steps_per_publish
+    # Stopped: paused, and the reset asked for gets a ticket, done at the next period.
+    asked, change = change_state(asked, STOPPED, state.steps_done)
+    assert change.reset and simulation_state(asked) == STOPPED
+    asked = ask_reset(asked, range(1), time=True)
+    assert asked.edits == 1 and edits_waiting(state, asked)
+    state, asked, sample = period(state, asked)
+    assert sample.causes == (RESET,) and sample.restarted and state.step == 0
+    assert state.edits_done == state.edits_handed == 1 and not edits_waiting(state, asked)
+    # Held: the period does not move, and again.
+    state, asked, sample = period(state, asked)
+    assert state.step == 0 and sample.causes == ('',)
+    # Two steps, numbered; a step leaves stopped for paused.
+    assert step_refusal(asked, 0) is None
+    asked, first = ask_step(asked)
+    asked, second = ask_step(asked)
+    assert (first, second) == (1, 2) and simulation_state(asked) == PAUSED
+    for _ in range(4):
+        state, asked, _ = period(state, asked)
+    state = engine.begin_period(state)
+    assert state.steps_done == 2 and state.step == 2 * engine.steps_per_publish
+    # A placement: its ticket, done at the next period; a time reset alone restarts.
+    asked = ask_placement(asked, 0, Placement(1.0, 2.0, 0.0, 0.0, 0.0))
+    state, asked, sample = period(state, asked)
+    assert sample.causes == (PLACED,) and state.edits_done == 2
+    state, asked, sample = period(state, ask_reset(asked, (), time=True))
+    assert sample.causes == (RESTARTED,) and state.edits_done == 3
+    # A step asked for and not done is forgotten on playing; pausing from stopped is
+    # incorrect; a run ends when the pause does or the simulator quits.
+    asked, _ = ask_step(asked)
+    asked, change = change_state(asked, PLAYING, state.steps_done)
+    assert asked.steps == state.steps_done == 2 and not asked.paused
+    assert step_refusal(asked, 3).kind == 'failed' and 'after 3 steps' in \
+        step_refusal(asked, 3).message
+    asked, _ = change_state(asked, STOPPED, 2)
+    assert change_state(asked, PAUSED, 2)[1].outcome == 'incorrect'
+    asked, change = change_state(asked, QUITTING, 2)
+    assert change.quits and simulation_state(asked) == QUITTING
+    assert step_refusal(asked, 0).kind == 'failed'
+    # Lockstep samples gone on from without an answer are counted, and said.
+    assert engine.go_on(engine.go_on(state)).unanswered == 2
+    assert unanswered_note(0, 0.1) == '' and '2 samples' in unanswered_note(2, 0.1)

@@ -378,6 +378,65 @@ def test_steps_are_exact_in_lockstep_and_the_action_reports_and_cancels(ros):
     assert sim.stop() == 0 and 'Traceback' not in sim.output() + ctl.output()
 
 
+def test_lockstep_steps_whose_controller_never_answers_go_on_at_the_timeout(ros):
+    # The lockstep timeout rule holds for steps too: each sample not answered within
+    # lockstep_timeout is gone on from with the last command, so the steps end, are all
+    # counted (the time advances exactly), and their result says so.  The node answers
+    # meanwhile and afterwards.
+    _share()
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.action import ActionClient
+    from sensor_msgs.msg import JointState
+    sim = ros.start('simulator', params={'lockstep': True, 'lockstep_timeout': 0.1,
+                                         'start_paused': True, 'startup_timeout': 0.0})
+    si = Standard(ros, sim)
+    Result = si.msg.Result
+    diagnostics = []
+    si.probe.subscribe(DiagnosticArray, '/diagnostics', diagnostics.append, DEEP)
+    silent = si.probe.node.create_publisher(JointState, 'wheel_torques', DEEP)
+
+    def simulator_says(key):
+        return [v.value for d in diagnostics for status in d.status for v in status.values
+                if v.key == key]
+
+    # (the simulator sees the silent controller: it waits for it)
+    assert si.probe.spin_until(lambda: 'true' in simulator_says('controller'), 30.0), \
+        sim.output()
+    start = si.time_ns('robot') // PERIOD_NS
+    stepped = si.step(3)
+    assert stepped.result == Result.RESULT_OK, stepped
+    assert '3 samples were not answered within lockstep_timeout 0.1 s' in \
+        stepped.error_message and 'no longer reproducible' in stepped.error_message
+    assert si.time_ns('robot') == (start + 3) * PERIOD_NS
+    si.wait_for_stamp((start + 3) * PERIOD_NS)
+    # The action: feedback after each step, the result says it too; the node answers the
+    # other services meanwhile.
+    client = ActionClient(si.probe.node, si.action.SimulateSteps,
+                          '/twbmr_simulator/simulate_steps')
+    assert client.wait_for_server(timeout_sec=30.0), sim.output()
+    feedback = []
+    sent = client.send_goal_async(si.action.SimulateSteps.Goal(steps=4), feedback_callback=(
+        lambda m: feedback.append(m.feedback.completed_steps)))
+    assert si.probe.spin_until(sent.done, 30.0) and sent.result().accepted
+    assert si.state() == si.msg.SimulationState.STATE_PAUSED
+    result = sent.result().get_result_async()
+    assert si.probe.spin_until(result.done, 60.0), sim.output()
+    from action_msgs.msg import GoalStatus
+    assert result.result().status == GoalStatus.STATUS_SUCCEEDED
+    done = result.result().result.result
+    assert done.result == Result.RESULT_OK and '4 samples were not answered' in \
+        done.error_message
+    assert si.probe.spin_until(lambda: feedback == [1, 2, 3, 4], 10.0), feedback
+    assert si.time_ns('robot') == (start + 7) * PERIOD_NS
+    # The std_srvs step says it too; the watchdog's count is in /diagnostics.
+    alias = si.call('step', Trigger.Request(), Trigger)
+    assert alias.success and '1 sample was not answered' in alias.message
+    assert si.probe.spin_until(lambda: any(int(v) >= 8 for v in simulator_says(
+        'lockstep_timeouts')), 30.0), simulator_says('lockstep_timeouts')
+    client.destroy()
+    assert sim.stop() == 0 and 'Traceback' not in sim.output()
+
+
 def test_entities_their_states_round_trip_and_the_reset_scopes(ros):
     _share()
     sim = ros.start('simulator', params={'robots': ['alpha', 'beta'], 'start_paused': True,
@@ -444,9 +503,32 @@ def test_entities_their_states_round_trip_and_the_reset_scopes(ros):
     assert si.call('get_entity_state', si.srv.GetEntityState.Request(
         entity='gamma')).result.result == Result.RESULT_NOT_FOUND
     assert pose_of(si.entity('alpha')) == got
-    # Three steps: the placed robot moves on from there.
-    assert si.step(3).result == Result.RESULT_OK
-    moved = si.entity('alpha')
+    # Three steps: the placed robot moves on from there.  Its acceleration (base_link's,
+    # relative to odom, in base_link's axes as the twist) is the central difference of its
+    # velocity in odom over the steps around it, turned into base_link's axes.
+    steps = []
+    for _ in range(3):
+        assert si.step(1).result == Result.RESULT_OK
+        steps.append(si.entity('alpha'))
+    moved = steps[-1]
+
+    def odom_velocity(state):
+        yaw = 2.0 * math.atan2(state.pose.orientation.z, state.pose.orientation.w)
+        return (state.twist.linear.x * math.cos(yaw), state.twist.linear.x * math.sin(yaw),
+                state.twist.angular.z)
+
+    rate = [(b - a) / (2 * PERIOD_NS * 1e-9)
+            for a, b in zip(odom_velocity(steps[0]), odom_velocity(steps[2]))]
+    middle = steps[1]
+    yaw = 2.0 * math.atan2(middle.pose.orientation.z, middle.pose.orientation.w)
+    c, s = math.cos(yaw), math.sin(yaw)
+    acceleration = middle.acceleration
+    assert abs(acceleration.linear.x - (c * rate[0] + s * rate[1])) < 1e-4, acceleration
+    assert abs(acceleration.linear.y - (-s * rate[0] + c * rate[1])) < 1e-4, acceleration
+    assert abs(acceleration.angular.z - rate[2]) < 1e-4, acceleration
+    assert abs(acceleration.linear.y) > 0.05 and abs(acceleration.linear.x) > 0.01
+    assert (acceleration.linear.z, acceleration.angular.x, acceleration.angular.y) == \
+        (0.0, 0.0, 0.0)
     assert stamp_ns(moved.header.stamp) == 3 * PERIOD_NS and moved.pose.position.x > 1.25
     # SCOPE_STATE: the robots back to their initial state, time runs on.
     assert si.call('reset_simulation', Reset(scope=Reset.SCOPE_STATE)).result.result == \

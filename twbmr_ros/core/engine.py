@@ -141,6 +141,41 @@ class Placement(NamedTuple):
     """Yaw rate (rad/s)."""
 
 
+class Acceleration(NamedTuple):
+    """
+    A robot's base_link acceleration relative to its odom frame, in base_link's axes.
+
+    The axes of the twist of an entity's state (the standard's convention): base_link moves
+    in the plane and turns about z, so its linear acceleration is ``(v', v psi', 0)`` (the
+    second term is the centripetal one of turning at speed) and its angular one
+    ``(0, 0, psi'')``.
+    """
+
+    forward: float
+    """Along base_link's x: the paper's x'' = v' (m/s^2)."""
+    lateral: float
+    """Along base_link's y: v psi', towards the centre of the turn (m/s^2)."""
+    yaw: float
+    """About z: psi'' (rad/s^2)."""
+
+
+def base_acceleration(dynamics: Dynamics, sim: SimulationState) -> Acceleration:
+    """
+    Return base_link's acceleration at ``sim``'s instant, from the model, eqs. (25)-(27).
+
+    The accelerations of the exact model at that state with the torques (motor plus
+    disturbance) of the physics step that ended there, as the accelerometer sees them
+    (`twbmr_ros.core.physics.simulation.sensor_reading`); a body lying on the ground is at
+    rest (zeros).
+    """
+    if sim.fallen:
+        return Acceleration(0.0, 0.0, 0.0)
+    state = sim.state
+    total = (sim.applied[0] + sim.disturbance[0], sim.applied[1] + sim.disturbance[1])
+    x_dd, _, psi_dd = dynamics.accelerations(state, total)
+    return Acceleration(float(x_dd), float(state.velocity * state.yaw_rate), float(psi_dd))
+
+
 class RobotState(NamedTuple):
     """One robot's part of an `EngineState`."""
 
@@ -184,6 +219,12 @@ class EngineState(NamedTuple):
     """Put the simulation time back to 0 at the next publish period."""
     placements: Tuple[Tuple[int, Placement], ...] = ()
     """``(index, Placement)`` to apply at the next publish period, in the order asked."""
+    edits_handed: int = 0
+    """The newest ticket (`Requests.edits`) of a reset or placement handed over (`hand`)."""
+    edits_done: int = 0
+    """The newest ticket of those done: every reset and placement up to it is done."""
+    unanswered: int = 0
+    """Lockstep samples the simulation went on from without every answer (`go_on`)."""
 
 
 class Sample(NamedTuple):
@@ -203,6 +244,135 @@ class Sample(NamedTuple):
     """Per robot: reset (its state, or the time) or placed at this sample."""
     restarted: bool = False
     """The simulation time went back to 0 at this sample (``step`` is 0)."""
+    causes: Tuple[str, ...] = ()
+    """Per robot why it was reset (`RESET`, `PLACED`, `RESTARTED`), or ''."""
+
+
+RESET, PLACED, RESTARTED = 'reset', 'placed', 'restarted'
+"""Why a robot started afresh at a sample: put back to its initial state, placed
+(`request_placement`), or the simulation time went back to 0 (`Sample.causes`)."""
+
+
+class Requests(NamedTuple):
+    """
+    What the simulation control asked for (services, on other threads), as pure values.
+
+    The control's functions (`change_state`, `ask_step`, `ask_reset`, `ask_placement`)
+    return new requests; the physics hands them to the engine at publish periods
+    (`Engine.hand`), which counts what it took and did in the `EngineState`: a step asked
+    for is numbered (``steps``) and done once ``EngineState.steps_done`` reaches its number,
+    a reset or placement gets a ticket (``edits``) and is done once
+    ``EngineState.edits_done`` reaches it.
+    """
+
+    paused: bool = False
+    """Paused (PAUSED or STOPPED) rather than playing."""
+    steps: int = 0
+    """Steps asked for since the start (the number of the newest)."""
+    resets: frozenset = frozenset()
+    """Robots to put back to their initial state, not yet handed over."""
+    time_reset: bool = False
+    """The simulation time to go back to 0, not yet handed over."""
+    placements: Tuple[Tuple[int, Placement], ...] = ()
+    """``(index, Placement)`` not yet handed over, in the order asked."""
+    edits: int = 0
+    """Resets and placements asked for since the start: the ticket of the newest."""
+    stopped: bool = False
+    """STOPPED: paused and reset, neither stepped nor placed since."""
+    quitting: bool = False
+    """QUITTING: the simulator ends."""
+
+
+def simulation_state(requests: Requests) -> str:
+    """Return the simulation's state: `PLAYING`, `PAUSED`, `STOPPED` or `QUITTING`."""
+    if requests.quitting:
+        return QUITTING
+    if requests.stopped:
+        return STOPPED
+    return PAUSED if requests.paused else PLAYING
+
+
+def change_state(requests: Requests, target: str, steps_done: int
+                 ) -> Tuple[Requests, Transition]:
+    """
+    Return the requests after asking for ``target`` (`transition`), and the change.
+
+    ``steps_done`` is `EngineState.steps_done`: playing forgets the steps asked for and not
+    done.  The reset a stop asks for (``Transition.reset``) is the caller's to ask
+    (`ask_reset`), so that it gets its ticket.
+    """
+    change = transition(simulation_state(requests), target)
+    if change.outcome != OK:
+        return requests, change
+    if change.paused is not None:
+        requests = requests._replace(paused=change.paused)
+        if not change.paused:
+            requests = requests._replace(steps=steps_done)
+    return requests._replace(quitting=requests.quitting or change.quits,
+                             stopped=target == STOPPED), change
+
+
+class StepOutcome(NamedTuple):
+    """What a run of steps did (`step_refusal`, `steps_outcome`)."""
+
+    kind: str
+    """'ok' (all done), 'running' (refused: playing), 'failed' or 'cancelled'."""
+    done: int
+    """Steps done."""
+    message: str
+    """What was done, or why not."""
+    unanswered: int = 0
+    """Lockstep samples in them the simulation went on from without every answer."""
+
+
+def step_refusal(requests: Requests, done: int) -> Optional[StepOutcome]:
+    """
+    Return why step ``done + 1`` of a run cannot be asked for, or None if it can.
+
+    Only a paused (or stopped) simulation steps: playing refuses a run ('running'); leaving
+    the pause or quitting in the middle of one ends it ('failed').
+    """
+    if requests.paused and not requests.quitting:
+        return None
+    if done == 0 and not requests.quitting:
+        return StepOutcome('running', 0, (
+            'the simulation is running: pause it first (~/pause true, or SetSimulationState '
+            'STATE_PAUSED); a step advances a paused simulation'))
+    return StepOutcome('failed', done, f'the simulation left the pause after {done} steps')
+
+
+def ask_step(requests: Requests) -> Tuple[Requests, int]:
+    """Ask for one more step (a stopped simulation is then paused); return its number."""
+    steps = requests.steps + 1
+    return requests._replace(steps=steps, stopped=False), steps
+
+
+def ask_reset(requests: Requests, indices, time: bool = False) -> Requests:
+    """Ask for the robots ``indices`` to be reset and or the time to go back to 0 (a ticket)."""
+    return requests._replace(resets=requests.resets | frozenset(indices),
+                             time_reset=requests.time_reset or time, edits=requests.edits + 1)
+
+
+def ask_placement(requests: Requests, index: int, placement: Placement) -> Requests:
+    """Ask for robot ``index`` to be placed (a ticket); a stopped simulation is then paused."""
+    return requests._replace(placements=requests.placements + ((index, placement),),
+                             edits=requests.edits + 1, stopped=False)
+
+
+def edits_waiting(state: EngineState, requests: Requests) -> bool:
+    """Whether resets or placements wait: asked for, or handed over and not yet done."""
+    return bool(requests.resets or requests.time_reset or requests.placements
+                or state.resets or state.time_reset or state.placements)
+
+
+def unanswered_note(unanswered: int, lockstep_timeout: float) -> str:
+    """Return what a run of steps says about samples not answered in lockstep ('' if none)."""
+    if not unanswered:
+        return ''
+    samples = '1 sample was' if unanswered == 1 else f'{unanswered} samples were'
+    return (f'; {samples} not answered within lockstep_timeout '
+            f'{lockstep_timeout:g} s: the simulation went on with the last command (the '
+            'lockstep timeout rule), so this run is no longer reproducible')
 
 
 class Engine:
@@ -292,13 +462,19 @@ class Engine:
         """
         return state._replace(placements=state.placements + ((index, placement),))
 
-    def _reset(self, state: EngineState) -> Tuple[EngineState, Tuple[bool, ...]]:
-        """Do the resets and placements asked for, at ``state.step`` (or at 0: time reset)."""
+    def _reset(self, state: EngineState) -> Tuple[EngineState, Tuple[str, ...]]:
+        """
+        Do the resets and placements handed over, at ``state.step`` (or at 0: time reset).
+
+        Return the state and each robot's `Sample.causes`; every ticket handed over is done.
+        """
         if not (state.resets or state.time_reset or state.placements):
-            return state, (False,) * len(state.robots)
+            if state.edits_done != state.edits_handed:
+                state = state._replace(edits_done=state.edits_handed)
+            return state, ('',) * len(state.robots)
         step = 0 if state.time_reset else state.step
         placed = dict(state.placements)
-        robots, done = [], []
+        robots, causes = [], []
         for i, robot in enumerate(state.robots):
             config = self.configs[i]
             if i in state.resets:
@@ -313,9 +489,11 @@ class Engine:
             if i in placed:
                 robot = self._placed(config, robot, placed[i])
             robots.append(robot)
-            done.append(i in state.resets or state.time_reset or i in placed)
+            causes.append(RESET if i in state.resets else PLACED if i in placed
+                          else RESTARTED if state.time_reset else '')
         return state._replace(step=step, robots=tuple(robots), resets=frozenset(),
-                              time_reset=False, placements=()), tuple(done)
+                              time_reset=False, placements=(),
+                              edits_done=state.edits_handed), tuple(causes)
 
     def _sensing_afresh(self, config: SimulatorConfig, robot: RobotState, sim=None):
         """Return the sensor models started afresh (at ``sim``'s pose, default the start)."""
@@ -357,6 +535,30 @@ class Engine:
         """Whether the simulation waits here: paused at a publish period, no step granted."""
         return (state.paused and not state.stepping
                 and state.step % self.steps_per_publish == 0)
+
+    def hand(self, state: EngineState, requests: Requests) -> Tuple[EngineState, Requests]:
+        """
+        Hand the control's requests to the engine (call it at a publish period).
+
+        The resets and placements asked for are taken (done at the next publish period,
+        `sample`; their tickets with them), the pause follows the request and the steps
+        asked for are granted one by one (`begin_period`).  Return the state and the
+        requests without what was taken.
+        """
+        if requests.resets or requests.time_reset:
+            state = self.request_reset(state, requests.resets, time=requests.time_reset)
+        for index, placement in requests.placements:
+            state = self.request_placement(state, index, placement)
+        if requests.paused != state.paused:
+            state = self.pause(state, requests.paused)
+        if state.steps_requested < requests.steps:
+            state = state._replace(steps_requested=requests.steps)
+        return (state._replace(edits_handed=requests.edits),
+                requests._replace(resets=frozenset(), time_reset=False, placements=()))
+
+    def go_on(self, state: EngineState) -> EngineState:
+        """Go on from a lockstep sample not every controller answered in time (counted)."""
+        return state._replace(unanswered=state.unanswered + 1)
 
     # ---- commands --------------------------------------------------------------------
     def take_torques(self, state: EngineState, index: int, torques, stamp_ns: int,
@@ -437,10 +639,10 @@ class Engine:
         already (paused) is returned again unchanged.
         """
         full = state.step % self.steps_per_publish == 0
-        reset, restarted = (False,) * len(state.robots), False
+        causes, restarted = ('',) * len(state.robots), False
         if full:
             restarted = state.time_reset
-            state, reset = self._reset(state)
+            state, causes = self._reset(state)
         step = state.step
         robots = []
         for robot, config, dynamics in zip(state.robots, self.configs, self.dynamics):
@@ -449,8 +651,9 @@ class Engine:
             robots.append(robot)
         state = state._replace(robots=tuple(robots))
         return state, Sample(step=step, full=full, imu=tuple(r.reading[1] for r in robots),
-                             wheels=tuple(r.reading[2] for r in robots), reset=reset,
-                             restarted=restarted)
+                             wheels=tuple(r.reading[2] for r in robots),
+                             reset=tuple(bool(c) for c in causes), restarted=restarted,
+                             causes=causes)
 
     @staticmethod
     def _measure(robot: RobotState, config: SimulatorConfig, dynamics: Dynamics, step: int,
@@ -469,6 +672,10 @@ class Engine:
         sim = state.robots[index].sim.state
         return Placement(sim.x_c, sim.y_c, sim.yaw, sim.velocity, sim.yaw_rate)
 
+    def acceleration(self, state: EngineState, index: int) -> Acceleration:
+        """Return robot ``index``'s base_link acceleration now (`base_acceleration`)."""
+        return base_acceleration(self.dynamics[index], state.robots[index].sim)
+
     def last_sample(self, state: EngineState) -> Sample:
         """Return the sample measured last (to publish it again)."""
         robots = state.robots
@@ -476,4 +683,4 @@ class Engine:
         return Sample(step=step, full=step % self.steps_per_publish == 0,
                       imu=tuple(r.reading[1] for r in robots),
                       wheels=tuple(r.reading[2] for r in robots),
-                      reset=(False,) * len(robots))
+                      reset=(False,) * len(robots), causes=('',) * len(robots))

@@ -50,8 +50,9 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header, String
 from std_srvs.srv import SetBool, Trigger
 
-from ..core.engine import (Engine, INCORRECT, OK, PAUSED, PLAYING, QUITTING, STOPPED,
-                           transition)
+from ..core.engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting,
+                           Engine, INCORRECT, OK, PAUSED, PLACED, PLAYING, Requests, RESET,
+                           simulation_state, step_refusal, StepOutcome, unanswered_note)
 from ..core.physics.description import robot_description
 from ..core.physics.sensor_models import imu_covariances
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
@@ -106,13 +107,6 @@ def package_version() -> str:
         return importlib.metadata.version('twbmr_ros')
     except importlib.metadata.PackageNotFoundError:
         return 'unknown'
-
-
-class StepOutcome:
-    """What `SimulatorNode.run_steps` did: ``kind`` is 'ok', 'running', 'failed' or 'cancelled'."""
-
-    def __init__(self, kind, done, message):
-        self.kind, self.done, self.message = kind, done, message
 
 
 class RobotTopics:
@@ -178,20 +172,15 @@ class SimulatorNode(Node):
         self.robots = [RobotTopics(self, i, name, config)
                        for i, (name, config) in enumerate(configs)]
         self._pending_configs = None
-        self._requests = threading.Condition()  # guards the requests below (executor thread)
-        self._resets, self._disturbances = set(), []
-        self._pause_request, self._step_requests = self._config.start_paused, 0
-        self._time_reset, self._placements = False, []
-        self._stopped, self._quit_at = False, None   # the standard's STOPPED, QUITTING
-        # Resets and placements asked for (executor threads), handed to the engine and done
-        # (physics thread): their services wait for theirs to be done.
-        self._edits_asked = self._edits_handed = self._edits_done = 0
-        self._handed_resets, self._handed_placements = set(), set()     # physics thread
+        self._requests = threading.Condition()  # guards the two below (executor threads)
+        self._disturbances = []
+        # The simulation control's requests (the engine's `Requests`), handed to the engine
+        # at publish periods (physics thread); the services wait for theirs to be done.
+        self._asked = Requests(paused=self._config.start_paused)
         self._step_lock = threading.Lock()      # one stepping request at a time
         self.blocking_group = ReentrantCallbackGroup()  # services that wait for the physics
         self._stop = threading.Event()
-        self._stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0,
-                       'lockstep_timeouts': 0, 'resends': 0}
+        self._stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0, 'resends': 0}
         self._diag_mark = (time.monotonic(), 0)
         self._falls = set()
         self._clock_yielded = False     # another simulator owns /clock (set once, kept)
@@ -325,47 +314,35 @@ class SimulatorNode(Node):
         response.success = outcome.kind == 'ok'
         response.message = (f'stepped {1.0 / self._config.publish_rate:g} s to t = '
                             f'{self.state.step / self._config.physics_rate:.3f} s'
+                            + unanswered_note(outcome.unanswered,
+                                              self._config.lockstep_timeout)
                             if response.success else outcome.message)
         return response
 
     # ---- the simulation control: one place for the std_srvs and the standard's services ---
     def simulation_state(self):
         """Return the simulation's state: PLAYING, PAUSED, STOPPED or QUITTING (engine's)."""
-        with self._requests:
-            return self._simulation_state()
-
-    def _simulation_state(self):
-        if self._quit_at is not None:
-            return QUITTING
-        if self._stopped:
-            return STOPPED
-        return PAUSED if self._pause_request else PLAYING
+        return simulation_state(self._asked)
 
     def set_simulation_state(self, target):
         """
-        Change the simulation's state (`twbmr_ros.core.engine.transition`); return the change.
+        Change the simulation's state (`twbmr_ros.core.engine.change_state`); return the change.
 
         Stopping pauses and resets everything (the robots and the time) and returns once the
         reset is done; quitting stops the physics and ends the node (exit 0) after
         `QUIT_GRACE`, in which the answer goes out.
         """
         with self._requests:
-            change = transition(self._simulation_state(), target)
+            self._asked, change = change_state(self._asked, target, self.state.steps_done)
             if change.outcome != OK:
                 return change
-            if change.paused is not None:
-                self._pause_request = change.paused
-                if not change.paused:
-                    self._step_requests = self.state.steps_done
             if change.quits:
-                self._quit_at = time.monotonic()
                 self._stop.set()
                 # The answer goes out meanwhile; then the context's shutdown ends the spin
                 # (as a signal does), and run_node stops the node and exits with 0.
                 quit_timer = threading.Timer(QUIT_GRACE, self.context.try_shutdown)
                 quit_timer.daemon = True
                 quit_timer.start()
-            self._stopped = target == STOPPED
             self._requests.notify_all()
         self._hot.wake()
         if change.quits:
@@ -388,42 +365,56 @@ class SimulatorNode(Node):
 
         One step is one publish period (``1 / publish_rate`` of simulation time, the physics
         steps and IMU samples in it; in lockstep every sample's answer is awaited as when
-        running).  Each step is asked for once the one before is done, so that ``on_step(n)``
-        (called after step n) and ``cancelled()`` (checked before each step) see every step.
-        Refused while running ('running'); a stopped simulation is stepped and left paused.
+        running, and a positive ``lockstep_timeout`` bounds each wait: the step goes on with
+        the last command and the outcome counts the samples not answered).  Each step is
+        asked for once the one before is done, so that ``on_step(n)`` (called after step n)
+        and ``cancelled()`` (checked before each step) see every step.  Refused while
+        running ('running'); a stopped simulation is stepped and left paused.
         """
         with self._step_lock:
-            done = 0
+            done, unanswered = 0, self.state.unanswered
             while done < count:
                 if cancelled is not None and cancelled():
-                    return StepOutcome('cancelled', done, f'cancelled after {done} steps')
+                    return self._stepped('cancelled', done, unanswered,
+                                         f'cancelled after {done} steps')
                 with self._requests:
-                    if self._stop.is_set() and self._quit_at is None:
+                    if self._stop.is_set() and not self._asked.quitting:
                         return StepOutcome('failed', done, 'the simulator is stopping')
-                    if not self._pause_request or self._quit_at is not None:
-                        kind = 'running' if done == 0 and self._quit_at is None else 'failed'
-                        return StepOutcome(kind, done, (
-                            'the simulation is running: pause it first (~/pause true, or '
-                            'SetSimulationState STATE_PAUSED); a step advances a paused '
-                            'simulation') if kind == 'running' else
-                            f'the simulation left the pause after {done} steps')
-                    self._stopped = False
-                    self._step_requests += 1
-                    target = self._step_requests
+                    refusal = step_refusal(self._asked, done)
+                    if refusal is not None:
+                        return refusal
+                    self._asked, target = ask_step(self._asked)
                     self._hot.wake()
+                    wait = self._step_wait()
                     self._requests.wait_for(
-                        lambda: self.state.steps_done >= target or not self._pause_request
-                        or self._stop.is_set(), STEP_WAIT)
+                        lambda: self.state.steps_done >= target or not self._asked.paused
+                        or self._stop.is_set(), wait)
                     if self.state.steps_done < target:
-                        return StepOutcome('failed', done, (
-                            f'step {done + 1} did not complete within {STEP_WAIT:g} s'
-                            if self._pause_request and not self._stop.is_set() else
+                        return self._stepped('failed', done, unanswered, (
+                            f'step {done + 1} did not complete within {wait:g} s (in lockstep '
+                            'it waits for the answers of the controllers there, with '
+                            f'lockstep_timeout {self._config.lockstep_timeout:g} s: 0 waits '
+                            'as long as a controller is there)'
+                            if self._asked.paused and not self._stop.is_set() else
                             f'the simulation left the pause after {done} steps'))
                 done += 1
                 if on_step is not None:
                     on_step(done)
-            return StepOutcome('ok', done, f'{done} steps of {1.0 / self._config.publish_rate:g}'
-                               f' s to t = {self.state.step / self._config.physics_rate:.3f} s')
+            return self._stepped('ok', done, unanswered, (
+                f'{done} steps of {1.0 / self._config.publish_rate:g} s to t = '
+                f'{self.state.step / self._config.physics_rate:.3f} s'))
+
+    def _stepped(self, kind, done, unanswered_before, message):
+        """Return the `StepOutcome` of a run, with the lockstep answers it went on without."""
+        unanswered = self.state.unanswered - unanswered_before
+        return StepOutcome(kind, done, message + unanswered_note(
+            unanswered, self._config.lockstep_timeout), unanswered)
+
+    def _step_wait(self):
+        """Return how long a step may take (wall s): `STEP_WAIT`, and its lockstep waits."""
+        config = self._config
+        return STEP_WAIT + (config.imu_per_publish * config.lockstep_timeout
+                            if config.lockstep else 0.0)
 
     def request_reset(self, indices=None, time=False, wait=False):
         """
@@ -433,28 +424,27 @@ class SimulatorNode(Node):
         whether it was done within `STEP_WAIT`; otherwise True.
         """
         with self._requests:
-            self._resets.update(range(len(self.robots)) if indices is None else indices)
-            self._time_reset = self._time_reset or time
+            self._asked = ask_reset(self._asked, range(len(self.robots)) if indices is None
+                                    else indices, time)
             return self._edit(wait)
 
     def place(self, index, placement):
         """Set robot ``index``'s pose and velocities (`Placement`); True once it is done."""
         with self._requests:
-            self._placements.append((index, placement))
-            self._stopped = False
+            self._asked = ask_placement(self._asked, index, placement)
             return self._edit(True)
 
     def _edit(self, wait):
-        """Count a reset or placement asked for (lock held); wait for it if ``wait``."""
-        self._edits_asked += 1
-        mine = self._edits_asked
+        """Wait for the reset or placement just asked for (lock held) if ``wait``."""
+        mine = self._asked.edits
         if self._stop.is_set():
             return False                # the physics has stopped: nothing will do it
         self._hot.wake()
         if not wait:
             return True
-        return self._requests.wait_for(lambda: self._edits_done >= mine or self._stop.is_set(),
-                                       STEP_WAIT) and self._edits_done >= mine
+        return self._requests.wait_for(
+            lambda: self.state.edits_done >= mine or self._stop.is_set(),
+            STEP_WAIT) and self.state.edits_done >= mine
 
     def step_period(self):
         """Return one step's simulation time: a publish period (s)."""
@@ -503,6 +493,7 @@ class SimulatorNode(Node):
                 values['motor_saturated_share_total'] = (f'{saturated / steps:.4f}' if steps
                                                          else 'n/a')
             values.update({k: str(v) for k, v in self._stats.items()})
+            values['lockstep_timeouts'] = str(state.unanswered)
             statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID,
                              'error' if sim.fallen else 'ok',
                              'fallen: lying on the ground' if sim.fallen else 'upright',
@@ -535,29 +526,7 @@ class SimulatorNode(Node):
     def _sync(self):
         """Hand the services' requests (resets, placements, pause, steps) to the engine."""
         with self._requests:
-            resets, self._resets = self._resets, set()
-            time_reset, self._time_reset = self._time_reset, False
-            placements, self._placements = self._placements, []
-            paused, steps = self._pause_request, self._step_requests
-            self._edits_handed = self._edits_asked
-        self._handed_resets |= resets
-        self._handed_placements |= {index for index, _ in placements}
-        engine, state = self.engine, self.state
-        if resets or time_reset:
-            state = engine.request_reset(state, resets, time=time_reset)
-        for index, placement in placements:
-            state = engine.request_placement(state, index, placement)
-        if paused != state.paused:
-            state = engine.pause(state, paused)
-        while state.steps_requested < steps:
-            state, _ = engine.request_step(state)
-        self.state = state
-
-    def _edits_pending(self):
-        """Whether resets or placements wait (asked for, or handed to the engine)."""
-        state = self.state
-        return bool(self._resets or self._time_reset or self._placements or state.resets
-                    or state.time_reset or state.placements)
+            self.state, self._asked = self.engine.hand(self.state, self._asked)
 
     def _begin_period(self):
         """At a publish period: count the step done, grant the next one asked for."""
@@ -575,20 +544,17 @@ class SimulatorNode(Node):
 
     def _sample(self, clock=True):
         """Measure the sample at the current step and publish it (and /clock); return it."""
-        state = self.state
-        edits = bool(state.resets or state.time_reset or state.placements)
-        self.state, sample = self.engine.sample(state)
-        if edits and sample.full:
+        done = self.state.edits_done
+        self.state, sample = self.engine.sample(self.state)
+        if self.state.edits_done != done:
             with self._requests:
-                self._edits_done = self._edits_handed
                 self._requests.notify_all()
-            for robot in self.robots:
-                if sample.reset[robot.index]:
-                    self._falls.discard(robot.index)
-                    robot.reset.publish(reset_event_msg(self._stamp(sample.step),
-                                                        robot.config.frames.odom))
-                    self._log_reset(robot, sample.step)
-            self._handed_resets, self._handed_placements = set(), set()
+        for robot, cause in zip(self.robots, sample.causes):
+            if cause:
+                self._falls.discard(robot.index)
+                robot.reset.publish(reset_event_msg(self._stamp(sample.step),
+                                                    robot.config.frames.odom))
+                self._log_reset(robot, cause, sample.step)
         step = sample.step
         if sample.restarted:
             self.get_logger().info('simulation time reset to t = 0')
@@ -603,10 +569,9 @@ class SimulatorNode(Node):
                 [w.truth for w in sample.wheels], self._stamp(sample.wheels[0].step)))
         return sample
 
-    def _log_reset(self, robot, step):
-        what = ('reset to the initial state' if robot.index in self._handed_resets
-                else 'placed (SetEntityState)' if robot.index in self._handed_placements
-                else 'started afresh at the time reset')
+    def _log_reset(self, robot, cause, step):
+        what = {RESET: 'reset to the initial state', PLACED: 'placed (SetEntityState)'}.get(
+            cause, 'started afresh at the time reset')
         self.get_logger().info(f'{robot.name or "the robot"}: {what} at t = '
                                f'{step / self._config.physics_rate:.3f} s')
 
@@ -696,7 +661,7 @@ class SimulatorNode(Node):
         while not self._stop.is_set():
             waiting = [r for r in self.robots if self.engine.waiting(self.state, r.index)
                        and (everyone or r.has_controller())]
-            if not waiting or self._edits_pending():
+            if not waiting or edits_waiting(self.state, self._asked):
                 return True
             now = time.monotonic()
             if deadline is not None and now >= deadline:
@@ -762,7 +727,8 @@ class SimulatorNode(Node):
                     self._publish_paused(False)
                 return
             now = time.monotonic()
-            if self._edits_pending() or self._pending_configs is not None or now >= republish:
+            if (edits_waiting(self.state, self._asked) or self._pending_configs is not None
+                    or now >= republish):
                 republish = now + PAUSED_REPUBLISH
                 self._reconfigure()
                 self._sample()
@@ -778,8 +744,8 @@ class SimulatorNode(Node):
             if self.engine.lockstep:
                 self._stats['lockstep_waits'] += 1
                 if not self._await_answers() and not self._stop.is_set():
-                    self._stats['lockstep_timeouts'] += 1
-                    if self._stats['lockstep_timeouts'] == 1:
+                    self.state = self.engine.go_on(self.state)
+                    if self.state.unanswered == 1:
                         self.get_logger().warning(
                             f'lockstep: no wheel_torques answering t = '
                             f'{self._stamp(self.state.step) * 1e-9:.3f} s within '

@@ -103,7 +103,7 @@ class StandardServices:
     def _step_result(self, outcome):
         code = {'ok': self.codes.ok, 'running': self.codes.incorrect_state,
                 'cancelled': self.codes.ok}.get(outcome.kind, self.codes.failed)
-        return code, '' if outcome.kind == 'ok' else outcome.message
+        return code, '' if outcome.kind == 'ok' and not outcome.unanswered else outcome.message
 
     def _step(self, request, response):
         outcome = self.node.run_steps(step_count(request.steps))
@@ -175,6 +175,7 @@ class StandardServices:
     def _state_of(self, state, index):
         node = self.node
         return entity_state_msg(self.types, node.engine.placement(state, index),
+                                node.engine.acceleration(state, index),
                                 node.robots[index].config.frames.odom,
                                 node.stamp(state.step))
 

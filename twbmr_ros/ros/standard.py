@@ -26,7 +26,7 @@ import re
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from .conversions import MessageError, stamp_from_nanoseconds
-from ..core.engine import PAUSED, Placement, PLAYING, QUITTING, STOPPED
+from ..core.engine import Acceleration, PAUSED, Placement, PLAYING, QUITTING, STOPPED
 
 POSE_TOLERANCE = 1e-6
 """How far a requested pose may be from one of the ground (z = 0, a rotation about z only,
@@ -233,13 +233,14 @@ def matching(names: Sequence[str], pattern: str):
     return [name for name in names if expression.search(name)]
 
 
-def entity_state_msg(types: Types, placement: Placement, frame_id: str, stamp_ns: int):
+def entity_state_msg(types: Types, placement: Placement, acceleration: Acceleration,
+                     frame_id: str, stamp_ns: int):
     """
     Return the `EntityState` of a robot: its base_link in its odom frame, ground truth.
 
-    The pose is the axle centre on the ground (z = 0) turned by the yaw; the twist is the
-    base_link's, in its own axes as the standard defines it (forward speed, yaw rate), as in
-    odom; the acceleration is not given (zeros).
+    The pose is the axle centre on the ground (z = 0) turned by the yaw; the twist and the
+    acceleration are base_link's relative to odom, in base_link's own axes as the standard
+    defines them (forward speed and yaw rate, as in odom; `Acceleration`).
     """
     state = types.msg.EntityState()
     state.header.frame_id = frame_id
@@ -250,6 +251,9 @@ def entity_state_msg(types: Types, placement: Placement, frame_id: str, stamp_ns
     state.pose.orientation.w = math.cos(0.5 * placement.yaw)
     state.twist.linear.x = float(placement.velocity)
     state.twist.angular.z = float(placement.yaw_rate)
+    state.acceleration.linear.x = float(acceleration.forward)
+    state.acceleration.linear.y = float(acceleration.lateral)
+    state.acceleration.angular.z = float(acceleration.yaw)
     return state
 
 
