@@ -275,7 +275,7 @@ def test_the_control_s_requests_are_numbered_handed_over_and_counted_done():
         step_refusal(asked, 0).message
 
     def period(state, asked):
-        """What the physics thread does at a publish period, then one period on."""
+        """Do what the physics thread does at a publish period, then go one period on."""
         state, asked = engine.hand(state, asked)
         state = engine.begin_period(state)
         if not engine.held(state):

@@ -400,6 +400,7 @@ def test_lockstep_steps_whose_controller_never_answers_go_on_at_the_timeout(ros)
                 if v.key == key]
 
     # (the simulator sees the silent controller: it waits for it)
+    assert si.probe.wait_for_subscriber(silent), sim.output()
     assert si.probe.spin_until(lambda: 'true' in simulator_says('controller'), 30.0), \
         sim.output()
     start = si.time_ns('robot') // PERIOD_NS
