@@ -33,32 +33,25 @@ Several robots (parameter ``robots``) share one simulation time and one ``/clock
 its own namespace ``<name>/`` for topics and services and its own frames ``<name>/...``.
 """
 
-import importlib.metadata
 import math
 import sys
 import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Bool, Header, String
 from std_srvs.srv import SetBool, Trigger
 
+from .simulator_topics import (ClockOwner, NODE_NAME, package_version, realism, RELIABLE,
+                               RobotTopics, SENSOR_QOS)
 from ..core.engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting,
                            Engine, INCORRECT, OK, PAUSED, PLACED, PLAYING, Requests, RESET,
                            simulation_state, step_refusal, StepOutcome, unanswered_note)
-from ..core.physics.description import robot_description
-from ..core.physics.sensor_models import imu_covariances
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS)
-from ..ros.conversions import (clock_bytes, description_msg, diagnostics_msg, MessageError,
-                               paused_msg, reset_event_msg, SensorEncoder,
+from ..ros.conversions import (diagnostics_msg, MessageError, paused_msg, reset_event_msg,
                                SIMULATION_HARDWARE_ID, tf_message_type, TransformEncoder,
                                wheel_torques_sample)
 from ..ros.fastpath import HotWait, NeverExecute
@@ -66,14 +59,6 @@ from ..ros.node_main import run_node, STOPPING
 from ..ros.parameter_table import ParameterTable
 from ..ros.standard import standard_types
 
-NODE_NAME = 'twbmr_simulator'
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# Sensors: reliable, and a history deep enough that a subscriber (a recorder) falling behind
-# for a moment at several times real time loses nothing.
-SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as TimeSource
 WARN_PERIOD = 2.0        # s of wall time between two warnings about the same problem
 RESEND_PERIOD = 0.25     # s of wall time before an unanswered sample is published again
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
@@ -83,71 +68,6 @@ FAILED = 'failed'         # a transition that was allowed but did not complete
 QUIT_GRACE = 0.5         # s of wall time between a quit request and the end (its answer goes out)
 EXECUTOR_THREADS = 4     # the executor's threads: steps and resets waiting block none of the rest
 PAUSED_REPUBLISH = 0.5   # s of wall time between two publications of the paused state
-
-
-def realism(config) -> str:
-    """Return which sensor and motor models are on, for the start-up line."""
-    imu, sensors = config.sensors.imu, config.sensors
-    models = [name for name, on in (
-        ('IMU noise', imu.noisy), ('IMU bias', any(imu.gyro_bias) or any(imu.accel_bias)),
-        ('IMU lever arm', any(imu.position)),
-        ('no IMU orientation', not imu.publish_orientation),
-        (f'{sensors.encoder.counts_per_revolution}-count encoders',
-         sensors.encoder.counts_per_revolution),
-        (f'sensor delay {sensors.latency.sensor_delay} periods', sensors.latency.sensor_delay),
-        ('DC motors', config.motor.enabled)) if on]
-    if models:
-        models.append(f'noise_seed {sensors.noise_seed}')
-    return ', '.join(models) or 'exact sensors, ideal torque'
-
-
-def package_version() -> str:
-    """Return the installed twbmr_ros's version ('unknown' where it is not installed)."""
-    try:
-        return importlib.metadata.version('twbmr_ros')
-    except importlib.metadata.PackageNotFoundError:
-        return 'unknown'
-
-
-class RobotTopics:
-    """One robot's topics: publishers, its wheel_torques subscription, message encoders."""
-
-    def __init__(self, node, index, name, config):
-        self.name, self.index = name, index
-        self.label = f'{name}/{NODE_NAME}' if name else node.get_fully_qualified_name()[1:]
-        prefix = f'{name}/' if name else ''
-        self.odom = node.create_publisher(Odometry, prefix + 'odom', SENSOR_QOS)
-        self.imu = node.create_publisher(Imu, prefix + 'imu', SENSOR_QOS)
-        self.joints = node.create_publisher(JointState, prefix + 'joint_states', SENSOR_QOS)
-        self.wheel_odom = node.create_publisher(Odometry, prefix + 'wheel_odom', SENSOR_QOS)
-        self.reset = node.create_publisher(Header, prefix + 'sim_reset', RELIABLE)
-        self.paused = node.create_publisher(Bool, prefix + 'sim_paused', LATCHED)
-        self.description = node.create_publisher(String, prefix + 'robot_description',
-                                                 LATCHED)
-        self.torques = node.create_subscription(
-            JointState, prefix + 'wheel_torques', lambda data: None, RELIABLE, raw=True,
-            callback_group=node.hot_group)
-        node.create_subscription(JointState, prefix + 'disturbance_torques',
-                                 lambda data: node.on_disturbance(index, data), RELIABLE,
-                                 raw=True)
-        if name:
-            node.create_service(Trigger, prefix + 'reset', lambda request, response:
-                                node.on_reset(request, response, index))
-        self.entity = name or 'robot'   # its name in the simulation standard's services
-        self.saturation_mark = (0, 0)   # the engine's saturation counts at the last diagnostics
-        self.configure(config)
-
-    def configure(self, config):
-        """Take a (new) configuration: the message templates and the URDF follow it."""
-        self.config, frames = config, config.frames
-        self.encoder = SensorEncoder(frames, imu_covariances(
-            config.sensors.imu, config.physics_rate / config.steps_per_imu))
-        self.description.publish(description_msg(robot_description(
-            config.robot, frame_prefix=frames.frame_prefix, base_frame=frames.base_frame,
-            imu_frame=frames.imu_frame, max_wheel_torque=config.max_wheel_torque)))
-
-    def has_controller(self):
-        return self.torques.get_publisher_count() > 0
 
 
 class SimulatorNode(Node):
@@ -183,10 +103,7 @@ class SimulatorNode(Node):
         self._stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0, 'resends': 0}
         self._diag_mark = (time.monotonic(), 0)
         self._falls = set()
-        self._clock_yielded = False     # another simulator owns /clock (set once, kept)
-        self._clock_pub = None
-        if self._config.publish_clock:
-            self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+        self._clock = ClockOwner(self, self._config.publish_clock)
         self._tf_pub = None
         tf_message = tf_message_type()      # None: no tf2_msgs, the simulator runs without /tf
         if self._config.publish_tf and tf_message is not None:
@@ -212,7 +129,7 @@ class SimulatorNode(Node):
             self.standard = StandardServices(self, types)
         self._hot = HotWait(self, [robot.torques for robot in self.robots])
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_timer(1.0, self._check_clock)
+        self.create_timer(1.0, lambda: self._clock.check(self._config.publish_clock))
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self._log_start(configs)
 
@@ -253,46 +170,6 @@ class SimulatorNode(Node):
                                       if now - t < WARN_PERIOD}
             self._last_warning[key] = now
             self.get_logger().warning(text)
-
-    # ---- one /clock in the domain -------------------------------------------------------
-    def _other_clocks(self):
-        """Return the other nodes that publish /clock in this domain, as 'namespace/name'."""
-        me = (self.get_namespace(), self.get_name())
-        return sorted({(info.node_namespace, info.node_name)
-                       for info in self.get_publishers_info_by_topic('/clock')} - {me})
-
-    def _check_clock(self):
-        """Timer: with two /clock publishers, the one later by (namespace, name) yields."""
-        if self._clock_yielded or not self._config.publish_clock:
-            return
-        others = self._other_clocks()
-        if others and min(others) < (self.get_namespace(), self.get_name()):
-            self._yield_clock(others)
-        elif others:
-            self.warn_throttled('clock', f'another node publishes /clock as well: '
-                                f'{others}; it should stop (it is told why in its log)')
-
-    def _yield_clock(self, others):
-        """Stop publishing /clock for good: another simulator in the domain owns it."""
-        self._clock_yielded = True
-        names = ', '.join(f'{ns.rstrip("/")}/{name}' for ns, name in others)
-        self.get_logger().error(
-            f'another node publishes /clock in this ROS domain ({names}); two simulation '
-            'times would corrupt the time of every node: this simulator does not publish '
-            '/clock.  To simulate several robots with one simulation time, run one '
-            'simulator with the robots parameter (robots: [robot1, robot2]); else give this '
-            'simulator its own ROS_DOMAIN_ID, or set publish_clock: false')
-
-    def _send_clock(self, step):
-        """Publish /clock at ``step`` if this simulator publishes it (physics thread)."""
-        wanted = self._config.publish_clock and not self._clock_yielded
-        if wanted and self._clock_pub is None:
-            self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
-        elif not wanted and self._clock_pub is not None:
-            self.destroy_publisher(self._clock_pub)
-            self._clock_pub = None
-        if self._clock_pub is not None:
-            self._clock_pub.publish(clock_bytes(self._stamp(step)))
 
     # ---- services and disturbances (executor thread) -----------------------------------
     def on_reset(self, request, response, index=None):
@@ -520,6 +397,9 @@ class SimulatorNode(Node):
                 self.get_logger().fatal(f'physics thread stopped: {err!r}')
                 raise
 
+    def _send_clock(self, step):
+        self._clock.send(self._stamp(step), self._config.publish_clock)
+
     def _stamp(self, step):
         return self._config.step_nanoseconds(step)
 
@@ -700,9 +580,7 @@ class SimulatorNode(Node):
                         f'no controller answered the first sample of {", ".join(missing)} '
                         f'within startup_timeout {timeout:g} s: starting without')
         finally:
-            others = self._other_clocks()
-            if self._config.publish_clock and others and not self._clock_yielded:
-                self._yield_clock(others)
+            self._clock.claim(self._config.publish_clock)
             self._send_clock(0)
 
     def _publish_paused(self, paused):

@@ -1,0 +1,170 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The simulator node's topics: each robot's publishers and subscriptions, and its /clock.
+
+`RobotTopics` are one robot's sensor topics, its wheel_torques subscription (taken by the
+node's wait set), its services and message encoders; `ClockOwner` publishes /clock while no
+other node of the domain does (one simulation time per domain).  Wiring only: what is
+published is the engine's (`twbmr_ros.core.engine`).
+"""
+
+import importlib.metadata
+
+from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool, Header, String
+from std_srvs.srv import Trigger
+
+from ..core.physics.description import robot_description
+from ..core.physics.sensor_models import imu_covariances
+from ..ros.conversions import clock_bytes, description_msg, SensorEncoder
+
+NODE_NAME = 'twbmr_simulator'
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Sensors: reliable, and a history deep enough that a subscriber (a recorder) falling behind
+# for a moment at several times real time loses nothing.
+SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as TimeSource
+
+
+def realism(config) -> str:
+    """Return which sensor and motor models are on, for the start-up line."""
+    imu, sensors = config.sensors.imu, config.sensors
+    models = [name for name, on in (
+        ('IMU noise', imu.noisy), ('IMU bias', any(imu.gyro_bias) or any(imu.accel_bias)),
+        ('IMU lever arm', any(imu.position)),
+        ('no IMU orientation', not imu.publish_orientation),
+        (f'{sensors.encoder.counts_per_revolution}-count encoders',
+         sensors.encoder.counts_per_revolution),
+        (f'sensor delay {sensors.latency.sensor_delay} periods', sensors.latency.sensor_delay),
+        ('DC motors', config.motor.enabled)) if on]
+    if models:
+        models.append(f'noise_seed {sensors.noise_seed}')
+    return ', '.join(models) or 'exact sensors, ideal torque'
+
+
+def package_version() -> str:
+    """Return the installed twbmr_ros's version ('unknown' where it is not installed)."""
+    try:
+        return importlib.metadata.version('twbmr_ros')
+    except importlib.metadata.PackageNotFoundError:
+        return 'unknown'
+
+
+class RobotTopics:
+    """One robot's topics: publishers, its wheel_torques subscription, message encoders."""
+
+    def __init__(self, node, index, name, config):
+        self.name, self.index = name, index
+        self.label = f'{name}/{NODE_NAME}' if name else node.get_fully_qualified_name()[1:]
+        prefix = f'{name}/' if name else ''
+        self.odom = node.create_publisher(Odometry, prefix + 'odom', SENSOR_QOS)
+        self.imu = node.create_publisher(Imu, prefix + 'imu', SENSOR_QOS)
+        self.joints = node.create_publisher(JointState, prefix + 'joint_states', SENSOR_QOS)
+        self.wheel_odom = node.create_publisher(Odometry, prefix + 'wheel_odom', SENSOR_QOS)
+        self.reset = node.create_publisher(Header, prefix + 'sim_reset', RELIABLE)
+        self.paused = node.create_publisher(Bool, prefix + 'sim_paused', LATCHED)
+        self.description = node.create_publisher(String, prefix + 'robot_description',
+                                                 LATCHED)
+        self.torques = node.create_subscription(
+            JointState, prefix + 'wheel_torques', lambda data: None, RELIABLE, raw=True,
+            callback_group=node.hot_group)
+        node.create_subscription(JointState, prefix + 'disturbance_torques',
+                                 lambda data: node.on_disturbance(index, data), RELIABLE,
+                                 raw=True)
+        if name:
+            node.create_service(Trigger, prefix + 'reset', lambda request, response:
+                                node.on_reset(request, response, index))
+        self.entity = name or 'robot'   # its name in the simulation standard's services
+        self.saturation_mark = (0, 0)   # the engine's saturation counts at the last diagnostics
+        self.configure(config)
+
+    def configure(self, config):
+        """Take a (new) configuration: the message templates and the URDF follow it."""
+        self.config, frames = config, config.frames
+        self.encoder = SensorEncoder(frames, imu_covariances(
+            config.sensors.imu, config.physics_rate / config.steps_per_imu))
+        self.description.publish(description_msg(robot_description(
+            config.robot, frame_prefix=frames.frame_prefix, base_frame=frames.base_frame,
+            imu_frame=frames.imu_frame, max_wheel_torque=config.max_wheel_torque)))
+
+    def has_controller(self):
+        return self.torques.get_publisher_count() > 0
+
+
+class ClockOwner:
+    """
+    The simulator's /clock: published only while no other node of the domain publishes it.
+
+    Two simulation times would corrupt the time of every node: of two simulators, the one
+    later by (namespace, name) yields for good, and says why.
+    """
+
+    def __init__(self, node, publish_clock):
+        self.node = node
+        self.yielded = False        # another simulator owns /clock (set once, kept)
+        self.publisher = node.create_publisher(Clock, '/clock', CLOCK_QOS) \
+            if publish_clock else None
+
+    def others(self):
+        """Return the other nodes that publish /clock in this domain, as 'namespace/name'."""
+        node = self.node
+        me = (node.get_namespace(), node.get_name())
+        return sorted({(info.node_namespace, info.node_name)
+                       for info in node.get_publishers_info_by_topic('/clock')} - {me})
+
+    def check(self, publish_clock):
+        """Timer: with two /clock publishers, the one later by (namespace, name) yields."""
+        if self.yielded or not publish_clock:
+            return
+        node, others = self.node, self.others()
+        if others and min(others) < (node.get_namespace(), node.get_name()):
+            self.give_way(others)
+        elif others:
+            node.warn_throttled('clock', f'another node publishes /clock as well: '
+                                f'{others}; it should stop (it is told why in its log)')
+
+    def claim(self, publish_clock):
+        """At the start: yield at once to another /clock already in the domain."""
+        others = self.others()
+        if publish_clock and others and not self.yielded:
+            self.give_way(others)
+
+    def give_way(self, others):
+        """Stop publishing /clock for good: another simulator in the domain owns it."""
+        self.yielded = True
+        names = ', '.join(f'{ns.rstrip("/")}/{name}' for ns, name in others)
+        self.node.get_logger().error(
+            f'another node publishes /clock in this ROS domain ({names}); two simulation '
+            'times would corrupt the time of every node: this simulator does not publish '
+            '/clock.  To simulate several robots with one simulation time, run one '
+            'simulator with the robots parameter (robots: [robot1, robot2]); else give this '
+            'simulator its own ROS_DOMAIN_ID, or set publish_clock: false')
+
+    def send(self, stamp_ns, publish_clock):
+        """Publish /clock at ``stamp_ns`` if this simulator publishes it (physics thread)."""
+        wanted = publish_clock and not self.yielded
+        if wanted and self.publisher is None:
+            self.publisher = self.node.create_publisher(Clock, '/clock', CLOCK_QOS)
+        elif not wanted and self.publisher is not None:
+            self.node.destroy_publisher(self.publisher)
+            self.publisher = None
+        if self.publisher is not None:
+            self.publisher.publish(clock_bytes(stamp_ns))
