@@ -103,7 +103,7 @@ class SimulatorNode(Node):
         self._stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0, 'resends': 0}
         self._diag_mark = (time.monotonic(), 0)
         self._falls = set()
-        self._clock = ClockOwner(self, self._config.publish_clock)
+        self._clock_owner = ClockOwner(self, self._config.publish_clock)
         self._tf_pub = None
         tf_message = tf_message_type()      # None: no tf2_msgs, the simulator runs without /tf
         if self._config.publish_tf and tf_message is not None:
@@ -129,7 +129,7 @@ class SimulatorNode(Node):
             self.standard = StandardServices(self, types)
         self._hot = HotWait(self, [robot.torques for robot in self.robots])
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_timer(1.0, lambda: self._clock.check(self._config.publish_clock))
+        self.create_timer(1.0, lambda: self._clock_owner.check(self._config.publish_clock))
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self._log_start(configs)
 
@@ -398,7 +398,7 @@ class SimulatorNode(Node):
                 raise
 
     def _send_clock(self, step):
-        self._clock.send(self._stamp(step), self._config.publish_clock)
+        self._clock_owner.send(self._stamp(step), self._config.publish_clock)
 
     def _stamp(self, step):
         return self._config.step_nanoseconds(step)
@@ -580,7 +580,7 @@ class SimulatorNode(Node):
                         f'no controller answered the first sample of {", ".join(missing)} '
                         f'within startup_timeout {timeout:g} s: starting without')
         finally:
-            self._clock.claim(self._config.publish_clock)
+            self._clock_owner.claim(self._config.publish_clock)
             self._send_clock(0)
 
     def _publish_paused(self, paused):
