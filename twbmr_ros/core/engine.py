@@ -35,7 +35,12 @@ The schedule, in physics steps of ``1 / physics_rate``:
 
 The simulation's state as the ROS 2 simulation standard names it (playing, paused, stopped,
 quitting) and its transitions are `transition`'s; what one step is, is the engine's: one
-publish period.
+publish period.  What the simulation control asks for (from the node's service threads) is a
+`Requests` value changed by pure functions (`change_state`, `ask_step`, `ask_reset`,
+`ask_placement`) and handed to the engine at publish periods (`Engine.hand`), which numbers
+and counts done the steps, resets and placements in the `EngineState`; a lockstep sample gone
+on from unanswered (``lockstep_timeout``) is counted there too (`Engine.go_on`).  An entity's
+acceleration (`base_acceleration`) is the exact model's.
 
 The node only paces this against the wall clock and publishes what `sample` returns; the
 in-process loops (`twbmr_ros.core.loops.closed_loop`) call the same methods.  For N robots at
@@ -51,6 +56,22 @@ from .physics.sensor_models import (initial_sensor_state, robot_generators, samp
 from .physics.simulation import (initial_simulation, physics_step, sensor_reading,
                                  SimulationState, SimulatorConfig, TimedInput)
 from .xp import SCALAR
+
+
+def realism(config) -> str:
+    """Return which sensor and motor models of a `SimulatorConfig` are on, as text."""
+    imu, sensors = config.sensors.imu, config.sensors
+    models = [name for name, on in (
+        ('IMU noise', imu.noisy), ('IMU bias', any(imu.gyro_bias) or any(imu.accel_bias)),
+        ('IMU lever arm', any(imu.position)),
+        ('no IMU orientation', not imu.publish_orientation),
+        (f'{sensors.encoder.counts_per_revolution}-count encoders',
+         sensors.encoder.counts_per_revolution),
+        (f'sensor delay {sensors.latency.sensor_delay} periods', sensors.latency.sensor_delay),
+        ('DC motors', config.motor.enabled)) if on]
+    if models:
+        models.append(f'noise_seed {sensors.noise_seed}')
+    return ', '.join(models) or 'exact sensors, ideal torque'
 
 
 def answer_in_force(torques, sample_step: int) -> TimedInput:

@@ -33,6 +33,7 @@ Several robots (parameter ``robots``) share one simulation time and one ``/clock
 its own namespace ``<name>/`` for topics and services and its own frames ``<name>/...``.
 """
 
+import importlib.metadata
 import math
 import sys
 import threading
@@ -44,11 +45,11 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
-from .simulator_topics import (ClockOwner, NODE_NAME, package_version, realism, RELIABLE,
-                               RobotTopics, SENSOR_QOS)
+from .simulator_topics import ClockOwner, NODE_NAME, RELIABLE, RobotTopics, SENSOR_QOS
 from ..core.engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting,
-                           Engine, INCORRECT, OK, PAUSED, PLACED, PLAYING, Requests, RESET,
-                           simulation_state, step_refusal, StepOutcome, unanswered_note)
+                           Engine, INCORRECT, OK, PAUSED, PLACED, PLAYING, realism, Requests,
+                           RESET, simulation_state, step_refusal, StepOutcome,
+                           unanswered_note)
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS)
 from ..ros.conversions import (diagnostics_msg, MessageError, paused_msg, reset_event_msg,
@@ -68,6 +69,14 @@ FAILED = 'failed'         # a transition that was allowed but did not complete
 QUIT_GRACE = 0.5         # s of wall time between a quit request and the end (its answer goes out)
 EXECUTOR_THREADS = 4     # the executor's threads: steps and resets waiting block none of the rest
 PAUSED_REPUBLISH = 0.5   # s of wall time between two publications of the paused state
+
+
+def package_version() -> str:
+    """Return the installed twbmr_ros's version ('unknown' where it is not installed)."""
+    try:
+        return importlib.metadata.version('twbmr_ros')
+    except importlib.metadata.PackageNotFoundError:
+        return 'unknown'
 
 
 class SimulatorNode(Node):

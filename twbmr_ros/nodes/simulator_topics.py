@@ -21,8 +21,6 @@ other node of the domain does (one simulation time per domain).  Wiring only: wh
 published is the engine's (`twbmr_ros.core.engine`).
 """
 
-import importlib.metadata
-
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -42,30 +40,6 @@ SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as TimeSource
-
-
-def realism(config) -> str:
-    """Return which sensor and motor models are on, for the start-up line."""
-    imu, sensors = config.sensors.imu, config.sensors
-    models = [name for name, on in (
-        ('IMU noise', imu.noisy), ('IMU bias', any(imu.gyro_bias) or any(imu.accel_bias)),
-        ('IMU lever arm', any(imu.position)),
-        ('no IMU orientation', not imu.publish_orientation),
-        (f'{sensors.encoder.counts_per_revolution}-count encoders',
-         sensors.encoder.counts_per_revolution),
-        (f'sensor delay {sensors.latency.sensor_delay} periods', sensors.latency.sensor_delay),
-        ('DC motors', config.motor.enabled)) if on]
-    if models:
-        models.append(f'noise_seed {sensors.noise_seed}')
-    return ', '.join(models) or 'exact sensors, ideal torque'
-
-
-def package_version() -> str:
-    """Return the installed twbmr_ros's version ('unknown' where it is not installed)."""
-    try:
-        return importlib.metadata.version('twbmr_ros')
-    except importlib.metadata.PackageNotFoundError:
-        return 'unknown'
 
 
 class RobotTopics:
