@@ -40,24 +40,19 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Bool, Header, String
 from std_srvs.srv import SetBool, Trigger
 
-from ..core.engine import (Engine, INCORRECT, OK, PAUSED, PLAYING, QUITTING, STOPPED,
-                           transition)
-from ..core.physics.description import robot_description
-from ..core.physics.sensor_models import imu_covariances
+from .simulator_topics import ClockOwner, NODE_NAME, RELIABLE, RobotTopics, SENSOR_QOS
+from ..core.engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting,
+                           Engine, INCORRECT, OK, PAUSED, PLACED, PLAYING, realism, Requests,
+                           RESET, simulation_state, step_refusal, StepOutcome,
+                           unanswered_note)
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS)
-from ..ros.conversions import (clock_bytes, description_msg, diagnostics_msg, MessageError,
-                               paused_msg, reset_event_msg, SensorEncoder,
+from ..ros.conversions import (diagnostics_msg, MessageError, paused_msg, reset_event_msg,
                                SIMULATION_HARDWARE_ID, tf_message_type, TransformEncoder,
                                wheel_torques_sample)
 from ..ros.fastpath import HotWait, NeverExecute
@@ -65,14 +60,6 @@ from ..ros.node_main import run_node, STOPPING
 from ..ros.parameter_table import ParameterTable
 from ..ros.standard import standard_types
 
-NODE_NAME = 'twbmr_simulator'
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# Sensors: reliable, and a history deep enough that a subscriber (a recorder) falling behind
-# for a moment at several times real time loses nothing.
-SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as TimeSource
 WARN_PERIOD = 2.0        # s of wall time between two warnings about the same problem
 RESEND_PERIOD = 0.25     # s of wall time before an unanswered sample is published again
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
@@ -84,76 +71,12 @@ EXECUTOR_THREADS = 4     # the executor's threads: steps and resets waiting bloc
 PAUSED_REPUBLISH = 0.5   # s of wall time between two publications of the paused state
 
 
-def realism(config) -> str:
-    """Return which sensor and motor models are on, for the start-up line."""
-    imu, sensors = config.sensors.imu, config.sensors
-    models = [name for name, on in (
-        ('IMU noise', imu.noisy), ('IMU bias', any(imu.gyro_bias) or any(imu.accel_bias)),
-        ('IMU lever arm', any(imu.position)),
-        ('no IMU orientation', not imu.publish_orientation),
-        (f'{sensors.encoder.counts_per_revolution}-count encoders',
-         sensors.encoder.counts_per_revolution),
-        (f'sensor delay {sensors.latency.sensor_delay} periods', sensors.latency.sensor_delay),
-        ('DC motors', config.motor.enabled)) if on]
-    if models:
-        models.append(f'noise_seed {sensors.noise_seed}')
-    return ', '.join(models) or 'exact sensors, ideal torque'
-
-
 def package_version() -> str:
     """Return the installed twbmr_ros's version ('unknown' where it is not installed)."""
     try:
         return importlib.metadata.version('twbmr_ros')
     except importlib.metadata.PackageNotFoundError:
         return 'unknown'
-
-
-class StepOutcome:
-    """What `SimulatorNode.run_steps` did: ``kind`` is 'ok', 'running', 'failed' or 'cancelled'."""
-
-    def __init__(self, kind, done, message):
-        self.kind, self.done, self.message = kind, done, message
-
-
-class RobotTopics:
-    """One robot's topics: publishers, its wheel_torques subscription, message encoders."""
-
-    def __init__(self, node, index, name, config):
-        self.name, self.index = name, index
-        self.label = f'{name}/{NODE_NAME}' if name else node.get_fully_qualified_name()[1:]
-        prefix = f'{name}/' if name else ''
-        self.odom = node.create_publisher(Odometry, prefix + 'odom', SENSOR_QOS)
-        self.imu = node.create_publisher(Imu, prefix + 'imu', SENSOR_QOS)
-        self.joints = node.create_publisher(JointState, prefix + 'joint_states', SENSOR_QOS)
-        self.wheel_odom = node.create_publisher(Odometry, prefix + 'wheel_odom', SENSOR_QOS)
-        self.reset = node.create_publisher(Header, prefix + 'sim_reset', RELIABLE)
-        self.paused = node.create_publisher(Bool, prefix + 'sim_paused', LATCHED)
-        self.description = node.create_publisher(String, prefix + 'robot_description',
-                                                 LATCHED)
-        self.torques = node.create_subscription(
-            JointState, prefix + 'wheel_torques', lambda data: None, RELIABLE, raw=True,
-            callback_group=node.hot_group)
-        node.create_subscription(JointState, prefix + 'disturbance_torques',
-                                 lambda data: node.on_disturbance(index, data), RELIABLE,
-                                 raw=True)
-        if name:
-            node.create_service(Trigger, prefix + 'reset', lambda request, response:
-                                node.on_reset(request, response, index))
-        self.entity = name or 'robot'   # its name in the simulation standard's services
-        self.saturation_mark = (0, 0)   # the engine's saturation counts at the last diagnostics
-        self.configure(config)
-
-    def configure(self, config):
-        """Take a (new) configuration: the message templates and the URDF follow it."""
-        self.config, frames = config, config.frames
-        self.encoder = SensorEncoder(frames, imu_covariances(
-            config.sensors.imu, config.physics_rate / config.steps_per_imu))
-        self.description.publish(description_msg(robot_description(
-            config.robot, frame_prefix=frames.frame_prefix, base_frame=frames.base_frame,
-            imu_frame=frames.imu_frame, max_wheel_torque=config.max_wheel_torque)))
-
-    def has_controller(self):
-        return self.torques.get_publisher_count() > 0
 
 
 class SimulatorNode(Node):
@@ -178,26 +101,18 @@ class SimulatorNode(Node):
         self.robots = [RobotTopics(self, i, name, config)
                        for i, (name, config) in enumerate(configs)]
         self._pending_configs = None
-        self._requests = threading.Condition()  # guards the requests below (executor thread)
-        self._resets, self._disturbances = set(), []
-        self._pause_request, self._step_requests = self._config.start_paused, 0
-        self._time_reset, self._placements = False, []
-        self._stopped, self._quit_at = False, None   # the standard's STOPPED, QUITTING
-        # Resets and placements asked for (executor threads), handed to the engine and done
-        # (physics thread): their services wait for theirs to be done.
-        self._edits_asked = self._edits_handed = self._edits_done = 0
-        self._handed_resets, self._handed_placements = set(), set()     # physics thread
+        self._requests = threading.Condition()  # guards the two below (executor threads)
+        self._disturbances = []
+        # The simulation control's requests (the engine's `Requests`), handed to the engine
+        # at publish periods (physics thread); the services wait for theirs to be done.
+        self._asked = Requests(paused=self._config.start_paused)
         self._step_lock = threading.Lock()      # one stepping request at a time
         self.blocking_group = ReentrantCallbackGroup()  # services that wait for the physics
         self._stop = threading.Event()
-        self._stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0,
-                       'lockstep_timeouts': 0, 'resends': 0}
+        self._stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0, 'resends': 0}
         self._diag_mark = (time.monotonic(), 0)
         self._falls = set()
-        self._clock_yielded = False     # another simulator owns /clock (set once, kept)
-        self._clock_pub = None
-        if self._config.publish_clock:
-            self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+        self._clock_owner = ClockOwner(self, self._config.publish_clock)
         self._tf_pub = None
         tf_message = tf_message_type()      # None: no tf2_msgs, the simulator runs without /tf
         if self._config.publish_tf and tf_message is not None:
@@ -223,7 +138,7 @@ class SimulatorNode(Node):
             self.standard = StandardServices(self, types)
         self._hot = HotWait(self, [robot.torques for robot in self.robots])
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_timer(1.0, self._check_clock)
+        self.create_timer(1.0, lambda: self._clock_owner.check(self._config.publish_clock))
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self._log_start(configs)
 
@@ -265,46 +180,6 @@ class SimulatorNode(Node):
             self._last_warning[key] = now
             self.get_logger().warning(text)
 
-    # ---- one /clock in the domain -------------------------------------------------------
-    def _other_clocks(self):
-        """Return the other nodes that publish /clock in this domain, as 'namespace/name'."""
-        me = (self.get_namespace(), self.get_name())
-        return sorted({(info.node_namespace, info.node_name)
-                       for info in self.get_publishers_info_by_topic('/clock')} - {me})
-
-    def _check_clock(self):
-        """Timer: with two /clock publishers, the one later by (namespace, name) yields."""
-        if self._clock_yielded or not self._config.publish_clock:
-            return
-        others = self._other_clocks()
-        if others and min(others) < (self.get_namespace(), self.get_name()):
-            self._yield_clock(others)
-        elif others:
-            self.warn_throttled('clock', f'another node publishes /clock as well: '
-                                f'{others}; it should stop (it is told why in its log)')
-
-    def _yield_clock(self, others):
-        """Stop publishing /clock for good: another simulator in the domain owns it."""
-        self._clock_yielded = True
-        names = ', '.join(f'{ns.rstrip("/")}/{name}' for ns, name in others)
-        self.get_logger().error(
-            f'another node publishes /clock in this ROS domain ({names}); two simulation '
-            'times would corrupt the time of every node: this simulator does not publish '
-            '/clock.  To simulate several robots with one simulation time, run one '
-            'simulator with the robots parameter (robots: [robot1, robot2]); else give this '
-            'simulator its own ROS_DOMAIN_ID, or set publish_clock: false')
-
-    def _send_clock(self, step):
-        """Publish /clock at ``step`` if this simulator publishes it (physics thread)."""
-        wanted = self._config.publish_clock and not self._clock_yielded
-        if wanted and self._clock_pub is None:
-            self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
-        elif not wanted and self._clock_pub is not None:
-            self.destroy_publisher(self._clock_pub)
-            self._clock_pub = None
-        if self._clock_pub is not None:
-            self._clock_pub.publish(clock_bytes(self._stamp(step)))
-
     # ---- services and disturbances (executor thread) -----------------------------------
     def on_reset(self, request, response, index=None):
         """Reset every robot (~/reset) or one (/<robot>/reset) at the next publish period."""
@@ -325,47 +200,35 @@ class SimulatorNode(Node):
         response.success = outcome.kind == 'ok'
         response.message = (f'stepped {1.0 / self._config.publish_rate:g} s to t = '
                             f'{self.state.step / self._config.physics_rate:.3f} s'
+                            + unanswered_note(outcome.unanswered,
+                                              self._config.lockstep_timeout)
                             if response.success else outcome.message)
         return response
 
     # ---- the simulation control: one place for the std_srvs and the standard's services ---
     def simulation_state(self):
         """Return the simulation's state: PLAYING, PAUSED, STOPPED or QUITTING (engine's)."""
-        with self._requests:
-            return self._simulation_state()
-
-    def _simulation_state(self):
-        if self._quit_at is not None:
-            return QUITTING
-        if self._stopped:
-            return STOPPED
-        return PAUSED if self._pause_request else PLAYING
+        return simulation_state(self._asked)
 
     def set_simulation_state(self, target):
         """
-        Change the simulation's state (`twbmr_ros.core.engine.transition`); return the change.
+        Change the simulation's state (`twbmr_ros.core.engine.change_state`); return the change.
 
         Stopping pauses and resets everything (the robots and the time) and returns once the
         reset is done; quitting stops the physics and ends the node (exit 0) after
         `QUIT_GRACE`, in which the answer goes out.
         """
         with self._requests:
-            change = transition(self._simulation_state(), target)
+            self._asked, change = change_state(self._asked, target, self.state.steps_done)
             if change.outcome != OK:
                 return change
-            if change.paused is not None:
-                self._pause_request = change.paused
-                if not change.paused:
-                    self._step_requests = self.state.steps_done
             if change.quits:
-                self._quit_at = time.monotonic()
                 self._stop.set()
                 # The answer goes out meanwhile; then the context's shutdown ends the spin
                 # (as a signal does), and run_node stops the node and exits with 0.
                 quit_timer = threading.Timer(QUIT_GRACE, self.context.try_shutdown)
                 quit_timer.daemon = True
                 quit_timer.start()
-            self._stopped = target == STOPPED
             self._requests.notify_all()
         self._hot.wake()
         if change.quits:
@@ -388,42 +251,56 @@ class SimulatorNode(Node):
 
         One step is one publish period (``1 / publish_rate`` of simulation time, the physics
         steps and IMU samples in it; in lockstep every sample's answer is awaited as when
-        running).  Each step is asked for once the one before is done, so that ``on_step(n)``
-        (called after step n) and ``cancelled()`` (checked before each step) see every step.
-        Refused while running ('running'); a stopped simulation is stepped and left paused.
+        running, and a positive ``lockstep_timeout`` bounds each wait: the step goes on with
+        the last command and the outcome counts the samples not answered).  Each step is
+        asked for once the one before is done, so that ``on_step(n)`` (called after step n)
+        and ``cancelled()`` (checked before each step) see every step.  Refused while
+        running ('running'); a stopped simulation is stepped and left paused.
         """
         with self._step_lock:
-            done = 0
+            done, unanswered = 0, self.state.unanswered
             while done < count:
                 if cancelled is not None and cancelled():
-                    return StepOutcome('cancelled', done, f'cancelled after {done} steps')
+                    return self._stepped('cancelled', done, unanswered,
+                                         f'cancelled after {done} steps')
                 with self._requests:
-                    if self._stop.is_set() and self._quit_at is None:
+                    if self._stop.is_set() and not self._asked.quitting:
                         return StepOutcome('failed', done, 'the simulator is stopping')
-                    if not self._pause_request or self._quit_at is not None:
-                        kind = 'running' if done == 0 and self._quit_at is None else 'failed'
-                        return StepOutcome(kind, done, (
-                            'the simulation is running: pause it first (~/pause true, or '
-                            'SetSimulationState STATE_PAUSED); a step advances a paused '
-                            'simulation') if kind == 'running' else
-                            f'the simulation left the pause after {done} steps')
-                    self._stopped = False
-                    self._step_requests += 1
-                    target = self._step_requests
+                    refusal = step_refusal(self._asked, done)
+                    if refusal is not None:
+                        return refusal
+                    self._asked, target = ask_step(self._asked)
                     self._hot.wake()
+                    wait = self._step_wait()
                     self._requests.wait_for(
-                        lambda: self.state.steps_done >= target or not self._pause_request
-                        or self._stop.is_set(), STEP_WAIT)
+                        lambda: self.state.steps_done >= target or not self._asked.paused
+                        or self._stop.is_set(), wait)
                     if self.state.steps_done < target:
-                        return StepOutcome('failed', done, (
-                            f'step {done + 1} did not complete within {STEP_WAIT:g} s'
-                            if self._pause_request and not self._stop.is_set() else
+                        return self._stepped('failed', done, unanswered, (
+                            f'step {done + 1} did not complete within {wait:g} s (in lockstep '
+                            'it waits for the answers of the controllers there, with '
+                            f'lockstep_timeout {self._config.lockstep_timeout:g} s: 0 waits '
+                            'as long as a controller is there)'
+                            if self._asked.paused and not self._stop.is_set() else
                             f'the simulation left the pause after {done} steps'))
                 done += 1
                 if on_step is not None:
                     on_step(done)
-            return StepOutcome('ok', done, f'{done} steps of {1.0 / self._config.publish_rate:g}'
-                               f' s to t = {self.state.step / self._config.physics_rate:.3f} s')
+            return self._stepped('ok', done, unanswered, (
+                f'{done} steps of {1.0 / self._config.publish_rate:g} s to t = '
+                f'{self.state.step / self._config.physics_rate:.3f} s'))
+
+    def _stepped(self, kind, done, unanswered_before, message):
+        """Return the `StepOutcome` of a run, with the lockstep answers it went on without."""
+        unanswered = self.state.unanswered - unanswered_before
+        return StepOutcome(kind, done, message + unanswered_note(
+            unanswered, self._config.lockstep_timeout), unanswered)
+
+    def _step_wait(self):
+        """Return how long a step may take (wall s): `STEP_WAIT`, and its lockstep waits."""
+        config = self._config
+        return STEP_WAIT + (config.imu_per_publish * config.lockstep_timeout
+                            if config.lockstep else 0.0)
 
     def request_reset(self, indices=None, time=False, wait=False):
         """
@@ -433,28 +310,27 @@ class SimulatorNode(Node):
         whether it was done within `STEP_WAIT`; otherwise True.
         """
         with self._requests:
-            self._resets.update(range(len(self.robots)) if indices is None else indices)
-            self._time_reset = self._time_reset or time
+            self._asked = ask_reset(self._asked, range(len(self.robots)) if indices is None
+                                    else indices, time)
             return self._edit(wait)
 
     def place(self, index, placement):
         """Set robot ``index``'s pose and velocities (`Placement`); True once it is done."""
         with self._requests:
-            self._placements.append((index, placement))
-            self._stopped = False
+            self._asked = ask_placement(self._asked, index, placement)
             return self._edit(True)
 
     def _edit(self, wait):
-        """Count a reset or placement asked for (lock held); wait for it if ``wait``."""
-        self._edits_asked += 1
-        mine = self._edits_asked
+        """Wait for the reset or placement just asked for (lock held) if ``wait``."""
+        mine = self._asked.edits
         if self._stop.is_set():
             return False                # the physics has stopped: nothing will do it
         self._hot.wake()
         if not wait:
             return True
-        return self._requests.wait_for(lambda: self._edits_done >= mine or self._stop.is_set(),
-                                       STEP_WAIT) and self._edits_done >= mine
+        return self._requests.wait_for(
+            lambda: self.state.edits_done >= mine or self._stop.is_set(),
+            STEP_WAIT) and self.state.edits_done >= mine
 
     def step_period(self):
         """Return one step's simulation time: a publish period (s)."""
@@ -503,6 +379,7 @@ class SimulatorNode(Node):
                 values['motor_saturated_share_total'] = (f'{saturated / steps:.4f}' if steps
                                                          else 'n/a')
             values.update({k: str(v) for k, v in self._stats.items()})
+            values['lockstep_timeouts'] = str(state.unanswered)
             statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID,
                              'error' if sim.fallen else 'ok',
                              'fallen: lying on the ground' if sim.fallen else 'upright',
@@ -529,35 +406,16 @@ class SimulatorNode(Node):
                 self.get_logger().fatal(f'physics thread stopped: {err!r}')
                 raise
 
+    def _send_clock(self, step):
+        self._clock_owner.send(self._stamp(step), self._config.publish_clock)
+
     def _stamp(self, step):
         return self._config.step_nanoseconds(step)
 
     def _sync(self):
         """Hand the services' requests (resets, placements, pause, steps) to the engine."""
         with self._requests:
-            resets, self._resets = self._resets, set()
-            time_reset, self._time_reset = self._time_reset, False
-            placements, self._placements = self._placements, []
-            paused, steps = self._pause_request, self._step_requests
-            self._edits_handed = self._edits_asked
-        self._handed_resets |= resets
-        self._handed_placements |= {index for index, _ in placements}
-        engine, state = self.engine, self.state
-        if resets or time_reset:
-            state = engine.request_reset(state, resets, time=time_reset)
-        for index, placement in placements:
-            state = engine.request_placement(state, index, placement)
-        if paused != state.paused:
-            state = engine.pause(state, paused)
-        while state.steps_requested < steps:
-            state, _ = engine.request_step(state)
-        self.state = state
-
-    def _edits_pending(self):
-        """Whether resets or placements wait (asked for, or handed to the engine)."""
-        state = self.state
-        return bool(self._resets or self._time_reset or self._placements or state.resets
-                    or state.time_reset or state.placements)
+            self.state, self._asked = self.engine.hand(self.state, self._asked)
 
     def _begin_period(self):
         """At a publish period: count the step done, grant the next one asked for."""
@@ -575,20 +433,17 @@ class SimulatorNode(Node):
 
     def _sample(self, clock=True):
         """Measure the sample at the current step and publish it (and /clock); return it."""
-        state = self.state
-        edits = bool(state.resets or state.time_reset or state.placements)
-        self.state, sample = self.engine.sample(state)
-        if edits and sample.full:
+        done = self.state.edits_done
+        self.state, sample = self.engine.sample(self.state)
+        if self.state.edits_done != done:
             with self._requests:
-                self._edits_done = self._edits_handed
                 self._requests.notify_all()
-            for robot in self.robots:
-                if sample.reset[robot.index]:
-                    self._falls.discard(robot.index)
-                    robot.reset.publish(reset_event_msg(self._stamp(sample.step),
-                                                        robot.config.frames.odom))
-                    self._log_reset(robot, sample.step)
-            self._handed_resets, self._handed_placements = set(), set()
+        for robot, cause in zip(self.robots, sample.causes):
+            if cause:
+                self._falls.discard(robot.index)
+                robot.reset.publish(reset_event_msg(self._stamp(sample.step),
+                                                    robot.config.frames.odom))
+                self._log_reset(robot, cause, sample.step)
         step = sample.step
         if sample.restarted:
             self.get_logger().info('simulation time reset to t = 0')
@@ -603,10 +458,9 @@ class SimulatorNode(Node):
                 [w.truth for w in sample.wheels], self._stamp(sample.wheels[0].step)))
         return sample
 
-    def _log_reset(self, robot, step):
-        what = ('reset to the initial state' if robot.index in self._handed_resets
-                else 'placed (SetEntityState)' if robot.index in self._handed_placements
-                else 'started afresh at the time reset')
+    def _log_reset(self, robot, cause, step):
+        what = {RESET: 'reset to the initial state', PLACED: 'placed (SetEntityState)'}.get(
+            cause, 'started afresh at the time reset')
         self.get_logger().info(f'{robot.name or "the robot"}: {what} at t = '
                                f'{step / self._config.physics_rate:.3f} s')
 
@@ -696,7 +550,7 @@ class SimulatorNode(Node):
         while not self._stop.is_set():
             waiting = [r for r in self.robots if self.engine.waiting(self.state, r.index)
                        and (everyone or r.has_controller())]
-            if not waiting or self._edits_pending():
+            if not waiting or edits_waiting(self.state, self._asked):
                 return True
             now = time.monotonic()
             if deadline is not None and now >= deadline:
@@ -735,9 +589,7 @@ class SimulatorNode(Node):
                         f'no controller answered the first sample of {", ".join(missing)} '
                         f'within startup_timeout {timeout:g} s: starting without')
         finally:
-            others = self._other_clocks()
-            if self._config.publish_clock and others and not self._clock_yielded:
-                self._yield_clock(others)
+            self._clock_owner.claim(self._config.publish_clock)
             self._send_clock(0)
 
     def _publish_paused(self, paused):
@@ -762,7 +614,8 @@ class SimulatorNode(Node):
                     self._publish_paused(False)
                 return
             now = time.monotonic()
-            if self._edits_pending() or self._pending_configs is not None or now >= republish:
+            if (edits_waiting(self.state, self._asked) or self._pending_configs is not None
+                    or now >= republish):
                 republish = now + PAUSED_REPUBLISH
                 self._reconfigure()
                 self._sample()
@@ -778,8 +631,8 @@ class SimulatorNode(Node):
             if self.engine.lockstep:
                 self._stats['lockstep_waits'] += 1
                 if not self._await_answers() and not self._stop.is_set():
-                    self._stats['lockstep_timeouts'] += 1
-                    if self._stats['lockstep_timeouts'] == 1:
+                    self.state = self.engine.go_on(self.state)
+                    if self.state.unanswered == 1:
                         self.get_logger().warning(
                             f'lockstep: no wheel_torques answering t = '
                             f'{self._stamp(self.state.step) * 1e-9:.3f} s within '
