@@ -67,7 +67,7 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 WARN_PERIOD = 2.0        # s of wall time between two log lines about the same problem
 IDLE_WAIT = 0.1          # s of wall time: the longest wait, so that a stop is seen soon
 THROTTLED = {'cmd_vel', 'cmd_vel_stamp', 'odom', 'imu', 'joint_states', 'no_orientation',
-             'odom_first', 'odom_stale', 'imu_stall', 'imu_stale'}
+             'odom_first', 'odom_stale', 'imu_stall', 'imu_stale', 'law_error'}
 """Log keys that may repeat at every sample: at most one line per WARN_PERIOD each."""
 
 

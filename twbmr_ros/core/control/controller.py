@@ -222,9 +222,24 @@ def _try_answer(config, state, waited=False, wall=None):
     return state, NOTHING
 
 
-def _answer(config, state, imu, wall):
-    """Run the supervisor on one imu sample and its companion; return the answer."""
-    state = state._replace(pending_imu=None)
+def measure(config: ControllerNodeConfig, state: ControllerNodeState,
+            imu: ImuSample) -> Tuple[ControllerNodeState, Optional[tuple], bool]:
+    """
+    Return what the law measures at one imu sample, with the companion received before it.
+
+    Returns
+    -------
+    state : ControllerNodeState
+        With the estimator moved on (``estimator`` filter, or auto without orientation).
+    values : tuple or None
+        ``(pitch [rad], velocity [m/s], pitch_rate [rad/s], yaw_rate [rad/s])``: from the
+        imu's orientation and rates and the odom's twist (direct), or the estimator's; None
+        where the imu has no orientation and the estimator is direct.
+    paired : bool
+        A companion (odom, or joint_states for the estimator) within ``sensor_timeout`` of
+        the sample was there (else its values count as zero).
+
+    """
     stamp_ns = imu.stamp_ns
     companion, _ = _companion(config, state, imu)
     paired = companion is not None and abs(stamp_ns - companion.stamp_ns) <= int(
@@ -233,16 +248,27 @@ def _answer(config, state, imu, wall):
         state, values = _estimate(config, state, imu,
                                   companion.velocities if paired else ZERO)
     elif not imu.orientation_known:
-        return state, Output(answers=((stamp_ns, ZERO),), logs=(('error', 'no_orientation', (
-            'the imu carries no orientation (orientation_covariance[0] = -1) and estimator '
-            'is direct: zero torque; set estimator: auto or filter')),))
+        return state, None, paired
     else:
         measurement = imu.measurement
         values = (measurement.pitch, companion.velocity if paired else 0.0,
                   measurement.pitch_rate, companion.yaw_rate if paired else 0.0)
+    return state, values, paired
+
+
+def _answer(config, state, imu, wall):
+    """Run the supervisor on one imu sample and its companion; return the answer."""
+    state = state._replace(pending_imu=None)
+    stamp_ns = imu.stamp_ns
+    companion, _ = _companion(config, state, imu)
+    state, values, paired = measure(config, state, imu)
+    if values is None:
+        return state, Output(answers=((stamp_ns, ZERO),), logs=(('error', 'no_orientation', (
+            'the imu carries no orientation (orientation_covariance[0] = -1) and estimator '
+            'is direct: zero torque; set estimator: auto or filter')),))
     supervisor, torques, decision = supervise(config.gains, config.control, state.supervisor,
                                               stamp_ns, values, sensors_ok=paired,
-                                              wall_s=wall)
+                                              wall_s=wall, custom=config.custom_law)
     state = state._replace(supervisor=supervisor)
     logs = ()
     if paired and wall is not None:
@@ -251,7 +277,8 @@ def _answer(config, state, imu, wall):
                 f'imu is back after {wall - state.last_sample_wall:.3f} s of wall time '
                 'without it: the simulator runs again')),)
         state = state._replace(last_sample_wall=wall, stalled=False)
-    state, events = _events(config, state, decision.events, values[0], companion is None)
+    state, events = _events(config, state, decision.events, values[0], companion is None,
+                            decision.info)
     return state, Output(answers=((stamp_ns, torques),), logs=logs + events,
                          infos=() if decision.info is None else (decision.info,))
 
@@ -270,9 +297,16 @@ def _estimate(config, state, imu, wheel_velocities):
     return state._replace(estimator=estimator, estimated_ns=stamp_ns), values
 
 
-def _events(config, state, events, pitch, no_odom_yet):
+def _events(config, state, events, pitch, no_odom_yet, info=None):
     """Return the state and the log lines of the supervisor's events."""
     logs = []
+    if 'law_error' in events:
+        logs.append(('error', 'law_error', (
+            f'law {config.law} failed at the sample of t = {info["stamp_ns"] * 1e-9:.3f} s '
+            f'(stamp {info["stamp_ns"]} ns): {info["law_error"]}; zero torque, the law is '
+            'reset and called again at the next sample')))
+    elif 'law_back' in events:
+        logs.append(('info', 'law_back', f'law {config.law} answers again: balancing'))
     if 'no_odom' not in events and state.odom_missing:
         state = state._replace(odom_missing=False)
         logs.append(('info', 'odom_back', 'odom is back: balancing again'))

@@ -36,6 +36,7 @@ from .commands import command_target, schedule_command, select_command
 from .config import ControllerConfig
 from .estimation import design_filter, EstimatorConfig, EstimatorDesignError
 from .law import ControllerState, law
+from .laws import LawError, load_law
 from .lqr import ControlDesignError, design_lqr, Gains
 from ..physics.robot_params import RobotParams
 from ..settings import nested, ParameterError, POSITIVE, setting, specs, validate_fields
@@ -48,7 +49,9 @@ class ControllerNodeConfig:
     The configuration of the controller: robot, law settings, supervision, and the gains.
 
     The gains are designed on construction (`design_lqr`); a robot or weights without a
-    stabilising LQR raise a `ParameterError`.
+    stabilising LQR raise a `ParameterError`.  So does a ``law`` that cannot be loaded
+    (`twbmr_ros.core.control.laws.load_law`); the one loaded is ``custom_law`` (None: the
+    built-in LQR).
     """
 
     robot: RobotParams = nested(RobotParams, read_only=True)
@@ -73,6 +76,11 @@ class ControllerNodeConfig:
     """Whether the motors are on at start."""
     estimation: EstimatorConfig = nested(EstimatorConfig, read_only=True)
     """How pitch, speed and rates are obtained from the sensors."""
+    law: str = setting('', '', 'the control law: package.module:attribute of a Law (or of a '
+                       'factory given this configuration that returns one; see the README, '
+                       '"Learning and your own controller"); empty: the built-in LQR',
+                       read_only=True)
+    """Where the control law is (empty: the built-in LQR); loaded on construction."""
 
     def __post_init__(self):
         validate_fields(self)
@@ -90,6 +98,13 @@ class ControllerNodeConfig:
             except EstimatorDesignError as err:
                 raise ParameterError(f'no estimator for these noise figures: {err}') from None
         object.__setattr__(self, 'filter_gains', filter_gains)
+        custom = None
+        if self.law:
+            try:
+                custom = load_law(self.law, self)
+            except LawError as err:
+                raise ParameterError(str(err)) from None
+        object.__setattr__(self, 'custom_law', custom)
 
 
 CONTROLLER_NODE_SETTINGS = specs(ControllerNodeConfig)
@@ -253,6 +268,38 @@ def enable(state: SupervisorState, on: bool,
             True, 'enabled: balancing')
 
 
+_CUSTOM_RUNNING = ControllerState()
+"""The supervisor's law memory while a `Law` object runs (its memory is its own)."""
+_CUSTOM_FAILED = ControllerState()
+"""The same after the law failed at the previous sample."""
+
+
+def _run_custom(custom, config: ControllerConfig, law_state, measurement, target,
+                stamp_ns: int):
+    """Run a `Law` object on one sample; return the memory marker, torques, info, events."""
+    failed = law_state is _CUSTOM_FAILED
+    try:
+        if law_state is not _CUSTOM_RUNNING:
+            custom.reset()        # a start, a fall, a reset, an enable, or after an error
+        observation = (float(measurement[0]), float(measurement[1]), float(measurement[2]),
+                       float(measurement[3]), float(target[0]), float(target[1]))
+        answer = custom(observation)
+        values = np.asarray(answer, dtype=float)
+        if values.shape != (2,):
+            raise ValueError(f'returned {answer!r}: not (T_L, T_R) (shape {values.shape})')
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f'returned {answer!r}: not finite')
+    except Exception as err:     # noqa: B902 - a foreign law's error is reported, not raised
+        text = f'{type(err).__name__}: {err}' if not isinstance(err, ValueError) else str(err)
+        return _CUSTOM_FAILED, (0.0, 0.0), {'law_error': text,
+                                             'stamp_ns': stamp_ns}, ('law_error',)
+    limit = config.max_wheel_torque
+    torques = (SCALAR.clip(float(values[0]), limit), SCALAR.clip(float(values[1]), limit))
+    return _CUSTOM_RUNNING, torques, {'saturated': (abs(values[0]) > limit,
+                                                    abs(values[1]) > limit)}, \
+        (('law_back',) if failed else ())
+
+
 def _fresh(xp, like) -> ControllerState:
     zero = xp.full(0.0, like)
     return ControllerState(zero, zero, zero, zero, xp.full(False, like), zero, zero)
@@ -260,7 +307,8 @@ def _fresh(xp, like) -> ControllerState:
 
 def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, stamp_ns: int,
               measurement, sensors_ok: bool = True, xp=SCALAR,
-              wall_s: Optional[float] = None) -> Tuple[SupervisorState, tuple, Decision]:
+              wall_s: Optional[float] = None,
+              custom=None) -> Tuple[SupervisorState, tuple, Decision]:
     """
     Answer one sensor sample: the torques to apply from it, and the new supervisor state.
 
@@ -285,6 +333,13 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
     wall_s : float, optional
         The wall clock (s, monotonic) at this sample, for the age of a command received
         without a stamp (`command_age`); None: simulation time only.
+    custom : Law, optional
+        A control law object (`twbmr_ros.core.control.laws`) run instead of the built-in
+        LQR, for one robot: called with ``measurement + target`` and reset wherever the
+        built-in law starts afresh.  A call that raises or returns anything but two finite
+        numbers gives zero torque and the event ``'law_error'`` (the info's
+        ``'law_error'`` says what); the next sample resets the law and calls it again
+        (``'law_back'`` once it answers).  Its torques are clipped to ``max_wheel_torque``.
 
     Returns
     -------
@@ -326,7 +381,13 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         target = (0.0, 0.0) if active is None else command_target(
             active[1:], 0.0, command_age(state, active, stamp_ns, wall_s),
             config.command_timeout)
-        law_state, torques, info = law(gains, config, law_state, measurement, target, dt, xp)
+        if custom is None:
+            law_state, torques, info = law(gains, config, law_state, measurement, target, dt,
+                                           xp)
+        else:
+            law_state, torques, info, failure = _run_custom(custom, config, law_state,
+                                                            measurement, target, stamp_ns)
+            events += failure
         if xp.any_of(fallen):
             fresh = _fresh(xp, pitch)
             law_state = ControllerState(*(xp.where(fallen, a, b)
