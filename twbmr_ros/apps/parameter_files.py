@@ -80,7 +80,8 @@ def read_parameters(*paths: str) -> dict:
     for path in paths:
         try:
             with open(path) as handle:
-                data = yaml.safe_load(handle)
+                # libyaml's safe loader where PyYAML has it (the same YAML, ten times faster)
+                data = yaml.load(handle, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
         except (OSError, yaml.YAMLError) as error:
             raise ConfigFileError(f'cannot read parameters from {path}: {error}') from None
         sections = [section['ros__parameters'] for section in (data or {}).values()

@@ -1,0 +1,243 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The Gymnasium environments (twbmr_ros.gym): checker, seeding, vector API, the LQR law."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip('gymnasium')
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+from gymnasium.vector import AutoresetMode  # noqa: E402
+
+import twbmr_ros.gym as tg  # noqa: E402
+from twbmr_ros.apps.parameter_files import node_configs  # noqa: E402
+from twbmr_ros.core.control.laws import lqr, vectorised  # noqa: E402
+from twbmr_ros.core.loops.closed_loop import run_nodes  # noqa: E402
+
+LOCKSTEP = {'lockstep': True}
+
+
+def make(**kwargs):
+    return gymnasium.make(tg.ENV_ID, **kwargs).unwrapped
+
+
+def make_vec(num, **kwargs):
+    return gymnasium.make_vec(tg.ENV_ID, num_envs=num,
+                              vectorization_mode='vector_entry_point', **kwargs)
+
+
+def rollout(env, actions, seed):
+    """Return the observations, rewards and flags of a run (reset again after an end)."""
+    rows = []
+    observation, _ = env.reset(seed=seed)
+    rows.append((observation, 0.0, False, False))
+    for action in actions:
+        observation, value, terminated, truncated, _ = env.step(action)
+        rows.append((observation, value, terminated, truncated))
+        if terminated or truncated:
+            observation, _ = env.reset()
+            rows.append((observation, 0.0, False, False))
+    return rows
+
+
+def test_the_checker_passes_on_the_single_environment():
+    env = make()
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')    # the advice on unbounded and unnormalised boxes
+        check_env(env)
+    assert env.action_space.high.tolist() == [20.0, 20.0]    # max_wheel_torque (N m)
+    assert env.observation_space.shape == (6,)
+
+
+def test_realistic_sensors_reset_with_a_seed_repeat_bit_for_bit_noise_included():
+    env = make(params_files=['realistic.yaml'], v_command_range=(0.0, 0.0),
+               w_command_range=(0.0, 0.0))
+    actions = np.random.default_rng(1).uniform(-2.0, 2.0, size=(40, 2))
+    first = rollout(env, actions, seed=5)
+    again = rollout(env, actions, seed=5)
+    other = rollout(env, actions, seed=6)
+    assert all(np.array_equal(a[0], b[0]) and a[1:] == b[1:] for a, b in zip(first, again))
+    # The noise is on: the robot that starts at the same pitch reads differently.
+    exact = rollout(make(v_command_range=(0.0, 0.0), w_command_range=(0.0, 0.0)),
+                    actions, seed=5)
+    assert exact[0][0][0] != first[0][0][0] or exact[3][0][2] != first[3][0][2]
+    assert not np.array_equal(first[3][0], other[3][0])
+
+
+def test_domain_randomisation_draws_the_robot_from_the_seed():
+    env = make(randomise={'body_mass': (30.0, 50.0)})
+    masses = []
+    for seed in (1, 1, 2):
+        env.reset(seed=seed)
+        masses.append(env._engine.configs[0].robot.body_mass)
+    assert masses[0] == masses[1] != masses[2] and all(30.0 <= m <= 50.0 for m in masses)
+    with pytest.raises(ValueError, match='wheel_massx'):
+        make(randomise={'wheel_massx': (1.0, 2.0)})
+
+
+def test_bad_actions_and_arguments_raise_naming_them_and_change_nothing():
+    with pytest.raises(ValueError, match='unknown argument.*max_steps'):
+        make(max_steps=10)
+    env, fresh = make(), make()
+    env.reset(seed=2)
+    fresh.reset(seed=2)
+    for bad, text in (((math.nan, 0.0), 'non-finite'), ((1.0, 2.0, 3.0), 'shape'),
+                      (np.zeros((2, 2)), 'shape'), ('ab', 'torques')):
+        with pytest.raises(ValueError, match=text):
+            env.step(bad)
+    assert np.array_equal(env.step((1.0, -1.0))[0], fresh.step((1.0, -1.0))[0])
+    vec = make_vec(2)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match='non-finite'):
+        vec.step(np.array([[0.0, 0.0], [math.nan, 0.0]]))
+    with pytest.raises(ValueError, match=r'shape \(2, 2\)'):
+        vec.step(np.zeros(2))
+
+
+def test_out_of_range_actions_are_clipped_as_the_simulator_clips():
+    env, other = make(), make()
+    env.reset(seed=4)
+    other.reset(seed=4)
+    big = env.step((100.0, -100.0))
+    limit = other.step((20.0, -20.0))
+    assert np.array_equal(big[0], limit[0]) and big[1] == limit[1]
+
+
+def test_the_vector_environment_keeps_the_gymnasium_vector_api():
+    envs = make_vec(3, episode_steps=4)
+    assert isinstance(envs, gymnasium.vector.VectorEnv)
+    assert envs.metadata['autoreset_mode'] == AutoresetMode.NEXT_STEP
+    assert envs.single_observation_space == make().observation_space
+    assert envs.observation_space.shape == (3, 6) and envs.action_space.shape == (3, 2)
+    observations, info = envs.reset(seed=[10, 11, 12])
+    assert observations.dtype == np.float64 and observations.shape == (3, 6)
+    assert observations in envs.observation_space and info['time'].shape == (3,)
+    for k in range(4):
+        observations, rewards, terminated, truncated, info = envs.step(np.zeros((3, 2)))
+        assert rewards.shape == terminated.shape == truncated.shape == (3,)
+        assert terminated.dtype == truncated.dtype == np.bool_
+    assert truncated.all() and not terminated.any()
+    # Next step: every robot starts again; its action is ignored, reward 0, not done.
+    ignored, rewards, terminated, truncated, info = envs.step(np.full((3, 2), 5.0))
+    assert not terminated.any() and not truncated.any() and rewards.tolist() == [0.0] * 3
+    second = []
+    for s in (10, 11, 12):      # each robot's next episode, from the same generator
+        env = make()
+        first = env.reset(seed=s)[0]
+        second.append(env.reset()[0])
+        assert not np.array_equal(first, second[-1])
+    assert np.allclose(ignored, second, rtol=1e-12, atol=1e-12)
+    assert info['time'].tolist() == [0.0] * 3
+
+
+def test_the_vector_environment_refuses_realistic_sensors_with_a_reason():
+    with pytest.raises(ValueError, match='exact sensors only.*sensor models'):
+        make_vec(2, params_files=['realistic.yaml'])
+
+
+def test_each_robot_of_the_vector_environment_runs_the_single_environment():
+    n, seed, steps = 3, 7, 200
+    kwargs = {'episode_steps': 80, 'initial_pitch': 0.5}
+    actions = np.random.default_rng(0).uniform(-15.0, 15.0, size=(steps, n, 2))
+    actions[:, 1] = 0.0         # robot 1 falls, robots 0 and 2 are truncated
+    envs = make_vec(n, **kwargs)
+    observations, _ = envs.reset(seed=seed)
+    rows = [[(observations[i], 0.0, False, False)] for i in range(n)]
+    for action in actions:
+        observations, rewards, terminated, truncated, _ = envs.step(action)
+        for i in range(n):
+            rows[i].append((observations[i], rewards[i], terminated[i], truncated[i]))
+    for i in range(n):
+        env = make(**kwargs)
+        expected = [(env.reset(seed=seed + i)[0], 0.0, False, False)]
+        ended = False
+        for action in actions[:, i]:
+            if ended:       # the vector environment's autoreset step
+                expected.append((env.reset()[0], 0.0, False, False))
+                ended = False
+                continue
+            observation, value, terminated, truncated, _ = env.step(action)
+            expected.append((observation, value, terminated, truncated))
+            ended = terminated or truncated
+        got = rows[i]
+        assert [r[2:] for r in got] == [r[2:] for r in expected], i
+        assert np.allclose([r[0] for r in got], [r[0] for r in expected], rtol=1e-12,
+                           atol=1e-12)
+        assert np.allclose([r[1] for r in got], [r[1] for r in expected], rtol=1e-12,
+                           atol=1e-12)
+    assert any(r[2] for r in rows[1]) and any(r[3] for r in rows[0])
+
+
+def test_the_lqr_law_gives_the_controller_nodes_torques_in_lockstep():
+    v, w, seed, steps = 0.3, 0.2, 3, 300
+    kwargs = {'v_command_range': (v, v), 'w_command_range': (w, w), 'initial_pitch': 0.1}
+    env = make(**kwargs)
+    engine, configs = node_configs((), simulator=LOCKSTEP)
+    law = lqr(configs[0])
+    law.reset()
+    observation, _ = env.reset(seed=seed)
+    torques = []
+    for _ in range(steps):
+        action = law(observation)
+        torques.append(action)
+        observation, _, terminated, _, _ = env.step(action)
+        assert not terminated
+    # The two nodes, with stamped commands ahead (none goes stale) from the same start.
+    episode = tg.balance.Episode(env.task, gymnasium.utils.seeding.np_random(seed)[0])
+    engine, configs = node_configs((), simulator=dict(LOCKSTEP, **{
+        'initial_state.pitch': episode.pitch}))
+    commands = [(k * 100_000_000, v, w) for k in range(0, 25)]
+    answers = []
+    run_nodes(engine, configs, steps * engine.steps_per_imu, commands,
+              observe=lambda s: answers.append(s.answers[0][-1][1]))
+    assert np.array_equal(np.array(torques), np.array(answers))
+    assert np.abs(np.array(answers)).max() > 1.0       # the robot was driven, and turned
+    assert abs(observation[1] - v) < 0.05 and abs(observation[3] - w) < 0.05
+    # The same law vectorised on the vector environment: robot for robot the same torques.
+    envs = make_vec(2, **kwargs)
+    policy = vectorised(law, 2)
+    observations, _ = envs.reset(seed=[seed, seed])
+    batch = []
+    for _ in range(steps):
+        action = policy(observations)
+        batch.append(action)
+        observations, *_ = envs.step(action)
+    batch = np.array(batch)
+    assert np.allclose(batch[:, 0], np.array(torques), rtol=1e-12, atol=1e-12)
+    assert np.array_equal(batch[:, 0], batch[:, 1])
+
+
+def test_evaluate_runs_a_law_on_the_vector_environment():
+    envs = make_vec(4, episode_steps=150, v_command_range=(0.0, 0.0),
+                    w_command_range=(0.0, 0.0), initial_pitch=0.3)
+    law = lqr(node_configs(())[1][0])
+    balanced = tg.evaluate(envs, law, 160, seed=0)
+    assert balanced['falls'] == 0 and balanced['torques'].shape == (160, 4, 2)
+
+    class Weak:
+        period = 0.005
+
+        def reset(self):
+            pass
+
+        def __call__(self, observation):
+            return (0.0, 0.0)
+
+    fallen = tg.evaluate(envs, Weak(), 160, seed=0)
+    assert fallen['falls'] > 0 and fallen['return'] < balanced['return']

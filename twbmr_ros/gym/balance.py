@@ -1,0 +1,464 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``twbmr_ros/Balance-v0``: balance the robot and track a commanded (v, psi'), on the engine.
+
+`BalanceEnv` is one robot on the simulator's engine (`twbmr_ros.core.engine.Engine`, `SCALAR`,
+with its sensor models); `BalanceVectorEnv` is N robots on the batch engine (`ARRAY`: one
+robot whose fields are arrays of shape (N,)), not N copies.  Both take the same keyword
+arguments (`BalanceTask`) and, robot for robot with the same seeds, give the same episodes.
+
+Observation (float64, shape (6,); `twbmr_ros.core.control.laws.OBSERVATION`): what the
+controller node's law receives at a sample: pitch (rad, from the imu's orientation), forward
+speed (m/s, odom), pitch rate (rad/s, the imu's body rates), yaw rate (rad/s, odom), then the
+episode's command v (m/s) and psi' (rad/s).  Exact sensors by default; with ``params_files``
+the sensor models of those files (the simulator's, e.g. ``realistic.yaml``) and the
+controller's decoding of them (its estimator where the files ask for one).
+
+Action: the wheel torques ``(T_L, T_R)`` (N m) in ``Box(-max_wheel_torque,
+max_wheel_torque)``, clipped to it as the simulator clips commands; a NaN or a wrong shape
+raises a `ValueError` and changes nothing.  An action answers the observation it follows and
+is held for one controller sample (``1 / publish_rate``, 5 ms by default) with the lockstep
+answer rule: it acts from the physics step after that sample's (`answer_in_force`).
+
+Episode: the initial pitch and the command are drawn from ``initial_pitch`` and the command
+ranges; with ``randomise`` the robot's parameters too.  ``terminated`` when ``|pitch|`` (the
+true one) exceeds the controller's ``fall_angle`` (0.7 rad) or the body lies on the ground;
+``truncated`` after ``episode_steps`` steps.  Reward per step, from the true state after
+it (`reward`)::
+
+    alive_weight - tracking_weight ((v - v_cmd)^2 + (psi' - psi'_cmd)^2)
+                 - pitch_weight pitch^2 - torque_weight (T_L^2 + T_R^2) / max_wheel_torque^2
+
+``reset(seed=s)`` makes the episode reproducible bit for bit (noise included: the sensor noise
+seed is drawn from the episode's generator); the vector environment seeds robot i with
+``s + i``.
+"""
+
+from dataclasses import dataclass, fields, replace
+import math
+from typing import Mapping, Optional, Tuple
+
+import gymnasium
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+import numpy as np
+
+from ..apps.parameter_files import node_configs
+from ..core.control import controller as node
+from ..core.engine import Engine
+from ..core.loops.closed_loop import received
+from ..core.physics.model import Dynamics
+from ..core.physics.robot_params import RobotParams
+from ..core.physics.sensor_models import SensingConfig
+from ..core.physics.simulation import InitialState, SimulationState
+from ..core.xp import ARRAY
+
+RANDOMISABLE = tuple(f.name for f in fields(RobotParams) if f.name != 'body_inertia')
+"""The robot parameters ``randomise`` may draw (`twbmr_ros.core.physics.robot_params`)."""
+
+
+def _range(name: str, value) -> Tuple[float, float]:
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a pair (low, high), got {value!r}') from None
+    if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+        raise ValueError(f'{name} must be finite with low <= high, got {value!r}')
+    return low, high
+
+
+@dataclass(frozen=True)
+class BalanceTask:
+    """
+    The keyword arguments of both environments; an unknown one raises a ValueError.
+
+    Weights are dimensionless multipliers of the terms of `reward` (SI units inside).
+    """
+
+    params_files: Tuple[str, ...] = ()
+    """Parameter files for both nodes after their own (names in config/ or paths)."""
+    episode_steps: int = 2000
+    """Steps (controller samples) after which an episode is truncated (2000: 10 s)."""
+    initial_pitch: float = 0.05
+    """The initial pitch is drawn uniformly from +- this (rad)."""
+    v_command_range: Tuple[float, float] = (-0.5, 0.5)
+    """The episode's forward-speed command is drawn from this range (m/s)."""
+    w_command_range: Tuple[float, float] = (-0.5, 0.5)
+    """The episode's yaw-rate command is drawn from this range (rad/s)."""
+    alive_weight: float = 1.0
+    """Reward for each step upright."""
+    tracking_weight: float = 1.0
+    """Weight of the squared speed and yaw-rate errors ((m/s)^2, (rad/s)^2)."""
+    pitch_weight: float = 1.0
+    """Weight of the squared pitch (rad^2)."""
+    torque_weight: float = 0.01
+    """Weight of the squared torques, as fractions of max_wheel_torque."""
+    randomise: Mapping[str, Tuple[float, float]] = None
+    """Robot parameters drawn uniformly per episode, by name (`RANDOMISABLE`): ``{'body_mass':
+    (35.0, 45.0)}``; None: the files' robot."""
+
+    def __post_init__(self):
+        if isinstance(self.params_files, str):
+            object.__setattr__(self, 'params_files', (self.params_files,))
+        object.__setattr__(self, 'params_files', tuple(self.params_files))
+        if not (isinstance(self.episode_steps, (int, np.integer))
+                and self.episode_steps >= 1):
+            raise ValueError(f'episode_steps must be an integer >= 1, got '
+                             f'{self.episode_steps!r}')
+        for name in ('initial_pitch', 'alive_weight', 'tracking_weight', 'pitch_weight',
+                     'torque_weight'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
+        if self.initial_pitch >= 0.5 * math.pi:
+            raise ValueError(f'initial_pitch must be < pi/2 rad, got {self.initial_pitch}')
+        for name in ('v_command_range', 'w_command_range'):
+            object.__setattr__(self, name, _range(name, getattr(self, name)))
+        ranges = {}
+        for key, value in dict(self.randomise or {}).items():
+            if key not in RANDOMISABLE:
+                raise ValueError(f'randomise: unknown robot parameter {key!r}; one of '
+                                 f'{", ".join(RANDOMISABLE)}')
+            ranges[key] = _range(f'randomise[{key!r}]', value)
+        object.__setattr__(self, 'randomise', tuple(sorted(ranges.items())))
+
+    @classmethod
+    def of(cls, kwargs: Mapping) -> 'BalanceTask':
+        """Return the task of an environment's keyword arguments (ValueError naming others)."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ValueError(f'unknown argument(s) {", ".join(unknown)} of twbmr_ros/Balance-v0;'
+                             f' the arguments are {", ".join(sorted(known))}')
+        return cls(**kwargs)
+
+
+class Episode:
+    """What one episode draws from its generator, in this order."""
+
+    def __init__(self, task: BalanceTask, rng: np.random.Generator):
+        self.pitch = float(rng.uniform(-task.initial_pitch, task.initial_pitch))
+        self.command = (float(rng.uniform(*task.v_command_range)),
+                        float(rng.uniform(*task.w_command_range)))
+        self.noise_seed = int(rng.integers(2 ** 31))
+        self.robot = {name: float(rng.uniform(low, high)) for name, (low, high)
+                      in task.randomise}
+
+
+def reward(task: BalanceTask, state, command, torques, limit: float):
+    """
+    Return the reward of a step (floats, or arrays (N,)), from the true state after it.
+
+    ``alive_weight - tracking_weight ((v - v_cmd)^2 + (psi' - psi'_cmd)^2) - pitch_weight
+    pitch^2 - torque_weight (T_L^2 + T_R^2) / limit^2``; ``state`` is indexable as `State`
+    (pitch [3], velocity [5], yaw_rate [7]).
+    """
+    speed_error, yaw_rate_error = state[5] - command[0], state[7] - command[1]
+    tracking = speed_error * speed_error + yaw_rate_error * yaw_rate_error
+    effort = (torques[0] * torques[0] + torques[1] * torques[1]) / (limit * limit)
+    return (task.alive_weight - task.tracking_weight * tracking
+            - task.pitch_weight * state[3] * state[3] - task.torque_weight * effort)
+
+
+def _check_actions(action, shape) -> np.ndarray:
+    values = np.asarray(action, dtype=float) if not isinstance(action, str) else None
+    if values is None or values.shape != shape:
+        raise ValueError(f'action must be wheel torques (T_L, T_R) of shape {shape}, got '
+                         f'{action!r}' if values is None or values.size < 16 else
+                         f'action must be wheel torques of shape {shape}, got shape '
+                         f'{values.shape}')
+    if not np.all(np.isfinite(values)):
+        bad = np.argwhere(~np.isfinite(values))[:4].tolist()
+        raise ValueError(f'action has non-finite torques (NaN or inf) at {bad}; nothing was '
+                         'done')
+    return values
+
+
+class _Setup:
+    """The configurations both environments start from (the nodes' files, lockstep)."""
+
+    def __init__(self, task: BalanceTask):
+        engine, controls = node_configs(task.params_files, simulator={'lockstep': True})
+        self.config, self.robot = engine.config, engine.configs[0]
+        self.name = engine.names[0]
+        self.control = controls[0]
+        self.limit = self.robot.max_wheel_torque
+        self.fall_angle = self.control.control.fall_angle
+        self.steps_per_imu = self.config.steps_per_imu
+
+    def robot_config(self, episode: Episode):
+        robot = self.robot
+        if episode.robot:
+            robot = replace(robot, robot=replace(robot.robot, **episode.robot))
+        start = replace(robot.start, pitch=episode.pitch)
+        return replace(robot, start=start)
+
+
+def _spaces(limit: float):
+    observation = spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float64)
+    action = spaces.Box(-limit, limit, shape=(2,), dtype=np.float64)
+    return observation, action
+
+
+class BalanceEnv(gymnasium.Env):
+    """
+    One robot on the simulator's engine (see the module docstring).
+
+    Parameters
+    ----------
+    render_mode : None
+        No rendering.
+    **kwargs
+        `BalanceTask`.
+
+    """
+
+    metadata = {'render_modes': []}
+
+    def __init__(self, render_mode=None, **kwargs):
+        if render_mode is not None:
+            raise ValueError(f'render_mode {render_mode!r}: twbmr_ros/Balance-v0 does not '
+                             'render (watch it in rviz through the nodes)')
+        self.task = BalanceTask.of(kwargs)
+        self._setup = _Setup(self.task)
+        self.observation_space, self.action_space = _spaces(self._setup.limit)
+        self._engine = self._state = self._controller = self._episode = None
+        self._steps = 0
+
+    def _observe(self, sample) -> np.ndarray:
+        setup = self._setup
+        odometry, wheels, imu = received(self._engine, sample, 0)
+        controller = self._controller
+        if odometry is not None:
+            controller, _ = node.receive_odometry(setup.control, controller, odometry)
+            controller, _ = node.receive_wheels(setup.control, controller, wheels)
+        controller, values, _ = node.measure(setup.control, controller, imu)
+        self._controller = controller
+        if values is None:
+            raise ValueError('the imu carries no orientation and the controller estimator is '
+                             'direct: set estimator auto or filter in params_files')
+        return np.array(tuple(values) + self._episode.command, dtype=np.float64)
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        """Start an episode; return ``(observation, info)``."""
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f'unknown reset option(s) {", ".join(sorted(options))}')
+        setup = self._setup
+        episode = self._episode = Episode(self.task, self.np_random)
+        config = replace(setup.config, sensors=replace(setup.config.sensors,
+                                                       noise_seed=episode.noise_seed))
+        self._engine = Engine(config, [(setup.name, setup.robot_config(episode))])
+        self._controller = node.initial_controller(setup.control)
+        self._steps = 0
+        self._state, sample = self._engine.sample(self._engine.start())
+        return self._observe(sample), {'time': 0.0}
+
+    def step(self, action):
+        """Apply ``(T_L, T_R)`` for one sample; return obs, reward, terminated, truncated, info."""
+        if self._engine is None:
+            raise ValueError('call reset() before step()')
+        torques = np.clip(_check_actions(action, (2,)), -self._setup.limit, self._setup.limit)
+        engine, state = self._engine, self._state
+        torques = (float(torques[0]), float(torques[1]))
+        state = engine.take_torques(state, 0, torques, engine.config.step_nanoseconds(
+            state.step), state.step + 1)
+        state = engine.integrate(state, engine.steps_per_imu)
+        if state.step % engine.steps_per_publish == 0:
+            state = engine.begin_period(state)
+        state, sample = engine.sample(state)
+        self._state, self._steps = state, self._steps + 1
+        sim = state.robots[0].sim
+        true = sim.state
+        observation = self._observe(sample)
+        terminated = bool(sim.fallen or abs(true.pitch) > self._setup.fall_angle)
+        value = float(reward(self.task, true, self._episode.command, torques,
+                             self._setup.limit))
+        truncated = self._steps >= self.task.episode_steps
+        return observation, value, terminated, truncated, {
+            'time': state.step * engine.config.physics_period}
+
+
+class BalanceVectorEnv(VectorEnv):
+    """
+    N robots on the batch engine (`ARRAY`), exact sensors (see the module docstring).
+
+    Gymnasium 1.x semantics: ``metadata['autoreset_mode']`` is ``NEXT_STEP`` (the step after
+    an episode ended resets that robot, returns its first observation with reward 0 and
+    ignores its action); ``reset(seed=s)`` seeds robot i with ``s + i`` (or takes a list of
+    seeds); ``info`` holds arrays (N,).
+
+    Realistic sensors (``params_files`` with sensor models, a motor model, an estimator or an
+    IMU faster than the other sensors) need the sensor models per robot, which the batch
+    engine does not have: they raise a ValueError; use ``gymnasium.make`` (one robot) or
+    ``make_vec(..., vectorization_mode='sync')`` (N copies of it) for them.
+    """
+
+    metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': []}
+
+    def __init__(self, num_envs: int = 1, render_mode=None, **kwargs):
+        if render_mode is not None:
+            raise ValueError(f'render_mode {render_mode!r}: twbmr_ros/Balance-v0 does not '
+                             'render')
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f'num_envs must be an integer >= 1, got {num_envs!r}')
+        self.task = BalanceTask.of(kwargs)
+        setup = self._setup = _Setup(self.task)
+        self._refuse_sensor_models(setup)
+        self.num_envs = int(num_envs)
+        self.single_observation_space, self.single_action_space = _spaces(setup.limit)
+        self.observation_space = gymnasium.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space,
+                                                               self.num_envs)
+        self._rngs = [None] * self.num_envs
+        self._episodes = [None] * self.num_envs
+        self._coefficients = [None] * self.num_envs
+        self._state = None
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._commands = np.zeros((2, self.num_envs))
+        self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model).co
+
+    @staticmethod
+    def _refuse_sensor_models(setup: _Setup):
+        reasons = []
+        if replace(setup.config.sensors, noise_seed=0) != SensingConfig():
+            reasons.append('sensor models (noise, bias, quantisation, latency)')
+        if setup.robot.motor.enabled:
+            reasons.append('a motor model')
+        if setup.control.estimation.kind == 'filter':
+            reasons.append('the estimator (estimator: filter)')
+        if setup.config.steps_per_imu != setup.config.steps_per_publish:
+            reasons.append('an IMU faster than odom')
+        if reasons:
+            raise ValueError(
+                'the vector environment runs the batch engine, which has exact sensors only; '
+                f'these params_files ask for {", ".join(reasons)}: use gymnasium.make (one '
+                "robot) or make_vec(..., vectorization_mode='sync') for realistic sensors")
+
+    def _begin(self, indices, seeds=None):
+        """Start new episodes of the robots ``indices`` (their generators reseeded if given)."""
+        setup = self._setup
+        for k, i in enumerate(indices):
+            if seeds is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(None if seeds is None else seeds[k])
+            episode = self._episodes[i] = Episode(self.task, self._rngs[i])
+            self._commands[:, i] = episode.command
+            if episode.robot:
+                robot = replace(setup.robot.robot, **episode.robot)
+                self._coefficients[i] = Dynamics(robot, setup.robot.model).co
+        self._steps[indices] = 0
+
+    def _engine(self):
+        setup = self._setup
+        if self.task.randomise:
+            from ..core.loops.batch import stack_coefficients
+            coefficients = stack_coefficients(self._coefficients)
+        else:
+            coefficients = self._base_coefficients
+        return Engine(setup.config, [(setup.name, setup.robot)], xp=ARRAY,
+                      coefficients=[coefficients])
+
+    def _initial_columns(self, indices) -> np.ndarray:
+        start = self._setup.robot.start
+        columns = np.array([replace(start, pitch=self._episodes[i].pitch).state
+                            for i in indices], dtype=float).T
+        return columns
+
+    def _observe(self) -> np.ndarray:
+        """Return what each controller measures (as the node decodes imu and odom)."""
+        state = self._state.robots[0].sim.state
+        pitch, yaw = state[3], state[4]
+        # body_orientation, then measurement_from_imu, as the single robot computes them.
+        ch, sh = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
+        cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+        qx, qy, qz, qw = -sy * sh, cy * sh, sy * ch, cy * ch
+        norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
+        sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
+        cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared
+        measured = np.arctan2(sin_pitch, cos_pitch)
+        return np.stack((measured, state[5], state[6], state[7], self._commands[0],
+                         self._commands[1]), axis=1)
+
+    def reset(self, *, seed=None, options: Optional[dict] = None):
+        """Start every robot's episode; return ``(observations (N, 6), info)``."""
+        if options:
+            raise ValueError(f'unknown reset option(s) {", ".join(sorted(options))}')
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f'seed must be an int or {n} seeds, got {len(seeds)}')
+        if not self.task.randomise:
+            self._coefficients = [None] * n
+        self._begin(range(n), seeds)
+        self._engine_now = engine = self._engine()
+        sim = SimulationState(step=0, state=self._initial_columns(range(n)),
+                              fallen=np.zeros(n, dtype=bool))
+        self._state = engine.start([sim], sensors=False)
+        self._autoreset[:] = False
+        return self._observe(), {'time': np.zeros(n)}
+
+    def step(self, actions):
+        """Apply torques (N, 2) for one sample; return obs, rewards, terminated, truncated, info."""
+        if self._state is None:
+            raise ValueError('call reset() before step()')
+        setup = self._setup
+        torques = np.clip(_check_actions(actions, (self.num_envs, 2)), -setup.limit,
+                          setup.limit)
+        engine, state = self._engine_now, self._state
+        resetting = np.flatnonzero(self._autoreset)
+        torques = (torques[:, 0].copy(), torques[:, 1].copy())
+        state = engine.take_torques(state, 0, torques, engine.config.step_nanoseconds(
+            state.step), state.step + 1)
+        state = engine.integrate(state, engine.steps_per_imu)
+        self._steps += 1
+        if resetting.size:
+            self._begin(resetting)
+            if self.task.randomise:
+                engine = self._engine_now = self._engine()
+            sim = state.robots[0].sim
+            columns = sim.state.copy()
+            columns[:, resetting] = self._initial_columns(resetting)
+            fallen = sim.fallen.copy()
+            fallen[resetting] = False
+            sim = sim._replace(state=columns, fallen=fallen)
+            # As a new engine starts: no command in force (the ignored action's is dropped).
+            command = state.robots[0].command
+            held = (command.torques[0].copy(), command.torques[1].copy())
+            held[0][resetting] = 0.0
+            held[1][resetting] = 0.0
+            state = state._replace(robots=(state.robots[0]._replace(
+                sim=sim, command=command._replace(torques=held)),))
+        self._state = state
+        sim = state.robots[0].sim
+        true = sim.state
+        terminated = sim.fallen | (np.abs(true[3]) > setup.fall_angle)
+        rewards = reward(self.task, true, self._commands, torques, setup.limit)
+        truncated = self._steps >= self.task.episode_steps
+        if resetting.size:
+            terminated[resetting] = False
+            truncated[resetting] = False
+            rewards[resetting] = 0.0
+        self._autoreset = terminated | truncated
+        return self._observe(), rewards, terminated, truncated, {
+            'time': self._steps * setup.config.steps_per_imu * setup.config.physics_period}
