@@ -144,3 +144,39 @@ def batch_law(gains_list, config, states, measurements, targets, dt):
             np.broadcast_to(np.array(torques), (2, n)),
             {key: np.broadcast_to(np.array(value), (2, n) if key in pairs else (n,))
              for key, value in info.items()})
+
+
+STATE_FEEDBACK_LAW = '''
+"""A control law outside the package: static state feedback on what the controller receives."""
+
+
+class StateFeedback:
+    period = 0.005
+
+    def __init__(self, gains=(74.0, 34.0, 15.0, 4.0)):
+        self.gains = tuple(float(g) for g in gains)
+        self.calls = 0
+
+    def reset(self):
+        self.calls = 0
+
+    def __call__(self, observation):
+        pitch, v, pitch_rate, yaw_rate, v_cmd, w_cmd = (float(x) for x in observation)
+        k_pitch, k_v, k_rate, k_yaw = self.gains
+        self.calls += 1
+        common = k_pitch * pitch + k_v * (v - v_cmd) + k_rate * pitch_rate
+        turn = k_yaw * (yaw_rate - w_cmd)
+        return (common + turn, common - turn)
+
+
+law = StateFeedback()
+'''
+"""The source of a module with a `Law` (``law``): torques ``k . (pitch, v - v_cmd, pitch
+rate) +- k_yaw (yaw rate - w_cmd)`` (N m), gains near the LQR's first three columns."""
+
+
+def write_module(folder, name: str, source: str) -> str:
+    """Write ``source`` as the module ``name`` in ``folder``; return the folder."""
+    path = folder / f'{name}.py'
+    path.write_text(source)
+    return str(folder)

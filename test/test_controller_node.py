@@ -25,6 +25,7 @@ on the message stamps.  Several checks share one closed-loop run to keep the fil
 
 import collections
 import math
+import os
 import signal
 import statistics
 import tempfile
@@ -32,7 +33,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
-from helpers import pitch_of, stamp_ns, stamp_seconds
+from helpers import pitch_of, stamp_ns, stamp_seconds, STATE_FEEDBACK_LAW, write_module
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.parameter import Parameter
@@ -484,6 +485,7 @@ def test_sensor_timeout_on_the_node_clock(ros, sig):
     ({'robot.body_inertia': [1.0, 1.0, 5.0]}, 'body_inertia'),
     ({'sensor_timeout': -1.0}, 'sensor_timeout'),
     ({'max_wheel_torque': 20}, 'max_wheel_torque'),
+    ({'law': 'no_such_module_xyz:law'}, "law 'no_such_module_xyz:law': cannot import"),
 ])
 def test_invalid_parameters_at_start_exit_non_zero_naming_the_parameter(ros, params, name):
     ctl = ros.start('controller', params=node_params(CONTROLLER, params))
@@ -491,3 +493,20 @@ def test_invalid_parameters_at_start_exit_non_zero_naming_the_parameter(ros, par
     output = ctl.output()
     assert status not in (None, 0), output
     assert name in output and not has_traceback(output), output
+
+
+def test_a_law_from_a_file_outside_the_package_balances_the_robot(ros, tmp_path, monkeypatch):
+    """``law:=module:attribute`` from PYTHONPATH balances and drives the robot, in lockstep."""
+    folder = write_module(tmp_path, 'dds_outside_law', STATE_FEEDBACK_LAW)
+    monkeypatch.setenv('PYTHONPATH', os.pathsep.join(
+        [folder] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
+    loop = Loop(ros, controller_params={'law': 'dds_outside_law:law'})
+    t0 = loop.now()
+    loop.run(5.0, lambda t: (0.3, 0.3))
+    v, w, v_err, w_err = loop.tracking(loop.last_command, 0.3, 0.3)
+    pitch = loop.worst_pitch(t0)
+    report('law from a file', v=v, w=w, worst_pitch=pitch)
+    assert abs(v_err) < TRACKING and abs(w_err) < TRACKING, loop.logs()
+    assert pitch < UPRIGHT, loop.logs()
+    assert "law 'dds_outside_law:law'" in loop.ctl.output(), loop.logs()
+    loop.stop()

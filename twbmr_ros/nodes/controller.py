@@ -89,6 +89,11 @@ class ControllerNode(Node):
             f'LQR designed in {1e3 * (time.perf_counter() - started):.1f} ms for a '
             f'{config.control.period * 1e3:g} ms sample period; largest closed-loop '
             f'|eigenvalue| {max(abs(config.gains.closed_loop_eigenvalues)):.4f}')
+        if config.custom_law is not None:
+            self.get_logger().info(
+                f'law {config.law!r}: {type(config.custom_law).__name__} every '
+                f'{config.custom_law.period:g} s, inside the supervisor (fall latch, enable, '
+                'stale sensors, torque limit)')
         self._lock = threading.Lock()        # the state is the hot thread's and the executor's
         self._state = core.initial_controller(config)   # replaced, never mutated
         self._last_log = {}
