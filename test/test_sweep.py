@@ -22,6 +22,7 @@ impulse at 2 s and an end at 4 s.
 import csv
 import math
 
+from helpers import STATE_FEEDBACK_LAW, write_module
 import numpy as np
 import pytest
 
@@ -221,3 +222,22 @@ def test_main_takes_params_files_and_refuses_bad_ones(tmp_path, capsys):
     assert sw.main(['--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
                     '--params-file', str(bad)]) == 2
     assert 'robot.wheel_radius' in capsys.readouterr().err
+
+
+def test_a_law_is_evaluated_by_the_sweep_in_the_nodes_loop(tmp_path, monkeypatch):
+    # A law from a file outside the package, from the command line (the built-in LQR as a
+    # law object is the built-in path bit for bit: test_law.py).
+    monkeypatch.syspath_prepend(write_module(tmp_path, 'sweep_outside_law', STATE_FEEDBACK_LAW))
+    out = tmp_path / 'law'
+    assert sw.main(['--output', str(out), '--axis', 'I1', '0.6', '2.0', '2', '--fixed',
+                    'I2=1.9', '--fixed', 'I3=2.0', '--impulse-time', '1', '--duration', '2',
+                    '--law', 'sweep_outside_law:law']) == 0
+    with open(out / 'sweep_custom.csv') as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 2 and all(row['valid'] == '1' and row['fell'] == '0' for row in rows)
+    lqr_rows = sw.sweep({'I1': [0.6, 2.0]}, manoeuvre=NODES_MANOEUVRE,
+                        fixed={'I2': 1.9, 'I3': 2.0})
+    own = np.array([float(row['rms_deviation']) for row in rows])
+    assert np.all(own > 0.0) and not np.allclose(own, lqr_rows.rms_deviation, rtol=1e-3)
+    assert sw.main(['--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
+                    '--law', 'no_such_module_xyz:law']) == 2

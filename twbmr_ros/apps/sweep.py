@@ -31,8 +31,9 @@ not simulated.
 Axes are ``I1``, ``I2``, ``I3`` (the body inertia), any other `RobotParams` field
 (``pendulum_length``, ``body_mass``, ...) and the LQR weights ``q_*`` and ``r_torque``.
 
-With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml``) every point
-runs through the two nodes' own loop instead (`twbmr_ros.core.loops.scenario.run_manoeuvre`:
+With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml``) or a control
+law of your own (``--law package.module:attribute``) every point runs through the two nodes' own
+loop instead (`twbmr_ros.core.loops.scenario.run_manoeuvre`:
 the simulator's engine with its sensor and motor models, the controller core with its
 estimator), one robot after another, point i with the noise stream ``point_seed(--seed, i)``.
 """
@@ -209,7 +210,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
           config: Optional[ControllerConfig] = None, manoeuvre: Optional[Manoeuvre] = None,
           variant: Optional[str] = None, fixed: Optional[Mapping[str, float]] = None,
           shape: Optional[Tuple[int, ...]] = None, chunk: int = 20000,
-          files: Optional[Sequence[str]] = None, seed: int = 0) -> SweepResult:
+          files: Optional[Sequence[str]] = None, seed: int = 0,
+          law: Optional[str] = None) -> SweepResult:
     """
     Simulate every point of a sweep and measure the pitch after the impulse.
 
@@ -245,6 +247,10 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         to the files' robot and controller.
     seed : int
         Seed of the sensor noise with ``files``: point i draws from ``point_seed(seed, i)``.
+    law : str, optional
+        A control law, ``package.module:attribute`` (the controller node's ``law``, see
+        `twbmr_ros.core.control.laws`): every point runs through the nodes' loop with it
+        instead of the LQR (with ``files``, or on the nodes' own files: exact sensors).
 
     Returns
     -------
@@ -257,9 +263,12 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
 
     """
     manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
+    controller = dict(NODES_CONTROLLER, **({'law': law} if law else {}))
+    if law and files is None:
+        files = ()
     if files is not None:
         simulator = dict(NODES_SIMULATOR, **({} if variant is None else {'model': variant}))
-        engine, controls = node_configs(files, simulator, NODES_CONTROLLER)
+        engine, controls = node_configs(files, simulator, controller)
         if len(engine.configs) != 1:
             raise SweepError(f'the parameter files name {len(engine.configs)} robots '
                              f'({", ".join(engine.names)}): a point of a sweep is one robot')
@@ -302,7 +311,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         configs.append(robot_config)
     if files is not None:
         return _sweep_nodes(checked, shape, robots, configs, reason, k, manoeuvre, files,
-                            simulator, seed)
+                            simulator, seed, controller)
     started = time.perf_counter()
     designs, errors = design_each([robot for _, robot in robots], configs)
     design_seconds = time.perf_counter() - started
@@ -339,7 +348,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
 
 
 def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, simulator,
-                 seed) -> SweepResult:
+                 seed, controller=NODES_CONTROLLER) -> SweepResult:
     """Run each valid point through the nodes' loop (see `sweep`)."""
     count = len(reason)
     valid = np.zeros(count, dtype=bool)
@@ -356,7 +365,7 @@ def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, si
         try:
             engine, controllers = node_configs(
                 files, dict(simulator, noise_seed=point_seed(seed, i), **robot_values),
-                dict(NODES_CONTROLLER, **robot_values, **weights))
+                dict(controller, **robot_values, **weights))
         except ParameterError as error:
             reason[i] = str(error)
             continue
@@ -513,6 +522,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='seed of --random and of the sensor noise (point i draws from '
                         'its own stream of the seed)')
     parser.add_argument('--model', help="model variant (default 'exact', or the files')")
+    parser.add_argument('--law', metavar='PACKAGE.MODULE:ATTRIBUTE',
+                        help="a control law instead of the LQR (as the controller's law "
+                        "parameter): every point runs through the two nodes' own loop")
     manoeuvre_default = {name: parameter.default for name, parameter in
                          inspect.signature(spin_impulse).parameters.items()}
     parser.add_argument('--spin-rate', type=float, default=manoeuvre_default['spin_rate'],
@@ -552,7 +564,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             else:
                 points, shape = grid(axes)
             result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
-                           shape=shape, files=options.params_file, seed=options.seed)
+                           shape=shape, files=options.params_file, seed=options.seed,
+                           law=options.law)
             write_csv(os.path.join(options.output, f'sweep_{name}.csv'), result)
             plot(os.path.join(options.output, f'sweep_{name}.png'), result, options.metric,
                  title=f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
