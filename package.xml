@@ -33,6 +33,10 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- Optional, for the Gymnasium environments (twbmr_ros.gym) only: gymnasium 1.x.  Not
+       declared: we know of no apt rosdep key for it on Ubuntu 24.04 (no python3-gymnasium
+       package in noble); install it with pip (setup.py extra 'gym', or the pin in
+       requirements-ros.txt).  The nodes never import it. -->
 
   <test_depend>action_msgs</test_depend>
   <test_depend>ament_copyright</test_depend>

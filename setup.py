@@ -35,7 +35,8 @@ setup(
     maintainer_email='maintainers@twbmr-ros.org',
     description='Exact Kim & Kwon (2015) two-wheeled balancing robot: simulator and controller.',
     license='Apache-2.0',
-    extras_require={'test': ['pytest']},
+    # gym: the Gymnasium environments (twbmr_ros.gym); the nodes never import it.
+    extras_require={'test': ['pytest'], 'gym': ['gymnasium>=1.0,<2']},
     entry_points={
         'console_scripts': [
             'simulator = twbmr_ros.nodes.simulator:main',

@@ -21,6 +21,7 @@ themselves depend on the machine, so only their presence and sanity are checked,
 the core's integrator beats the plain-Python reference.
 """
 
+import importlib.util
 import json
 import math
 import os
@@ -35,10 +36,11 @@ FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'pingpong_hotw
            'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost', 'lockstep_rtf',
            'lockstep_rtf_recorder', 'realtime_drift', 'latency_p50', 'latency_p99',
            'cpu_simulator', 'cpu_controller', 'cpu_total', 'overruns_per_minute',
-           'fleet2_lockstep_rtf', 'fleet2_cpu')
+           'fleet2_lockstep_rtf', 'fleet2_cpu') + (
+               ('gym_vector_env',) if importlib.util.find_spec('gymnasium') else ())
 ZERO_IS_IDEAL = ('overruns_per_minute',)
 """Counts whose ideal value is 0: measured, but possibly 0."""
-TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total')
+TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total') + FIGURES[18:]
 
 
 def finite(value):

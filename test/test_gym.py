@@ -15,6 +15,9 @@
 """The Gymnasium environments (twbmr_ros.gym): checker, seeding, vector API, the LQR law."""
 
 import math
+import os
+import runpy
+import sys
 import warnings
 
 import numpy as np
@@ -29,6 +32,8 @@ import twbmr_ros.gym as tg  # noqa: E402
 from twbmr_ros.apps.parameter_files import node_configs  # noqa: E402
 from twbmr_ros.core.control.laws import lqr, vectorised  # noqa: E402
 from twbmr_ros.core.loops.closed_loop import run_nodes  # noqa: E402
+from twbmr_ros.core.loops.scenario import Manoeuvre, run_manoeuvre  # noqa: E402
+from twbmr_ros.core.physics.model import State  # noqa: E402
 
 LOCKSTEP = {'lockstep': True}
 
@@ -241,3 +246,38 @@ def test_evaluate_runs_a_law_on_the_vector_environment():
 
     fallen = tg.evaluate(envs, Weak(), 160, seed=0)
     assert fallen['falls'] > 0 and fallen['return'] < balanced['return']
+
+
+def readme_example(name):
+    """Return the code block of README.md marked ``<!-- example:NAME -->``."""
+    with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                           'README.md')) as handle:
+        text = handle.read()
+    after = text.split(f'<!-- example:{name} -->\n```python\n', 1)[1]
+    return after.split('\n```\n', 1)[0] + '\n'
+
+
+def test_the_readme_example_tunes_a_law_that_the_controller_runs(tmp_path, monkeypatch,
+                                                                  capsys):
+    for name in ('my_law.py', 'train.py'):
+        (tmp_path / name).write_text(readme_example(name))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(tmp_path / 'train.py'), run_name='__main__')
+    lines = capsys.readouterr().out.splitlines()
+    start, best = (float(line.rsplit(' ', 1)[1]) for line in lines[-2:])
+    assert lines[-2].startswith('start:') and best > start
+    gains = np.loadtxt(tmp_path / 'gains.txt')
+    assert gains.shape == (4,)
+    # The tuned law in the controller core, against the simulator's engine, in lockstep.
+    sys.modules.pop('my_law', None)
+    engine, configs = node_configs((), controller={'law': 'my_law:law',
+                                                   'cmd_vel_stamped': True})
+    assert np.array_equal(configs[0].custom_law.gains, gains)
+    states = []
+    run_manoeuvre(engine, configs, Manoeuvre(duration=6.0, commands=((0.0, 0.3, 0.0),),
+                                             initial_state=State(pitch=0.1)),
+                  observe=lambda s: states.append(s.engine.robots[0].sim.state))
+    pitch = [abs(state.pitch) for state in states]
+    assert pitch[0] == 0.1 and max(pitch) < 0.3 and max(pitch[-200:]) < 0.03
+    assert abs(states[-1].velocity - 0.3) < 0.1       # it drives at the commanded speed

@@ -261,3 +261,72 @@ def core_figures(report, durations):
                 f'one robot through the same manoeuvre, the same closed loop (core/loops/'
                 f'closed_loop.run), {runs} runs'), setup=setup)
     return rates
+
+
+# --------------------------------------------------------------------------------------------
+# In-process figures: the Gymnasium environments
+# --------------------------------------------------------------------------------------------
+
+GYM_ROBOTS = 4096
+"""Robots of the vector environment of the gym figure."""
+
+
+def measure_gym(seconds: float, robots: int = GYM_ROBOTS):
+    """
+    Return env-steps/s of the vector and the single environment, and the chunks measured.
+
+    Interleaved in chunks (a vector step, then ~0.1 s of single steps) for ``seconds`` each;
+    the median chunk rate of each.  None when gymnasium is not installed.
+    """
+    try:
+        import gymnasium
+        from .. import gym as environments
+    except ImportError:
+        return None
+    task = {'initial_pitch': 0.0, 'v_command_range': (0.0, 0.0), 'w_command_range': (0.0, 0.0)}
+    single = gymnasium.make(environments.ENV_ID, **task)
+    vector = gymnasium.make_vec(environments.ENV_ID, num_envs=robots,
+                                vectorization_mode='vector_entry_point', **task)
+    single.reset(seed=0)
+    vector.reset(seed=0)
+    action, actions = (0.0, 0.0), [[0.0, 0.0]] * robots
+    single.step(action)
+    vector.step(actions)
+    rates = {'single': [], 'vector': []}
+    spent = {'single': 0.0, 'vector': 0.0}
+    while min(spent.values()) < seconds:
+        began = time.perf_counter()
+        vector.step(actions)
+        elapsed = time.perf_counter() - began
+        spent['vector'] += elapsed
+        rates['vector'].append(robots / elapsed)
+        began, count = time.perf_counter(), 0
+        while count == 0 or time.perf_counter() - began < 0.1:
+            single.step(action)
+            count += 1
+        elapsed = time.perf_counter() - began
+        spent['single'] += elapsed
+        rates['single'].append(count / elapsed)
+    return (statistics.median(rates['vector']), statistics.median(rates['single']),
+            len(rates['vector']))
+
+
+def gym_figures(report, durations):
+    """Measure and record the vector environment's env-steps/s beside the single one's."""
+    measured = measure_gym(max(durations.core, 0.5))
+    if measured is None:
+        print('gym_vector_env: skipped (gymnasium is not installed: pip install gymnasium)',
+              flush=True)
+        return
+    vector, single, chunks = measured
+    conditions = {'robots': GYM_ROBOTS, 'environment': 'twbmr_ros/Balance-v0, exact sensors, '
+                  'upright at rest, zero torques (no episode ends)',
+                  'step': 'one controller sample: 5 physics steps of 1 ms, sensors',
+                  'timing': 'interleaved chunks (one vector step, then ~0.1 s of single '
+                  f'steps), median of {chunks} each'}
+    report.add('gym_vector_env', f'env-steps/s of the vector environment, '
+                        f'{GYM_ROBOTS} robots (gymnasium.make_vec, vector_entry_point)',
+                        vector, 'env-steps/s', conditions,
+                        ('gymnasium.make, one robot', single, 'env-steps/s',
+                         "the single environment on the simulator's engine with its sensor "
+                         'models'))

@@ -28,8 +28,9 @@ import time
 import numpy as np
 
 TARGETS = {'free_rtf_recorder': ('>=', 30.0), 'lockstep_rtf_recorder': ('>=', 5.0),
-           'cpu_total': ('<=', 25.0)}
-"""The targets the benchmark checks, by figure (a miss is reported, not an error)."""
+           'cpu_total': ('<=', 25.0), 'gym_vector_env': ('ratio >=', 100.0)}
+"""The targets the benchmark checks, by figure (a miss is reported, not an error): on its
+value, or with ``ratio`` on its ratio to its reference."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -95,8 +96,9 @@ class Report:
                 figure['ratio'] = figure['value'] / figure['reference']['value']
         if key in TARGETS:
             op, bound = TARGETS[key]
-            met = figure['value'] is not None and (
-                figure['value'] >= bound if op == '>=' else figure['value'] <= bound)
+            checked = figure.get('ratio') if op.startswith('ratio') else figure['value']
+            met = checked is not None and (
+                checked >= bound if op.endswith('>=') else checked <= bound)
             figure['target'] = {'op': op, 'value': bound}
             figure['verdict'] = 'PASS' if met else 'MISS'
         self.figures[key] = figure

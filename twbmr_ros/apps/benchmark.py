@@ -48,7 +48,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
 
-from .bench_in_process import core_figures, measure_bag_write, measure_supervise
+from .bench_in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
                               clock_subscription, config_file, EchoNode, executable, Group,
                               measure_rtf, newest_clock, ping_executor,
@@ -609,6 +609,7 @@ def run(options) -> int:
     domains = {name: options.domain_id + i for i, name in enumerate(GROUPS)}
     try:
         core_rates = core_figures(report, durations)
+        gym_figures(report, durations)
         supervise_time = measure_supervise(400 if options.quick else 2000)
         bag_write = measure_bag_write(5000 if options.quick else 20000)
         steps = [('pingpong', lambda: pingpong_figures(report, durations,

@@ -76,10 +76,10 @@ class ControllerNodeConfig:
     """Whether the motors are on at start."""
     estimation: EstimatorConfig = nested(EstimatorConfig, read_only=True)
     """How pitch, speed and rates are obtained from the sensors."""
-    law: str = setting('', '', 'the control law: package.module:attribute of a Law (or of a '
-                       'factory given this configuration that returns one; see the README, '
-                       '"Learning and your own controller"); empty: the built-in LQR',
-                       read_only=True)
+    law: str = setting('', '', 'the control law: package.module:attribute of a law object, '
+                       'or of a factory called with this configuration that returns one '
+                       '(README: "Learning and your own controller"); empty: the built-in '
+                       'LQR', read_only=True)
     """Where the control law is (empty: the built-in LQR); loaded on construction."""
 
     def __post_init__(self):
