@@ -24,8 +24,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib'}
 # Imported only where present, with a clear message otherwise (documented in the README):
-# rosbags has no rosdep key (pip install rosbags).
-OPTIONAL = {'rosbags'}
+# rosbags has no rosdep key (pip install rosbags); gymnasium (twbmr_ros.gym, which the nodes
+# never import) has no apt one on Ubuntu 24.04 (pip install gymnasium; see package.xml).
+OPTIONAL = {'rosbags', 'gymnasium'}
 
 
 def imported_modules(directory):

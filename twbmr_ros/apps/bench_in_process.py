@@ -324,9 +324,8 @@ def gym_figures(report, durations):
                   'step': 'one controller sample: 5 physics steps of 1 ms, sensors',
                   'timing': 'interleaved chunks (one vector step, then ~0.1 s of single '
                   f'steps), median of {chunks} each'}
-    report.add('gym_vector_env', f'env-steps/s of the vector environment, '
-                        f'{GYM_ROBOTS} robots (gymnasium.make_vec, vector_entry_point)',
-                        vector, 'env-steps/s', conditions,
-                        ('gymnasium.make, one robot', single, 'env-steps/s',
-                         "the single environment on the simulator's engine with its sensor "
-                         'models'))
+    report.add('gym_vector_env', f'env-steps/s of the vector environment, {GYM_ROBOTS} '
+               'robots (gymnasium.make_vec, vector_entry_point)', vector, 'env-steps/s',
+               conditions, ('gymnasium.make, one robot', single, 'env-steps/s',
+                            "the single environment on the simulator's engine with its "
+                            'sensor models'))

@@ -64,7 +64,7 @@ from ..core.loops.closed_loop import received
 from ..core.physics.model import Dynamics
 from ..core.physics.robot_params import RobotParams
 from ..core.physics.sensor_models import SensingConfig
-from ..core.physics.simulation import InitialState, SimulationState
+from ..core.physics.simulation import SimulationState
 from ..core.xp import ARRAY
 
 RANDOMISABLE = tuple(f.name for f in fields(RobotParams) if f.name != 'body_inertia')
@@ -419,7 +419,7 @@ class BalanceVectorEnv(VectorEnv):
         return self._observe(), {'time': np.zeros(n)}
 
     def step(self, actions):
-        """Apply torques (N, 2) for one sample; return obs, rewards, terminated, truncated, info."""
+        """Apply torques (N, 2) for a sample; return obs, rewards, terminated, truncated, info."""
         if self._state is None:
             raise ValueError('call reset() before step()')
         setup = self._setup

@@ -92,6 +92,7 @@ class LqrLaw:
     Each call is one sample ``period`` after the previous one (the first after a reset uses
     ``period`` too, as the supervisor does).  Called with one observation (shape (6,)) it
     computes on Python floats (`SCALAR`); with N (shape (N, 6)) on arrays (`ARRAY`).
+
     """
 
     batched = True
@@ -152,8 +153,8 @@ class VectorLaw:
         self.num = int(num)
         self.period = float(law_.period)
         self.batched = bool(getattr(law_, 'batched', False))
-        self.laws = (law_,) if self.batched else tuple(copy.deepcopy(law_)
-                                                        for _ in range(self.num))
+        self.laws = (law_,) if self.batched else tuple(
+            copy.deepcopy(law_) for _ in range(self.num))
         for each in self.laws:
             each.reset()
 

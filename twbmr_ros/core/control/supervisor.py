@@ -291,8 +291,8 @@ def _run_custom(custom, config: ControllerConfig, law_state, measurement, target
             raise ValueError(f'returned {answer!r}: not finite')
     except Exception as err:     # noqa: B902 - a foreign law's error is reported, not raised
         text = f'{type(err).__name__}: {err}' if not isinstance(err, ValueError) else str(err)
-        return _CUSTOM_FAILED, (0.0, 0.0), {'law_error': text,
-                                             'stamp_ns': stamp_ns}, ('law_error',)
+        info = {'law_error': text, 'stamp_ns': stamp_ns}
+        return _CUSTOM_FAILED, (0.0, 0.0), info, ('law_error',)
     limit = config.max_wheel_torque
     torques = (SCALAR.clip(float(values[0]), limit), SCALAR.clip(float(values[1]), limit))
     return _CUSTOM_RUNNING, torques, {'saturated': (abs(values[0]) > limit,
