@@ -155,9 +155,10 @@ def test_the_vector_environment_refuses_realistic_sensors_with_a_reason():
         make_vec(2, params_files=['realistic.yaml'])
 
 
-def test_each_robot_of_the_vector_environment_runs_the_single_environment():
+@pytest.mark.parametrize('randomise', [None, {'body_mass': (20.0, 60.0)}])
+def test_each_robot_of_the_vector_environment_runs_the_single_environment(randomise):
     n, seed, steps = 3, 7, 200
-    kwargs = {'episode_steps': 80, 'initial_pitch': 0.5}
+    kwargs = {'episode_steps': 80, 'initial_pitch': 0.5, 'randomise': randomise}
     actions = np.random.default_rng(0).uniform(-15.0, 15.0, size=(steps, n, 2))
     actions[:, 1] = 0.0         # robot 1 falls, robots 0 and 2 are truncated
     envs = make_vec(n, **kwargs)

@@ -21,8 +21,10 @@ import pytest
 from twbmr_ros.core.control.commands import command_target
 from twbmr_ros.core.control.config import CONTROLLER_SETTINGS, ControllerConfig
 from twbmr_ros.core.control.law import ControllerState, law
+from twbmr_ros.core.control.laws import LqrLaw
 from twbmr_ros.core.control.lqr import design_lqr
-from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS, ControllerNodeConfig
+from twbmr_ros.core.control.supervisor import (CONTROLLER_NODE_SETTINGS, ControllerNodeConfig,
+                                               initial_state, supervise)
 from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.settings import build
 
@@ -121,6 +123,18 @@ def test_the_estimator_kind_decides_whether_a_filter_is_designed():
     assert node_config(estimator='filter').filter_gains is not None
 
 
+def test_the_law_parameter_selects_the_law_the_supervisor_runs():
+    assert node_config().custom_law is None          # the built-in LQR
+    config = node_config(law='twbmr_ros.core.control.laws:lqr', max_wheel_torque=3.0)
+    law_ = config.custom_law
+    assert isinstance(law_, LqrLaw) and law_.period == config.control.period
+    # Run by the supervisor in place of the built-in law, and clipped by it.
+    state = initial_state()
+    state, torques, _ = supervise(config.gains, config.control, state, 0, (0.3, 0.0, 0.0, 0.0),
+                                  custom=law_)
+    assert torques == (3.0, 3.0)      # leaning forward: drive the wheels forward, clipped
+
+
 def test_every_ros_parameter_is_covered_here():
     covered = {'q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque', 'sample_period', 'max_speed',
@@ -131,7 +145,8 @@ def test_every_ros_parameter_is_covered_here():
                'imu_gyro_noise_density', 'imu_accel_noise_density', 'imu_gyro_bias_random_walk',
                'imu_rate', 'encoder_counts_per_revolution', 'imu_position',
                'estimator_encoder_reference', 'estimator_wheel_travel_noise',
-               'estimator_initial_pitch_std', 'estimator_initial_bias_std', 'estimator'}
+               'estimator_initial_pitch_std', 'estimator_initial_bias_std', 'estimator',
+               'law'}
     own = {s.name for s in CONTROLLER_NODE_SETTINGS if not s.name.startswith('robot.')}
     assert own == covered
     assert ControllerConfig().period == DEFAULTS['sample_period']

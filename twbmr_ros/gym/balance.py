@@ -60,6 +60,7 @@ import numpy as np
 from ..apps.parameter_files import node_configs
 from ..core.control import controller as node
 from ..core.engine import Engine
+from ..core.loops.batch import stack_coefficients
 from ..core.loops.closed_loop import received
 from ..core.physics.model import Dynamics
 from ..core.physics.robot_params import RobotParams
@@ -366,13 +367,18 @@ class BalanceVectorEnv(VectorEnv):
 
     def _engine(self):
         setup = self._setup
+        coefficients = self._base_coefficients
         if self.task.randomise:
-            from ..core.loops.batch import stack_coefficients
             coefficients = stack_coefficients(self._coefficients)
-        else:
-            coefficients = self._base_coefficients
         return Engine(setup.config, [(setup.name, setup.robot)], xp=ARRAY,
                       coefficients=[coefficients])
+
+    def _restack(self, indices):
+        """Put the new robots of ``indices`` into the engine's stacked constants (in place)."""
+        stacked = self._engine_now.coefficients[0]
+        for i in indices:
+            for column, value in zip(stacked, self._coefficients[i]):
+                column[i] = value
 
     def _initial_columns(self, indices) -> np.ndarray:
         start = self._setup.robot.start
@@ -435,7 +441,7 @@ class BalanceVectorEnv(VectorEnv):
         if resetting.size:
             self._begin(resetting)
             if self.task.randomise:
-                engine = self._engine_now = self._engine()
+                self._restack(resetting)
             sim = state.robots[0].sim
             columns = sim.state.copy()
             columns[:, resetting] = self._initial_columns(resetting)
