@@ -102,7 +102,7 @@ def test_bad_actions_and_arguments_raise_naming_them_and_change_nothing():
     env.reset(seed=2)
     fresh.reset(seed=2)
     for bad, text in (((math.nan, 0.0), 'non-finite'), ((1.0, 2.0, 3.0), 'shape'),
-                      (np.zeros((2, 2)), 'shape'), ('ab', 'torques')):
+                      (np.zeros((2, 2)), 'shape'), ('ab', 'numbers'), ([{}, 1.0], 'numbers')):
         with pytest.raises(ValueError, match=text):
             env.step(bad)
     assert np.array_equal(env.step((1.0, -1.0))[0], fresh.step((1.0, -1.0))[0])
@@ -282,3 +282,25 @@ def test_the_readme_example_tunes_a_law_that_the_controller_runs(tmp_path, monke
     # Caught from 0.1 rad, it drives at the commanded speed, the oscillation dying out.
     assert pitch[0] == 0.1 and max(pitch) < 0.3 and max(pitch[-200:]) < 0.3 * max(pitch)
     assert abs(states[-1].velocity - 0.3) < 0.1
+
+
+def test_the_vector_environment_gives_the_same_robots_in_one_thread_or_several():
+    n, steps = 1024, 30
+    kwargs = {'episode_steps': 20, 'initial_pitch': 1.2, 'randomise': {'body_mass': (30., 50.)}}
+    actions = np.random.default_rng(2).uniform(-20.0, 20.0, size=(steps, n, 2))
+    runs = []
+    for workers in (1, 2):
+        envs = make_vec(n, workers=workers, **kwargs)
+        rows = [envs.reset(seed=3)[0]]
+        for action in actions:
+            observations, rewards, terminated, truncated, _ = envs.step(action)
+            rows.append((observations, rewards, terminated, truncated))
+        envs.close()
+        runs.append(rows)
+    one, two = runs
+    assert np.allclose(one[0], two[0], rtol=1e-12, atol=1e-12)
+    for a, b in zip(one[1:], two[1:]):
+        assert np.allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
+        assert np.allclose(a[1], b[1], rtol=1e-12, atol=1e-12)
+        assert np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3])
+    assert np.any(one[1][2]) and np.any(one[20][3])        # falls, time limits: restarts

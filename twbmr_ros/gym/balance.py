@@ -47,8 +47,10 @@ seed is drawn from the episode's generator); the vector environment seeds robot 
 ``s + i``.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields, replace
 import math
+import os
 from typing import Mapping, Optional, Tuple
 
 import gymnasium
@@ -67,6 +69,9 @@ from ..core.physics.robot_params import RobotParams
 from ..core.physics.sensor_models import SensingConfig
 from ..core.physics.simulation import SimulationState
 from ..core.xp import ARRAY
+
+MIN_BLOCK = 512
+"""Fewest robots per thread of the vector environment's physics."""
 
 RANDOMISABLE = tuple(f.name for f in fields(RobotParams) if f.name != 'body_inertia')
 """The robot parameters ``randomise`` may draw (`twbmr_ros.core.physics.robot_params`)."""
@@ -176,12 +181,16 @@ def reward(task: BalanceTask, state, command, torques, limit: float):
 
 
 def _check_actions(action, shape) -> np.ndarray:
-    values = np.asarray(action, dtype=float) if not isinstance(action, str) else None
-    if values is None or values.shape != shape:
-        raise ValueError(f'action must be wheel torques (T_L, T_R) of shape {shape}, got '
-                         f'{action!r}' if values is None or values.size < 16 else
-                         f'action must be wheel torques of shape {shape}, got shape '
-                         f'{values.shape}')
+    try:
+        values = None if isinstance(action, str) else np.asarray(action, dtype=float)
+    except (TypeError, ValueError):
+        values = None
+    if values is None:
+        raise ValueError(f'action must be wheel torques (T_L, T_R) in N m, numbers of shape '
+                         f'{shape}; got {action!r}')
+    if values.shape != shape:
+        raise ValueError(f'action must be wheel torques (T_L, T_R) in N m of shape {shape}, '
+                         f'got shape {values.shape}')
     if not np.all(np.isfinite(values)):
         bad = np.argwhere(~np.isfinite(values))[:4].tolist()
         raise ValueError(f'action has non-finite torques (NaN or inf) at {bad}; nothing was '
@@ -207,6 +216,35 @@ class _Setup:
             robot = replace(robot, robot=replace(robot.robot, **episode.robot))
         start = replace(robot.start, pitch=episode.pitch)
         return replace(robot, start=start)
+
+
+def _part(value, columns: slice, n: int):
+    """Return the robots ``columns`` of a piece of an ARRAY engine state (views)."""
+    if isinstance(value, np.ndarray):
+        return value[..., columns] if value.ndim and value.shape[-1] == n else value
+    if isinstance(value, tuple):
+        parts = [_part(v, columns, n) for v in value]
+        return type(value)(*parts) if hasattr(value, '_fields') else tuple(parts)
+    return value
+
+
+def _joined(values):
+    """Return the pieces of `_part` put back together, robots in order."""
+    first = values[0]
+    if isinstance(first, np.ndarray) and first.ndim:
+        return np.concatenate(values, axis=-1)
+    if isinstance(first, tuple):
+        parts = [_joined(list(v)) for v in zip(*values)]
+        return type(first)(*parts) if hasattr(first, '_fields') else tuple(parts)
+    return first
+
+
+def usable_cores() -> int:
+    """Return the number of cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
 
 
 def _spaces(limit: float):
@@ -303,6 +341,10 @@ class BalanceVectorEnv(VectorEnv):
     ignores its action); ``reset(seed=s)`` seeds robot i with ``s + i`` (or takes a list of
     seeds); ``info`` holds arrays (N,).
 
+    ``workers`` (default: the cores this process may use) threads take the physics of blocks
+    of at least `MIN_BLOCK` robots each (numpy releases the GIL in its loops); robot for robot
+    the result does not depend on them.
+
     Realistic sensors (``params_files`` with sensor models, a motor model, an estimator or an
     IMU faster than the other sensors) need the sensor models per robot, which the batch
     engine does not have: they raise a ValueError; use ``gymnasium.make`` (one robot) or
@@ -311,12 +353,16 @@ class BalanceVectorEnv(VectorEnv):
 
     metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': []}
 
-    def __init__(self, num_envs: int = 1, render_mode=None, **kwargs):
+    def __init__(self, num_envs: int = 1, render_mode=None, workers: Optional[int] = None,
+                 **kwargs):
         if render_mode is not None:
             raise ValueError(f'render_mode {render_mode!r}: twbmr_ros/Balance-v0 does not '
                              'render')
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f'num_envs must be an integer >= 1, got {num_envs!r}')
+        if workers is not None and not (isinstance(workers, (int, np.integer))
+                                        and workers >= 1):
+            raise ValueError(f'workers must be an integer >= 1 or None, got {workers!r}')
         self.task = BalanceTask.of(kwargs)
         setup = self._setup = _Setup(self.task)
         self._refuse_sensor_models(setup)
@@ -334,6 +380,14 @@ class BalanceVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._commands = np.zeros((2, self.num_envs))
         self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model).co
+        # The physics of blocks of robots in threads (numpy releases the GIL in its loops);
+        # each robot computes the same, bit for bit, whatever the blocks.
+        count = usable_cores() if workers is None else int(workers)
+        count = max(1, min(count, self.num_envs // MIN_BLOCK))
+        bounds = np.linspace(0, self.num_envs, count + 1).astype(int)
+        self._blocks = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        self._pool = ThreadPoolExecutor(count) if count > 1 else None
+        self._block_engines = None
 
     @staticmethod
     def _refuse_sensor_models(setup: _Setup):
@@ -401,6 +455,30 @@ class BalanceVectorEnv(VectorEnv):
         return np.stack((measured, state[5], state[6], state[7], self._commands[0],
                          self._commands[1]), axis=1)
 
+    def _integrate(self, state):
+        """Take one sample's physics steps of every robot (in blocks, in threads)."""
+        engine = self._engine_now
+        if self._pool is None:
+            return engine.integrate(state, engine.steps_per_imu)
+        n = self.num_envs
+        if self._block_engines is None:
+            self._block_engines = [
+                Engine(engine.config, list(zip(engine.names, engine.configs)), xp=ARRAY,
+                       coefficients=[_part(engine.coefficients[0], block, n)])
+                for block in self._blocks]
+
+        def run(index):
+            part = _part(state, self._blocks[index], n)
+            block_engine = self._block_engines[index]
+            return block_engine.integrate(part, block_engine.steps_per_imu)
+        return _joined(list(self._pool.map(run, range(len(self._blocks)))))
+
+    def close_extras(self, **kwargs):
+        """Stop the threads."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
     def reset(self, *, seed=None, options: Optional[dict] = None):
         """Start every robot's episode; return ``(observations (N, 6), info)``."""
         if options:
@@ -418,6 +496,7 @@ class BalanceVectorEnv(VectorEnv):
             self._coefficients = [None] * n
         self._begin(range(n), seeds)
         self._engine_now = engine = self._engine()
+        self._block_engines = None
         sim = SimulationState(step=0, state=self._initial_columns(range(n)),
                               fallen=np.zeros(n, dtype=bool))
         self._state = engine.start([sim], sensors=False)
@@ -436,7 +515,7 @@ class BalanceVectorEnv(VectorEnv):
         torques = (torques[:, 0].copy(), torques[:, 1].copy())
         state = engine.take_torques(state, 0, torques, engine.config.step_nanoseconds(
             state.step), state.step + 1)
-        state = engine.integrate(state, engine.steps_per_imu)
+        state = self._integrate(state)
         self._steps += 1
         if resetting.size:
             self._begin(resetting)
