@@ -16,7 +16,8 @@
 The benchmark's in-process figures (no processes, no DDS).
 
 The core against a plain-Python RK4 written out here, the supervisor per sample, a bag
-writer alone and the batch closed loop of many robots.
+writer alone, the batch closed loop of many robots, and the Gymnasium vector environment
+beside the single one.
 """
 
 import math
