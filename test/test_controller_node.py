@@ -26,6 +26,7 @@ on the message stamps.  Several checks share one closed-loop run to keep the fil
 import collections
 import math
 import os
+import pathlib
 import signal
 import statistics
 import tempfile
@@ -495,9 +496,12 @@ def test_invalid_parameters_at_start_exit_non_zero_naming_the_parameter(ros, par
     assert name in output and not has_traceback(output), output
 
 
-def test_a_law_from_a_file_outside_the_package_balances_the_robot(ros, tmp_path, monkeypatch):
+def test_a_law_from_a_file_outside_the_package_balances_the_robot(ros, private_logs,
+                                                                  monkeypatch):
     """``law:=module:attribute`` from PYTHONPATH balances and drives the robot, in lockstep."""
-    folder = write_module(tmp_path, 'dds_outside_law', STATE_FEEDBACK_LAW)
+    # The module in this test's own directory (a tmp_path made under it would be removed
+    # with it, under the feet of the tests after this one).
+    folder = write_module(pathlib.Path(private_logs), 'dds_outside_law', STATE_FEEDBACK_LAW)
     monkeypatch.setenv('PYTHONPATH', os.pathsep.join(
         [folder] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
     loop = Loop(ros, controller_params={'law': 'dds_outside_law:law'})
