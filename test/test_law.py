@@ -15,6 +15,9 @@
 """Control laws as objects (core/control/laws.py) in the controller core, in-process."""
 
 import math
+import os
+import subprocess
+import sys
 
 from helpers import STATE_FEEDBACK_LAW, write_module
 import numpy as np
@@ -156,3 +159,18 @@ def test_a_law_is_vectorised_as_arrays_or_as_copies(tmp_path, monkeypatch):
         expected.append(lqr(row))
     assert np.allclose(batch(observations), expected, rtol=1e-12, atol=1e-12)
     assert math.isclose(batch.period, 0.005)
+
+
+def test_loading_a_law_imports_no_gymnasium():
+    code = ('import sys\n'
+            'from twbmr_ros.apps import sweep\n'
+            'from twbmr_ros.apps.parameter_files import node_configs\n'
+            "node_configs((), controller={'law': 'twbmr_ros.core.control.laws:lqr'})\n"
+            "assert 'gymnasium' not in sys.modules, 'gymnasium was imported'\n"
+            "print('ok')\n")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, env=dict(os.environ, PYTHONPATH=os.pathsep.join(
+                             [root] + [p for p in os.environ.get('PYTHONPATH', '').split(
+                                 os.pathsep) if p])))
+    assert run.returncode == 0 and run.stdout.strip() == 'ok', run.stderr
