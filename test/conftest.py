@@ -58,3 +58,20 @@ def ros():
     for probe in session.probes:
         probe.close()
     gc.collect()        # what the test left in reference cycles goes now, not in the next test
+
+
+DDS_MODULES = {'test_benchmark.py', 'test_parameter_table.py'}
+"""Modules whose tests use DDS without the `ros` fixture (the benchmark, in-process nodes)."""
+
+
+def pytest_collection_modifyitems(config, items):
+    """
+    Put every test that uses DDS in one xdist group: on pytest workers they run one at a time.
+
+    So ``PYTEST_JOBS=2 make test`` runs the DDS tests one after the other on one worker, as in
+    one process, while the in-process tests (the physics, the goldens, the linters) run
+    beside them on the other (with ``--dist loadgroup``, tools/run_tests.sh).
+    """
+    for item in items:
+        if 'ros' in getattr(item, 'fixturenames', ()) or item.path.name in DDS_MODULES:
+            item.add_marker(pytest.mark.xdist_group('dds'))

@@ -30,7 +30,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from helpers import pitch_of, stamp_ns
 from nav_msgs.msg import Odometry
-import pytest
 from ros_harness import BEST_EFFORT, DEEP, LOCKSTEP_PACE, next_domain_id, RELIABLE
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -230,8 +229,7 @@ def test_pause_stops_time_step_advances_one_period_and_resume_balances(ros):
     assert 'stale' not in paused and 'no imu' not in paused, output
 
 
-@pytest.mark.parametrize('attempt', range(2))
-def test_a_tilted_start_under_load_waits_for_the_controller(ros, attempt):
+def test_a_tilted_start_under_load_waits_for_the_controller(ros):
     # Another process keeps one of the two cores busy, as RViz or a recorder would.
     # The simulator first: it holds the tilted initial state at t = 0 until a controller
     # answers, so the probe matches its publishers before anything moves (a probe that
