@@ -252,13 +252,13 @@ def test_features_and_the_simulation_states_play_pause_stop_and_quit(ros):
     # Paused: time stands still.
     assert si.set_state(State.STATE_PAUSED).result == Result.RESULT_OK
     assert si.state() == State.STATE_PAUSED
-    frozen = si.time_ns('robot')
+    frozen = si.time_ns('twbmr')
     si.probe.spin_for(0.5)
-    assert si.time_ns('robot') == frozen > 0
+    assert si.time_ns('twbmr') == frozen > 0
     # Stopped: paused and reset, at t = 0 in the initial state; pausing it is incorrect.
     assert si.set_state(State.STATE_STOPPED).result == Result.RESULT_OK
-    assert si.state() == State.STATE_STOPPED and si.time_ns('robot') == 0
-    assert pose_of(si.entity('robot')) == (0.0,) * 6 + (1.0,) + (0.0,) * 6
+    assert si.state() == State.STATE_STOPPED and si.time_ns('twbmr') == 0
+    assert pose_of(si.entity('twbmr')) == (0.0,) * 6 + (1.0,) + (0.0,) * 6
     refused = si.set_state(State.STATE_PAUSED)
     assert refused.result == si.srv.SetSimulationState.Response.INCORRECT_TRANSITION
     assert 'stopped' in refused.error_message and si.state() == State.STATE_STOPPED
@@ -270,12 +270,12 @@ def test_features_and_the_simulation_states_play_pause_stop_and_quit(ros):
     assert si.state() == State.STATE_STOPPED
     # A step from stopped leaves it paused; stopping again goes back to t = 0.
     assert si.step(2).result == Result.RESULT_OK
-    assert si.state() == State.STATE_PAUSED and si.time_ns('robot') == 2 * PERIOD_NS
+    assert si.state() == State.STATE_PAUSED and si.time_ns('twbmr') == 2 * PERIOD_NS
     assert si.set_state(State.STATE_STOPPED).result == Result.RESULT_OK
-    assert si.time_ns('robot') == 0
+    assert si.time_ns('twbmr') == 0
     # Playing again from t = 0; the std_srvs alias pauses the same simulation.
     assert si.set_state(State.STATE_PLAYING).result == Result.RESULT_OK
-    assert si.probe.spin_until(lambda: si.time_ns('robot') > 0, 30.0)
+    assert si.probe.spin_until(lambda: si.time_ns('twbmr') > 0, 30.0)
     assert si.call('pause', SetBool.Request(data=True), SetBool).success
     assert si.state() == State.STATE_PAUSED
     # Quitting: the answer, then the simulator ends with 0.
@@ -295,19 +295,19 @@ def test_steps_are_exact_in_lockstep_and_the_action_reports_and_cancels(ros):
         sim.output()
     assert si.probe.wait_for_publishers(), sim.output()
     assert si.state() == si.msg.SimulationState.STATE_PAUSED     # start_paused: PAUSED
-    assert si.time_ns('robot') == 0
+    assert si.time_ns('twbmr') == 0
     # StepSimulation: exactly N publish periods, each answered by the controller.
     assert si.step(5).result == Result.RESULT_OK
-    assert si.time_ns('robot') == 5 * PERIOD_NS
+    assert si.time_ns('twbmr') == 5 * PERIOD_NS
     si.wait_for_stamp(5 * PERIOD_NS)
     si.probe.spin_for(0.3)
     assert si.newest() == 5 * PERIOD_NS, 'the simulation went on after the steps'
     refused = si.step(0)
     assert refused.result == Result.RESULT_OPERATION_FAILED and 'steps' in \
-        refused.error_message and si.time_ns('robot') == 5 * PERIOD_NS
+        refused.error_message and si.time_ns('twbmr') == 5 * PERIOD_NS
     # The std_srvs alias: one step.
     assert si.call('step', Trigger.Request(), Trigger).success
-    assert si.time_ns('robot') == 6 * PERIOD_NS
+    assert si.time_ns('twbmr') == 6 * PERIOD_NS
     # SimulateSteps: feedback after each step, the result at the end.
     from rclpy.action import ActionClient
     client = ActionClient(si.probe.node, si.action.SimulateSteps,
@@ -336,15 +336,15 @@ def test_steps_are_exact_in_lockstep_and_the_action_reports_and_cancels(ros):
     assert done.result.result.result == Result.RESULT_OK
     assert si.probe.spin_until(lambda: len(feedback) == 10, 10.0)
     assert feedback == [(k, 10 - k) for k in range(1, 11)]
-    assert si.time_ns('robot') == 16 * PERIOD_NS
+    assert si.time_ns('twbmr') == 16 * PERIOD_NS
     cancelled = run_goal(1_000_000, cancel_after=3)
     from action_msgs.msg import GoalStatus
     assert cancelled.status == GoalStatus.STATUS_CANCELED
-    stepped = si.time_ns('robot') // PERIOD_NS - 16
+    stepped = si.time_ns('twbmr') // PERIOD_NS - 16
     assert 3 <= stepped < 1_000_000 and f'after {stepped} steps' in \
         cancelled.result.result.error_message
     si.probe.spin_for(0.3)
-    assert si.time_ns('robot') == (16 + stepped) * PERIOD_NS, 'steps went on after the cancel'
+    assert si.time_ns('twbmr') == (16 + stepped) * PERIOD_NS, 'steps went on after the cancel'
     # Every step's samples were answered: the robot balances, no lockstep wait gave up.
     assert 'lockstep: no wheel_torques' not in sim.output()
     assert max(abs(pitch_of(m)) for m in si.imu.values()) < 0.05
@@ -403,12 +403,12 @@ def test_lockstep_steps_whose_controller_never_answers_go_on_at_the_timeout(ros)
     assert si.probe.wait_for_subscriber(silent), sim.output()
     assert si.probe.spin_until(lambda: 'true' in simulator_says('controller'), 30.0), \
         sim.output()
-    start = si.time_ns('robot') // PERIOD_NS
+    start = si.time_ns('twbmr') // PERIOD_NS
     stepped = si.step(3)
     assert stepped.result == Result.RESULT_OK, stepped
     assert '3 samples were not answered within lockstep_timeout 0.1 s' in \
         stepped.error_message and 'no longer reproducible' in stepped.error_message
-    assert si.time_ns('robot') == (start + 3) * PERIOD_NS
+    assert si.time_ns('twbmr') == (start + 3) * PERIOD_NS
     si.wait_for_stamp((start + 3) * PERIOD_NS)
     # The action: feedback after each step, the result says it too; the node answers the
     # other services meanwhile.
@@ -428,7 +428,7 @@ def test_lockstep_steps_whose_controller_never_answers_go_on_at_the_timeout(ros)
     assert done.result == Result.RESULT_OK and '4 samples were not answered' in \
         done.error_message
     assert si.probe.spin_until(lambda: feedback == [1, 2, 3, 4], 10.0), feedback
-    assert si.time_ns('robot') == (start + 7) * PERIOD_NS
+    assert si.time_ns('twbmr') == (start + 7) * PERIOD_NS
     # The std_srvs step says it too; the watchdog's count is in /diagnostics.
     alias = si.call('step', Trigger.Request(), Trigger)
     assert alias.success and '1 sample was not answered' in alias.message

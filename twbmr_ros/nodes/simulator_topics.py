@@ -33,6 +33,8 @@ from ..core.physics.sensor_models import imu_covariances
 from ..ros.conversions import clock_bytes, description_msg, SensorEncoder
 
 NODE_NAME = 'twbmr_simulator'
+SINGLE_ENTITY = 'twbmr'
+"""The simulation standard's name of the one robot when ``robots`` names none."""
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Sensors: reliable, and a history deep enough that a subscriber (a recorder) falling behind
 # for a moment at several times real time loses nothing.
@@ -66,7 +68,7 @@ class RobotTopics:
         if name:
             node.create_service(Trigger, prefix + 'reset', lambda request, response:
                                 node.on_reset(request, response, index))
-        self.entity = name or 'robot'   # its name in the simulation standard's services
+        self.entity = name or SINGLE_ENTITY   # its name in the simulation standard's services
         self.saturation_mark = (0, 0)   # the engine's saturation counts at the last diagnostics
         self.configure(config)
 
