@@ -33,6 +33,10 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- Optional: the compiled batch kernel of the sweeps (backend numba, twbmr_ros/core/kernel.py);
+       the nodes never import it and the batch engine falls back to numpy without it.
+       rosdep key python3-numba (Debian/Ubuntu python3-numba). -->
+  <exec_depend>python3-numba</exec_depend>
 
   <test_depend>action_msgs</test_depend>
   <test_depend>ament_copyright</test_depend>

@@ -35,7 +35,9 @@ setup(
     maintainer_email='maintainers@twbmr-ros.org',
     description='Exact Kim & Kwon (2015) two-wheeled balancing robot: simulator and controller.',
     license='Apache-2.0',
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest'],
+                    # the compiled batch kernel (backend numba); the nodes never need it
+                    'kernel': ['numba>=0.58']},
     entry_points={
         'console_scripts': [
             'simulator = twbmr_ros.nodes.simulator:main',

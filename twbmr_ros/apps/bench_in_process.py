@@ -16,7 +16,8 @@
 The benchmark's in-process figures (no processes, no DDS).
 
 The core against a plain-Python RK4 written out here, the supervisor per sample, a bag
-writer alone and the batch closed loop of many robots.
+writer alone and the batch closed loop of many robots, on each backend of the batch engine
+(numpy, and the compiled kernel where numba is installed).
 """
 
 import math
@@ -25,6 +26,9 @@ import statistics
 import tempfile
 import time
 
+import numpy as np
+
+from ..core import kernel
 from ..core.control.config import ControllerConfig
 from ..core.control.lqr import design_lqr
 from ..core.control.supervisor import add_command, initial_state, supervise
@@ -35,6 +39,10 @@ from ..core.physics.robot_params import RobotParams
 from ..core.physics.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
 
 BATCH_ROBOTS = 256
+BACKEND_ROBOTS = 10_000
+"""Robots of the backend figures (``batch_integrator_<backend>``, ``batch_closed_loop_...``)."""
+BACKEND_GOALS = {'batch_integrator_numba': (10e6, 4.0), 'batch_closed_loop_numba': (5e6, 3.0)}
+"""Goals of the compiled kernel on 2 cores: (robot-steps/s, ratio to numpy in the same run)."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -260,4 +268,121 @@ def core_figures(report, durations):
                ('scenario.simulate', single, 'robot-steps/s',
                 f'one robot through the same manoeuvre, the same closed loop (core/loops/'
                 f'closed_loop.run), {runs} runs'), setup=setup)
+    backend_figures(report, durations, setup)
     return rates
+
+
+# --------------------------------------------------------------------------------------------
+# In-process figures: the batch engine's backends
+# --------------------------------------------------------------------------------------------
+
+def _backends():
+    return ('numpy', 'numba') if kernel.numba_available() else ('numpy',)
+
+
+def measure_integrator_backends(seconds, robots=BACKEND_ROBOTS):
+    """
+    Return robot-steps/s of `kernel.integrate` per backend, and whether they agree bit for bit.
+
+    The backends run interleaved in chunks of about 50 ms for ``seconds`` each (a load change
+    hits them alike); each rate is the median over its chunks.  The agreement is checked on
+    100 robots with random states and torques over 100 steps.
+    """
+    backends = _backends()
+    rng = np.random.default_rng(3)
+    co = batch.batch_coefficients([RobotParams()] * 100)
+    start = np.zeros((8, 100))
+    start[3], start[5], start[6], start[7] = (rng.uniform(-0.3, 0.3, 100),
+                                              rng.uniform(-2, 2, 100),
+                                              rng.uniform(-1, 1, 100), rng.uniform(-4, 4, 100))
+    torques = rng.uniform(-5, 5, (2, 100))
+    final = {}
+    for backend in backends:
+        states = start
+        for _ in range(100):
+            states = kernel.integrate(co, states, torques[0], torques[1], 1e-3, backend)
+        final[backend] = states
+    identical = all(np.array_equal(final['numpy'], other) for other in final.values())
+    co = batch.batch_coefficients([RobotParams()] * robots)
+    states = dict.fromkeys(backends, np.tile(np.array(START, dtype=float)[:, None], robots))
+    left, right = np.full(robots, TORQUES[0]), np.full(robots, TORQUES[1])
+
+    def run(backend, steps):
+        for _ in range(steps):
+            states[backend] = kernel.integrate(co, states[backend], left, right, 1e-3, backend)
+
+    chunk = {}
+    for backend in backends:
+        began = time.perf_counter()
+        run(backend, 2)
+        chunk[backend] = max(1, int(0.05 / max(time.perf_counter() - began, 1e-6) * 2))
+    rates = {backend: [] for backend in backends}
+    spent = dict.fromkeys(backends, 0.0)
+    while min(spent.values()) < seconds:
+        for backend in backends:
+            began = time.perf_counter()
+            run(backend, chunk[backend])
+            elapsed = time.perf_counter() - began
+            spent[backend] += elapsed
+            rates[backend].append(chunk[backend] * robots / elapsed)
+    return ({backend: statistics.median(values) for backend, values in rates.items()},
+            identical, {backend: len(values) for backend, values in rates.items()})
+
+
+def measure_closed_loop_backends(sim_seconds, robots=BACKEND_ROBOTS):
+    """Return robot-steps/s of `simulate_batch` per backend, and whether they agree bit for bit."""
+    fleet = [RobotParams()] * robots
+    manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)
+    gains = batch.design_gains(fleet)
+    steps = int(round(sim_seconds * 1000.0))
+    rates, results = {}, {}
+    for backend in reversed(_backends()):
+        began = time.perf_counter()
+        results[backend] = batch.simulate_batch(
+            fleet, manoeuvre, gains=gains, record=('pitch',), record_every=steps,
+            window=(0.5 * sim_seconds, sim_seconds), backend=backend)
+        rates[backend] = robots * steps / (time.perf_counter() - began)
+    reference = results['numpy']
+    identical = all(
+        np.array_equal(reference.final_states, other.final_states)
+        and np.array_equal(reference.records['pitch'], other.records['pitch'])
+        and np.array_equal(reference.fallen, other.fallen)
+        and all(np.array_equal(getattr(reference, name), getattr(other, name), equal_nan=True)
+                for name in ('fall_time', 'peak_deviation', 'rms_deviation', 'peak_pitch'))
+        for other in results.values())
+    return rates, identical
+
+
+def backend_figures(report, durations, setup):
+    """Measure and record ``batch_integrator_<backend>`` and ``batch_closed_loop_<backend>``."""
+    built = kernel.build()._asdict() if kernel.numba_available() else None
+    if built is None:
+        print('numba is not installed: the batch_*_numba figures are not measured', flush=True)
+    shared = {'robots': BACKEND_ROBOTS, 'machine_load': 'the machine may be shared with other '
+              'processes: compare the ratio, measured in the same run', 'compiled_kernel':
+              built}
+    rates, identical, chunks = measure_integrator_backends(durations.core)
+    loop_rates, loop_identical = measure_closed_loop_backends(durations.batch_sim)
+    for kind, figures, same, what in (
+            ('integrator', rates, identical, 'one RK4 step of every robot (core/kernel.integrate)'),
+            ('closed_loop', loop_rates, loop_identical,
+             'the closed loop (core/loops/batch.simulate_batch: physics 1000 Hz, controller '
+             '200 Hz), spin at 180 deg/s, 10 N m impulse half-way')):
+        conditions = dict(shared, what=what, bit_identical_to_numpy=same)
+        if kind == 'integrator':
+            conditions['chunks'] = chunks
+        else:
+            conditions['simulated_seconds'] = durations.batch_sim
+        for backend, value in figures.items():
+            key = f'batch_{kind}_{backend}'
+            reference = None if backend == 'numpy' else (
+                'numpy backend', figures['numpy'], 'robot-steps/s',
+                'the same robots and inputs on numpy arrays, measured in the same run')
+            extra = {}
+            if key in BACKEND_GOALS:
+                goal, ratio = BACKEND_GOALS[key]
+                extra = {'goal_robot_steps_per_s': goal, 'goal_ratio': ratio, 'goals_met': bool(
+                    value >= goal and value >= ratio * figures['numpy'])}
+            report.add(key, f'{kind.replace("_", " ")} robot-steps/s, {BACKEND_ROBOTS} robots, '
+                       f'{backend} backend', value, 'robot-steps/s', conditions, reference,
+                       extra, setup=setup)

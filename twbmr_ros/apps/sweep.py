@@ -19,7 +19,8 @@ Each point of a grid (or of a random sample) is a robot and its controller: the 
 parameters of the point, the LQR the controller node would design for them, the nodes' loop
 (`twbmr_ros.core.loops.batch.simulate_batch`: 1 kHz physics, 200 Hz controller, one step of
 delay, 20 N m limit).  All robots of the sweep run through the same manoeuvre together,
-vectorised in numpy.  The default manoeuvre is the one of Fig. 4 of Kim & Kwon (2015): spin
+vectorised (``--backend``: numpy, or the compiled kernel of `twbmr_ros.core.kernel` where
+numba is installed; the same results either way).  The default manoeuvre is the one of Fig. 4 of Kim & Kwon (2015): spin
 on the spot at 180 deg/s, 10 N m on both wheels for 10 ms at 3 s, measured until 6 s.
 
 Per point the sweep reports the pitch fluctuation after the impulse (RMS and peak of
@@ -50,6 +51,7 @@ import numpy as np
 
 from .parameter_files import ConfigFileError, node_configs
 from ..core.control.config import ControllerConfig
+from ..core.kernel import BackendError, BACKENDS, resolve_backend
 from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_COLUMNS,
                                 simulate_batch, stack_gains)
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
@@ -209,7 +211,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
           config: Optional[ControllerConfig] = None, manoeuvre: Optional[Manoeuvre] = None,
           variant: Optional[str] = None, fixed: Optional[Mapping[str, float]] = None,
           shape: Optional[Tuple[int, ...]] = None, chunk: int = 20000,
-          files: Optional[Sequence[str]] = None, seed: int = 0) -> SweepResult:
+          files: Optional[Sequence[str]] = None, seed: int = 0,
+          backend: str = 'auto') -> SweepResult:
     """
     Simulate every point of a sweep and measure the pitch after the impulse.
 
@@ -245,6 +248,9 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         to the files' robot and controller.
     seed : int
         Seed of the sensor noise with ``files``: point i draws from ``point_seed(seed, i)``.
+    backend : str
+        The batch engine's backend without ``files`` (`twbmr_ros.core.kernel.BACKENDS`:
+        ``'auto'``, ``'numpy'`` or ``'numba'``); the results are the same bit for bit.
 
     Returns
     -------
@@ -257,6 +263,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
 
     """
     manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
+    resolve_backend(backend)
     if files is not None:
         simulator = dict(NODES_SIMULATOR, **({} if variant is None else {'model': variant}))
         engine, controls = node_configs(files, simulator, NODES_CONTROLLER)
@@ -327,7 +334,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
                                 'exact' if variant is None else variant, config,
                                 stack_gains([gains for _, _, gains in part]), record=(),
                                 record_every=steps + 1,
-                                window=(window_start, manoeuvre.duration))
+                                window=(window_start, manoeuvre.duration),
+                                backend=backend)
         fell[index] = result.fallen
         fall_time[index] = result.fall_time
         for name in METRICS:
@@ -524,6 +532,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--duration', type=float, default=manoeuvre_default['duration'],
                         help='s')
     parser.add_argument('--metric', default='rms_deviation', choices=METRICS)
+    parser.add_argument('--backend', default='auto', choices=BACKENDS,
+                        help='the batch engine: numpy, the compiled kernel (numba), or auto '
+                        '(numba where installed); the same results bit for bit (not used '
+                        'with --params-file)')
     options = parser.parse_args(argv)
     try:
         manoeuvre = spin_impulse(options.spin_rate, options.impulse_time, options.duration,
@@ -552,14 +564,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             else:
                 points, shape = grid(axes)
             result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
-                           shape=shape, files=options.params_file, seed=options.seed)
+                           shape=shape, files=options.params_file, seed=options.seed,
+                           backend=options.backend)
             write_csv(os.path.join(options.output, f'sweep_{name}.csv'), result)
             plot(os.path.join(options.output, f'sweep_{name}.png'), result, options.metric,
                  title=f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
                  f'{options.impulse:g} N m impulse at {options.impulse_time:g} s'
                  + (f' ({", ".join(f"{k}={v:g}" for k, v in held.items())})' if held else ''))
             print(describe(name, result))
-    except (SweepError, ParameterError, ConfigFileError, ManoeuvreError) as error:
+    except (SweepError, ParameterError, ConfigFileError, ManoeuvreError,
+            BackendError) as error:
         print(f'sweep: {error}', file=sys.stderr)
         return 2
     print(f'wrote {options.output}/sweep_*.csv and .png')

@@ -36,6 +36,10 @@ import numpy as np
 class ScalarMath:
     """The `xp` namespace of one robot: Python floats and bools."""
 
+    physics_kernel = None
+    """A compiled integration and fall of the physics step, or None (see
+    `twbmr_ros.core.kernel.CompiledArrayMath`)."""
+
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     sqrt = staticmethod(math.sqrt)
@@ -91,6 +95,10 @@ class ScalarMath:
 
 class ArrayMath:
     """The `xp` namespace of N robots: numpy arrays of shape (N,)."""
+
+    physics_kernel = None
+    """A compiled integration and fall of the physics step, or None (see
+    `twbmr_ros.core.kernel.CompiledArrayMath`)."""
 
     sin = staticmethod(np.sin)
     cos = staticmethod(np.cos)

@@ -42,11 +42,11 @@ import numpy as np
 from .closed_loop import run
 from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
+from ..kernel import array_math
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..physics.model import Coefficients, coefficients, State
 from ..physics.robot_params import ParameterError, RobotParams
 from ..physics.simulation import SimulationState
-from ..xp import ARRAY
 
 STATE_ROWS = State._fields
 """Row names of a batch state array, shape (8, N)."""
@@ -414,7 +414,8 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
                    record: Sequence[str] = ('pitch', 'velocity', 'yaw_rate'),
                    record_every: Optional[int] = None,
                    window: Optional[Tuple[float, float]] = None,
-                   initial_states: Optional[np.ndarray] = None) -> BatchResult:
+                   initial_states: Optional[np.ndarray] = None,
+                   backend: str = 'auto') -> BatchResult:
     """
     Run N robots and their controllers through one manoeuvre at once.
 
@@ -442,6 +443,9 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
         ``(t0, t1)`` (s) of the pitch metrics (``peak_deviation`` etc.).
     initial_states : ndarray, shape (8, N), optional
         Default: ``manoeuvre.initial_state`` for every robot.
+    backend : str
+        ``'numpy'``, ``'numba'`` (the compiled physics kernel) or ``'auto'`` (numba where
+        installed); see `twbmr_ros.core.kernel`.  The results are the same bit for bit.
 
     Returns
     -------
@@ -449,6 +453,7 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
 
     """
     config = ControllerConfig() if config is None else config
+    xp = array_math(backend)
     robots = list(robots)
     n = len(robots)
     co = batch_coefficients(robots, variant)
@@ -480,7 +485,7 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
 
     sim, _ = run(co, sim_config.step_limits, sim_config.step_nanoseconds, gains, config, plan,
                  SimulationState(step=0, state=states, fallen=np.zeros(n, dtype=bool)),
-                 manoeuvre.disturbance_torques, observe, xp=ARRAY)
+                 manoeuvre.disturbance_torques, observe, xp=xp)
     return BatchResult(
         t=np.array(times), records={name: np.array([r[i] for r in recorded])
                                     for i, name in enumerate(record)},

@@ -442,8 +442,15 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
         return sim._replace(step=sim.step + 1, applied=applied, disturbance=extra, motor=motor,
                             saturated=saturated)
     old = sim.state
-    new = rk4_step(co, old, applied[0] + extra[0], applied[1] + extra[1],
-                   limits.physics_period, xp.sin, xp.cos)
+    t_left, t_right = applied[0] + extra[0], applied[1] + extra[1]
+    if xp.physics_kernel is not None:
+        # The same integration and fall, compiled (twbmr_ros.core.kernel).
+        new, fallen = xp.physics_kernel(co, old, sim.fallen, t_left, t_right,
+                                        limits.physics_period)
+        return SimulationState(step=sim.step + 1, state=new, applied=applied,
+                               disturbance=extra, fallen=fallen, motor=motor,
+                               saturated=saturated)
+    new = rk4_step(co, old, t_left, t_right, limits.physics_period, xp.sin, xp.cos)
     finite = xp.all_finite(new)
     down = xp.not_(finite) | (xp.absolute(new[3]) >= HALF_PI)
     fallen = sim.fallen

@@ -1,0 +1,212 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The batch engine's backends: numpy (the reference) or a compiled kernel (numba).
+
+``backend`` is one of `BACKENDS`: ``'numpy'`` runs the batch of N robots on numpy arrays
+(`twbmr_ros.core.xp.ARRAY`), ``'numba'`` runs the integration and the fall of each physics
+step in a compiled kernel, parallel over the robots (`twbmr_ros.core.kernel_numba`), and
+``'auto'`` takes numba where it is installed, else numpy.  numba is an optional extra: this
+module imports it only when the kernel is asked for, and the nodes never do.
+
+The kernel is the model's own code compiled: `twbmr_ros.core.physics.model.rk4_step` and
+`second_derivatives` are jitted as they are written (the same operations in the same
+order, no ``fastmath``, IEEE division), robot by robot, so its results equal the numpy
+path's bit for bit wherever numpy's float64 ``sin``/``cos`` are the C library's (numpy's
+own SIMD ``sin``/``cos`` for float64 are used only on AVX-512 CPUs; `sin_cos_agree` checks a
+machine).  The supervisor and the control law stay numpy in both backends: they run at the
+controller's rate, once per five physics steps.
+
+Compiled code is cached on disk between runs (`cache_dir`), keyed by the kernel's sources,
+so a change to the model recompiles it; `build` reports how long the first use took.
+"""
+
+import importlib.util
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from .physics.model import rk4_step
+from .xp import ARRAY, ArrayMath
+
+BACKENDS = ('auto', 'numpy', 'numba')
+"""The values of ``backend``."""
+
+
+class BackendError(ValueError):
+    """An unknown backend, or ``numba`` where numba is not installed; the message says which."""
+
+
+def numba_available() -> bool:
+    """Return whether numba can be imported (without importing it)."""
+    return importlib.util.find_spec('numba') is not None
+
+
+def resolve_backend(backend: str = 'auto') -> str:
+    """
+    Return the backend that ``backend`` selects: ``'numpy'`` or ``'numba'``.
+
+    Raises
+    ------
+    BackendError
+        For a name not in `BACKENDS`, or ``'numba'`` without numba installed.
+
+    """
+    if backend not in BACKENDS:
+        raise BackendError(f'backend must be one of {", ".join(BACKENDS)}; got {backend!r}')
+    if backend == 'numpy' or (backend == 'auto' and not numba_available()):
+        return 'numpy'
+    if not numba_available():
+        raise BackendError('backend numba: numba is not installed (pip install numba, or '
+                           'the python3-numba package); use backend auto or numpy')
+    return 'numba'
+
+
+class BuildInfo(NamedTuple):
+    """How the compiled kernel was obtained in this process."""
+
+    seconds: float
+    """Wall time of the first use: import, then compile or load from the cache (s)."""
+    compiled: int
+    """Kernels compiled in this process (0: all loaded from the cache)."""
+    loaded: int
+    """Kernels loaded from the on-disk cache."""
+    cache_dir: str
+    """Where the compiled code is cached."""
+    threads: int
+    """Threads the kernel runs the robots on (numba's ``get_num_threads``)."""
+    threading_layer: str
+    """numba's threading layer (``omp``, ``tbb`` or ``workqueue``)."""
+    version: str
+    """numba's version."""
+
+
+def build() -> BuildInfo:
+    """Compile (or load) the kernel once per process and return how that went."""
+    began = time.perf_counter()
+    from . import kernel_numba
+    return kernel_numba.build(began)
+
+
+class CompiledArrayMath(ArrayMath):
+    """The `ARRAY` namespace with the compiled physics kernel (see the module docstring)."""
+
+    def __init__(self):
+        build()
+
+    @staticmethod
+    def physics_kernel(co, states, fallen, t_left, t_right, dt: float):
+        """
+        The integration and the fall of `physics_step` for N robots, compiled.
+
+        Parameters
+        ----------
+        co : Coefficients
+            Stacked model constants, fields of shape (N,).
+        states : ndarray, shape (8, N)
+            The states before the step (SI units).
+        fallen : ndarray of bool, shape (N,)
+            The robots on the ground before the step.
+        t_left, t_right : float or ndarray, shape (N,)
+            Total wheel torques over the step (N m).
+        dt : float
+            Step (s).
+
+        Returns
+        -------
+        states : ndarray, shape (8, N)
+        fallen : ndarray of bool, shape (N,)
+
+        """
+        from . import kernel_numba
+        n = states.shape[1]
+        return kernel_numba.physics(co, np.ascontiguousarray(states, dtype=float),
+                                    np.ascontiguousarray(fallen, dtype=bool),
+                                    torque_row(t_left, n), torque_row(t_right, n), float(dt))
+
+
+_COMPILED = []
+
+
+def array_math(backend: str = 'auto') -> ArrayMath:
+    """
+    Return the `xp` namespace of N robots for ``backend`` (`ARRAY` for numpy).
+
+    Raises
+    ------
+    BackendError
+        See `resolve_backend`.
+
+    """
+    if resolve_backend(backend) == 'numpy':
+        return ARRAY
+    if not _COMPILED:
+        _COMPILED.append(CompiledArrayMath())
+    return _COMPILED[0]
+
+
+def integrate(co, states, t_left, t_right, dt: float, backend: str = 'auto') -> np.ndarray:
+    """
+    One RK4 step of N robots, torques held: `rk4_step` on arrays, or the compiled kernel.
+
+    Parameters
+    ----------
+    co : Coefficients
+        Stacked model constants, fields of shape (N,)
+        (`twbmr_ros.core.loops.batch.batch_coefficients`).
+    states : ndarray, shape (8, N)
+        Rows ``x_c, y_c, x, pitch, yaw, velocity, pitch_rate, yaw_rate`` (SI units).
+    t_left, t_right : ndarray, shape (N,)
+        Wheel torques (N m).
+    dt : float
+        Step (s).
+    backend : str
+        One of `BACKENDS`.
+
+    Returns
+    -------
+    ndarray, shape (8, N)
+        The states after the step (a new array).
+
+    """
+    if resolve_backend(backend) == 'numpy':
+        return np.array(rk4_step(co, states, t_left, t_right, dt, np.sin, np.cos))
+    build()
+    from . import kernel_numba
+    n = states.shape[1]
+    return kernel_numba.integrate(co, np.ascontiguousarray(states, dtype=float),
+                                  torque_row(t_left, n), torque_row(t_right, n), float(dt))
+
+
+def torque_row(value, n: int) -> np.ndarray:
+    """Return a torque (N m; a number, or one per robot) as a contiguous float array (N,)."""
+    if np.ndim(value) == 0:
+        return np.full(n, float(value))
+    return np.ascontiguousarray(value, dtype=float)
+
+
+def sin_cos_agree(samples: int = 4096, seed: int = 0) -> bool:
+    """
+    Return whether numpy's float64 sin and cos equal the C library's on this machine.
+
+    Where they do the compiled kernel, which calls the C library, equals the numpy path bit
+    for bit.  Checked on pitches and yaws of every size the loops meet (|x| up to 1e4 rad).
+    """
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1.0, 1.0, samples) * np.logspace(-3, 4, samples)
+    return (all(float(a) == math.sin(v) for a, v in zip(np.sin(x), x.tolist()))
+            and all(float(a) == math.cos(v) for a, v in zip(np.cos(x), x.tolist())))

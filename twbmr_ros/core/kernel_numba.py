@@ -1,0 +1,291 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The compiled batch kernel (numba), parallel over robots; import it through `kernel`.
+
+`second_derivatives` and `rk4_step` are the model's functions
+(`twbmr_ros.core.physics.model`) jitted as written, with IEEE semantics (``error_model
+'numpy'``: a division by zero gives inf or NaN as in numpy, no exception) and without
+``fastmath``, so every robot performs the operations of the numpy path in the same order.
+`integrate` and `physics` loop over the robots with ``prange``.
+
+The compiled code is cached (``cache=True``) in `cache_dir`: ``$NUMBA_CACHE_DIR/twbmr_ros``
+if set, else ``$XDG_CACHE_HOME/twbmr_ros/numba`` (``~/.cache/...``), else a folder in the
+temporary directory, whichever is writable first.  The cache is keyed by a hash of the
+sources of the model and of this module, so changing either recompiles.
+"""
+
+import ast
+import hashlib
+import inspect
+import math
+import os
+import tempfile
+import textwrap
+import threading
+import time
+
+import numba
+from numba.core import caching
+import numpy as np
+
+from .physics import model
+from .physics.model import Coefficients
+
+HALF_PI = 0.5 * math.pi
+OPTIONS = {'cache': True, 'error_model': 'numpy', 'nogil': True}
+"""numba options of every kernel: cached, IEEE division, no fastmath."""
+
+
+def _sources_stamp() -> str:
+    digest = hashlib.sha256()
+    for path in (model.__file__, __file__):
+        with open(path, 'rb') as source:
+            digest.update(source.read())
+    return digest.hexdigest()
+
+
+def _writable(folder: str) -> bool:
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+        return True
+    except OSError:
+        return False
+
+
+def _cache_dir() -> str:
+    candidates = []
+    if os.environ.get('NUMBA_CACHE_DIR'):
+        candidates.append(os.path.join(os.environ['NUMBA_CACHE_DIR'], 'twbmr_ros'))
+    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    candidates.append(os.path.join(base, 'twbmr_ros', 'numba'))
+    candidates.append(os.path.join(tempfile.gettempdir(), f'twbmr_ros-numba-{os.getuid()}'))
+    for folder in candidates:
+        if _writable(folder):
+            return folder
+    return ''
+
+
+CACHE_DIR = _cache_dir()
+"""Where the compiled kernel is cached ('' when no folder is writable: no cache)."""
+SOURCES_STAMP = _sources_stamp()
+
+
+class KernelCacheLocator(caching._CacheLocator):
+    """numba's cache locator for this package's kernels: `CACHE_DIR`, keyed by the sources."""
+
+    def __init__(self, py_func, py_file):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+
+    def get_cache_path(self):
+        """Return the cache folder."""
+        return CACHE_DIR
+
+    def get_source_stamp(self):
+        """Return the hash of the kernel's sources (a change invalidates the cache)."""
+        return SOURCES_STAMP
+
+    def get_disambiguator(self):
+        """Return the function's first line number (names are unique per file anyway)."""
+        return str(self._lineno)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        """Return a locator for this package's functions, None for anybody else's."""
+        if not CACHE_DIR or not py_func.__module__.startswith('twbmr_ros.'):
+            return None
+        return cls(py_func, py_file)
+
+
+if KernelCacheLocator not in caching.CacheImpl._locator_classes:
+    caching.CacheImpl._locator_classes.insert(0, KernelCacheLocator)
+
+
+@numba.njit(**OPTIONS)
+def sin(x):
+    """Return the C library's sine (what Python's math.sin calls)."""
+    return math.sin(x)
+
+
+@numba.njit(**OPTIONS)
+def cos(x):
+    """Return the C library's cosine."""
+    return math.cos(x)
+
+
+def _with_globals(function, **names):
+    """
+    Return ``function`` compiled anew from its own source, ``names`` as its globals.
+
+    Arguments named in ``names`` are dropped from the signature, so that a sine passed as an
+    argument becomes the compiled `sin` (numba cannot cache code that takes functions as
+    arguments).  The code keeps the file and line numbers of the original.
+    """
+    tree = ast.parse(textwrap.dedent(inspect.getsource(function)))
+    definition = tree.body[0]
+    arguments = definition.args.args
+    missing = {'sin', 'cos'} - {a.arg for a in arguments}
+    if missing:
+        raise RuntimeError(f'{function.__qualname__} no longer takes {sorted(missing)}')
+    definition.args.args = [a for a in arguments if a.arg not in names]
+    definition.decorator_list = []
+    ast.increment_lineno(tree, function.__code__.co_firstlineno - 1)
+    namespace = dict(function.__globals__, **names)
+    exec(compile(tree, inspect.getsourcefile(function), 'exec'), namespace)
+    return namespace[function.__name__]
+
+
+second_derivatives = numba.njit(**OPTIONS)(model.second_derivatives)
+"""`twbmr_ros.core.physics.model.second_derivatives`, compiled."""
+
+rk4_step = numba.njit(**OPTIONS)(_with_globals(model.rk4_step, sin=sin, cos=cos,
+                                               second_derivatives=second_derivatives))
+"""`twbmr_ros.core.physics.model.rk4_step` compiled, without its ``sin, cos`` arguments:
+it calls the compiled `sin`, `cos` and `second_derivatives`."""
+
+
+@numba.njit(inline='always', **OPTIONS)
+def _robot(co, i):
+    """Return robot ``i``'s `Coefficients` (floats) from stacked ones (arrays)."""
+    return Coefficients(co.a11[i], co.mbl[i], co.a22[i], co.a33_0[i], co.k[i], co.k23[i],
+                        co.k32_33[i], co.c31[i], co.d11[i], co.d12[i], co.d22[i], co.d33[i],
+                        co.inv_r[i], co.half_d_over_r[i], co.mblg[i])
+
+
+@numba.njit(inline='always', **OPTIONS)
+def _column(states, i):
+    """Return robot ``i``'s state as a tuple of 8 floats."""
+    return (states[0, i], states[1, i], states[2, i], states[3, i], states[4, i],
+            states[5, i], states[6, i], states[7, i])
+
+
+@numba.njit(parallel=True, **OPTIONS)
+def integrate(co, states, t_left, t_right, dt):
+    """
+    One RK4 step of every robot (`rk4_step`), in parallel.
+
+    Parameters
+    ----------
+    co : Coefficients
+        Fields float64 arrays (N,).
+    states : ndarray, shape (8, N)
+        C-contiguous float64.
+    t_left, t_right : ndarray, shape (N,)
+        Wheel torques (N m), C-contiguous float64.
+    dt : float
+        Step (s).
+
+    Returns
+    -------
+    ndarray, shape (8, N)
+
+    """
+    n = states.shape[1]
+    new = np.empty((8, n))
+    for i in numba.prange(n):
+        after = rk4_step(_robot(co, i), _column(states, i), t_left[i], t_right[i], dt)
+        for k in range(8):
+            new[k, i] = after[k]
+    return new
+
+
+@numba.njit(parallel=True, **OPTIONS)
+def physics(co, states, fallen, t_left, t_right, dt):
+    """
+    The integration and the fall of one physics step of every robot, in parallel.
+
+    What `twbmr_ros.core.physics.simulation.physics_step` does on arrays after the torques:
+    a robot that lay on the ground keeps its state; the others take an RK4 step, and one
+    whose step is not finite or reaches |pitch| >= pi/2 lands (pitch +-pi/2, rates zero, the
+    rest of the new state where finite, else the old).
+
+    Parameters
+    ----------
+    co : Coefficients
+        Fields float64 arrays (N,).
+    states : ndarray, shape (8, N)
+        C-contiguous float64.
+    fallen : ndarray of bool, shape (N,)
+        The robots on the ground before the step.
+    t_left, t_right : ndarray, shape (N,)
+        Total wheel torques over the step (N m).
+    dt : float
+        Step (s).
+
+    Returns
+    -------
+    states : ndarray, shape (8, N)
+    fallen : ndarray of bool, shape (N,)
+
+    """
+    n = states.shape[1]
+    new = np.empty((8, n))
+    down = np.empty(n, dtype=np.bool_)
+    for i in numba.prange(n):
+        old = _column(states, i)
+        if fallen[i]:
+            for k in range(8):
+                new[k, i] = old[k]
+            down[i] = True
+            continue
+        after = rk4_step(_robot(co, i), old, t_left[i], t_right[i], dt)
+        finite = True
+        for k in range(8):
+            finite = finite and math.isfinite(after[k])
+        if finite and abs(after[3]) < HALF_PI:
+            for k in range(8):
+                new[k, i] = after[k]
+            down[i] = False
+            continue
+        base = after if finite else old
+        pitch = after[3] if math.isfinite(after[3]) else old[3]
+        for k in range(8):
+            new[k, i] = base[k] if k < 3 or k == 4 else 0.0
+        new[3, i] = math.copysign(HALF_PI, pitch)
+        down[i] = True
+    return new, down
+
+
+_BUILT = []
+_LOCK = threading.Lock()
+_KERNELS = (integrate, physics)
+
+
+def build(began: float):
+    """
+    Compile or load every kernel once (on 2 robots), and return a `kernel.BuildInfo`.
+
+    ``began`` is the `time.perf_counter` before this module was imported; later calls
+    return the first call's figures.
+    """
+    from .kernel import BuildInfo
+    with _LOCK:
+        if not _BUILT:
+            co = Coefficients(*(np.ones(2) for _ in Coefficients._fields))
+            states, torque = np.zeros((8, 2)), np.zeros(2)
+            integrate(co, states, torque, torque, 1e-3)
+            physics(co, states, np.zeros(2, dtype=np.bool_), torque, torque, 1e-3)
+            seconds = time.perf_counter() - began
+            dispatchers = _KERNELS + (rk4_step, second_derivatives, sin, cos)
+            loaded = sum(sum(d.stats.cache_hits.values()) for d in dispatchers)
+            compiled = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
+            _BUILT.append(BuildInfo(seconds=seconds, compiled=compiled, loaded=loaded,
+                                    cache_dir=CACHE_DIR, threads=numba.get_num_threads(),
+                                    threading_layer=numba.threading_layer(),
+                                    version=numba.__version__))
+        return _BUILT[0]
