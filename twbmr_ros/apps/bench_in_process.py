@@ -364,7 +364,8 @@ def backend_figures(report, durations, setup):
     rates, identical, chunks = measure_integrator_backends(durations.core)
     loop_rates, loop_identical = measure_closed_loop_backends(durations.batch_sim)
     for kind, figures, same, what in (
-            ('integrator', rates, identical, 'one RK4 step of every robot (core/kernel.integrate)'),
+            ('integrator', rates, identical,
+             'one RK4 step of every robot (core/kernel.integrate)'),
             ('closed_loop', loop_rates, loop_identical,
              'the closed loop (core/loops/batch.simulate_batch: physics 1000 Hz, controller '
              '200 Hz), spin at 180 deg/s, 10 N m impulse half-way')):

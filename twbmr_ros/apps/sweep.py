@@ -20,8 +20,9 @@ parameters of the point, the LQR the controller node would design for them, the 
 (`twbmr_ros.core.loops.batch.simulate_batch`: 1 kHz physics, 200 Hz controller, one step of
 delay, 20 N m limit).  All robots of the sweep run through the same manoeuvre together,
 vectorised (``--backend``: numpy, or the compiled kernel of `twbmr_ros.core.kernel` where
-numba is installed; the same results either way).  The default manoeuvre is the one of Fig. 4 of Kim & Kwon (2015): spin
-on the spot at 180 deg/s, 10 N m on both wheels for 10 ms at 3 s, measured until 6 s.
+numba is installed; the same results either way).  The default manoeuvre is the one of
+Fig. 4 of Kim & Kwon (2015): spin on the spot at 180 deg/s, 10 N m on both wheels for 10 ms
+at 3 s, measured until 6 s.
 
 Per point the sweep reports the pitch fluctuation after the impulse (RMS and peak of
 ``pitch(t) - pitch(t_impulse)``), the largest ``|pitch|`` and whether the robot fell.  Points
@@ -538,6 +539,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         'with --params-file)')
     options = parser.parse_args(argv)
     try:
+        resolve_backend(options.backend)
         manoeuvre = spin_impulse(options.spin_rate, options.impulse_time, options.duration,
                                  options.impulse)
         fixed = {}

@@ -111,7 +111,7 @@ class CompiledArrayMath(ArrayMath):
     @staticmethod
     def physics_kernel(co, states, fallen, t_left, t_right, dt: float):
         """
-        The integration and the fall of `physics_step` for N robots, compiled.
+        Integrate N robots and let them fall as `physics_step` does, compiled.
 
         Parameters
         ----------

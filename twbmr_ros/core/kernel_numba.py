@@ -19,7 +19,8 @@ The compiled batch kernel (numba), parallel over robots; import it through `kern
 (`twbmr_ros.core.physics.model`) jitted as written, with IEEE semantics (``error_model
 'numpy'``: a division by zero gives inf or NaN as in numpy, no exception) and without
 ``fastmath``, so every robot performs the operations of the numpy path in the same order.
-`integrate` and `physics` loop over the robots with ``prange``.
+`integrate` and `physics` loop over the robots with ``prange`` (`physics` on the calling
+thread alone below `PARALLEL_ROBOTS` robots).
 
 The compiled code is cached (``cache=True``) in `cache_dir`: ``$NUMBA_CACHE_DIR/twbmr_ros``
 if set, else ``$XDG_CACHE_HOME/twbmr_ros/numba`` (``~/.cache/...``), else a folder in the
@@ -174,10 +175,68 @@ def _column(states, i):
             states[5, i], states[6, i], states[7, i])
 
 
+@numba.njit(inline='always', **OPTIONS)
+def _integrate_robot(co, states, t_left, t_right, dt, new, i):
+    """Write robot ``i``'s state after one RK4 step into column ``i`` of ``new``."""
+    after = rk4_step(_robot(co, i), _column(states, i), t_left[i], t_right[i], dt)
+    for k in range(8):
+        new[k, i] = after[k]
+
+
+@numba.njit(inline='always', **OPTIONS)
+def _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i):
+    """Write robot ``i``'s state and fall after one physics step (see `physics`)."""
+    old = _column(states, i)
+    if fallen[i]:
+        for k in range(8):
+            new[k, i] = old[k]
+        down[i] = True
+        return
+    after = rk4_step(_robot(co, i), old, t_left[i], t_right[i], dt)
+    finite = True
+    for k in range(8):
+        finite = finite and math.isfinite(after[k])
+    if finite and abs(after[3]) < HALF_PI:
+        for k in range(8):
+            new[k, i] = after[k]
+        down[i] = False
+        return
+    base = after if finite else old
+    pitch = after[3] if math.isfinite(after[3]) else old[3]
+    for k in range(8):
+        new[k, i] = base[k] if k < 3 or k == 4 else 0.0
+    new[3, i] = math.copysign(HALF_PI, pitch)
+    down[i] = True
+
+
+@numba.njit(parallel=True, **OPTIONS)
+def _physics_parallel(co, states, fallen, t_left, t_right, dt):
+    n = states.shape[1]
+    new, down = np.empty((8, n)), np.empty(n, dtype=np.bool_)
+    for i in numba.prange(n):
+        _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i)
+    return new, down
+
+
+@numba.njit(**OPTIONS)
+def _physics_serial(co, states, fallen, t_left, t_right, dt):
+    n = states.shape[1]
+    new, down = np.empty((8, n)), np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i)
+    return new, down
+
+
+PARALLEL_ROBOTS = 1024
+"""From this many robots on, the kernels run the robots on all of numba's threads; below, on
+the calling thread (waking the threads costs more than a step of a few hundred robots, and
+much more on a loaded machine)."""
+
+
 @numba.njit(parallel=True, **OPTIONS)
 def integrate(co, states, t_left, t_right, dt):
     """
-    One RK4 step of every robot (`rk4_step`), in parallel.
+    One RK4 step of every robot (`rk4_step`), on all threads.
 
     Parameters
     ----------
@@ -195,19 +254,15 @@ def integrate(co, states, t_left, t_right, dt):
     ndarray, shape (8, N)
 
     """
-    n = states.shape[1]
-    new = np.empty((8, n))
-    for i in numba.prange(n):
-        after = rk4_step(_robot(co, i), _column(states, i), t_left[i], t_right[i], dt)
-        for k in range(8):
-            new[k, i] = after[k]
+    new = np.empty((8, states.shape[1]))
+    for i in numba.prange(states.shape[1]):
+        _integrate_robot(co, states, t_left, t_right, dt, new, i)
     return new
 
 
-@numba.njit(parallel=True, **OPTIONS)
 def physics(co, states, fallen, t_left, t_right, dt):
     """
-    The integration and the fall of one physics step of every robot, in parallel.
+    Integrate every robot over one physics step and let it fall, robot by robot.
 
     What `twbmr_ros.core.physics.simulation.physics_step` does on arrays after the torques:
     a robot that lay on the ground keeps its state; the others take an RK4 step, and one
@@ -233,37 +288,13 @@ def physics(co, states, fallen, t_left, t_right, dt):
     fallen : ndarray of bool, shape (N,)
 
     """
-    n = states.shape[1]
-    new = np.empty((8, n))
-    down = np.empty(n, dtype=np.bool_)
-    for i in numba.prange(n):
-        old = _column(states, i)
-        if fallen[i]:
-            for k in range(8):
-                new[k, i] = old[k]
-            down[i] = True
-            continue
-        after = rk4_step(_robot(co, i), old, t_left[i], t_right[i], dt)
-        finite = True
-        for k in range(8):
-            finite = finite and math.isfinite(after[k])
-        if finite and abs(after[3]) < HALF_PI:
-            for k in range(8):
-                new[k, i] = after[k]
-            down[i] = False
-            continue
-        base = after if finite else old
-        pitch = after[3] if math.isfinite(after[3]) else old[3]
-        for k in range(8):
-            new[k, i] = base[k] if k < 3 or k == 4 else 0.0
-        new[3, i] = math.copysign(HALF_PI, pitch)
-        down[i] = True
-    return new, down
+    step = _physics_parallel if states.shape[1] >= PARALLEL_ROBOTS else _physics_serial
+    return step(co, states, fallen, t_left, t_right, dt)
 
 
 _BUILT = []
 _LOCK = threading.Lock()
-_KERNELS = (integrate, physics)
+_KERNELS = (integrate, _physics_parallel, _physics_serial)
 
 
 def build(began: float):
@@ -277,13 +308,13 @@ def build(began: float):
     with _LOCK:
         if not _BUILT:
             co = Coefficients(*(np.ones(2) for _ in Coefficients._fields))
-            states, torque = np.zeros((8, 2)), np.zeros(2)
+            states, torque, fallen = np.zeros((8, 2)), np.zeros(2), np.zeros(2, dtype=np.bool_)
             integrate(co, states, torque, torque, 1e-3)
-            physics(co, states, np.zeros(2, dtype=np.bool_), torque, torque, 1e-3)
+            for step in _KERNELS[1:]:
+                step(co, states, fallen, torque, torque, 1e-3)
             seconds = time.perf_counter() - began
-            dispatchers = _KERNELS + (rk4_step, second_derivatives, sin, cos)
-            loaded = sum(sum(d.stats.cache_hits.values()) for d in dispatchers)
-            compiled = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
+            loaded = sum(sum(k.stats.cache_hits.values()) for k in _KERNELS)
+            compiled = sum(sum(k.stats.cache_misses.values()) for k in _KERNELS)
             _BUILT.append(BuildInfo(seconds=seconds, compiled=compiled, loaded=loaded,
                                     cache_dir=CACHE_DIR, threads=numba.get_num_threads(),
                                     threading_layer=numba.threading_layer(),

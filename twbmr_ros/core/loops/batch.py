@@ -42,8 +42,8 @@ import numpy as np
 from .closed_loop import run
 from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
-from ..kernel import array_math
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
+from ..kernel import array_math
 from ..physics.model import Coefficients, coefficients, State
 from ..physics.robot_params import ParameterError, RobotParams
 from ..physics.simulation import SimulationState
