@@ -21,6 +21,7 @@ themselves depend on the machine, so only their presence and sanity are checked,
 the core's integrator beats the plain-Python reference.
 """
 
+import importlib.util
 import json
 import math
 import os
@@ -31,11 +32,16 @@ import time
 import pytest
 from ros_harness import executable, next_domain_id, ros_env
 
+from twbmr_ros.core import kernel
+
 FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'pingpong_hotwait',
            'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost', 'lockstep_rtf',
            'lockstep_rtf_recorder', 'realtime_drift', 'latency_p50', 'latency_p99',
            'cpu_simulator', 'cpu_controller', 'cpu_total', 'overruns_per_minute',
-           'fleet2_lockstep_rtf', 'fleet2_cpu')
+           'fleet2_lockstep_rtf', 'fleet2_cpu', 'batch_integrator_numpy',
+           'batch_closed_loop_numpy') + (
+               ('batch_integrator_numba', 'batch_closed_loop_numba')
+               if importlib.util.find_spec('numba') else ())
 ZERO_IS_IDEAL = ('overruns_per_minute',)
 """Counts whose ideal value is 0: measured, but possibly 0."""
 TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total')
@@ -85,6 +91,15 @@ def test_quick_benchmark_measures_every_figure_with_its_conditions(tmp_path):
     # Our integrator must beat the plain-Python reference RK4 of the same equations.
     assert figures['core_step']['ratio'] > 1.0, figures['core_step']
     assert figures['core_physics_step']['ratio'] > 1.0, figures['core_physics_step']
+    # Each backend of the batch engine: the compiled kernel is the numpy path, bit for bit
+    # (where numpy's sin and cos are the C library's), and says how it was compiled.
+    for key in FIGURES:
+        if key.endswith('_numba'):
+            conditions = figures[key]['conditions']
+            assert conditions['bit_identical_to_numpy'] or not kernel.sin_cos_agree(), key
+            built = conditions['compiled_kernel']
+            assert built['seconds'] > 0.0 and built['threads'] >= 1, built
+            assert figures[key]['reference']['label'] == 'numpy backend'
     # The recorder really recorded: a closed bag with (nearly) every sample.
     bag = figures['free_rtf_recorder']['extra']['bag']
     assert bag['messages'] > 100 and bag['complete'] > 0.5, bag

@@ -268,7 +268,10 @@ def core_figures(report, durations):
                ('scenario.simulate', single, 'robot-steps/s',
                 f'one robot through the same manoeuvre, the same closed loop (core/loops/'
                 f'closed_loop.run), {runs} runs'), setup=setup)
-    backend_figures(report, durations, setup)
+    backend_figures(report, durations, setup, {
+        'integrator': ('Dynamics.step', rates['ours'], 'one robot, the core_step figure'),
+        'closed_loop': ('scenario.simulate', single, 'one robot, the reference of '
+                        'batch_closed_loop')})
     return rates
 
 
@@ -280,15 +283,16 @@ def _backends():
     return ('numpy', 'numba') if kernel.numba_available() else ('numpy',)
 
 
-def measure_integrator_backends(seconds, robots=BACKEND_ROBOTS):
+def measure_integrator_backends(seconds, robots=BACKEND_ROBOTS, backends=None):
     """
     Return robot-steps/s of `kernel.integrate` per backend, and whether they agree bit for bit.
 
     The backends run interleaved in chunks of about 50 ms for ``seconds`` each (a load change
     hits them alike); each rate is the median over its chunks.  The agreement is checked on
-    100 robots with random states and torques over 100 steps.
+    100 robots with random states and torques over 100 steps.  ``backends`` defaults to every
+    backend installed.
     """
-    backends = _backends()
+    backends = _backends() if backends is None else tuple(backends)
     rng = np.random.default_rng(3)
     co = batch.batch_coefficients([RobotParams()] * 100)
     start = np.zeros((8, 100))
@@ -302,7 +306,7 @@ def measure_integrator_backends(seconds, robots=BACKEND_ROBOTS):
         for _ in range(100):
             states = kernel.integrate(co, states, torques[0], torques[1], 1e-3, backend)
         final[backend] = states
-    identical = all(np.array_equal(final['numpy'], other) for other in final.values())
+    identical = all(np.array_equal(final[backends[0]], other) for other in final.values())
     co = batch.batch_coefficients([RobotParams()] * robots)
     states = dict.fromkeys(backends, np.tile(np.array(START, dtype=float)[:, None], robots))
     left, right = np.full(robots, TORQUES[0]), np.full(robots, TORQUES[1])
@@ -353,8 +357,13 @@ def measure_closed_loop_backends(sim_seconds, robots=BACKEND_ROBOTS):
     return rates, identical
 
 
-def backend_figures(report, durations, setup):
-    """Measure and record ``batch_integrator_<backend>`` and ``batch_closed_loop_<backend>``."""
+def backend_figures(report, durations, setup, single):
+    """
+    Measure and record ``batch_integrator_<backend>`` and ``batch_closed_loop_<backend>``.
+
+    The numpy figures have the one-robot rates ``single[kind]`` = ``(label, robot-steps/s,
+    description)`` as their reference, the numba figures the numpy figures of this run.
+    """
     built = kernel.build()._asdict() if kernel.numba_available() else None
     if built is None:
         print('numba is not installed: the batch_*_numba figures are not measured', flush=True)
@@ -362,6 +371,14 @@ def backend_figures(report, durations, setup):
               'processes: compare the ratio, measured in the same run', 'compiled_kernel':
               built}
     rates, identical, chunks = measure_integrator_backends(durations.core)
+    one_thread = None
+    if built is not None:
+        threads = kernel.set_threads(1)
+        try:
+            one_thread = measure_integrator_backends(0.5 * durations.core, backends=(
+                'numba',))[0]['numba']
+        finally:
+            kernel.set_threads(threads)
     loop_rates, loop_identical = measure_closed_loop_backends(durations.batch_sim)
     for kind, figures, same, what in (
             ('integrator', rates, identical,
@@ -374,16 +391,19 @@ def backend_figures(report, durations, setup):
             conditions['chunks'] = chunks
         else:
             conditions['simulated_seconds'] = durations.batch_sim
-        for backend, value in figures.items():
-            key = f'batch_{kind}_{backend}'
-            reference = None if backend == 'numpy' else (
-                'numpy backend', figures['numpy'], 'robot-steps/s',
-                'the same robots and inputs on numpy arrays, measured in the same run')
+        for backend in _backends():
+            key, value = f'batch_{kind}_{backend}', figures[backend]
+            label, rate, description = single[kind]
+            reference = (label, rate, 'robot-steps/s', description) if backend == 'numpy' \
+                else ('numpy backend', figures['numpy'], 'robot-steps/s',
+                      'the same robots and inputs on numpy arrays, measured in the same run')
             extra = {}
             if key in BACKEND_GOALS:
                 goal, ratio = BACKEND_GOALS[key]
                 extra = {'goal_robot_steps_per_s': goal, 'goal_ratio': ratio, 'goals_met': bool(
                     value >= goal and value >= ratio * figures['numpy'])}
+                if kind == 'integrator':
+                    extra['one_thread_robot_steps_per_s'] = one_thread
             report.add(key, f'{kind.replace("_", " ")} robot-steps/s, {BACKEND_ROBOTS} robots, '
                        f'{backend} backend', value, 'robot-steps/s', conditions, reference,
                        extra, setup=setup)

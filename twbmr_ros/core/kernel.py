@@ -29,10 +29,11 @@ own SIMD ``sin``/``cos`` for float64 are used only on AVX-512 CPUs; `sin_cos_agr
 machine).  The supervisor and the control law stay numpy in both backends: they run at the
 controller's rate, once per five physics steps.
 
-Compiled code is cached on disk between runs (`cache_dir`), keyed by the kernel's sources,
+Compiled code is cached on disk between runs (`BuildInfo.cache_dir`), keyed by the kernel's sources,
 so a change to the model recompiles it; `build` reports how long the first use took.
 """
 
+import functools
 import importlib.util
 import math
 import time
@@ -51,9 +52,21 @@ class BackendError(ValueError):
     """An unknown backend, or ``numba`` where numba is not installed; the message says which."""
 
 
+@functools.lru_cache(maxsize=None)
 def numba_available() -> bool:
-    """Return whether numba can be imported (without importing it)."""
-    return importlib.util.find_spec('numba') is not None
+    """
+    Return whether the compiled kernel can be used: numba is installed and imports.
+
+    Without numba nothing is imported; with it, numba and `twbmr_ros.core.kernel_numba` are
+    (a numba that does not work with this numpy counts as not installed).
+    """
+    if importlib.util.find_spec('numba') is None:
+        return False
+    try:
+        from . import kernel_numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def resolve_backend(backend: str = 'auto') -> str:
@@ -157,6 +170,21 @@ def array_math(backend: str = 'auto') -> ArrayMath:
     if not _COMPILED:
         _COMPILED.append(CompiledArrayMath())
     return _COMPILED[0]
+
+
+def set_threads(threads: int) -> int:
+    """
+    Run the compiled kernel on ``threads`` threads (at most numba's ``NUMBA_NUM_THREADS``).
+
+    Returns
+    -------
+    int
+        The number of threads before.
+
+    """
+    build()
+    from . import kernel_numba
+    return kernel_numba.set_threads(threads)
 
 
 def integrate(co, states, t_left, t_right, dt: float, backend: str = 'auto') -> np.ndarray:

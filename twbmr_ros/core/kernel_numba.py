@@ -292,6 +292,13 @@ def physics(co, states, fallen, t_left, t_right, dt):
     return step(co, states, fallen, t_left, t_right, dt)
 
 
+def set_threads(threads: int) -> int:
+    """Set numba's number of threads; return the number before (see `kernel.set_threads`)."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(int(threads))
+    return before
+
+
 _BUILT = []
 _LOCK = threading.Lock()
 _KERNELS = (integrate, _physics_parallel, _physics_serial)
