@@ -29,8 +29,9 @@ own SIMD ``sin``/``cos`` for float64 are used only on AVX-512 CPUs; `sin_cos_agr
 machine).  The supervisor and the control law stay numpy in both backends: they run at the
 controller's rate, once per five physics steps.
 
-Compiled code is cached on disk between runs (`BuildInfo.cache_dir`), keyed by the kernel's sources,
-so a change to the model recompiles it; `build` reports how long the first use took.
+Compiled code is cached on disk between runs (`BuildInfo.cache_dir`), keyed by the kernel's
+sources, so a change to the model recompiles it; `build` reports how long the first use
+took.
 """
 
 import functools
