@@ -139,8 +139,10 @@ def test_sweep_csv_is_the_same_on_both_backends(compiled, tmp_path):
     texts = []
     for backend in ('numpy', 'numba'):
         path = tmp_path / f'{backend}.csv'
-        sweep.write_csv(str(path), sweep.sweep(points, manoeuvre=manoeuvre, shape=shape,
-                                               fixed={'I2': 1.9}, backend=backend))
+        result = sweep.sweep(points, manoeuvre=manoeuvre, shape=shape, fixed={'I2': 1.9},
+                             backend=backend)
+        assert result.backend == backend and f'; {backend}' in sweep.describe('s', result)
+        sweep.write_csv(str(path), result)
         texts.append(path.read_text())
     assert texts[0].count('\n') == 7
     if SAME_LIBM:

@@ -52,7 +52,7 @@ import numpy as np
 
 from .parameter_files import ConfigFileError, node_configs
 from ..core.control.config import ControllerConfig
-from ..core.kernel import BackendError, BACKENDS, resolve_backend
+from ..core.kernel import BackendError, BACKENDS, build as kernel_build, resolve_backend
 from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_COLUMNS,
                                 simulate_batch, stack_gains)
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
@@ -190,6 +190,12 @@ class SweepResult(NamedTuple):
     """Wall time of the simulation (s), without the LQR designs."""
     design_seconds: float
     """Wall time of the LQR designs (s)."""
+    backend: str = 'numpy'
+    """What simulated the points: the batch engine's backend (``'numpy'``, ``'numba'``),
+    or ``'nodes'`` (the nodes' loop of ``files``)."""
+    compile_seconds: float = 0.0
+    """Wall time to compile or load the numba kernel (s; 0 once done in this process), not in
+    ``seconds``."""
 
 
 def point_seed(seed: int, index: int) -> int:
@@ -264,7 +270,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
 
     """
     manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
-    resolve_backend(backend)
+    backend = resolve_backend(backend)
     if files is not None:
         simulator = dict(NODES_SIMULATOR, **({} if variant is None else {'model': variant}))
         engine, controls = node_configs(files, simulator, NODES_CONTROLLER)
@@ -327,6 +333,10 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     window_start = manoeuvre.disturbance_time if manoeuvre.disturbance_time is not None \
         else 0.0
     started = time.perf_counter()
+    if backend == 'numba' and runs:
+        kernel_build()                          # compiles, or loads from the cache, once
+    compile_seconds = time.perf_counter() - started
+    started = time.perf_counter()
     steps = schedule(manoeuvre, simulator_config(base, manoeuvre)).steps
     for first in range(0, len(runs), max(1, int(chunk))):
         part = runs[first:first + max(1, int(chunk))]
@@ -344,7 +354,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     seconds = time.perf_counter() - started
     return SweepResult(points=checked, shape=shape, valid=valid, reason=tuple(reason),
                        fell=fell, fall_time=fall_time, k=k, robot_steps=len(runs) * steps,
-                       seconds=seconds, design_seconds=design_seconds, **metrics)
+                       seconds=seconds, design_seconds=design_seconds, backend=backend,
+                       compile_seconds=compile_seconds, **metrics)
 
 
 def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, simulator,
@@ -393,7 +404,8 @@ def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, si
     seconds = time.perf_counter() - started - design_seconds
     return SweepResult(points=points, shape=shape, valid=valid, reason=tuple(reason),
                        fell=fell, fall_time=fall_time, k=k, robot_steps=robot_steps,
-                       seconds=seconds, design_seconds=design_seconds, **metrics)
+                       seconds=seconds, design_seconds=design_seconds, backend='nodes',
+                       **metrics)
 
 
 # --------------------------------------------------------------------------------------------
@@ -490,7 +502,9 @@ def describe(name: str, result: SweepResult) -> str:
     lines = [f'{name}: {result.valid.size} points, {valid} valid, '
              f'{int(result.fell.sum())} fell; {result.robot_steps:,} robot-steps in '
              f'{result.seconds:.2f} s = {rate:,.0f} robot-steps/s (LQR designs '
-             f'{result.design_seconds:.2f} s)']
+             f'{result.design_seconds:.2f} s; {result.backend}'
+             + (f', kernel ready in {result.compile_seconds:.2f} s'
+                if result.backend == 'numba' else '') + ')']
     ok = result.valid & ~result.fell
     if ok.any():
         rms = result.rms_deviation[ok]
