@@ -157,13 +157,22 @@ def test_backend_choice_and_its_errors(monkeypatch, tmp_path, capsys):
     with pytest.raises(kernel.BackendError,
                        match='backend must be one of auto, numpy, numba; got .cuda.'):
         kernel.resolve_backend('cuda')
-    monkeypatch.setattr(kernel, 'numba_available', lambda: False)
+    # Without numba (find_spec finds none) the reason is that; a broken numba says why.
+    real_find_spec = kernel.importlib.util.find_spec
+    monkeypatch.setattr(kernel.importlib.util, 'find_spec',
+                        lambda name, *a: None if name == 'numba' else real_find_spec(name, *a))
+    assert kernel.numba_problem.__wrapped__().startswith('numba is not installed')
+    monkeypatch.undo()
+    monkeypatch.setattr(kernel, 'numba_problem',
+                        lambda: 'numba does not work here: ImportError: no llvmlite')
+    assert not kernel.numba_available()
     assert kernel.resolve_backend('auto') == 'numpy'
     assert kernel.array_math('auto') is ARRAY
-    with pytest.raises(kernel.BackendError, match='numba is not installed'):
+    with pytest.raises(kernel.BackendError, match='backend numba: numba does not work here: '
+                       'ImportError: no llvmlite; use backend auto or numpy'):
         kernel.resolve_backend('numba')
     assert sweep.main(['--backend', 'numba', '--output', str(tmp_path / 'out')]) == 2
-    assert 'sweep: backend numba: numba is not installed' in capsys.readouterr().err
+    assert 'sweep: backend numba: numba does not work here' in capsys.readouterr().err
     assert not (tmp_path / 'out').exists()
 
 

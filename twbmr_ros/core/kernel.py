@@ -54,20 +54,25 @@ class BackendError(ValueError):
 
 
 @functools.lru_cache(maxsize=None)
-def numba_available() -> bool:
+def numba_problem() -> str:
     """
-    Return whether the compiled kernel can be used: numba is installed and imports.
+    Return why the compiled kernel cannot be used here, or '' where it can.
 
     Without numba nothing is imported; with it, numba and `twbmr_ros.core.kernel_numba` are
-    (a numba that does not work with this numpy counts as not installed).
+    (a numba that does not work with this numpy, say, is a problem).
     """
     if importlib.util.find_spec('numba') is None:
-        return False
+        return 'numba is not installed (pip install numba, or the python3-numba package)'
     try:
         from . import kernel_numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    except Exception as error:                  # whatever a broken installation raises
+        return f'numba does not work here: {type(error).__name__}: {error}'
+    return ''
+
+
+def numba_available() -> bool:
+    """Return whether the compiled kernel can be used (see `numba_problem`)."""
+    return not numba_problem()
 
 
 def resolve_backend(backend: str = 'auto') -> str:
@@ -85,8 +90,8 @@ def resolve_backend(backend: str = 'auto') -> str:
     if backend == 'numpy' or (backend == 'auto' and not numba_available()):
         return 'numpy'
     if not numba_available():
-        raise BackendError('backend numba: numba is not installed (pip install numba, or '
-                           'the python3-numba package); use backend auto or numpy')
+        raise BackendError(f'backend numba: {numba_problem() or "numba is not installed"}; '
+                           'use backend auto or numpy')
     return 'numba'
 
 

@@ -113,8 +113,10 @@ class KernelCacheLocator(caching._CacheLocator):
         return cls(py_func, py_file)
 
 
-if KernelCacheLocator not in caching.CacheImpl._locator_classes:
-    caching.CacheImpl._locator_classes.insert(0, KernelCacheLocator)
+# numba tries its cache locators in order: ours first (older numba names the class _CacheImpl).
+_LOCATORS = getattr(caching, 'CacheImpl', None) or getattr(caching, '_CacheImpl')
+if KernelCacheLocator not in _LOCATORS._locator_classes:
+    _LOCATORS._locator_classes.insert(0, KernelCacheLocator)
 
 
 @numba.njit(**OPTIONS)
