@@ -184,7 +184,7 @@ def test_build_reports_the_compile_and_caches_it(compiled):
     cached = os.listdir(info.cache_dir)
     assert any(name.startswith('kernel_numba._physics_parallel-') and name.endswith('.nbi')
                for name in cached)
-    assert any(name.startswith('kernel_numba.integrate-') for name in cached)
+    assert any(name.startswith('kernel_numba._integrate_parallel-') for name in cached)
 
 
 def test_numba_is_imported_only_by_the_kernel_and_only_when_asked_for():
