@@ -333,19 +333,27 @@ def measure_integrator_backends(seconds, robots=BACKEND_ROBOTS, backends=None):
             identical, {backend: len(values) for backend, values in rates.items()})
 
 
-def measure_closed_loop_backends(sim_seconds, robots=BACKEND_ROBOTS):
-    """Return robot-steps/s of `simulate_batch` per backend, and whether they agree bit for bit."""
+def measure_closed_loop_backends(sim_seconds, robots=BACKEND_ROBOTS, rounds=3):
+    """
+    Return robot-steps/s of `simulate_batch` per backend, and whether they agree bit for bit.
+
+    The backends run the manoeuvre (``sim_seconds / 2`` simulated) in turn, ``rounds`` times
+    each, so that a load change on the machine hits them alike; each rate is the median.
+    """
     fleet = [RobotParams()] * robots
-    manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)
+    duration = 0.5 * sim_seconds
+    manoeuvre = spin_impulse(duration=duration, impulse_time=0.5 * duration)
     gains = batch.design_gains(fleet)
-    steps = int(round(sim_seconds * 1000.0))
-    rates, results = {}, {}
-    for backend in reversed(_backends()):
-        began = time.perf_counter()
-        results[backend] = batch.simulate_batch(
-            fleet, manoeuvre, gains=gains, record=('pitch',), record_every=steps,
-            window=(0.5 * sim_seconds, sim_seconds), backend=backend)
-        rates[backend] = robots * steps / (time.perf_counter() - began)
+    steps = int(round(duration * 1000.0))
+    rates, results = {backend: [] for backend in _backends()}, {}
+    for _ in range(rounds):
+        for backend in reversed(_backends()):
+            began = time.perf_counter()
+            results[backend] = batch.simulate_batch(
+                fleet, manoeuvre, gains=gains, record=('pitch',), record_every=steps,
+                window=(0.5 * duration, duration), backend=backend)
+            rates[backend].append(robots * steps / (time.perf_counter() - began))
+    rates = {backend: statistics.median(values) for backend, values in rates.items()}
     reference = results['numpy']
     identical = all(
         np.array_equal(reference.final_states, other.final_states)
@@ -390,7 +398,8 @@ def backend_figures(report, durations, setup, single):
         if kind == 'integrator':
             conditions['chunks'] = chunks
         else:
-            conditions['simulated_seconds'] = durations.batch_sim
+            conditions['simulated_seconds'] = 0.5 * durations.batch_sim
+            conditions['runs'] = '3 per backend in turn, the median'
         for backend in _backends():
             key, value = f'batch_{kind}_{backend}', figures[backend]
             label, rate, description = single[kind]

@@ -38,12 +38,19 @@ import textwrap
 import threading
 import time
 
-import numba
-from numba.core import caching
-import numpy as np
+# numba's OpenMP threads sleep between two parallel loops instead of spinning (unless the
+# user chose otherwise): between two physics steps the closed loop runs numpy on one thread,
+# and a spinning thread took the second core from it and from the machine's other work
+# (closed loop, 10,000 robots, 2 cores of a loaded machine: 5.2-5.5 M robot-steps/s, against
+# 1.2-6.0 M spinning).  Set before numba loads its OpenMP library.
+os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
 
-from .physics import model
-from .physics.model import Coefficients
+import numba  # noqa: E402, I100 (after OMP_WAIT_POLICY)
+from numba.core import caching  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .physics import model  # noqa: E402
+from .physics.model import Coefficients  # noqa: E402
 
 HALF_PI = 0.5 * math.pi
 OPTIONS = {'cache': True, 'error_model': 'numpy', 'nogil': True}
