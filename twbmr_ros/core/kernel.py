@@ -99,7 +99,8 @@ class BuildInfo(NamedTuple):
     """How the compiled kernel was obtained in this process."""
 
     seconds: float
-    """Wall time of the first use: import, then compile or load from the cache (s)."""
+    """Wall time of the first use (s): compile, or load from the cache, and numba's import
+    where it was not imported before (`numba_available` imports it)."""
     compiled: int
     """Kernels compiled in this process (0: all loaded from the cache)."""
     loaded: int
