@@ -28,6 +28,7 @@ numba.  The kernel compiles once per machine (a few seconds) and loads from its 
 import ast
 import math
 import os
+import tempfile
 
 from helpers import random_robots, random_states
 import numpy as np
@@ -210,3 +211,14 @@ def test_numba_is_imported_only_by_the_kernel_and_only_when_asked_for():
                     eager.add(os.path.relpath(path, package))
     assert importers == {os.path.join('core', 'kernel_numba.py')}
     assert not eager
+
+
+def test_the_cache_goes_to_the_first_writable_folder(monkeypatch, tmp_path):
+    monkeypatch.setenv('NUMBA_CACHE_DIR', str(tmp_path / 'numba'))
+    assert kernel_numba._cache_dir() == str(tmp_path / 'numba' / 'twbmr_ros')
+    blocked = tmp_path / 'a_file'
+    blocked.write_text('')                       # no folder can be made under a file
+    monkeypatch.setenv('NUMBA_CACHE_DIR', str(blocked))
+    monkeypatch.setenv('XDG_CACHE_HOME', str(blocked))
+    fallback = kernel_numba._cache_dir()
+    assert fallback.startswith(tempfile.gettempdir()) and os.path.isdir(fallback)

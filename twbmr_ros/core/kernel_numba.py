@@ -90,6 +90,8 @@ def _cache_dir() -> str:
 
 CACHE_DIR = _cache_dir()
 """Where the compiled kernel is cached ('' when no folder is writable: no cache)."""
+if not CACHE_DIR:
+    OPTIONS['cache'] = False
 SOURCES_STAMP = _sources_stamp()
 
 
