@@ -37,6 +37,10 @@
        declared: we know of no apt rosdep key for it on Ubuntu 24.04 (no python3-gymnasium
        package in noble); install it with pip (setup.py extra 'gym', or the pin in
        requirements-ros.txt).  The nodes never import it. -->
+  <!-- Optional: the compiled batch kernel of the sweeps (backend numba, twbmr_ros/core/kernel.py);
+       the nodes never import it and the batch engine falls back to numpy without it.
+       rosdep key python3-numba (Debian/Ubuntu python3-numba). -->
+  <exec_depend>python3-numba</exec_depend>
 
   <test_depend>action_msgs</test_depend>
   <test_depend>ament_copyright</test_depend>

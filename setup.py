@@ -35,8 +35,10 @@ setup(
     maintainer_email='maintainers@twbmr-ros.org',
     description='Exact Kim & Kwon (2015) two-wheeled balancing robot: simulator and controller.',
     license='Apache-2.0',
-    # gym: the Gymnasium environments (twbmr_ros.gym); the nodes never import it.
-    extras_require={'test': ['pytest'], 'gym': ['gymnasium>=1.0,<2']},
+    # gym: the Gymnasium environments (twbmr_ros.gym); kernel: the compiled batch kernel
+    # (backend numba).  The nodes never import either.
+    extras_require={'test': ['pytest'], 'gym': ['gymnasium>=1.0,<2'],
+                    'kernel': ['numba>=0.58']},
     entry_points={
         'console_scripts': [
             'simulator = twbmr_ros.nodes.simulator:main',

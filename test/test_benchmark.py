@@ -32,15 +32,21 @@ import time
 import pytest
 from ros_harness import executable, next_domain_id, ros_env
 
+from twbmr_ros.core import kernel
+
 FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'pingpong_hotwait',
            'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost', 'lockstep_rtf',
            'lockstep_rtf_recorder', 'realtime_drift', 'latency_p50', 'latency_p99',
            'cpu_simulator', 'cpu_controller', 'cpu_total', 'overruns_per_minute',
-           'fleet2_lockstep_rtf', 'fleet2_cpu') + (
-               ('gym_vector_env',) if importlib.util.find_spec('gymnasium') else ())
+           'fleet2_lockstep_rtf', 'fleet2_cpu', 'batch_integrator_numpy',
+           'batch_closed_loop_numpy') + (
+               ('gym_vector_env',) if importlib.util.find_spec('gymnasium') else ()) + (
+               ('batch_integrator_numba', 'batch_closed_loop_numba')
+               if importlib.util.find_spec('numba') else ())
 ZERO_IS_IDEAL = ('overruns_per_minute',)
 """Counts whose ideal value is 0: measured, but possibly 0."""
-TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total') + FIGURES[18:]
+TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total') + tuple(
+    key for key in FIGURES if key == 'gym_vector_env')
 
 
 def finite(value):
@@ -87,6 +93,15 @@ def test_quick_benchmark_measures_every_figure_with_its_conditions(tmp_path):
     # Our integrator must beat the plain-Python reference RK4 of the same equations.
     assert figures['core_step']['ratio'] > 1.0, figures['core_step']
     assert figures['core_physics_step']['ratio'] > 1.0, figures['core_physics_step']
+    # Each backend of the batch engine: the compiled kernel is the numpy path, bit for bit
+    # (where numpy's sin and cos are the C library's), and says how it was compiled.
+    for key in FIGURES:
+        if key.endswith('_numba'):
+            conditions = figures[key]['conditions']
+            assert conditions['bit_identical_to_numpy'] or not kernel.sin_cos_agree(), key
+            built = conditions['compiled_kernel']
+            assert built['seconds'] > 0.0 and built['threads'] >= 1, built
+            assert figures[key]['reference']['label'] == 'numpy backend'
     # The recorder really recorded: a closed bag with (nearly) every sample.
     bag = figures['free_rtf_recorder']['extra']['bag']
     assert bag['messages'] > 100 and bag['complete'] > 0.5, bag
@@ -105,20 +120,36 @@ def test_without_tf2_msgs_the_recorder_records_what_the_simulator_publishes(tmp_
     env = ros_env(next_domain_id())
     env['PYTHONPATH'] = str(blocker) + os.pathsep + env.get('PYTHONPATH', '')
     output = tmp_path / 'bench.json'
-    run = subprocess.run([executable('benchmark'), '--quick', '--only', 'free', '--json',
-                          str(output)], env=env, capture_output=True, text=True, timeout=180)
+    run = subprocess.run([executable('benchmark'), '--quick', '--ros', '--only', 'free',
+                          '--json', str(output)], env=env, capture_output=True, text=True,
+                         timeout=180)
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
     document = json.loads(output.read_text())
     assert document['errors'] == []
     figures = document['figures']
     assert {'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost'} <= set(figures)
     assert not set(figures) & {'lockstep_rtf', 'pingpong_hotwait', 'cpu_total'}, set(figures)
+    # --ros: of the in-process figures only those the ROS figures are compared with.
+    assert not [key for key in figures if key.startswith(('batch_integrator', 'gym_'))]
     recorded = figures['free_rtf_recorder']
     assert finite(recorded['value']) and recorded['value'] > 0.0, recorded
     conditions = recorded['conditions']
     assert '/tf' not in conditions['recorded'].split() and 'tf2_msgs' in conditions['tf']
     assert recorded['extra']['bag']['messages'] > 100, recorded['extra']['bag']
     assert '/tf' not in recorded['extra']['bag']['counts']
+
+
+def test_in_process_measures_the_core_figures_and_starts_no_process(tmp_path):
+    output = tmp_path / 'bench.json'
+    run = subprocess.run([executable('benchmark'), '--quick', '--in-process', '--json',
+                          str(output)], env=ros_env(next_domain_id()), capture_output=True,
+                         text=True, timeout=180)
+    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
+    figures = json.loads(output.read_text())['figures']
+    in_process = [key for key in FIGURES if key.startswith(('core_', 'batch_', 'gym_'))]
+    assert sorted(figures) == sorted(in_process), sorted(figures)
+    assert all(finite(figures[key]['ratio']) for key in figures)
+    assert 'ping-pong' not in run.stdout and '[free running]' not in run.stdout
 
 
 @pytest.mark.ros
@@ -149,6 +180,8 @@ def test_sigterm_stops_the_benchmark_and_its_processes_cleanly(tmp_path):
     (['--domain-id', 'x'], 'not an integer'),
     (['--json', '/no/such/dir/out.json'], 'no such directory'),
     (['--bogus'], 'unrecognized arguments'),
+    (['--in-process', '--ros'], 'not allowed with argument'),
+    (['--in-process', '--only', 'free'], 'which --in-process leaves out'),
 ])
 def test_a_bad_argument_is_refused_with_the_reason(args, message):
     run = subprocess.run([executable('benchmark')] + args, capture_output=True, text=True,

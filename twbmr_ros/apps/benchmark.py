@@ -18,7 +18,8 @@
 It prints one progress line per figure as it is measured, then a table of every figure with
 its reference, their ratio and its target where there is one (PASS or MISS; a miss
 does not fail the run), and the conditions of each figure; ``--json FILE`` writes the same
-with the machine it ran on.  The in-process figures run the core (no rclpy); the others start
+with the machine it ran on.  The in-process figures run the core (no rclpy; ``--in-process``
+measures them alone); the others (``--ros`` measures them alone) start
 the installed executables as separate processes, the way ``ros2 run`` does
 (``--ros-args --params-file config/robot.yaml --params-file config/<node>.yaml -p ...``), each
 group of processes in its own ROS domain with localhost discovery, and stop them by process
@@ -567,8 +568,17 @@ def parse(argv):
                         help='measure only this group of processes (repeatable; one of '
                              f'{", ".join(GROUPS)}); the in-process figures, the references '
                              'of the others, are always measured')
+    scope = parser.add_mutually_exclusive_group()
+    scope.add_argument('--in-process', action='store_true',
+                       help='only the in-process figures (the core, the batch engine and its '
+                            'backends, the Gymnasium environments): no ROS processes')
+    scope.add_argument('--ros', action='store_true',
+                       help='only the figures of the ROS processes (with the in-process '
+                            'measurements they are compared with)')
     parser.add_argument('--echo', choices=('hotwait', 'executor'), help=argparse.SUPPRESS)
     options = parser.parse_args(argv)
+    if options.in_process and options.only:
+        parser.error('--only names groups of ROS processes, which --in-process leaves out')
     if options.domain_id is None:
         env = os.environ.get('ROS_DOMAIN_ID')
         if env:
@@ -608,8 +618,9 @@ def run(options) -> int:
     supervise_time = bag_write = None
     domains = {name: options.domain_id + i for i, name in enumerate(GROUPS)}
     try:
-        core_rates = core_figures(report, durations)
-        gym_figures(report, durations)
+        core_rates = core_figures(report, durations, backends=not options.ros)
+        if not options.ros:
+            gym_figures(report, durations)
         supervise_time = measure_supervise(400 if options.quick else 2000)
         bag_write = measure_bag_write(5000 if options.quick else 20000)
         steps = [('pingpong', lambda: pingpong_figures(report, durations,
@@ -624,7 +635,7 @@ def run(options) -> int:
                  ('fleet', lambda: fleet_figures(report, durations, domains['fleet'], logdir,
                                                  single_robot(report)))]
         for name, step in steps:
-            if options.only and name not in options.only:
+            if options.in_process or (options.only and name not in options.only):
                 continue
             try:
                 result = step()

@@ -19,8 +19,10 @@ Each point of a grid (or of a random sample) is a robot and its controller: the 
 parameters of the point, the LQR the controller node would design for them, the nodes' loop
 (`twbmr_ros.core.loops.batch.simulate_batch`: 1 kHz physics, 200 Hz controller, one step of
 delay, 20 N m limit).  All robots of the sweep run through the same manoeuvre together,
-vectorised in numpy.  The default manoeuvre is the one of Fig. 4 of Kim & Kwon (2015): spin
-on the spot at 180 deg/s, 10 N m on both wheels for 10 ms at 3 s, measured until 6 s.
+vectorised (``--backend``: numpy, or the compiled kernel of `twbmr_ros.core.kernel` where
+numba is installed; the same results either way).  The default manoeuvre is the one of
+Fig. 4 of Kim & Kwon (2015): spin on the spot at 180 deg/s, 10 N m on both wheels for 10 ms
+at 3 s, measured until 6 s.
 
 Per point the sweep reports the pitch fluctuation after the impulse (RMS and peak of
 ``pitch(t) - pitch(t_impulse)``), the largest ``|pitch|`` and whether the robot fell.  Points
@@ -51,6 +53,7 @@ import numpy as np
 
 from .parameter_files import ConfigFileError, node_configs
 from ..core.control.config import ControllerConfig
+from ..core.kernel import BackendError, BACKENDS, build as kernel_build, resolve_backend
 from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_COLUMNS,
                                 simulate_batch, stack_gains)
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
@@ -188,6 +191,12 @@ class SweepResult(NamedTuple):
     """Wall time of the simulation (s), without the LQR designs."""
     design_seconds: float
     """Wall time of the LQR designs (s)."""
+    backend: str = 'numpy'
+    """What simulated the points: the batch engine's backend (``'numpy'``, ``'numba'``),
+    or ``'nodes'`` (the nodes' loop of ``files``)."""
+    compile_seconds: float = 0.0
+    """Wall time to compile or load the numba kernel (s; 0 once done in this process), not in
+    ``seconds``."""
 
 
 def point_seed(seed: int, index: int) -> int:
@@ -211,7 +220,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
           variant: Optional[str] = None, fixed: Optional[Mapping[str, float]] = None,
           shape: Optional[Tuple[int, ...]] = None, chunk: int = 20000,
           files: Optional[Sequence[str]] = None, seed: int = 0,
-          law: Optional[str] = None) -> SweepResult:
+          law: Optional[str] = None, backend: str = 'auto') -> SweepResult:
     """
     Simulate every point of a sweep and measure the pitch after the impulse.
 
@@ -251,6 +260,9 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         A control law, ``package.module:attribute`` (the controller node's ``law``, see
         `twbmr_ros.core.control.laws`): every point runs through the nodes' loop with it
         instead of the LQR (with ``files``, or on the nodes' own files: exact sensors).
+    backend : str
+        The batch engine's backend without ``files`` (`twbmr_ros.core.kernel.BACKENDS`:
+        ``'auto'``, ``'numpy'`` or ``'numba'``); the results are the same bit for bit.
 
     Returns
     -------
@@ -263,6 +275,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
 
     """
     manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
+    backend = resolve_backend(backend)
     controller = dict(NODES_CONTROLLER, **({'law': law} if law else {}))
     if law and files is None:
         files = ()
@@ -328,6 +341,10 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     window_start = manoeuvre.disturbance_time if manoeuvre.disturbance_time is not None \
         else 0.0
     started = time.perf_counter()
+    if backend == 'numba' and runs:
+        kernel_build()                          # compiles, or loads from the cache, once
+    compile_seconds = time.perf_counter() - started
+    started = time.perf_counter()
     steps = schedule(manoeuvre, simulator_config(base, manoeuvre)).steps
     for first in range(0, len(runs), max(1, int(chunk))):
         part = runs[first:first + max(1, int(chunk))]
@@ -336,7 +353,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
                                 'exact' if variant is None else variant, config,
                                 stack_gains([gains for _, _, gains in part]), record=(),
                                 record_every=steps + 1,
-                                window=(window_start, manoeuvre.duration))
+                                window=(window_start, manoeuvre.duration),
+                                backend=backend)
         fell[index] = result.fallen
         fall_time[index] = result.fall_time
         for name in METRICS:
@@ -344,7 +362,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     seconds = time.perf_counter() - started
     return SweepResult(points=checked, shape=shape, valid=valid, reason=tuple(reason),
                        fell=fell, fall_time=fall_time, k=k, robot_steps=len(runs) * steps,
-                       seconds=seconds, design_seconds=design_seconds, **metrics)
+                       seconds=seconds, design_seconds=design_seconds, backend=backend,
+                       compile_seconds=compile_seconds, **metrics)
 
 
 def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, simulator,
@@ -393,7 +412,8 @@ def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, si
     seconds = time.perf_counter() - started - design_seconds
     return SweepResult(points=points, shape=shape, valid=valid, reason=tuple(reason),
                        fell=fell, fall_time=fall_time, k=k, robot_steps=robot_steps,
-                       seconds=seconds, design_seconds=design_seconds, **metrics)
+                       seconds=seconds, design_seconds=design_seconds, backend='nodes',
+                       **metrics)
 
 
 # --------------------------------------------------------------------------------------------
@@ -490,7 +510,9 @@ def describe(name: str, result: SweepResult) -> str:
     lines = [f'{name}: {result.valid.size} points, {valid} valid, '
              f'{int(result.fell.sum())} fell; {result.robot_steps:,} robot-steps in '
              f'{result.seconds:.2f} s = {rate:,.0f} robot-steps/s (LQR designs '
-             f'{result.design_seconds:.2f} s)']
+             f'{result.design_seconds:.2f} s; {result.backend}'
+             + (f', kernel ready in {result.compile_seconds:.2f} s'
+                if result.backend == 'numba' else '') + ')']
     ok = result.valid & ~result.fell
     if ok.any():
         rms = result.rms_deviation[ok]
@@ -536,8 +558,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--duration', type=float, default=manoeuvre_default['duration'],
                         help='s')
     parser.add_argument('--metric', default='rms_deviation', choices=METRICS)
+    parser.add_argument('--backend', default='auto', choices=BACKENDS,
+                        help='the batch engine: numpy, the compiled kernel (numba), or auto '
+                        '(numba where installed); the same results bit for bit (not used '
+                        'with --params-file)')
     options = parser.parse_args(argv)
     try:
+        resolve_backend(options.backend)
         manoeuvre = spin_impulse(options.spin_rate, options.impulse_time, options.duration,
                                  options.impulse)
         fixed = {}
@@ -565,14 +592,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 points, shape = grid(axes)
             result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
                            shape=shape, files=options.params_file, seed=options.seed,
-                           law=options.law)
+                           law=options.law, backend=options.backend)
             write_csv(os.path.join(options.output, f'sweep_{name}.csv'), result)
             plot(os.path.join(options.output, f'sweep_{name}.png'), result, options.metric,
                  title=f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
                  f'{options.impulse:g} N m impulse at {options.impulse_time:g} s'
                  + (f' ({", ".join(f"{k}={v:g}" for k, v in held.items())})' if held else ''))
             print(describe(name, result))
-    except (SweepError, ParameterError, ConfigFileError, ManoeuvreError) as error:
+    except (SweepError, ParameterError, ConfigFileError, ManoeuvreError,
+            BackendError) as error:
         print(f'sweep: {error}', file=sys.stderr)
         return 2
     print(f'wrote {options.output}/sweep_*.csv and .png')
