@@ -167,12 +167,25 @@ def node_configs(files=(), simulator=None, controller=None):
         A file that cannot be read, a value a node would refuse.
 
     """
+    return configs_from_parameters(node_parameters('simulator', files, simulator),
+                                   node_parameters('controller', files, controller))
+
+
+def configs_from_parameters(simulator: dict, controller: dict):
+    """
+    Return `node_configs` of the two nodes' parameters by name (files already read).
+
+    Raises
+    ------
+    ParameterError
+        A value a node would refuse.
+
+    """
     from ..core.control.supervisor import ControllerNodeConfig
     from ..core.engine import Engine
     from ..core.physics.simulation import robot_configs, simulator_config_from_mapping
     from ..core.settings import build
-    values = node_parameters('simulator', files, simulator)
-    config = simulator_config_from_mapping(values)
-    robots = robot_configs(config, values)
-    control = build(ControllerNodeConfig, node_parameters('controller', files, controller))
+    config = simulator_config_from_mapping(simulator)
+    robots = robot_configs(config, simulator)
+    control = build(ControllerNodeConfig, controller)
     return Engine(config, robots), (control,) * len(robots)

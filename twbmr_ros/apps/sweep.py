@@ -43,17 +43,23 @@ estimator), one robot after another, point i with the noise stream ``point_seed(
 import argparse
 import csv
 import inspect
+import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
-from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .parameter_files import ConfigFileError, node_configs
+from . import montecarlo
+from .parameter_files import ConfigFileError, configs_from_parameters, node_parameters
+from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
 from ..core.control.config import ControllerConfig
-from ..core.kernel import BackendError, BACKENDS, build as kernel_build, resolve_backend
+from ..core.kernel import (BackendError, BACKENDS, build as kernel_build, resolve_backend,
+                           set_threads as kernel_set_threads, usable_cores)
 from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_COLUMNS,
                                 simulate_batch, stack_gains)
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
@@ -68,6 +74,11 @@ AXES = ROBOT_COLUMNS + WEIGHT_AXES
 
 METRICS = ('rms_deviation', 'peak_deviation', 'peak_pitch')
 """Per-point results (rad), see `SweepResult`."""
+
+CHUNK_LIMIT = 20000
+"""The most robots of a chunk by default (bounds the memory of a task)."""
+CHUNK_MIN = 1000
+"""The fewest robots of a chunk of the batch engine by default (see `chunk_size`)."""
 
 PRESETS = {
     'inertia': ({'I1': np.round(np.arange(1, 41) * 0.1, 10),
@@ -146,7 +157,8 @@ def random_points(ranges: Mapping[str, Tuple[float, float]], count: int,
     count : int
         Number of points, >= 1.
     seed : int
-        Seed of numpy's default generator.
+        Point i of axis NAME is the i-th draw of the stream ``(seed, NAME)``
+        (`montecarlo.draw`): it depends on neither ``count`` nor the other axes.
 
     Returns
     -------
@@ -156,9 +168,8 @@ def random_points(ranges: Mapping[str, Tuple[float, float]], count: int,
     if int(count) < 1:
         raise AxisValuesError(f'a random sweep needs count >= 1, got {count}')
     _check_axes({name: list(bounds) for name, bounds in ranges.items()})
-    rng = np.random.default_rng(seed)
-    return {name: rng.uniform(float(low), float(high), int(count))
-            for name, (low, high) in ranges.items()}
+    return montecarlo.draw({name: montecarlo.Distribution('uniform', float(low), float(high))
+                            for name, (low, high) in ranges.items()}, count, seed)
 
 
 class SweepResult(NamedTuple):
@@ -188,15 +199,16 @@ class SweepResult(NamedTuple):
     robot_steps: int
     """Physics steps simulated, summed over the robots."""
     seconds: float
-    """Wall time of the simulation (s), without the LQR designs."""
+    """Wall time of running the chunks (s): LQR designs and simulation, end to end, on every
+    worker (without starting a cluster)."""
     design_seconds: float
-    """Wall time of the LQR designs (s)."""
+    """Time of the LQR designs (s), summed over the chunks."""
     backend: str = 'numpy'
     """What simulated the points: the batch engine's backend (``'numpy'``, ``'numba'``),
     or ``'nodes'`` (the nodes' loop of ``files``)."""
     compile_seconds: float = 0.0
-    """Wall time to compile or load the numba kernel (s; 0 once done in this process), not in
-    ``seconds``."""
+    """Wall time to compile or load the numba kernel (s; 0 once done in this process), the
+    longest of the chunks."""
 
 
 def point_seed(seed: int, index: int) -> int:
@@ -215,20 +227,196 @@ NODES_CONTROLLER = {'cmd_vel_stamped': True}
 manoeuvre's commands sent ahead as stamped cmd_vel (`command_stream`)."""
 
 
+class Study(NamedTuple):
+    """What every chunk of a sweep shares (see `sweep`): picklable, sent to each task."""
+
+    base: RobotParams
+    config: ControllerConfig
+    manoeuvre: Manoeuvre
+    variant: Optional[str]
+    constant: Dict[str, np.ndarray]
+    backend: str
+    nodes: Optional[Tuple[dict, dict]]
+    """The simulator's and the controller's parameters by name (files read), or None for the
+    batch engine."""
+    seed: int
+    threads: Optional[int] = None
+    """Threads of the compiled kernel in a task (None: as set in the process)."""
+
+
+class Chunk(NamedTuple):
+    """What one chunk of a sweep gives, per point of the chunk (see `SweepResult`)."""
+
+    valid: np.ndarray
+    reason: Tuple[str, ...]
+    fell: np.ndarray
+    fall_time: np.ndarray
+    k: np.ndarray
+    metrics: Dict[str, np.ndarray]
+    robot_steps: int
+    design_seconds: float
+    compile_seconds: float
+
+
+def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chunk:
+    """
+    Simulate the points ``first, first + 1, ...`` of a sweep: one chunk, one batch.
+
+    Each point's result depends on its values and its index only (its noise stream is
+    ``point_seed(study.seed, index)``), never on the other points of the chunk.
+    """
+    count = next(iter(points.values())).size
+    robot_columns = {name: values for name, values in list(study.constant.items())
+                     + list(points.items()) if name not in WEIGHT_AXES}
+    built, reason = build_robots(robot_columns, study.base)
+    if len(built) != count:                     # only held values: one robot for all points
+        built, reason = built * count, reason * count
+    reason = list(reason)
+    k = np.full(count, math.nan)
+    robots, configs = [], []
+    for i, robot in enumerate(built):
+        if robot is None:
+            continue
+        weights = {name: float(v[0] if v.size == 1 else v[i])
+                   for name, v in list(study.constant.items()) + list(points.items())
+                   if name in WEIGHT_AXES}
+        try:
+            robot_config = study.config.replace(**weights) if weights else study.config
+        except ParameterError as error:
+            reason[i] = str(error)
+            continue
+        k[i] = robot.inertia_difference
+        robots.append((i, robot))
+        configs.append(robot_config)
+    threads = None
+    if study.threads is not None and study.backend == 'numba' and robots:
+        threads = kernel_set_threads(study.threads)
+    try:
+        run = _chunk_nodes if study.nodes is not None else _chunk_batch
+        return run(study, first, count, robots, configs, reason, k)
+    finally:
+        if threads is not None:
+            kernel_set_threads(threads)
+
+
+def _window(manoeuvre: Manoeuvre) -> Tuple[float, float]:
+    return (manoeuvre.disturbance_time if manoeuvre.disturbance_time is not None else 0.0,
+            manoeuvre.duration)
+
+
+def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
+    """Run the points of a chunk on the batch engine, all at once."""
+    manoeuvre = study.manoeuvre
+    started = time.perf_counter()
+    designs, errors = design_each([robot for _, robot in robots], configs)
+    design_seconds = time.perf_counter() - started
+    valid = np.zeros(count, dtype=bool)
+    runs = []
+    for (i, robot), gains, error in zip(robots, designs, errors):
+        if error is not None:
+            reason[i] = f'no stabilising LQR: {error}'
+        else:
+            valid[i] = True
+            runs.append((i, robot, gains))
+    nan = np.full(count, math.nan)
+    fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
+    metrics = {name: nan.copy() for name in METRICS}
+    started = time.perf_counter()
+    if study.backend == 'numba' and runs:
+        kernel_build()                          # compiles, or loads from the cache, once
+    compile_seconds = time.perf_counter() - started
+    steps = schedule(manoeuvre, simulator_config(study.base, manoeuvre)).steps
+    if runs:
+        index = np.array([i for i, _, _ in runs])
+        result = simulate_batch([robot for _, robot, _ in runs], manoeuvre,
+                                'exact' if study.variant is None else study.variant,
+                                study.config, stack_gains([gains for _, _, gains in runs]),
+                                record=(), record_every=steps + 1, window=_window(manoeuvre),
+                                backend=study.backend)
+        fell[index] = result.fallen
+        fall_time[index] = result.fall_time
+        for name in METRICS:
+            metrics[name][index] = getattr(result, name)
+    return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
+                 metrics=metrics, robot_steps=len(runs) * steps, design_seconds=design_seconds,
+                 compile_seconds=compile_seconds)
+
+
+def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
+    """Run the points of a chunk through the nodes' loop, one robot after another."""
+    manoeuvre = study.manoeuvre
+    simulator, controller = study.nodes
+    valid = np.zeros(count, dtype=bool)
+    nan = np.full(count, math.nan)
+    fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
+    metrics = {name: nan.copy() for name in METRICS}
+    robot_steps, design_seconds = 0, 0.0
+    for (i, robot), control in zip(robots, configs):
+        robot_values = values_of(robot)
+        weights = {name: getattr(control, name) for name in WEIGHT_AXES}
+        designed = time.perf_counter()
+        try:
+            engine, controllers = configs_from_parameters(
+                dict(simulator, noise_seed=point_seed(study.seed, first + i), **robot_values),
+                dict(controller, **robot_values, **weights))
+        except ParameterError as error:
+            reason[i] = str(error)
+            continue
+        finally:
+            design_seconds += time.perf_counter() - designed
+        valid[i] = True
+        window_metrics = PitchWindow(np.array([manoeuvre.initial_state.pitch]),
+                                     engine.config.physics_period, _window(manoeuvre))
+        latched = [False]           # the controller's fall latch, at its newest sample
+
+        def observe(record, latched=latched):
+            latched[0] = bool(record.controllers[0].supervisor.fallen)
+
+        def observe_step(state, latched=latched, window_metrics=window_metrics):
+            sim = state.robots[0].sim
+            window_metrics.observe(state.step, np.array([sim.state.pitch]),
+                                   np.array([sim.fallen or latched[0]]))
+
+        state, _ = run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
+        robot_steps += state.step
+        result = window_metrics.result()
+        fell[i], fall_time[i] = result['fallen'][0], result['fall_time'][0]
+        for name in METRICS:
+            metrics[name][i] = result[name][0]
+    return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
+                 metrics=metrics, robot_steps=robot_steps, design_seconds=design_seconds,
+                 compile_seconds=0.0)
+
+
+def chunk_size(points: int, workers: int, batch: bool = True) -> int:
+    """
+    Return the default robots per chunk: about four chunks per worker.
+
+    On the batch engine (``batch``) at least `CHUNK_MIN` robots (below, a batch costs about its
+    Python overhead per step, whatever its size) and at most `CHUNK_LIMIT`; through the nodes'
+    loop (one robot after another) at least one.  ``workers`` 0 (in-process) counts as one.
+    """
+    size = -(-int(points) // (4 * max(1, int(workers))))
+    return max(CHUNK_MIN, min(CHUNK_LIMIT, size)) if batch else max(1, size)
+
+
 def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = None,
           config: Optional[ControllerConfig] = None, manoeuvre: Optional[Manoeuvre] = None,
           variant: Optional[str] = None, fixed: Optional[Mapping[str, float]] = None,
-          shape: Optional[Tuple[int, ...]] = None, chunk: int = 20000,
+          shape: Optional[Tuple[int, ...]] = None, chunk: Optional[int] = None,
           files: Optional[Sequence[str]] = None, seed: int = 0,
-          law: Optional[str] = None, backend: str = 'auto') -> SweepResult:
+          law: Optional[str] = None, backend: str = 'auto', client=None,
+          progress: Optional[Callable] = None) -> SweepResult:
     """
     Simulate every point of a sweep and measure the pitch after the impulse.
 
-    Without ``files`` all robots run at once, vectorised, on exact sensors
+    Without ``files`` all robots of a chunk run at once, vectorised, on exact sensors
     (`simulate_batch`).  With ``files`` (the nodes' parameter files) each point runs through
     the two nodes' own loop (`run_manoeuvre`: the simulator's engine with every sensor and
     motor model the files turn on, and the controller node's core with its estimator), one
-    robot after another, each with its own noise stream (`point_seed`).
+    robot after another, each with its own noise stream (`point_seed`).  The points are split
+    into chunks of ``chunk`` robots, each one task (`run_chunk`), in this process or on a Dask
+    ``client``; the results are the same bit for bit whatever the chunks and the workers.
 
     Parameters
     ----------
@@ -248,21 +436,29 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         Axis values held for every point (e.g. ``{'I2': 1.9}``).
     shape : tuple of int, optional
         Grid shape of the points, stored in the result for plotting.
-    chunk : int
-        Largest number of robots simulated in one batch (bounds the memory).
+    chunk : int, optional
+        Robots per chunk (a task, one batch; bounds the memory).  Default `chunk_size`.
     files : sequence of str, optional
         Parameter files given to both nodes after their own (names in config/ or paths;
         later files win), e.g. ``['realistic.yaml']``.  ``base`` and ``config`` then default
-        to the files' robot and controller.
+        to the files' robot and controller.  The files are read here, once: the workers
+        need not see them.
     seed : int
         Seed of the sensor noise with ``files``: point i draws from ``point_seed(seed, i)``.
     law : str, optional
         A control law, ``package.module:attribute`` (the controller node's ``law``, see
         `twbmr_ros.core.control.laws`): every point runs through the nodes' loop with it
-        instead of the LQR (with ``files``, or on the nodes' own files: exact sensors).
+        instead of the LQR (with ``files``, or on the nodes' own files: exact sensors).  The
+        workers must be able to import it.
     backend : str
         The batch engine's backend without ``files`` (`twbmr_ros.core.kernel.BACKENDS`:
         ``'auto'``, ``'numpy'`` or ``'numba'``); the results are the same bit for bit.
+    client : distributed.Client, optional
+        Run the chunks as tasks on this Dask client (see `sweep_cluster.connect`); default:
+        one after another in this process.  On a client the compiled kernel runs one thread
+        per task (the workers are the parallelism).
+    progress : callable, optional
+        ``progress(chunks, points)`` returns a `sweep_cluster.Progress` for the run.
 
     Returns
     -------
@@ -272,6 +468,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     ------
     UnknownAxisError, AxisValuesError
         For a bad specification (not for impossible robots: those are marked invalid).
+    sweep_cluster.Interrupted
+        On SIGINT: the tasks not done are cancelled.
 
     """
     manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
@@ -279,9 +477,12 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     controller = dict(NODES_CONTROLLER, **({'law': law} if law else {}))
     if law and files is None:
         files = ()
+    nodes = None
     if files is not None:
         simulator = dict(NODES_SIMULATOR, **({} if variant is None else {'model': variant}))
-        engine, controls = node_configs(files, simulator, controller)
+        nodes = (node_parameters('simulator', files, simulator),
+                 node_parameters('controller', files, controller))
+        engine, controls = configs_from_parameters(*nodes)
         if len(engine.configs) != 1:
             raise SweepError(f'the parameter files name {len(engine.configs)} robots '
                              f'({", ".join(engine.names)}): a point of a sweep is one robot')
@@ -299,121 +500,41 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     count = sizes.pop()
     if shape is not None and int(np.prod(shape)) != count:
         raise AxisValuesError(f'shape {shape} does not hold {count} points')
-    robot_columns = {name: values for name, values in list(constant.items())
-                     + list(checked.items()) if name not in WEIGHT_AXES}
-    built, reason = build_robots(robot_columns, base)
-    if len(built) != count:                     # only held values: one robot for all points
-        built, reason = built * count, reason * count
-    reason = list(reason)
-    valid = np.zeros(count, dtype=bool)
-    k = np.full(count, math.nan)
-    robots, configs = [], []
-    for i, robot in enumerate(built):
-        if robot is None:
-            continue
-        weights = {name: float(v[0] if v.size == 1 else v[i])
-                   for name, v in list(constant.items()) + list(checked.items())
-                   if name in WEIGHT_AXES}
-        try:
-            robot_config = config.replace(**weights) if weights else config
-        except ParameterError as error:
-            reason[i] = str(error)
-            continue
-        k[i] = robot.inertia_difference
-        robots.append((i, robot))
-        configs.append(robot_config)
-    if files is not None:
-        return _sweep_nodes(checked, shape, robots, configs, reason, k, manoeuvre, files,
-                            simulator, seed, controller)
+    if chunk is None:
+        chunk = chunk_size(count, 0 if client is None else _client_threads(client),
+                           batch=nodes is None)
+    if int(chunk) < 1:
+        raise AxisValuesError(f'the chunk size must be >= 1 robot, got {chunk}')
+    study = Study(base=base, config=config, manoeuvre=manoeuvre, variant=variant,
+                  constant=constant, backend=backend, nodes=nodes, seed=int(seed),
+                  threads=None if client is None else 1)
+    chunks = [(first, {name: values[first:first + int(chunk)]
+                       for name, values in checked.items()})
+              for first in range(0, count, int(chunk))]
     started = time.perf_counter()
-    designs, errors = design_each([robot for _, robot in robots], configs)
-    design_seconds = time.perf_counter() - started
-    runs = []
-    for (i, robot), gains, error in zip(robots, designs, errors):
-        if error is not None:
-            reason[i] = f'no stabilising LQR: {error}'
-        else:
-            valid[i] = True
-            runs.append((i, robot, gains))
-    nan = np.full(count, math.nan)
-    fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
-    metrics = {name: nan.copy() for name in METRICS}
-    window_start = manoeuvre.disturbance_time if manoeuvre.disturbance_time is not None \
-        else 0.0
-    started = time.perf_counter()
-    if backend == 'numba' and runs:
-        kernel_build()                          # compiles, or loads from the cache, once
-    compile_seconds = time.perf_counter() - started
-    started = time.perf_counter()
-    steps = schedule(manoeuvre, simulator_config(base, manoeuvre)).steps
-    for first in range(0, len(runs), max(1, int(chunk))):
-        part = runs[first:first + max(1, int(chunk))]
-        index = np.array([i for i, _, _ in part])
-        result = simulate_batch([robot for _, robot, _ in part], manoeuvre,
-                                'exact' if variant is None else variant, config,
-                                stack_gains([gains for _, _, gains in part]), record=(),
-                                record_every=steps + 1,
-                                window=(window_start, manoeuvre.duration),
-                                backend=backend)
-        fell[index] = result.fallen
-        fall_time[index] = result.fall_time
-        for name in METRICS:
-            metrics[name][index] = getattr(result, name)
+    parts = run_chunks(run_chunk, study, chunks, client=client,
+                       progress=None if progress is None else progress(len(chunks), count),
+                       steps=lambda part: part.robot_steps,
+                       points=lambda chunk: next(iter(chunk[1].values())).size)
     seconds = time.perf_counter() - started
-    return SweepResult(points=checked, shape=shape, valid=valid, reason=tuple(reason),
-                       fell=fell, fall_time=fall_time, k=k, robot_steps=len(runs) * steps,
-                       seconds=seconds, design_seconds=design_seconds, backend=backend,
-                       compile_seconds=compile_seconds, **metrics)
+
+    def joined(name):
+        return np.concatenate([getattr(part, name) for part in parts])
+
+    return SweepResult(
+        points=checked, shape=shape, valid=joined('valid'),
+        reason=tuple(reason for part in parts for reason in part.reason), fell=joined('fell'),
+        fall_time=joined('fall_time'), k=joined('k'),
+        robot_steps=sum(part.robot_steps for part in parts), seconds=seconds,
+        design_seconds=sum(part.design_seconds for part in parts),
+        backend='nodes' if nodes is not None else backend,
+        compile_seconds=max(part.compile_seconds for part in parts),
+        **{name: np.concatenate([part.metrics[name] for part in parts]) for name in METRICS})
 
 
-def _sweep_nodes(points, shape, robots, configs, reason, k, manoeuvre, files, simulator,
-                 seed, controller=NODES_CONTROLLER) -> SweepResult:
-    """Run each valid point through the nodes' loop (see `sweep`)."""
-    count = len(reason)
-    valid = np.zeros(count, dtype=bool)
-    nan = np.full(count, math.nan)
-    fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
-    metrics = {name: nan.copy() for name in METRICS}
-    window = (manoeuvre.disturbance_time if manoeuvre.disturbance_time is not None else 0.0,
-              manoeuvre.duration)
-    robot_steps, design_seconds, started = 0, 0.0, time.perf_counter()
-    for (i, robot), control in zip(robots, configs):
-        robot_values = values_of(robot)
-        weights = {name: getattr(control, name) for name in WEIGHT_AXES}
-        designed = time.perf_counter()
-        try:
-            engine, controllers = node_configs(
-                files, dict(simulator, noise_seed=point_seed(seed, i), **robot_values),
-                dict(controller, **robot_values, **weights))
-        except ParameterError as error:
-            reason[i] = str(error)
-            continue
-        finally:
-            design_seconds += time.perf_counter() - designed
-        valid[i] = True
-        window_metrics = PitchWindow(np.array([manoeuvre.initial_state.pitch]),
-                                     engine.config.physics_period, window)
-        latched = [False]           # the controller's fall latch, at its newest sample
-
-        def observe(record, latched=latched):
-            latched[0] = bool(record.controllers[0].supervisor.fallen)
-
-        def observe_step(state, latched=latched, window_metrics=window_metrics):
-            sim = state.robots[0].sim
-            window_metrics.observe(state.step, np.array([sim.state.pitch]),
-                                   np.array([sim.fallen or latched[0]]))
-
-        state, _ = run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
-        robot_steps += state.step
-        result = window_metrics.result()
-        fell[i], fall_time[i] = result['fallen'][0], result['fall_time'][0]
-        for name in METRICS:
-            metrics[name][i] = result[name][0]
-    seconds = time.perf_counter() - started - design_seconds
-    return SweepResult(points=points, shape=shape, valid=valid, reason=tuple(reason),
-                       fell=fell, fall_time=fall_time, k=k, robot_steps=robot_steps,
-                       seconds=seconds, design_seconds=design_seconds, backend='nodes',
-                       **metrics)
+def _client_threads(client) -> int:
+    """Return the threads of a Dask client's workers (at least 1)."""
+    return max(1, sum(client.nthreads().values()))
 
 
 # --------------------------------------------------------------------------------------------
@@ -524,8 +645,11 @@ def describe(name: str, result: SweepResult) -> str:
     return '\n'.join(lines)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run sweeps from the command line; write CSV and PNG per sweep into --output."""
+VARY_ALIASES = {f'robot.{name}': name for name in ROBOT_COLUMNS}
+"""The nodes' names of the robot parameters, accepted by ``--vary`` (``robot.body_mass``)."""
+
+
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='sweep', description=__doc__.strip().splitlines()[0])
     parser.add_argument('--output', default='sweep_output', help='folder for CSV and PNG')
     parser.add_argument('--preset', action='append', choices=sorted(PRESETS),
@@ -536,13 +660,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='hold an axis at a value, e.g. I2=1.9')
     parser.add_argument('--random', type=int, metavar='COUNT',
                         help="sample COUNT random points in the axes' ranges instead of a grid")
+    parser.add_argument('--samples', type=int, metavar='N',
+                        help='Monte Carlo: N robots with the parameters drawn from --vary')
+    parser.add_argument('--vary', action='append', default=[], metavar='NAME=DIST',
+                        help='a Monte Carlo parameter and its distribution: NAME=normal:MEAN:STD '
+                        'or NAME=uniform:LOW:HIGH (NAME an axis or robot.<name>; repeatable)')
     parser.add_argument('--params-file', action='append', metavar='FILE',
                         help="the nodes' parameter file (in config/ or a path; repeatable, "
                         "later files win): every point runs through the two nodes' own "
                         'loop with the sensor and motor models the files turn on')
     parser.add_argument('--seed', type=int, default=0,
-                        help='seed of --random and of the sensor noise (point i draws from '
-                        'its own stream of the seed)')
+                        help='seed of --random, --samples and of the sensor noise (point i '
+                        'draws from its own stream of the seed)')
     parser.add_argument('--model', help="model variant (default 'exact', or the files')")
     parser.add_argument('--law', metavar='PACKAGE.MODULE:ATTRIBUTE',
                         help="a control law instead of the LQR (as the controller's law "
@@ -562,49 +691,155 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='the batch engine: numpy, the compiled kernel (numba), or auto '
                         '(numba where installed); the same results bit for bit (not used '
                         'with --params-file)')
-    options = parser.parse_args(argv)
+    parser.add_argument('--workers', type=int, metavar='N',
+                        help='Dask worker processes of an embedded LocalCluster (default: the '
+                        'usable cores where dask.distributed is installed, else 0); 0 runs '
+                        'in this process without Dask.  The output is the same')
+    parser.add_argument('--chunk-size', type=int, metavar='N',
+                        help=f'robots per task (one vectorised batch; default: about four '
+                        f'chunks per worker; on the batch engine {CHUNK_MIN} to {CHUNK_LIMIT}).  The output is the same')
+    parser.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                        help='run on the Dask cluster of this scheduler instead (started with '
+                        '`dask scheduler` and `dask worker`)')
+    return parser
+
+
+def _specs(options):
+    """Return ``[(name, points, shape, held)]`` of the command line's sweeps."""
+    fixed = {}
+    for item in options.fixed:
+        name, _, value = item.partition('=')
+        try:
+            fixed[name] = float(value)
+        except ValueError:
+            raise AxisValuesError(f'--fixed needs NAME=VALUE, got {item!r}') from None
+    if options.samples is not None or options.vary:
+        if options.samples is None:
+            raise AxisValuesError('--vary needs --samples N (the Monte Carlo sample count)')
+        if options.samples < 1:
+            raise AxisValuesError(f'--samples must be >= 1, got {options.samples}')
+        if options.axis or options.preset or options.random:
+            raise AxisValuesError('--samples (Monte Carlo) takes --vary, not --axis, --preset '
+                                  'or --random')
+        if not options.vary:
+            raise AxisValuesError('--samples needs at least one --vary NAME=DIST')
+        distributions = {}
+        for text in options.vary:
+            name, distribution = montecarlo.parse_vary(text, AXES, VARY_ALIASES)
+            if name in distributions:
+                raise montecarlo.DistributionError(f'--vary: {name} is given twice')
+            distributions[name] = distribution
+        return [('montecarlo', montecarlo.draw(distributions, options.samples, options.seed),
+                 None, fixed)]
+    if options.random is not None and options.random < 1:
+        raise AxisValuesError(f'--random must be >= 1, got {options.random}')
+    if options.axis:
+        try:
+            specs = {'custom': ({a[0]: np.linspace(float(a[1]), float(a[2]), int(a[3]))
+                                 for a in options.axis}, fixed)}
+        except ValueError:
+            raise AxisValuesError('--axis needs NAME LOW HIGH N (numbers, N an integer), got '
+                                  + ' '.join(' '.join(a) for a in options.axis)) from None
+    else:
+        specs = {name: (axes, dict(held, **fixed)) for name, (axes, held) in PRESETS.items()
+                 if name in (options.preset or ['inertia', 'length_mass'])}
+    runs = []
+    for name, (axes, held) in specs.items():
+        if options.random:
+            points = random_points({n: (float(np.min(v)), float(np.max(v)))
+                                    for n, v in axes.items()}, options.random, options.seed)
+            shape = None
+        else:
+            points, shape = grid(axes)
+        runs.append((name, points, shape, held))
+    return runs
+
+
+def _write_all(folder: str, files: Mapping[str, Callable[[str], None]]) -> None:
+    """Write every ``name: writer(path)`` into ``folder``, each whole or not at all."""
+    os.makedirs(folder, exist_ok=True)
+    written = []
+    try:
+        for name, writer in files.items():
+            partial = os.path.join(folder, f'.{name}.partial')
+            written.append((partial, os.path.join(folder, name)))
+            writer(partial)
+        for partial, path in written:
+            os.replace(partial, path)
+    finally:
+        for partial, _ in written:
+            if os.path.exists(partial):
+                os.remove(partial)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run sweeps from the command line; write CSV and PNG per sweep into --output."""
+    options = _parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _interrupt)
+    name = None
     try:
         resolve_backend(options.backend)
         manoeuvre = spin_impulse(options.spin_rate, options.impulse_time, options.duration,
                                  options.impulse)
-        fixed = {}
-        for item in options.fixed:
-            name, _, value = item.partition('=')
-            try:
-                fixed[name] = float(value)
-            except ValueError:
-                raise AxisValuesError(f'--fixed needs NAME=VALUE, got {item!r}') from None
-        if options.axis:
-            specs = {'custom': ({a[0]: np.linspace(float(a[1]), float(a[2]), int(a[3]))
-                                 for a in options.axis}, fixed)}
-        else:
-            specs = {name: (axes, dict(held, **fixed))
-                     for name, (axes, held) in PRESETS.items()
-                     if name in (options.preset or ['inertia', 'length_mass'])}
-        os.makedirs(options.output, exist_ok=True)
-        for name, (axes, held) in specs.items():
-            if options.random:
-                points = random_points({n: (float(np.min(v)), float(np.max(v)))
-                                        for n, v in axes.items()}, options.random,
-                                       options.seed)
-                shape = None
-            else:
-                points, shape = grid(axes)
-            result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
-                           shape=shape, files=options.params_file, seed=options.seed,
-                           law=options.law, backend=options.backend)
-            write_csv(os.path.join(options.output, f'sweep_{name}.csv'), result)
-            plot(os.path.join(options.output, f'sweep_{name}.png'), result, options.metric,
-                 title=f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
-                 f'{options.impulse:g} N m impulse at {options.impulse_time:g} s'
-                 + (f' ({", ".join(f"{k}={v:g}" for k, v in held.items())})' if held else ''))
-            print(describe(name, result))
-    except (SweepError, ParameterError, ConfigFileError, ManoeuvreError,
-            BackendError) as error:
+        specs = _specs(options)
+        if options.chunk_size is not None and options.chunk_size < 1:
+            raise AxisValuesError(f'--chunk-size must be >= 1, got {options.chunk_size}')
+        workers = options.workers
+        if workers is None:
+            workers = usable_cores() if dask_available() else 0
+            if not workers and options.scheduler is None:
+                print('sweep: dask.distributed is not installed: running in this process '
+                      '(--workers 0)', file=sys.stderr)
+        with connect(workers, options.scheduler) as client:
+            for name, points, shape, held in specs:
+                result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
+                               shape=shape, chunk=options.chunk_size,
+                               files=options.params_file, seed=options.seed, law=options.law,
+                               backend=options.backend, client=client,
+                               progress=lambda chunks, count, name=name: Progress(
+                                   f'sweep {name}', chunks, count))
+                title = (f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
+                         f'{options.impulse:g} N m impulse at {options.impulse_time:g} s'
+                         + (f' ({", ".join(f"{k}={v:g}" for k, v in held.items())})'
+                            if held else ''))
+                files = {f'sweep_{name}.csv': lambda path: write_csv(path, result),
+                         f'sweep_{name}.png': lambda path: plot(path, result, options.metric,
+                                                                title=title)}
+                report = None
+                if name == 'montecarlo':
+                    report = montecarlo.summary(result, METRICS)
+                    files[f'sweep_{name}.json'] = lambda path: _write_json(path, report)
+                    files[f'sweep_{name}_fall.png'] = \
+                        lambda path: montecarlo.plot_fall_probability(path, result, report)
+                _write_all(options.output, files)
+                print(describe(name, result))
+                if report is not None:
+                    print(montecarlo.describe(report))
+    except Interrupted as stop:
+        print(f'sweep: interrupted: {stop.done} of {stop.total} chunks of {name} done, the '
+              f'rest cancelled; sweep_{name}.* not written', file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print('sweep: interrupted' + (f'; sweep_{name}.* not written' if name else ''),
+              file=sys.stderr)
+        return 130
+    except (SweepError, ParameterError, ConfigFileError, ManoeuvreError, BackendError,
+            ClusterError, montecarlo.DistributionError) as error:
         print(f'sweep: {error}', file=sys.stderr)
         return 2
     print(f'wrote {options.output}/sweep_*.csv and .png')
     return 0
+
+
+def _write_json(path: str, report: dict) -> None:
+    with open(path, 'w') as handle:
+        json.dump(report, handle, indent=2)
+        handle.write('\n')
 
 
 if __name__ == '__main__':

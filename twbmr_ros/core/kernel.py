@@ -37,6 +37,7 @@ took.
 import functools
 import importlib.util
 import math
+import os
 import time
 from typing import NamedTuple
 
@@ -177,6 +178,14 @@ def array_math(backend: str = 'auto') -> ArrayMath:
     if not _COMPILED:
         _COMPILED.append(CompiledArrayMath())
     return _COMPILED[0]
+
+
+def usable_cores() -> int:
+    """Return the number of cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
 
 
 def set_threads(threads: int) -> int:

@@ -50,7 +50,6 @@ seed is drawn from the episode's generator); the vector environment seeds robot 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields, replace
 import math
-import os
 from typing import Mapping, Optional, Tuple
 
 import gymnasium
@@ -62,6 +61,7 @@ import numpy as np
 from ..apps.parameter_files import node_configs
 from ..core.control import controller as node
 from ..core.engine import Engine
+from ..core.kernel import usable_cores
 from ..core.loops.batch import stack_coefficients
 from ..core.loops.closed_loop import received
 from ..core.physics.model import Dynamics
@@ -237,14 +237,6 @@ def _joined(values):
         parts = [_joined(list(v)) for v in zip(*values)]
         return type(first)(*parts) if hasattr(first, '_fields') else tuple(parts)
     return first
-
-
-def usable_cores() -> int:
-    """Return the number of cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:
-        return max(1, os.cpu_count() or 1)
 
 
 def _spaces(limit: float):

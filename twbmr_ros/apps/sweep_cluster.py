@@ -1,0 +1,192 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Where the chunks of a sweep run: in this process, or as tasks on a ``dask.distributed`` cluster.
+
+`connect` gives a Dask client: an embedded `LocalCluster` of ``workers`` processes (one thread
+each), or the scheduler of an existing cluster (``tcp://HOST:PORT``), or None for this process.
+`run_chunks` runs one function per chunk there and returns the results in chunk order, whatever
+order they finish in, so that the output does not depend on the workers.  Dask is imported only
+here, and only when a cluster is asked for: the nodes never import it.
+"""
+
+import contextlib
+import sys
+import time
+from typing import Callable, List, Optional, Sequence, TextIO
+
+CONNECT_TIMEOUT = 5.0
+"""Seconds `connect` waits for a scheduler before it gives up."""
+
+
+class ClusterError(RuntimeError):
+    """A cluster that cannot be started or reached, or Dask missing; the message says which."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT during `run_chunks`: the remaining tasks are cancelled; ``done`` of ``total``."""
+
+    def __init__(self, done: int, total: int):
+        super().__init__(f'{done} of {total} chunks done')
+        self.done, self.total = done, total
+
+
+def dask_available() -> bool:
+    """Return whether ``dask.distributed`` can be imported."""
+    import importlib.util
+    return importlib.util.find_spec('distributed') is not None
+
+
+@contextlib.contextmanager
+def connect(workers: int, scheduler: Optional[str] = None,
+            timeout: float = CONNECT_TIMEOUT):
+    """
+    Yield a ``dask.distributed.Client`` for ``workers`` / ``scheduler``, or None (in-process).
+
+    Parameters
+    ----------
+    workers : int
+        Processes of the embedded `LocalCluster` (one thread each); 0 without ``scheduler``:
+        no cluster, None is yielded and Dask is not imported.
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://HOST:PORT``); ``workers`` is then unused.
+    timeout : float
+        Seconds to wait for the scheduler.
+
+    Raises
+    ------
+    ClusterError
+        If Dask is not installed, the workers are negative, or the scheduler cannot be
+        reached in ``timeout``.
+
+    """
+    if scheduler is None and int(workers) == 0:
+        yield None
+        return
+    if int(workers) < 0:
+        raise ClusterError(f'--workers must be >= 0, got {workers}')
+    try:
+        import logging
+        from distributed import Client, LocalCluster
+    except ImportError as error:
+        raise ClusterError(f'--workers {workers} and --scheduler need dask.distributed '
+                           f'({error}); pip install "dask[distributed]", or run in this '
+                           'process with --workers 0') from None
+    with contextlib.ExitStack() as stack:
+        if scheduler is not None:
+            try:
+                client = Client(scheduler, timeout=f'{timeout}s', set_as_default=False)
+            except (OSError, TimeoutError, ValueError, TypeError) as error:
+                raise ClusterError(f'cannot reach the Dask scheduler {scheduler} within '
+                                   f'{timeout:g} s: {error}') from None
+        else:
+            cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                   dashboard_address=':0', silence_logs=logging.ERROR)
+            stack.callback(cluster.close)
+            client = Client(cluster, set_as_default=False)
+        stack.callback(client.close)
+        yield client
+
+
+class Progress:
+    """
+    One line on ``stream`` at most every ``interval`` s: chunks done, robot-steps/s, ETA.
+
+    Nothing is printed for a run shorter than ``interval``.
+    """
+
+    def __init__(self, label: str, chunks: int, points: int, interval: float = 1.0,
+                 stream: Optional[TextIO] = None):
+        self.label, self.chunks, self.points, self.interval = label, chunks, points, interval
+        self.stream = sys.stderr if stream is None else stream
+        self.started = self.last = time.monotonic()
+
+    def update(self, chunks: int, points: int, robot_steps: int) -> None:
+        """Take the chunks and points done so far and their robot-steps."""
+        now = time.monotonic()
+        if now - self.started < self.interval or (now - self.last < self.interval
+                                                  and chunks < self.chunks):
+            return
+        self.last = now
+        elapsed = now - self.started
+        eta = elapsed * (self.points - points) / points if points else float('nan')
+        print(f'{self.label}: {chunks}/{self.chunks} chunks, {points}/{self.points} points, '
+              f'{robot_steps / elapsed:,.0f} robot-steps/s, ETA {eta:.0f} s',
+              file=self.stream, flush=True)
+
+
+def run_chunks(function: Callable, shared, chunks: Sequence[tuple], client=None,
+               progress: Optional[Progress] = None, steps=lambda result: 0,
+               points=lambda chunk: 1) -> List:
+    """
+    Return ``[function(shared, *chunk) for chunk in chunks]``, on ``client`` if one is given.
+
+    On a Dask client every chunk is a task (not cached: ``pure=False``); a worker that dies
+    loses nothing, the scheduler runs its tasks again on another worker.  The results come
+    back in the order of ``chunks``.
+
+    Parameters
+    ----------
+    function : callable
+        A module-level function (the workers import it by name).
+    shared
+        The first argument of every call (picklable).
+    chunks : sequence of tuple
+        The other arguments, one tuple per chunk.
+    client : distributed.Client, optional
+        None: the chunks run one after another in this process.
+    progress : Progress, optional
+        Told after each chunk.
+    steps, points : callable
+        The robot-steps of a result and the points of a chunk, for ``progress``.
+
+    Raises
+    ------
+    Interrupted
+        On KeyboardInterrupt (SIGINT): the tasks not done are cancelled first.
+
+    """
+    results: List = [None] * len(chunks)
+    done, done_points, done_steps = 0, 0, 0
+
+    def finished(index, result):
+        nonlocal done, done_points, done_steps
+        results[index] = result
+        done, done_points = done + 1, done_points + points(chunks[index])
+        done_steps += steps(result)
+        if progress is not None:
+            progress.update(done, done_points, done_steps)
+
+    if client is None:
+        try:
+            for index, chunk in enumerate(chunks):
+                finished(index, function(shared, *chunk))
+        except KeyboardInterrupt:
+            raise Interrupted(done, len(chunks)) from None
+        return results
+    from distributed import as_completed
+    futures = []
+    try:
+        futures = [client.submit(function, shared, *chunk, pure=False) for chunk in chunks]
+        index_of = {future.key: index for index, future in enumerate(futures)}
+        for future, result in as_completed(futures, with_results=True, loop=client.loop):
+            finished(index_of[future.key], result)
+    except KeyboardInterrupt:
+        client.cancel(futures)
+        raise Interrupted(done, len(chunks)) from None
+    except BaseException:
+        client.cancel(futures)
+        raise
+    return results
