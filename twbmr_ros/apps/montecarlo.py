@@ -268,7 +268,7 @@ def plot_fall_probability(path: str, result, report: dict, bins: int = 10) -> No
     right.set_ylabel('RMS pitch deviation after the impulse (deg)', color='tab:blue')
     handles = axis.get_legend_handles_labels()
     more = right.get_legend_handles_labels()
-    axis.legend(handles[0] + more[0], handles[1] + more[1], fontsize=8, loc='upper left')
+    axis.legend(handles[0] + more[0], handles[1] + more[1], fontsize=8, loc='upper right')
     axis.set_title(f'Monte Carlo: {report["samples"]} samples, {report["fell"]} fell')
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -761,7 +761,7 @@ def _write_all(folder: str, files: Mapping[str, Callable[[str], None]]) -> None:
     written = []
     try:
         for name, writer in files.items():
-            partial = os.path.join(folder, f'.{name}.partial')
+            partial = os.path.join(folder, f'.partial.{name}')
             written.append((partial, os.path.join(folder, name)))
             writer(partial)
         for partial, path in written:

@@ -50,8 +50,7 @@ def dask_available() -> bool:
 
 
 @contextlib.contextmanager
-def connect(workers: int, scheduler: Optional[str] = None,
-            timeout: float = CONNECT_TIMEOUT):
+def connect(workers: int, scheduler: Optional[str] = None, timeout: Optional[float] = None):
     """
     Yield a ``dask.distributed.Client`` for ``workers`` / ``scheduler``, or None (in-process).
 
@@ -62,8 +61,8 @@ def connect(workers: int, scheduler: Optional[str] = None,
         no cluster, None is yielded and Dask is not imported.
     scheduler : str, optional
         Address of a running scheduler (``tcp://HOST:PORT``); ``workers`` is then unused.
-    timeout : float
-        Seconds to wait for the scheduler.
+    timeout : float, optional
+        Seconds to wait for the scheduler (default `CONNECT_TIMEOUT`).
 
     Raises
     ------
@@ -72,6 +71,7 @@ def connect(workers: int, scheduler: Optional[str] = None,
         reached in ``timeout``.
 
     """
+    timeout = CONNECT_TIMEOUT if timeout is None else float(timeout)
     if scheduler is None and int(workers) == 0:
         yield None
         return

@@ -1,0 +1,228 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Sweeps in chunks, in-process or on Dask (`twbmr_ros.apps.sweep_cluster`).
+
+The same CSV bytes whatever the chunks and the workers, a worker killed mid-run, SIGINT, and bad
+input refused with exit 2 and no file written.  One real 2-process LocalCluster for the module.
+"""
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from ros_harness import executable
+
+from twbmr_ros.apps import sweep as sw
+from twbmr_ros.apps import sweep_cluster
+
+MANOEUVRE = sw.spin_impulse(impulse_time=0.2, duration=0.4)
+POINTS = sw.random_points({'I1': (0.3, 2.8), 'I3': (0.3, 2.8)}, 24, seed=4)
+NODES_POINTS = {'I1': [0.6, 2.0, 1.0]}
+NODES_FIXED = {'I2': 1.9, 'I3': 2.0}
+
+
+def csv_bytes(result, tmp_path, name):
+    path = tmp_path / f'{name}.csv'
+    sw.write_csv(str(path), result)
+    return path.read_bytes()
+
+
+def batch(chunk, **options):
+    return sw.sweep(POINTS, manoeuvre=MANOEUVRE, fixed={'I2': 1.9}, chunk=chunk,
+                    backend='numpy', **options)
+
+
+@pytest.fixture(scope='module')
+def cluster():
+    distributed = pytest.importorskip('distributed')
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=':0', silence_logs=logging.ERROR) as local:
+        with distributed.Client(local, set_as_default=False) as client:
+            yield local, client
+
+
+@pytest.fixture(scope='module')
+def reference(tmp_path_factory):
+    """The sweep in one chunk, in this process: the bytes every split must give."""
+    result = batch(len(POINTS['I1']))
+    # Some points are impossible (triangle inequality), the others simulated.
+    assert 0 < result.valid.sum() < result.valid.size
+    return csv_bytes(result, tmp_path_factory.mktemp('reference'), 'reference')
+
+
+def test_the_bytes_do_not_depend_on_the_chunks(reference, tmp_path):
+    for chunk in (5, 11):
+        assert csv_bytes(batch(chunk), tmp_path, f'chunk{chunk}') == reference, chunk
+    with pytest.raises(sw.AxisValuesError, match='chunk size'):
+        batch(0)
+
+
+def test_the_bytes_do_not_depend_on_the_workers(cluster, reference, tmp_path):
+    _, client = cluster
+    result = batch(5, client=client)
+    assert csv_bytes(result, tmp_path, 'dask') == reference
+    # The nodes' loop with realistic sensors: point i's noise is point_seed(seed, i), so the
+    # chunks of one point each on two workers give the in-process bytes.
+    runs = [sw.sweep(NODES_POINTS, manoeuvre=MANOEUVRE, fixed=NODES_FIXED, chunk=chunk,
+                     files=['realistic.yaml'], seed=3, client=on)
+            for chunk, on in ((3, None), (1, client))]
+    assert runs[0].valid.all()
+    assert csv_bytes(runs[0], tmp_path, 'nodes0') == csv_bytes(runs[1], tmp_path, 'nodes1')
+
+
+def test_the_command_line_writes_the_same_bytes_for_workers_0_1_2(cluster, tmp_path):
+    local, _ = cluster
+    grid = ['--axis', 'I1', '0.3', '2.8', '4', '--axis', 'I3', '0.3', '2.8', '3', '--fixed',
+            'I2=1.9', '--impulse-time', '0.2', '--duration', '0.4', '--seed', '2']
+    outputs = {}
+    for name, extra in (('w0', ['--workers', '0']),
+                        ('w0c3', ['--workers', '0', '--chunk-size', '3']),
+                        ('w1', ['--workers', '1', '--chunk-size', '5']),
+                        ('w2', ['--scheduler', local.scheduler_address, '--chunk-size', '2'])):
+        out = tmp_path / name
+        assert sw.main(['--output', str(out)] + grid + extra) == 0, name
+        outputs[name] = (out / 'sweep_custom.csv').read_bytes()
+    assert len(set(outputs.values())) == 1, outputs.keys()
+
+
+class KillAfterFirstChunk(sweep_cluster.Progress):
+    """Progress that kills one worker process of the cluster when the first chunk is back."""
+
+    def __init__(self, pid, chunks, points):
+        super().__init__('kill', chunks, points, interval=1e9)
+        self.pid, self.killed = pid, False
+
+    def update(self, chunks, points, robot_steps):
+        if not self.killed:
+            os.kill(self.pid, signal.SIGKILL)
+            self.killed = True
+
+
+def test_a_killed_worker_loses_nothing(cluster, tmp_path):
+    _, client = cluster
+    client.wait_for_workers(2, timeout=30)
+    pids = client.run(os.getpid)
+    victim = sorted(pids.values())[0]
+    progress = []
+
+    def make(chunks, points):
+        progress.append(KillAfterFirstChunk(victim, chunks, points))
+        return progress[0]
+
+    points = sw.random_points({'I1': (0.3, 2.8), 'I3': (0.3, 2.8)}, 16, seed=4)
+    longer = MANOEUVRE.replace(duration=1.0)
+    result = sw.sweep(points, manoeuvre=longer, fixed={'I2': 1.9}, chunk=2, backend='numpy',
+                      client=client, progress=make)
+    assert progress[0].killed
+    alone = sw.sweep(points, manoeuvre=longer, fixed={'I2': 1.9}, chunk=16, backend='numpy')
+    assert csv_bytes(result, tmp_path, 'killed') == csv_bytes(alone, tmp_path, 'alone')
+    client.wait_for_workers(2, timeout=30)
+    assert victim not in client.run(os.getpid).values()     # the nanny started a new one
+
+
+def test_sigint_cancels_the_tasks_and_writes_nothing(cluster, tmp_path):
+    local, client = cluster
+    client.wait_for_workers(2, timeout=30)
+    out = tmp_path / 'interrupted'
+    proc = subprocess.Popen(
+        [executable('sweep'), '--output', str(out), '--scheduler', local.scheduler_address,
+         '--axis', 'I1', '0.5', '2.5', '400', '--fixed', 'I2=1.9', '--fixed', 'I3=2.0',
+         '--duration', '2', '--impulse-time', '1', '--chunk-size', '4', '--backend', 'numpy'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not client.processing() or not any(client.processing().values()):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, stdout + stderr
+    assert 'Traceback' not in stderr, stderr
+    lines = [line for line in stderr.splitlines() if line.startswith('sweep: interrupted')]
+    assert len(lines) == 1 and 'chunks of custom done' in lines[0], stderr
+    assert not out.exists() or not any(out.iterdir())
+    # The tasks were cancelled: the scheduler forgets them instead of running 100 chunks.
+    deadline = time.monotonic() + 20
+    while client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)):
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--samples', '10', '--vary', 'robot.wheel_count=normal:1:2'], 'robot.wheel_count'),
+    (['--samples', '10', '--vary', 'robot.body_mass=gauss:41:2'], "unknown distribution 'gauss'"),
+    (['--samples', '10', '--vary', 'robot.body_mass=normal:41'], 'normal needs two numbers'),
+    (['--samples', '10', '--vary', 'robot.body_mass=normal:41:-2'], 'STD must be >= 0'),
+    (['--samples', '10', '--vary', 'robot.body_mass=uniform:50:40'], 'LOW must be <= HIGH'),
+    (['--samples', '0', '--vary', 'robot.body_mass=normal:41:2'], '--samples must be >= 1'),
+    (['--vary', 'robot.body_mass=normal:41:2'], '--vary needs --samples'),
+    (['--axis', 'I1', '0.5', '1', '2', '--chunk-size', '0'], '--chunk-size must be >= 1'),
+    (['--axis', 'I1', '0.5', '1', '2', '--workers', '-1'], '--workers must be >= 0'),
+    (['--axis', 'I1', '0.5', '1', '2', '--scheduler', 'tcp://127.0.0.1:9'],
+     'cannot reach the Dask scheduler tcp://127.0.0.1:9'),
+])
+def test_bad_input_is_refused_with_exit_2_and_no_file(args, message, tmp_path, capsys,
+                                                      monkeypatch):
+    if '--scheduler' in args:
+        pytest.importorskip('distributed')
+    monkeypatch.setattr(sweep_cluster, 'CONNECT_TIMEOUT', 1.0)
+    out = tmp_path / 'out'
+    assert sw.main(['--output', str(out), '--workers', '0'] + args) == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert not out.exists()
+
+
+def test_a_failed_write_leaves_no_partial_file(tmp_path):
+    def broken(path):
+        with open(path, 'w') as handle:
+            handle.write('half')
+        raise OSError('disk full')
+
+    with pytest.raises(OSError, match='disk full'):
+        sw._write_all(str(tmp_path), {'a.csv': lambda path: open(path, 'w').close(),
+                                      'b.png': broken})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_shows_chunks_rate_and_eta(capsys):
+    progress = sweep_cluster.Progress('sweep x', 4, 40, interval=0.0, stream=sys.stderr)
+    time.sleep(0.01)
+    progress.update(1, 10, 5000)
+    line = capsys.readouterr().err
+    assert line.startswith('sweep x: 1/4 chunks, 10/40 points, ') and 'robot-steps/s, ETA' \
+        in line, line
+
+
+def test_the_nodes_never_import_dask(tmp_path):
+    code = ('import sys; import twbmr_ros.nodes.simulator, twbmr_ros.nodes.controller, '
+            'twbmr_ros.apps.sweep as sw; sw.main(["--workers", "0", "--output", sys.argv[1], '
+            '"--axis", "I1", "0.5", "1", "1", "--fixed", "I2=1.9", "--fixed", "I3=2.0", '
+            '"--duration", "0.1", "--impulse-time", "0.05"]); '
+            'print(sorted(m for m in sys.modules if m.split(".")[0] in ("dask", "distributed")))')
+    run = subprocess.run([sys.executable, '-c', code, str(tmp_path / 'out')], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().splitlines()[-1] == '[]', run.stdout
+
