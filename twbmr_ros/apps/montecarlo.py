@@ -140,7 +140,8 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> Tuple[float
     centre = p + z * z / (2 * n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
     scale = 1 + z * z / n
-    return max(0.0, (centre - half) / scale), min(1.0, (centre + half) / scale)
+    low = 0.0 if successes <= 0 else max(0.0, (centre - half) / scale)
+    return low, 1.0 if successes >= trials else min(1.0, (centre + half) / scale)
 
 
 def importance(points: Mapping[str, np.ndarray], valid, fell, rms) -> Tuple[str, Dict]:
@@ -248,8 +249,8 @@ def plot_fall_probability(path: str, result, report: dict, bins: int = 10) -> No
         lo, hi = wilson_interval(k, n)
         centres.append(float(np.mean(x[group])))
         probability.append(k / n)
-        low.append(k / n - lo)
-        high.append(hi - k / n)
+        low.append(max(0.0, k / n - lo))        # >= 0 through the rounding at 0 and n
+        high.append(max(0.0, hi - k / n))
         up = rms[group][~fell[group]]
         median.append(float(np.median(up)) if up.size else math.nan)
     fig, axis = plt.subplots(figsize=(7.5, 5.0))
