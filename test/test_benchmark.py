@@ -42,7 +42,8 @@ FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'pingpong_hotw
            'batch_closed_loop_numpy') + (
                ('gym_vector_env',) if importlib.util.find_spec('gymnasium') else ()) + (
                ('batch_integrator_numba', 'batch_closed_loop_numba')
-               if importlib.util.find_spec('numba') else ())
+               if importlib.util.find_spec('numba') else ()) + (
+               ('batch_sweep_dask',) if importlib.util.find_spec('distributed') else ())
 ZERO_IS_IDEAL = ('overruns_per_minute',)
 """Counts whose ideal value is 0: measured, but possibly 0."""
 TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total') + tuple(

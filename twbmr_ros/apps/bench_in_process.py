@@ -17,8 +17,9 @@ The benchmark's in-process figures (no processes, no DDS).
 
 The core against a plain-Python RK4 written out here, the supervisor per sample, a bag
 writer alone, the batch closed loop of many robots on each backend of the batch
-engine (numpy, and the compiled kernel where numba is installed), and the Gymnasium
-vector environment beside the single one.
+engine (numpy, and the compiled kernel where numba is installed), a sweep on 2 Dask workers
+beside 1 (where dask.distributed is installed), and the Gymnasium vector environment beside the
+single one.
 """
 
 import math
@@ -278,6 +279,7 @@ def core_figures(report, durations, backends: bool = True):
             'integrator': ('Dynamics.step', rates['ours'], 'one robot, the core_step figure'),
             'closed_loop': ('scenario.simulate', single, 'one robot, the reference of '
                             'batch_closed_loop')})
+        dask_figures(report, durations, setup)
     return rates
 
 
@@ -494,3 +496,88 @@ def backend_figures(report, durations, setup, single):
             report.add(key, f'{kind.replace("_", " ")} robot-steps/s, {BACKEND_ROBOTS} robots, '
                        f'{backend} backend', value, 'robot-steps/s', conditions, reference,
                        extra, setup=setup)
+
+
+# --------------------------------------------------------------------------------------------
+# In-process figures: the sweep on Dask workers
+# --------------------------------------------------------------------------------------------
+
+DASK_CHUNKS = 8
+"""The study of the ``batch_sweep_dask`` figure: chunks (tasks) of robots."""
+DASK_GOAL_RATIO = 1.7
+"""Goal of 2 workers over 1 on 2 cores."""
+
+
+def _warm_worker():
+    """Import the sweep and load the compiled kernel in a worker (before the timing)."""
+    from . import sweep
+    if kernel.numba_available():
+        kernel.build()
+    return sweep.__name__
+
+
+def measure_sweep_workers(sim_seconds: float, chunk_robots: int = 1000, rounds: int = 2):
+    """
+    Return robot-steps/s of one sweep on 1 and on 2 Dask workers, and the study's conditions.
+
+    One embedded LocalCluster (processes, one thread each), first with one worker and then
+    scaled to two; every worker imports the sweep and loads the kernel before the timing.  The
+    study: ``DASK_CHUNKS`` chunks of ``chunk_robots`` robots differing in I1 (one LQR
+    design per chunk), the spin with the impulse half-way, ``sim_seconds`` simulated; the
+    median of ``rounds`` runs each.  None when dask.distributed is not installed.
+    """
+    try:
+        import distributed
+    except ImportError:
+        return None
+    import logging
+    from . import sweep
+    count = DASK_CHUNKS * chunk_robots
+    points = {'I1': np.linspace(0.5, 1.5, count)}
+    manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)
+    rates, outputs = {}, {}
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=':0', silence_logs=logging.ERROR) as cluster:
+        with distributed.Client(cluster, set_as_default=False) as client:
+            for workers in (1, 2):
+                cluster.scale(workers)
+                client.wait_for_workers(workers, timeout=60)
+                client.run(_warm_worker)
+                runs = []
+                for _ in range(rounds):
+                    result = sweep.sweep(points, manoeuvre=manoeuvre, chunk=chunk_robots,
+                                         fixed={'I2': 1.9, 'I3': 2.0}, client=client)
+                    runs.append(result.robot_steps / result.seconds)
+                rates[workers] = statistics.median(runs)
+                outputs[workers] = (result.fell.tolist(), result.rms_deviation.tolist())
+    conditions = {'robots': count, 'chunks': DASK_CHUNKS, 'chunk_robots': chunk_robots,
+                  'simulated_seconds': sim_seconds, 'backend': result.backend,
+                  'runs': f'{rounds} per worker count, the median; 1 worker first, then the '
+                  'cluster scaled to 2',
+                  'cluster': 'dask.distributed LocalCluster, one process per worker, one thread '
+                  'each; the time of a run is sweep\'s (tasks submitted to results back, LQR '
+                  'designs included), without the cluster start',
+                  'same_results_on_1_and_2_workers': outputs[1] == outputs[2],
+                  'machine_load': 'the machine may be shared with other processes: compare the '
+                  'ratio, measured in the same run', 'dask': distributed.__version__}
+    return rates, conditions
+
+
+def dask_figures(report, durations, setup):
+    """Measure and record ``batch_sweep_dask``: a sweep on 2 Dask workers against 1."""
+    quick = durations.core < 1.0
+    measured = measure_sweep_workers(max(0.5 * durations.batch_sim, 0.2),
+                                     300 if quick else 1000, 1 if quick else 3)
+    if measured is None:
+        print('batch_sweep_dask: skipped (dask.distributed is not installed: pip install '
+              '"dask[distributed]")', flush=True)
+        return
+    rates, conditions = measured
+    cores = kernel.usable_cores()
+    report.add('batch_sweep_dask', 'sweep robot-steps/s on 2 Dask workers (sweep --workers 2)',
+               rates[2], 'robot-steps/s', dict(conditions, cores_usable=cores),
+               ('1 Dask worker', rates[1], 'robot-steps/s',
+                'the same study on the same cluster with one worker, measured in the same run'),
+               {'goal_ratio': DASK_GOAL_RATIO, 'goal_met': bool(rates[2] >= DASK_GOAL_RATIO
+                                                                * rates[1]),
+                'goal_applies': cores >= 2}, setup=setup)
