@@ -41,8 +41,8 @@
        the nodes never import it and the batch engine falls back to numpy without it.
        rosdep key python3-numba (Debian/Ubuntu python3-numba). -->
   <exec_depend>python3-numba</exec_depend>
-  <!-- Optional: sweep on Dask (twbmr_ros/apps/sweep_cluster.py: sweep --workers N > 0 or
-       --scheduler); sweep runs in-process without it and the nodes never import it.  Debian
+  <!-- Optional: sweep on Dask (twbmr_ros/apps/sweep_cluster.py: the sweep's options workers
+       N > 0 or scheduler); sweep runs in-process without it and the nodes never import it.  Debian
        and Ubuntu package it as python3-dask and python3-distributed (2023.12 on Ubuntu 24.04),
        but we could not confirm rosdep keys for them, so they are not declared: install with
        apt (python3-distributed) or pip (setup.py extra 'dask', or the pins in

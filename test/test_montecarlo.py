@@ -62,7 +62,7 @@ def test_the_vary_syntax():
         ('body_mass', mc.Distribution('normal', 41.0, 2.0))
     assert mc.parse_vary('I1=uniform:0.5:1.5', sw.AXES, sw.VARY_ALIASES) == \
         ('I1', mc.Distribution('uniform', 0.5, 1.5))
-    for bad, message in (('body_mass', 'expected NAME='), ('x=normal:1:2', "unknown parameter"),
+    for bad, message in (('body_mass', 'expected NAME='), ('x=normal:1:2', 'unknown parameter'),
                          ('I1=uniform:1:nan', 'finite'), ('I1=normal:1:2:3', 'two numbers')):
         with pytest.raises(mc.DistributionError, match=message):
             mc.parse_vary(bad, sw.AXES, sw.VARY_ALIASES)
@@ -73,8 +73,8 @@ def rows_of(path):
         return list(csv.DictReader(handle))
 
 
-def test_monte_carlo_reports_the_fall_probability_percentiles_and_what_matters(tmp_path,
-                                                                              capsys):
+def test_monte_carlo_reports_the_fall_probability_percentiles_and_what_matters(
+        tmp_path, capsys):
     out = tmp_path / 'mc'
     assert sw.main(['--workers', '0', '--output', str(out), '--samples', '120', '--seed', '5',
                     '--vary', 'robot.pendulum_length=uniform:0.03:0.3',

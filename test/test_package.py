@@ -25,8 +25,10 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
                'matplotlib': 'python3-matplotlib', 'numba': 'python3-numba'}
 # Imported only where present, with a clear message otherwise (documented in the README):
 # rosbags has no rosdep key (pip install rosbags); gymnasium (twbmr_ros.gym, which the nodes
-# never import) has no apt one on Ubuntu 24.04 (pip install gymnasium; see package.xml).
-OPTIONAL = {'rosbags', 'gymnasium'}
+# never import) has no apt one on Ubuntu 24.04 (pip install gymnasium; see package.xml);
+# distributed (sweep --workers/--scheduler only) has apt packages but no rosdep key we could
+# confirm (see package.xml).
+OPTIONAL = {'rosbags', 'gymnasium', 'distributed'}
 
 
 def imported_modules(directory):

@@ -119,7 +119,8 @@ def test_weight_axes_and_invalid_weights():
 
 def test_main_writes_csv_and_png_for_a_custom_grid_and_a_random_sample(tmp_path, capsys):
     out = tmp_path / 'grid'
-    assert sw.main(['--workers', '0', '--output', str(out), '--axis', 'I1', '0.5', '2.5', '3', '--axis', 'I3',
+    assert sw.main(['--workers', '0',
+                    '--output', str(out), '--axis', 'I1', '0.5', '2.5', '3', '--axis', 'I3',
                     '0.5', '2.5', '3', '--fixed', 'I2=1.9', '--impulse-time', '2',
                     '--duration', '3']) == 0
     with open(out / 'sweep_custom.csv') as handle:
@@ -128,7 +129,8 @@ def test_main_writes_csv_and_png_for_a_custom_grid_and_a_random_sample(tmp_path,
     assert (out / 'sweep_custom.png').stat().st_size > 1000
     assert 'robot-steps/s' in capsys.readouterr().out
     out = tmp_path / 'random'
-    assert sw.main(['--workers', '0', '--output', str(out), '--axis', 'I1', '0.5', '2.5', '2', '--axis', 'I3',
+    assert sw.main(['--workers', '0',
+                    '--output', str(out), '--axis', 'I1', '0.5', '2.5', '2', '--axis', 'I3',
                     '0.5', '2.5', '2', '--random', '12', '--duration', '3',
                     '--impulse-time', '2']) == 0
     with open(out / 'sweep_custom.csv') as handle:
@@ -145,7 +147,8 @@ def test_bad_specifications_are_reported(tmp_path, capsys):
         sw.sweep({'I1': [1.0, 2.0], 'I3': [1.0]})
     with pytest.raises(sw.AxisValuesError, match='count'):
         sw.random_points({'I1': (0.5, 1.0)}, 0)
-    assert sw.main(['--workers', '0', '--output', str(tmp_path), '--axis', 'I9', '0', '1', '2']) == 2
+    assert sw.main(['--workers', '0',
+                    '--output', str(tmp_path), '--axis', 'I9', '0', '1', '2']) == 2
     assert 'I9' in capsys.readouterr().err
 
 
@@ -207,19 +210,22 @@ def test_each_point_has_its_own_noise_stream_whatever_the_points_around_it():
 
 def test_main_takes_params_files_and_refuses_bad_ones(tmp_path, capsys):
     out = tmp_path / 'nodes'
-    assert sw.main(['--workers', '0', '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2', '--fixed',
+    assert sw.main(['--workers', '0',
+                    '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2', '--fixed',
                     'I2=1.9', '--fixed', 'I3=2.0', '--impulse-time', '1', '--duration', '2',
                     '--params-file', 'realistic.yaml', '--seed', '5']) == 0
     with open(out / 'sweep_custom.csv') as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 2 and all(row['valid'] == '1' for row in rows)
     capsys.readouterr()
-    assert sw.main(['--workers', '0', '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
+    assert sw.main(['--workers', '0',
+                    '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
                     '--params-file', str(tmp_path / 'missing.yaml')]) == 2
     assert 'missing.yaml' in capsys.readouterr().err
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/**:\n  ros__parameters:\n    robot.wheel_radius: -1.0\n')
-    assert sw.main(['--workers', '0', '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
+    assert sw.main(['--workers', '0',
+                    '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
                     '--params-file', str(bad)]) == 2
     assert 'robot.wheel_radius' in capsys.readouterr().err
 
@@ -229,7 +235,8 @@ def test_a_law_is_evaluated_by_the_sweep_in_the_nodes_loop(tmp_path, monkeypatch
     # law object is the built-in path bit for bit: test_law.py).
     monkeypatch.syspath_prepend(write_module(tmp_path, 'sweep_outside_law', STATE_FEEDBACK_LAW))
     out = tmp_path / 'law'
-    assert sw.main(['--workers', '0', '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2', '--fixed',
+    assert sw.main(['--workers', '0',
+                    '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2', '--fixed',
                     'I2=1.9', '--fixed', 'I3=2.0', '--impulse-time', '1', '--duration', '2',
                     '--law', 'sweep_outside_law:law']) == 0
     with open(out / 'sweep_custom.csv') as handle:
@@ -239,5 +246,6 @@ def test_a_law_is_evaluated_by_the_sweep_in_the_nodes_loop(tmp_path, monkeypatch
                         fixed={'I2': 1.9, 'I3': 2.0})
     own = np.array([float(row['rms_deviation']) for row in rows])
     assert np.all(own > 0.0) and not np.allclose(own, lqr_rows.rms_deviation, rtol=1e-3)
-    assert sw.main(['--workers', '0', '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
+    assert sw.main(['--workers', '0',
+                    '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
                     '--law', 'no_such_module_xyz:law']) == 2

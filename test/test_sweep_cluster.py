@@ -60,7 +60,7 @@ def cluster():
 
 @pytest.fixture(scope='module')
 def reference(tmp_path_factory):
-    """The sweep in one chunk, in this process: the bytes every split must give."""
+    """Return the CSV bytes of the sweep in one chunk, in this process: every split's."""
     result = batch(len(POINTS['I1']))
     # Some points are impossible (triangle inequality), the others simulated.
     assert 0 < result.valid.sum() < result.valid.size
@@ -225,4 +225,3 @@ def test_the_nodes_never_import_dask(tmp_path):
                          text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip().splitlines()[-1] == '[]', run.stdout
-

@@ -555,7 +555,7 @@ def measure_sweep_workers(sim_seconds: float, chunk_robots: int = 1000, rounds: 
                   'runs': f'{rounds} per worker count, the median; 1 worker first, then the '
                   'cluster scaled to 2',
                   'cluster': 'dask.distributed LocalCluster, one process per worker, one thread '
-                  'each; the time of a run is sweep\'s (tasks submitted to results back, LQR '
+                  "each; the time of a run is sweep's (tasks submitted to results back, LQR "
                   'designs included), without the cluster start',
                   'same_results_on_1_and_2_workers': outputs[1] == outputs[2],
                   'machine_load': 'the machine may be shared with other processes: compare the '

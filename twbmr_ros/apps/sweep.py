@@ -696,8 +696,9 @@ def _parser() -> argparse.ArgumentParser:
                         'usable cores where dask.distributed is installed, else 0); 0 runs '
                         'in this process without Dask.  The output is the same')
     parser.add_argument('--chunk-size', type=int, metavar='N',
-                        help=f'robots per task (one vectorised batch; default: about four '
-                        f'chunks per worker; on the batch engine {CHUNK_MIN} to {CHUNK_LIMIT}).  The output is the same')
+                        help='robots per task (one vectorised batch; default: about four '
+                        f'chunks per worker; on the batch engine {CHUNK_MIN} to '
+                        f'{CHUNK_LIMIT}).  The output is the same')
     parser.add_argument('--scheduler', metavar='tcp://HOST:PORT',
                         help='run on the Dask cluster of this scheduler instead (started with '
                         '`dask scheduler` and `dask worker`)')
