@@ -169,6 +169,30 @@ def test_sigint_cancels_the_tasks_and_writes_nothing(cluster, tmp_path):
         time.sleep(0.1)
 
 
+def test_ctrl_c_on_the_process_group_stops_the_embedded_cluster_quietly(tmp_path):
+    pytest.importorskip('distributed')
+    # A Ctrl-C reaches every process of the terminal's group: sweep and its worker processes.
+    out = tmp_path / 'ctrl_c'
+    proc = subprocess.Popen(
+        [executable('sweep'), '--output', str(out), '--workers', '1', '--axis', 'I1', '0.5',
+         '2.5', '400', '--fixed', 'I2=1.9', '--fixed', 'I3=2.0', '--duration', '2',
+         '--impulse-time', '1', '--chunk-size', '4', '--backend', 'numpy'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        line = proc.stderr.readline()           # the first progress line: tasks are running
+        assert line.startswith('sweep custom: '), line
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stdout + stderr
+    assert 'Traceback' not in stderr and 'KeyboardInterrupt' not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith('sweep: interrupted: '), stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
 @pytest.mark.parametrize('args, message', [
     (['--samples', '10', '--vary', 'robot.wheel_count=normal:1:2'], 'robot.wheel_count'),
     (['--samples', '10', '--vary', 'robot.body_mass=gauss:41:2'], "unknown distribution 'gauss'"),

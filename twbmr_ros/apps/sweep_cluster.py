@@ -23,7 +23,9 @@ here, and only when a cluster is asked for: the nodes never import it.
 """
 
 import contextlib
+import signal
 import sys
+import threading
 import time
 from typing import Callable, List, Optional, Sequence, TextIO
 
@@ -92,8 +94,18 @@ def connect(workers: int, scheduler: Optional[str] = None, timeout: Optional[flo
                 raise ClusterError(f'cannot reach the Dask scheduler {scheduler} within '
                                    f'{timeout:g} s: {error}') from None
         else:
-            cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                   dashboard_address=':0', silence_logs=logging.ERROR)
+            # The worker processes start with SIGINT ignored (a disposition they inherit): a
+            # Ctrl-C reaches the whole process group, and this process alone is to answer it
+            # (it cancels the tasks and stops the cluster).
+            main = threading.current_thread() is threading.main_thread()
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+            try:
+                cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1,
+                                       processes=True, dashboard_address=':0',
+                                       silence_logs=logging.ERROR)
+            finally:
+                if main:
+                    signal.signal(signal.SIGINT, previous)
             stack.callback(cluster.close)
             client = Client(cluster, set_as_default=False)
         stack.callback(client.close)
