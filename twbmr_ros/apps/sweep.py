@@ -38,6 +38,13 @@ law of your own (``--law package.module:attribute``) every point runs through th
 loop instead (`twbmr_ros.core.loops.scenario.run_manoeuvre`:
 the simulator's engine with its sensor and motor models, the controller core with its
 estimator), one robot after another, point i with the noise stream ``point_seed(--seed, i)``.
+
+``--samples N --vary NAME=normal:MEAN:STD|uniform:LOW:HIGH`` is a Monte Carlo study
+(`twbmr_ros.apps.montecarlo`: the fall probability with its Wilson interval, the metrics'
+percentiles, the parameter that matters most).  Every sweep is split into chunks of
+``--chunk-size`` robots, each a task run in this process (``--workers 0``) or on Dask (an
+embedded LocalCluster of ``--workers N`` processes, or ``--scheduler tcp://HOST:PORT``;
+`twbmr_ros.apps.sweep_cluster`); the CSV bytes are the same whatever the split.
 """
 
 import argparse
@@ -780,8 +787,17 @@ def _interrupt(signum, frame):
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run sweeps from the command line; write CSV and PNG per sweep into --output."""
     options = _parser().parse_args(argv)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _interrupt)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
+    try:
+        return _run(options)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(options) -> int:
+    """Run the sweeps of parsed options (see `main`); return the exit status."""
     name = None
     try:
         resolve_backend(options.backend)
