@@ -530,26 +530,24 @@ def measure_sweep_workers(sim_seconds: float, chunk_robots: int = 1000, rounds: 
         import distributed
     except ImportError:
         return None
-    import logging
     from . import sweep
+    from .sweep_cluster import connect
     count = DASK_CHUNKS * chunk_robots
     points = {'I1': np.linspace(0.5, 1.5, count)}
     manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)
     rates, outputs = {}, {}
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                  dashboard_address=':0', silence_logs=logging.ERROR) as cluster:
-        with distributed.Client(cluster, set_as_default=False) as client:
-            for workers in (1, 2):
-                cluster.scale(workers)
-                client.wait_for_workers(workers, timeout=60)
-                client.run(_warm_worker)
-                runs = []
-                for _ in range(rounds):
-                    result = sweep.sweep(points, manoeuvre=manoeuvre, chunk=chunk_robots,
-                                         fixed={'I2': 1.9, 'I3': 2.0}, client=client)
-                    runs.append(result.robot_steps / result.seconds)
-                rates[workers] = statistics.median(runs)
-                outputs[workers] = (result.fell.tolist(), result.rms_deviation.tolist())
+    with connect(1) as client:                  # sweep --workers 1's embedded cluster
+        for workers in (1, 2):
+            client.cluster.scale(workers)
+            client.wait_for_workers(workers, timeout=60)
+            client.run(_warm_worker)
+            runs = []
+            for _ in range(rounds):
+                result = sweep.sweep(points, manoeuvre=manoeuvre, chunk=chunk_robots,
+                                     fixed={'I2': 1.9, 'I3': 2.0}, client=client)
+                runs.append(result.robot_steps / result.seconds)
+            rates[workers] = statistics.median(runs)
+            outputs[workers] = (result.fell.tolist(), result.rms_deviation.tolist())
     conditions = {'robots': count, 'chunks': DASK_CHUNKS, 'chunk_robots': chunk_robots,
                   'simulated_seconds': sim_seconds, 'backend': result.backend,
                   'runs': f'{rounds} per worker count, the median; 1 worker first, then the '

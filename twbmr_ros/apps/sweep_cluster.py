@@ -198,6 +198,10 @@ def run_chunks(function: Callable, shared, chunks: Sequence[tuple], client=None,
     except KeyboardInterrupt:
         client.cancel(futures)
         raise Interrupted(done, len(chunks)) from None
+    except ImportError as error:
+        client.cancel(futures)
+        raise ClusterError(f'a Dask worker cannot run the sweep: {error} (every worker needs '
+                           'twbmr_ros, and the modules of --law, importable)') from None
     except BaseException:
         client.cancel(futures)
         raise
