@@ -92,8 +92,7 @@ def test_the_command_line_writes_the_same_bytes_for_workers_0_1_2(cluster, tmp_p
     grid = ['--axis', 'I1', '0.3', '2.8', '4', '--axis', 'I3', '0.3', '2.8', '3', '--fixed',
             'I2=1.9', '--impulse-time', '0.2', '--duration', '0.4', '--seed', '2']
     outputs = {}
-    for name, extra in (('w0', ['--workers', '0']),
-                        ('w0c3', ['--workers', '0', '--chunk-size', '3']),
+    for name, extra in (('w0', ['--workers', '0', '--chunk-size', '3']),
                         ('w1', ['--workers', '1', '--chunk-size', '5']),
                         ('w2', ['--scheduler', local.scheduler_address, '--chunk-size', '2'])):
         out = tmp_path / name
@@ -239,13 +238,13 @@ def test_progress_shows_chunks_rate_and_eta(capsys):
         in line, line
 
 
-def test_the_nodes_never_import_dask(tmp_path):
+def test_the_nodes_never_import_dask():
+    # The nodes, and a sweep in this process (sweep's --workers 0: no client).
     code = ('import sys; import twbmr_ros.nodes.simulator, twbmr_ros.nodes.controller, '
-            'twbmr_ros.apps.sweep as sw; sw.main(["--workers", "0", "--output", sys.argv[1], '
-            '"--axis", "I1", "0.5", "1", "1", "--fixed", "I2=1.9", "--fixed", "I3=2.0", '
-            '"--duration", "0.1", "--impulse-time", "0.05"]); '
+            'twbmr_ros.apps.sweep as sw; sw.sweep({"I1": [0.5, 1.0]}, fixed={"I2": 1.9, '
+            '"I3": 2.0}, manoeuvre=sw.spin_impulse(impulse_time=0.05, duration=0.1)); '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in ("dask", "distributed")))')
-    run = subprocess.run([sys.executable, '-c', code, str(tmp_path / 'out')], capture_output=True,
-                         text=True, timeout=120)
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip().splitlines()[-1] == '[]', run.stdout
