@@ -53,14 +53,18 @@ def finite(value):
     return isinstance(value, (int, float)) and math.isfinite(value)
 
 
-@pytest.mark.ros
-def test_quick_benchmark_measures_every_figure_with_its_conditions(tmp_path):
+IN_PROCESS_ONLY = tuple(key for key in FIGURES if key.startswith(('batch_integrator_',
+                                                                  'batch_closed_loop_',
+                                                                  'gym_')))
+"""The figures of `--in-process` that `--ros` leaves out (it keeps the references of its own)."""
+
+
+def measured(tmp_path, *args):
+    """Run ``benchmark --quick ARGS --json``; check the run and every figure; return them."""
     output = tmp_path / 'bench.json'
-    started = time.monotonic()
-    run = subprocess.run([executable('benchmark'), '--quick', '--json', str(output)],
+    run = subprocess.run([executable('benchmark'), '--quick', *args, '--json', str(output)],
                          env=ros_env(next_domain_id()), capture_output=True, text=True,
                          timeout=180)
-    elapsed = time.monotonic() - started
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
     assert 'Traceback' not in run.stdout + run.stderr, run.stderr[-4000:]
     document = json.loads(output.read_text())
@@ -70,7 +74,6 @@ def test_quick_benchmark_measures_every_figure_with_its_conditions(tmp_path):
     for key in ('cpu_model', 'cores', 'python', 'numpy', 'rclpy', 'rmw_implementation'):
         assert machine.get(key), (key, machine)
     figures = document['figures']
-    assert set(figures) == set(FIGURES), sorted(figures)
     for key, figure in figures.items():
         value = figure['value']
         assert finite(value), (key, figure)
@@ -84,31 +87,48 @@ def test_quick_benchmark_measures_every_figure_with_its_conditions(tmp_path):
         # Progress line as it is measured, and a row of the table.
         assert f'] {key}: ' in run.stdout, key
         assert any(line.startswith(key + ' ') for line in run.stdout.splitlines()), key
-    for key in TARGETS:
+    for key in set(TARGETS) & set(figures):
         assert figures[key]['verdict'] in ('PASS', 'MISS'), figures[key]
         assert figures[key]['verdict'] in run.stdout
-    # The processes ran in the domains the conditions name.
-    assert figures['lockstep_rtf']['conditions']['ros_domain_id'] == \
-        document['ros_domains']['lockstep']
     # Our integrator must beat the plain-Python reference RK4 of the same equations.
     assert figures['core_step']['ratio'] > 1.0, figures['core_step']
     assert figures['core_physics_step']['ratio'] > 1.0, figures['core_physics_step']
-    # Each backend of the batch engine: the compiled kernel is the numpy path, bit for bit
-    # (where numpy's sin and cos are the C library's), and says how it was compiled.
-    for key in FIGURES:
-        if key.endswith('_numba'):
-            conditions = figures[key]['conditions']
-            assert conditions['bit_identical_to_numpy'] or not kernel.sin_cos_agree(), key
-            built = conditions['compiled_kernel']
-            assert built['seconds'] > 0.0 and built['threads'] >= 1, built
-            assert figures[key]['reference']['label'] == 'numpy backend'
+    return document, run.stdout
+
+
+@pytest.mark.ros
+def test_quick_benchmark_measures_every_ros_figure_with_its_conditions(tmp_path):
+    # (--ros: the processes' figures and the in-process ones they are compared with; the
+    # in-process test below measures the rest: together every figure of a plain run)
+    document, _ = measured(tmp_path, '--ros')
+    figures = document['figures']
+    assert sorted(figures) == sorted(set(FIGURES) - set(IN_PROCESS_ONLY))
+    # The processes ran in the domains the conditions name.
+    assert figures['lockstep_rtf']['conditions']['ros_domain_id'] == \
+        document['ros_domains']['lockstep']
     # The recorder really recorded: a closed bag with (nearly) every sample.
     bag = figures['free_rtf_recorder']['extra']['bag']
     assert bag['messages'] > 100 and bag['complete'] > 0.5, bag
     recorded = figures['free_rtf_recorder']['conditions']['recorded'].split()
     assert set(recorded) == set(bag['counts']), (recorded, bag['counts'])
     assert '/tf' in recorded or 'tf' in figures['free_rtf_recorder']['conditions']
-    print(f'benchmark --quick: {elapsed:.1f} s')
+
+
+def test_in_process_measures_the_core_figures_and_starts_no_process(tmp_path):
+    document, stdout = measured(tmp_path, '--in-process')
+    figures = document['figures']
+    assert sorted(figures) == sorted(key for key in FIGURES if key.startswith(
+        ('core_', 'batch_', 'gym_'))), sorted(figures)
+    assert 'ping-pong' not in stdout and '[free running]' not in stdout
+    # Each backend of the batch engine: the compiled kernel is the numpy path, bit for bit
+    # (where numpy's sin and cos are the C library's), and says how it was compiled.
+    for key in figures:
+        if key.endswith('_numba'):
+            conditions = figures[key]['conditions']
+            assert conditions['bit_identical_to_numpy'] or not kernel.sin_cos_agree(), key
+            built = conditions['compiled_kernel']
+            assert built['seconds'] > 0.0 and built['threads'] >= 1, built
+            assert figures[key]['reference']['label'] == 'numpy backend'
 
 
 @pytest.mark.ros
@@ -137,19 +157,6 @@ def test_without_tf2_msgs_the_recorder_records_what_the_simulator_publishes(tmp_
     assert '/tf' not in conditions['recorded'].split() and 'tf2_msgs' in conditions['tf']
     assert recorded['extra']['bag']['messages'] > 100, recorded['extra']['bag']
     assert '/tf' not in recorded['extra']['bag']['counts']
-
-
-def test_in_process_measures_the_core_figures_and_starts_no_process(tmp_path):
-    output = tmp_path / 'bench.json'
-    run = subprocess.run([executable('benchmark'), '--quick', '--in-process', '--json',
-                          str(output)], env=ros_env(next_domain_id()), capture_output=True,
-                         text=True, timeout=180)
-    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
-    figures = json.loads(output.read_text())['figures']
-    in_process = [key for key in FIGURES if key.startswith(('core_', 'batch_', 'gym_'))]
-    assert sorted(figures) == sorted(in_process), sorted(figures)
-    assert all(finite(figures[key]['ratio']) for key in figures)
-    assert 'ping-pong' not in run.stdout and '[free running]' not in run.stdout
 
 
 @pytest.mark.ros

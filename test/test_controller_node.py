@@ -482,20 +482,26 @@ def test_sensor_timeout_on_the_node_clock(ros, sig):
     assert not has_traceback(ctl.output()), ctl.output()
 
 
-@pytest.mark.parametrize('params, name', [
+INVALID_AT_START = [
     ({'r_torque': 0.0}, 'r_torque'),
     ({'fall_angle': 2.0}, 'fall_angle'),
     ({'robot.body_inertia': [1.0, 1.0, 5.0]}, 'body_inertia'),
     ({'sensor_timeout': -1.0}, 'sensor_timeout'),
     ({'max_wheel_torque': 20}, 'max_wheel_torque'),
     ({'law': 'no_such_module_xyz:law'}, "law 'no_such_module_xyz:law': cannot import"),
-])
-def test_invalid_parameters_at_start_exit_non_zero_naming_the_parameter(ros, params, name):
-    ctl = ros.start('controller', params=node_params(CONTROLLER, params))
-    status = ctl.wait_exit(30.0)
-    output = ctl.output()
-    assert status not in (None, 0), output
-    assert name in output and not has_traceback(output), output
+]
+"""Controller parameters refused at start, and the text the refusal names."""
+
+
+def test_invalid_parameters_at_start_exit_non_zero_naming_the_parameter(ros):
+    # (all at once: each process must exit at start)
+    started = [(name, ros.start('controller', params=node_params(CONTROLLER, params)))
+               for params, name in INVALID_AT_START]
+    for name, ctl in started:
+        status = ctl.wait_exit(30.0)
+        output = ctl.output()
+        assert status not in (None, 0), output
+        assert name in output and not has_traceback(output), output
 
 
 def test_a_law_from_a_file_outside_the_package_balances_the_robot(ros, private_logs,

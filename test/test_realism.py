@@ -174,23 +174,26 @@ def test_the_motor_envelope_limits_the_applied_torque_and_saturation_is_reported
     assert sim.stop() == 0
 
 
-@pytest.mark.parametrize('name, value', [
-    ('imu_gyro_noise_density', -1e-3), ('imu_accel_noise_density', -0.1),
-    ('encoder_counts_per_revolution', 0), ('sensor_delay', 201),
-    ('motor_delay_steps', 1001), ('imu_rate', 300.0), ('motor_efficiency', 1.5)])
-def test_bad_realism_parameters_are_refused_at_start(ros, name, value):
-    sim = ros.start('simulator', params={name: value})
-    assert sim.wait_exit(30.0) not in (None, 0), sim.output()
-    assert name in sim.output() and 'Traceback' not in sim.output(), sim.output()
+def refused_at_start(ros, executable, cases):
+    """Start one process per ``(name, value)`` at once; each exits non-zero naming it."""
+    started = [(name, ros.start(executable, params={name: value})) for name, value in cases]
+    for name, process in started:
+        assert process.wait_exit(30.0) not in (None, 0), process.output()
+        assert name in process.output() and 'Traceback' not in process.output(), \
+            process.output()
 
 
-@pytest.mark.parametrize('name, value', [('estimator', 'kalman'),
+def test_bad_realism_parameters_are_refused_at_start(ros):
+    refused_at_start(ros, 'simulator', [
+        ('imu_gyro_noise_density', -1e-3), ('imu_accel_noise_density', -0.1),
+        ('encoder_counts_per_revolution', 0), ('sensor_delay', 201),
+        ('motor_delay_steps', 1001), ('imu_rate', 300.0), ('motor_efficiency', 1.5)])
+
+
+def test_bad_estimator_parameters_are_refused_at_start(ros):
+    refused_at_start(ros, 'controller', [('estimator', 'kalman'),
                                          ('imu_gyro_noise_density', -1e-3),
                                          ('encoder_counts_per_revolution', 0)])
-def test_bad_estimator_parameters_are_refused_at_start(ros, name, value):
-    ctl = ros.start('controller', params={name: value})
-    assert ctl.wait_exit(30.0) not in (None, 0), ctl.output()
-    assert name in ctl.output() and 'Traceback' not in ctl.output(), ctl.output()
 
 
 def figures(pitch, twist):

@@ -179,13 +179,14 @@ def test_frame_prefix_and_frame_names_in_a_namespace(ros):
     assert 'fallen' not in ctl.output()
 
 
-@pytest.mark.parametrize('name, value', [('base_frame', ''), ('imu_frame', '/imu_link'),
-                                         ('frame_prefix', '/robot1/'),
-                                         ('robots', ['r1', 'r1']), ('robots', ['1st'])])
-def test_invalid_frame_and_robot_names_are_refused(ros, name, value):
-    sim = ros.start('simulator', params={name: value})
-    assert sim.wait_exit(30.0) not in (None, 0), sim.output()
-    assert name in sim.output() and 'Traceback' not in sim.output(), sim.output()
+def test_invalid_frame_and_robot_names_are_refused(ros):
+    # (all at once: each process must exit at start)
+    started = [(name, ros.start('simulator', params={name: value})) for name, value in [
+        ('base_frame', ''), ('imu_frame', '/imu_link'), ('frame_prefix', '/robot1/'),
+        ('robots', ['r1', 'r1']), ('robots', ['1st'])]]
+    for name, sim in started:
+        assert sim.wait_exit(30.0) not in (None, 0), sim.output()
+        assert name in sim.output() and 'Traceback' not in sim.output(), sim.output()
 
 
 def test_two_robots_in_one_simulation_balance_side_by_side(ros):

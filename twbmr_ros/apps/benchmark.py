@@ -90,8 +90,8 @@ class Durations:
 
 FULL = Durations(core=2.0, batch_sim=2.0, pingpong=4.0, free=6.0, lockstep=6.0,
                  realtime=60.0, fleet=4.0, fleet_sizes=(2, 4, 8))
-QUICK = Durations(core=0.3, batch_sim=0.4, pingpong=1.0, free=1.0, lockstep=1.0, realtime=3.0,
-                  fleet=1.0, fleet_sizes=(2,))
+QUICK = Durations(core=0.3, batch_sim=0.4, pingpong=0.5, free=0.5, lockstep=0.5, realtime=2.0,
+                  fleet=0.5, fleet_sizes=(2,))
 
 
 def pingpong_figures(report, durations, domain, logdir):
