@@ -68,9 +68,10 @@ def pytest_collection_modifyitems(config, items):
     """
     Put every test that uses DDS in one xdist group: on pytest workers they run one at a time.
 
-    So ``PYTEST_JOBS=2 make test`` runs the DDS tests one after the other on one worker, as in
-    one process, while the in-process tests (the physics, the goldens, the linters) run
-    beside them on the other (with ``--dist loadgroup``, tools/run_tests.sh).
+    So ``make test`` on two workers (``--dist loadgroup``, tools/run_tests.sh) runs the DDS
+    tests one after the other on one of them, as in one process, while the in-process tests
+    (the physics, the goldens, the linters) run beside them on the other: a DDS test has at
+    most one busy core beside it, the load the suite is checked against.
     """
     for item in items:
         if 'ros' in getattr(item, 'fixturenames', ()) or item.path.name in DDS_MODULES:

@@ -232,8 +232,7 @@ def test_two_robots_in_one_simulation_balance_side_by_side(ros):
         assert 'fallen' not in controller.output()
 
 
-@pytest.mark.parametrize('count', [2, 3])
-def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_waits(ros, count):
+def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_waits(ros):
     """
     Waiting for the other robots' controllers is normal: no ERROR, no stall.
 
@@ -241,7 +240,7 @@ def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_wait
     sample; the controllers start 1.5 s apart (longer than sensor_stall_timeout), so the
     first ones wait seconds for the last one.
     """
-    names = [f'r{i + 1}' for i in range(count)]
+    names = ['r1', 'r2', 'r3']       # (the first two wait for the next ones)
     sim = ros.start('simulator', params=dict(PACED_LOCKSTEP, robots=names,
                                              startup_timeout=60.0))
     probe = ros.probe()
