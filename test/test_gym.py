@@ -285,22 +285,28 @@ def test_the_readme_example_tunes_a_law_that_the_controller_runs(tmp_path, monke
 
 
 def test_the_vector_environment_gives_the_same_robots_in_one_thread_or_several():
+    # On numpy in one thread or two, and on the default backend (the compiled kernel where
+    # numba is installed, on its own threads): the same robots.
     n, steps = 1024, 30
     kwargs = {'episode_steps': 20, 'initial_pitch': 1.2, 'randomise': {'body_mass': (30., 50.)}}
     actions = np.random.default_rng(2).uniform(-20.0, 20.0, size=(steps, n, 2))
     runs = []
-    for workers in (1, 2):
-        envs = make_vec(n, workers=workers, **kwargs)
+    for options in ({'backend': 'numpy', 'workers': 1}, {'backend': 'numpy', 'workers': 2},
+                    {}):
+        envs = make_vec(n, **options, **kwargs)
         rows = [envs.reset(seed=3)[0]]
         for action in actions:
             observations, rewards, terminated, truncated, _ = envs.step(action)
             rows.append((observations, rewards, terminated, truncated))
         envs.close()
         runs.append(rows)
-    one, two = runs
-    assert np.allclose(one[0], two[0], rtol=1e-12, atol=1e-12)
-    for a, b in zip(one[1:], two[1:]):
-        assert np.allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
-        assert np.allclose(a[1], b[1], rtol=1e-12, atol=1e-12)
-        assert np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3])
+    one = runs[0]
+    for two in runs[1:]:
+        assert np.allclose(one[0], two[0], rtol=1e-12, atol=1e-12)
+        for a, b in zip(one[1:], two[1:]):
+            assert np.allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
+            assert np.allclose(a[1], b[1], rtol=1e-12, atol=1e-12)
+            assert np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3])
+    with pytest.raises(ValueError, match='backend must be one of'):
+        make_vec(2, backend='cuda')
     assert np.any(one[1][2]) and np.any(one[20][3])        # falls, time limits: restarts

@@ -338,12 +338,14 @@ def gym_figures(report, durations):
         return
     vector, single, chunks = measured
     from ..gym.balance import MIN_BLOCK, usable_cores
-    threads = max(1, min(usable_cores(), GYM_ROBOTS // MIN_BLOCK))
+    backend = kernel.resolve_backend('auto')
+    threads = max(1, min(usable_cores(), GYM_ROBOTS // MIN_BLOCK)) if backend == 'numpy' \
+        else kernel.build().threads
     conditions = {'robots': GYM_ROBOTS, 'environment': 'twbmr_ros/Balance-v0, exact sensors, '
                   'upright at rest, zero torques (no episode ends)',
                   'step': 'one controller sample: 5 physics steps of 1 ms, sensors',
-                  'threads': f'the vector environment: {threads} (the usable cores); the '
-                  'single one: 1',
+                  'backend': f'the vector environment\'s physics: {backend} (backend auto)',
+                  'threads': f'the vector environment: {threads}; the single one: 1',
                   'timing': 'interleaved chunks (one vector step, then ~0.1 s of single '
                   f'steps), median of {chunks} each'}
     report.add('gym_vector_env', f'env-steps/s of the vector environment, {GYM_ROBOTS} '

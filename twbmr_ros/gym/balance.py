@@ -62,6 +62,7 @@ import numpy as np
 from ..apps.parameter_files import node_configs
 from ..core.control import controller as node
 from ..core.engine import Engine
+from ..core.kernel import array_math
 from ..core.loops.batch import stack_coefficients
 from ..core.loops.closed_loop import received
 from ..core.physics.model import Dynamics
@@ -341,9 +342,11 @@ class BalanceVectorEnv(VectorEnv):
     ignores its action); ``reset(seed=s)`` seeds robot i with ``s + i`` (or takes a list of
     seeds); ``info`` holds arrays (N,).
 
-    ``workers`` (default: the cores this process may use) threads take the physics of blocks
-    of at least `MIN_BLOCK` robots each (numpy releases the GIL in its loops); robot for robot
-    the result does not depend on them.
+    ``backend`` is the batch engine's (`twbmr_ros.core.kernel`: ``'auto'``, the compiled
+    kernel where numba is installed, else ``'numpy'``); the compiled kernel runs the physics
+    on its own threads.  On numpy, ``workers`` (default: the cores this process may use)
+    threads take the physics of blocks of at least `MIN_BLOCK` robots each (numpy releases
+    the GIL in its loops).  Robot for robot the result depends on neither.
 
     Realistic sensors (``params_files`` with sensor models, a motor model, an estimator or an
     IMU faster than the other sensors) need the sensor models per robot, which the batch
@@ -354,7 +357,7 @@ class BalanceVectorEnv(VectorEnv):
     metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': []}
 
     def __init__(self, num_envs: int = 1, render_mode=None, workers: Optional[int] = None,
-                 **kwargs):
+                 backend: str = 'auto', **kwargs):
         if render_mode is not None:
             raise ValueError(f'render_mode {render_mode!r}: twbmr_ros/Balance-v0 does not '
                              'render')
@@ -363,6 +366,7 @@ class BalanceVectorEnv(VectorEnv):
         if workers is not None and not (isinstance(workers, (int, np.integer))
                                         and workers >= 1):
             raise ValueError(f'workers must be an integer >= 1 or None, got {workers!r}')
+        self._xp = array_math(backend)         # a BackendError (ValueError) names a bad one
         self.task = BalanceTask.of(kwargs)
         setup = self._setup = _Setup(self.task)
         self._refuse_sensor_models(setup)
@@ -380,10 +384,12 @@ class BalanceVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._commands = np.zeros((2, self.num_envs))
         self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model).co
+        if self._xp is not ARRAY:   # the compiled kernel takes every robot's constants
+            self._base_coefficients = stack_coefficients([self._base_coefficients] * num_envs)
         # The physics of blocks of robots in threads (numpy releases the GIL in its loops);
         # each robot computes the same, bit for bit, whatever the blocks.
         count = usable_cores() if workers is None else int(workers)
-        count = max(1, min(count, self.num_envs // MIN_BLOCK))
+        count = max(1, min(count, self.num_envs // MIN_BLOCK)) if self._xp is ARRAY else 1
         bounds = np.linspace(0, self.num_envs, count + 1).astype(int)
         self._blocks = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         self._pool = ThreadPoolExecutor(count) if count > 1 else None
@@ -424,7 +430,7 @@ class BalanceVectorEnv(VectorEnv):
         coefficients = self._base_coefficients
         if self.task.randomise:
             coefficients = stack_coefficients(self._coefficients)
-        return Engine(setup.config, [(setup.name, setup.robot)], xp=ARRAY,
+        return Engine(setup.config, [(setup.name, setup.robot)], xp=self._xp,
                       coefficients=[coefficients])
 
     def _restack(self, indices):
