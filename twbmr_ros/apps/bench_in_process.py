@@ -344,7 +344,7 @@ def gym_figures(report, durations):
     conditions = {'robots': GYM_ROBOTS, 'environment': 'twbmr_ros/Balance-v0, exact sensors, '
                   'upright at rest, zero torques (no episode ends)',
                   'step': 'one controller sample: 5 physics steps of 1 ms, sensors',
-                  'backend': f'the vector environment\'s physics: {backend} (backend auto)',
+                  'backend': f"the vector environment's physics: {backend} (backend auto)",
                   'threads': f'the vector environment: {threads}; the single one: 1',
                   'timing': 'interleaved chunks (one vector step, then ~0.1 s of single '
                   f'steps), median of {chunks} each'}
