@@ -179,13 +179,14 @@ def test_frame_prefix_and_frame_names_in_a_namespace(ros):
     assert 'fallen' not in ctl.output()
 
 
-@pytest.mark.parametrize('name, value', [('base_frame', ''), ('imu_frame', '/imu_link'),
-                                         ('frame_prefix', '/robot1/'),
-                                         ('robots', ['r1', 'r1']), ('robots', ['1st'])])
-def test_invalid_frame_and_robot_names_are_refused(ros, name, value):
-    sim = ros.start('simulator', params={name: value})
-    assert sim.wait_exit(30.0) not in (None, 0), sim.output()
-    assert name in sim.output() and 'Traceback' not in sim.output(), sim.output()
+def test_invalid_frame_and_robot_names_are_refused(ros):
+    # (all at once: each process must exit at start)
+    started = [(name, ros.start('simulator', params={name: value})) for name, value in [
+        ('base_frame', ''), ('imu_frame', '/imu_link'), ('frame_prefix', '/robot1/'),
+        ('robots', ['r1', 'r1']), ('robots', ['1st'])]]
+    for name, sim in started:
+        assert sim.wait_exit(30.0) not in (None, 0), sim.output()
+        assert name in sim.output() and 'Traceback' not in sim.output(), sim.output()
 
 
 def test_two_robots_in_one_simulation_balance_side_by_side(ros):
@@ -231,8 +232,7 @@ def test_two_robots_in_one_simulation_balance_side_by_side(ros):
         assert 'fallen' not in controller.output()
 
 
-@pytest.mark.parametrize('count', [2, 3])
-def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_waits(ros, count):
+def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_waits(ros):
     """
     Waiting for the other robots' controllers is normal: no ERROR, no stall.
 
@@ -240,7 +240,7 @@ def test_controllers_started_seconds_apart_log_no_error_while_the_simulator_wait
     sample; the controllers start 1.5 s apart (longer than sensor_stall_timeout), so the
     first ones wait seconds for the last one.
     """
-    names = [f'r{i + 1}' for i in range(count)]
+    names = ['r1', 'r2', 'r3']       # (the first two wait for the next ones)
     sim = ros.start('simulator', params=dict(PACED_LOCKSTEP, robots=names,
                                              startup_timeout=60.0))
     probe = ros.probe()
