@@ -295,12 +295,17 @@ def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chu
         k[i] = robot.inertia_difference
         robots.append((i, robot))
         configs.append(robot_config)
-    threads = None
-    if study.threads is not None and study.backend == 'numba' and robots:
-        threads = kernel_set_threads(study.threads)
+    threads, compile_seconds = None, 0.0
+    if study.backend == 'numba' and study.nodes is None and robots:
+        started = time.perf_counter()
+        kernel_build()                          # compiles, or loads from the cache, once
+        compile_seconds = time.perf_counter() - started
+        if study.threads is not None:
+            threads = kernel_set_threads(study.threads)
     try:
         run = _chunk_nodes if study.nodes is not None else _chunk_batch
-        return run(study, first, count, robots, configs, reason, k)
+        return run(study, first, count, robots, configs, reason, k)._replace(
+            compile_seconds=compile_seconds)
     finally:
         if threads is not None:
             kernel_set_threads(threads)
@@ -328,10 +333,6 @@ def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
     nan = np.full(count, math.nan)
     fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
     metrics = {name: nan.copy() for name in METRICS}
-    started = time.perf_counter()
-    if study.backend == 'numba' and runs:
-        kernel_build()                          # compiles, or loads from the cache, once
-    compile_seconds = time.perf_counter() - started
     steps = schedule(manoeuvre, simulator_config(study.base, manoeuvre)).steps
     if runs:
         index = np.array([i for i, _, _ in runs])
@@ -346,7 +347,7 @@ def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
             metrics[name][index] = getattr(result, name)
     return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
                  metrics=metrics, robot_steps=len(runs) * steps, design_seconds=design_seconds,
-                 compile_seconds=compile_seconds)
+                 compile_seconds=0.0)
 
 
 def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
