@@ -239,11 +239,15 @@ def test_tracks_cmd_vel_ignores_bad_input_stops_and_detects_a_dead_simulator(ros
     """
     loop = Loop(ros)            # the command held (HOLD_COMMAND) while it is tracked
     t0 = loop.now()
-    bad_from, bad_to = t0 + 4.0, t0 + 4.3
-    bad = iter([(math.nan, 0.5), (0.5, math.inf), (-math.inf, math.nan)] * 100)
+    # Six bad commands from 4 s on, however late a busy machine lets the probe send them.
+    bad_from, bad = t0 + 4.0, [(math.nan, 0.5), (0.5, math.inf), (-math.inf, math.nan)] * 2
+    bad_sent = []
 
     def command(t):
-        return next(bad) if bad_from <= t < bad_to else (0.5, 0.5)
+        if t < bad_from or not bad:
+            return (0.5, 0.5)
+        bad_sent.append(t)
+        return bad.pop(0)
 
     loop.run(8.0, command)
     t_end = loop.last_command
@@ -252,7 +256,8 @@ def test_tracks_cmd_vel_ignores_bad_input_stops_and_detects_a_dead_simulator(ros
     assert result.successful, result.reason
     loop.run(6.0)
     v, w, v_err, w_err = loop.tracking(t_end, 0.5, 0.5)
-    during_bad = loop.twists(bad_from, bad_to + 0.5)
+    assert not bad, 'the bad commands were not all sent'
+    during_bad = loop.twists(bad_sent[0], bad_sent[-1] + 0.5)
     bad_worst = max(max(abs(r[1] - 0.5), abs(r[2] - 0.5)) for r in during_bad) / 0.5
     after = loop.twists(t_end)
     moving = [r[0] for r in after if abs(r[1]) >= STOPPED]

@@ -151,7 +151,7 @@ def test_sigint_cancels_the_tasks_and_writes_nothing(cluster, tmp_path):
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=30)
+        stdout, stderr = proc.communicate(timeout=120)     # (over 30 s once, overloaded)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -181,7 +181,7 @@ def test_ctrl_c_on_the_process_group_stops_the_embedded_cluster_quietly(tmp_path
         line = proc.stderr.readline()           # the first progress line: tasks are running
         assert line.startswith('sweep custom: '), line
         os.killpg(proc.pid, signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=30)
+        stdout, stderr = proc.communicate(timeout=120)     # (over 30 s once, overloaded)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
