@@ -20,12 +20,6 @@ import os
 import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-# The test process's own participants (the probes) on UDP only, not Fast DDS's shared memory:
-# deleting a participant whose shared-memory ports were shared with processes the test had
-# killed crashed pytest now and then (SIGSEGV in SharedMemTransport::CloseInputChannel, in an
-# interprocess mutex, from rcl_node_fini).  The nodes keep the default transports
-# (`ros_harness.ros_env` takes this out of their environment).
-os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
 
 
 @pytest.fixture
@@ -51,12 +45,15 @@ def ros():
 
     session = Session()
     yield session
-    # The processes first: their participants leave the graph before the probes' nodes are
-    # destroyed, so that no discovery traffic races the destruction of a probe.
-    for process in session.processes:
-        process.kill()
+    # The probes first, while every process of the test runs, and then the processes, all
+    # at once and cleanly (SIGINT, `RosProcess.kill`): no participant of this process is
+    # deleted after one of its domain died without a clean exit.
     for probe in session.probes:
         probe.close()
+    for process in session.processes:
+        process.interrupt()
+    for process in session.processes:
+        process.kill()
     gc.collect()        # what the test left in reference cycles goes now, not in the next test
 
 

@@ -98,7 +98,6 @@ def ros_env(domain_id: int) -> dict:
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_STATIC_PEERS', None)
-    env.pop('FASTDDS_BUILTIN_TRANSPORTS', None)     # the nodes: default transports
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
     return env
@@ -161,9 +160,27 @@ class RosProcess:
                 return None
         return self.proc.returncode
 
-    def kill(self):
-        """Kill the process group (cleanup)."""
+    def interrupt(self):
+        """Send SIGINT to the process group if it still runs: the start of a clean stop."""
         if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+
+    def kill(self, grace: float = 5.0):
+        """
+        End the process group (cleanup): SIGINT, and SIGKILL if it still runs after ``grace``.
+
+        A clean exit, not SIGKILL: a participant killed mid-run leaves Fast DDS's shared-memory
+        ports of its domain to be cleaned up by the others, and a probe's participant deleted
+        after that crashed pytest now and then (SIGSEGV in SharedMemTransport::
+        CloseInputChannel, an interprocess mutex, from rcl_node_fini).
+        """
+        self.interrupt()
+        try:
+            self.proc.wait(grace)
+        except subprocess.TimeoutExpired:
             try:
                 os.killpg(self.proc.pid, signal.SIGKILL)
             except ProcessLookupError:
@@ -513,6 +530,8 @@ def deterministic_run(session, probe, until_ns, controller_params=None, simulato
         sim.output() + ''.join(c.output() for c in controllers)
     if os.environ.get('TWBMR_DEBUG_RUN'):
         print(sim.output(), ''.join(c.output() for c in controllers), drive.output())
+    for process in [sim] + controllers:
+        process.interrupt()
     for process in [sim] + controllers:
         process.kill()
     result = {robot: {stamp: msg for stamp, msg in store.items() if stamp <= until_ns}
