@@ -136,6 +136,16 @@ def test_a_killed_worker_loses_nothing(cluster, tmp_path):
     assert victim not in client.run(os.getpid).values()     # the nanny started a new one
 
 
+def as_from_a_shell():
+    """
+    Start the sweep with SIGINT at its default, as a shell starts it.
+
+    (A pytest worker was seen to start it with SIGINT ignored, twice, on a loaded machine:
+    the sweep then ran to its end.)
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_sigint_cancels_the_tasks_and_writes_nothing(cluster, tmp_path):
     local, client = cluster
     client.wait_for_workers(2, timeout=30)
@@ -144,7 +154,7 @@ def test_sigint_cancels_the_tasks_and_writes_nothing(cluster, tmp_path):
         [executable('sweep'), '--output', str(out), '--scheduler', local.scheduler_address,
          '--axis', 'I1', '0.5', '2.5', '400', '--fixed', 'I2=1.9', '--fixed', 'I3=2.0',
          '--duration', '2', '--impulse-time', '1', '--chunk-size', '4', '--backend', 'numpy'],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_shell)
     try:
         deadline = time.monotonic() + 60
         while not client.processing() or not any(client.processing().values()):
@@ -176,7 +186,8 @@ def test_ctrl_c_on_the_process_group_stops_the_embedded_cluster_quietly(tmp_path
         [executable('sweep'), '--output', str(out), '--workers', '1', '--axis', 'I1', '0.5',
          '2.5', '400', '--fixed', 'I2=1.9', '--fixed', 'I3=2.0', '--duration', '2',
          '--impulse-time', '1', '--chunk-size', '4', '--backend', 'numpy'],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=as_from_a_shell)
     try:
         line = proc.stderr.readline()           # the first progress line: tasks are running
         assert line.startswith('sweep custom: '), line
