@@ -339,9 +339,9 @@ def gym_figures(report, durations):
               flush=True)
         return
     vector, single, chunks = measured
-    from ..gym.balance import MIN_BLOCK, usable_cores
+    from ..gym.balance import MIN_BLOCK
     backend = kernel.resolve_backend('auto')
-    threads = max(1, min(usable_cores(), GYM_ROBOTS // MIN_BLOCK)) if backend == 'numpy' \
+    threads = max(1, min(kernel.usable_cores(), GYM_ROBOTS // MIN_BLOCK)) if backend == 'numpy' \
         else kernel.build().threads
     conditions = {'robots': GYM_ROBOTS, 'environment': 'twbmr_ros/Balance-v0, exact sensors, '
                   'upright at rest, zero torques (no episode ends)',
