@@ -150,15 +150,22 @@ def test_the_vector_environment_keeps_the_gymnasium_vector_api():
     assert info['time'].tolist() == [0.0] * 3
 
 
-def test_the_vector_environment_refuses_realistic_sensors_with_a_reason():
-    with pytest.raises(ValueError, match='exact sensors only.*sensor models'):
-        make_vec(2, params_files=['realistic.yaml'])
+def test_the_vector_environment_says_why_realistic_sensors_run_robot_by_robot():
+    envs = make_vec(2, params_files=['realistic.yaml']).unwrapped
+    assert envs.sensor_models == ('sensor models (noise, bias, quantisation, latency)',
+                                  'a motor model', 'the estimator (estimator: filter)')
+    assert make_vec(2).unwrapped.sensor_models == ()
+    with pytest.raises(ValueError, match='reset'):
+        envs.step(np.zeros((2, 2)))
 
 
-@pytest.mark.parametrize('randomise', [None, {'body_mass': (20.0, 60.0)}])
-def test_each_robot_of_the_vector_environment_runs_the_single_environment(randomise):
+@pytest.mark.parametrize('randomise, files', [
+    (None, ()), ({'body_mass': (20.0, 60.0)}, ()), (None, ('realistic.yaml',)),
+    ({'body_mass': (20.0, 60.0)}, ('realistic.yaml',))])
+def test_each_robot_of_the_vector_environment_runs_the_single_environment(randomise, files):
     n, seed, steps = 3, 7, 200
-    kwargs = {'episode_steps': 80, 'initial_pitch': 0.5, 'randomise': randomise}
+    kwargs = {'episode_steps': 80, 'initial_pitch': 0.5, 'randomise': randomise,
+              'params_files': files}
     actions = np.random.default_rng(0).uniform(-15.0, 15.0, size=(steps, n, 2))
     actions[:, 1] = 0.0         # robot 1 falls, robots 0 and 2 are truncated
     envs = make_vec(n, **kwargs)

@@ -17,8 +17,10 @@
 
 `BalanceEnv` is one robot on the simulator's engine (`twbmr_ros.core.engine.Engine`, `SCALAR`,
 with its sensor models); `BalanceVectorEnv` is N robots on the batch engine (`ARRAY`: one
-robot whose fields are arrays of shape (N,)), not N copies.  Both take the same keyword
-arguments (`BalanceTask`) and, robot for robot with the same seeds, give the same episodes.
+robot whose fields are arrays of shape (N,)), not N copies; where the files turn on sensor
+or motor models, which the batch engine does not have, it runs each robot on its own scalar
+engine instead (`sensor_models`).  Both take the same keyword arguments (`BalanceTask`) and,
+robot for robot with the same seeds, give the same episodes.
 
 Observation (float64, shape (6,); `twbmr_ros.core.control.laws.OBSERVATION`): what the
 controller node's law receives at a sample: pitch (rad, from the imu's orientation), forward
@@ -245,6 +247,20 @@ def _spaces(limit: float):
     return observation, action
 
 
+def sensor_models(setup: '_Setup') -> Tuple[str, ...]:
+    """Return what of a setup the batch engine cannot run (its exact sensors do not), or ()."""
+    reasons = []
+    if replace(setup.config.sensors, noise_seed=0) != SensingConfig():
+        reasons.append('sensor models (noise, bias, quantisation, latency)')
+    if setup.robot.motor.enabled:
+        reasons.append('a motor model')
+    if setup.control.estimation.kind == 'filter':
+        reasons.append('the estimator (estimator: filter)')
+    if setup.config.steps_per_imu != setup.config.steps_per_publish:
+        reasons.append('an IMU faster than odom')
+    return tuple(reasons)
+
+
 class BalanceEnv(gymnasium.Env):
     """
     One robot on the simulator's engine (see the module docstring).
@@ -264,11 +280,21 @@ class BalanceEnv(gymnasium.Env):
         if render_mode is not None:
             raise ValueError(f'render_mode {render_mode!r}: twbmr_ros/Balance-v0 does not '
                              'render (watch it in rviz through the nodes)')
-        self.task = BalanceTask.of(kwargs)
-        self._setup = _Setup(self.task)
-        self.observation_space, self.action_space = _spaces(self._setup.limit)
+        task = BalanceTask.of(kwargs)
+        self._configure(task, _Setup(task))
+
+    def _configure(self, task: BalanceTask, setup: '_Setup'):
+        self.task, self._setup = task, setup
+        self.observation_space, self.action_space = _spaces(setup.limit)
         self._engine = self._state = self._controller = self._episode = None
         self._steps = 0
+
+    @classmethod
+    def of_setup(cls, task: BalanceTask, setup: '_Setup') -> 'BalanceEnv':
+        """Return an environment of a task whose files are read already (the vector one's)."""
+        env = cls.__new__(cls)
+        env._configure(task, setup)
+        return env
 
     def _observe(self, sample) -> np.ndarray:
         setup = self._setup
@@ -340,9 +366,11 @@ class BalanceVectorEnv(VectorEnv):
     the GIL in its loops).  Robot for robot the result depends on neither.
 
     Realistic sensors (``params_files`` with sensor models, a motor model, an estimator or an
-    IMU faster than the other sensors) need the sensor models per robot, which the batch
-    engine does not have: they raise a ValueError; use ``gymnasium.make`` (one robot) or
-    ``make_vec(..., vectorization_mode='sync')`` (N copies of it) for them.
+    IMU faster than the other sensors) need the sensor models and the controller's decoding
+    of them per robot, which the batch engine does not have: then each robot runs on its own
+    scalar engine (`BalanceEnv`'s, robot by robot in this process), with the same API and
+    semantics and the single environment's episodes bit for bit, at the single
+    environment's speed per robot (`sensor_models` says why).
     """
 
     metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': []}
@@ -360,8 +388,10 @@ class BalanceVectorEnv(VectorEnv):
         self._xp = array_math(backend)         # a BackendError (ValueError) names a bad one
         self.task = BalanceTask.of(kwargs)
         setup = self._setup = _Setup(self.task)
-        self._refuse_sensor_models(setup)
         self.num_envs = int(num_envs)
+        self.sensor_models = sensor_models(setup)
+        self._singles = [BalanceEnv.of_setup(self.task, setup) for _ in range(self.num_envs)] \
+            if self.sensor_models else None
         self.single_observation_space, self.single_action_space = _spaces(setup.limit)
         self.observation_space = gymnasium.vector.utils.batch_space(
             self.single_observation_space, self.num_envs)
@@ -371,6 +401,7 @@ class BalanceVectorEnv(VectorEnv):
         self._episodes = [None] * self.num_envs
         self._coefficients = [None] * self.num_envs
         self._state = None
+        self._started = False
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._commands = np.zeros((2, self.num_envs))
@@ -385,23 +416,6 @@ class BalanceVectorEnv(VectorEnv):
         self._blocks = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         self._pool = ThreadPoolExecutor(count) if count > 1 else None
         self._block_engines = None
-
-    @staticmethod
-    def _refuse_sensor_models(setup: _Setup):
-        reasons = []
-        if replace(setup.config.sensors, noise_seed=0) != SensingConfig():
-            reasons.append('sensor models (noise, bias, quantisation, latency)')
-        if setup.robot.motor.enabled:
-            reasons.append('a motor model')
-        if setup.control.estimation.kind == 'filter':
-            reasons.append('the estimator (estimator: filter)')
-        if setup.config.steps_per_imu != setup.config.steps_per_publish:
-            reasons.append('an IMU faster than odom')
-        if reasons:
-            raise ValueError(
-                'the vector environment runs the batch engine, which has exact sensors only; '
-                f'these params_files ask for {", ".join(reasons)}: use gymnasium.make (one '
-                "robot) or make_vec(..., vectorization_mode='sync') for realistic sensors")
 
     def _begin(self, indices, seeds=None):
         """Start new episodes of the robots ``indices`` (their generators reseeded if given)."""
@@ -470,6 +484,24 @@ class BalanceVectorEnv(VectorEnv):
             return block_engine.integrate(part, block_engine.steps_per_imu)
         return _joined(list(self._pool.map(run, range(len(self._blocks)))))
 
+    def _step_each(self, torques: np.ndarray):
+        """Step each robot on its own engine (sensor models), with the same autoreset."""
+        n = self.num_envs
+        observations = np.empty((n, 6))
+        rewards = np.zeros(n)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        times = np.zeros(n)
+        for i, env in enumerate(self._singles):
+            if self._autoreset[i]:
+                observations[i], _ = env.reset()
+                continue
+            observations[i], rewards[i], terminated[i], truncated[i], info = env.step(
+                torques[i])
+            times[i] = info['time']
+        self._autoreset = terminated | truncated
+        return observations, rewards, terminated, truncated, {'time': times}
+
     def close_extras(self, **kwargs):
         """Stop the threads."""
         if self._pool is not None:
@@ -489,6 +521,11 @@ class BalanceVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f'seed must be an int or {n} seeds, got {len(seeds)}')
+        self._started = True
+        if self._singles is not None:
+            observations = [env.reset(seed=s)[0] for env, s in zip(self._singles, seeds)]
+            self._autoreset[:] = False
+            return np.array(observations), {'time': np.zeros(n)}
         if not self.task.randomise:
             self._coefficients = [None] * n
         self._begin(range(n), seeds)
@@ -502,11 +539,13 @@ class BalanceVectorEnv(VectorEnv):
 
     def step(self, actions):
         """Apply torques (N, 2) for a sample; return obs, rewards, terminated, truncated, info."""
-        if self._state is None:
+        if not self._started:
             raise ValueError('call reset() before step()')
         setup = self._setup
         torques = np.clip(_check_actions(actions, (self.num_envs, 2)), -setup.limit,
                           setup.limit)
+        if self._singles is not None:
+            return self._step_each(torques)
         engine, state = self._engine_now, self._state
         resetting = np.flatnonzero(self._autoreset)
         torques = (torques[:, 0].copy(), torques[:, 1].copy())
