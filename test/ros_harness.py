@@ -24,8 +24,6 @@ waits for discovery instead of sleeping, and kills what it started by process id
 import inspect
 import itertools
 import os
-import signal
-import subprocess
 import tempfile
 import threading
 import time
@@ -35,6 +33,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+# The one process harness of the tests and the benchmark (re-exported for the tests).
+from twbmr_ros.apps.processes import config_file, executable, ros_env, RosProcess  # noqa: F401
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -64,25 +64,6 @@ _BLOCK = _domain_block()
 _DOMAINS = itertools.count(os.getpid() * 7)
 
 
-def package_prefix() -> str:
-    """Return the install prefix of twbmr_ros (TWBMR_PREFIX, else the ament index)."""
-    prefix = os.environ.get('TWBMR_PREFIX')
-    if prefix:
-        return prefix
-    from ament_index_python.packages import get_package_prefix
-    return get_package_prefix('twbmr_ros')
-
-
-def config_file(name: str) -> str:
-    """Return the installed path of config/<name>."""
-    return os.path.join(package_prefix(), 'share', 'twbmr_ros', 'config', name)
-
-
-def executable(name: str) -> str:
-    """Return the installed path of an executable, as ros2 run finds it."""
-    return os.path.join(package_prefix(), 'lib', 'twbmr_ros', name)
-
-
 def next_domain_id() -> int:
     """
     Return a domain id for one test, different for each call and from other xdist workers.
@@ -90,107 +71,6 @@ def next_domain_id() -> int:
     Domains d .. d + DOMAINS_PER_TEST - 1 are the test's own.
     """
     return _BLOCK[next(_DOMAINS) * DOMAINS_PER_TEST % len(_BLOCK)]
-
-
-def ros_env(domain_id: int) -> dict:
-    """Return the environment for a process of this test: its domain, localhost only."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None)
-    env['PYTHONUNBUFFERED'] = '1'
-    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
-    return env
-
-
-def _ros_value(value) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (list, tuple)):
-        return '[' + ','.join(_ros_value(v) for v in value) + ']'
-    if isinstance(value, str) and value == '':
-        return "''"                 # YAML for the empty string; `name:=` alone is refused
-    return repr(value) if isinstance(value, float) else str(value)
-
-
-class RosProcess:
-    """One executable of the package, started as a user would and stopped by pid."""
-
-    def __init__(self, name: str, domain_id: int, params: dict = None,
-                 param_files=None, extra_args=()):
-        if param_files is None:
-            param_files = ['robot.yaml', f'{name}.yaml']
-        cmd = [executable(name)] + list(extra_args) + ['--ros-args']
-        for path in param_files:
-            cmd += ['--params-file', path if os.path.isabs(path) else config_file(path)]
-        for key, value in (params or {}).items():
-            cmd += ['-p', f'{key}:={_ros_value(value)}']
-        self.name = name
-        self.command = cmd
-        self._log = tempfile.NamedTemporaryFile(prefix=f'{name}-', suffix='.log', delete=False)
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                     env=ros_env(domain_id), start_new_session=True)
-
-    @property
-    def pid(self) -> int:
-        """Return the process id."""
-        return self.proc.pid
-
-    def output(self) -> str:
-        """Return everything the process printed so far."""
-        with open(self._log.name, errors='replace') as handle:
-            return handle.read()
-
-    def wait_exit(self, timeout: float = 20.0):
-        """Wait for the process to end by itself; return its exit status (None if alive)."""
-        try:
-            return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def stop(self, sig=signal.SIGINT, timeout: float = 15.0):
-        """Send ``sig``, wait, and return the exit status (kill the group if it hangs)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
-                return None
-        return self.proc.returncode
-
-    def interrupt(self):
-        """Send SIGINT to the process group if it still runs: the start of a clean stop."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-
-    def kill(self, grace: float = 5.0):
-        """
-        End the process group (cleanup): SIGINT, and SIGKILL if it still runs after ``grace``.
-
-        A clean exit, not SIGKILL: a participant killed mid-run leaves Fast DDS's shared-memory
-        ports of its domain to be cleaned up by the others, and a probe's participant deleted
-        after that crashed pytest now and then (SIGSEGV in SharedMemTransport::
-        CloseInputChannel, an interprocess mutex, from rcl_node_fini).
-        """
-        self.interrupt()
-        try:
-            self.proc.wait(grace)
-        except subprocess.TimeoutExpired:
-            try:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            self.proc.wait()
-        self._log.close()
-        try:
-            os.unlink(self._log.name)
-        except OSError:
-            pass
 
 
 def hide_package(package: str) -> str:

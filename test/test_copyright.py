@@ -27,5 +27,5 @@ def test_copyright():
     ament_copyright = pytest.importorskip(
         'ament_copyright.main', reason='ament_copyright is not installed (no PyPI wheel)')
     rc = ament_copyright.main(argv=[os.path.join(ROOT, p)
-                                    for p in ('twbmr_ros', 'test', 'benchmarks', 'setup.py')])
+                                    for p in ('twbmr_ros', 'test', 'setup.py')])
     assert rc == 0, 'Found errors'

@@ -20,7 +20,7 @@ from ament_flake8.main import main_with_errors
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PATHS = [os.path.join(ROOT, p) for p in ('twbmr_ros', 'test', 'benchmarks', 'setup.py')]
+PATHS = [os.path.join(ROOT, p) for p in ('twbmr_ros', 'test', 'setup.py')]
 
 
 @pytest.mark.flake8

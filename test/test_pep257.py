@@ -20,7 +20,7 @@ from ament_pep257.main import main
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PATHS = [os.path.join(ROOT, p) for p in ('twbmr_ros', 'test', 'benchmarks')]
+PATHS = [os.path.join(ROOT, p) for p in ('twbmr_ros', 'test')]
 
 
 @pytest.mark.linter

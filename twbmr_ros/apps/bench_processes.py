@@ -24,8 +24,6 @@ directly, with the middleware's timestamps.  `EchoNode` is the far end of the pi
 import math
 import os
 import shutil
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -39,6 +37,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from .processes import cpu_seconds, executable, RosProcess
 from ..core.physics.simulation import SimulatorConfig
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import tf_message_type, wheel_torques_bytes
@@ -57,7 +56,6 @@ POLL = 0.02
 """s of wall time between two takes of the benchmark's own subscriptions."""
 STARTUP_TIMEOUT = 40.0
 """s: the longest wait for a process to be discovered and publishing."""
-TICKS = os.sysconf('SC_CLK_TCK')
 
 
 class BenchmarkError(RuntimeError):
@@ -67,39 +65,6 @@ class BenchmarkError(RuntimeError):
 # --------------------------------------------------------------------------------------------
 # Processes and the benchmark's own node
 # --------------------------------------------------------------------------------------------
-
-def package_prefix() -> str:
-    """Return the install prefix of twbmr_ros (TWBMR_PREFIX, else the ament index)."""
-    prefix = os.environ.get('TWBMR_PREFIX')
-    if prefix:
-        return prefix
-    from ament_index_python.packages import get_package_prefix
-    return get_package_prefix('twbmr_ros')
-
-
-def executable(name: str) -> str:
-    """Return the installed path of an executable, as ros2 run finds it."""
-    return os.path.join(package_prefix(), 'lib', 'twbmr_ros', name)
-
-
-def config_file(name: str) -> str:
-    """Return the installed path of config/<name>."""
-    return os.path.join(package_prefix(), 'share', 'twbmr_ros', 'config', name)
-
-
-def ros_value(value) -> str:
-    """Return a parameter value as ``-p name:=value`` wants it."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    return repr(value) if isinstance(value, float) else str(value)
-
-
-def cpu_seconds(pid) -> float:
-    """Return the CPU time (user + system, all threads) of a process (or pid/task/tid) (s)."""
-    with open(f'/proc/{pid}/stat') as handle:
-        fields = handle.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICKS
-
 
 def thread_seconds(pid: int) -> dict:
     """Return the CPU time of each thread of a process so far, by a readable name (s)."""
@@ -119,70 +84,6 @@ def thread_seconds(pid: int) -> dict:
     return times
 
 
-class Process:
-    """One process of the benchmark, started as a user would and stopped by its pid."""
-
-    def __init__(self, name, domain, logdir, params=None, command=None, args=()):
-        if command is None:
-            command = [executable(name)] + list(args) + [
-                '--ros-args', '--params-file', config_file('robot.yaml'),
-                '--params-file', config_file(f'{name}.yaml')]
-            for key, value in (params or {}).items():
-                command += ['-p', f'{key}:={ros_value(value)}']
-        self.name = name
-        self.command = command
-        self.log = os.path.join(logdir, f'{name}-{domain}-{len(os.listdir(logdir))}.log')
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
-                   RCUTILS_LOGGING_BUFFERED_STREAM='0')
-        env.pop('ROS_STATIC_PEERS', None)
-        with open(self.log, 'w') as out:
-            self.proc = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env,
-                                         stdin=subprocess.DEVNULL, start_new_session=True)
-        self.status = None
-
-    @property
-    def pid(self) -> int:
-        """Return the process id."""
-        return self.proc.pid
-
-    def output(self, tail=3000) -> str:
-        """Return the end of what the process printed."""
-        try:
-            with open(self.log, errors='replace') as handle:
-                return handle.read()[-tail:]
-        except OSError:
-            return ''
-
-    def check_alive(self):
-        """Raise `BenchmarkError` if the process has ended (other than by `stop`)."""
-        if self.status is None and self.proc.poll() is not None:
-            raise BenchmarkError(f'{self.name} exited with status {self.proc.returncode}:\n'
-                                 f'{self.output()}')
-
-    def cpu(self) -> float:
-        """Return the CPU time of the process so far (s)."""
-        return cpu_seconds(self.pid)
-
-    def stop(self, timeout=10.0):
-        """SIGINT, then SIGTERM, then SIGKILL, by pid; return the exit status."""
-        if self.status is not None:
-            return self.status
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 5.0),
-                          (signal.SIGKILL, 5.0)):
-            if self.proc.poll() is not None:
-                break
-            try:
-                self.proc.send_signal(sig)
-                self.proc.wait(wait)
-            except subprocess.TimeoutExpired:
-                continue
-            except ProcessLookupError:
-                break
-        self.status = self.proc.wait()
-        return self.status
-
-
 class Group:
     """The processes and the benchmark node of one group, in one ROS domain."""
 
@@ -196,9 +97,9 @@ class Group:
         self.node = rclpy.create_node(node_name, context=self.context)
         self.never = NeverExecute()
 
-    def start(self, name, **kwargs) -> Process:
-        """Start a process of this group."""
-        process = Process(name, self.domain, self.logdir, **kwargs)
+    def start(self, name, **kwargs) -> RosProcess:
+        """Start a process of this group (`RosProcess`'s arguments)."""
+        process = RosProcess(name, self.domain, log_dir=self.logdir, **kwargs)
         self.processes.append(process)
         return process
 
@@ -232,19 +133,21 @@ class Group:
             self.check()
             time.sleep(POLL)
         raise BenchmarkError(f'no {what} within {timeout:g} s:\n' + '\n'.join(
-            f'--- {p.name}:\n{p.output()}' for p in self.processes))
+            f'--- {p.name}:\n{p.output(3000)}' for p in self.processes))
 
     def check(self):
         """Raise `BenchmarkError` if a process of the group has ended."""
         for process in self.processes:
-            process.check_alive()
+            if process.ended():
+                raise BenchmarkError(f'{process.name} exited with status '
+                                     f'{process.proc.returncode}:\n{process.output(3000)}')
 
     def stop(self, process) -> int:
         """Stop one process; raise `BenchmarkError` if it does not exit cleanly with 0."""
         status = process.stop()
         if status != 0:
             raise BenchmarkError(f'{process.name} exited with status {status} after SIGINT:\n'
-                                 f'{process.output()}')
+                                 f'{process.output(3000)}')
         return status
 
     def close(self):

@@ -244,3 +244,69 @@ def clean(value):
     if isinstance(value, (list, tuple)):
         return [clean(v) for v in value]
     return value
+
+
+# --------------------------------------------------------------------------------------------
+# Two runs side by side (``benchmark --compare BEFORE.json AFTER.json``)
+# --------------------------------------------------------------------------------------------
+
+LOWER_IS_BETTER_UNITS = ('s', 'ms', 'us', 'us/msg', '%', '/min')
+"""Units of figures that are costs (times, CPU shares, overruns): smaller is better."""
+
+
+def higher_is_better(key: str, figure: dict) -> bool:
+    """Return whether a larger value of a figure is better (rates, ratios) or worse (costs)."""
+    if key in TARGETS:
+        return TARGETS[key][0].endswith('>=')
+    return figure.get('unit') not in LOWER_IS_BETTER_UNITS
+
+
+def compare(before: dict, after: dict, tolerance: float = 0.05) -> list:
+    """
+    Return the figures of two ``benchmark --json`` documents side by side.
+
+    Parameters
+    ----------
+    before, after : dict
+        The documents (their ``'figures'``).
+    tolerance : float
+        The fraction by which a figure may be worse before it is marked ``'worse'``.
+
+    Returns
+    -------
+    list of dict
+        Per figure in either, in the order of ``after`` then ``before``: ``key``, ``unit``,
+        ``before`` and ``after`` (None where missing), ``change`` (after / before, None
+        where either is missing or zero) and ``verdict``: ``'better'``, ``'worse'`` (by more
+        than ``tolerance``, in the figure's own direction: `higher_is_better`), ``'same'``
+        or ``'missing'``.
+
+    """
+    old, new = before.get('figures', {}), after.get('figures', {})
+    rows = []
+    for key in list(new) + [k for k in old if k not in new]:
+        first, second = old.get(key, {}), new.get(key, {})
+        a, b = first.get('value'), second.get('value')
+        change = b / a if a and b is not None else None
+        verdict = 'missing'
+        if change is not None:
+            gain = change if higher_is_better(key, second or first) else (
+                1.0 / change if change else math.inf)
+            verdict = 'worse' if gain < 1.0 - tolerance else (
+                'better' if gain > 1.0 + tolerance else 'same')
+        rows.append({'key': key, 'unit': second.get('unit', first.get('unit', '')),
+                     'before': a, 'after': b, 'change': change, 'verdict': verdict})
+    return rows
+
+
+def print_comparison(rows, tolerance: float) -> int:
+    """Print `compare`'s rows as a table; return how many are worse."""
+    print(f'{"figure":34s} {"before":>12s} {"after":>12s}  {"after/before":>12s}  unit')
+    for row in rows:
+        change = '-' if row['change'] is None else f'{row["change"]:.3f}'
+        print(f'{row["key"]:34s} {fmt(row["before"]):>12s} {fmt(row["after"]):>12s}  '
+              f'{change:>12s}  {row["unit"]}  {row["verdict"]}')
+    worse = [row['key'] for row in rows if row['verdict'] == 'worse']
+    print(f'{len(worse)} of {len(rows)} figures worse by more than {100 * tolerance:g} %'
+          + (f': {", ".join(worse)}' if worse else ''))
+    return len(worse)

@@ -51,11 +51,12 @@ from sensor_msgs.msg import Imu, JointState
 
 from .bench_in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
-                              clock_subscription, config_file, EchoNode, executable, Group,
-                              measure_rtf, newest_clock, ping_executor,
-                              ping_hotwait, POLL, PUBLISH_RATE, qos,
+                              clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
+                              ping_executor, ping_hotwait, POLL, PUBLISH_RATE, qos,
                               STARTUP_TIMEOUT, thread_seconds, wait_clock)
-from .bench_report import clean, fmt, machine_info, percentile, print_table, Report, TARGETS
+from .bench_report import (clean, compare, fmt, machine_info, percentile, print_comparison,
+                           print_table, Report, TARGETS)
+from .processes import config_file, executable
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import diagnostic_statuses, SIMULATION_HARDWARE_ID
 from ..ros.node_main import run_node
@@ -575,8 +576,28 @@ def parse(argv):
     scope.add_argument('--ros', action='store_true',
                        help='only the figures of the ROS processes (with the in-process '
                             'measurements they are compared with)')
+    parser.add_argument('--compare', nargs=2, metavar=('BEFORE', 'AFTER'),
+                        help='measure nothing: print the figures of two --json files side by '
+                             'side (two checkouts, say), marking those worse by more than '
+                             '--tolerance')
+    parser.add_argument('--tolerance', type=float, default=5.0, metavar='PERCENT',
+                        help='with --compare: how much worse a figure may be (default 5)')
     parser.add_argument('--echo', choices=('hotwait', 'executor'), help=argparse.SUPPRESS)
     options = parser.parse_args(argv)
+    if options.compare:
+        options.documents = []
+        for path in options.compare:
+            try:
+                with open(path) as handle:
+                    document = json.load(handle)
+            except (OSError, ValueError) as err:
+                parser.error(f'--compare: cannot read {path}: {err}')
+            if not isinstance(document, dict) or 'figures' not in document:
+                parser.error(f'--compare: {path} is not a benchmark --json file (no figures)')
+            options.documents.append(document)
+        if not (math.isfinite(options.tolerance) and options.tolerance >= 0.0):
+            parser.error(f'--tolerance must be a percentage >= 0, got {options.tolerance}')
+        return options
     if options.in_process and options.only:
         parser.error('--only names groups of ROS processes, which --in-process leaves out')
     if options.domain_id is None:
@@ -676,6 +697,10 @@ def main(args=None):
     options = parse(rclpy.utilities.remove_ros_args(original)[1:])
     if options.echo:
         return run_node(lambda: EchoNode(options.echo), 'twbmr_bench_echo', original)
+    if options.compare:
+        tolerance = options.tolerance / 100.0
+        print_comparison(compare(*options.documents, tolerance), tolerance)
+        return 0
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     return run(options)
