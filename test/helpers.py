@@ -175,6 +175,45 @@ law = StateFeedback()
 rate) +- k_yaw (yaw rate - w_cmd)`` (N m), gains near the LQR's first three columns."""
 
 
+def failing_law(first: int = 40) -> str:
+    """
+    Return the source of a module whose law ``failing`` fails on calls ``first`` on.
+
+    It raises on its calls ``first`` to ``first + 9``, returns NaN on the next 10 and a
+    wrong shape on the 10 after, and balances otherwise (`STATE_FEEDBACK_LAW`); it counts
+    its resets.
+    """
+    return STATE_FEEDBACK_LAW + f'''
+FIRST = {first}
+
+
+class Failing(StateFeedback):
+    """Raises, then returns NaN, then a wrong shape, on calls FIRST to FIRST + 29."""
+
+    def __init__(self):
+        super().__init__()
+        self.sample = 0
+        self.resets = 0
+
+    def reset(self):
+        super().reset()
+        self.resets += 1
+
+    def __call__(self, observation):
+        self.sample += 1
+        if FIRST <= self.sample < FIRST + 10:
+            raise RuntimeError('broken on purpose')
+        if FIRST + 10 <= self.sample < FIRST + 20:
+            return (float('nan'), 0.0)
+        if FIRST + 20 <= self.sample < FIRST + 30:
+            return (1.0, 2.0, 3.0)
+        return super().__call__(observation)
+
+
+failing = Failing()
+'''
+
+
 def write_module(folder, name: str, source: str) -> str:
     """Write ``source`` as the module ``name`` in ``folder``; return the folder."""
     path = folder / f'{name}.py'

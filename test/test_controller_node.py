@@ -527,3 +527,71 @@ def test_a_law_from_a_file_outside_the_package_balances_the_robot(ros, private_l
     assert pitch < UPRIGHT, loop.logs()
     assert "law 'dds_outside_law:law'" in loop.ctl.output(), loop.logs()
     loop.stop()
+
+
+FAILING_ON_COMMAND = STATE_FEEDBACK_LAW + '''
+
+class FailingOnCommand(StateFeedback):
+    """Raises while the command in force is v = 0.125 m/s (a value the test sends)."""
+
+    def __call__(self, observation):
+        if float(observation[4]) == 0.125:
+            raise RuntimeError('broken on purpose')
+        return super().__call__(observation)
+
+
+failing = FailingOnCommand()
+'''
+"""A law that fails while the command is (0.125, 0): the test decides when, on simulation
+time, with stamped commands sent ahead."""
+
+
+def test_a_failing_law_holds_zero_torque_logs_an_error_and_recovers_over_dds(ros, private_logs,
+                                                                             monkeypatch):
+    """
+    A law that raises on some samples: one ERROR naming it, zero torque, then recovery.
+
+    The failure is put on simulation time: stamped commands sent ahead ask for v = 0.125 m/s
+    (on which the law raises) from ``start`` for 0.2 s (40 samples), then for (0, 0).  The
+    controller answers those samples with zero torque, logs an error naming the law and the
+    first sample, keeps running, and balances again once the law answers.
+    """
+    folder = write_module(pathlib.Path(private_logs), 'dds_failing_law', FAILING_ON_COMMAND)
+    monkeypatch.setenv('PYTHONPATH', os.pathsep.join(
+        [folder] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
+    # (tipped at the start: balanced exactly upright at rest, a law's torques are exactly 0)
+    loop = Loop(ros, controller_params={'law': 'dds_failing_law:failing',
+                                        'cmd_vel_stamped': True}, stamped=True,
+                simulator_params={'initial_state.pitch': 0.05})
+    t0 = loop.now()
+    start, grid = round(t0 + 0.5, 2), 0.05     # s of simulation time: drive's 20 Hz grid
+    for k in range(21):
+        v = 0.125 if k < 4 else 0.0
+        loop.publish(v, 0.0, Time(nanoseconds=int(round((start + k * grid) * 1e9))).to_msg())
+    loop.run(start + 2.0 - loop.now())
+    answers = {}
+    for msg in loop.torques:
+        answers.setdefault(stamp_ns(msg.header.stamp), tuple(msg.effort))
+    stamps = sorted(t for t in answers if t >= t0 * 1e9)
+    zeros = [t for t in stamps if answers[t] == (0.0, 0.0)]
+    start_ns, end_ns = round(start * 1e9), round((start + 4 * grid) * 1e9)
+    # Zero torque on the samples of the failing command, and only there (the probe, an
+    # observer, may miss a few).
+    runs = [t for i, t in enumerate(zeros) if i == 0 or t - zeros[i - 1] > 5_000_000]
+    assert zeros and all(start_ns <= t < end_ns for t in zeros), (
+        start, runs, len(zeros), len(stamps), loop.ctl.output()[-1500:])
+    assert len(zeros) >= 35, len(zeros)
+    after = [t for t in stamps if t >= end_ns]
+    assert len(after) > 250 and all(answers[t] != (0.0, 0.0) for t in after), loop.logs()
+    # One ERROR for the failure (not one per sample), naming the law, the sample and why.
+    output = loop.ctl.output()
+    errors = [line for line in output.splitlines() if '[ERROR]' in line]
+    assert len(errors) == 1, loop.logs()
+    assert 'law dds_failing_law:failing failed at the sample of t = ' in errors[0], errors
+    assert 'broken on purpose' in errors[0] and 'zero torque' in errors[0], errors
+    failed_at = float(errors[0].split('t = ')[1].split(' s')[0])
+    assert round(failed_at * 1e9) == start_ns, (failed_at, start)
+    assert 'answers again' in output, output
+    assert loop.worst_pitch(t0) < UPRIGHT, loop.logs()
+    assert loop.ctl.proc.poll() is None, loop.logs()        # still running
+    loop.stop()

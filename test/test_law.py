@@ -19,7 +19,7 @@ import os
 import subprocess
 import sys
 
-from helpers import STATE_FEEDBACK_LAW, write_module
+from helpers import failing_law, STATE_FEEDBACK_LAW, write_module
 import numpy as np
 import pytest
 
@@ -60,38 +60,9 @@ def test_a_law_from_a_file_outside_the_package_balances(tmp_path, monkeypatch):
         manoeuvre_torques('outside_law_a:StateFeedback')
 
 
-FAILING = STATE_FEEDBACK_LAW + '''
-
-class Failing(StateFeedback):
-    """Raises, then returns NaN, then a wrong shape, on samples 40 to 69; counts resets."""
-
-    def __init__(self):
-        super().__init__()
-        self.sample = 0
-        self.resets = 0
-
-    def reset(self):
-        super().reset()
-        self.resets += 1
-
-    def __call__(self, observation):
-        self.sample += 1
-        if 40 <= self.sample < 50:
-            raise RuntimeError('broken on purpose')
-        if 50 <= self.sample < 60:
-            return (float('nan'), 0.0)
-        if 60 <= self.sample < 70:
-            return (1.0, 2.0, 3.0)
-        return super().__call__(observation)
-
-
-failing = Failing()
-'''
-
-
 def test_a_failing_law_gives_zero_torque_an_error_naming_it_and_recovers(tmp_path,
                                                                          monkeypatch):
-    monkeypatch.syspath_prepend(write_module(tmp_path, 'outside_law_b', FAILING))
+    monkeypatch.syspath_prepend(write_module(tmp_path, 'outside_law_b', failing_law(40)))
     engine, configs = node_configs((), simulator={'lockstep': True,
                                                   'initial_state.pitch': 0.05},
                                    controller={'law': 'outside_law_b:failing'})
