@@ -48,7 +48,7 @@ once (``xp = ARRAY``, exact sensors) the engine holds one robot whose fields are
 """
 
 import math
-from typing import NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
 from .physics.model import Dynamics
 from .physics.sensor_models import (initial_sensor_state, robot_generators, sample_imu,
@@ -594,13 +594,15 @@ class Engine:
         """
         if stamp_ns > self.config.step_nanoseconds(state.step):
             return state
-        robot = state.robots[index]
-        robot = robot._replace(answered_ns=max(robot.answered_ns, stamp_ns))
-        if self.lockstep:
-            if robot.answer is None or stamp_ns >= robot.answer[1]:
-                robot = robot._replace(answer=(torques, stamp_ns))
-        else:
-            robot = robot._replace(command=TimedInput(torques, from_step))
+        sim, sensing, command, answer, answered, disturbance, reading, saturation = \
+            state.robots[index]
+        answered = answered if answered > stamp_ns else stamp_ns
+        if not self.lockstep:
+            command = TimedInput(torques, from_step)
+        elif answer is None or stamp_ns >= answer[1]:
+            answer = (torques, stamp_ns)
+        robot = RobotState(sim, sensing, command, answer, answered, disturbance, reading,
+                           saturation)
         return self._with_robot(state, index, robot)
 
     def take_disturbance(self, state: EngineState, index: int, torques,
@@ -619,32 +621,40 @@ class Engine:
     @staticmethod
     def _with_robot(state: EngineState, index: int, robot: RobotState) -> EngineState:
         robots = state.robots
-        return state._replace(robots=robots[:index] + (robot,) + robots[index + 1:])
+        robots = (robot,) if len(robots) == 1 else robots[:index] + (robot,) + robots[index + 1:]
+        return state._replace(robots=robots)
 
     # ---- time ------------------------------------------------------------------------
-    def integrate(self, state: EngineState, count: int = 1) -> EngineState:
+    def integrate(self, state: EngineState, count: int = 1,
+                  observe: Optional[Callable[[int, SimulationState], None]] = None
+                  ) -> EngineState:
         """
         Take ``count`` physics steps of every robot (pure: a new state).
 
         The lockstep answer rule (`answer_in_force`) is applied here: after the step that
-        starts at a sample, the held answer to it is in force.
+        starts at a sample, the held answer to it is in force.  ``observe(index, sim)``, if
+        given, sees robot ``index``'s `SimulationState` after each of its steps.
         """
         step, end = state.step, state.step + count
+        xp, every = self.xp, self.steps_per_imu
         robots = []
-        for robot, co, limits in zip(state.robots, self.coefficients, self.limits):
-            sim, command, answer = robot.sim, robot.command, robot.answer
-            disturbance, saturation = robot.disturbance, robot.saturation
+        for index, (robot, co, limits) in enumerate(zip(state.robots, self.coefficients,
+                                                        self.limits)):
+            sim, sensing, command, answer, answered, disturbance, reading, saturation = robot
             motor = limits.motor.enabled
             for k in range(step, end):
-                sim = physics_step(co, limits, sim, command, disturbance, self.xp)
+                sim = physics_step(co, limits, sim, command, disturbance, xp)
+                if observe is not None:
+                    observe(index, sim)
                 if motor:
                     saturated, steps = saturation
                     saturation = (saturated + bool(sim.saturated[0] or sim.saturated[1]),
                                   steps + 1)
-                if answer is not None and k % self.steps_per_imu == 0:
+                if answer is not None and k % every == 0:
                     command, answer = answer_in_force(answer[0], k), None
-            robots.append(robot._replace(sim=sim, command=command, answer=answer,
-                                         saturation=saturation))
+            # (built field by field: `_replace` cost a sixth of a sample's five steps)
+            robots.append(RobotState(sim, sensing, command, answer, answered, disturbance,
+                                     reading, saturation))
         return state._replace(step=end, robots=tuple(robots))
 
     def clock_due(self, step: int) -> bool:

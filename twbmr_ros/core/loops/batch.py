@@ -39,7 +39,7 @@ from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from .closed_loop import run
+from .closed_loop import lockstep_engine, run
 from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
@@ -483,9 +483,9 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
             times.append(step_index * dt)
             recorded.append(states[rows].copy())
 
-    sim, _ = run(co, sim_config.step_limits, sim_config.step_nanoseconds, gains, config, plan,
+    sim, _ = run(lockstep_engine(sim_config, xp, co), gains, config, plan,
                  SimulationState(step=0, state=states, fallen=np.zeros(n, dtype=bool)),
-                 manoeuvre.disturbance_torques, observe, xp=xp)
+                 manoeuvre.disturbance_torques, observe)
     return BatchResult(
         t=np.array(times), records={name: np.array([r[i] for r in recorded])
                                     for i, name in enumerate(record)},

@@ -15,16 +15,16 @@
 """
 The closed loop of simulator and controller in one process: the one implementation.
 
-`run` is the loop the two nodes run between them in lockstep, with the same functions they
-call: physics at ``physics_rate`` (`twbmr_ros.core.physics.simulation.physics_step`), at every
-sample (``physics_rate / publish_rate`` steps) the controller's
-`twbmr_ros.core.control.supervisor.supervise` on what the sensors read, and its answer to the
-sample at ``t_k`` applied from ``t_k`` + one physics step, as the simulator's lockstep mode
-applies it.  The scripted commands enter the supervisor's command schedule at each sample,
-as a drive script's stamped cmd_vel would.
+Both loops drive the simulator's engine (`twbmr_ros.core.engine.Engine`), which steps the
+physics and applies the lockstep answer rule (the answer to the sample at ``t_k`` acts from
+``t_k`` + one physics step); neither steps the physics itself.
 
-For one robot (`SCALAR`, `twbmr_ros.core.loops.scenario`) the state is a `State`; for N
-(`ARRAY`, `twbmr_ros.core.loops.batch`) an array of shape (8, N).
+`run` is the engine in lockstep with the controller's supervisor
+(`twbmr_ros.core.control.supervisor.supervise`) on what the sensors read exactly, at every
+sample (``physics_rate / publish_rate`` steps).  The scripted commands enter the
+supervisor's command schedule at each sample, as a drive script's stamped cmd_vel would.  For
+one robot (`SCALAR`, `twbmr_ros.core.loops.scenario`) the state is a `State`; for N (`ARRAY`,
+`twbmr_ros.core.loops.batch`, the engine's one robot of arrays) an array of shape (8, N).
 
 `run_nodes` is the loop of the two nodes themselves, message for message: the simulator's
 `twbmr_ros.core.engine.Engine` (every sensor and motor model, the delay, the IMU's own rate,
@@ -35,15 +35,16 @@ commands it gives what the ``simulator`` and ``controller`` nodes give in lockst
 bit (a test compares them over DDS).
 """
 
+from dataclasses import replace
 from typing import Callable, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from ..control import controller as node
 from ..control.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
                                   SupervisorState)
-from ..engine import answer_in_force, Engine, EngineState, Sample
+from ..engine import Engine, EngineState, Sample
 from ..physics.ideal_sensors import body_orientation, body_rates, measurement_from_imu
 from ..physics.model import State
-from ..physics.simulation import physics_step, SimulationState, StepLimits, TimedInput
+from ..physics.simulation import SimulationState, SimulatorConfig
 from ..xp import SCALAR
 
 
@@ -88,22 +89,22 @@ def imu_measurement(state: State) -> tuple:
     return (imu.pitch, state.velocity, imu.pitch_rate, state.yaw_rate)
 
 
-def run(co, limits: StepLimits, step_nanoseconds: Callable[[int], int], gains, config,
-        plan: Plan, sim: SimulationState, disturbance_torques,
+def run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, disturbance_torques,
         observe: Callable[[int, SimulationState, SupervisorState], None],
-        measure: Callable = exact_measurement,
-        xp=SCALAR) -> Tuple[SimulationState, SupervisorState]:
+        measure: Callable = exact_measurement) -> Tuple[SimulationState, SupervisorState]:
     """
-    Run the closed loop for ``plan.steps`` physics steps.
+    Run the closed loop for ``plan.steps`` physics steps: the engine and the supervisor.
+
+    At every sample the supervisor answers what ``measure`` reads of the state; the engine
+    holds the answer and puts it in force from the next physics step (`Engine.take_torques`,
+    `Engine.integrate`: the lockstep answer rule), as the simulator in lockstep does.
 
     Parameters
     ----------
-    co : Coefficients
-        Model constants (one robot, or stacked).
-    limits : StepLimits
-        Period and motor limits of the physics step.
-    step_nanoseconds : callable
-        Simulation time (ns) of a physics step, the stamp of a sample.
+    engine : Engine
+        One robot (`SCALAR`), or one robot whose fields are arrays (`ARRAY`, the batch's
+        stacked constants), in lockstep, sampling every ``plan.sample_every`` steps; its
+        configuration gives the physics step's limits and the samples' stamps.
     gains, config
         The controller's gains (stacked for N) and `ControllerConfig`.
     plan : Plan
@@ -116,8 +117,6 @@ def run(co, limits: StepLimits, step_nanoseconds: Callable[[int], int], gains, c
         ``observe(step, sim, supervisor)`` after every physics step.
     measure : callable
         ``measure(state)`` -> ``(pitch, velocity, pitch_rate, yaw_rate)``.
-    xp : ScalarMath or ArrayMath
-        See `twbmr_ros.core.xp`.
 
     Returns
     -------
@@ -127,23 +126,36 @@ def run(co, limits: StepLimits, step_nanoseconds: Callable[[int], int], gains, c
         At the end.
 
     """
-    command, disturbance = TimedInput(), TimedInput()
+    if not engine.lockstep or engine.steps_per_imu != plan.sample_every:
+        raise ValueError(f'the engine must run in lockstep and sample every '
+                         f'{plan.sample_every} physics steps (it samples every '
+                         f'{engine.steps_per_imu}, lockstep {engine.lockstep})')
+    xp, stamp_of = engine.xp, engine.config.step_nanoseconds
+    state = engine.start([sim], sensors=False)
     supervisor = initial_state()
-    pending = (0.0, 0.0)
-    for n in range(plan.steps):
-        if n == plan.disturbance_step:
-            disturbance = TimedInput(disturbance_torques, n)
-        sample = n % plan.sample_every == 0
-        if sample:
-            stamp = step_nanoseconds(n)
-            supervisor = add_command(supervisor, stamp, *target_at(plan, n))
-            supervisor, pending, _ = supervise(gains, config, supervisor, stamp,
-                                               measure(sim.state), xp=xp)
-        sim = physics_step(co, limits, sim, command, disturbance, xp)
-        if sample:
-            command = answer_in_force(pending, sim.step - 1)    # the sample's step
-        observe(n + 1, sim, supervisor)
-    return sim, supervisor
+
+    def after_step(_, sim):
+        observe(sim.step, sim, supervisor)
+
+    for n in range(0, plan.steps, plan.sample_every):
+        count = min(plan.sample_every, plan.steps - n)
+        if n <= plan.disturbance_step < n + count:
+            state = engine.take_disturbance(state, 0, disturbance_torques,
+                                            plan.disturbance_step)
+        stamp = stamp_of(n)
+        supervisor = add_command(supervisor, stamp, *target_at(plan, n))
+        supervisor, pending, _ = supervise(gains, config, supervisor, stamp,
+                                           measure(state.robots[0].sim.state), xp=xp)
+        state = engine.take_torques(state, 0, pending, stamp, n + 1)
+        state = engine.integrate(state, count, after_step)
+    return state.robots[0].sim, supervisor
+
+
+def lockstep_engine(sim_config: SimulatorConfig, xp=SCALAR, coefficients=None) -> Engine:
+    """Return the engine of `run`: ``sim_config`` in lockstep, one robot (or N, `ARRAY`)."""
+    config = replace(sim_config, lockstep=True)
+    return Engine(config, [('', config)], xp=xp,
+                  coefficients=None if coefficients is None else [coefficients])
 
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)

@@ -33,10 +33,10 @@ from typing import Callable, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from .closed_loop import exact_measurement, Plan, run, run_nodes, target_at
+from .closed_loop import exact_measurement, lockstep_engine, Plan, run, run_nodes, target_at
 from ..control.config import ControllerConfig
 from ..control.lqr import design_lqr, Gains
-from ..physics.model import Dynamics, State
+from ..physics.model import State
 from ..physics.robot_params import RobotParams
 from ..physics.simulation import InitialState, SimulationState, SimulatorConfig
 
@@ -350,7 +350,6 @@ def simulate(params: RobotParams, manoeuvre: Manoeuvre, variant: str = 'exact',
     gains = design_lqr(params, config) if gains is None else gains
     if sim_config is None:
         sim_config = simulator_config(params, manoeuvre, variant)
-    dynamics = Dynamics(sim_config.robot, sim_config.model)
     plan = schedule(manoeuvre, sim_config)
     # Rows collected in lists and stacked once at the end (a numpy row assignment per step
     # costs more than a tenth of the step).
@@ -365,7 +364,7 @@ def simulate(params: RobotParams, manoeuvre: Manoeuvre, variant: str = 'exact',
         reference.append((supervisor.law.v_ref, supervisor.law.w_ref))
         fell[0] = fell[0] or sim.fallen or supervisor.fallen
 
-    run(dynamics.co, sim_config.step_limits, sim_config.step_nanoseconds, gains, config, plan,
+    run(lockstep_engine(sim_config), gains, config, plan,
         SimulationState(step=0, state=manoeuvre.initial_state),
         manoeuvre.disturbance_torques, observe, measure)
     states, motor = _stack(states), _stack(motor)
