@@ -14,6 +14,9 @@
 
 """Smoke test: the installed simulator starts, publishes, and stops cleanly over DDS."""
 
+import signal
+import time
+
 from helpers import stamp_seconds
 from nav_msgs.msg import Odometry
 
@@ -27,3 +30,30 @@ def test_simulator_publishes_and_stops(ros):
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     assert sim.stop() == 0
     assert 'Traceback' not in sim.output()
+
+
+def test_a_second_ctrl_c_during_the_stop_still_exits_cleanly(ros):
+    """
+    Two SIGINTs close together (Ctrl-C pressed twice): the nodes still exit 0, no traceback.
+
+    The second lands while the first stop runs (the threads being joined, the node being
+    destroyed); it must not cut that short, which ended the process with SIGABRT at exit.
+    """
+    for gap in (0.0, 0.02, 0.1):
+        sim = ros.start('simulator', params={'lockstep': True, 'real_time_factor': 2.0})
+        ctl = ros.start('controller')
+        probe = ros.probe()
+        odom = probe.collect(Odometry, 'odom')
+        assert probe.spin_until(lambda: len(odom) >= 50, 30.0), sim.output() + ctl.output()
+        for process in (ctl, sim):
+            process.proc.send_signal(signal.SIGINT)
+        time.sleep(gap)
+        for process in (ctl, sim):
+            if process.proc.poll() is None:
+                process.proc.send_signal(signal.SIGINT)
+        for process in (ctl, sim):
+            status = process.wait_exit(20.0)
+            assert status == 0, (gap, process.name, status, process.output())
+            assert 'Traceback' not in process.output(), process.output()
+        probe.close()
+        ros.probes.remove(probe)

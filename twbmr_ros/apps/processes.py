@@ -179,7 +179,14 @@ class RosProcess:
         return self.proc.returncode
 
     def interrupt(self):
-        """Send SIGINT to the process group if it still runs: the start of a clean stop."""
+        """
+        Send SIGINT to the process group if it still runs: the start of a clean stop.
+
+        Once only: a process already sent its stop signal (`stop`, `interrupt`) is left to
+        finish its stop (a second SIGINT is a second Ctrl-C, which `kill` does not send).
+        """
+        if self.stopped:
+            return
         self.stopped = True
         if self.proc.poll() is None:
             try:

@@ -32,6 +32,22 @@ def _on_signal(signum, frame):
         raise KeyboardInterrupt
 
 
+def hold_further_signals():
+    """
+    Ignore SIGINT/SIGTERM from now on (`STOPPING` set): the stop under way runs to its end.
+
+    A second Ctrl-C (or a SIGINT after a SIGTERM) during the stop raised KeyboardInterrupt in
+    the middle of it, before the node's threads were joined, and the interpreter then
+    finalised with a thread still in a wait of the middleware, which aborted the process
+    (SIGABRT, a core) instead of exiting 0; one during the interpreter's own finalisation
+    killed it (Python resets its handlers to the default there, but leaves an ignored signal
+    ignored).  The stop cannot hang: every join in it has a timeout.
+    """
+    STOPPING.set()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def install_stop_handlers():
     """
     Make SIGINT/SIGTERM set `STOPPING` (SIGINT also raises KeyboardInterrupt).
@@ -98,6 +114,7 @@ def run_node(create_node, name, args=None, until=None) -> int:
         if not STOPPING.is_set() and rclpy.ok():
             raise
     finally:
+        hold_further_signals()
         if node is not None:
             if hasattr(node, 'stop'):
                 node.stop()
