@@ -390,6 +390,31 @@ def test_noisy_pitch_error_is_small_and_unbiased(recording, noisy_run):
     assert rms(naive[after] - recording['truth'][after, 0]) > 10.0 * rms(error)
 
 
+def test_the_start_up_gains_are_remembered_and_the_same(recording):
+    """The start-up updates of a design are computed once; a run with them is the same."""
+    from twbmr_ros.core.control import estimation
+    gains = design_filter(FIGURES, PERIOD, PARAMS, filter_config(imu_offset=OFFSET))
+    estimation._START_UP_MEMO.clear()
+    first, first_states = run_estimator(gains, recording['samples'])
+    remembered = len(estimation._START_UP_MEMO[id(gains.pitch)][1])
+    assert remembered > 100            # the pitch filter starts up for a while
+    second, second_states = run_estimator(gains, recording['samples'])
+    assert np.array_equal(first, second)
+    assert len(estimation._START_UP_MEMO[id(gains.pitch)][1]) == remembered
+    # The same covariance objects, found again, not computed anew.
+    assert all(a.pitch_covariance is b.pitch_covariance
+               for a, b in zip(first_states, second_states))
+    # ... and the numbers of a computation without the memo.
+    estimation._START_UP_MEMO.clear()
+    old = estimation.START_UP_MEMO_UPDATES
+    estimation.START_UP_MEMO_UPDATES = 0
+    try:
+        computed, _ = run_estimator(gains, recording['samples'])
+    finally:
+        estimation.START_UP_MEMO_UPDATES = old
+    assert np.array_equal(first, computed)
+
+
 def test_noisy_gyro_biases_converge_to_the_true_biases(recording, noisy_run):
     states, biases, t = noisy_run['states'], recording['biases'], recording['t']
     error = np.array([s.gyro_bias for s in states]) - biases

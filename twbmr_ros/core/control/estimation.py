@@ -471,20 +471,53 @@ GAIN_TOLERANCE = 1e-3
 """Relative gap below which the start-up gains give way to the steady-state ones."""
 
 
+START_UP_MEMO_UPDATES = 20_000
+"""The most start-up updates of one design `_gain` remembers (then it computes them again)."""
+_START_UP_MEMO = {}
+"""``id(design) -> (design, {id(covariance): (covariance, result)})``: the start-up updates
+done already.  Without extra noise an update depends on the covariance alone, so every robot
+of a design (every run of a sweep) goes through the same covariances: the same objects, found
+here instead of computed again (the same numbers: the memo holds what was computed)."""
+_MEMO_DESIGNS = 16
+"""The most designs remembered at once (the oldest is forgotten first)."""
+
+
 def _gain(design: LinearFilter, covariance, extra_noise: float = 0.0):
     """
     Return ``(gain, covariance to carry)`` for one update (time-varying at start-up).
 
-    ``extra_noise`` is added to the measurement-noise variance while starting up.
+    ``extra_noise`` is added to the measurement-noise variance while starting up.  The
+    updates without extra noise are remembered (`_START_UP_MEMO`).
     """
     if covariance is None:
         return design.gain, None
+    if extra_noise != 0.0:
+        return _start_up_gain(design, covariance, extra_noise)
+    entry = _START_UP_MEMO.get(id(design))
+    if entry is None or entry[0] is not design:
+        if len(_START_UP_MEMO) >= _MEMO_DESIGNS:
+            _START_UP_MEMO.pop(next(iter(_START_UP_MEMO)))
+        entry = _START_UP_MEMO[id(design)] = (design, {})
+    updates = entry[1]
+    known = updates.get(id(covariance))
+    if known is not None and known[0] is covariance:
+        return known[1]
+    result = _start_up_gain(design, covariance, 0.0)
+    if len(updates) < START_UP_MEMO_UPDATES:
+        # (the memo holds the covariance too, so that its id is not another's while here)
+        updates[id(covariance)] = (covariance, result)
+    return result
+
+
+def _start_up_gain(design: LinearFilter, covariance, extra_noise: float):
+    """Return `_gain`'s ``(gain, covariance to carry)``, computed."""
     a, h = design.transition, design.observation
     prior = a @ covariance @ a.T + design.process_noise
     ph = prior @ h
     gain = ph / (h @ ph + design.measurement_noise + extra_noise)
     if not np.all(np.isfinite(gain)):
         return design.gain, None
+    gain.setflags(write=False)     # (remembered, and shared by every robot of the design)
     if np.max(np.abs(gain - design.gain)) <= GAIN_TOLERANCE * np.max(np.abs(design.gain)):
         return gain, None
     posterior = prior - np.outer(gain, ph)
