@@ -28,7 +28,8 @@ import pytest
 
 from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT, poll,
-                                               receive_imu, receive_odometry, receive_wheels)
+                                               receive_imu, receive_odometry, receive_wheels,
+                                               status_values)
 from twbmr_ros.core.control.samples import ImuSample, OdometrySample
 from twbmr_ros.core.loops.closed_loop import received, run_nodes
 from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
@@ -378,3 +379,17 @@ def test_the_control_s_requests_are_numbered_handed_over_and_counted_done():
     # Lockstep samples gone on from without an answer are counted, and said.
     assert engine.go_on(engine.go_on(state)).unanswered == 2
     assert unanswered_note(0, 0.1) == '' and '2 samples' in unanswered_note(2, 0.1)
+
+
+def test_the_controller_s_diagnostic_values_are_its_state_and_the_measured_times():
+    _, configs = node_configs()
+    state = initial_controller(configs[0])
+    values = status_values(state, (0, 0.0, 0.0, 0.0))
+    assert values['samples'] == '0' and values['compute_time_mean_us'] == 'n/a'
+    assert values['enabled'] == 'true' and values['fallen'] == 'false'
+    values = status_values(state, (4, 2e-4, 8e-5, 6e-4))     # 4 samples, 200 us in all
+    assert values['compute_time_mean_us'] == '50.0' and values['compute_time_max_us'] == '80.0'
+    assert values['answer_time_mean_us'] == '150.0' and values['v_ref'] == '+0.000'
+    assert set(values) == {'enabled', 'fallen', 'samples', 'simulator_paused',
+                           'compute_time_mean_us', 'compute_time_max_us',
+                           'answer_time_mean_us', 'v_ref', 'w_ref'}

@@ -33,7 +33,6 @@ wait set (`twbmr_ros.ros.fastpath`); the executor in the main thread serves para
 the node clock is the simulator's ``/clock``, which stops when the simulator stops.
 """
 
-import math
 import sys
 import threading
 import time
@@ -55,7 +54,7 @@ from ..ros.conversions import (diagnostics_msg, imu_sample, MessageError, odomet
                                paused_state, reset_event_stamp, twist_command,
                                wheel_rates_sample, wheel_torques_bytes)
 from ..ros.fastpath import HotWait, NeverExecute
-from ..ros.node_main import run_node, STOPPING
+from ..ros.node_main import LogThrottle, run_node, STOPPING
 from ..ros.parameter_table import ParameterTable
 
 NODE_NAME = 'twbmr_controller'
@@ -64,7 +63,6 @@ COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 """cmd_vel: stamped commands may come in a burst, ahead of time (none may be lost)."""
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-WARN_PERIOD = 2.0        # s of wall time between two log lines about the same problem
 IDLE_WAIT = 0.1          # s of wall time: the longest wait, so that a stop is seen soon
 THROTTLED = {'cmd_vel', 'cmd_vel_stamp', 'odom', 'imu', 'joint_states', 'no_orientation',
              'odom_first', 'odom_stale', 'imu_stall', 'imu_stale', 'law_error'}
@@ -96,7 +94,7 @@ class ControllerNode(Node):
                 'stale sensors, torque limit)')
         self._lock = threading.Lock()        # the state is the hot thread's and the executor's
         self._state = core.initial_controller(config)   # replaced, never mutated
-        self._last_log = {}
+        self._throttle = LogThrottle()
         self._compute = (0, 0.0, 0.0, 0.0)  # samples, control work total/worst, answer total (s)
         self._stop = threading.Event()
         self._rebuild = False
@@ -168,11 +166,8 @@ class ControllerNode(Node):
 
     def _log(self, level, key, text):
         """Log a line; a repeating one (`THROTTLED`) at most once per WARN_PERIOD."""
-        now = time.monotonic()
-        if key in THROTTLED:
-            if now - self._last_log.get(key, -math.inf) < WARN_PERIOD:
-                return
-            self._last_log[key] = now
+        if key in THROTTLED and not self._throttle.due(key):
+            return
         # One call site per severity: rclpy refuses a call site whose severity changes.
         logger = self.get_logger()
         if level == 'error':
@@ -308,22 +303,11 @@ class ControllerNode(Node):
         self._call(core.watchdog, self._now_ns(), time.monotonic())
 
     def _publish_diagnostics(self):
-        count, total, worst, total_answer = self._compute
         state = self._state
-        supervisor = state.supervisor
         level, message = core.status(state)
-        values = {'enabled': str(supervisor.enabled).lower(),
-                  'fallen': str(supervisor.fallen).lower(), 'samples': str(count),
-                  'simulator_paused': str(state.paused).lower(),
-                  'compute_time_mean_us': f'{1e6 * total / count:.1f}' if count else 'n/a',
-                  'compute_time_max_us': f'{1e6 * worst:.1f}' if count else 'n/a',
-                  'answer_time_mean_us': f'{1e6 * total_answer / count:.1f}' if count
-                  else 'n/a',
-                  'v_ref': f'{supervisor.law.v_ref:+.3f}',
-                  'w_ref': f'{supervisor.law.w_ref:+.3f}'}
         self._diag_pub.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
             f'{self.get_fully_qualified_name()[1:]}: control', NODE_NAME, level, message,
-            values)]))
+            core.status_values(state, self._compute))]))
 
 
 def main(args=None):

@@ -34,7 +34,6 @@ its own namespace ``<name>/`` for topics and services and its own frames ``<name
 """
 
 import importlib.metadata
-import math
 import sys
 import threading
 import time
@@ -56,11 +55,10 @@ from ..ros.conversions import (diagnostics_msg, MessageError, paused_msg, reset_
                                SIMULATION_HARDWARE_ID, tf_message_type, TransformEncoder,
                                wheel_torques_sample)
 from ..ros.fastpath import HotWait, NeverExecute
-from ..ros.node_main import run_node, STOPPING
+from ..ros.node_main import LogThrottle, run_node, STOPPING
 from ..ros.parameter_table import ParameterTable
 from ..ros.standard import standard_types
 
-WARN_PERIOD = 2.0        # s of wall time between two warnings about the same problem
 RESEND_PERIOD = 0.25     # s of wall time before an unanswered sample is published again
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
 IDLE_WAIT = 0.1          # s of wall time: the longest sleep, so that a stop is seen soon
@@ -85,7 +83,7 @@ class SimulatorNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self.hot_group = NeverExecute()
-        self._last_warning = {}
+        self._throttle = LogThrottle()
         self._params = ParameterTable(self, SIMULATOR_SETTINGS, self._build, self._on_config)
         self._config, configs = self._params.config
         if self._config.robots:
@@ -171,13 +169,7 @@ class SimulatorNode(Node):
 
     def warn_throttled(self, key, text):
         """Warn about a problem, at most once per WARN_PERIOD for the same problem."""
-        now = time.monotonic()
-        key = (key, text)       # a different problem is reported at once, a repeat is not
-        if now - self._last_warning.get(key, -math.inf) >= WARN_PERIOD:
-            if len(self._last_warning) >= 64:
-                self._last_warning = {k: t for k, t in self._last_warning.items()
-                                      if now - t < WARN_PERIOD}
-            self._last_warning[key] = now
+        if self._throttle.due((key, text)):     # another problem is reported at once
             self.get_logger().warning(text)
 
     # ---- services and disturbances (executor thread) -----------------------------------

@@ -14,8 +14,10 @@
 
 """The one ``main()`` of the package's nodes: the rclpy Jazzy pattern of ros2/demos."""
 
+import math
 import signal
 import threading
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -24,6 +26,33 @@ from ..core.settings import ParameterError
 
 STOPPING = threading.Event()
 """Set as soon as SIGINT or SIGTERM arrives: what fails after that is part of the stop."""
+
+
+WARN_PERIOD = 2.0
+"""s of wall time between two log lines about the same problem (`LogThrottle`)."""
+
+
+class LogThrottle:
+    """
+    A node's memory of the problems it logged: at most one line per `WARN_PERIOD` for each.
+
+    A problem is any hashable key (a kind, or a kind and its text).  Only the newest 64 are
+    remembered at once.
+    """
+
+    def __init__(self, period: float = WARN_PERIOD, keep: int = 64):
+        self.period, self.keep = period, keep
+        self._last = {}
+
+    def due(self, key) -> bool:
+        """Return whether a line about ``key`` may be logged now (and count it as logged)."""
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) < self.period:
+            return False
+        if len(self._last) >= self.keep:
+            self._last = {k: t for k, t in self._last.items() if now - t < self.period}
+        self._last[key] = now
+        return True
 
 
 def _on_signal(signum, frame):

@@ -408,3 +408,25 @@ def status(state: ControllerNodeState) -> Tuple[str, str]:
         return 'error', ('fallen' if supervisor.fallen else 'sensors stale' if supervisor.stale
                          else 'sensors stale: no data in wall time, the clock stands still')
     return ('ok', 'balancing') if supervisor.enabled else ('warn', 'disabled')
+
+
+def status_values(state: ControllerNodeState, compute: Tuple[int, float, float, float]) -> dict:
+    """
+    Return the key-value pairs of the controller's diagnostic status, as text.
+
+    ``compute`` is ``(samples answered, control work total, control work worst, whole answer
+    total)`` (wall s), what the node measured around the core's calls.
+    """
+    count, total, worst, total_answer = compute
+    supervisor = state.supervisor
+
+    def micro(seconds):
+        return f'{1e6 * seconds:.1f}' if count else 'n/a'
+
+    return {'enabled': str(supervisor.enabled).lower(),
+            'fallen': str(supervisor.fallen).lower(), 'samples': str(count),
+            'simulator_paused': str(state.paused).lower(),
+            'compute_time_mean_us': micro(total / count if count else 0.0),
+            'compute_time_max_us': micro(worst),
+            'answer_time_mean_us': micro(total_answer / count if count else 0.0),
+            'v_ref': f'{supervisor.law.v_ref:+.3f}', 'w_ref': f'{supervisor.law.w_ref:+.3f}'}
