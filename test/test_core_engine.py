@@ -31,6 +31,7 @@ from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT,
                                                receive_imu, receive_odometry, receive_wheels,
                                                status_values)
 from twbmr_ros.core.control.samples import ImuSample, OdometrySample
+from twbmr_ros.core.engine import simulation_status
 from twbmr_ros.core.loops.closed_loop import received, run_nodes
 from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
 from twbmr_ros.core.physics.model import State
@@ -393,3 +394,21 @@ def test_the_controller_s_diagnostic_values_are_its_state_and_the_measured_times
     assert set(values) == {'enabled', 'fallen', 'samples', 'simulator_paused',
                            'compute_time_mean_us', 'compute_time_max_us',
                            'answer_time_mean_us', 'v_ref', 'w_ref'}
+
+
+def test_the_simulator_s_diagnostic_values_are_the_engine_s_state():
+    engine, _ = node_configs((), simulator={'motor_enabled': True, 'initial_state.pitch': 0.05})
+    state = engine.start()
+    level, message, values, mark = simulation_status(
+        engine.config, engine.configs[0], state, 0, 1.0, (0, 0), {'overruns': 3}, False)
+    assert (level, message, mark) == ('ok', 'upright', (0, 0))
+    assert values['motor_saturated_share'] == 'n/a' and values['overruns'] == '3'
+    assert values['pitch'] == '+0.0500' and values['controller'] == 'false'
+    # A robot left alone, motors on at zero command: it falls; the counts follow the steps.
+    state = engine.integrate(state, 2000)
+    level, message, values, mark = simulation_status(
+        engine.config, engine.configs[0], state, 0, 2.0, (0, 1000), {}, True)
+    assert (level, message) == ('error', 'fallen: lying on the ground')
+    assert mark == state.robots[0].saturation and mark[1] == 2000
+    assert values['motor_saturated_share'] == f'{mark[0] / 1000:.4f}'
+    assert values['simulation_time'] == '2.000' and values['real_time_factor_measured'] == '2.000'

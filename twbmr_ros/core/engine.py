@@ -717,3 +717,55 @@ class Engine:
                       imu=tuple(r.reading[1] for r in robots),
                       wheels=tuple(r.reading[2] for r in robots),
                       reset=(False,) * len(robots), causes=('',) * len(robots))
+
+
+def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
+                      state: EngineState, index: int, real_time_factor: float,
+                      saturation_mark: Tuple[int, int], counters, controller: bool):
+    """
+    Return robot ``index``'s diagnostic status: level, message, key-value pairs as text.
+
+    Parameters
+    ----------
+    config, robot_config : SimulatorConfig
+        The global configuration and the robot's.
+    state : EngineState
+        Now.
+    index : int
+        The robot.
+    real_time_factor : float
+        The pace measured since the last status (simulated s per wall s).
+    saturation_mark : tuple
+        The robot's `RobotState.saturation` at the last status.
+    counters : mapping
+        The node's counters (overruns, resyncs, ...), reported as they are.
+    controller : bool
+        Whether a controller answers the robot.
+
+    Returns
+    -------
+    tuple
+        ``(level, message, values, mark)``: 'ok' or 'error' (fallen), what the robot does,
+        the values, and the saturation counts to give as ``saturation_mark`` next time.
+
+    """
+    robot = state.robots[index]
+    sim = robot.sim
+    values = {
+        'simulation_time': f'{state.step / config.physics_rate:.3f}',
+        'real_time_factor_target': f'{config.real_time_factor:g}',
+        'real_time_factor_measured': f'{real_time_factor:.3f}',
+        'model': robot_config.model, 'lockstep': str(config.lockstep).lower(),
+        'paused': str(state.paused).lower(), 'pitch': f'{sim.state.pitch:+.4f}',
+        'fallen': str(sim.fallen).lower(), 'controller': str(controller).lower()}
+    if robot_config.motor.enabled:
+        (saturated, steps), (saturated0, steps0) = robot.saturation, saturation_mark
+        values['motor_saturated_share'] = (
+            f'{(saturated - saturated0) / (steps - steps0):.4f}' if steps > steps0 else 'n/a')
+        values['motor_saturated_share_total'] = (f'{saturated / steps:.4f}' if steps
+                                                 else 'n/a')
+    values.update({key: str(value) for key, value in counters.items()})
+    values['lockstep_timeouts'] = str(state.unanswered)
+    if sim.fallen:
+        return 'error', 'fallen: lying on the ground', values, robot.saturation
+    return 'ok', 'upright', values, robot.saturation

@@ -47,8 +47,8 @@ from std_srvs.srv import SetBool, Trigger
 from .simulator_topics import ClockOwner, NODE_NAME, RELIABLE, RobotTopics, SENSOR_QOS
 from ..core.engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting,
                            Engine, INCORRECT, OK, PAUSED, PLACED, PLAYING, realism, Requests,
-                           RESET, simulation_state, step_refusal, StepOutcome,
-                           unanswered_note)
+                           RESET, simulation_state, simulation_status, step_refusal,
+                           StepOutcome, unanswered_note)
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS)
 from ..ros.conversions import (diagnostics_msg, MessageError, paused_msg, reset_event_msg,
@@ -351,31 +351,12 @@ class SimulatorNode(Node):
         (wall0, step0), self._diag_mark = self._diag_mark, (now, state.step)
         measured = (state.step - step0) / config.physics_rate / max(now - wall0, 1e-9)
         statuses = []
-        for robot, robot_state in zip(self.robots, state.robots):
-            sim = robot_state.sim
-            values = {
-                'simulation_time': f'{state.step / config.physics_rate:.3f}',
-                'real_time_factor_target': f'{config.real_time_factor:g}',
-                'real_time_factor_measured': f'{measured:.3f}',
-                'model': robot.config.model, 'lockstep': str(config.lockstep).lower(),
-                'paused': str(state.paused).lower(), 'pitch': f'{sim.state.pitch:+.4f}',
-                'fallen': str(sim.fallen).lower(),
-                'controller': str(robot.has_controller()).lower()}
-            if robot.config.motor.enabled:
-                (saturated, steps), (saturated0, steps0) = (robot_state.saturation,
-                                                            robot.saturation_mark)
-                robot.saturation_mark = robot_state.saturation
-                values['motor_saturated_share'] = (
-                    f'{(saturated - saturated0) / (steps - steps0):.4f}' if steps > steps0
-                    else 'n/a')
-                values['motor_saturated_share_total'] = (f'{saturated / steps:.4f}' if steps
-                                                         else 'n/a')
-            values.update({k: str(v) for k, v in self._stats.items()})
-            values['lockstep_timeouts'] = str(state.unanswered)
-            statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID,
-                             'error' if sim.fallen else 'ok',
-                             'fallen: lying on the ground' if sim.fallen else 'upright',
-                             values))
+        for robot in self.robots:
+            level, message, values, robot.saturation_mark = simulation_status(
+                config, robot.config, state, robot.index, measured, robot.saturation_mark,
+                self._stats, robot.has_controller())
+            statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID, level,
+                             message, values))
         self._diag_pub.publish(diagnostics_msg(self._stamp(state.step), statuses))
 
     # ---- the physics thread -------------------------------------------------------------
