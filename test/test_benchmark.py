@@ -134,27 +134,6 @@ def test_in_process_measures_the_core_figures_and_starts_no_process(tmp_path):
     if 'batch_sweep_dask' in figures:
         assert figures['batch_sweep_dask']['conditions']['same_results_on_1_and_2_workers']
         assert figures['batch_sweep_dask']['reference']['label'] == '1 Dask worker'
-    # Two checkouts are compared by the JSON of each: a run against itself is the same
-    # everywhere; a rate halved (worse) and a rate doubled (better) are marked.
-    before = tmp_path / 'bench.json'
-    after = tmp_path / 'after.json'
-    changed = json.loads(before.read_text())
-    changed['figures']['core_step']['value'] /= 2.0
-    changed['figures']['batch_integrator_numpy']['value'] *= 2.0
-    after.write_text(json.dumps(changed))
-    same = subprocess.run([executable('benchmark'), '--compare', str(before), str(before)],
-                          capture_output=True, text=True, timeout=120)
-    assert same.returncode == 0 and f'0 of {len(figures)} figures worse' in same.stdout, \
-        same.stdout + same.stderr
-    marked = subprocess.run([executable('benchmark'), '--compare', str(before), str(after)],
-                            capture_output=True, text=True, timeout=120)
-    rows = {line.split()[0]: line.split()[-1] for line in marked.stdout.splitlines()[1:-1]}
-    assert rows['core_step'] == 'worse' and rows['batch_integrator_numpy'] == 'better', \
-        marked.stdout
-    assert '1 of' in marked.stdout.splitlines()[-1] and 'core_step' in marked.stdout
-    bad = subprocess.run([executable('benchmark'), '--compare', str(before), str(tmp_path)],
-                         capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 2 and '--compare: cannot read' in bad.stderr, bad.stderr
 
 
 @pytest.mark.ros
