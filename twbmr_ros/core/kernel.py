@@ -120,7 +120,7 @@ def build() -> BuildInfo:
     """Compile (or load) the kernel once per process and return how that went."""
     began = time.perf_counter()
     from . import kernel_numba
-    return kernel_numba.build(began)
+    return BuildInfo(**kernel_numba.build(began))
 
 
 class CompiledArrayMath(ArrayMath):

@@ -338,12 +338,12 @@ _KERNELS = (_integrate_parallel, _physics_parallel, _physics_serial)
 
 def build(began: float):
     """
-    Compile or load every kernel once (on 2 robots), and return a `kernel.BuildInfo`.
+    Compile or load every kernel once (on 2 robots); return the fields of a `kernel.BuildInfo`.
 
     ``began`` is the `time.perf_counter` before this module was imported; later calls
-    return the first call's figures.
+    return the first call's figures.  (A dict: `kernel` makes the `BuildInfo`, so that this
+    module, which `kernel` imports, imports nothing of it.)
     """
-    from .kernel import BuildInfo
     with _LOCK:
         if not _BUILT:
             co = Coefficients(*(np.ones(2) for _ in Coefficients._fields))
@@ -354,8 +354,8 @@ def build(began: float):
             seconds = time.perf_counter() - began
             loaded = sum(sum(k.stats.cache_hits.values()) for k in _KERNELS)
             compiled = sum(sum(k.stats.cache_misses.values()) for k in _KERNELS)
-            _BUILT.append(BuildInfo(seconds=seconds, compiled=compiled, loaded=loaded,
-                                    cache_dir=CACHE_DIR, threads=numba.get_num_threads(),
-                                    threading_layer=numba.threading_layer(),
-                                    version=numba.__version__))
-        return _BUILT[0]
+            _BUILT.append({'seconds': seconds, 'compiled': compiled, 'loaded': loaded,
+                           'cache_dir': CACHE_DIR, 'threads': numba.get_num_threads(),
+                           'threading_layer': numba.threading_layer(),
+                           'version': numba.__version__})
+        return dict(_BUILT[0])
