@@ -26,7 +26,6 @@ import math
 
 import pytest
 
-from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT, poll,
                                                receive_imu, receive_odometry, receive_wheels,
                                                status_values)
@@ -34,6 +33,7 @@ from twbmr_ros.core.control.samples import ImuSample, OdometrySample
 from twbmr_ros.core.engine import simulation_status
 from twbmr_ros.core.loops.closed_loop import received, run_nodes
 from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
+from twbmr_ros.core.parameter_files import node_configs
 from twbmr_ros.core.physics.model import State
 
 NS = 1_000_000_000

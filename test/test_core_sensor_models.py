@@ -29,8 +29,8 @@ from helpers import random_states, rot_y, rot_z
 import numpy as np
 import pytest
 
-from twbmr_ros.apps.parameter_files import read_parameters
 from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
+from twbmr_ros.core.parameter_files import read_parameters
 from twbmr_ros.core.physics.actuators import check_motor_delay, MOTOR_SETTINGS, MotorConfig
 from twbmr_ros.core.physics.ideal_sensors import body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles

@@ -23,10 +23,10 @@ import warnings
 import numpy as np
 import pytest
 
-from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.control.laws import lqr, vectorised
 from twbmr_ros.core.loops.closed_loop import run_nodes
 from twbmr_ros.core.loops.scenario import Manoeuvre, run_manoeuvre
+from twbmr_ros.core.parameter_files import node_configs
 from twbmr_ros.core.physics.model import State
 
 gymnasium = pytest.importorskip('gymnasium')

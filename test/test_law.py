@@ -23,12 +23,12 @@ from helpers import failing_law, STATE_FEEDBACK_LAW, write_module
 import numpy as np
 import pytest
 
-from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.control import controller as node
 from twbmr_ros.core.control.laws import LawError, load_law, LqrLaw, vectorised
 from twbmr_ros.core.control.supervisor import ControllerNodeConfig
 from twbmr_ros.core.loops.closed_loop import received
 from twbmr_ros.core.loops.scenario import run_manoeuvre, spin_impulse
+from twbmr_ros.core.parameter_files import node_configs
 from twbmr_ros.core.settings import build, ParameterError
 
 STAMPED = {'cmd_vel_stamped': True}
@@ -135,7 +135,7 @@ def test_a_law_is_vectorised_as_arrays_or_as_copies(tmp_path, monkeypatch):
 def test_loading_a_law_imports_no_gymnasium():
     code = ('import sys\n'
             'from twbmr_ros.apps import sweep\n'
-            'from twbmr_ros.apps.parameter_files import node_configs\n'
+            'from twbmr_ros.core.parameter_files import node_configs\n'
             "node_configs((), controller={'law': 'twbmr_ros.core.control.laws:lqr'})\n"
             "assert 'gymnasium' not in sys.modules, 'gymnasium was imported'\n"
             "print('ok')\n")

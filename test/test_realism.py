@@ -38,8 +38,8 @@ from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, ne
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
-from twbmr_ros.apps.parameter_files import node_configs
 from twbmr_ros.core.loops.closed_loop import run_nodes
+from twbmr_ros.core.parameter_files import node_configs
 from twbmr_ros.core.physics.actuators import envelope, MotorConfig
 
 NS = 1_000_000_000

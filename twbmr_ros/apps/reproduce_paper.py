@@ -42,9 +42,9 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
-from .parameter_files import config_path, ConfigFileError, load_robot
 from ..core.control.config import ControllerConfig
 from ..core.loops.scenario import Manoeuvre, simulate, spin_impulse, Trace
+from ..core.parameter_files import config_path, ConfigFileError, load_robot
 from ..core.physics.model import coefficients
 from ..core.physics.robot_params import ParameterError, RobotParams
 

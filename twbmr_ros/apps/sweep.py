@@ -62,7 +62,6 @@ from typing import Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tupl
 import numpy as np
 
 from . import montecarlo
-from .parameter_files import ConfigFileError, configs_from_parameters, node_parameters
 from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
 from ..core.control.config import ControllerConfig
 from ..core.kernel import (BackendError, BACKENDS, build as kernel_build, resolve_backend,
@@ -71,6 +70,7 @@ from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_CO
                                 simulate_batch, stack_gains)
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
                                    simulator_config, spin_impulse)
+from ..core.parameter_files import ConfigFileError, configs_from_parameters, node_parameters
 from ..core.physics.robot_params import ParameterError, RobotParams
 from ..core.settings import values_of
 

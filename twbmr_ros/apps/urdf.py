@@ -29,7 +29,7 @@ example, with robot_state_publisher::
 import argparse
 import sys
 
-from .parameter_files import ConfigFileError, read_parameters
+from ..core.parameter_files import ConfigFileError, read_parameters
 from ..core.physics.description import DescriptionError, robot_description
 from ..core.physics.simulation import robot_configs, simulator_config_from_mapping
 from ..core.settings import ParameterError

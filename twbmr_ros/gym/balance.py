@@ -60,12 +60,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 import numpy as np
 
-from ..apps.parameter_files import node_configs
 from ..core.control import controller as node
 from ..core.engine import Engine
 from ..core.kernel import array_math, usable_cores
 from ..core.loops.batch import stack_coefficients
 from ..core.loops.closed_loop import received
+from ..core.parameter_files import node_configs
 from ..core.physics.model import Dynamics
 from ..core.physics.robot_params import RobotParams
 from ..core.physics.sensor_models import SensingConfig

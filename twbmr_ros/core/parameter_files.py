@@ -16,7 +16,7 @@
 
 import os
 
-from ..core.physics.robot_params import robot_params_from_mapping, RobotParams
+from .physics.robot_params import robot_params_from_mapping, RobotParams
 
 
 class ConfigFileError(ValueError):
@@ -181,10 +181,10 @@ def configs_from_parameters(simulator: dict, controller: dict):
         A value a node would refuse.
 
     """
-    from ..core.control.supervisor import ControllerNodeConfig
-    from ..core.engine import Engine
-    from ..core.physics.simulation import robot_configs, simulator_config_from_mapping
-    from ..core.settings import build
+    from .control.supervisor import ControllerNodeConfig
+    from .engine import Engine
+    from .physics.simulation import robot_configs, simulator_config_from_mapping
+    from .settings import build
     config = simulator_config_from_mapping(simulator)
     robots = robot_configs(config, simulator)
     control = build(ControllerNodeConfig, controller)
