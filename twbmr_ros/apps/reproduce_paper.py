@@ -47,6 +47,7 @@ from ..core.loops.scenario import Manoeuvre, simulate, spin_impulse, Trace
 from ..core.parameter_files import config_path, ConfigFileError, load_robot
 from ..core.physics.model import coefficients
 from ..core.physics.robot_params import ParameterError, RobotParams
+from ..core.physics.simulation import SimulatorConfig
 
 SPIN_RATE = math.pi
 """Fig. 4: yaw rate of the spin on the spot, 180 deg/s (rad/s)."""
@@ -54,7 +55,7 @@ IMPULSE_TORQUE = 10.0
 """Fig. 4: disturbance on each wheel (N m)."""
 IMPULSE_TIME = 5.0
 """Fig. 4: start of the disturbance (s)."""
-IMPULSE_DURATION = 0.01
+IMPULSE_DURATION = SimulatorConfig.disturbance_duration
 """Fig. 4: length of the disturbance (s), the simulator's default disturbance_duration."""
 FIG4_DURATION = 10.0
 """Fig. 4: simulated time (s); the fluctuation is measured from the impulse to the end."""
