@@ -426,9 +426,6 @@ class Engine:
         self.coefficients = tuple(coefficients) if coefficients is not None else tuple(
             d.co for d in self.dynamics)
         self.limits = tuple(c.step_limits for c in self.configs)
-        self._robot_steps = tuple(zip(self.coefficients, self.limits,
-                                      (limits.motor.enabled for limits in self.limits)))
-        """Per robot what `integrate` steps it with: constants, limits, motor model on."""
         self.steps_per_imu = config.steps_per_imu
         self.steps_per_publish = config.steps_per_publish
         self.steps_per_clock = config.steps_per_clock
@@ -624,8 +621,8 @@ class Engine:
     @staticmethod
     def _with_robot(state: EngineState, index: int, robot: RobotState) -> EngineState:
         robots = state.robots
-        robots = (robot,) if len(robots) == 1 else robots[:index] + (robot,) + robots[index + 1:]
-        return EngineState(state.step, robots, *state[2:])
+        return EngineState(state.step, robots[:index] + (robot,) + robots[index + 1:],
+                           *state[2:])
 
     # ---- time ------------------------------------------------------------------------
     def integrate(self, state: EngineState, count: int = 1,
@@ -641,9 +638,10 @@ class Engine:
         step, end = state.step, state.step + count
         xp, every = self.xp, self.steps_per_imu
         robots = []
-        for index, (robot, (co, limits, motor)) in enumerate(zip(state.robots,
-                                                                 self._robot_steps)):
+        for index, (robot, co, limits) in enumerate(zip(state.robots, self.coefficients,
+                                                        self.limits)):
             sim, sensing, command, answer, answered, disturbance, reading, saturation = robot
+            motor = limits.motor.enabled
             for k in range(step, end):
                 sim = physics_step(co, limits, sim, command, disturbance, xp)
                 if observe is not None:
