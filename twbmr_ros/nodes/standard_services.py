@@ -174,8 +174,8 @@ class StandardServices:
 
     def _state_of(self, state, index):
         node = self.node
-        return entity_state_msg(self.types, node.engine.placement(state, index),
-                                node.engine.acceleration(state, index),
+        return entity_state_msg(self.types, node.loop.engine.placement(state, index),
+                                node.loop.engine.acceleration(state, index),
                                 node.robots[index].config.frames.odom,
                                 node.stamp(state.step))
 
@@ -188,12 +188,12 @@ class StandardServices:
             index = self._index(request.entity)
         except KeyError as err:
             return set_result(response, self.codes.not_found, err.args[0])
-        response.state = self._state_of(self.node.state, index)
+        response.state = self._state_of(self.node.loop.state, index)
         return set_result(response, self.codes.ok)
 
     def _entities_states(self, request, response):
         names = matching(self._names(), name_filter(request.filters))
-        state = self.node.state         # one instant for all of them
+        state = self.node.loop.state         # one instant for all of them
         response.entities = names
         response.states = [self._state_of(state, self._names().index(n)) for n in names]
         return set_result(response, self.codes.ok)
