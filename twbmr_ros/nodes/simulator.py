@@ -13,21 +13,22 @@
 # limitations under the License.
 
 """
-The ``twbmr_simulator`` node: the core's `Engine`, paced, wired to topics and services.
+The ``twbmr_simulator`` node: the core's simulation run, wired to topics and services.
 
-Everything the simulation does (robots, sensors, motors, the answer rule of lockstep,
-resets, pause and step) is the engine's (`twbmr_ros.core.engine`).  This node paces it
-against the wall clock (or not), takes the controllers' ``wheel_torques`` from a wait set
-(`twbmr_ros.ros.fastpath`), waits for them in lockstep, publishes what each sample measured
-(through `twbmr_ros.ros.conversions`) and ``/clock``, and maps its services to engine calls.
-A physics thread runs the engine; a multi-threaded executor serves parameters, services,
-``disturbance_torques`` and the timers (a step, which waits for the physics, blocks none of
-the others).
+Everything the simulation does is the core's: the robots, sensors, motors, the answer rule
+of lockstep, resets, pause and step are the engine's (`twbmr_ros.core.engine`), and its run
+against the wall clock (the start-up wait, the lockstep waits and resends, the pacing, the
+simulation control that services call from other threads) is `SimulationLoop`'s
+(`twbmr_ros.core.simulation_loop`).  This node declares the parameters, gives the run its
+ports (`twbmr_ros.nodes.simulator_topics.TopicPorts`: the wait set of the controllers'
+``wheel_torques``, the publishers through `twbmr_ros.ros.conversions`, ``/clock``, the log),
+runs it on a physics thread, and maps its services to the loop's calls; a multi-threaded
+executor serves parameters, services, ``disturbance_torques`` and the timers (a step, which
+waits for the physics, blocks none of the others).
 
-The simulation control is one set of methods (`simulation_state`, `set_simulation_state`,
-`run_steps`, `request_reset`, `place`), which both the ``std_srvs`` services (``~/pause``,
-``~/step``, ``~/reset``) and the ROS 2 simulation standard's services and action
-(`twbmr_ros.nodes.standard_services`, where simulation_interfaces is installed) call.
+The ``std_srvs`` services (``~/pause``, ``~/step``, ``~/reset``) and the ROS 2 simulation
+standard's services and action (`twbmr_ros.nodes.standard_services`, where
+simulation_interfaces is installed) call the same simulation control.
 
 Several robots (parameter ``robots``) share one simulation time and one ``/clock``; each has
 its own namespace ``<name>/`` for topics and services and its own frames ``<name>/...``.
@@ -44,16 +45,15 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
-from .simulator_topics import ClockOwner, NODE_NAME, RELIABLE, RobotTopics, SENSOR_QOS
+from .simulator_topics import NODE_NAME, RELIABLE, RobotTopics, TopicPorts
 from ..core.engine import (Engine, INCORRECT, OK, PAUSED, PLAYING, realism, simulation_status,
                            unanswered_note)
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
                                        simulator_config_from_mapping, SIMULATOR_SETTINGS)
 from ..core.simulation_loop import SimulationLoop
-from ..ros.conversions import (diagnostics_msg, MessageError, paused_msg, reset_event_msg,
-                               SIMULATION_HARDWARE_ID, tf_message_type, TransformEncoder,
+from ..ros.conversions import (diagnostics_msg, MessageError, SIMULATION_HARDWARE_ID,
                                wheel_torques_sample)
-from ..ros.fastpath import HotWait, NeverExecute
+from ..ros.fastpath import NeverExecute
 from ..ros.node_main import LogThrottle, run_node, STOPPING
 from ..ros.parameter_table import ParameterTable
 from ..ros.standard import standard_types
@@ -89,19 +89,11 @@ class SimulatorNode(Node):
             self._config, configs = self._params.rebuild()
         self.robots = [RobotTopics(self, i, name, config)
                        for i, (name, config) in enumerate(configs)]
-        self.loop = SimulationLoop(Engine(self._config, configs), self,
+        self.ports = TopicPorts(self, self.robots, self._config, self._throttle)
+        self.loop = SimulationLoop(Engine(self._config, configs), self.ports,
                                    [name for name, _ in configs])
         self.blocking_group = ReentrantCallbackGroup()  # services that wait for the physics
         self._diag_mark = (time.monotonic(), 0)
-        self._clock_owner = ClockOwner(self, self._config.publish_clock)
-        self._tf_pub = None
-        tf_message = tf_message_type()      # None: no tf2_msgs, the simulator runs without /tf
-        if self._config.publish_tf and tf_message is not None:
-            self._tf_pub = self.create_publisher(tf_message, '/tf', SENSOR_QOS)
-            self._tf_encoder = TransformEncoder(tf_message, [c.frames for _, c in configs])
-        elif self._config.publish_tf:
-            self.get_logger().warning('/tf is off: tf2_msgs is not installed here (install '
-                                      'ros-jazzy-tf2-msgs); the simulator runs on without it')
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
@@ -117,9 +109,8 @@ class SimulatorNode(Node):
         else:
             from .standard_services import StandardServices
             self.standard = StandardServices(self, types)
-        self._hot = HotWait(self, [robot.torques for robot in self.robots])
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_timer(1.0, lambda: self._clock_owner.check(self._config.publish_clock))
+        self.create_timer(1.0, lambda: self.ports.clock_owner.check(self.config.publish_clock))
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self._log_start(configs)
 
@@ -158,7 +149,7 @@ class SimulatorNode(Node):
     # ---- services and disturbances (executor thread) -----------------------------------
     def on_reset(self, request, response, index=None):
         """Reset every robot (~/reset) or one (/<robot>/reset) at the next publish period."""
-        self.request_reset(range(len(self.robots)) if index is None else (index,))
+        self.loop.request_reset(None if index is None else (index,))
         response.success = True
         response.message = 'reset to the initial state at the next sample'
         return response
@@ -171,7 +162,7 @@ class SimulatorNode(Node):
         return response
 
     def _on_step(self, request, response):
-        outcome = self.run_steps(1)
+        outcome = self.loop.run_steps(1)
         response.success = outcome.kind == 'ok'
         response.message = (f'stepped {1.0 / self._config.publish_rate:g} s to t = '
                             f'{self.loop.state.step / self._config.physics_rate:.3f} s'
@@ -181,10 +172,6 @@ class SimulatorNode(Node):
         return response
 
     # ---- the simulation control: `SimulationLoop`'s, for these and the standard's services
-    def simulation_state(self):
-        """Return the simulation's state: PLAYING, PAUSED, STOPPED or QUITTING."""
-        return self.loop.simulation_state()
-
     def set_simulation_state(self, target):
         """
         Change the simulation's state (`SimulationLoop.set_simulation_state`).
@@ -200,18 +187,6 @@ class SimulatorNode(Node):
             quit_timer.start()
         return change
 
-    def run_steps(self, count, on_step=None, cancelled=None):
-        """Step a paused simulation ``count`` publish periods (`SimulationLoop.run_steps`)."""
-        return self.loop.run_steps(count, on_step, cancelled)
-
-    def request_reset(self, indices=None, time=False, wait=False):
-        """Reset robots and or the time (`SimulationLoop.request_reset`)."""
-        return self.loop.request_reset(indices, time, wait)
-
-    def place(self, index, placement):
-        """Set robot ``index``'s pose and velocities (`SimulationLoop.place`)."""
-        return self.loop.place(index, placement)
-
     def stopping(self):
         """Whether the node is being stopped (a signal, a quit, or `stop`)."""
         return self.loop.stopped or STOPPING.is_set() or not self.context.ok()
@@ -223,6 +198,11 @@ class SimulatorNode(Node):
     def stamp(self, step):
         """Return the stamp of physics step ``step`` (ns)."""
         return self._config.step_nanoseconds(step)
+
+    @property
+    def config(self):
+        """Return the simulator's configuration now (`SimulatorConfig`)."""
+        return self._config
 
     def make_executor(self):
         """Return the executor `run_node` spins this node with (several threads)."""
@@ -258,7 +238,7 @@ class SimulatorNode(Node):
     def stop(self):
         """Stop the physics thread (waiting on the wait set or on a request) and wait for it."""
         self.loop.stop()
-        self._hot.stop_thread(self._thread, self.loop.stop_event)
+        self.ports.hot.stop_thread(self._thread, self.loop.stop_event)
 
     def _run(self):
         try:
@@ -267,81 +247,6 @@ class SimulatorNode(Node):
             if not self.stopping():
                 self.get_logger().fatal(f'physics thread stopped: {err!r}')
                 raise
-
-    def wait(self, timeout):
-        """Wait up to ``timeout`` s for wheel_torques; return the robots that have some."""
-        return self._hot.wait(timeout)
-
-    def wake(self):
-        """End a `wait` under way at once."""
-        self._hot.wake()
-
-    def torques(self, index):
-        """Return robot ``index``'s torque commands received (bad ones warned and dropped)."""
-        commands = []
-        while True:
-            taken = self._hot.take_timed(index)
-            if taken is None:
-                return commands
-            try:
-                stamp_ns, torques = wheel_torques_sample(taken[0])
-            except MessageError as err:
-                self.warn_throttled('torques', f'dropped a wheel_torques message: {err}; '
-                                    'the last good command stays in force')
-                continue
-            commands.append((taken[1], torques, stamp_ns))
-
-    def controlled(self, index):
-        """Return whether a controller publishes robot ``index``'s wheel_torques."""
-        return self.robots[index].has_controller()
-
-    def publish(self, sample, again=False):
-        """Publish a sample: odom, joint_states, wheel_odom (full), imu, and /tf (full)."""
-        for robot, imu, wheels in zip(self.robots, sample.imu, sample.wheels):
-            if sample.full or again:
-                stamp = self.stamp(wheels.step)
-                robot.odom.publish(robot.encoder.odom(wheels.truth, stamp))
-                robot.joints.publish(robot.encoder.joint_states_measured(wheels, stamp))
-                robot.wheel_odom.publish(robot.encoder.wheel_odom(wheels, stamp))
-            robot.imu.publish(robot.encoder.imu_measured(imu, self.stamp(imu.step)))
-        if sample.full and not again and self._tf_pub is not None:
-            self._tf_pub.publish(self._tf_encoder.transforms(
-                [w.truth for w in sample.wheels], self.stamp(sample.wheels[0].step)))
-
-    def clock(self, step):
-        """Publish /clock at ``step`` (if this simulator owns it)."""
-        self._clock_owner.send(self.stamp(step), self._config.publish_clock)
-
-    def claim_clock(self):
-        """Take /clock at the start, or leave it to another simulator already there."""
-        self._clock_owner.claim(self._config.publish_clock)
-
-    def paused(self, paused):
-        """Publish on every sim_paused topic, latched, whether the simulation is paused."""
-        for robot in self.robots:
-            robot.paused.publish(paused_msg(paused))
-
-    def started_afresh(self, index, step):
-        """Publish robot ``index``'s reset event (sim_reset) stamped ``step``."""
-        robot = self.robots[index]
-        robot.reset.publish(reset_event_msg(self.stamp(step), robot.config.frames.odom))
-
-    def reconfigured(self, configs):
-        """Take the robots' new configurations: message templates and URDFs."""
-        for robot, (_, config) in zip(self.robots, configs):
-            robot.configure(config)
-
-    def log(self, level, text, key=None):
-        """Log ``text`` at ``level``; with ``key``, at most once per WARN_PERIOD."""
-        if key is not None and not self._throttle.due(key):
-            return
-        logger = self.get_logger()      # (rclpy: one severity per line that logs)
-        if level == 'error':
-            logger.error(text)
-        elif level == 'warning':
-            logger.warning(text)
-        else:
-            logger.info(text)
 
 
 def main(args=None):

@@ -17,8 +17,9 @@ The simulator node's topics: each robot's publishers and subscriptions, and its 
 
 `RobotTopics` are one robot's sensor topics, its wheel_torques subscription (taken by the
 node's wait set), its services and message encoders; `ClockOwner` publishes /clock while no
-other node of the domain does (one simulation time per domain).  Wiring only: what is
-published is the engine's (`twbmr_ros.core.engine`).
+other node of the domain does (one simulation time per domain); `TopicPorts` are all of them
+as the ports of the simulator's run (`twbmr_ros.core.simulation_loop.Ports`).  Wiring only:
+what is published is the engine's (`twbmr_ros.core.engine`).
 """
 
 from nav_msgs.msg import Odometry
@@ -30,7 +31,10 @@ from std_srvs.srv import Trigger
 
 from ..core.physics.description import robot_description
 from ..core.physics.sensor_models import imu_covariances
-from ..ros.conversions import clock_bytes, description_msg, SensorEncoder
+from ..ros.conversions import (clock_bytes, description_msg, MessageError, paused_msg,
+                               reset_event_msg, SensorEncoder, tf_message_type,
+                               TransformEncoder, wheel_torques_sample)
+from ..ros.fastpath import HotWait
 
 NODE_NAME = 'twbmr_simulator'
 SINGLE_ENTITY = 'twbmr'
@@ -144,3 +148,109 @@ class ClockOwner:
             self.publisher = None
         if self.publisher is not None:
             self.publisher.publish(clock_bytes(stamp_ns))
+
+
+class TopicPorts:
+    """
+    The simulator's topics, /clock and log as the ports of its run (`Ports`).
+
+    Parameters
+    ----------
+    node : SimulatorNode
+        The node (its logger, its ``warn_throttled``, ``stamp`` and current configuration).
+    robots : list of RobotTopics
+        Each robot's topics.
+    config : SimulatorConfig
+        The configuration at the start (``publish_tf``).
+    throttle : LogThrottle
+        The node's memory of the problems it logged.
+
+    """
+
+    def __init__(self, node, robots, config, throttle):
+        self.node, self.robots, self._throttle = node, robots, throttle
+        self.hot = HotWait(node, [robot.torques for robot in robots])
+        self.clock_owner = ClockOwner(node, config.publish_clock)
+        self._tf_pub = None
+        tf_message = tf_message_type()      # None: no tf2_msgs, the simulator runs without /tf
+        if config.publish_tf and tf_message is not None:
+            self._tf_pub = node.create_publisher(tf_message, '/tf', SENSOR_QOS)
+            self._tf_encoder = TransformEncoder(tf_message, [r.config.frames for r in robots])
+        elif config.publish_tf:
+            node.get_logger().warning('/tf is off: tf2_msgs is not installed here (install '
+                                      'ros-jazzy-tf2-msgs); the simulator runs on without it')
+
+    def wait(self, timeout):
+        """Wait up to ``timeout`` s for wheel_torques; return the robots that have some."""
+        return self.hot.wait(timeout)
+
+    def wake(self):
+        """End a `wait` under way at once."""
+        self.hot.wake()
+
+    def torques(self, index):
+        """Return robot ``index``'s torque commands received (bad ones warned and dropped)."""
+        commands = []
+        while True:
+            taken = self.hot.take_timed(index)
+            if taken is None:
+                return commands
+            try:
+                stamp_ns, torques = wheel_torques_sample(taken[0])
+            except MessageError as err:
+                self.node.warn_throttled('torques', f'dropped a wheel_torques message: '
+                                         f'{err}; the last good command stays in force')
+                continue
+            commands.append((taken[1], torques, stamp_ns))
+
+    def controlled(self, index):
+        """Return whether a controller publishes robot ``index``'s wheel_torques."""
+        return self.robots[index].has_controller()
+
+    def publish(self, sample, again=False):
+        """Publish a sample: odom, joint_states, wheel_odom (full), imu, and /tf (full)."""
+        for robot, imu, wheels in zip(self.robots, sample.imu, sample.wheels):
+            if sample.full or again:
+                stamp = self.node.stamp(wheels.step)
+                robot.odom.publish(robot.encoder.odom(wheels.truth, stamp))
+                robot.joints.publish(robot.encoder.joint_states_measured(wheels, stamp))
+                robot.wheel_odom.publish(robot.encoder.wheel_odom(wheels, stamp))
+            robot.imu.publish(robot.encoder.imu_measured(imu, self.node.stamp(imu.step)))
+        if sample.full and not again and self._tf_pub is not None:
+            self._tf_pub.publish(self._tf_encoder.transforms(
+                [w.truth for w in sample.wheels], self.node.stamp(sample.wheels[0].step)))
+
+    def clock(self, step):
+        """Publish /clock at ``step`` (if this simulator owns it)."""
+        self.clock_owner.send(self.node.stamp(step), self.node.config.publish_clock)
+
+    def claim_clock(self):
+        """Take /clock at the start, or leave it to another simulator already there."""
+        self.clock_owner.claim(self.node.config.publish_clock)
+
+    def paused(self, paused):
+        """Publish on every sim_paused topic, latched, whether the simulation is paused."""
+        for robot in self.robots:
+            robot.paused.publish(paused_msg(paused))
+
+    def started_afresh(self, index, step):
+        """Publish robot ``index``'s reset event (sim_reset) stamped ``step``."""
+        robot = self.robots[index]
+        robot.reset.publish(reset_event_msg(self.node.stamp(step), robot.config.frames.odom))
+
+    def reconfigured(self, configs):
+        """Take the robots' new configurations: message templates and URDFs."""
+        for robot, (_, config) in zip(self.robots, configs):
+            robot.configure(config)
+
+    def log(self, level, text, key=None):
+        """Log ``text`` at ``level``; with ``key``, at most once per WARN_PERIOD."""
+        if key is not None and not self._throttle.due(key):
+            return
+        logger = self.node.get_logger()     # (rclpy: one severity per line that logs)
+        if level == 'error':
+            logger.error(text)
+        elif level == 'warning':
+            logger.warning(text)
+        else:
+            logger.info(text)

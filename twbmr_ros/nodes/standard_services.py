@@ -84,7 +84,7 @@ class StandardServices:
             'see the README of twbmr_ros'))
 
     def _get_state(self, request, response):
-        response.state = state_msg(self.types, self.node.simulation_state())
+        response.state = state_msg(self.types, self.node.loop.simulation_state())
         return set_result(response, self.codes.ok)
 
     def _set_state(self, request, response):
@@ -106,7 +106,7 @@ class StandardServices:
         return code, '' if outcome.kind == 'ok' and not outcome.unanswered else outcome.message
 
     def _step(self, request, response):
-        outcome = self.node.run_steps(step_count(request.steps))
+        outcome = self.node.loop.run_steps(step_count(request.steps))
         return set_result(response, *self._step_result(outcome))
 
     def _settle(self, goal_handle, how):
@@ -141,8 +141,8 @@ class StandardServices:
                     raise
 
         try:
-            outcome = self.node.run_steps(steps, feedback,
-                                          lambda: goal_handle.is_cancel_requested)
+            outcome = self.node.loop.run_steps(steps, feedback,
+                                               lambda: goal_handle.is_cancel_requested)
         except Exception as err:    # noqa: B902 - a goal never ends the simulator
             self.node.get_logger().error(f'simulate_steps: {err!r}')
             outcome = None
@@ -157,8 +157,8 @@ class StandardServices:
 
     def _reset(self, request, response):
         scope = reset_scope(self.types, request)
-        done = self.node.request_reset(None if scope.state else (), time=scope.time,
-                                       wait=True)
+        done = self.node.loop.request_reset(None if scope.state else (), time=scope.time,
+                                            wait=True)
         return set_result(response, self.codes.ok if done else self.codes.failed,
                           '' if done else 'the reset did not complete')
 
@@ -208,7 +208,7 @@ class StandardServices:
                                              self.node.robots[index].config.frames.odom)
         except InvalidPose as err:
             return set_result(response, self.codes.invalid_pose, str(err))
-        if not self.node.place(index, placement):
+        if not self.node.loop.place(index, placement):
             return set_result(response, self.codes.failed,
                               'the state was not set: the simulation did not take it in time')
         return set_result(response, self.codes.ok)

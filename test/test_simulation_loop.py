@@ -1,0 +1,196 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The simulator's run (`SimulationLoop`) in one process, on its own thread, without DDS.
+
+Its ports here are the controller core itself (`twbmr_ros.core.control.controller`), fed
+every sample the loop publishes and answering at once, as the controller node does over DDS.
+So the run the node makes (start-up, lockstep waits, publish periods, pause, step, resets)
+is checked against the in-process loop of the two nodes (`run_nodes`), bit for bit; the DDS
+tests keep the wiring, QoS, services and processes.
+"""
+
+import threading
+
+from twbmr_ros.core.control import controller as core
+from twbmr_ros.core.engine import PAUSED, PLAYING, STOPPED
+from twbmr_ros.core.loops.closed_loop import received, run_nodes
+from twbmr_ros.core.parameter_files import node_configs
+from twbmr_ros.core.simulation_loop import SimulationLoop
+
+NS = 1_000_000_000
+COMMANDS = [(stamp, 0.3, 0.4) for stamp in range(0, 3 * NS, NS // 10)]
+"""Stamped cmd_vel sent ahead: 0.3 m/s and 0.4 rad/s for 3 s."""
+
+
+class ControllerPorts:
+    """The loop's ports: each robot's controller core answers every imu sample at once."""
+
+    def __init__(self, engine, configs, stop_at=None, answering=True):
+        self.engine, self.configs, self.stop_at = engine, configs, stop_at
+        self.answering = answering
+        self.controllers = []
+        for config in configs:
+            controller = core.initial_controller(config)
+            for stamp_ns, v, w in COMMANDS:
+                controller, _ = core.receive_command(config, controller, stamp_ns, v, w, 0)
+            self.controllers.append(controller)
+        self.queued = [[] for _ in configs]
+        self.published, self.afresh, self.lines, self.paused_flags = [], [], [], []
+        self.loop = None
+        self._woken = threading.Event()
+
+    def wait(self, timeout):
+        ready = [i for i, queue in enumerate(self.queued) if queue]
+        if not ready:
+            self._woken.wait(timeout)
+            self._woken.clear()
+        return [i for i, queue in enumerate(self.queued) if queue]
+
+    def wake(self):
+        self._woken.set()
+
+    def torques(self, index):
+        taken, self.queued[index] = self.queued[index], []
+        return taken
+
+    def controlled(self, index):
+        return self.answering
+
+    def publish(self, sample, again=False):
+        self.published.append((sample.step, again))
+        for index, config in enumerate(self.configs):
+            odometry, wheels, imu = received(self.engine, sample, index)
+            controller, sent = self.controllers[index], ()
+            if sample.reset[index]:
+                controller, _ = core.receive_reset(controller, self.engine.config
+                                                   .step_nanoseconds(sample.step))
+            for receive, message in ((core.receive_odometry, odometry),
+                                     (core.receive_wheels, wheels),
+                                     (core.receive_imu, imu)):
+                if message is not None and self.answering:
+                    controller, output = receive(config, controller, message)
+                    sent += output.answers
+            self.controllers[index] = controller
+            self.queued[index] += [(0.0, torques, stamp) for stamp, torques in sent]
+        if self.stop_at is not None and sample.step >= self.stop_at:
+            self.loop.stop()
+
+    def clock(self, step):
+        pass
+
+    def claim_clock(self):
+        pass
+
+    def paused(self, paused):
+        self.paused_flags.append(paused)
+
+    def started_afresh(self, index, step):
+        self.afresh.append((index, step))
+
+    def reconfigured(self, configs):
+        pass
+
+    def log(self, level, text, key=None):
+        self.lines.append((level, text))
+
+
+def loop_of(files=(), stop_at=None, answering=True, **simulator):
+    """Return a loop of the nodes' configurations in lockstep, as fast as possible."""
+    engine, configs = node_configs(files, simulator=dict(
+        {'lockstep': True, 'real_time_factor': 0.0}, **simulator))
+    ports = ControllerPorts(engine, configs, stop_at, answering)
+    ports.loop = SimulationLoop(engine, ports, engine.names)
+    return ports.loop, ports
+
+
+def running(loop):
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_the_run_is_the_nodes_loop_bit_for_bit_on_realistic_robots():
+    steps = 2500
+    loop, ports = loop_of(['realistic.yaml'], stop_at=steps,
+                          robots=['left_robot', 'right_robot'],
+                          **{'right_robot.initial_state.pitch': 0.05})
+    loop.run()
+    engine, configs = node_configs(['realistic.yaml'], simulator={
+        'lockstep': True, 'robots': ['left_robot', 'right_robot'],
+        'right_robot.initial_state.pitch': 0.05})
+    state, _ = run_nodes(engine, configs, steps, COMMANDS)
+    state, _ = engine.sample(state)     # the loop measured the sample it stopped at
+    assert loop.state.step == state.step == steps
+    for ran, reference in zip(loop.state.robots, state.robots):
+        assert ran.sim == reference.sim
+        assert ran.sensing.imu == reference.sensing.imu
+    assert loop.state.robots[0].sim.state.velocity > 0.2        # it drove, upright
+    assert not any(robot.sim.fallen for robot in loop.state.robots)
+    assert loop.state.unanswered == 0 and loop.stats['resends'] == 0
+    assert any(level == 'info' and text.startswith(
+        "every robot's controller answered the first sample after") for level, text in
+        ports.lines)
+
+
+def test_paused_it_steps_whole_publish_periods_and_stopping_resets_the_time():
+    loop, ports = loop_of(start_paused=True)
+    thread = running(loop)
+    try:
+        outcome = loop.run_steps(3)
+        assert (outcome.kind, outcome.done) == ('ok', 3)
+        per_publish = loop.engine.steps_per_publish
+        assert loop.state.step == 3 * per_publish and loop.state.steps_done == 3
+        assert loop.simulation_state() == PAUSED and ports.paused_flags[:1] == [True]
+        stop = loop.set_simulation_state(STOPPED)
+        assert stop.outcome == 'ok' and loop.state.step == 0
+        assert loop.simulation_state() == STOPPED
+        refused = loop.set_simulation_state(PAUSED)     # the standard's incorrect transition
+        assert refused.outcome == 'incorrect' and loop.simulation_state() == STOPPED
+        assert loop.run_steps(1).done == 1 and loop.state.step == per_publish
+        assert loop.simulation_state() == PAUSED        # a step leaves a stop paused
+        assert loop.set_simulation_state(PLAYING).outcome == 'ok'
+        refusal = loop.run_steps(1)
+        assert refusal.kind == 'running' and 'pause it first' in refusal.message
+    finally:
+        loop.stop()
+        thread.join(10.0)
+    assert not thread.is_alive()
+
+
+def test_a_reset_asked_for_while_running_is_done_at_a_publish_period_and_published():
+    loop, ports = loop_of(**{'initial_state.pitch': 0.02})
+    thread = running(loop)
+    try:
+        while loop.state.step < 400:    # (it runs as fast as it can)
+            threading.Event().wait(0.01)
+        assert loop.request_reset(wait=True)
+        assert ports.afresh and ports.afresh[0][0] == 0
+        index, step = ports.afresh[0]
+        assert step % loop.engine.steps_per_publish == 0 and step >= 400
+        assert ('info', f'the robot: reset to the initial state at t = {step / 1000:.3f} s') \
+            in ports.lines
+    finally:
+        loop.stop()
+        thread.join(10.0)
+    assert not thread.is_alive()
+
+
+def test_without_a_controller_it_starts_after_the_startup_timeout_and_says_whose():
+    loop, ports = loop_of(stop_at=50, answering=False, startup_timeout=0.2)
+    loop.run()
+    assert loop.state.step >= 50        # it went on without: nothing waits for nobody
+    assert ('warning', 'no controller answered the first sample of the robot within '
+            'startup_timeout 0.2 s: starting without') in ports.lines
