@@ -28,7 +28,7 @@ import pytest
 
 from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT, poll,
                                                receive_imu, receive_odometry, receive_wheels,
-                                               status_values)
+                                               start_up_lines, status_values)
 from twbmr_ros.core.control.samples import ImuSample, OdometrySample
 from twbmr_ros.core.engine import simulation_status
 from twbmr_ros.core.loops.closed_loop import received, run_nodes
@@ -412,3 +412,14 @@ def test_the_simulator_s_diagnostic_values_are_the_engine_s_state():
     assert mark == state.robots[0].saturation and mark[1] == 2000
     assert values['motor_saturated_share'] == f'{mark[0] / 1000:.4f}'
     assert values['simulation_time'] == '2.000' and values['real_time_factor_measured'] == '2.000'
+
+
+def test_the_controllers_start_up_line_names_its_design_and_a_stable_loop():
+    _, controllers = lockstep()
+    config = controllers[0]
+    lines = start_up_lines(config, 0.0123)
+    period_ms = config.control.period * 1e3
+    assert lines[0].startswith(f'LQR designed in 12.3 ms for a {period_ms:g} ms sample period')
+    largest = float(lines[0].rsplit(' ', 1)[1])
+    assert 0.0 < largest < 1.0          # a discrete closed loop: every eigenvalue inside
+    assert len(lines) == 1              # the built-in law: no line about a custom one

@@ -54,7 +54,7 @@ from ..ros.conversions import (diagnostics_msg, imu_sample, MessageError, odomet
                                paused_state, reset_event_stamp, twist_command,
                                wheel_rates_sample, wheel_torques_bytes)
 from ..ros.fastpath import HotWait, NeverExecute
-from ..ros.node_main import LogThrottle, run_node, STOPPING
+from ..ros.node_main import log_line, LogThrottle, run_node, STOPPING
 from ..ros.parameter_table import ParameterTable
 
 NODE_NAME = 'twbmr_controller'
@@ -83,15 +83,8 @@ class ControllerNode(Node):
         self._params = ParameterTable(self, CONTROLLER_NODE_SETTINGS, controller_node_config,
                                       self._on_config)
         self._config = config = self._params.config
-        self.get_logger().info(
-            f'LQR designed in {1e3 * (time.perf_counter() - started):.1f} ms for a '
-            f'{config.control.period * 1e3:g} ms sample period; largest closed-loop '
-            f'|eigenvalue| {max(abs(config.gains.closed_loop_eigenvalues)):.4f}')
-        if config.custom_law is not None:
-            self.get_logger().info(
-                f'law {config.law!r}: {type(config.custom_law).__name__} every '
-                f'{config.custom_law.period:g} s, inside the supervisor (fall latch, enable, '
-                'stale sensors, torque limit)')
+        for line in core.start_up_lines(config, time.perf_counter() - started):
+            self.get_logger().info(line)
         self._lock = threading.Lock()        # the state is the hot thread's and the executor's
         self._state = core.initial_controller(config)   # replaced, never mutated
         self._throttle = LogThrottle()
@@ -103,12 +96,17 @@ class ControllerNode(Node):
         # Woken by imu, commands and events; at each wake every one is read, in this order,
         # so that a reset published before a sample is seen before it, and the odom of a
         # sample (published just before its imu) is there when the imu is answered.
-        self._topics = [(Header, 'sim_reset', self._on_reset, RELIABLE),
-                        (Bool, 'sim_paused', self._on_paused, LATCHED),
-                        (TwistStamped if config.cmd_vel_stamped else Twist, 'cmd_vel',
-                         self._on_cmd_vel, COMMAND_QOS),
-                        (Odometry, 'odom', self._on_odom, RELIABLE),
-                        (Imu, 'imu', self._on_imu, RELIABLE)]
+        self._topics = [
+            (Header, 'sim_reset', self._receiving(reset_event_stamp, 'sim_reset',
+                                                  self._on_reset), RELIABLE),
+            (Bool, 'sim_paused', self._receiving(paused_state, 'sim_paused', self._on_paused),
+             LATCHED),
+            (TwistStamped if config.cmd_vel_stamped else Twist, 'cmd_vel', self._receiving(
+                lambda data: twist_command(data, self._config.cmd_vel_stamped), 'cmd_vel',
+                self._on_cmd_vel), COMMAND_QOS),
+            (Odometry, 'odom', self._receiving(odometry_sample, 'odom', core.receive_odometry),
+             RELIABLE),
+            (Imu, 'imu', self._receiving(imu_sample, 'imu', self._on_imu), RELIABLE)]
         self._subscriptions_hot = [self._subscribe(*topic) for topic in self._topics]
         self._waited = (0, 1, 2, 4)         # all but odom, which comes with its imu
         if self._state.wants_wheels:
@@ -135,7 +133,8 @@ class ControllerNode(Node):
         before the imu's subscription, which stays last.  Called before the wait set over
         the subscriptions is made (at start-up, or by the hot thread as it makes it again).
         """
-        topic = (JointState, 'joint_states', self._on_joint_states, RELIABLE)
+        topic = (JointState, 'joint_states', self._receiving(
+            wheel_rates_sample, 'joint_states', core.receive_wheels), RELIABLE)
         self._topics.insert(4, topic)
         self._subscriptions_hot.insert(4, self._subscribe(*topic))
         self._waited = (0, 1, 2, 5)         # joint_states, like odom, comes with its imu
@@ -166,16 +165,8 @@ class ControllerNode(Node):
 
     def _log(self, level, key, text):
         """Log a line; a repeating one (`THROTTLED`) at most once per WARN_PERIOD."""
-        if key in THROTTLED and not self._throttle.due(key):
-            return
-        # One call site per severity: rclpy refuses a call site whose severity changes.
-        logger = self.get_logger()
-        if level == 'error':
-            logger.error(text)
-        elif level == 'warning':
-            logger.warning(text)
-        else:
-            logger.info(text)
+        if key not in THROTTLED or self._throttle.due(key):
+            log_line(self.get_logger(), level, text)
 
     def _call(self, function, *args, **kwargs):
         """Run a core function on the state (under the lock); publish and log its output."""
@@ -252,43 +243,36 @@ class ControllerNode(Node):
                 return
             handler(msg)
 
-    def _decoded(self, decode, data, what):
-        """Return the decoded message, or None (a throttled warning naming what was wrong)."""
-        try:
-            return decode(data)
-        except MessageError as err:
-            self._log('warning', what, f'ignored a {what}: {err}')
-            return None
+    def _receiving(self, decode, what, receive):
+        """
+        Return the handler of a topic: decode a message, then run ``receive`` on it.
 
-    def _on_cmd_vel(self, data):
-        command = self._decoded(lambda d: twist_command(d, self._config.cmd_vel_stamped),
-                                data, 'cmd_vel')
-        if command is not None:
-            self._call(core.receive_command, *command, self._now_ns(), time.monotonic())
+        A message that cannot be decoded is dropped with a throttled warning naming what was
+        wrong.  ``receive(config, state, value)`` is the core's function for the topic.
+        """
+        def handler(data):
+            try:
+                value = decode(data)
+            except MessageError as err:
+                self._log('warning', what, f'ignored a {what}: {err}')
+                return
+            self._call(receive, value)
+        return handler
 
-    def _on_odom(self, data):
-        odom = self._decoded(odometry_sample, data, 'odom')
-        if odom is not None:
-            self._call(core.receive_odometry, odom)
+    def _on_cmd_vel(self, config, state, data):
+        return core.receive_command(config, state, *data, self._now_ns(), time.monotonic())
 
-    def _on_joint_states(self, data):
-        wheels = self._decoded(wheel_rates_sample, data, 'joint_states')
-        if wheels is not None:
-            self._call(core.receive_wheels, wheels)
+    @staticmethod
+    def _on_imu(config, state, imu):
+        return core.receive_imu(config, state, imu, time.monotonic())
 
-    def _on_imu(self, data):
-        imu = self._decoded(imu_sample, data, 'imu')
-        if imu is not None:
-            self._call(core.receive_imu, imu, time.monotonic())
+    @staticmethod
+    def _on_reset(config, state, stamp_ns):
+        return core.receive_reset(state, stamp_ns)
 
-    def _on_reset(self, data):
-        stamp_ns = self._decoded(reset_event_stamp, data, 'sim_reset')
-        if stamp_ns is not None:
-            self._call(lambda config, state: core.receive_reset(state, stamp_ns))
-
-    def _on_paused(self, data):
-        self._call(lambda config, state: core.receive_paused(state, paused_state(data),
-                                                             time.monotonic()))
+    @staticmethod
+    def _on_paused(config, state, paused):
+        return core.receive_paused(state, paused, time.monotonic())
 
     # ---- the executor thread ---------------------------------------------------------------
     def _on_enable(self, request, response):

@@ -35,6 +35,7 @@ from ..ros.conversions import (clock_bytes, description_msg, MessageError, pause
                                reset_event_msg, SensorEncoder, tf_message_type,
                                TransformEncoder, wheel_torques_sample)
 from ..ros.fastpath import HotWait
+from ..ros.node_main import log_line
 
 NODE_NAME = 'twbmr_simulator'
 SINGLE_ENTITY = 'twbmr'
@@ -245,12 +246,5 @@ class TopicPorts:
 
     def log(self, level, text, key=None):
         """Log ``text`` at ``level``; with ``key``, at most once per WARN_PERIOD."""
-        if key is not None and not self._throttle.due(key):
-            return
-        logger = self.node.get_logger()     # (rclpy: one severity per line that logs)
-        if level == 'error':
-            logger.error(text)
-        elif level == 'warning':
-            logger.warning(text)
-        else:
-            logger.info(text)
+        if key is None or self._throttle.due(key):
+            log_line(self.node.get_logger(), level, text)

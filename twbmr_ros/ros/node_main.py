@@ -55,6 +55,20 @@ class LogThrottle:
         return True
 
 
+def log_line(logger, level: str, text: str) -> None:
+    """
+    Log ``text`` at ``level`` ('error', 'warning', anything else: info) with an rclpy logger.
+
+    One call site per severity: rclpy refuses a call site whose severity changes.
+    """
+    if level == 'error':
+        logger.error(text)
+    elif level == 'warning':
+        logger.warning(text)
+    else:
+        logger.info(text)
+
+
 def _on_signal(signum, frame):
     STOPPING.set()
     if signum == signal.SIGINT:

@@ -103,6 +103,18 @@ def initial_controller(config: ControllerNodeConfig) -> ControllerNodeState:
                                wants_wheels=config.estimation.kind == 'filter')
 
 
+def start_up_lines(config: ControllerNodeConfig, design_seconds: float) -> Tuple[str, ...]:
+    """Return what the node says at start-up: its LQR design (done in ``design_seconds``)."""
+    lines = (f'LQR designed in {1e3 * design_seconds:.1f} ms for a '
+             f'{config.control.period * 1e3:g} ms sample period; largest closed-loop '
+             f'|eigenvalue| {max(abs(config.gains.closed_loop_eigenvalues)):.4f}',)
+    if config.custom_law is not None:
+        lines += (f'law {config.law!r}: {type(config.custom_law).__name__} every '
+                  f'{config.custom_law.period:g} s, inside the supervisor (fall latch, enable, '
+                  'stale sensors, torque limit)',)
+    return lines
+
+
 def _merge(first: Output, second: Output) -> Output:
     return Output(first.answers + second.answers, first.logs + second.logs,
                   first.infos + second.infos)
