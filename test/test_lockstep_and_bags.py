@@ -232,7 +232,10 @@ def test_impulse_while_spinning_reset_and_controller_restart(ros):
     assert wait_sim_time(probe, odom, end_ns * 1e-9, 60.0)
     by_stamp = {stamp_ns(m.header.stamp): m for m in odom}
     recent = [pitch_of(m) for m in imu if end_ns - 2 * NS <= stamp_ns(m.header.stamp) <= end_ns]
-    assert len(recent) > 0.95 * 400 and max(abs(p) for p in recent) < 0.3, len(recent)
+    seen = {stamp_ns(m.header.stamp) for m in imu}
+    missing = [t for t in range(end_ns - 2 * NS, end_ns + 1, NS // 200) if t not in seen]
+    assert len(recent) > 0.95 * 400 and max(abs(p) for p in recent) < 0.3, (
+        len(recent), missing[:3], missing[-3:], len(missing), sim.output()[-3000:])
     assert abs(by_stamp[end_ns].twist.twist.angular.z - math.pi) < 0.05 * math.pi, \
         (by_stamp[end_ns].twist.twist.angular.z, ctl.output())
     assert any(v.key == 'fallen' for d in diagnostics for st in d.status for v in st.values)
