@@ -44,15 +44,19 @@ acceleration (`base_acceleration`) is the exact model's.
 
 The node only paces this against the wall clock and publishes what `sample` returns; the
 in-process loops (`twbmr_ros.core.loops.closed_loop`) call the same methods.  For N robots at
-once (``xp = ARRAY``, exact sensors) the engine holds one robot whose fields are arrays.
+once (``xp = ARRAY``) the engine holds one robot whose fields are arrays: its sensor models
+too (``batch``: the N robots' configurations), each robot drawing its own noise stream, the
+one it draws alone (`twbmr_ros.core.physics.sensor_models.RobotStreams`).
 """
 
 import math
 from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
-from .physics.model import Dynamics
-from .physics.sensor_models import (initial_sensor_state, robot_generators, sample_imu,
-                                    sample_wheels)
+from .physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
+                            stack_coefficients)
+from .physics.robot_params import stack_robot_params
+from .physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
+                                    sample_imu, sample_wheels)
 from .physics.simulation import (initial_simulation, physics_step, sensor_reading,
                                  SimulationState, SimulatorConfig, TimedInput)
 from .xp import SCALAR
@@ -408,23 +412,41 @@ class Engine:
         Each robot's name and configuration (`robot_configs`).
     xp : ScalarMath or ArrayMath
         `SCALAR` for robots of floats; `ARRAY` for one robot whose fields are arrays of
-        shape (N,) (exact sensors only, read by the caller from the state).
+        shape (N,).
     coefficients : sequence, optional
         The model constants of each robot (default from its configuration); stacked arrays
         for `ARRAY`.
+    batch : sequence of SimulatorConfig, optional
+        For `ARRAY`, the configurations of the N robots: their robot parameters (the
+        model's constants, unless ``coefficients`` gives them, and what the sensors read)
+        and their ``noise_seed`` (robot i draws the stream of an engine of that robot alone,
+        the first child of its seed).  Their other settings are those of ``robots``' one
+        configuration.  Without it an `ARRAY` engine runs no sensor models (the caller reads
+        the state).
 
     """
 
     def __init__(self, config: SimulatorConfig, robots: Sequence[Tuple[str, SimulatorConfig]],
-                 xp=SCALAR, coefficients: Optional[Sequence] = None):
+                 xp=SCALAR, coefficients: Optional[Sequence] = None,
+                 batch: Optional[Sequence[SimulatorConfig]] = None):
         self.config = config
         self.names = tuple(name for name, _ in robots)
         self.configs = tuple(robot for _, robot in robots)
         self.xp = xp
-        self.dynamics = tuple(Dynamics(c.robot, c.model) for c in self.configs) \
-            if xp is SCALAR else ()
-        self.coefficients = tuple(coefficients) if coefficients is not None else tuple(
-            d.co for d in self.dynamics)
+        self.batch = None if batch is None else tuple(batch)
+        if coefficients is None and self.batch is not None:
+            coefficients = [stack_coefficients([model_coefficients(c.robot, c.model)
+                                                  for c in self.batch])]
+        self.coefficients = None if coefficients is None else tuple(coefficients)
+        if xp is SCALAR:
+            self.dynamics = tuple(Dynamics(c.robot, c.model) for c in self.configs)
+        elif self.batch is not None:
+            self.dynamics = (ArrayDynamics(self.coefficients[0],
+                                           stack_robot_params([c.robot for c in self.batch])),)
+        else:
+            self.dynamics = ()
+        if self.coefficients is None:
+            self.coefficients = tuple(d.co for d in self.dynamics)
         self.limits = tuple(c.step_limits for c in self.configs)
         self.steps_per_imu = config.steps_per_imu
         self.steps_per_publish = config.steps_per_publish
@@ -433,8 +455,15 @@ class Engine:
 
     def reconfigured(self, robots: Sequence[Tuple[str, SimulatorConfig]],
                      config: Optional[SimulatorConfig] = None) -> 'Engine':
-        """Return the engine with new configurations (call it at a publish period)."""
-        return Engine(self.config if config is None else config, robots, self.xp)
+        """
+        Return the engine with new configurations (call it at a publish period).
+
+        An engine of N robots (`ARRAY`) keeps its model constants and its ``batch``.
+        """
+        if self.xp is SCALAR:
+            return Engine(self.config if config is None else config, robots, self.xp)
+        return Engine(self.config if config is None else config, robots, self.xp,
+                      self.coefficients, self.batch)
 
     # ---- start and reset -------------------------------------------------------------
     def start(self, initial: Optional[Sequence[SimulationState]] = None,
@@ -447,6 +476,11 @@ class Engine:
         state in-process).
         """
         generators = robot_generators(self.config.sensors.noise_seed, len(self.configs))
+        if self.xp is not SCALAR:
+            sensors = sensors and self.batch is not None
+            if sensors:
+                generators = [RobotStreams([robot_generators(c.sensors.noise_seed, 1)[0]
+                                            for c in self.batch])]
         robots = tuple(
             RobotState(sim=initial_simulation(c) if initial is None else initial[i],
                        sensing=self._initial_sensing(c, rng) if sensors else None)
@@ -648,8 +682,9 @@ class Engine:
                     observe(index, sim)
                 if motor:
                     saturated, steps = saturation
-                    saturation = (saturated + bool(sim.saturated[0] or sim.saturated[1]),
-                                  steps + 1)
+                    now = (bool(sim.saturated[0] or sim.saturated[1]) if xp is SCALAR
+                           else sim.saturated[0] | sim.saturated[1])
+                    saturation = (saturated + now, steps + 1)
                 if answer is not None and k % every == 0:
                     command, answer = answer_in_force(answer[0], k), None
             # (built field by field: `_replace` cost a sixth of a sample's five steps)
@@ -678,7 +713,7 @@ class Engine:
         robots = []
         for robot, config, dynamics in zip(state.robots, self.configs, self.dynamics):
             if robot.reading is None or robot.reading[0] != step:
-                robot = self._measure(robot, config, dynamics, step, full)
+                robot = self._measure(robot, config, dynamics, step, full, self.xp)
             robots.append(robot)
         state = state._replace(robots=tuple(robots))
         return state, Sample(step=step, full=full, imu=tuple(r.reading[1] for r in robots),
@@ -688,14 +723,14 @@ class Engine:
 
     @staticmethod
     def _measure(robot: RobotState, config: SimulatorConfig, dynamics: Dynamics, step: int,
-                 full: bool) -> RobotState:
-        reading = sensor_reading(dynamics, robot.sim)
+                 full: bool, xp=SCALAR) -> RobotState:
+        reading = sensor_reading(dynamics, robot.sim, xp)
         sensing, imu = sample_imu(config.sensors, robot.sensing, reading, step,
-                                  config.steps_per_imu / config.physics_rate)
+                                  config.steps_per_imu / config.physics_rate, xp)
         wheels = robot.reading[2] if robot.reading is not None else None
         if full:
-            sensing, wheels = sample_wheels(config.sensors, config.robot, sensing, reading,
-                                            step, 1.0 / config.publish_rate)
+            sensing, wheels = sample_wheels(config.sensors, dynamics.params, sensing, reading,
+                                            step, 1.0 / config.publish_rate, xp)
         return robot._replace(sensing=sensing, reading=(step, imu, wheels))
 
     def placement(self, state: EngineState, index: int) -> Placement:

@@ -42,6 +42,7 @@ class ScalarMath:
 
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
+    atan2 = staticmethod(math.atan2)
     sqrt = staticmethod(math.sqrt)
     isfinite = staticmethod(math.isfinite)
     copysign = staticmethod(math.copysign)
@@ -102,6 +103,7 @@ class ArrayMath:
 
     sin = staticmethod(np.sin)
     cos = staticmethod(np.cos)
+    atan2 = staticmethod(np.arctan2)
     sqrt = staticmethod(np.sqrt)
     floor = staticmethod(np.floor)
     isfinite = staticmethod(np.isfinite)

@@ -44,7 +44,8 @@ from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..kernel import array_math
-from ..physics.model import Coefficients, coefficients, State
+from ..physics.model import (Coefficients, coefficients, stack_coefficients as stacked_coefficients,
+                             State)
 from ..physics.robot_params import ParameterError, RobotParams
 from ..physics.simulation import SimulationState
 
@@ -159,8 +160,7 @@ def stack_coefficients(per_robot: Sequence[Coefficients]) -> Coefficients:
     """
     if len(per_robot) == 0:
         raise BatchShapeError('a batch needs at least one robot, got none')
-    return Coefficients(*(np.array([float(getattr(co, name)) for co in per_robot])
-                          for name in Coefficients._fields))
+    return stacked_coefficients(per_robot)
 
 
 def batch_coefficients(robots: Sequence[RobotParams],

@@ -27,15 +27,18 @@ from typing import NamedTuple, Sequence
 
 from .model import State
 from .robot_params import RobotParams
+from ..xp import SCALAR
 
 
 class InvalidImuError(ValueError):
     """An IMU sample that cannot be turned into a measurement (wrong length, non-finite, zero)."""
 
 
-def body_orientation(state: State):
+def body_orientation(state: State, xp=SCALAR):
     """
     Orientation of {B} in the world, Rz(psi) Ry(theta), as a unit quaternion.
+
+    ``xp`` is the namespace of the state's values (`SCALAR` floats, `ARRAY` arrays (N,)).
 
     Returns
     -------
@@ -43,24 +46,24 @@ def body_orientation(state: State):
         ``(x, y, z, w)`` (the ROS order).
 
     """
-    ch, sh = math.cos(0.5 * state.pitch), math.sin(0.5 * state.pitch)
-    cy, sy = math.cos(0.5 * state.yaw), math.sin(0.5 * state.yaw)
+    ch, sh = xp.cos(0.5 * state.pitch), xp.sin(0.5 * state.pitch)
+    cy, sy = xp.cos(0.5 * state.yaw), xp.sin(0.5 * state.yaw)
     # q_z(psi) * q_y(theta)
     return (-sy * sh, cy * sh, sy * ch, cy * ch)
 
 
-def yaw_orientation(yaw: float):
+def yaw_orientation(yaw: float, xp=SCALAR):
     """Quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` (rad) about z."""
-    return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+    return (0.0, 0.0, xp.sin(0.5 * yaw), xp.cos(0.5 * yaw))
 
 
-def body_rates(state: State):
+def body_rates(state: State, xp=SCALAR):
     """Angular velocity of the body in {B}, eq. (8): ``(-psi' s, theta', psi' c)`` (rad/s)."""
-    s, c = math.sin(state.pitch), math.cos(state.pitch)
+    s, c = xp.sin(state.pitch), xp.cos(state.pitch)
     return (-state.yaw_rate * s, state.pitch_rate, state.yaw_rate * c)
 
 
-def specific_force(params: RobotParams, state: State, accelerations):
+def specific_force(params: RobotParams, state: State, accelerations, xp=SCALAR):
     """
     Specific force at the body's centre of mass in {B} (m/s^2): what an accelerometer reads.
 
@@ -72,6 +75,9 @@ def specific_force(params: RobotParams, state: State, accelerations):
         The state at the sample instant.
     accelerations : tuple of float
         ``(x'', theta'', psi'')`` at that instant (from `Dynamics.accelerations`).
+    xp : ScalarMath or ArrayMath
+        `SCALAR` for floats, `ARRAY` for arrays of shape (N,) (``params`` then has array
+        fields, `twbmr_ros.core.physics.robot_params.RobotArrays`).
 
     Returns
     -------
@@ -81,7 +87,7 @@ def specific_force(params: RobotParams, state: State, accelerations):
     """
     x_dd, th_dd, psi_dd = accelerations
     l_ = params.pendulum_length
-    s, c = math.sin(state.pitch), math.cos(state.pitch)
+    s, c = xp.sin(state.pitch), xp.cos(state.pitch)
     v, p, w = state.velocity, state.pitch_rate, state.yaw_rate
     # Acceleration of the centre of mass in {C}: d/dt of eq. (9) plus omega_C x v.
     a1 = x_dd + l_ * th_dd * c - l_ * (p * p + w * w) * s
@@ -103,7 +109,7 @@ class ImuMeasurement(NamedTuple):
 
 
 def measurement_from_imu(quaternion_xyzw: Sequence[float],
-                         angular_velocity_xyz: Sequence[float]) -> ImuMeasurement:
+                         angular_velocity_xyz: Sequence[float], xp=SCALAR) -> ImuMeasurement:
     """
     Pitch, pitch rate and yaw rate from an IMU sample of the body frame {B}.
 
@@ -120,6 +126,9 @@ def measurement_from_imu(quaternion_xyzw: Sequence[float],
         Orientation of {B} in the world, ROS order ``(x, y, z, w)``; normalised here.
     angular_velocity_xyz : sequence of 3 floats
         Angular velocity of the body in {B} (rad/s).
+    xp : ScalarMath or ArrayMath
+        `SCALAR` (floats, checked), or `ARRAY` (each value an array of shape (N,), as the
+        engine of N robots measures them: not checked).
 
     Returns
     -------
@@ -132,21 +141,26 @@ def measurement_from_imu(quaternion_xyzw: Sequence[float],
         If an array has the wrong length or a non-finite value, or the quaternion is zero.
 
     """
-    try:
-        qx, qy, qz, qw = (float(value) for value in quaternion_xyzw)
-        wx, wy, wz = (float(value) for value in angular_velocity_xyz)
-    except (TypeError, ValueError):
-        raise InvalidImuError(
-            'IMU sample must have a 4-element orientation (x, y, z, w) and a 3-element '
-            f'angular velocity, got {quaternion_xyzw!r} and {angular_velocity_xyz!r}') from None
-    values = (qx, qy, qz, qw, wx, wy, wz)
-    if not all(math.isfinite(value) for value in values):
-        raise InvalidImuError(f'IMU sample has a non-finite value: {values}')
-    norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
-    if not norm_squared > 1e-12:
-        raise InvalidImuError('IMU orientation quaternion has zero length')
+    if xp is not SCALAR:
+        (qx, qy, qz, qw), (wx, wy, wz) = quaternion_xyzw, angular_velocity_xyz
+        norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
+    else:
+        try:
+            qx, qy, qz, qw = (float(value) for value in quaternion_xyzw)
+            wx, wy, wz = (float(value) for value in angular_velocity_xyz)
+        except (TypeError, ValueError):
+            raise InvalidImuError(
+                'IMU sample must have a 4-element orientation (x, y, z, w) and a 3-element '
+                f'angular velocity, got {quaternion_xyzw!r} and {angular_velocity_xyz!r}'
+            ) from None
+        values = (qx, qy, qz, qw, wx, wy, wz)
+        if not all(math.isfinite(value) for value in values):
+            raise InvalidImuError(f'IMU sample has a non-finite value: {values}')
+        norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
+        if not norm_squared > 1e-12:
+            raise InvalidImuError('IMU orientation quaternion has zero length')
     sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
     cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared
-    pitch = math.atan2(sin_pitch, cos_pitch)
-    s, c = math.sin(pitch), math.cos(pitch)
+    pitch = xp.atan2(sin_pitch, cos_pitch)
+    s, c = xp.sin(pitch), xp.cos(pitch)
     return ImuMeasurement(pitch=pitch, pitch_rate=wy, yaw_rate=wz * c - wx * s)

@@ -306,6 +306,32 @@ class Dynamics:
         return state
 
 
+def stack_coefficients(per_robot) -> Coefficients:
+    """Return the `Coefficients` of N robots (a sequence) as one of arrays of shape (N,)."""
+    return Coefficients(*(np.array([float(getattr(co, name)) for co in per_robot])
+                          for name in Coefficients._fields))
+
+
+class ArrayDynamics(NamedTuple):
+    """
+    The model of N robots at once: the `Dynamics` interface the sensors read, on arrays.
+
+    ``co`` holds the stacked `Coefficients` (fields of shape (N,)), ``params`` the
+    `twbmr_ros.core.physics.robot_params.RobotArrays` of the same robots.
+    """
+
+    co: Coefficients
+    """The model's constants, arrays of shape (N,)."""
+    params: object
+    """The parameters the sensors read, arrays of shape (N,)."""
+
+    def accelerations(self, state, torques) -> tuple:
+        """Return ``(x'', theta'', psi'')`` of every robot, arrays of shape (N,)."""
+        th = state[3]
+        return second_derivatives(self.co, np.sin(th), np.cos(th), state[5], state[6],
+                                  state[7], torques[0], torques[1])
+
+
 def accelerations(params: RobotParams, state: State, torques, variant: str = 'exact') -> tuple:
     """
     Accelerations of the model, eqs. (25)-(27).

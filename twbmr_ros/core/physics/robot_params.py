@@ -24,14 +24,17 @@ the values; tests build `RobotParams` directly.
 """
 
 from dataclasses import dataclass, replace
-from typing import Tuple
+from typing import NamedTuple, Sequence, Tuple
+
+import numpy as np
 
 from ..settings import (build, InconsistentParametersError, NON_NEGATIVE,
                         NonFiniteParameterError, OutOfRangeParameterError, ParameterError,
                         POSITIVE, setting, specs, validate_fields)
 
 __all__ = ['InconsistentParametersError', 'NonFiniteParameterError', 'OutOfRangeParameterError',
-           'ParameterError', 'ROBOT_PARAMETERS', 'robot_params_from_mapping', 'RobotParams']
+           'ParameterError', 'ROBOT_PARAMETERS', 'robot_params_from_mapping', 'RobotArrays',
+           'RobotParams', 'stack_robot_params']
 
 
 @dataclass(frozen=True)
@@ -132,3 +135,26 @@ def robot_params_from_mapping(values) -> RobotParams:
 
     """
     return build(RobotParams, values)
+
+
+class RobotArrays(NamedTuple):
+    """
+    The parameters the sensors and the estimator read, of N robots at once (`ARRAY`).
+
+    Each field an array of shape (N,), in the units of the `RobotParams` field of its name.
+    """
+
+    wheel_radius: np.ndarray
+    """r (m)."""
+    wheel_distance: np.ndarray
+    """d (m)."""
+    pendulum_length: np.ndarray
+    """l (m)."""
+    gravity: np.ndarray
+    """g (m/s^2)."""
+
+
+def stack_robot_params(robots: Sequence[RobotParams]) -> RobotArrays:
+    """Return the `RobotArrays` of N robots, robot i in element i."""
+    return RobotArrays(*(np.array([float(getattr(robot, name)) for robot in robots])
+                         for name in RobotArrays._fields))

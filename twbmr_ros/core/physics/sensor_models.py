@@ -38,6 +38,7 @@ import numpy as np
 
 from ..settings import (ANY_FINITE, nested, NON_NEGATIVE, Rule, setting, specs, steps_between,
                         validate_fields)
+from ..xp import SCALAR
 
 TWO_PI = 2.0 * math.pi
 
@@ -207,6 +208,47 @@ def robot_generators(seed: int, count: int):
     return [np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(count)]
 
 
+STREAM_BLOCK = 256
+"""Samples of 12 normal numbers `RobotStreams` draws from each generator at once."""
+
+
+class RobotStreams:
+    """
+    The random streams of N robots, drawn from each robot's generator in blocks.
+
+    ``standard_normal(count)`` returns an array of shape (count, N) whose column i is what
+    ``generators[i].standard_normal(count)`` would return: each generator is drawn
+    ``count * block`` numbers at a time (numpy's Generator gives the same numbers in one call
+    as in several) and a cursor walks the block, so that robot i's stream is the one it has
+    on its own (`imu_reading` of one robot) while the cost of a sample is vectorised.  Like
+    a generator it advances as it is drawn from; a reset keeps it (the streams continue).
+
+    Parameters
+    ----------
+    generators : sequence of numpy.random.Generator
+        One per robot (`robot_generators`).
+    block : int
+        Calls of ``standard_normal(count)`` served by one draw of each generator.
+
+    """
+
+    def __init__(self, generators, block: int = STREAM_BLOCK):
+        self.generators = tuple(generators)
+        self.block = int(block)
+        self._numbers = np.empty((len(self.generators), 0))
+        self._cursor = 0
+
+    def standard_normal(self, count: int) -> np.ndarray:
+        """Return the next ``count`` standard normal numbers of every robot, shape (count, N)."""
+        if self._cursor + count > self._numbers.shape[1]:
+            fresh = np.array([rng.standard_normal(count * self.block)
+                              for rng in self.generators]).reshape(len(self.generators), -1)
+            self._numbers = np.concatenate([self._numbers[:, self._cursor:], fresh], axis=1)
+            self._cursor = 0
+        start, self._cursor = self._cursor, self._cursor + count
+        return np.ascontiguousarray(self._numbers[:, start:self._cursor].T)
+
+
 def imu_rate(config: ImuConfig, publish_rate: float) -> float:
     """Return the IMU's sample rate (Hz): ``imu_rate``, or ``publish_rate`` for 0."""
     return config.rate if config.rate > 0.0 else publish_rate
@@ -228,7 +270,7 @@ def imu_steps(config: ImuConfig, physics_rate: float, publish_rate: float) -> in
 # --- IMU --------------------------------------------------------------------------------
 
 
-def body_angular_acceleration(state, accelerations):
+def body_angular_acceleration(state, accelerations, xp=SCALAR):
     """
     Return the body's angular acceleration in {B} (rad/s^2).
 
@@ -238,6 +280,8 @@ def body_angular_acceleration(state, accelerations):
         The state (pitch theta, pitch rate theta', yaw rate psi').
     accelerations : tuple
         ``(x'', theta'', psi'')`` (from `Dynamics.accelerations`).
+    xp : ScalarMath or ArrayMath
+        `SCALAR` for floats, `ARRAY` for arrays of shape (N,).
 
     Returns
     -------
@@ -248,7 +292,7 @@ def body_angular_acceleration(state, accelerations):
 
     """
     _, th_dd, psi_dd = accelerations
-    s, c = math.sin(state.pitch), math.cos(state.pitch)
+    s, c = xp.sin(state.pitch), xp.cos(state.pitch)
     p, w = state.pitch_rate, state.yaw_rate
     return (-psi_dd * s - w * p * c, th_dd, psi_dd * c - w * p * s)
 
@@ -297,8 +341,15 @@ def initial_imu_state(config: ImuConfig) -> ImuState:
     return ImuState(gyro_bias=tuple(config.gyro_bias), accel_bias=tuple(config.accel_bias))
 
 
+def _nonzero(values, xp) -> bool:
+    """Return whether some value is not zero (for N robots: of some robot)."""
+    if xp is SCALAR:
+        return any(values)
+    return any(xp.any_of(value != 0.0) for value in values)
+
+
 def imu_reading(config: ImuConfig, state: ImuState, rng, true_rates, true_specific_force,
-                angular_acceleration, dt_since_last: float):
+                angular_acceleration, dt_since_last: float, xp=SCALAR):
     """
     Return what the IMU reports at a sample.
 
@@ -308,10 +359,11 @@ def imu_reading(config: ImuConfig, state: ImuState, rng, true_rates, true_specif
         The IMU.
     state : ImuState
         Its biases before the sample (`initial_imu_state` at the start).
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or RobotStreams
         The robot's random stream; 12 standard normal numbers are drawn per sample when any
         random term is on (gyroscope white noise, accelerometer white noise, gyroscope and
-        accelerometer bias steps, 3 each, in this order), none otherwise.
+        accelerometer bias steps, 3 each, in this order), none otherwise.  For N robots
+        the `RobotStreams` of their generators: robot i draws what it draws alone.
     true_rates : sequence of 3 floats
         The body rates in {B} (rad/s), `body_rates`.
     true_specific_force : sequence of 3 floats
@@ -322,6 +374,9 @@ def imu_reading(config: ImuConfig, state: ImuState, rng, true_rates, true_specif
     dt_since_last : float
         Time since the previous sample (s), > 0 when a random term is on: 1 / the IMU's
         sample rate.
+    xp : ScalarMath or ArrayMath
+        `SCALAR` for floats, `ARRAY` for N robots: every value (state, true values) an array
+        of shape (N,); the configuration is the same for all.
 
     Returns
     -------
@@ -348,7 +403,8 @@ def imu_reading(config: ImuConfig, state: ImuState, rng, true_rates, true_specif
         if not dt_since_last > 0.0:
             raise ValueError(f'the time since the last IMU sample must be > 0 s, got '
                              f'{dt_since_last}')
-        z = rng.standard_normal(12).tolist()
+        z = rng.standard_normal(12)
+        z = z.tolist() if xp is SCALAR else z          # (12, N) for N robots
         root_dt = math.sqrt(dt_since_last)
         if config.gyro_bias_random_walk > 0.0:
             step = config.gyro_bias_random_walk * root_dt
@@ -358,9 +414,9 @@ def imu_reading(config: ImuConfig, state: ImuState, rng, true_rates, true_specif
             accel_bias = tuple(b + step * n for b, n in zip(accel_bias, z[9:12]))
         gyro_sigma = config.gyro_noise_density / root_dt
         accel_sigma = config.accel_noise_density / root_dt
-    if any(gyro_bias):
+    if _nonzero(gyro_bias, xp):
         rates = tuple(x + b for x, b in zip(rates, gyro_bias))
-    if any(accel_bias):
+    if _nonzero(accel_bias, xp):
         force = tuple(x + b for x, b in zip(force, accel_bias))
     if gyro_sigma > 0.0:
         rates = tuple(x + gyro_sigma * n for x, n in zip(rates, z[0:3]))
@@ -418,17 +474,17 @@ def imu_covariances(config: ImuConfig, rate: float) -> ImuCovariances:
 # --- encoders -----------------------------------------------------------------------------
 
 
-def quantise(angle: float, counts_per_revolution: int) -> float:
+def quantise(angle: float, counts_per_revolution: int, xp=SCALAR) -> float:
     """
     Return an angle floored to whole encoder counts (rad); the angle itself for None.
 
     One count is ``2 pi / counts_per_revolution``; the result is ``floor(angle / count)``
-    counts.
+    counts (``xp`` `ARRAY`: elementwise, for angles of shape (N,)).
     """
     if not counts_per_revolution:
         return angle
     count = TWO_PI / counts_per_revolution
-    return math.floor(angle / count) * count
+    return xp.floor(angle / count) * count
 
 
 class EncoderState(NamedTuple):
@@ -439,7 +495,7 @@ class EncoderState(NamedTuple):
 
 
 def encoder_reading(config: EncoderConfig, state: EncoderState, true_angles, true_rates,
-                    dt: float):
+                    dt: float, xp=SCALAR):
     """
     Return what the wheel encoders report at a sample.
 
@@ -455,6 +511,8 @@ def encoder_reading(config: EncoderConfig, state: EncoderState, true_angles, tru
         Wheel rates (rad/s): reported as they are when the encoders are exact.
     dt : float
         Time since the previous sample (s).
+    xp : ScalarMath or ArrayMath
+        `SCALAR` for floats, `ARRAY` for arrays of shape (N,).
 
     Returns
     -------
@@ -468,7 +526,7 @@ def encoder_reading(config: EncoderConfig, state: EncoderState, true_angles, tru
     if not counts:
         positions = tuple(true_angles)
         return EncoderState(positions), positions, tuple(true_rates)
-    positions = (quantise(true_angles[0], counts), quantise(true_angles[1], counts))
+    positions = (quantise(true_angles[0], counts, xp), quantise(true_angles[1], counts, xp))
     if state.positions is None:
         velocities = (0.0, 0.0)
     else:
@@ -507,7 +565,13 @@ def odometry_pose_variance(config: OdometryConfig, distance: float) -> float:
     return POSE_VARIANCE + config.variance_per_meter * distance
 
 
-def _sinc(x: float) -> float:
+def _sinc(x: float, xp=SCALAR) -> float:
+    if xp is not SCALAR:
+        x2 = x * x
+        small = xp.absolute(x) < 1e-4
+        with np.errstate(invalid='ignore', divide='ignore'):
+            return xp.where(small, 1.0 - x2 / 6.0 + x2 * x2 / 120.0,
+                            xp.sin(x) / xp.where(small, 1.0, x))
     if abs(x) < 1e-4:
         x2 = x * x
         return 1.0 - x2 / 6.0 + x2 * x2 / 120.0
@@ -515,7 +579,7 @@ def _sinc(x: float) -> float:
 
 
 def wheel_odometry(config: OdometryConfig, robot_params, state: WheelOdometryState,
-                   positions, dt: float):
+                   positions, dt: float, xp=SCALAR):
     """
     Dead reckoning from the encoder angles: one sample.
 
@@ -531,6 +595,9 @@ def wheel_odometry(config: OdometryConfig, robot_params, state: WheelOdometrySta
         Encoder angles ``(left, right)`` (rad), e.g. from `encoder_reading`.
     dt : float
         Time since the previous sample (s).
+    xp : ScalarMath or ArrayMath
+        `SCALAR` for floats, `ARRAY` for arrays of shape (N,) (``robot_params`` then a
+        `twbmr_ros.core.physics.robot_params.RobotArrays`).
 
     Returns
     -------
@@ -553,11 +620,11 @@ def wheel_odometry(config: OdometryConfig, robot_params, state: WheelOdometrySta
     ds = 0.5 * (left + right)
     dpsi = (right - left) / track
     half = 0.5 * dpsi
-    chord = ds * _sinc(half)
+    chord = ds * _sinc(half, xp)
     heading = state.yaw + half
     distance = state.distance + 0.5 * (abs(left) + abs(right))
-    new = WheelOdometryState(x=state.x + chord * math.cos(heading),
-                             y=state.y + chord * math.sin(heading), yaw=state.yaw + dpsi,
+    new = WheelOdometryState(x=state.x + chord * xp.cos(heading),
+                             y=state.y + chord * xp.sin(heading), yaw=state.yaw + dpsi,
                              distance=distance, positions=(positions[0], positions[1]))
     return (new, (new.x, new.y, new.yaw), (ds / dt, dpsi / dt),
             odometry_pose_variance(config, distance))
@@ -703,17 +770,19 @@ def _primed(line: DelayLine, first) -> DelayLine:
     return line._replace(queue=(first,) * line.periods)
 
 
-def sample_imu(config: SensingConfig, state: SensorState, reading, step: int, dt: float):
+def sample_imu(config: SensingConfig, state: SensorState, reading, step: int, dt: float,
+               xp=SCALAR):
     """
     Measure one IMU sample; return ``(state, sample due now or None)``.
 
     ``reading`` is the exact `SensorReading` at physics step ``step``, ``dt`` the IMU's
     sample period (s).  The sample due now is the one measured ``sensor_delay`` publish
-    periods ago (None while the delay line fills).
+    periods ago (None while the delay line fills).  For N robots (``xp`` `ARRAY`) every value
+    is an array of shape (N,).
     """
     imu, rates, force = imu_reading(config.imu, state.imu, state.rng, reading.angular_velocity,
                                     reading.linear_acceleration, reading.angular_acceleration,
-                                    dt)
+                                    dt, xp)
     sample = ImuMeasured(step, reading.orientation if config.imu.publish_orientation else None,
                          rates, force)
     line, due = push(_primed(state.imu_line, sample), sample)
@@ -721,18 +790,19 @@ def sample_imu(config: SensingConfig, state: SensorState, reading, step: int, dt
 
 
 def sample_wheels(config: SensingConfig, robot_params, state: SensorState, reading, step: int,
-                  dt: float):
+                  dt: float, xp=SCALAR):
     """
     Measure one sample of the encoders and the wheel odometry; return ``(state, due)``.
 
     ``reading`` is the exact `SensorReading` at physics step ``step``, ``dt`` the publish
     period (s); ``due`` is the sample measured ``sensor_delay`` periods ago (the first one
-    while the line fills).
+    while the line fills; for N robots, ``xp`` `ARRAY`, of arrays of shape (N,)).
     """
     encoder, positions, velocities = encoder_reading(
-        config.encoder, state.encoder, reading.wheel_positions, reading.wheel_velocities, dt)
+        config.encoder, state.encoder, reading.wheel_positions, reading.wheel_velocities, dt,
+        xp)
     odometry, pose, twist, variance = wheel_odometry(config.odometry, robot_params,
-                                                     state.odometry, positions, dt)
+                                                     state.odometry, positions, dt, xp)
     sample = WheelMeasured(step, positions, velocities, reading.wheel_efforts, reading.pitch,
                            reading.pitch_rate, pose, twist, variance, reading)
     line, due = push(_primed(state.wheel_line, sample), sample)

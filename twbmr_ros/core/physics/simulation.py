@@ -499,23 +499,31 @@ class SensorReading(NamedTuple):
     """Body angular acceleration in {B} (rad/s^2), for an IMU away from the centre of mass."""
 
 
-def sensor_reading(dynamics: Dynamics, sim: SimulationState) -> SensorReading:
+def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR) -> SensorReading:
     """
     Return what the sensors read for the state of ``sim``.
 
     The accelerometer sees the accelerations at that instant with the torques (motor plus
     disturbance) in force over the step that ended there; a body lying on the ground is at
-    rest.
+    rest.  For N robots (``xp`` `ARRAY`) ``dynamics`` is an `ArrayDynamics`, the state an
+    array of shape (8, N) and every value read an array of shape (N,).
     """
     params, state = dynamics.params, sim.state
+    if xp is not SCALAR:
+        state = State(*state)
     total = (sim.applied[0] + sim.disturbance[0], sim.applied[1] + sim.disturbance[1])
-    acc = (0.0, 0.0, 0.0) if sim.fallen else dynamics.accelerations(state, total)
+    if xp is SCALAR:
+        acc = (0.0, 0.0, 0.0) if sim.fallen else dynamics.accelerations(state, total)
+        efforts = (float(sim.applied[0]), float(sim.applied[1]))
+    else:
+        acc = tuple(xp.where(sim.fallen, 0.0, a) for a in dynamics.accelerations(state, total))
+        efforts = (xp.full(sim.applied[0], state.pitch), xp.full(sim.applied[1], state.pitch))
     positions, rates = wheel_angles(params, state)
     return SensorReading(
-        position=(state.x_c, state.y_c), yaw_orientation=yaw_orientation(state.yaw),
+        position=(state.x_c, state.y_c), yaw_orientation=yaw_orientation(state.yaw, xp),
         velocity=state.velocity, yaw_rate=state.yaw_rate,
-        orientation=body_orientation(state), angular_velocity=body_rates(state),
-        linear_acceleration=specific_force(params, state, acc), wheel_positions=positions,
-        wheel_velocities=rates, wheel_efforts=(float(sim.applied[0]), float(sim.applied[1])),
-        pitch=state.pitch, pitch_rate=state.pitch_rate,
-        angular_acceleration=body_angular_acceleration(state, acc))
+        orientation=body_orientation(state, xp), angular_velocity=body_rates(state, xp),
+        linear_acceleration=specific_force(params, state, acc, xp), wheel_positions=positions,
+        wheel_velocities=rates, wheel_efforts=efforts, pitch=state.pitch,
+        pitch_rate=state.pitch_rate, angular_acceleration=body_angular_acceleration(state, acc,
+                                                                                     xp))
