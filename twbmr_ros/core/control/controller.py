@@ -28,16 +28,21 @@ Around the supervisor (`twbmr_ros.core.control.supervisor`), which runs the law,
 * the watchdog: stale sensors on the node clock (zero torque), a stall on the wall clock.
 
 The in-process closed loop (`twbmr_ros.core.loops.closed_loop`) feeds it what the engine
-measured, without a wall clock, so that it decides what the node decides.  Every function
-returns a new `ControllerNodeState`.
+measured, without a wall clock, so that it decides what the node decides; for N robots at once
+(a `twbmr_ros.core.control.supervisor.BatchControllerConfig`, ``xp = ARRAY``) the samples'
+values are arrays of shape (N,), their stamps shared.  Every function returns a new
+`ControllerNodeState`.
 """
 
 from typing import NamedTuple, Optional, Tuple
+
+import numpy as np
 
 from .estimation import estimate, initial_estimator_state
 from .samples import ImuSample, OdometrySample, WheelRatesSample
 from .supervisor import (add_command, ControllerNodeConfig, enable, initial_state, mark_stale,
                          note_reset, restarts, supervise, SupervisorState)
+from ..physics.ideal_sensors import measurement_from_imu
 
 PAIRING_WAIT = 0.5
 """s of wall time an imu sample waits for a companion whose period is not known yet (at
@@ -258,7 +263,7 @@ def measure(config: ControllerNodeConfig, state: ControllerNodeState,
     elif not imu.orientation_known:
         return state, None, paired
     else:
-        measurement = imu.measurement
+        measurement = measurement_from_imu(imu.orientation, imu.angular_velocity, config.xp)
         values = (measurement.pitch, companion.velocity if paired else 0.0,
                   measurement.pitch_rate, companion.yaw_rate if paired else 0.0)
     return state, values, paired
@@ -276,7 +281,8 @@ def _answer(config, state, imu, wall):
             'is direct: zero torque; set estimator: auto or filter')),))
     supervisor, torques, decision = supervise(config.gains, config.control, state.supervisor,
                                               stamp_ns, values, sensors_ok=paired,
-                                              wall_s=wall, custom=config.custom_law)
+                                              xp=config.xp, wall_s=wall,
+                                              custom=config.custom_law)
     state = state._replace(supervisor=supervisor)
     logs = ()
     if paired and wall is not None:
@@ -301,7 +307,7 @@ def _estimate(config, state, imu, wheel_velocities):
     dt = 0.0 if estimated is None else (stamp_ns - estimated) * 1e-9
     estimator, values = estimate(config.filter_gains, config.robot, estimator,
                                  imu.angular_velocity, imu.linear_acceleration,
-                                 wheel_velocities, dt)
+                                 wheel_velocities, dt, config.xp)
     return state._replace(estimator=estimator, estimated_ns=stamp_ns), values
 
 
@@ -331,7 +337,8 @@ def _events(config, state, events, pitch, no_odom_yet, info=None):
         elif event == 'fell':
             fall_angle = config.control.fall_angle
             logs.append(('error', 'fell', (
-                f'fallen: |pitch| = {abs(pitch):.3f} rad > fall_angle {fall_angle} rad; '
+                f'fallen: |pitch| = {float(np.max(np.abs(pitch))):.3f} rad > fall_angle '
+                f'{fall_angle} rad; '
                 'motors off until the pitch is back and ~/enable is called with true')))
         elif event == 'time_backwards':
             logs.append(('info', 'time_backwards', 'simulation time went backwards (a new '

@@ -99,15 +99,16 @@ import scipy.linalg
 
 from ..physics.ideal_sensors import measurement_from_imu
 from ..physics.robot_params import RobotParams
+from ..xp import SCALAR
 from ..settings import (at_least, between, build, ErrorFamily, nested, NON_NEGATIVE,
                         NonFiniteParameterError, one_of, OutOfRangeParameterError,
                         ParameterError, POSITIVE, setting, specs, validate_fields)
 
-__all__ = ['design_filter', 'direct_measurement', 'ENCODER_REFERENCES', 'ESTIMATOR_KINDS',
+__all__ = ['BatchFilterGains', 'design_filter', 'direct_measurement', 'ENCODER_REFERENCES', 'ESTIMATOR_KINDS',
            'ESTIMATOR_SETTINGS', 'estimate', 'EstimatorConfig', 'estimator_config_from_mapping',
            'EstimatorConfigError', 'EstimatorDesignError', 'EstimatorState', 'FilterGains',
            'initial_estimator_state', 'InvalidSensorSampleError', 'LinearFilter',
-           'NoiseFigures']
+           'NoiseFigures', 'stack_filter_gains']
 
 ESTIMATOR_KINDS = ('auto', 'direct', 'filter')
 """``'direct'``: pitch from the IMU orientation, speed and yaw rate from odometry;
@@ -538,18 +539,117 @@ def _floats(values, count: int, name: str):
     return result
 
 
+class BatchFilterGains(NamedTuple):
+    """
+    The `FilterGains` of N robots (`stack_filter_gains`), for `estimate` on arrays.
+
+    The pitch and yaw filters start up on a chain of covariances that depends on the design
+    alone: robots of one design share it (one update per design and sample, the gains
+    gathered per robot).  The roll filter's start-up depends on each robot's data: its
+    constants are arrays of shape (N,) and its 1 x 1 update is written elementwise.
+    """
+
+    designs: Tuple[FilterGains, ...]
+    """The distinct designs."""
+    which: np.ndarray
+    """Each robot's design, an index into ``designs``, shape (N,)."""
+    period: float
+    """Sample period the gains are designed for (s), the same for all."""
+    imu_offset: Tuple[float, float, float]
+    """IMU position relative to the body's centre of mass in {B} (m), the same for all."""
+    body_encoders: bool
+    """Whether the encoders measure the wheels against the body, the same for all."""
+    roll: Tuple[np.ndarray, ...]
+    """The roll filter's ``(A, Q_d, R, steady gain, initial variance)``, each shape (N,)."""
+
+
+def stack_filter_gains(per_robot: Sequence[FilterGains]) -> BatchFilterGains:
+    """
+    Return the gains of N robots as one `BatchFilterGains`; robot i's is ``per_robot[i]``.
+
+    Designs of equal numbers are one design.
+
+    Raises
+    ------
+    EstimatorDesignError
+        If the robots' periods, IMU positions or encoder references differ.
+
+    """
+    per_robot = list(per_robot)
+    shared = {(g.period, tuple(g.imu_offset), g.body_encoders) for g in per_robot}
+    if len(shared) != 1:
+        raise EstimatorDesignError('the estimators of a batch must share the sample period, '
+                                   f'the IMU position and the encoder reference; got {shared}')
+    designs, keys, which = [], {}, []
+    for gains in per_robot:
+        key = tuple(array.tobytes() for design in (gains.pitch, gains.yaw)
+                    for array in (design.transition, design.process_noise, design.observation,
+                                  np.float64(design.measurement_noise), design.gain,
+                                  design.covariance, design.initial_covariance))
+        if key not in keys:
+            keys[key] = len(designs)
+            designs.append(gains)
+        which.append(keys[key])
+    roll = tuple(np.array([float(np.asarray(value(g.roll)).ravel()[0]) for g in per_robot])
+                 for value in (lambda f: f.transition, lambda f: f.process_noise,
+                               lambda f: f.measurement_noise, lambda f: f.gain,
+                               lambda f: f.initial_covariance))
+    period, offset, body = shared.pop()
+    return BatchFilterGains(designs=tuple(designs), which=np.array(which), period=period,
+                            imu_offset=offset, body_encoders=body, roll=roll)
+
+
+def _shared_gain(gains: BatchFilterGains, which: str, covariances):
+    """
+    Return one start-up update of the pitch or yaw filter of every design of a batch.
+
+    ``covariances`` holds each design's covariance (None: steady state).  Return the gain's
+    components (each a number, or an array of shape (N,) for several designs), each
+    design's covariance to carry, and the pitch variance after the update (likewise).
+    """
+    updates = [_gain(getattr(design, which), covariance)
+               for design, covariance in zip(gains.designs, covariances)]
+    carried = tuple(covariance for _, covariance in updates)
+    variance = [(getattr(design, which).covariance if covariance is None else covariance)[0, 0]
+                for design, (_, covariance) in zip(gains.designs, updates)]
+    if len(updates) == 1:
+        return tuple(updates[0][0]), carried, variance[0]
+    stacked = np.array([gain for gain, _ in updates])[gains.which]
+    return tuple(stacked.T), carried, np.array(variance)[gains.which]
+
+
+def _roll_gain(gains: BatchFilterGains, variance, extra_noise):
+    """
+    Return the roll filter's gain and variance to carry, robot by robot (`_gain` on 1 x 1).
+
+    ``variance`` is each robot's, NaN in steady state; the 1 x 1 formulas of
+    `_start_up_gain` written elementwise give its numbers.
+    """
+    a, q, noise, steady, _ = gains.roll
+    starting = ~np.isnan(variance)
+    prior = a * variance * a + q
+    with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+        gain = prior / (prior + noise + extra_noise)
+    usable = starting & np.isfinite(gain)
+    converged = np.abs(gain - steady) <= GAIN_TOLERANCE * np.abs(steady)
+    posterior = prior - gain * prior
+    posterior = 0.5 * (posterior + posterior)
+    return (np.where(usable, gain, steady),
+            np.where(usable & ~converged, posterior, np.nan))
+
+
 def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorState,
              gyro: Sequence[float], accel: Sequence[float],
              wheel_velocities: Sequence[float],
-             dt: float) -> Tuple[EstimatorState, Tuple[float, float, float, float]]:
+             dt: float, xp=SCALAR) -> Tuple[EstimatorState, Tuple[float, float, float, float]]:
     """
     Update the estimate with one sample of the gyro, the accelerometer and the encoders.
 
     Parameters
     ----------
-    gains : FilterGains
-        From `design_filter`.
-    robot_params : RobotParams
+    gains : FilterGains or BatchFilterGains
+        From `design_filter` (for N robots, `stack_filter_gains`).
+    robot_params : RobotParams or RobotArrays
         The robot (wheel radius r and distance d, pendulum length l).
     state : EstimatorState
         From the previous sample, or `initial_estimator_state` (the first sample
@@ -565,6 +665,11 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         times ``2 pi / counts``, divided by the period.
     dt : float
         Time since the previous sample (s), >= 0 (0: the estimate is only re-read).
+    xp : ScalarMath or ArrayMath
+        `SCALAR` for one robot; `ARRAY` for N at once: every sensor value an array of
+        shape (N,) (not checked), the state that of `estimate` on arrays, ``dt`` shared.
+        Robot i gets what `estimate` of one robot gives it, to rounding (numpy's sin and cos
+        against libm's).
 
     Returns
     -------
@@ -581,9 +686,12 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         ``dt``.
 
     """
-    wx, wy, wz = _floats(gyro, 3, 'gyro')
-    fx, _, fz = _floats(accel, 3, 'accel')
-    w_left, w_right = _floats(wheel_velocities, 2, 'wheel_velocities')
+    if xp is SCALAR:
+        wx, wy, wz = _floats(gyro, 3, 'gyro')
+        fx, _, fz = _floats(accel, 3, 'accel')
+        w_left, w_right = _floats(wheel_velocities, 2, 'wheel_velocities')
+    else:
+        (wx, wy, wz), (fx, _, fz), (w_left, w_right) = gyro, accel, wheel_velocities
     try:
         step = float(dt)
     except (TypeError, ValueError):
@@ -599,8 +707,8 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
     heading_rate = r * (w_right - w_left) / d             # psi_enc' (rad/s)
 
     if not state.started:
-        theta = math.atan2(-fx, fz)
-        s, c = math.sin(theta), math.cos(theta)
+        theta = xp.atan2(-fx, fz)
+        s, c = xp.sin(theta), xp.cos(theta)
         yaw_rate = wz * c - wx * s
         velocity = travel_rate + body * wy
         rho_x = px * c + pz * s
@@ -609,15 +717,14 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
             point_velocity=velocity + wy * (pz * c - px * s), gyro_pitch_rate=wy,
             yaw_rate=yaw_rate,
             forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
-            pitch_covariance=gains.pitch.initial_covariance,
-            yaw_covariance=gains.yaw.initial_covariance,
-            roll_covariance=gains.roll.initial_covariance)
+            pitch_covariance=_initial(gains, 'pitch', xp),
+            yaw_covariance=_initial(gains, 'yaw', xp), roll_covariance=_initial(gains, 'roll', xp))
         return state, (theta, velocity, wy, yaw_rate)
 
     # Predict: the gyro and the accelerometer integrated by the trapezoidal rule.
     bx, by, bz = state.gyro_bias
     theta = state.pitch + dt * (0.5 * (state.gyro_pitch_rate + wy) - by)
-    s, c = math.sin(theta), math.cos(theta)
+    s, c = xp.sin(theta), xp.cos(theta)
     yaw_rate = c * (wz - bz) - s * (wx - bx)
     rho_x = px * c + pz * s
     forward = c * fx + s * fz + yaw_rate * yaw_rate * rho_x
@@ -628,24 +735,35 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
     covariances = (state.pitch_covariance, state.yaw_covariance, state.roll_covariance)
     if dt > 0.0:
         # Correct: the encoder travel x_enc = X_P - rho_x (- r theta) ...
-        k, pitch_covariance = _gain(gains.pitch, covariances[0])
+        if xp is SCALAR:
+            k, pitch_covariance = _gain(gains.pitch, covariances[0])
+        else:
+            k, pitch_covariance, pitch_variance = _shared_gain(gains, 'pitch', covariances[0])
         innovation = rho_x + body * theta - offset
         theta += k[0] * innovation
         by += k[1] * innovation
         offset += k[2] * innovation
         velocity += k[3] * innovation
         # ... the encoder heading ...
-        k, yaw_covariance = _gain(gains.yaw, covariances[1])
+        if xp is SCALAR:
+            k, yaw_covariance = _gain(gains.yaw, covariances[1])
+        else:
+            k, yaw_covariance, _ = _shared_gain(gains, 'yaw', covariances[1])
         innovation = -heading
         heading += k[0] * innovation
         bz += k[1] * innovation
         # ... and no roll: cos(theta) (omega_x - b_x) + sin(theta) (omega_z - b_z) = 0, less
         # certain by psi' dtheta while the pitch is uncertain (at start-up).
-        s, c = math.sin(theta), math.cos(theta)
-        pitch_variance = (gains.pitch.covariance if pitch_covariance is None
-                          else pitch_covariance)[0, 0]
-        k, roll_covariance = _gain(gains.roll, covariances[2],
-                                   yaw_rate * yaw_rate * pitch_variance)
+        s, c = xp.sin(theta), xp.cos(theta)
+        if xp is SCALAR:
+            pitch_variance = (gains.pitch.covariance if pitch_covariance is None
+                              else pitch_covariance)[0, 0]
+            k, roll_covariance = _gain(gains.roll, covariances[2],
+                                       yaw_rate * yaw_rate * pitch_variance)
+        else:
+            k, roll_covariance = _roll_gain(gains, covariances[2],
+                                            yaw_rate * yaw_rate * pitch_variance)
+            k = (k,)
         bx += k[0] * (c * (wx - bx) + s * (wz - bz))
         covariances = (pitch_covariance, yaw_covariance, roll_covariance)
 
@@ -661,6 +779,15 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         roll_covariance=covariances[2])
     speed = velocity - pitch_rate * (pz * c - px * s)      # v = U - rho_x'
     return state, (theta, speed, pitch_rate, yaw_rate)
+
+
+def _initial(gains, which: str, xp):
+    """Return a filter's covariance at start-up (for N robots, see `BatchFilterGains`)."""
+    if xp is SCALAR:
+        return getattr(gains, which).initial_covariance
+    if which == 'roll':
+        return gains.roll[4].copy()
+    return tuple(getattr(design, which).initial_covariance for design in gains.designs)
 
 
 def direct_measurement(quaternion_xyzw: Sequence[float], angular_velocity_xyz: Sequence[float],

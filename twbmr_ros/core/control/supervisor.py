@@ -82,6 +82,9 @@ class ControllerNodeConfig:
                        'LQR', read_only=True)
     """Where the control law is (empty: the built-in LQR); loaded on construction."""
 
+    xp = SCALAR
+    """The controller runs on floats (see `BatchControllerConfig` for N robots)."""
+
     def __post_init__(self):
         validate_fields(self)
         try:
@@ -109,6 +112,39 @@ class ControllerNodeConfig:
 
 CONTROLLER_NODE_SETTINGS = specs(ControllerNodeConfig)
 """Every parameter of the controller node."""
+
+
+class BatchControllerConfig(NamedTuple):
+    """
+    The controllers of N robots as one, for the controller core on arrays (``xp = ARRAY``).
+
+    What `twbmr_ros.core.control.controller` reads of a `ControllerNodeConfig`, with the
+    robot, the gains and the estimator's gains stacked (see
+    `twbmr_ros.core.loops.batch.stack_controllers`); the other settings are shared.
+    """
+
+    robot: object
+    """The robots' `twbmr_ros.core.physics.robot_params.RobotArrays`."""
+    control: ControllerConfig
+    """Limits, period, fall angle and command timeout, the same for all."""
+    gains: object
+    """The stacked LQR (`twbmr_ros.core.loops.batch.BatchGains`)."""
+    filter_gains: object
+    """The stacked estimator (`BatchFilterGains`), or None (direct)."""
+    estimation: EstimatorConfig
+    """The estimator's settings, the same for all."""
+    sensor_timeout: float
+    """See `ControllerNodeConfig.sensor_timeout`."""
+    start_enabled: bool
+    """See `ControllerNodeConfig.start_enabled`."""
+    cmd_vel_stamped: bool
+    """See `ControllerNodeConfig.cmd_vel_stamped`."""
+    xp: object
+    """The array namespace (`ARRAY`)."""
+    law: str = ''
+    """The built-in LQR."""
+    custom_law: None = None
+    """No law object: those run one robot at a time."""
 
 
 class SupervisorState(NamedTuple):

@@ -42,11 +42,14 @@ import numpy as np
 from .closed_loop import lockstep_engine, run
 from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
+from ..control.estimation import stack_filter_gains
+from ..control.supervisor import BatchControllerConfig, ControllerNodeConfig
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..kernel import array_math
 from ..physics.model import (Coefficients, coefficients, stack_coefficients as stacked_coefficients,
                              State)
-from ..physics.robot_params import ParameterError, RobotParams
+from ..physics.robot_params import ParameterError, RobotParams, stack_robot_params
+from ..xp import ARRAY
 from ..physics.simulation import SimulationState
 
 STATE_ROWS = State._fields
@@ -329,6 +332,58 @@ def design_gains(robots: Sequence[RobotParams],
         if error is not None:
             raise type(error)(f'robot {index} ({robots[index]}): {error}')
     return stack_gains(designs)
+
+
+WEIGHTS = tuple(f.name for f in fields(ControllerConfig)
+                if f.name.startswith('q_') or f.name == 'r_torque')
+"""The LQR weights of a `ControllerConfig`: what the controllers of a batch may differ in."""
+
+
+def stack_controllers(configs: Sequence[ControllerNodeConfig], xp=ARRAY
+                      ) -> BatchControllerConfig:
+    """
+    Return the controllers of N robots as one, for the controller core on arrays.
+
+    Parameters
+    ----------
+    configs : sequence of ControllerNodeConfig
+        Each robot's controller, with the built-in LQR; they may differ in the robot and the
+        weights (hence in the gains), the other settings must be the same.
+    xp : ArrayMath
+        The array namespace (`ARRAY`, or a backend's, `twbmr_ros.core.kernel.array_math`).
+
+    Returns
+    -------
+    BatchControllerConfig
+
+    Raises
+    ------
+    BatchShapeError
+        If the controllers differ in a setting they must share, or one runs a law object.
+
+    """
+    configs = list(configs)
+    if not configs:
+        raise BatchShapeError('a batch needs at least one controller, got none')
+    first = configs[0]
+    for index, config in enumerate(configs):
+        if config.custom_law is not None:
+            raise BatchShapeError(f'controller {index} runs the law {config.law}: a batch runs '
+                                  'the built-in LQR (a law object runs one robot at a time)')
+        shared = (config.estimation, config.sensor_timeout, config.start_enabled,
+                  config.cmd_vel_stamped, config.control.replace(**{
+                      name: getattr(first.control, name) for name in WEIGHTS}))
+        if shared != (first.estimation, first.sensor_timeout, first.start_enabled,
+                      first.cmd_vel_stamped, first.control):
+            raise BatchShapeError(f'controller {index} differs from controller 0 in more than '
+                                  'the robot and the weights')
+    filters = None if first.filter_gains is None else stack_filter_gains(
+        [config.filter_gains for config in configs])
+    return BatchControllerConfig(
+        robot=stack_robot_params([config.robot for config in configs]), control=first.control,
+        gains=stack_gains([config.gains for config in configs]), filter_gains=filters,
+        estimation=first.estimation, sensor_timeout=first.sensor_timeout,
+        start_enabled=first.start_enabled, cmd_vel_stamped=first.cmd_vel_stamped, xp=xp)
 
 
 # --------------------------------------------------------------------------------------------

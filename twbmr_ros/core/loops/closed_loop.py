@@ -161,6 +161,10 @@ def lockstep_engine(sim_config: SimulatorConfig, xp=SCALAR, coefficients=None) -
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
+def _as_is(value):
+    return value
+
+
 def received(engine: Engine, sample: Sample, index: int) -> tuple:
     """
     Return what robot ``index``'s controller receives of a sample, as the node decodes it.
@@ -176,20 +180,22 @@ def received(engine: Engine, sample: Sample, index: int) -> tuple:
 
     """
     stamp = engine.config.step_nanoseconds
+    # As decoded from a message: floats (for N robots, `ARRAY`, the arrays as measured).
+    decoded = float if engine.xp is SCALAR else _as_is
     imu = sample.imu[index]
     orientation = imu.orientation
     imu_sample = node.ImuSample(
         stamp(imu.step), engine.configs[index].frames.imu,
-        IDENTITY if orientation is None else tuple(float(q) for q in orientation),
-        orientation is not None, tuple(float(v) for v in imu.angular_velocity),
-        tuple(float(a) for a in imu.linear_acceleration))
+        IDENTITY if orientation is None else tuple(decoded(q) for q in orientation),
+        orientation is not None, tuple(decoded(v) for v in imu.angular_velocity),
+        tuple(decoded(a) for a in imu.linear_acceleration))
     if not sample.full:
         return None, None, imu_sample
     wheels = sample.wheels[index]
     truth, wheel_stamp = wheels.truth, stamp(wheels.step)
-    odometry = node.OdometrySample(wheel_stamp, tuple(float(p) for p in truth.position),
-                                   float(truth.velocity), float(truth.yaw_rate))
-    rates = node.WheelRatesSample(wheel_stamp, tuple(float(r) for r in wheels.velocities))
+    odometry = node.OdometrySample(wheel_stamp, tuple(decoded(p) for p in truth.position),
+                                   decoded(truth.velocity), decoded(truth.yaw_rate))
+    rates = node.WheelRatesSample(wheel_stamp, tuple(decoded(r) for r in wheels.velocities))
     return odometry, rates, imu_sample
 
 
