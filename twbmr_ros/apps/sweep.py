@@ -64,10 +64,11 @@ import numpy as np
 from . import montecarlo
 from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
 from ..core.control.config import ControllerConfig
-from ..core.kernel import (BackendError, BACKENDS, build as kernel_build, resolve_backend,
-                           set_threads as kernel_set_threads, usable_cores)
+from ..core.engine import Engine
+from ..core.kernel import (array_math, BackendError, BACKENDS, build as kernel_build,
+                           resolve_backend, set_threads as kernel_set_threads, usable_cores)
 from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_COLUMNS,
-                                simulate_batch, stack_gains)
+                                simulate_batch, stack_controllers, stack_gains)
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
                                    simulator_config, spin_impulse)
 from ..core.parameter_files import ConfigFileError, configs_from_parameters, node_parameters
@@ -296,7 +297,8 @@ def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chu
         robots.append((i, robot))
         configs.append(robot_config)
     threads, compile_seconds = None, 0.0
-    if study.backend == 'numba' and study.nodes is None and robots:
+    if study.backend == 'numba' and robots and (study.nodes is None
+                                                 or not study.nodes[1].get('law')):
         started = time.perf_counter()
         kernel_build()                          # compiles, or loads from the cache, once
         compile_seconds = time.perf_counter() - started
@@ -350,15 +352,17 @@ def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
                  compile_seconds=0.0)
 
 
-def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
-    """Run the points of a chunk through the nodes' loop, one robot after another."""
-    manoeuvre = study.manoeuvre
+def _point_configs(study, first, robots, configs, reason):
+    """
+    Return the nodes' configuration of each point of a chunk that has one.
+
+    ``[(i, engine, controller), ...]``: the simulator's `Engine` of point i alone (its
+    noise stream ``point_seed(study.seed, first + i)``) and its controller's
+    `ControllerNodeConfig`; where the parameters break a rule, ``reason[i]`` says so.  Also
+    return the time of the designs (s).
+    """
     simulator, controller = study.nodes
-    valid = np.zeros(count, dtype=bool)
-    nan = np.full(count, math.nan)
-    fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
-    metrics = {name: nan.copy() for name in METRICS}
-    robot_steps, design_seconds = 0, 0.0
+    points, design_seconds = [], 0.0
     for (i, robot), control in zip(robots, configs):
         robot_values = values_of(robot)
         weights = {name: getattr(control, name) for name in WEIGHT_AXES}
@@ -372,28 +376,67 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
             continue
         finally:
             design_seconds += time.perf_counter() - designed
-        valid[i] = True
-        window_metrics = PitchWindow(np.array([manoeuvre.initial_state.pitch]),
+        points.append((i, engine, controllers[0]))
+    return points, design_seconds
+
+
+def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
+    """
+    Run the points of a chunk through the nodes' loop.
+
+    With the built-in law all at once (the engine and the controller core on arrays), with
+    a law object (``--law``) one robot after another.
+    """
+    manoeuvre = study.manoeuvre
+    points, design_seconds = _point_configs(study, first, robots, configs, reason)
+    valid = np.zeros(count, dtype=bool)
+    nan = np.full(count, math.nan)
+    fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
+    metrics = {name: nan.copy() for name in METRICS}
+    if study.nodes[1].get('law'):
+        runs = [([i], engine, [controller]) for i, engine, controller in points]
+    else:
+        runs = [([i for i, _, _ in points], *batch_of(points, study.backend))] if points \
+            else []
+    robot_steps = 0
+    for index, engine, controllers in runs:
+        valid[index] = True
+        window_metrics = PitchWindow(np.full(len(index), manoeuvre.initial_state.pitch),
                                      engine.config.physics_period, _window(manoeuvre))
-        latched = [False]           # the controller's fall latch, at its newest sample
+        latched = [False]           # the controllers' fall latch, at their newest sample
 
         def observe(record, latched=latched):
-            latched[0] = bool(record.controllers[0].supervisor.fallen)
+            latched[0] = record.controllers[0].supervisor.fallen
 
-        def observe_step(state, latched=latched, window_metrics=window_metrics):
+        def observe_step(state, latched=latched, window_metrics=window_metrics, n=len(index)):
             sim = state.robots[0].sim
-            window_metrics.observe(state.step, np.array([sim.state.pitch]),
-                                   np.array([sim.fallen or latched[0]]))
+            window_metrics.observe(state.step, np.broadcast_to(sim.state[3], (n,)),
+                                   np.broadcast_to(sim.fallen | latched[0], (n,)))
 
         state, _ = run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
-        robot_steps += state.step
+        robot_steps += state.step * len(index)
         result = window_metrics.result()
-        fell[i], fall_time[i] = result['fallen'][0], result['fall_time'][0]
+        fell[index], fall_time[index] = result['fallen'], result['fall_time']
         for name in METRICS:
-            metrics[name][i] = result[name][0]
+            metrics[name][index] = result[name]
     return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
                  metrics=metrics, robot_steps=robot_steps, design_seconds=design_seconds,
                  compile_seconds=0.0)
+
+
+def batch_of(points, backend: str = 'numpy'):
+    """
+    Return the simulator and the controller of several points as one batch.
+
+    ``points`` are `_point_configs`'s; the engine runs them at once (`ARRAY`, or the
+    compiled physics of ``backend``), each robot with its own noise stream, and the
+    controllers are stacked (`stack_controllers`).  Return ``(engine, [controller])``.
+    """
+    xp = array_math(backend)
+    first = points[0][1]
+    engine = Engine(first.config, [(first.names[0], first.configs[0])], xp=xp,
+                    batch=[engine.configs[0] for _, engine, _ in points])
+    return engine, [stack_controllers([controller for _, _, controller in points], xp)]
 
 
 def chunk_size(points: int, workers: int, batch: bool = True) -> int:
@@ -510,7 +553,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         raise AxisValuesError(f'shape {shape} does not hold {count} points')
     if chunk is None:
         chunk = chunk_size(count, 0 if client is None else _client_threads(client),
-                           batch=nodes is None)
+                           batch=not law)
     if int(chunk) < 1:
         raise AxisValuesError(f'the chunk size must be >= 1 robot, got {chunk}')
     study = Study(base=base, config=config, manoeuvre=manoeuvre, variant=variant,

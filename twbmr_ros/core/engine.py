@@ -52,6 +52,8 @@ one it draws alone (`twbmr_ros.core.physics.sensor_models.RobotStreams`).
 import math
 from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
+import numpy as np
+
 from .physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
                             stack_coefficients)
 from .physics.robot_params import stack_robot_params
@@ -482,10 +484,19 @@ class Engine:
                 generators = [RobotStreams([robot_generators(c.sensors.noise_seed, 1)[0]
                                             for c in self.batch])]
         robots = tuple(
-            RobotState(sim=initial_simulation(c) if initial is None else initial[i],
+            RobotState(sim=self._initial_simulation(c) if initial is None else initial[i],
                        sensing=self._initial_sensing(c, rng) if sensors else None)
             for i, (c, rng) in enumerate(zip(self.configs, generators)))
         return EngineState(step=0, robots=robots, paused=self.config.start_paused)
+
+    def _initial_simulation(self, config: SimulatorConfig, step: int = 0) -> SimulationState:
+        """Return the configured initial state (N robots: every one of the ``batch`` in it)."""
+        sim = initial_simulation(config, step)
+        if self.batch is None:
+            return sim
+        count = len(self.batch)
+        return sim._replace(state=np.repeat(np.array(sim.state, dtype=float)[:, None], count,
+                                            axis=1), fallen=np.zeros(count, dtype=bool))
 
     def _initial_sensing(self, config: SimulatorConfig, rng, pose=None):
         start = config.start
@@ -533,7 +544,7 @@ class Engine:
         for i, robot in enumerate(state.robots):
             config = self.configs[i]
             if i in state.resets:
-                robot = RobotState(sim=initial_simulation(config, step),
+                robot = RobotState(sim=self._initial_simulation(config, step),
                                    sensing=self._sensing_afresh(config, robot),
                                    answered_ns=-1 if state.time_reset else robot.answered_ns,
                                    saturation=robot.saturation)
