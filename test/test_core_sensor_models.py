@@ -34,15 +34,16 @@ from twbmr_ros.core.parameter_files import read_parameters
 from twbmr_ros.core.physics.actuators import check_motor_delay, MOTOR_SETTINGS, MotorConfig
 from twbmr_ros.core.physics.ideal_sensors import body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams, stack_robot_params
 from twbmr_ros.core.physics.sensor_models import (
     body_angular_acceleration, delay_line, encoder_reading, EncoderConfig, EncoderState,
-    imu_covariances, imu_reading, imu_steps, ImuConfig, initial_imu_state, LatencyConfig,
-    OdometryConfig, push, quantise, robot_generators, SENSING_SETTINGS, SensingConfig,
-    wheel_odometry, WheelOdometryState)
+    imu_covariances, imu_reading, imu_steps, ImuConfig, ImuState, initial_imu_state,
+    LatencyConfig, OdometryConfig, push, quantise, robot_generators, RobotStreams,
+    SENSING_SETTINGS, SensingConfig, wheel_odometry, WheelOdometryState)
 from twbmr_ros.core.physics.simulation import simulator_config_from_mapping, SIMULATOR_SETTINGS
 from twbmr_ros.core.settings import (build, InconsistentParametersError,
                                      OutOfRangeParameterError, ParameterError)
+from twbmr_ros.core.xp import ARRAY
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -489,3 +490,96 @@ def test_realistic_yaml_turns_every_model_on():
     # The data sheet conversions of the comments: ICM-42688-P 0.0028 dps/sqrt(Hz), 70 ug/sqrt(Hz).
     assert imu.gyro_noise_density == pytest.approx(0.0028 * math.pi / 180.0, rel=1e-3)
     assert imu.accel_noise_density == pytest.approx(70e-6 * 9.80665, rel=1e-3)
+
+
+# ---- N robots at once (xp = ARRAY) ---------------------------------------------------------
+def test_one_draw_of_a_block_is_the_draws_of_its_samples_one_by_one():
+    # What RobotStreams rests on: numpy's Generator gives the same numbers in one call of
+    # 12 B as in B calls of 12.
+    block, single = np.random.default_rng(17), np.random.default_rng(17)
+    ones = np.concatenate([single.standard_normal(12) for _ in range(37)])
+    assert np.array_equal(block.standard_normal(12 * 37), ones)
+
+
+def test_each_robot_of_the_streams_draws_its_own_generator_s_stream():
+    seeds = (4, 9, 4, 123)                    # two robots of one seed: two equal streams
+    streams = RobotStreams([robot_generators(seed, 1)[0] for seed in seeds], block=5)
+    alone = [robot_generators(seed, 1)[0] for seed in seeds]
+    for call in range(23):                    # more than 4 blocks, and a partial one
+        count = 12 if call % 7 else 3         # a cursor that does not fall on a block edge
+        drawn = streams.standard_normal(count)
+        assert drawn.shape == (count, len(seeds))
+        for i, rng in enumerate(alone):
+            assert np.array_equal(drawn[:, i], rng.standard_normal(count))
+
+
+def _realistic_imu():
+    return ImuConfig(gyro_noise_density=4.9e-5, accel_noise_density=6.9e-4,
+                     gyro_bias=(0.004, -0.0025, 0.003), accel_bias=(0.08, -0.05, 0.12),
+                     gyro_bias_random_walk=3.5e-6, accel_bias_random_walk=2e-4,
+                     position=(0.03, -0.02, 0.05))
+
+
+def test_the_imu_of_n_robots_is_each_robot_s_imu():
+    config, states = _realistic_imu(), random_states(6, seed=8)
+    robots = [RobotParams(pendulum_length=0.1 + 0.05 * i) for i in range(len(states))]
+    streams = RobotStreams([robot_generators(i, 1)[0] for i in range(len(states))])
+    alone = [robot_generators(i, 1)[0] for i in range(len(states))]
+    accelerations = [Dynamics(p).accelerations(s, (1.5, -0.5)) for p, s in
+                     zip(robots, states)]
+    columns = [np.array(values) for values in zip(*states)]
+    state = State(*columns)
+    acc = tuple(np.array(values) for values in zip(*accelerations))
+    arrays = stack_robot_params(robots)
+    array_imu = ImuState(tuple(np.full(6, b) for b in config.gyro_bias),
+                         tuple(np.full(6, b) for b in config.accel_bias))
+    scalar_imus = [initial_imu_state(config)] * len(states)
+    for _ in range(3):                       # the biases walk on: a new state each sample
+        rates = body_rates(state, ARRAY)
+        force = specific_force(arrays, state, acc, ARRAY)
+        alpha = body_angular_acceleration(state, acc, ARRAY)
+        array_imu, array_rates, array_force = imu_reading(config, array_imu, streams, rates,
+                                                          force, alpha, DT, ARRAY)
+        for i, (params, s, a) in enumerate(zip(robots, states, accelerations)):
+            scalar_imus[i], own_rates, own_force = imu_reading(
+                config, scalar_imus[i], alone[i], body_rates(s), specific_force(params, s, a),
+                body_angular_acceleration(s, a), DT)
+            # sin and cos of numpy against libm: to rounding.
+            assert np.allclose([r[i] for r in array_rates], own_rates, rtol=0, atol=1e-12)
+            assert np.allclose([f[i] for f in array_force], own_force, rtol=0, atol=1e-12)
+            assert [b[i] for b in array_imu.gyro_bias] == list(scalar_imus[i].gyro_bias)
+            assert [b[i] for b in array_imu.accel_bias] == list(scalar_imus[i].accel_bias)
+
+
+def test_encoders_and_odometry_of_n_robots_are_each_robot_s():
+    encoder, odometry = EncoderConfig(counts_per_revolution=52000), OdometryConfig(
+        wheel_radius=0.201, wheel_distance=0.595, variance_per_meter=1e-4)
+    robots = [RobotParams(wheel_radius=0.15 + 0.02 * i) for i in range(5)]
+    arrays = stack_robot_params(robots)
+    rng = np.random.default_rng(2)
+    array_encoder, array_odometry = EncoderState(), WheelOdometryState(x=0.5, y=-1.0, yaw=0.3)
+    scalar = [(EncoderState(), WheelOdometryState(x=0.5, y=-1.0, yaw=0.3)) for _ in robots]
+    angles = np.zeros((2, len(robots)))
+    for sample in range(40):
+        # Straight, turning and on the spot (dpsi of either sign, and below the series' 1e-4).
+        angles = angles + rng.normal(0.05, 0.05, angles.shape) * (sample % 3)
+        angles[1] += (sample % 4 == 0) * rng.normal(0.0, 1e-5, len(robots))
+        rates = rng.normal(0.0, 1.0, angles.shape)
+        array_encoder, positions, velocities = encoder_reading(
+            encoder, array_encoder, tuple(angles), tuple(rates), DT, ARRAY)
+        array_odometry, pose, twist, variance = wheel_odometry(
+            odometry, arrays, array_odometry, positions, DT, ARRAY)
+        for i, params in enumerate(robots):
+            own_encoder, own_positions, own_velocities = encoder_reading(
+                encoder, scalar[i][0], angles[:, i].tolist(), rates[:, i].tolist(), DT)
+            own_odometry, own_pose, own_twist, own_variance = wheel_odometry(
+                odometry, params, scalar[i][1], own_positions, DT)
+            scalar[i] = (own_encoder, own_odometry)
+            # Only +, -, *, / and floor: the same numbers.
+            assert [p[i] for p in positions] == list(own_positions)
+            assert [np.broadcast_to(v, (len(robots),))[i] for v in velocities] == \
+                list(own_velocities)
+            assert np.broadcast_to(variance, (len(robots),))[i] == own_variance
+            assert [np.broadcast_to(t, (len(robots),))[i] for t in twist] == list(own_twist)
+            assert np.allclose([np.broadcast_to(p, (len(robots),))[i] for p in pose],
+                               own_pose, rtol=0, atol=1e-12)
