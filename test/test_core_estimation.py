@@ -38,13 +38,15 @@ from twbmr_ros.core.control.estimation import (design_filter, direct_measurement
                                                ESTIMATOR_SETTINGS, EstimatorConfig,
                                                EstimatorConfigError, EstimatorDesignError,
                                                initial_estimator_state,
-                                               InvalidSensorSampleError, NoiseFigures)
+                                               InvalidSensorSampleError, NoiseFigures,
+                                               stack_filter_gains)
 from twbmr_ros.core.loops import scenario
 from twbmr_ros.core.loops.closed_loop import imu_measurement
 from twbmr_ros.core.loops.scenario import Manoeuvre
 from twbmr_ros.core.physics.ideal_sensors import body_orientation, body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot_params import RobotParams, stack_robot_params
+from twbmr_ros.core.xp import ARRAY
 
 PARAMS = RobotParams()
 DEG = math.pi / 180.0
@@ -525,3 +527,51 @@ def test_module_does_not_import_ros():
     code = 'import sys, twbmr_ros.core.control.estimation; sys.exit("rclpy" in sys.modules)'
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     assert subprocess.run([sys.executable, '-c', code], cwd=root).returncode == 0
+
+
+# ---- N robots at once (xp = ARRAY) ---------------------------------------------------------
+def test_the_estimator_of_n_robots_is_each_robot_s_estimator():
+    # Two designs (two wheel radii and pendulum lengths) over four robots, through the
+    # start-up and into the pitch filter's steady state, with samples read again (dt = 0)
+    # and a yaw rate (the roll filter's data-dependent noise): robot i gets what it gets
+    # alone.
+    config = EstimatorConfig(imu_offset=(0.03, -0.02, 0.05))
+    robots = [RobotParams(wheel_radius=r, pendulum_length=l)
+              for r, l in ((0.2, 0.14), (0.15, 0.3), (0.2, 0.14), (0.15, 0.3))]
+    figures = FIGURES.replace(gyro_bias_random_walk=2e-3)       # a start-up of a second
+    per_robot = [design_filter(figures, PERIOD, robot, config) for robot in robots]
+    gains = stack_filter_gains(per_robot)
+    assert len(gains.designs) == 2 and list(gains.which) == [0, 1, 0, 1]
+    arrays = stack_robot_params(robots)
+    rng = np.random.default_rng(4)
+    count = len(robots)
+    batch, alone = initial_estimator_state(), [initial_estimator_state()] * count
+    for sample in range(400):
+        t = sample * PERIOD
+        gyro = np.array([rng.normal(0.01, 0.01, count), rng.normal(0.0, 0.2, count),
+                         np.full(count, math.pi) + rng.normal(0.0, 0.01, count)])
+        accel = np.array([rng.normal(0.3 * math.sin(t), 0.05, count),
+                          rng.normal(0.0, 0.05, count), rng.normal(9.81, 0.05, count)])
+        wheels = np.array([rng.normal(-3.0, 0.5, count), rng.normal(3.0, 0.5, count)])
+        dt = 0.0 if sample % 97 == 1 else PERIOD
+        batch, values = estimate(gains, arrays, batch, tuple(gyro), tuple(accel),
+                                 tuple(wheels), dt, ARRAY)
+        for i in range(count):
+            alone[i], own = estimate(per_robot[i], robots[i], alone[i], gyro[:, i].tolist(),
+                                     accel[:, i].tolist(), wheels[:, i].tolist(), dt)
+            # numpy's sin/cos and atan2 against libm's: to rounding.
+            assert np.allclose([np.broadcast_to(v, (count,))[i] for v in values], own,
+                               rtol=1e-12, atol=1e-12), (sample, i)
+            roll = batch.roll_covariance[i]
+            assert (alone[i].roll_covariance is None) == bool(np.isnan(roll))
+            if alone[i].roll_covariance is not None:
+                assert roll == pytest.approx(alone[i].roll_covariance[0, 0], rel=1e-9)
+            design = gains.which[i]
+            ours = batch.pitch_covariance[design]
+            assert (ours is None) == (alone[i].pitch_covariance is None)
+            if ours is not None:
+                assert np.array_equal(ours, alone[i].pitch_covariance)
+    # The pitch filters reached their steady state, the roll filters of some robots only
+    # (each on its own data).
+    assert all(covariance is None for covariance in batch.pitch_covariance)
+    assert 0 < np.isnan(batch.roll_covariance).sum() < count
