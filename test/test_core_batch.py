@@ -36,7 +36,9 @@ from twbmr_ros.core.control.law import ControllerState, law
 from twbmr_ros.core.control.lqr import design_lqr
 from twbmr_ros.core.loops import batch
 from twbmr_ros.core.loops.scenario import (InvalidCommandError, InvalidDisturbanceError,
-                                           InvalidDurationError, Manoeuvre, simulate)
+                                           InvalidDurationError, Manoeuvre, run_manoeuvre,
+                                           simulate)
+from twbmr_ros.core.parameter_files import configs_from_parameters, node_parameters
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, second_derivatives
 from twbmr_ros.core.physics.robot_params import RobotParams
 from twbmr_ros.core.physics.simulation import (physics_step, SimulationState, SimulatorConfig,
@@ -275,3 +277,50 @@ def test_manoeuvre_validation_names_the_setting():
         Manoeuvre(duration=1.0, disturbance_duration=-0.01)
     with pytest.raises(InvalidDisturbanceError, match='disturbance_time'):
         Manoeuvre(duration=1.0, disturbance_time=math.nan)
+
+
+# ---- the nodes' loop on realistic sensors, N robots at once -----------------------------
+def _realistic_points(points):
+    """Return each point's simulator and controller alone, on config/realistic.yaml."""
+    simulator = node_parameters('simulator', ['realistic.yaml'], {'lockstep': True})
+    controller = node_parameters('controller', ['realistic.yaml'], {'cmd_vel_stamped': True})
+    engines, controllers = [], []
+    for seed, values in points:
+        engine, control = configs_from_parameters(dict(simulator, noise_seed=seed, **values),
+                                                  dict(controller, **values))
+        engines.append(engine)
+        controllers.append(control[0])
+    return engines, controllers
+
+
+def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop():
+    # Every sensor and motor model on (noise, biases, lever arm, encoder counts, a delay,
+    # the estimator, DC motors), robots of different parameters and noise seeds, and a push
+    # that one robot does not survive: each robot of the batch goes through what the nodes'
+    # loop of that robot alone gives it (run_nodes, message for message).
+    engines, controllers = _realistic_points([
+        (3, {'robot.body_mass': 41.0}),
+        (7, {'robot.body_mass': 30.0, 'robot.pendulum_length': 0.2}),
+        (11, {'robot.body_mass': 50.0, 'robot.pendulum_length': 0.1,
+              'robot.body_inertia': [1.0, 1.9, 1.5]})])
+    manoeuvre = Manoeuvre(duration=1.5, commands=((0.0, 0.3, math.pi),),
+                          disturbance_time=0.5, disturbance_torques=(350.0, 350.0))
+    traces = []
+
+    def run(engine, controllers):
+        pitch, latch = [], []
+        run_manoeuvre(engine, controllers, manoeuvre,
+                      lambda record: latch.append(record.controllers[0].supervisor.fallen),
+                      lambda state: pitch.append(np.array(state.robots[0].sim.state[3])))
+        return np.array(pitch), np.array([np.broadcast_to(f, (3,)) for f in latch])
+
+    engine, batch_controllers = batch.nodes_batch(engines, controllers)
+    ours, our_latch = run(engine, batch_controllers)
+    for i, (alone, control) in enumerate(zip(engines, controllers)):
+        pitch, latch = run(alone, [control])
+        traces.append(pitch)
+        # numpy's sin and cos against libm's: to 1e-9 rad over the run (equal here).
+        assert np.max(np.abs(ours[:, i] - pitch)) <= 1e-9, i
+        assert np.array_equal(our_latch[:, i], latch[:, 0]), i
+    fell = [abs(trace[-1]) == 0.5 * math.pi for trace in traces]
+    assert any(fell) and not all(fell)

@@ -64,11 +64,10 @@ import numpy as np
 from . import montecarlo
 from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
 from ..core.control.config import ControllerConfig
-from ..core.engine import Engine
 from ..core.kernel import (array_math, BackendError, BACKENDS, build as kernel_build,
                            resolve_backend, set_threads as kernel_set_threads, usable_cores)
-from ..core.loops.batch import (build_robots, design_each, PitchWindow, ROBOT_COLUMNS,
-                                simulate_batch, stack_controllers, stack_gains)
+from ..core.loops.batch import (build_robots, design_each, nodes_batch, PitchWindow,
+                                ROBOT_COLUMNS, simulate_batch, stack_gains)
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
                                    simulator_config, spin_impulse)
 from ..core.parameter_files import ConfigFileError, configs_from_parameters, node_parameters
@@ -297,8 +296,8 @@ def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chu
         robots.append((i, robot))
         configs.append(robot_config)
     threads, compile_seconds = None, 0.0
-    if study.backend == 'numba' and robots and (study.nodes is None
-                                                 or not study.nodes[1].get('law')):
+    batched = study.nodes is None or not study.nodes[1].get('law')
+    if study.backend == 'numba' and robots and batched:
         started = time.perf_counter()
         kernel_build()                          # compiles, or loads from the cache, once
         compile_seconds = time.perf_counter() - started
@@ -396,8 +395,9 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
     if study.nodes[1].get('law'):
         runs = [([i], engine, [controller]) for i, engine, controller in points]
     else:
-        runs = [([i for i, _, _ in points], *batch_of(points, study.backend))] if points \
-            else []
+        runs = [([i for i, _, _ in points], *nodes_batch(
+            [engine for _, engine, _ in points], [controller for _, _, controller in points],
+            array_math(study.backend)))] if points else []
     robot_steps = 0
     for index, engine, controllers in runs:
         valid[index] = True
@@ -422,21 +422,6 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
     return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
                  metrics=metrics, robot_steps=robot_steps, design_seconds=design_seconds,
                  compile_seconds=0.0)
-
-
-def batch_of(points, backend: str = 'numpy'):
-    """
-    Return the simulator and the controller of several points as one batch.
-
-    ``points`` are `_point_configs`'s; the engine runs them at once (`ARRAY`, or the
-    compiled physics of ``backend``), each robot with its own noise stream, and the
-    controllers are stacked (`stack_controllers`).  Return ``(engine, [controller])``.
-    """
-    xp = array_math(backend)
-    first = points[0][1]
-    engine = Engine(first.config, [(first.names[0], first.configs[0])], xp=xp,
-                    batch=[engine.configs[0] for _, engine, _ in points])
-    return engine, [stack_controllers([controller for _, _, controller in points], xp)]
 
 
 def chunk_size(points: int, workers: int, batch: bool = True) -> int:

@@ -437,8 +437,8 @@ class Engine:
         self.xp = xp
         self.batch = None if batch is None else tuple(batch)
         if coefficients is None and self.batch is not None:
-            coefficients = [stack_coefficients([model_coefficients(c.robot, c.model)
-                                                  for c in self.batch])]
+            coefficients = [stack_coefficients(
+                [model_coefficients(c.robot, c.model) for c in self.batch])]
         self.coefficients = None if coefficients is None else tuple(coefficients)
         if xp is SCALAR:
             self.dynamics = tuple(Dynamics(c.robot, c.model) for c in self.configs)

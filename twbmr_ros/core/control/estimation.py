@@ -99,16 +99,16 @@ import scipy.linalg
 
 from ..physics.ideal_sensors import measurement_from_imu
 from ..physics.robot_params import RobotParams
-from ..xp import SCALAR
 from ..settings import (at_least, between, build, ErrorFamily, nested, NON_NEGATIVE,
                         NonFiniteParameterError, one_of, OutOfRangeParameterError,
                         ParameterError, POSITIVE, setting, specs, validate_fields)
+from ..xp import SCALAR
 
-__all__ = ['BatchFilterGains', 'design_filter', 'direct_measurement', 'ENCODER_REFERENCES', 'ESTIMATOR_KINDS',
-           'ESTIMATOR_SETTINGS', 'estimate', 'EstimatorConfig', 'estimator_config_from_mapping',
-           'EstimatorConfigError', 'EstimatorDesignError', 'EstimatorState', 'FilterGains',
-           'initial_estimator_state', 'InvalidSensorSampleError', 'LinearFilter',
-           'NoiseFigures', 'stack_filter_gains']
+__all__ = ['BatchFilterGains', 'design_filter', 'direct_measurement', 'ENCODER_REFERENCES',
+           'ESTIMATOR_KINDS', 'ESTIMATOR_SETTINGS', 'estimate', 'EstimatorConfig',
+           'estimator_config_from_mapping', 'EstimatorConfigError', 'EstimatorDesignError',
+           'EstimatorState', 'FilterGains', 'initial_estimator_state', 'InvalidSensorSampleError',
+           'LinearFilter', 'NoiseFigures', 'stack_filter_gains']
 
 ESTIMATOR_KINDS = ('auto', 'direct', 'filter')
 """``'direct'``: pitch from the IMU orientation, speed and yaw rate from odometry;

@@ -43,14 +43,15 @@ from .closed_loop import lockstep_engine, run
 from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
 from ..control.estimation import stack_filter_gains
-from ..control.supervisor import BatchControllerConfig, ControllerNodeConfig
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
+from ..control.supervisor import BatchControllerConfig, ControllerNodeConfig
+from ..engine import Engine
 from ..kernel import array_math
-from ..physics.model import (Coefficients, coefficients, stack_coefficients as stacked_coefficients,
-                             State)
+from ..physics.model import Coefficients, coefficients, State
+from ..physics.model import stack_coefficients as stacked_coefficients
 from ..physics.robot_params import ParameterError, RobotParams, stack_robot_params
-from ..xp import ARRAY
 from ..physics.simulation import SimulationState
+from ..xp import ARRAY
 
 STATE_ROWS = State._fields
 """Row names of a batch state array, shape (8, N)."""
@@ -384,6 +385,36 @@ def stack_controllers(configs: Sequence[ControllerNodeConfig], xp=ARRAY
         gains=stack_gains([config.gains for config in configs]), filter_gains=filters,
         estimation=first.estimation, sensor_timeout=first.sensor_timeout,
         start_enabled=first.start_enabled, cmd_vel_stamped=first.cmd_vel_stamped, xp=xp)
+
+
+def nodes_batch(engines: Sequence[Engine], controllers: Sequence[ControllerNodeConfig],
+                xp=ARRAY) -> Tuple[Engine, list]:
+    """
+    Return N robots of the nodes' loop as one batch, for `run_nodes` on arrays.
+
+    Parameters
+    ----------
+    engines : sequence of Engine
+        The simulator of each robot alone (`SCALAR`, one robot; from the same parameter
+        files but for the robot parameters and the ``noise_seed``).
+    controllers : sequence of ControllerNodeConfig
+        Each robot's controller (see `stack_controllers`).
+    xp : ArrayMath
+        `ARRAY`, or a backend's namespace (`twbmr_ros.core.kernel.array_math`).
+
+    Returns
+    -------
+    engine : Engine
+        One robot of arrays (``xp``) with the sensor models of all: robot i draws the noise
+        stream of ``engines[i]``.
+    controllers : list
+        One `BatchControllerConfig`, for ``run_nodes(engine, controllers, ...)``.
+
+    """
+    first = engines[0]
+    engine = Engine(first.config, [(first.names[0], first.configs[0])], xp=xp,
+                    batch=[engine.configs[0] for engine in engines])
+    return engine, [stack_controllers(controllers, xp)]
 
 
 # --------------------------------------------------------------------------------------------

@@ -525,5 +525,5 @@ def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR) -> Senso
         orientation=body_orientation(state, xp), angular_velocity=body_rates(state, xp),
         linear_acceleration=specific_force(params, state, acc, xp), wheel_positions=positions,
         wheel_velocities=rates, wheel_efforts=efforts, pitch=state.pitch,
-        pitch_rate=state.pitch_rate, angular_acceleration=body_angular_acceleration(state, acc,
-                                                                                     xp))
+        pitch_rate=state.pitch_rate,
+        angular_acceleration=body_angular_acceleration(state, acc, xp))
