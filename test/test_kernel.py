@@ -222,3 +222,18 @@ def test_the_cache_goes_to_the_first_writable_folder(monkeypatch, tmp_path):
     monkeypatch.setenv('XDG_CACHE_HOME', str(blocked))
     fallback = kernel_numba._cache_dir()
     assert fallback.startswith(tempfile.gettempdir()) and os.path.isdir(fallback)
+
+
+def test_the_nodes_loop_on_realistic_sensors_is_the_same_on_both_backends(compiled, tmp_path):
+    # The physics by the backend, the sensors, the estimator and the controller in numpy for
+    # both: the same numbers, bit for bit.
+    points = {'I1': [0.6, 2.0, 1.2], 'I3': [2.0, 0.4, 1.0]}
+    manoeuvre = Manoeuvre(duration=0.8, commands=((0.0, 0.2, math.pi),),
+                          disturbance_time=0.3, disturbance_torques=(60.0, 60.0))
+    results = [sweep.sweep(points, manoeuvre=manoeuvre, fixed={'I2': 1.9},
+                           files=['realistic.yaml'], seed=2, backend=backend)
+               for backend in ('numpy', 'numba')]
+    ours, theirs = results
+    assert ours.valid.all()
+    for name in ('fell', 'fall_time') + sweep.METRICS:
+        assert_same(getattr(ours, name), getattr(theirs, name))     # == where libm agrees

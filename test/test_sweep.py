@@ -249,3 +249,19 @@ def test_a_law_is_evaluated_by_the_sweep_in_the_nodes_loop(tmp_path, monkeypatch
     assert sw.main(['--workers', '0',
                     '--output', str(out), '--axis', 'I1', '0.6', '2.0', '2',
                     '--law', 'no_such_module_xyz:law']) == 2
+
+
+def test_a_realistic_sweep_is_the_same_bytes_in_chunks_of_one_and_of_all(tmp_path):
+    # A chunk of the nodes' loop is one batch of arrays: chunks of one robot or of three give
+    # the same CSV (each point its own noise stream, point_seed(seed, index)).
+    points = {'I1': [0.6, 2.0, 0.3], 'I3': [2.0, 0.4, 0.2]}      # point 2 is impossible
+    manoeuvre = sw.spin_impulse(impulse_time=0.3, duration=0.6)
+    texts = []
+    for chunk in (1, 3):
+        result = sw.sweep(points, manoeuvre=manoeuvre, fixed={'I2': 1.9},
+                          files=['realistic.yaml'], seed=4, chunk=chunk, backend='numpy')
+        assert list(result.valid) == [True, True, False]
+        path = tmp_path / f'{chunk}.csv'
+        sw.write_csv(str(path), result)
+        texts.append(path.read_bytes())
+    assert texts[0] == texts[1]
