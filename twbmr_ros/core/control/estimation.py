@@ -91,6 +91,7 @@ Every function is pure: it returns new values and never changes its arguments.
 """
 
 from dataclasses import dataclass, replace
+import functools
 import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
@@ -393,17 +394,30 @@ def design_filter(noise_figures: NoiseFigures, sample_period: float,
     if isinstance(sample_period, bool) or not (math.isfinite(period) and period > 0.0):
         raise EstimatorDesignError(f'sample_period must be finite and > 0 s, got '
                                    f'{sample_period!r}')
+    return _designed(noise_figures, period, config, robot_params.wheel_radius,
+                     robot_params.wheel_distance, robot_params.pendulum_length,
+                     robot_params.gravity)
+
+
+@functools.lru_cache(maxsize=64)
+def _designed(noise_figures: NoiseFigures, period: float, config: EstimatorConfig, r: float,
+              d: float, pendulum_length: float, gravity: float) -> FilterGains:
+    """
+    Return `design_filter`'s design, from the robot's parameters that enter it.
+
+    Remembered: the robots of a sweep that differ only in what the estimator does not see
+    (the inertias, the masses) share one design, designed once.
+    """
     n_g = noise_figures.gyro_noise_density
     n_a = noise_figures.accel_noise_density
     n_b = noise_figures.gyro_bias_random_walk
-    r, d = robot_params.wheel_radius, robot_params.wheel_distance
     quantum = r * 2.0 * math.pi / noise_figures.counts_per_revolution   # travel per count (m)
     wheel_variance = quantum * quantum / 12.0 + config.wheel_travel_noise ** 2
     body = config.encoder_reference == 'body'
-    lever = robot_params.pendulum_length + config.imu_offset[2] + (r if body else 0.0)
+    lever = pendulum_length + config.imu_offset[2] + (r if body else 0.0)
 
     f = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0],
-                  [robot_params.gravity, 0.0, 0.0, 0.0]])
+                  [gravity, 0.0, 0.0, 0.0]])
     qc = np.diag([n_g * n_g, n_b * n_b, 0.0, n_a * n_a])
     h = np.array([-lever, 0.0, 1.0, 0.0])
     travel_variance = wheel_variance / 2.0
