@@ -37,7 +37,10 @@ With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml
 law of your own (``--law package.module:attribute``) every point runs through the two nodes' own
 loop instead (`twbmr_ros.core.loops.scenario.run_manoeuvre`:
 the simulator's engine with its sensor and motor models, the controller core with its
-estimator), one robot after another, point i with the noise stream ``point_seed(--seed, i)``.
+estimator), point i with the noise stream ``point_seed(--seed, i)``: with the built-in LQR all
+robots of a chunk at once, vectorised (`twbmr_ros.core.loops.batch.nodes_batch`; the physics by
+``--backend``), each robot getting what the loop of that robot alone gives it; with ``--law``
+(any Python object) one robot after another.
 
 ``--samples N --vary NAME=normal:MEAN:STD|uniform:LOW:HIGH`` is a Monte Carlo study
 (`twbmr_ros.apps.montecarlo`: the fall probability with its Wilson interval, the metrics'
@@ -428,9 +431,10 @@ def chunk_size(points: int, workers: int, batch: bool = True) -> int:
     """
     Return the default robots per chunk: about four chunks per worker.
 
-    On the batch engine (``batch``) at least `CHUNK_MIN` robots (below, a batch costs about its
-    Python overhead per step, whatever its size) and at most `CHUNK_LIMIT`; through the nodes'
-    loop (one robot after another) at least one.  ``workers`` 0 (in-process) counts as one.
+    On the batch engine and the nodes' loop of the built-in law (``batch``) at least
+    `CHUNK_MIN` robots (below, a batch costs about its Python overhead per step, whatever its
+    size) and at most `CHUNK_LIMIT`; through the nodes' loop of a law object (one robot after
+    another) at least one.  ``workers`` 0 (in-process) counts as one.
     """
     size = -(-int(points) // (4 * max(1, int(workers))))
     return max(CHUNK_MIN, min(CHUNK_LIMIT, size)) if batch else max(1, size)
@@ -449,8 +453,9 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     Without ``files`` all robots of a chunk run at once, vectorised, on exact sensors
     (`simulate_batch`).  With ``files`` (the nodes' parameter files) each point runs through
     the two nodes' own loop (`run_manoeuvre`: the simulator's engine with every sensor and
-    motor model the files turn on, and the controller node's core with its estimator), one
-    robot after another, each with its own noise stream (`point_seed`).  The points are split
+    motor model the files turn on, and the controller node's core with its estimator), each
+    with its own noise stream (`point_seed`): all robots of a chunk at once
+    (`nodes_batch`), or with a ``law`` one robot after another.  The points are split
     into chunks of ``chunk`` robots, each one task (`run_chunk`), in this process or on a Dask
     ``client``; the results are the same bit for bit whatever the chunks and the workers.
 
@@ -487,8 +492,9 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         instead of the LQR (with ``files``, or on the nodes' own files: exact sensors).  The
         workers must be able to import it.
     backend : str
-        The batch engine's backend without ``files`` (`twbmr_ros.core.kernel.BACKENDS`:
-        ``'auto'``, ``'numpy'`` or ``'numba'``); the results are the same bit for bit.
+        The physics' backend of the batch engine and of the nodes' loop without a ``law``
+        (`twbmr_ros.core.kernel.BACKENDS`: ``'auto'``, ``'numpy'`` or ``'numba'``); the
+        results are the same bit for bit.
     client : distributed.Client, optional
         Run the chunks as tasks on this Dask client (see `sweep_cluster.connect`); default:
         one after another in this process.  On a client the compiled kernel runs one thread

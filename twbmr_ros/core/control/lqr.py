@@ -474,6 +474,26 @@ def design_lqr(params: RobotParams, config: Optional[ControllerConfig] = None,
     """
     config = ControllerConfig() if config is None else config
     state_matrix, input_matrix = linearize(params, variant)
+    key = (state_matrix.tobytes(), input_matrix.tobytes(), config)
+    known = _DESIGNS.get(key)
+    if known is None:
+        known = _design(state_matrix, input_matrix, config)
+        if len(_DESIGNS) >= DESIGNS_REMEMBERED:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = known
+    return known
+
+
+DESIGNS_REMEMBERED = 256
+"""The most designs `design_lqr` remembers (the oldest is forgotten first)."""
+_DESIGNS = {}
+"""``(A bytes, B bytes, config) -> Gains``: a design depends on the linearisation and the
+configuration alone, so robots that share them (a sweep over I1, which does not enter the
+model at rest) share one design, computed once."""
+
+
+def _design(state_matrix, input_matrix, config: ControllerConfig) -> Gains:
+    """Return `design_lqr`'s gains for the linearisation ``(A, B)``."""
     ad, bd = discretize_zoh(state_matrix, input_matrix, config.period)
     a_aug, b_aug = augment_with_integrals(ad, bd, config.period)
     q = np.diag([config.q_pitch, config.q_velocity, config.q_pitch_rate, config.q_yaw_rate,

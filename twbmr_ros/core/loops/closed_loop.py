@@ -32,7 +32,11 @@ the lockstep answer rule) and each robot's controller core
 (`twbmr_ros.core.control.controller`: pairing, estimator, supervisor), fed what the
 simulator publishes in the order it publishes it.  With the same parameter files and
 commands it gives what the ``simulator`` and ``controller`` nodes give in lockstep, bit for
-bit (a test compares them over DDS).
+bit (a test compares them over DDS).  The same loop runs N robots at once
+(`twbmr_ros.core.loops.batch.nodes_batch`): the engine's one robot of arrays with every
+sensor model, and the controller core on arrays (the stamps are shared, the values arrays of
+shape (N,)); robot i gets what the loop of that robot alone gives it, to the rounding of
+numpy's sin and cos against the C library's.
 """
 
 from dataclasses import replace
@@ -231,9 +235,10 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
     Parameters
     ----------
     engine : Engine
-        The simulator (`SCALAR` robots with their sensor models), lockstep.
-    configs : sequence of ControllerNodeConfig
-        Each robot's controller.
+        The simulator (`SCALAR` robots with their sensor models, or N robots as one robot of
+        arrays, `twbmr_ros.core.loops.batch.nodes_batch`), lockstep.
+    configs : sequence of ControllerNodeConfig or BatchControllerConfig
+        Each robot's controller (N robots as one: their `BatchControllerConfig`).
     steps : int
         Physics steps to run (a whole number of IMU samples is run).
     commands : sequence of (int, float, float), or mapping of int to such a sequence

@@ -247,8 +247,10 @@ def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, obser
     Parameters
     ----------
     engine : twbmr_ros.core.engine.Engine
-        The simulator (`SCALAR`); run in lockstep whatever its ``lockstep`` setting.
-    controllers : sequence of ControllerNodeConfig
+        The simulator (`SCALAR`, or N robots as one of arrays:
+        `twbmr_ros.core.loops.batch.nodes_batch`); run in lockstep whatever its ``lockstep``
+        setting.
+    controllers : sequence of ControllerNodeConfig or BatchControllerConfig
         Each robot's controller.
     manoeuvre : Manoeuvre
         What to run; its end is rounded up to a whole controller sample.
