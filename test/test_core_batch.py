@@ -280,10 +280,13 @@ def test_manoeuvre_validation_names_the_setting():
 
 
 # ---- the nodes' loop on realistic sensors, N robots at once -----------------------------
-def _realistic_points(points):
+def _realistic_points(points, overrides=None):
     """Return each point's simulator and controller alone, on config/realistic.yaml."""
-    simulator = node_parameters('simulator', ['realistic.yaml'], {'lockstep': True})
-    controller = node_parameters('controller', ['realistic.yaml'], {'cmd_vel_stamped': True})
+    overrides = {} if overrides is None else overrides
+    simulator = node_parameters('simulator', ['realistic.yaml'],
+                                dict(overrides, lockstep=True))
+    controller = node_parameters('controller', ['realistic.yaml'],
+                                 dict(overrides, cmd_vel_stamped=True))
     engines, controllers = [], []
     for seed, values in points:
         engine, control = configs_from_parameters(dict(simulator, noise_seed=seed, **values),
@@ -293,7 +296,21 @@ def _realistic_points(points):
     return engines, controllers
 
 
-def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop():
+def _pitch_and_latch(engine, controllers, manoeuvre, count):
+    """Return the pitch after every physics step and the fall latch at every sample."""
+    pitch, latch = [], []
+    run_manoeuvre(engine, controllers, manoeuvre,
+                  lambda record: latch.append(record.controllers[0].supervisor.fallen),
+                  lambda state: pitch.append(np.array(state.robots[0].sim.state[3])))
+    return np.array(pitch), np.array([np.broadcast_to(f, (count,)) for f in latch])
+
+
+@pytest.mark.parametrize('overrides, torque', [
+    ({}, 350.0),
+    # The IMU (200 Hz) at twice the wheel sensors' rate: the wheel rates held between theirs.
+    ({'publish_rate': 100.0}, 0.0)])
+def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(overrides,
+                                                                               torque):
     # Every sensor and motor model on (noise, biases, lever arm, encoder counts, a delay,
     # the estimator, DC motors), robots of different parameters and noise seeds, and a push
     # that one robot does not survive: each robot of the batch goes through what the nodes'
@@ -302,25 +319,20 @@ def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop():
         (3, {'robot.body_mass': 41.0}),
         (7, {'robot.body_mass': 30.0, 'robot.pendulum_length': 0.2}),
         (11, {'robot.body_mass': 50.0, 'robot.pendulum_length': 0.1,
-              'robot.body_inertia': [1.0, 1.9, 1.5]})])
-    manoeuvre = Manoeuvre(duration=1.5, commands=((0.0, 0.3, math.pi),),
-                          disturbance_time=0.5, disturbance_torques=(350.0, 350.0))
-    traces = []
-
-    def run(engine, controllers):
-        pitch, latch = [], []
-        run_manoeuvre(engine, controllers, manoeuvre,
-                      lambda record: latch.append(record.controllers[0].supervisor.fallen),
-                      lambda state: pitch.append(np.array(state.robots[0].sim.state[3])))
-        return np.array(pitch), np.array([np.broadcast_to(f, (3,)) for f in latch])
-
+              'robot.body_inertia': [1.0, 1.9, 1.5]})], overrides)
+    manoeuvre = Manoeuvre(duration=1.5 if torque else 0.8, commands=((0.0, 0.3, math.pi),),
+                          disturbance_time=0.5, disturbance_torques=(torque, torque))
     engine, batch_controllers = batch.nodes_batch(engines, controllers)
-    ours, our_latch = run(engine, batch_controllers)
+    ours, our_latch = _pitch_and_latch(engine, batch_controllers, manoeuvre, 3)
+    fell = []
     for i, (alone, control) in enumerate(zip(engines, controllers)):
-        pitch, latch = run(alone, [control])
-        traces.append(pitch)
+        pitch, latch = _pitch_and_latch(alone, [control], manoeuvre, 1)
         # numpy's sin and cos against libm's: to 1e-9 rad over the run (equal here).
         assert np.max(np.abs(ours[:, i] - pitch)) <= 1e-9, i
         assert np.array_equal(our_latch[:, i], latch[:, 0]), i
-    fell = [abs(trace[-1]) == 0.5 * math.pi for trace in traces]
-    assert any(fell) and not all(fell)
+        fell.append(abs(pitch[-1]) == 0.5 * math.pi)
+    if torque:
+        assert any(fell) and not all(fell)
+    else:
+        assert not any(fell) and len(our_latch) == len(ours) // engine.steps_per_imu
+        assert engine.steps_per_publish == 2 * engine.steps_per_imu
