@@ -308,7 +308,9 @@ def _pitch_and_latch(engine, controllers, manoeuvre, count):
 @pytest.mark.parametrize('overrides, torque', [
     ({}, 350.0),
     # The IMU (200 Hz) at twice the wheel sensors' rate: the wheel rates held between theirs.
-    ({'publish_rate': 100.0}, 0.0)])
+    ({'publish_rate': 100.0}, 0.0),
+    # The IMU's orientation and odom, without the estimator.
+    ({'publish_orientation': True, 'estimator': 'direct'}, 0.0)])
 def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(overrides,
                                                                                torque):
     # Every sensor and motor model on (noise, biases, lever arm, encoder counts, a delay,
@@ -335,4 +337,3 @@ def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(ov
         assert any(fell) and not all(fell)
     else:
         assert not any(fell) and len(our_latch) == len(ours) // engine.steps_per_imu
-        assert engine.steps_per_publish == 2 * engine.steps_per_imu

@@ -565,7 +565,8 @@ class Engine:
         """Return the sensor models started afresh (at ``sim``'s pose, default the start)."""
         if robot.sensing is None:
             return None
-        pose = None if sim is None else (sim.state.x_c, sim.state.y_c, sim.state.yaw)
+        # (x_c, y_c, yaw: a State's fields, or the rows of N robots' states)
+        pose = None if sim is None else (sim.state[0], sim.state[1], sim.state[4])
         return self._initial_sensing(config, robot.sensing.rng, pose)
 
     def _placed(self, config: SimulatorConfig, robot: RobotState,
