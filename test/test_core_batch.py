@@ -311,8 +311,8 @@ def _pitch_and_latch(engine, controllers, manoeuvre, count):
     ({'publish_rate': 100.0}, 0.0),
     # The IMU's orientation and odom, without the estimator.
     ({'publish_orientation': True, 'estimator': 'direct'}, 0.0)])
-def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(overrides,
-                                                                               torque):
+def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(
+        overrides, torque):
     # Every sensor and motor model on (noise, biases, lever arm, encoder counts, a delay,
     # the estimator, DC motors), robots of different parameters and noise seeds, and a push
     # that one robot does not survive: each robot of the batch goes through what the nodes'
