@@ -24,6 +24,7 @@ processes.
 
 import math
 
+import numpy as np
 import pytest
 
 from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT, poll,
@@ -31,9 +32,10 @@ from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT,
                                                status_values)
 from twbmr_ros.core.control.samples import ImuSample, OdometrySample
 from twbmr_ros.core.engine import simulation_status
+from twbmr_ros.core.loops.batch import nodes_batch
 from twbmr_ros.core.loops.closed_loop import received, run_nodes
 from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
-from twbmr_ros.core.parameter_files import node_configs
+from twbmr_ros.core.parameter_files import configs_from_parameters, node_configs, node_parameters
 from twbmr_ros.core.physics.model import State
 
 NS = 1_000_000_000
@@ -412,3 +414,48 @@ def test_the_simulator_s_diagnostic_values_are_the_engine_s_state():
     assert mark == state.robots[0].saturation and mark[1] == 2000
     assert values['motor_saturated_share'] == f'{mark[0] / 1000:.4f}'
     assert values['simulation_time'] == '2.000' and values['real_time_factor_measured'] == '2.000'
+
+
+def test_the_sensors_of_n_robots_are_each_robot_s_through_a_reset():
+    # The engine of N robots as one robot of arrays (nodes_batch) against each robot's own
+    # engine, sample for sample, on realistic.yaml (noise, biases, lever arm, counts, the
+    # delay, DC motors): the same readings (the rates and forces to the rounding of numpy's
+    # sin and cos, the counted wheel rates exactly).  A reset puts every robot back and the
+    # noise streams go on.
+    simulator = node_parameters('simulator', ['realistic.yaml'], {'lockstep': True})
+    controller = node_parameters('controller', ['realistic.yaml'])
+    alone, controllers = [], []
+    for seed, mass in ((5, 41.0), (6, 30.0), (5, 50.0)):
+        engine, control = configs_from_parameters(
+            dict(simulator, noise_seed=seed, **{'robot.body_mass': mass}), controller)
+        alone.append(engine)
+        controllers.append(control[0])
+    batch, _ = nodes_batch(alone, controllers)
+    ours, theirs = batch.start(), [engine.start() for engine in alone]
+    every = batch.steps_per_imu
+    for n in range(0, 60 * every, every):
+        if n == 30 * every:
+            ours = batch.request_reset(ours)
+            theirs = [engine.request_reset(state) for engine, state in zip(alone, theirs)]
+        ours, sample = batch.sample(ours)
+        stamp = batch.config.step_nanoseconds(n)
+        torques = (np.array([2.0, -1.0, 0.5]) * math.sin(0.1 * n), np.array([1.0, 0.0, -3.0]))
+        ours = batch.integrate(batch.take_torques(ours, 0, torques, stamp, n + 1), every)
+        assert sample.reset == (n == 30 * every,)
+        for i, engine in enumerate(alone):
+            theirs[i], own = engine.sample(theirs[i])
+            theirs[i] = engine.integrate(engine.take_torques(
+                theirs[i], 0, (float(torques[0][i]), float(torques[1][i])), stamp, n + 1),
+                every)
+            imu, own_imu = sample.imu[0], own.imu[0]
+            assert imu.step == own_imu.step
+            assert np.allclose([v[i] for v in imu.angular_velocity + imu.linear_acceleration],
+                               own_imu.angular_velocity + own_imu.linear_acceleration,
+                               rtol=0.0, atol=1e-12)
+            if sample.full:
+                wheels, own_wheels = sample.wheels[0], own.wheels[0]
+                assert wheels.step == own_wheels.step
+                assert [np.broadcast_to(v, (3,))[i] for v in wheels.velocities] == \
+                    list(own_wheels.velocities)
+    assert np.allclose(ours.robots[0].sim.state[3],
+                       [state.robots[0].sim.state.pitch for state in theirs], rtol=0, atol=1e-12)
