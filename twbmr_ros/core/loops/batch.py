@@ -33,7 +33,7 @@ robots (for example body inertias that break the triangle inequality) instead of
 `design_each` designs the node's LQR for every robot, sharing identical designs.
 """
 
-from dataclasses import fields
+from dataclasses import fields, replace
 import math
 from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
@@ -410,11 +410,30 @@ def nodes_batch(engines: Sequence[Engine], controllers: Sequence[ControllerNodeC
     controllers : list
         One `BatchControllerConfig`, for ``run_nodes(engine, controllers, ...)``.
 
+    Raises
+    ------
+    BatchShapeError
+        If the simulators differ in more than the robot, the model variant and the noise
+        seed, or the controllers in more than the robot and the weights.
+
     """
     first = engines[0]
+    shared = _but_robot(first.configs[0])
+    for index, engine in enumerate(engines):
+        if len(engine.configs) != 1 or _but_robot(engine.configs[0]) != shared \
+                or _but_robot(engine.config) != _but_robot(first.config):
+            raise BatchShapeError(f'simulator {index} differs from simulator 0 in more than '
+                                  'the robot, the model and the noise seed, or has several '
+                                  'robots')
     engine = Engine(first.config, [(first.names[0], first.configs[0])], xp=xp,
                     batch=[engine.configs[0] for engine in engines])
     return engine, [stack_controllers(controllers, xp)]
+
+
+def _but_robot(config):
+    """Return a `SimulatorConfig` without what the robots of a batch may differ in."""
+    return replace(config, robot=RobotParams(), model='exact',
+                   sensors=replace(config.sensors, noise_seed=0))
 
 
 # --------------------------------------------------------------------------------------------
