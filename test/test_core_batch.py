@@ -337,3 +337,13 @@ def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(
         assert any(fell) and not all(fell)
     else:
         assert not any(fell) and len(our_latch) == len(ours) // engine.steps_per_imu
+
+
+def test_a_batch_of_the_nodes_loop_refuses_robots_that_differ_in_their_settings():
+    engines, controllers = _realistic_points([(1, {}), (2, {'robot.body_mass': 30.0})])
+    other, _ = _realistic_points([(3, {})], {'sensor_delay': 2})
+    with pytest.raises(batch.BatchShapeError, match='simulator 1'):
+        batch.nodes_batch([engines[0], other[0]], controllers)
+    _, slower = _realistic_points([(3, {})], {'sensor_timeout': 0.2})
+    with pytest.raises(batch.BatchShapeError, match='controller 1'):
+        batch.nodes_batch(engines, [controllers[0], slower[0]])
