@@ -470,11 +470,14 @@ class EstimatorState(NamedTuple):
     forward_acceleration: float = 0.0
     """X_P'' at the last sample (m/s^2)."""
     pitch_covariance: Optional[np.ndarray] = None
-    """Covariance of the pitch filter while it starts up, shape (4, 4); None in steady state."""
+    """Covariance of the pitch filter while it starts up, shape (4, 4); None in steady state.
+    For N robots (`BatchFilterGains`) one such per design."""
     yaw_covariance: Optional[np.ndarray] = None
-    """Covariance of the yaw filter while it starts up, shape (2, 2); None in steady state."""
+    """Covariance of the yaw filter while it starts up, shape (2, 2); None in steady state.
+    For N robots one such per design."""
     roll_covariance: Optional[np.ndarray] = None
-    """Variance of b_x while it starts up, shape (1, 1); None in steady state."""
+    """Variance of b_x while it starts up, shape (1, 1); None in steady state.  For N robots
+    an array of shape (N,), NaN where in steady state."""
 
 
 def initial_estimator_state() -> EstimatorState:
