@@ -31,6 +31,11 @@ agree bit for bit).
 `build_robots` turns columns of parameter values into `RobotParams`, marking impossible
 robots (for example body inertias that break the triangle inequality) instead of raising;
 `design_each` designs the node's LQR for every robot, sharing identical designs.
+
+`nodes_batch` makes N robots of the nodes' own loop
+(`twbmr_ros.core.loops.closed_loop.run_nodes`, every sensor and motor model, the controller
+core with its estimator) one: the engine's one robot of arrays with the sensor models of all
+(each robot its own noise stream) and the controllers stacked (`stack_controllers`).
 """
 
 from dataclasses import fields, replace
