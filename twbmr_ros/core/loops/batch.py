@@ -31,9 +31,14 @@ agree bit for bit).
 `build_robots` turns columns of parameter values into `RobotParams`, marking impossible
 robots (for example body inertias that break the triangle inequality) instead of raising;
 `design_each` designs the node's LQR for every robot, sharing identical designs.
+
+`nodes_batch` makes N robots of the nodes' own loop
+(`twbmr_ros.core.loops.closed_loop.run_nodes`, every sensor and motor model, the controller
+core with its estimator) one: the engine's one robot of arrays with the sensor models of all
+(each robot its own noise stream) and the controllers stacked (`stack_controllers`).
 """
 
-from dataclasses import fields
+from dataclasses import fields, replace
 import math
 from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
@@ -42,11 +47,16 @@ import numpy as np
 from .closed_loop import lockstep_engine, run
 from .scenario import Manoeuvre, schedule, simulator_config
 from ..control.config import ControllerConfig
+from ..control.estimation import stack_filter_gains
 from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
+from ..control.supervisor import BatchControllerConfig, ControllerNodeConfig
+from ..engine import Engine
 from ..kernel import array_math
 from ..physics.model import Coefficients, coefficients, State
-from ..physics.robot_params import ParameterError, RobotParams
+from ..physics.model import stack_coefficients as stacked_coefficients
+from ..physics.robot_params import ParameterError, RobotParams, stack_robot_params
 from ..physics.simulation import SimulationState
+from ..xp import ARRAY
 
 STATE_ROWS = State._fields
 """Row names of a batch state array, shape (8, N)."""
@@ -159,8 +169,7 @@ def stack_coefficients(per_robot: Sequence[Coefficients]) -> Coefficients:
     """
     if len(per_robot) == 0:
         raise BatchShapeError('a batch needs at least one robot, got none')
-    return Coefficients(*(np.array([float(getattr(co, name)) for co in per_robot])
-                          for name in Coefficients._fields))
+    return stacked_coefficients(per_robot)
 
 
 def batch_coefficients(robots: Sequence[RobotParams],
@@ -329,6 +338,107 @@ def design_gains(robots: Sequence[RobotParams],
         if error is not None:
             raise type(error)(f'robot {index} ({robots[index]}): {error}')
     return stack_gains(designs)
+
+
+WEIGHTS = tuple(f.name for f in fields(ControllerConfig)
+                if f.name.startswith('q_') or f.name == 'r_torque')
+"""The LQR weights of a `ControllerConfig`: what the controllers of a batch may differ in."""
+
+
+def stack_controllers(configs: Sequence[ControllerNodeConfig], xp=ARRAY
+                      ) -> BatchControllerConfig:
+    """
+    Return the controllers of N robots as one, for the controller core on arrays.
+
+    Parameters
+    ----------
+    configs : sequence of ControllerNodeConfig
+        Each robot's controller, with the built-in LQR; they may differ in the robot and the
+        weights (hence in the gains), the other settings must be the same.
+    xp : ArrayMath
+        The array namespace (`ARRAY`, or a backend's, `twbmr_ros.core.kernel.array_math`).
+
+    Returns
+    -------
+    BatchControllerConfig
+
+    Raises
+    ------
+    BatchShapeError
+        If the controllers differ in a setting they must share, or one runs a law object.
+
+    """
+    configs = list(configs)
+    if not configs:
+        raise BatchShapeError('a batch needs at least one controller, got none')
+    first = configs[0]
+    for index, config in enumerate(configs):
+        if config.custom_law is not None:
+            raise BatchShapeError(f'controller {index} runs the law {config.law}: a batch runs '
+                                  'the built-in LQR (a law object runs one robot at a time)')
+        shared = (config.estimation, config.sensor_timeout, config.start_enabled,
+                  config.cmd_vel_stamped, config.control.replace(**{
+                      name: getattr(first.control, name) for name in WEIGHTS}))
+        if shared != (first.estimation, first.sensor_timeout, first.start_enabled,
+                      first.cmd_vel_stamped, first.control):
+            raise BatchShapeError(f'controller {index} differs from controller 0 in more than '
+                                  'the robot and the weights')
+    filters = None if first.filter_gains is None else stack_filter_gains(
+        [config.filter_gains for config in configs])
+    return BatchControllerConfig(
+        robot=stack_robot_params([config.robot for config in configs]), control=first.control,
+        gains=stack_gains([config.gains for config in configs]), filter_gains=filters,
+        estimation=first.estimation, sensor_timeout=first.sensor_timeout,
+        start_enabled=first.start_enabled, cmd_vel_stamped=first.cmd_vel_stamped, xp=xp)
+
+
+def nodes_batch(engines: Sequence[Engine], controllers: Sequence[ControllerNodeConfig],
+                xp=ARRAY) -> Tuple[Engine, list]:
+    """
+    Return N robots of the nodes' loop as one batch, for `run_nodes` on arrays.
+
+    Parameters
+    ----------
+    engines : sequence of Engine
+        The simulator of each robot alone (`SCALAR`, one robot; from the same parameter
+        files but for the robot parameters and the ``noise_seed``).
+    controllers : sequence of ControllerNodeConfig
+        Each robot's controller (see `stack_controllers`).
+    xp : ArrayMath
+        `ARRAY`, or a backend's namespace (`twbmr_ros.core.kernel.array_math`).
+
+    Returns
+    -------
+    engine : Engine
+        One robot of arrays (``xp``) with the sensor models of all: robot i draws the noise
+        stream of ``engines[i]``.
+    controllers : list
+        One `BatchControllerConfig`, for ``run_nodes(engine, controllers, ...)``.
+
+    Raises
+    ------
+    BatchShapeError
+        If the simulators differ in more than the robot, the model variant and the noise
+        seed, or the controllers in more than the robot and the weights.
+
+    """
+    first = engines[0]
+    shared = _but_robot(first.configs[0])
+    for index, engine in enumerate(engines):
+        if len(engine.configs) != 1 or _but_robot(engine.configs[0]) != shared \
+                or _but_robot(engine.config) != _but_robot(first.config):
+            raise BatchShapeError(f'simulator {index} differs from simulator 0 in more than '
+                                  'the robot, the model and the noise seed, or has several '
+                                  'robots')
+    engine = Engine(first.config, [(first.names[0], first.configs[0])], xp=xp,
+                    batch=[engine.configs[0] for engine in engines])
+    return engine, [stack_controllers(controllers, xp)]
+
+
+def _but_robot(config):
+    """Return a `SimulatorConfig` without what the robots of a batch may differ in."""
+    return replace(config, robot=RobotParams(), model='exact',
+                   sensors=replace(config.sensors, noise_seed=0))
 
 
 # --------------------------------------------------------------------------------------------

@@ -32,7 +32,11 @@ the lockstep answer rule) and each robot's controller core
 (`twbmr_ros.core.control.controller`: pairing, estimator, supervisor), fed what the
 simulator publishes in the order it publishes it.  With the same parameter files and
 commands it gives what the ``simulator`` and ``controller`` nodes give in lockstep, bit for
-bit (a test compares them over DDS).
+bit (a test compares them over DDS).  The same loop runs N robots at once
+(`twbmr_ros.core.loops.batch.nodes_batch`): the engine's one robot of arrays with every
+sensor model, and the controller core on arrays (the stamps are shared, the values arrays of
+shape (N,)); robot i gets what the loop of that robot alone gives it, to the rounding of
+numpy's sin and cos against the C library's.
 """
 
 from dataclasses import replace
@@ -161,6 +165,10 @@ def lockstep_engine(sim_config: SimulatorConfig, xp=SCALAR, coefficients=None) -
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
+def _as_is(value):
+    return value
+
+
 def received(engine: Engine, sample: Sample, index: int) -> tuple:
     """
     Return what robot ``index``'s controller receives of a sample, as the node decodes it.
@@ -176,20 +184,22 @@ def received(engine: Engine, sample: Sample, index: int) -> tuple:
 
     """
     stamp = engine.config.step_nanoseconds
+    # As decoded from a message: floats (for N robots, `ARRAY`, the arrays as measured).
+    decoded = float if engine.xp is SCALAR else _as_is
     imu = sample.imu[index]
     orientation = imu.orientation
     imu_sample = node.ImuSample(
         stamp(imu.step), engine.configs[index].frames.imu,
-        IDENTITY if orientation is None else tuple(float(q) for q in orientation),
-        orientation is not None, tuple(float(v) for v in imu.angular_velocity),
-        tuple(float(a) for a in imu.linear_acceleration))
+        IDENTITY if orientation is None else tuple(decoded(q) for q in orientation),
+        orientation is not None, tuple(decoded(v) for v in imu.angular_velocity),
+        tuple(decoded(a) for a in imu.linear_acceleration))
     if not sample.full:
         return None, None, imu_sample
     wheels = sample.wheels[index]
     truth, wheel_stamp = wheels.truth, stamp(wheels.step)
-    odometry = node.OdometrySample(wheel_stamp, tuple(float(p) for p in truth.position),
-                                   float(truth.velocity), float(truth.yaw_rate))
-    rates = node.WheelRatesSample(wheel_stamp, tuple(float(r) for r in wheels.velocities))
+    odometry = node.OdometrySample(wheel_stamp, tuple(decoded(p) for p in truth.position),
+                                   decoded(truth.velocity), decoded(truth.yaw_rate))
+    rates = node.WheelRatesSample(wheel_stamp, tuple(decoded(r) for r in wheels.velocities))
     return odometry, rates, imu_sample
 
 
@@ -225,9 +235,10 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
     Parameters
     ----------
     engine : Engine
-        The simulator (`SCALAR` robots with their sensor models), lockstep.
-    configs : sequence of ControllerNodeConfig
-        Each robot's controller.
+        The simulator (`SCALAR` robots with their sensor models, or N robots as one robot of
+        arrays, `twbmr_ros.core.loops.batch.nodes_batch`), lockstep.
+    configs : sequence of ControllerNodeConfig or BatchControllerConfig
+        Each robot's controller (N robots as one: their `BatchControllerConfig`).
     steps : int
         Physics steps to run (a whole number of IMU samples is run).
     commands : sequence of (int, float, float), or mapping of int to such a sequence
