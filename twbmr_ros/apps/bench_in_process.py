@@ -16,8 +16,8 @@
 The benchmark's in-process figures (no processes, no DDS).
 
 The core against a plain-Python RK4 written out here, the supervisor per sample, a bag
-writer alone, the batch closed loop of many robots on each backend of the batch
-engine (numpy, and the compiled kernel where numba is installed), a sweep on 2 Dask workers
+writer alone, the nodes' loop on realistic robots (many at once beside one), the batch closed
+loop of many robots on each backend of the batch engine (numpy, and the compiled kernel where numba is installed), a sweep on 2 Dask workers
 beside 1 (where dask.distributed is installed), and the Gymnasium vector environment beside the
 single one.
 """
@@ -35,7 +35,8 @@ from ..core.control.config import ControllerConfig
 from ..core.control.lqr import design_lqr
 from ..core.control.supervisor import add_command, initial_state, supervise
 from ..core.loops import batch
-from ..core.loops.scenario import simulate, spin_impulse
+from ..core.loops.scenario import run_manoeuvre, simulate, spin_impulse
+from ..core.parameter_files import configs_from_parameters, node_parameters
 from ..core.physics.model import Dynamics, State
 from ..core.physics.robot_params import RobotParams
 from ..core.physics.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
@@ -239,6 +240,36 @@ def measure_batch(sim_seconds, robots=BATCH_ROBOTS):
     return vectorised, single, runs, bool(result.fallen.any())
 
 
+NODES_FILES = ('realistic.yaml',)
+"""The parameter files of the ``batch_nodes_loop`` figure."""
+
+
+def measure_nodes_loop(sim_seconds, robots=BATCH_ROBOTS, files=NODES_FILES):
+    """
+    Return robot-steps/s of the nodes' loop on ``files``: ``robots`` at once, and one alone.
+
+    Robot i has ``noise_seed`` i.  Both run `run_manoeuvre` (the simulator's engine with its
+    sensor and motor models, the controller core with its estimator): the batch on arrays
+    (`batch.nodes_batch`), the one robot on floats (its second run: the designs and the
+    estimator's start-up memo are warm for both).  Also return whether any robot fell.
+    """
+    simulator = node_parameters('simulator', files, {'lockstep': True})
+    controller = node_parameters('controller', files, {'cmd_vel_stamped': True})
+    fleet = [configs_from_parameters(dict(simulator, noise_seed=seed), controller)
+             for seed in range(robots)]
+    manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)
+    for _ in range(2):
+        began = time.perf_counter()
+        state, _ = run_manoeuvre(*fleet[0], manoeuvre)
+        single = state.step / (time.perf_counter() - began)
+    engine, controllers = batch.nodes_batch([engine for engine, _ in fleet],
+                                            [configs[0] for _, configs in fleet])
+    began = time.perf_counter()
+    state, _ = run_manoeuvre(engine, controllers, manoeuvre)
+    vectorised = robots * state.step / (time.perf_counter() - began)
+    return vectorised, single, bool(np.any(state.robots[0].sim.fallen))
+
+
 def core_figures(report, durations, backends: bool = True):
     """
     Measure and record the core's figures; return the integrators' rates.
@@ -274,6 +305,17 @@ def core_figures(report, durations, backends: bool = True):
                ('scenario.simulate', single, 'robot-steps/s',
                 f'one robot through the same manoeuvre, the same closed loop (core/loops/'
                 f'closed_loop.run), {runs} runs'), setup=setup)
+    vectorised, single, fell = measure_nodes_loop(durations.batch_sim)
+    report.add('batch_nodes_loop', f"the nodes' loop robot-steps/s on {', '.join(NODES_FILES)}, "
+               f'{BATCH_ROBOTS} robots at once (core/loops/batch.nodes_batch)', vectorised,
+               'robot-steps/s',
+               {'robots': BATCH_ROBOTS, 'files': list(NODES_FILES), 'noise_seed': 'robot i: i',
+                'manoeuvre': 'spin at 180 deg/s, 10 N m impulse on both wheels half-way',
+                'simulated_seconds': durations.batch_sim, 'designs': 'not timed',
+                'any_fell': fell},
+               ('run_manoeuvre, one robot', single, 'robot-steps/s',
+                "one robot (noise_seed 0) through the same manoeuvre, the same nodes' loop "
+                '(core/loops/closed_loop.run_nodes) on floats'), setup=setup)
     if backends:
         backend_figures(report, durations, setup, {
             'integrator': ('Dynamics.step', rates['ours'], 'one robot, the core_step figure'),
