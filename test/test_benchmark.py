@@ -35,8 +35,8 @@ from ros_harness import executable, next_domain_id, ros_env
 from twbmr_ros.core import kernel
 
 FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_loop',
-           'pingpong_hotwait', 'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost', 'lockstep_rtf',
-           'lockstep_rtf_recorder', 'realtime_drift', 'latency_p50', 'latency_p99',
+           'pingpong_hotwait', 'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost',
+           'lockstep_rtf', 'lockstep_rtf_recorder', 'realtime_drift', 'latency_p50', 'latency_p99',
            'cpu_simulator', 'cpu_controller', 'cpu_total', 'overruns_per_minute',
            'fleet2_lockstep_rtf', 'fleet2_cpu', 'batch_integrator_numpy',
            'batch_closed_loop_numpy') + (

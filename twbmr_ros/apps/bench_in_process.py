@@ -17,9 +17,9 @@ The benchmark's in-process figures (no processes, no DDS).
 
 The core against a plain-Python RK4 written out here, the supervisor per sample, a bag
 writer alone, the nodes' loop on realistic robots (many at once beside one), the batch closed
-loop of many robots on each backend of the batch engine (numpy, and the compiled kernel where numba is installed), a sweep on 2 Dask workers
-beside 1 (where dask.distributed is installed), and the Gymnasium vector environment beside the
-single one.
+loop of many robots on each backend of the batch engine (numpy, and the compiled kernel where
+numba is installed), a sweep on 2 Dask workers beside 1 (where dask.distributed is
+installed), and the Gymnasium vector environment beside the single one.
 """
 
 import math
@@ -305,15 +305,15 @@ def core_figures(report, durations, backends: bool = True):
                ('scenario.simulate', single, 'robot-steps/s',
                 f'one robot through the same manoeuvre, the same closed loop (core/loops/'
                 f'closed_loop.run), {runs} runs'), setup=setup)
-    vectorised, single, fell = measure_nodes_loop(durations.batch_sim)
+    nodes, nodes_single, nodes_fell = measure_nodes_loop(durations.batch_sim)
     report.add('batch_nodes_loop', f"the nodes' loop robot-steps/s on {', '.join(NODES_FILES)}, "
-               f'{BATCH_ROBOTS} robots at once (core/loops/batch.nodes_batch)', vectorised,
+               f'{BATCH_ROBOTS} robots at once (core/loops/batch.nodes_batch)', nodes,
                'robot-steps/s',
                {'robots': BATCH_ROBOTS, 'files': list(NODES_FILES), 'noise_seed': 'robot i: i',
                 'manoeuvre': 'spin at 180 deg/s, 10 N m impulse on both wheels half-way',
                 'simulated_seconds': durations.batch_sim, 'designs': 'not timed',
-                'any_fell': fell},
-               ('run_manoeuvre, one robot', single, 'robot-steps/s',
+                'any_fell': nodes_fell},
+               ('run_manoeuvre, one robot', nodes_single, 'robot-steps/s',
                 "one robot (noise_seed 0) through the same manoeuvre, the same nodes' loop "
                 '(core/loops/closed_loop.run_nodes) on floats'), setup=setup)
     if backends:
