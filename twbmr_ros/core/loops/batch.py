@@ -195,7 +195,10 @@ def batch_coefficients(robots: Sequence[RobotParams],
         raise BatchShapeError(
             f'variant must be one name or one per robot: {len(variants)} names for '
             f'{len(robots)} robots')
-    return stack_coefficients([coefficients(p, v) for p, v in zip(robots, variants)])
+    known = {}                  # (robot, variant) -> its constants: a fleet repeats robots
+    return stack_coefficients([known[key] if key in known else
+                               known.setdefault(key, coefficients(*key))
+                               for key in zip(robots, variants)])
 
 
 def stack_states(states: Sequence[State]) -> np.ndarray:

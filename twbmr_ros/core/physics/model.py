@@ -308,8 +308,8 @@ class Dynamics:
 
 def stack_coefficients(per_robot) -> Coefficients:
     """Return the `Coefficients` of N robots (a sequence) as one of arrays of shape (N,)."""
-    return Coefficients(*(np.array([float(getattr(co, name)) for co in per_robot])
-                          for name in Coefficients._fields))
+    # (rows of an (F, N) C-ordered array: each field contiguous)
+    return Coefficients(*np.array(per_robot, dtype=float).T.copy())
 
 
 class ArrayDynamics(NamedTuple):
