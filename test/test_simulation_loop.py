@@ -194,3 +194,34 @@ def test_without_a_controller_it_starts_after_the_startup_timeout_and_says_whose
     assert loop.state.step >= 50        # it went on without: nothing waits for nobody
     assert ('warning', 'no controller answered the first sample of the robot within '
             'startup_timeout 0.2 s: starting without') in ports.lines
+
+
+class SilentAfter(ControllerPorts):
+    """A controller that answers the first ``answers`` samples and then no more."""
+
+    def __init__(self, *args, answers=3, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.answers = answers
+
+    def publish(self, sample, again=False):
+        if len(self.published) >= self.answers:
+            self.answering = False      # still there (a publisher), silent
+        super().publish(sample, again)
+
+    def controlled(self, index):
+        return True
+
+
+def test_a_silent_controller_is_waited_for_lockstep_timeout_then_gone_on_from_and_counted():
+    engine, configs = node_configs((), simulator={'lockstep': True, 'real_time_factor': 0.0,
+                                                  'lockstep_timeout': 0.05})
+    ports = SilentAfter(engine, configs, stop_at=40, answers=3)
+    loop = ports.loop = SimulationLoop(engine, ports, engine.names)
+    loop.run()
+    published = [step for step, again in ports.published if not again]
+    assert published == list(range(0, 45, 5))      # it went on, sample after sample
+    # Every sample after the three answered was waited for and gone on from, but the last
+    # (the run stopped there).
+    assert loop.state.unanswered == len(published) - 3 - 1
+    warnings = [text for level, text in ports.lines if level == 'warning']
+    assert len(warnings) == 1 and 'lockstep_timeout 0.05 s' in warnings[0], warnings
