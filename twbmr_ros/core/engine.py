@@ -42,8 +42,9 @@ and counts done the steps, resets and placements in the `EngineState`; a lockste
 on from unanswered (``lockstep_timeout``) is counted there too (`Engine.go_on`).  An entity's
 acceleration (`base_acceleration`) is the exact model's.
 
-The node only paces this against the wall clock and publishes what `sample` returns; the
-in-process loops (`twbmr_ros.core.loops.closed_loop`) call the same methods.  For N robots at
+The simulator's run (`twbmr_ros.core.simulation_loop.SimulationLoop`) paces this against the
+wall clock and hands what `sample` returns to the node to publish; the in-process loops
+(`twbmr_ros.core.loops.closed_loop`) call the same methods.  For N robots at
 once (``xp = ARRAY``) the engine holds one robot whose fields are arrays: its sensor models
 too (``batch``: the N robots' configurations), each robot drawing its own noise stream, the
 one it draws alone (`twbmr_ros.core.physics.sensor_models.RobotStreams`).
