@@ -109,7 +109,8 @@ def test_bag_of_a_closed_loop_run(ros, tmp_path):
         '/clock', '/odom', '/imu', '/joint_states', '/wheel_torques')), 30.0), record.output()
     # (the recorder must hear the whole script: the drive starts once both listen)
     drive = start_drive(ros, '--step', '3.0', '0.5', '0.5', '--quiet', '--subscribers', '2')
-    assert drive.wait_exit(60.0) == 0, drive.output()
+    assert drive.wait_exit(60.0) == 0, '\n'.join(
+        (drive.output(), record.output(), sim.output(3000), ctl.output(3000)))
     assert record.stop() == 0, record.output()
     expected = {'/clock': 'rosgraph_msgs/msg/Clock', '/odom': 'nav_msgs/msg/Odometry',
                 '/imu': 'sensor_msgs/msg/Imu', '/joint_states': 'sensor_msgs/msg/JointState',

@@ -43,6 +43,8 @@ AHEAD = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
 """Sent ahead of time, the whole script may be in flight at once: keep all of it."""
 ACK_WAIT = 10.0
 """Seconds to wait at the end for the subscribers to acknowledge every command."""
+WAITING_NOTE = 5.0
+"""Seconds of wall time the start may wait before the node says what it waits for."""
 
 
 class ScriptError(ValueError):
@@ -180,6 +182,7 @@ class DriveNode(Node):
         self._lookahead_ns = int(round(lookahead * 1e9))
         self._period_ns = int(round(1e9 / rate))
         self._ahead = None              # the commands not yet sent (lookahead mode)
+        self._said_waiting = False
         self.done = False
         msg_type = TwistStamped if stamped else Twist
         self._pub = self.create_publisher(msg_type, 'cmd_vel',
@@ -188,6 +191,8 @@ class DriveNode(Node):
         # simulation, or one waiting for its controller): tick on the wall clock then.
         ahead = Clock(clock_type=ClockType.STEADY_TIME) if lookahead > 0.0 else None
         self.create_timer(1.0 / rate, self._tick, clock=ahead)
+        self.create_timer(WAITING_NOTE, self._say_waiting,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _send(self, linear, angular, stamp_ns):
         self._pub.publish(cmd_vel_msg(linear, angular, stamp_ns if self._stamped else None))
@@ -220,6 +225,21 @@ class DriveNode(Node):
             step = command_at(self._steps, (now_ns - self._start_ns) * 1e-9)
             self._publish(now_ns, *((None, 0.0, 0.0) if step is None
                                     else (step[0], step[2], step[3])))
+
+    def _say_waiting(self):
+        """Wall-clock timer: say once what the start waits for, if it still waits."""
+        if self._start_ns is not None or self._said_waiting:
+            return
+        self._said_waiting = True
+        listening = self._pub.get_subscription_count()
+        what = []
+        if self.get_clock().now().nanoseconds <= 0 and self._start_at is None:
+            what.append('the first /clock (use_sim_time: is a simulator running?)')
+        if listening < self._subscribers:
+            what.append(f'{self._subscribers} subscribers of cmd_vel (--subscribers; '
+                        f'{listening} so far)')
+        if what:
+            self.get_logger().info(f'waiting for {" and ".join(what)}')
 
     def _publish(self, stamp_ns, index, linear, angular):
         """Send one command of the script (``index`` None: a stop after its end)."""

@@ -49,6 +49,7 @@ from ..ros.node_main import run_node, STOPPING
 DEFAULT_TOPICS = ('/clock', '/odom', '/imu', '/joint_states', '/wheel_torques', '/cmd_vel',
                   '/disturbance_torques', '/diagnostics')
 CLOCK_TOPIC = '/clock'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 CLOCK_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 """The recorder's /clock subscription, its time source: best effort like /clock itself,
 deep enough to keep every message of a burst."""
@@ -185,10 +186,26 @@ class BagRecorder(Node):
             connection, is_clock = sinks[index]
             if is_clock:
                 now_ns = first_stamp_ns(data)
+                if connection is None and CLOCK_TOPIC in self._topics:
+                    connection = self._record_clock()
             if connection is not None:
                 write(connection, now_ns if sim_time else received, data)
                 counts[index] += 1
         self._now_ns = now_ns
+
+    def _record_clock(self):
+        """
+        Record /clock from its first message on; return its connection.
+
+        The time source's subscription takes /clock from the start, and a message is proof
+        of a publisher that the graph may not show yet: waiting for the graph (the next look
+        for topics, `DISCOVERY_PERIOD`) lost the first /clock messages from the bag while the
+        other topics were recorded already.
+        """
+        connection = self._writer.add_connection(CLOCK_TOPIC, CLOCK_TYPE,
+                                                 typestore=self._typestore)
+        self._connections[CLOCK_TOPIC] = self._sinks[0][0] = connection
+        return connection
 
     # ---- the main thread -------------------------------------------------------------------
     def start(self):
