@@ -15,6 +15,8 @@
 """Smoke test: the installed simulator starts, publishes, and stops cleanly over DDS."""
 
 import signal
+import subprocess
+import sys
 import time
 
 from helpers import stamp_seconds
@@ -57,3 +59,17 @@ def test_a_second_ctrl_c_during_the_stop_still_exits_cleanly(ros):
             assert 'Traceback' not in process.output(), process.output()
         probe.close()
         ros.probes.remove(probe)
+
+
+def test_a_stop_that_hangs_still_ends_the_process_with_0_and_says_why():
+    # The stop's safety net (node_main.stop_deadline), on a stop that never ends.
+    script = ('import time\n'
+              'from twbmr_ros.ros import node_main\n'
+              'node_main.STOP_DEADLINE = 0.2\n'
+              'node_main.stop_deadline("hanging_node")\n'
+              'time.sleep(60.0)\n')
+    done = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=50.0)        # (it would sleep 60 s)
+    assert done.returncode == 0, done.stderr
+    assert '[ERROR] [hanging_node]: the stop did not end within 0.2 s' in done.stderr
+    assert 'Traceback' not in done.stderr

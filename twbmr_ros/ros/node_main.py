@@ -15,7 +15,9 @@
 """The one ``main()`` of the package's nodes: the rclpy Jazzy pattern of ros2/demos."""
 
 import math
+import os
 import signal
+import sys
 import threading
 import time
 
@@ -27,6 +29,10 @@ from ..core.settings import ParameterError
 STOPPING = threading.Event()
 """Set as soon as SIGINT or SIGTERM arrives: what fails after that is part of the stop."""
 
+
+STOP_DEADLINE = 10.0
+"""s of wall time the stop of a node may take (its threads joined, the node destroyed, rclpy
+shut down) before the process ends anyway (`stop_deadline`)."""
 
 WARN_PERIOD = 2.0
 """s of wall time between two log lines about the same problem (`LogThrottle`)."""
@@ -89,6 +95,28 @@ def hold_further_signals():
     STOPPING.set()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def _end_now(name: str) -> None:
+    sys.stderr.write(f'[ERROR] [{name}]: the stop did not end within {STOP_DEADLINE:g} s of '
+                     'wall time (a thread or the middleware hung): exiting now\n')
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def stop_deadline(name: str) -> threading.Timer:
+    """
+    Start the stop's safety net: the process ends (exit 0) if the stop hangs; return it.
+
+    A stop was asked for (a signal, or the context shut down), so nothing is left to do but
+    to clean up; if that hangs (a thread that does not end, a middleware call that does not
+    return), the terminal or the launcher must not wait for ever.  It says so on stderr.
+    Cancel it once the stop is done.
+    """
+    timer = threading.Timer(STOP_DEADLINE, _end_now, (name,))
+    timer.daemon = True
+    timer.start()
+    return timer
 
 
 def install_stop_handlers():
@@ -158,6 +186,7 @@ def run_node(create_node, name, args=None, until=None) -> int:
             raise
     finally:
         hold_further_signals()
+        deadline = stop_deadline(name)
         if node is not None:
             if hasattr(node, 'stop'):
                 node.stop()
@@ -165,4 +194,5 @@ def run_node(create_node, name, args=None, until=None) -> int:
                 executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
+        deadline.cancel()
     return status
