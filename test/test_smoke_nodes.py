@@ -61,6 +61,40 @@ def test_a_second_ctrl_c_during_the_stop_still_exits_cleanly(ros):
         ros.probes.remove(probe)
 
 
+def test_signals_during_the_stop_neither_interrupt_it_nor_deadlock_in_the_handler():
+    # After the first SIGINT every signal finds the stop under way: no second
+    # KeyboardInterrupt, and no lock taken in the handler (a handler that ran while the main
+    # thread held STOPPING's lock waited for it for ever: a node hung at a double Ctrl-C).
+    script = ('import os, signal, threading\n'
+              'from twbmr_ros.ros import node_main\n'
+              'node_main.install_stop_handlers()\n'
+              'try:\n'
+              '    os.kill(os.getpid(), signal.SIGINT)\n'
+              '    threading.Event().wait(10.0)\n'
+              '    raise SystemExit("the first SIGINT did not interrupt")\n'
+              'except KeyboardInterrupt:\n'
+              '    pass\n'
+              'def send():\n'
+              '    for _ in range(20000):\n'
+              '        os.kill(os.getpid(), signal.SIGINT)\n'
+              'sender = threading.Thread(target=send)\n'
+              'sender.start()\n'
+              'sets = 0\n'
+              'while sender.is_alive():\n'
+              '    node_main.STOPPING.mark()\n'
+              '    sets += 1\n'
+              'sender.join()\n'
+              'node_main.hold_further_signals()\n'
+              'os.kill(os.getpid(), signal.SIGINT)\n'
+              'print("stopped", sets, node_main.STOPPING.is_set())\n')
+    done = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=30.0)        # (a deadlock in the handler would hang it)
+    assert done.returncode == 0, done.stdout + done.stderr
+    words = done.stdout.split()
+    assert words[0] == 'stopped' and int(words[1]) > 0 and words[2] == 'True', done.stdout
+    assert done.stderr == '', done.stderr
+
+
 def test_a_stop_that_hangs_still_ends_the_process_with_0_and_says_why():
     # The stop's safety net (node_main.stop_deadline), on a stop that never ends.
     script = ('import time\n'

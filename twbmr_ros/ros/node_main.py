@@ -26,7 +26,31 @@ from rclpy.executors import ExternalShutdownException
 
 from ..core.settings import ParameterError
 
-STOPPING = threading.Event()
+
+class StopFlag:
+    """
+    A flag set once, from a signal handler or a thread, and read by any thread: no lock.
+
+    Python runs a signal handler on the main thread between two of its bytecodes, so a
+    handler must not take a lock that the main thread may hold.  `threading.Event` takes one
+    in ``set()``: a second SIGINT whose handler ran while the main thread was inside the
+    first ``set()`` waited for that lock for ever, and the node hung at its stop (about one
+    stop in 15 with two SIGINTs sent together).  Setting and reading an attribute is atomic.
+    """
+
+    def __init__(self):
+        self._set = False
+
+    def mark(self) -> None:
+        """Set the flag (for good)."""
+        self._set = True
+
+    def is_set(self) -> bool:
+        """Return whether the flag is set."""
+        return self._set
+
+
+STOPPING = StopFlag()
 """Set as soon as SIGINT or SIGTERM arrives: what fails after that is part of the stop."""
 
 
@@ -76,8 +100,10 @@ def log_line(logger, level: str, text: str) -> None:
 
 
 def _on_signal(signum, frame):
-    STOPPING.set()
-    if signum == signal.SIGINT:
+    # The first SIGINT interrupts the spin; every later signal finds the stop under way.
+    first = not STOPPING.is_set()
+    STOPPING.mark()
+    if first and signum == signal.SIGINT:
         raise KeyboardInterrupt
 
 
@@ -92,7 +118,7 @@ def hold_further_signals():
     killed it (Python resets its handlers to the default there, but leaves an ignored signal
     ignored).  The stop cannot hang: every join in it has a timeout.
     """
-    STOPPING.set()
+    STOPPING.mark()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
@@ -121,7 +147,7 @@ def stop_deadline(name: str) -> threading.Timer:
 
 def install_stop_handlers():
     """
-    Make SIGINT/SIGTERM set `STOPPING` (SIGINT also raises KeyboardInterrupt).
+    Make SIGINT/SIGTERM set `STOPPING`; the first of them, if a SIGINT, raises KeyboardInterrupt.
 
     Call before ``rclpy.init``, which chains its own handlers to these: rclpy still shuts the
     context down, and the program knows that a failure from then on is the stop.
