@@ -27,7 +27,9 @@ order, no ``fastmath``, IEEE division), robot by robot, so its results equal the
 path's bit for bit wherever numpy's float64 ``sin``/``cos`` are the C library's (numpy's
 own SIMD ``sin``/``cos`` for float64 are used only on AVX-512 CPUs; `sin_cos_agree` checks a
 machine).  The supervisor and the control law stay numpy in both backends: they run at the
-controller's rate, once per five physics steps.
+controller's rate, once per five physics steps, and compiled robot by robot the law was no
+faster than numpy's whole-array operations (its divisions and square roots run four to a
+SIMD instruction in numpy, one at a time in scalar code).
 
 Compiled code is cached on disk between runs (`BuildInfo.cache_dir`), keyed by the kernel's
 sources, so a change to the model recompiles it; `build` reports how long the first use
