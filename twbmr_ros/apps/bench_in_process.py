@@ -279,22 +279,22 @@ def core_figures(report, durations, backends: bool = True):
     rates, agreement, chunks = measure_core(durations.core)
     setup = report.setup('in-process', {
         'what': 'the core in this process, no rclpy; default robot (config/robot.yaml), '
-                'exact model, dt 1 ms',
-        'timing': f'integrators interleaved in ~50 ms chunks for {durations.core:g} s each; '
-                  'the median chunk rate'})
+                'exact model, dt 1 ms'})
+    timing = (f'integrators interleaved in ~50 ms chunks for {durations.core:g} s each; the '
+              'median chunk rate')
     reference = ('plain-Python RK4', rates['reference'], 'steps/s',
                  'written out in this benchmark, not calling the package: M, C, D, G, B of '
                  "Appendix A evaluated literally at every call, M q'' = B tau - (C + D) q' - G "
                  'solved by Gaussian elimination, a generic list-based RK4; agrees with '
                  f'Dynamics.step to {agreement:.1e} after 1000 steps')
     conditions = {'state': 'pitch 0.05 rad, 0.3 m/s, yaw rate 0.5 rad/s (reset at 0.8 rad)',
-                  'torques_Nm': list(TORQUES), 'chunks': chunks}
+                  'torques_Nm': list(TORQUES), 'chunks': chunks, 'timing': timing}
     report.add('core_step', 'RK4 steps/s of the core, one robot (Dynamics.step)',
                rates['ours'], 'steps/s', conditions, reference, setup=setup)
     report.add('core_physics_step', "steps/s of the simulator's physics_step (command "
                'timeout, clipping, disturbance, fall check, RK4)', rates['simulator'],
-               'steps/s', {'command': 'a new TimedInput every 5 steps, as per sample'},
-               reference, setup=setup)
+               'steps/s', {'command': 'a new TimedInput every 5 steps, as per sample',
+                           'timing': timing}, reference, setup=setup)
     vectorised, single, runs, fell = measure_batch(durations.batch_sim)
     report.add('batch_closed_loop', f'closed-loop robot-steps/s, {BATCH_ROBOTS} robots at '
                'once (core/loops/batch.simulate_batch)', vectorised, 'robot-steps/s',
@@ -520,6 +520,8 @@ def backend_figures(report, durations, setup, single):
              '200 Hz), spin at 180 deg/s, 10 N m impulse half-way')):
         conditions = dict(shared, what=what, bit_identical_to_numpy=same)
         if kind == 'integrator':
+            conditions['timing'] = (f'the backends interleaved in ~50 ms chunks for '
+                                    f'{durations.core:g} s each; the median chunk rate')
             conditions['chunks'] = chunks
         else:
             conditions['simulated_seconds'] = 0.5 * durations.batch_sim
