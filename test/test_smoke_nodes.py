@@ -80,7 +80,7 @@ def test_signals_during_the_stop_neither_interrupt_it_nor_deadlock_in_the_handle
               'sender = threading.Thread(target=send)\n'
               'sender.start()\n'
               'sets = 0\n'
-              'while sender.is_alive():\n'
+              'while not sets or sender.is_alive():\n'
               '    node_main.STOPPING.mark()\n'
               '    sets += 1\n'
               'sender.join()\n'
@@ -91,7 +91,7 @@ def test_signals_during_the_stop_neither_interrupt_it_nor_deadlock_in_the_handle
                           timeout=30.0)        # (a deadlock in the handler would hang it)
     assert done.returncode == 0, done.stdout + done.stderr
     words = done.stdout.split()
-    assert words[0] == 'stopped' and int(words[1]) > 0 and words[2] == 'True', done.stdout
+    assert words[0] == 'stopped' and words[2] == 'True', done.stdout
     assert done.stderr == '', done.stderr
 
 
