@@ -23,6 +23,9 @@ import csv
 import json
 import math
 import os
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -172,3 +175,25 @@ def test_load_robot_reports_bad_files(tmp_path):
     with pytest.raises(rp.ConfigFileError, match='nothing.yaml'):
         rp.config_path('nothing.yaml')
     assert os.path.isfile(rp.config_path('robot.yaml'))
+
+
+@pytest.mark.parametrize('signals', [(signal.SIGINT,), (signal.SIGTERM,),
+                                     (signal.SIGINT, signal.SIGINT)])
+def test_an_interrupted_reproduction_exits_0_says_so_and_writes_nothing(tmp_path, signals):
+    # As every executable: exit 0 and no traceback; and no file, whole or partial.
+    output = tmp_path / 'paper'
+    process = subprocess.Popen([sys.executable, '-m', 'twbmr_ros.apps.reproduce_paper',
+                                '--output', str(output)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        first = process.stderr.readline()
+        assert 'running the experiments' in first, first
+        for number in signals:
+            process.send_signal(number)
+        out, err = process.communicate(timeout=60.0)
+    finally:
+        process.kill()
+    assert process.returncode == 0, out + first + err
+    assert 'Traceback' not in err, err
+    assert f'interrupted; nothing written to {output}' in err, err
+    assert not output.exists() or list(output.iterdir()) == []

@@ -31,6 +31,7 @@ from ros_harness import executable
 
 from twbmr_ros.apps import sweep as sw
 from twbmr_ros.apps import sweep_cluster
+from twbmr_ros.apps.cli import write_all
 
 MANOEUVRE = sw.spin_impulse(impulse_time=0.2, duration=0.4)
 POINTS = sw.random_points({'I1': (0.3, 2.8), 'I3': (0.3, 2.8)}, 24, seed=4)
@@ -235,8 +236,8 @@ def test_a_failed_write_leaves_no_partial_file(tmp_path):
         raise OSError('disk full')
 
     with pytest.raises(OSError, match='disk full'):
-        sw._write_all(str(tmp_path), {'a.csv': lambda path: open(path, 'w').close(),
-                                      'b.png': broken})
+        write_all(str(tmp_path), {'a.csv': lambda path: open(path, 'w').close(),
+                                  'b.png': broken})
     assert list(tmp_path.iterdir()) == []
 
 

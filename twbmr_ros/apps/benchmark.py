@@ -56,6 +56,7 @@ from .bench_processes import (around_recorder, benchmark_command, BenchmarkError
                               STARTUP_TIMEOUT, thread_seconds, wait_clock)
 from .bench_report import (clean, compare, fmt, machine_info, percentile, print_comparison,
                            print_table, Report, TARGETS)
+from .cli import interrupt_once
 from .processes import config_file, executable
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import diagnostic_statuses, SIMULATION_HARDWARE_ID
@@ -616,12 +617,6 @@ def parse(argv):
     return options
 
 
-def _interrupt(signum, frame):
-    signal.signal(signal.SIGINT, signal.SIG_IGN)       # the stop is under way: once only
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise KeyboardInterrupt
-
-
 def run(options) -> int:
     """Measure every figure, print them, write the JSON; return the exit status."""
     durations = QUICK if options.quick else FULL
@@ -701,8 +696,8 @@ def main(args=None):
         tolerance = options.tolerance / 100.0
         print_comparison(compare(*options.documents, tolerance), tolerance)
         return 0
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, interrupt_once)
+    signal.signal(signal.SIGTERM, interrupt_once)
     return run(options)
 
 

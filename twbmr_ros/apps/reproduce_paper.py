@@ -42,6 +42,7 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
+from .cli import stop_on_signals, write_all
 from ..core.control.config import ControllerConfig
 from ..core.loops.scenario import Manoeuvre, simulate, spin_impulse, Trace
 from ..core.parameter_files import config_path, ConfigFileError, load_robot
@@ -499,6 +500,10 @@ def reproduce(output: str, config: Optional[ControllerConfig] = None) -> dict:
     """
     Run both experiments and write figures, data and summary into ``output``.
 
+    The files are written once both experiments have run (`write_all`): an error or an
+    interrupt before then, or while they are written, leaves no partial file, and the files
+    of an earlier run as they were.
+
     Returns
     -------
     dict
@@ -506,20 +511,21 @@ def reproduce(output: str, config: Optional[ControllerConfig] = None) -> dict:
         results of `run_fig4` and `run_fig5` (keys ``fig4`` and ``fig5``).
 
     """
-    os.makedirs(output, exist_ok=True)
     fig4 = run_fig4(config=config)
     fig5 = run_fig5(config=config)
     data = summary(fig4, fig5)
-    files = {name: os.path.join(output, name) for name in (
-        'fig4.png', 'fig5.png', 'fig4.csv', 'fig5.csv', 'summary.csv', 'summary.json')}
-    plot_fig4(files['fig4.png'], fig4)
-    plot_fig5(files['fig5.png'], fig5)
-    write_traces(files['fig4.csv'], fig4['traces'])
-    write_traces(files['fig5.csv'], fig5['traces'])
-    write_summary_csv(files['summary.csv'], data)
-    with open(files['summary.json'], 'w') as handle:
-        json.dump(data, handle, indent=2)
-    data['files'] = files
+
+    def write_json(path):
+        with open(path, 'w') as handle:
+            json.dump(data, handle, indent=2)
+    writers = {'fig4.png': lambda path: plot_fig4(path, fig4),
+               'fig5.png': lambda path: plot_fig5(path, fig5),
+               'fig4.csv': lambda path: write_traces(path, fig4['traces']),
+               'fig5.csv': lambda path: write_traces(path, fig5['traces']),
+               'summary.csv': lambda path: write_summary_csv(path, data),
+               'summary.json': write_json}
+    write_all(output, writers)
+    data['files'] = {name: os.path.join(output, name) for name in writers}
     data['runs'] = {'fig4': fig4, 'fig5': fig5}
     return data
 
@@ -532,7 +538,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='folder for the PNG figures, CSV data and summary')
     options = parser.parse_args(argv)
     try:
-        data = reproduce(options.output)
+        with stop_on_signals():
+            print('reproduce_paper: running the experiments of Fig. 4 and Fig. 5',
+                  file=sys.stderr, flush=True)
+            data = reproduce(options.output)
+    except KeyboardInterrupt:
+        print(f'reproduce_paper: interrupted; nothing written to {options.output}',
+              file=sys.stderr)
+        return 0
     except (ConfigFileError, ParameterError) as error:
         print(f'reproduce_paper: {error}', file=sys.stderr)
         return 2

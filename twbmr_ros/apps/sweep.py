@@ -55,7 +55,6 @@ import csv
 import inspect
 import json
 import math
-import os
 import signal
 import sys
 import threading
@@ -65,6 +64,7 @@ from typing import Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tupl
 import numpy as np
 
 from . import montecarlo
+from .cli import write_all
 from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
 from ..core.control.config import ControllerConfig
 from ..core.kernel import (array_math, BackendError, BACKENDS, build as kernel_build,
@@ -798,23 +798,6 @@ def _specs(options):
     return runs
 
 
-def _write_all(folder: str, files: Mapping[str, Callable[[str], None]]) -> None:
-    """Write every ``name: writer(path)`` into ``folder``, each whole or not at all."""
-    os.makedirs(folder, exist_ok=True)
-    written = []
-    try:
-        for name, writer in files.items():
-            partial = os.path.join(folder, f'.partial.{name}')
-            written.append((partial, os.path.join(folder, name)))
-            writer(partial)
-        for partial, path in written:
-            os.replace(partial, path)
-    finally:
-        for partial, _ in written:
-            if os.path.exists(partial):
-                os.remove(partial)
-
-
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -868,7 +851,7 @@ def _run(options) -> int:
                     files[f'sweep_{name}.json'] = lambda path: _write_json(path, report)
                     files[f'sweep_{name}_fall.png'] = \
                         lambda path: montecarlo.plot_fall_probability(path, result, report)
-                _write_all(options.output, files)
+                write_all(options.output, files)
                 print(describe(name, result))
                 if report is not None:
                     print(montecarlo.describe(report))
