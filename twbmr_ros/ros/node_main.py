@@ -34,8 +34,9 @@ class StopFlag:
     Python runs a signal handler on the main thread between two of its bytecodes, so a
     handler must not take a lock that the main thread may hold.  `threading.Event` takes one
     in ``set()``: a second SIGINT whose handler ran while the main thread was inside the
-    first ``set()`` waited for that lock for ever, and the node hung at its stop (about one
-    stop in 15 with two SIGINTs sent together).  Setting and reading an attribute is atomic.
+    first ``set()`` waited for that lock for ever, and the node hung at its stop (in 4 of 39
+    runs of a test that sends two SIGINTs, three times over).  Setting and reading an
+    attribute is atomic.
     """
 
     def __init__(self):
