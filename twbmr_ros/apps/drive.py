@@ -182,7 +182,6 @@ class DriveNode(Node):
         self._lookahead_ns = int(round(lookahead * 1e9))
         self._period_ns = int(round(1e9 / rate))
         self._ahead = None              # the commands not yet sent (lookahead mode)
-        self._said_waiting = False
         self.done = False
         msg_type = TwistStamped if stamped else Twist
         self._pub = self.create_publisher(msg_type, 'cmd_vel',
@@ -191,8 +190,8 @@ class DriveNode(Node):
         # simulation, or one waiting for its controller): tick on the wall clock then.
         ahead = Clock(clock_type=ClockType.STEADY_TIME) if lookahead > 0.0 else None
         self.create_timer(1.0 / rate, self._tick, clock=ahead)
-        self.create_timer(WAITING_NOTE, self._say_waiting,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._note = self.create_timer(WAITING_NOTE, self._say_waiting,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _send(self, linear, angular, stamp_ns):
         self._pub.publish(cmd_vel_msg(linear, angular, stamp_ns if self._stamped else None))
@@ -200,8 +199,7 @@ class DriveNode(Node):
     def _tick(self):
         now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
-            if (now_ns <= 0 and self._start_at is None) or \
-                    self._pub.get_subscription_count() < self._subscribers:
+            if self._waiting_for(now_ns):
                 return                      # no clock yet, or not everyone listening yet
             if self._start_at is not None:
                 self._start_ns = int(round(self._start_at * 1e9))
@@ -226,18 +224,22 @@ class DriveNode(Node):
             self._publish(now_ns, *((None, 0.0, 0.0) if step is None
                                     else (step[0], step[2], step[3])))
 
-    def _say_waiting(self):
-        """Wall-clock timer: say once what the start waits for, if it still waits."""
-        if self._start_ns is not None or self._said_waiting:
-            return
-        self._said_waiting = True
-        listening = self._pub.get_subscription_count()
+    def _waiting_for(self, now_ns: int) -> list:
+        """Return what the start still waits for: the first /clock, subscribers ([]: none)."""
         what = []
-        if self.get_clock().now().nanoseconds <= 0 and self._start_at is None:
+        if now_ns <= 0 and self._start_at is None:
             what.append('the first /clock (use_sim_time: is a simulator running?)')
+        listening = self._pub.get_subscription_count()
         if listening < self._subscribers:
             what.append(f'{self._subscribers} subscribers of cmd_vel (--subscribers; '
                         f'{listening} so far)')
+        return what
+
+    def _say_waiting(self):
+        """Wall-clock timer, once: say what the start waits for, if it still waits."""
+        self._note.cancel()
+        what = [] if self._start_ns is not None else self._waiting_for(
+            self.get_clock().now().nanoseconds)
         if what:
             self.get_logger().info(f'waiting for {" and ".join(what)}')
 

@@ -127,12 +127,12 @@ class BagRecorder(Node):
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
                 continue        # known only from subscribers (our own /clock one): wait
+            if topic == CLOCK_TOPIC and self._sim_time:
+                self._record_clock()            # the time source records it as well
+                continue
             connection = self._writer.add_connection(topic, type_name,
                                                      typestore=self._typestore)
             self._connections[topic] = connection
-            if topic == CLOCK_TOPIC and self._sim_time:
-                self._sinks[0][0] = connection     # the time source records it as well
-                continue
             best_effort = any(info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
                               for info in publishers)
             qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT
@@ -195,7 +195,10 @@ class BagRecorder(Node):
 
     def _record_clock(self):
         """
-        Record /clock from its first message on; return its connection.
+        Record /clock (the time source's subscription) from now on; return its connection.
+
+        Called at its first message, or when the graph shows its publisher, whichever comes
+        first.
 
         The time source's subscription takes /clock from the start, and a message is proof
         of a publisher that the graph may not show yet: waiting for the graph (the next look

@@ -195,10 +195,9 @@ def batch_coefficients(robots: Sequence[RobotParams],
         raise BatchShapeError(
             f'variant must be one name or one per robot: {len(variants)} names for '
             f'{len(robots)} robots')
-    known = {}                  # (robot, variant) -> its constants: a fleet repeats robots
-    return stack_coefficients([known[key] if key in known else
-                               known.setdefault(key, coefficients(*key))
-                               for key in zip(robots, variants)])
+    keys = list(zip(robots, variants))
+    known = {key: coefficients(*key) for key in set(keys)}   # a fleet repeats its robots
+    return stack_coefficients([known[key] for key in keys])
 
 
 def stack_states(states: Sequence[State]) -> np.ndarray:
