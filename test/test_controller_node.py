@@ -487,6 +487,116 @@ def test_sensor_timeout_on_the_node_clock(ros, sig):
     assert not has_traceback(ctl.output()), ctl.output()
 
 
+def test_a_stop_of_the_controller_itself_is_said_as_its_own_stall_not_the_simulator_s(ros):
+    """
+    ``kill -STOP`` of the controller for 2 s, then ``kill -CONT``, as a user would do it.
+
+    The controller said "is the simulator running?" and "the simulator runs again": its
+    watchdog, back first, took the silence for the simulator's.  It says that it was the one
+    stalled, and balances on.
+    """
+    loop = Loop(ros)
+    os.kill(loop.ctl.pid, signal.SIGSTOP)
+    try:
+        loop.probe.spin_for(2.0)
+    finally:
+        os.kill(loop.ctl.pid, signal.SIGCONT)
+    assert loop.probe.spin_until(lambda: 'did not run for' in loop.ctl.output(), 10.0), \
+        loop.logs()
+    t0 = loop.now()
+    loop.run(0.5)
+    output = loop.ctl.output()
+    (line,) = [line for line in output.splitlines() if 'did not run for' in line]
+    assert '[WARN]' in line and "the stall was this controller's" in line, line
+    assert float(line.split('did not run for ')[1].split(' s')[0]) >= 2.0, line
+    assert 'is the simulator' not in output and 'runs again' not in output, loop.logs()
+    assert loop.worst_pitch(t0) < UPRIGHT, loop.logs()
+    loop.stop()
+
+
+def upright_imu(stamp, pitch=0.0):
+    """Return an imu sample at ``stamp`` of a robot at rest at ``pitch`` (rad)."""
+    imu = Imu()
+    imu.header.stamp = stamp
+    imu.orientation.y, imu.orientation.w = math.sin(pitch / 2), math.cos(pitch / 2)
+    imu.linear_acceleration.z = 9.81
+    return imu
+
+
+def suppressed_count(lines):
+    """Return how many lines the throttle said ``lines`` stand for (each, and its count)."""
+    total = 0
+    for line in lines:
+        if '(the newest of ' in line:           # a flush: one of those it counts
+            total += int(line.split('(the newest of ')[1].split(' ')[0])
+        elif 'suppressed in the last' in line:  # a line, and those suppressed before it
+            total += 1 + int(line.rsplit('(', 1)[1].split(' ')[0])
+        else:
+            total += 1
+    return total
+
+
+def test_a_flood_of_restarts_and_falls_is_throttled_with_a_count_of_what_it_suppressed(ros):
+    """
+    Samples of two clocks interleaved (two bags replayed at once), of a robot lying down.
+
+    Every other sample is older than the one before: the controller starts afresh, and
+    falls at once.  It logged both at every such sample (1,831 and 2,890 lines in 20 s in
+    the issue); each now comes once per WARN_PERIOD with a count of what was suppressed,
+    said once the flood is over, and counted in /diagnostics.
+    """
+    ctl = ros.start('controller')
+    probe = ros.probe()
+    node = probe.node
+    diagnostics = probe.collect(DiagnosticArray, '/diagnostics', RELIABLE)
+    answered = set()
+    probe.subscribe(JointState, 'wheel_torques',
+                    lambda msg: answered.add(stamp_ns(msg.header.stamp)))
+    imu_pub = node.create_publisher(Imu, 'imu', RELIABLE)
+    odom_pub = node.create_publisher(Odometry, 'odom', RELIABLE)
+    assert probe.wait_for_subscriber(imu_pub, 30.0) and probe.wait_for_subscriber(odom_pub)
+    assert probe.wait_for_publishers(), ctl.output()
+    backwards = 150
+    for k in range(2 * backwards + 1):
+        # Each sample once the one before is answered: none is lost on a loaded machine.
+        stamp = Time(nanoseconds=node.get_clock().now().nanoseconds
+                     - (10 * 10**9 if k % 2 else 0)).to_msg()
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom_pub.publish(odom)
+        imu_pub.publish(upright_imu(stamp, pitch=1.2))
+        assert probe.spin_until(lambda: stamp_ns(stamp) in answered, 10.0), ctl.output()
+
+    def lines(text):
+        return [line for line in ctl.output().splitlines() if text in line]
+
+    # Every restart and every fall (the first sample's too) is counted once the flood is
+    # over, in lines that say how many each stands for.
+    assert probe.spin_until(
+        lambda: suppressed_count(lines('went backwards')) == backwards
+        and suppressed_count(lines('fallen: |pitch|')) == backwards + 1, 10.0), ctl.output()
+    restarts, falls = lines('went backwards'), lines('fallen: |pitch|')
+    # At most one line per 2 s, and one at the end: not one per sample.
+    assert len(restarts) <= 10 and len(falls) <= 10, ctl.output()
+    assert any('(the newest of ' in line for line in restarts), restarts
+    assert all('[ERROR]' in line for line in falls) and '[INFO]' in restarts[0], falls
+
+    def counted():
+        _, values = controller_status(diagnostics)
+        return int(values.get('log_lines_suppressed', -1))
+
+    # (and more: the probe stopped, so the controller warns that no imu comes, throttled too)
+    expected = 2 * backwards + 1 - sum('(the newest of ' not in line for line in restarts + falls)
+    assert probe.spin_until(lambda: counted() >= expected, 5.0), (counted(), expected)
+    assert ctl.stop(signal.SIGINT) == 0, ctl.output()
+    assert not has_traceback(ctl.output()), ctl.output()
+
+
+def output_has(process, *texts):
+    """Return whether a line of ``process``'s output holds every one of ``texts``."""
+    return any(all(text in line for text in texts) for line in process.output().splitlines())
+
+
 INVALID_AT_START = [
     ({'r_torque': 0.0}, 'r_torque'),
     ({'fall_angle': 2.0}, 'fall_angle'),

@@ -24,12 +24,14 @@ processes.
 
 import math
 
+from helpers import STATE_FEEDBACK_LAW, write_module
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control.controller import (initial_controller, PAIRING_WAIT, poll,
-                                               receive_imu, receive_odometry, receive_wheels,
-                                               start_up_lines, status_values)
+from twbmr_ros.core.control.controller import (initial_controller, NOTHING, PAIRING_WAIT,
+                                               poll, receive_imu, receive_odometry,
+                                               receive_wheels, start_up_lines, status_values,
+                                               watchdog)
 from twbmr_ros.core.control.samples import ImuSample, OdometrySample
 from twbmr_ros.core.engine import simulation_status
 from twbmr_ros.core.loops.batch import nodes_batch
@@ -419,12 +421,97 @@ def test_the_simulator_s_diagnostic_values_are_the_engine_s_state():
 def test_the_controllers_start_up_line_names_its_design_and_a_stable_loop():
     _, controllers = lockstep()
     config = controllers[0]
-    lines = start_up_lines(config, 0.0123)
+    lines = start_up_lines(config)
     period_ms = config.control.period * 1e3
-    assert lines[0].startswith(f'LQR designed in 12.3 ms for a {period_ms:g} ms sample period')
+    took = dict(config.timings)
+    assert lines[0].startswith(f'LQR designed in {1e3 * took["lqr"]:.1f} ms for a '
+                               f'{period_ms:g} ms sample period')
     largest = float(lines[0].rsplit(' ', 1)[1])
     assert 0.0 < largest < 1.0          # a discrete closed loop: every eigenvalue inside
     assert len(lines) == 1              # the built-in law: no line about a custom one
+    assert took['law'] == 0.0
+
+
+SLOW_IMPORT = 0.5
+"""s that the import of the law of `test_a_law_s_import_is_timed_apart_from_the_design`
+takes (a law that imports torch takes 8 to 12 s)."""
+
+
+def test_a_law_s_import_is_timed_apart_from_the_design(tmp_path, monkeypatch):
+    # The start-up line said "LQR designed in 11038.4 ms" for a law that imports torch: the
+    # law's import and construction are timed apart from the LQR's design.
+    source = f'import time\ntime.sleep({SLOW_IMPORT})\n' + STATE_FEEDBACK_LAW
+    monkeypatch.syspath_prepend(write_module(tmp_path, 'slow_import_law', source))
+    _, (config,) = node_configs((), controller={'law': 'slow_import_law:law'})
+    took = dict(config.timings)
+    assert took['law'] >= SLOW_IMPORT and took['lqr'] < SLOW_IMPORT
+    lqr, law = start_up_lines(config)
+    assert lqr.startswith(f'LQR designed in {1e3 * took["lqr"]:.1f} ms for a ')
+    assert law.startswith("law 'slow_import_law:law' loaded (imported and constructed) in "
+                          f'{1e3 * took["law"]:.1f} ms: StateFeedback every 0.005 s')
+
+
+def test_a_stall_of_the_controller_itself_is_said_as_its_own_not_the_simulator_s():
+    # kill -STOP of the controller for 2 s, then kill -CONT: its watchdog (every 50 ms)
+    # looks again 2 s after its previous look, before the control thread has taken the
+    # samples queued meanwhile.  It said "is the simulator running?" and, at the next
+    # sample, "the simulator runs again".
+    _, (config,) = lockstep()
+    level = ImuSample(0, 'imu_link', (0.0, 0.0, 0.0, 1.0), True, (0.0, 0.0, 0.0),
+                      (0.0, 0.0, 9.81))
+    state = initial_controller(config)
+    state, _ = receive_odometry(config, state, OdometrySample(0, (0.0, 0.0), 0.0, 0.0))
+    state, _ = receive_imu(config, state, level, wall=10.0)
+    state, output = watchdog(config, state, 0, 10.04)
+    assert output == NOTHING
+    state, output = watchdog(config, state, 0, 12.04)           # stopped for 2 s
+    ((kind, key, text),) = output.logs
+    assert (kind, key) == ('warning', 'own_stall') and 'did not run for 2.000 s' in text
+    assert "controller's, not the simulator's" in text and 'simulator running' not in text
+    assert output.answers == () and not state.stalled
+    state, output = watchdog(config, state, 0, 12.09)
+    assert output == NOTHING
+    # The samples queued meanwhile are answered, without a word about the simulator.
+    state, _ = receive_odometry(config, state, OdometrySample(5_000_000, (0.0, 0.0), 0.0,
+                                                              0.0))
+    state, output = receive_imu(config, state, level._replace(stamp_ns=5_000_000),
+                                wall=12.1)
+    assert len(output.answers) == 1 and output.logs == ()
+    # A simulator that stops while the controller runs is still the simulator's stall.
+    for k in range(1, 23):
+        state, output = watchdog(config, state, 5_000_000, 12.1 + 0.05 * k)
+    ((kind, key, text),) = output.logs
+    assert (kind, key) == ('error', 'imu_stall') and 'is the simulator' in text
+    assert state.stalled
+    state, _ = receive_odometry(config, state, OdometrySample(10_000_000, (0.0, 0.0), 0.0,
+                                                              0.0))
+    state, output = receive_imu(config, state, level._replace(stamp_ns=10_000_000),
+                                wall=13.3)
+    assert [key for _, key, _ in output.logs] == ['stall_over']
+    # A stall of its own during the simulator's keeps the simulator's stall (it was first).
+    stalled, output = watchdog(config, state._replace(stalled=True), 10_000_000, 16.0)
+    assert [key for _, key, _ in output.logs] == ['own_stall']
+    assert stalled.stalled and stalled.last_sample_wall == state.last_sample_wall
+    stalled, output = watchdog(config, stalled, 10_000_000, 16.05)
+    assert 'is the simulator' in output.logs[0][2]
+    # No sample since its own stall: the middleware may take a while to deliver again to a
+    # reader that stopped (1.6 s over DDS here): said as that, not as the simulator's stall.
+    state, _ = watchdog(config, state, 10_000_000, 20.0)
+    for k in range(1, 23):
+        state, output = watchdog(config, state, 10_000_000, 20.0 + 0.05 * k)
+    ((kind, key, text),) = output.logs
+    assert (kind, key) == ('error', 'imu_stall') and 'is the simulator' not in text
+    assert 'no imu for 1.100 s of wall time since this controller came back from its own ' \
+        'stall' in text and state.stalled
+    state, _ = receive_odometry(config, state, OdometrySample(15_000_000, (0.0, 0.0), 0.0,
+                                                              0.0))
+    state, output = receive_imu(config, state, level._replace(stamp_ns=15_000_000),
+                                wall=21.5)
+    ((kind, key, text),) = output.logs
+    assert key == 'stall_over' and 'runs again' not in text
+    assert text == 'imu is back, 1.500 s of wall time after this controller came back from ' \
+        'its own stall'
+    assert state.resumed_wall is None and not state.stalled
 
 
 def test_the_sensors_of_n_robots_are_each_robot_s_through_a_reset():

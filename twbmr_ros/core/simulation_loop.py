@@ -91,7 +91,7 @@ class Ports(Protocol):
         """Take the robots' new configurations (at a publish period)."""
 
     def log(self, level: str, text: str, key: Optional[str] = None) -> None:
-        """Log ``text`` at ``level`` ('info', 'warning', 'error'); throttled by ``key``."""
+        """Log ``text`` at ``level`` ('info', 'warning', 'error'), throttled (kind ``key``)."""
 
 
 class Arrival(NamedTuple):

@@ -54,7 +54,7 @@ from ..ros.conversions import (diagnostics_msg, imu_sample, MessageError, odomet
                                paused_state, reset_event_stamp, twist_command,
                                wheel_rates_sample, wheel_torques_bytes)
 from ..ros.fastpath import HotWait, NeverExecute
-from ..ros.node_main import log_line, LogThrottle, run_node, STOPPING
+from ..ros.node_main import LogThrottle, run_node, STOPPING
 from ..ros.parameter_table import ParameterTable
 
 NODE_NAME = 'twbmr_controller'
@@ -64,9 +64,6 @@ COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 IDLE_WAIT = 0.1          # s of wall time: the longest wait, so that a stop is seen soon
-THROTTLED = {'cmd_vel', 'cmd_vel_stamp', 'odom', 'imu', 'joint_states', 'no_orientation',
-             'odom_first', 'odom_stale', 'imu_stall', 'imu_stale', 'law_error'}
-"""Log keys that may repeat at every sample: at most one line per WARN_PERIOD each."""
 
 
 def controller_node_config(values) -> ControllerNodeConfig:
@@ -79,20 +76,21 @@ class ControllerNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        started = time.perf_counter()
+        # First, so that a simulator sees this controller while its law loads (which may
+        # take seconds: a law that imports torch).
+        self._torque_pub = self.create_publisher(JointState, 'wheel_torques', RELIABLE)
         self._params = ParameterTable(self, CONTROLLER_NODE_SETTINGS, controller_node_config,
                                       self._on_config)
         self._config = config = self._params.config
-        for line in core.start_up_lines(config, time.perf_counter() - started):
+        for line in core.start_up_lines(config):
             self.get_logger().info(line)
         self._lock = threading.Lock()        # the state is the hot thread's and the executor's
         self._state = core.initial_controller(config)   # replaced, never mutated
-        self._throttle = LogThrottle()
+        self._throttle = LogThrottle(self.get_logger())
         self._compute = (0, 0.0, 0.0, 0.0)  # samples, control work total/worst, answer total (s)
         self._stop = threading.Event()
         self._rebuild = False
         self.hot_group = NeverExecute()
-        self._torque_pub = self.create_publisher(JointState, 'wheel_torques', RELIABLE)
         # Woken by imu, commands and events; at each wake every one is read, in this order,
         # so that a reset published before a sample is seen before it, and the odom of a
         # sample (published just before its imu) is there when the imu is answered.
@@ -117,6 +115,7 @@ class ControllerNode(Node):
         self.create_timer(0.05, self._watchdog, clock=steady)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(1.0, lambda: self._throttle.flush(time.monotonic()), clock=steady)
         self.add_post_set_parameters_callback(self._on_use_sim_time)
         self._hot = self._hot_wait()
         self._thread = threading.Thread(target=self._run, name='control', daemon=True)
@@ -164,9 +163,8 @@ class ControllerNode(Node):
             self._config = config
 
     def _log(self, level, key, text):
-        """Log a line; a repeating one (`THROTTLED`) at most once per WARN_PERIOD."""
-        if key not in THROTTLED or self._throttle.due(key):
-            log_line(self.get_logger(), level, text)
+        """Log a line through the throttle: a repeated one at most once per WARN_PERIOD."""
+        self._throttle.log(level, key, text, time.monotonic())
 
     def _call(self, function, *args, **kwargs):
         """Run a core function on the state (under the lock); publish and log its output."""
@@ -291,7 +289,8 @@ class ControllerNode(Node):
         level, message = core.status(state)
         self._diag_pub.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
             f'{self.get_fully_qualified_name()[1:]}: control', NODE_NAME, level, message,
-            core.status_values(state, self._compute))]))
+            dict(core.status_values(state, self._compute),
+                 log_lines_suppressed=str(self._throttle.suppressed)))]))
 
 
 def main(args=None):

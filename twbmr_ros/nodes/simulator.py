@@ -76,7 +76,7 @@ class SimulatorNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self.hot_group = NeverExecute()
-        self._throttle = LogThrottle()
+        self._throttle = LogThrottle(self.get_logger())
         self._params = ParameterTable(self, SIMULATOR_SETTINGS, self._build, self._on_config)
         self._config, configs = self._params.config
         if self._config.robots:
@@ -111,6 +111,7 @@ class SimulatorNode(Node):
             self.standard = StandardServices(self, types)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.ports.clock_owner.check(self.config.publish_clock))
+        self.create_timer(1.0, lambda: self._throttle.flush(time.monotonic()))
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self._log_start(configs)
 
@@ -122,7 +123,7 @@ class SimulatorNode(Node):
     def _on_config(self, built):
         self._config = built[0]
         self.loop.reconfigure(*built)
-        self.get_logger().info('parameters updated')
+        self.ports.log('info', 'parameters updated')
 
     def _log_start(self, configs):
         config = self._config
@@ -142,9 +143,8 @@ class SimulatorNode(Node):
             + ('; starting paused' if config.start_paused else ''))
 
     def warn_throttled(self, key, text):
-        """Warn about a problem, at most once per WARN_PERIOD for the same problem."""
-        if self._throttle.due((key, text)):     # another problem is reported at once
-            self.get_logger().warning(text)
+        """Warn about a problem, at most once per WARN_PERIOD for the same (`LogThrottle`)."""
+        self._throttle.log('warning', key, text, time.monotonic())
 
     # ---- services and disturbances (executor thread) -----------------------------------
     def on_reset(self, request, response, index=None):
@@ -226,6 +226,7 @@ class SimulatorNode(Node):
             level, message, values, robot.saturation_mark = simulation_status(
                 config, robot.config, state, robot.index, measured, robot.saturation_mark,
                 self.loop.stats, robot.has_controller())
+            values = dict(values, log_lines_suppressed=str(self._throttle.suppressed))
             statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID, level,
                              message, values))
         self._diag_pub.publish(diagnostics_msg(self.stamp(state.step), statuses))

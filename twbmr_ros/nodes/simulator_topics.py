@@ -22,6 +22,8 @@ as the ports of the simulator's run (`twbmr_ros.core.simulation_loop.Ports`).  W
 what is published is the engine's (`twbmr_ros.core.engine`).
 """
 
+import time
+
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -35,7 +37,6 @@ from ..ros.conversions import (clock_bytes, description_msg, MessageError, pause
                                reset_event_msg, SensorEncoder, tf_message_type,
                                TransformEncoder, wheel_torques_sample)
 from ..ros.fastpath import HotWait
-from ..ros.node_main import log_line
 
 NODE_NAME = 'twbmr_simulator'
 SINGLE_ENTITY = 'twbmr'
@@ -245,6 +246,5 @@ class TopicPorts:
             robot.configure(config)
 
     def log(self, level, text, key=None):
-        """Log ``text`` at ``level``; with ``key``, at most once per WARN_PERIOD."""
-        if key is None or self._throttle.due(key):
-            log_line(self.node.get_logger(), level, text)
+        """Log ``text`` at ``level``, through the throttle (``key``: its kind, `LogThrottle`)."""
+        self._throttle.log(level, key, text, time.monotonic())

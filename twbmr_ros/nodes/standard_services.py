@@ -69,7 +69,7 @@ class StandardServices:
             except MessageError as err:
                 return set_result(response, self.codes.failed, str(err))
             except Exception as err:    # noqa: B902 - a bad request never ends the simulator
-                self.node.get_logger().error(f'{name}: {err!r}')
+                self.node.ports.log('error', f'{name}: {err!r}', key=name)
                 if hasattr(response, 'result'):
                     return set_result(response, self.codes.failed, f'{name} failed: {err!r}')
                 return response
@@ -120,7 +120,7 @@ class StandardServices:
             getattr(goal_handle, how)()
         except Exception as err:    # noqa: B902 - RCLError once the context is gone
             if not self.node.stopping():
-                self.node.get_logger().error(f'simulate_steps: {how}: {err!r}')
+                self.node.ports.log('error', f'simulate_steps: {how}: {err!r}')
 
     def _simulate_steps(self, goal_handle):
         action = self.types.action.SimulateSteps
@@ -144,7 +144,7 @@ class StandardServices:
             outcome = self.node.loop.run_steps(steps, feedback,
                                                lambda: goal_handle.is_cancel_requested)
         except Exception as err:    # noqa: B902 - a goal never ends the simulator
-            self.node.get_logger().error(f'simulate_steps: {err!r}')
+            self.node.ports.log('error', f'simulate_steps: {err!r}')
             outcome = None
         if outcome is None:
             result.result = result_msg(self.types, self.codes.failed, 'simulate_steps failed')

@@ -14,12 +14,11 @@
 
 """The one ``main()`` of the package's nodes: the rclpy Jazzy pattern of ros2/demos."""
 
-import math
 import os
+import re
 import signal
 import sys
 import threading
-import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -63,27 +62,89 @@ WARN_PERIOD = 2.0
 """s of wall time between two log lines about the same problem (`LogThrottle`)."""
 
 
+SIMILAR = re.compile(r'(?<![\w.])(?:0x[0-9a-fA-F]+'
+                     r'|[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)')
+"""What differs between two similar lines: numbers (times, stamps, values) and addresses,
+not the digits of a name (``r2``)."""
+
+
+def similar(text: str) -> str:
+    """Return the shape of a log line: ``text`` with its numbers masked (`SIMILAR`)."""
+    return SIMILAR.sub('#', text)
+
+
 class LogThrottle:
     """
-    A node's memory of the problems it logged: at most one line per `WARN_PERIOD` for each.
+    A node's log, throttled: at most one line per `WARN_PERIOD` about each problem.
 
-    A problem is any hashable key (a kind, or a kind and its text).  Only the newest 64 are
+    A problem is a kind (any hashable key: a name, or a name and a robot) with the shape of
+    its line (`similar`): lines that differ only in their numbers are the same problem, and
+    another problem of the same kind is logged at once.  A line about a problem logged less
+    than `WARN_PERIOD` ago is suppressed and counted; the next line logged about it says how
+    many were, and so does `flush` once the period is over and no line came, with the newest
+    suppressed line (a flood that stops is said, and so is how it ended).  Thread-safe (the
+    nodes log from their hot thread and their executor); only the newest 64 problems are
     remembered at once.
+
+    Parameters
+    ----------
+    logger : rclpy logger
+        Where the lines go (`log_line`).
+    period : float
+        s of wall time between two lines about the same problem.
+
     """
 
-    def __init__(self, period: float = WARN_PERIOD, keep: int = 64):
-        self.period, self.keep = period, keep
-        self._last = {}
+    def __init__(self, logger, period: float = WARN_PERIOD, keep: int = 64):
+        self.logger, self.period, self.keep = logger, period, keep
+        self._lock = threading.Lock()
+        self._seen = {}         # problem -> [logged at, suppressed since, (level, text) newest]
+        self.suppressed = 0
+        """Lines suppressed so far, in all (for /diagnostics)."""
 
-    def due(self, key) -> bool:
-        """Return whether a line about ``key`` may be logged now (and count it as logged)."""
-        now = time.monotonic()
-        if now - self._last.get(key, -math.inf) < self.period:
-            return False
-        if len(self._last) >= self.keep:
-            self._last = {k: t for k, t in self._last.items() if now - t < self.period}
-        self._last[key] = now
-        return True
+    def log(self, level: str, key, text: str, now: float) -> None:
+        """
+        Log ``text`` at ``level`` about problem ``key`` at wall time ``now`` (s), or count it.
+
+        ``now`` is a monotonic wall clock (``time.monotonic()``).
+        """
+        problem = (key, similar(text))
+        with self._lock:
+            seen = self._seen.get(problem)
+            if seen is not None and now - seen[0] < self.period:
+                seen[1] += 1
+                seen[2] = (level, text)
+                self.suppressed += 1
+                return
+            if seen is None and len(self._seen) >= self.keep:
+                self._forget(now)
+            self._seen[problem] = [now, 0, None]
+        if seen is not None and seen[1]:
+            text += f' ({_count(seen[1])} suppressed in the last {now - seen[0]:.1f} s)'
+        log_line(self.logger, level, text)
+
+    def flush(self, now: float) -> None:
+        """Say the problems whose lines were suppressed and whose period is over (a timer)."""
+        lines = []
+        with self._lock:
+            for problem, seen in self._seen.items():
+                if seen[1] and now - seen[0] >= self.period:
+                    lines.append((seen[2], seen[1], now - seen[0]))
+                    self._seen[problem] = [now, 0, None]
+        for (level, text), count, elapsed in lines:
+            log_line(self.logger, level, f'{text} (the newest of {_count(count)} suppressed in '
+                     f'the last {elapsed:.1f} s)')
+
+    def _forget(self, now):
+        """Drop the problems not logged within the period (the oldest first, down to keep)."""
+        recent = sorted(self._seen.items(), key=lambda item: item[1][0])
+        recent = [item for item in recent if now - item[1][0] < self.period or item[1][1]]
+        self._seen = dict(recent[len(recent) - self.keep + 1:] if len(recent) >= self.keep
+                          else recent)
+
+
+def _count(count: int) -> str:
+    return f'{count} similar line{"s" if count > 1 else ""}'
 
 
 def log_line(logger, level: str, text: str) -> None:

@@ -51,6 +51,9 @@ sooner; in lockstep the simulator's resend of the same sample does (after 0.25 s
 time), so that however loaded the machine is, the answer does not depend on the wait."""
 SCHEDULE_HORIZON = 60.0
 """s: a stamped cmd_vel may be sent this far ahead of its time."""
+OWN_STALL = 0.5
+"""Share of ``sensor_stall_timeout``: a gap this long between two looks of the watchdog
+(which looks every 50 ms) is the controller's own stall, not its sensors' (`watchdog`)."""
 ZERO = (0.0, 0.0)
 
 
@@ -85,6 +88,11 @@ class ControllerNodeState(NamedTuple):
     """Wall time (s) of the last answered sample."""
     stalled: bool = False
     """No sample for sensor_stall_timeout of wall time."""
+    watchdog_wall: Optional[float] = None
+    """Wall time (s) of the watchdog's previous look (`watchdog`)."""
+    resumed_wall: Optional[float] = None
+    """Wall time (s) at which the controller came back from a stall of its own (None: a
+    sample came since)."""
 
 
 class Output(NamedTuple):
@@ -108,13 +116,20 @@ def initial_controller(config: ControllerNodeConfig) -> ControllerNodeState:
                                wants_wheels=config.estimation.kind == 'filter')
 
 
-def start_up_lines(config: ControllerNodeConfig, design_seconds: float) -> Tuple[str, ...]:
-    """Return what the node says at start-up: its LQR design (done in ``design_seconds``)."""
-    lines = (f'LQR designed in {1e3 * design_seconds:.1f} ms for a '
+def start_up_lines(config: ControllerNodeConfig) -> Tuple[str, ...]:
+    """
+    Return what the node says at start-up: its LQR design and its law.
+
+    Each with the time it took (``config.timings``): a law's import and construction apart
+    from the design.
+    """
+    took = {part: f'{1e3 * seconds:.1f} ms' for part, seconds in config.timings}
+    lines = (f'LQR designed in {took["lqr"]} for a '
              f'{config.control.period * 1e3:g} ms sample period; largest closed-loop '
              f'|eigenvalue| {max(abs(config.gains.closed_loop_eigenvalues)):.4f}',)
     if config.custom_law is not None:
-        lines += (f'law {config.law!r}: {type(config.custom_law).__name__} every '
+        lines += (f'law {config.law!r} loaded (imported and constructed) in {took["law"]}: '
+                  f'{type(config.custom_law).__name__} every '
                   f'{config.custom_law.period:g} s, inside the supervisor (fall latch, enable, '
                   'stale sensors, torque limit)',)
     return lines
@@ -298,11 +313,15 @@ def _answer(config, state, imu, wall):
     state = state._replace(supervisor=supervisor)
     logs = ()
     if paired and wall is not None:
-        if state.stalled:
+        if state.stalled and state.resumed_wall is not None:
+            logs += (('info', 'stall_over', (
+                f'imu is back, {wall - state.resumed_wall:.3f} s of wall time after this '
+                'controller came back from its own stall')),)
+        elif state.stalled:
             logs += (('info', 'stall_over', (
                 f'imu is back after {wall - state.last_sample_wall:.3f} s of wall time '
                 'without it: the simulator runs again')),)
-        state = state._replace(last_sample_wall=wall, stalled=False)
+        state = state._replace(last_sample_wall=wall, stalled=False, resumed_wall=None)
     state, events = _events(config, state, decision.events, values[0], companion is None,
                             decision.info)
     return state, Output(answers=((stamp_ns, torques),), logs=logs + events,
@@ -400,7 +419,26 @@ def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: i
     ``sensor_stall_timeout`` of wall time while not paused (the clock stopped too): a stall,
     an error and nothing sent (the frozen robot needs no torque; a lockstep simulator
     waiting for another robot's controller would take one as this robot's answer).
+
+    A look that comes more than `OWN_STALL` x ``sensor_stall_timeout`` after the previous
+    one finds the controller itself stalled (its process stopped, e.g. by ``kill -STOP``,
+    starved of CPU, or its state held that long by a call of the law): it says so, and the
+    silence of the sensors is measured afresh from then on, since nothing listened to them
+    meanwhile (they are answered from their queues now).  Until a sample comes, a stall is
+    said as what it is: no sensors since this controller's own stall (the middleware may
+    take a while to deliver again to a reader that stopped, and the simulator may have
+    stopped meanwhile).
     """
+    previous, state = state.watchdog_wall, state._replace(watchdog_wall=wall)
+    if previous is not None and wall - previous > OWN_STALL * config.sensor_stall_timeout:
+        if not state.stalled:       # (else the simulator's stall came first: it goes on)
+            state = state._replace(resumed_wall=wall, last_sample_wall=None
+                                   if state.last_sample_wall is None else wall)
+        return state, Output(logs=(('warning', 'own_stall', (
+            f'this controller did not run for {wall - previous:.3f} s of wall time (its '
+            'process was stopped, e.g. by kill -STOP, or starved of CPU, or a call of the law '
+            'took that long): no sample was answered meanwhile; the stall was this '
+            "controller's, not the simulator's")),))
     last, seen = state.supervisor.last_stamp_ns, state.last_sample_wall
     if last is None or seen is None or state.paused:
         return state, NOTHING
@@ -411,6 +449,13 @@ def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: i
             answers=((max(now_ns, 0), ZERO),), logs=(('error', 'imu_stale', (
                 f'no imu for {clock_age:.3f} s (sensor_timeout {config.sensor_timeout} s): '
                 'zero torque')),))
+    if wall_age > config.sensor_stall_timeout and state.resumed_wall is not None:
+        return state._replace(stalled=True), Output(logs=(('error', 'imu_stall', (
+            f'no imu for {wall - state.resumed_wall:.3f} s of wall time since this controller '
+            'came back from its own stall (sensor_stall_timeout '
+            f'{config.sensor_stall_timeout} s): the sensor streams have not come back yet '
+            '(the middleware delivering again to a reader that stopped, or the simulator '
+            'stopped meanwhile)')),))
     if wall_age > config.sensor_stall_timeout:
         return state._replace(stalled=True), Output(logs=(('error', 'imu_stall', (
             f'no imu for {wall_age:.3f} s of wall time (sensor_stall_timeout '

@@ -28,6 +28,7 @@ new `SupervisorState` and never changes its arguments.
 """
 
 from dataclasses import dataclass
+import time
 from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
@@ -51,6 +52,8 @@ class ControllerNodeConfig:
     The gains are designed on construction (`design_lqr`); a robot or weights without a
     stabilising LQR raise a `ParameterError`.  So does a ``law`` that cannot be loaded
     (`twbmr_ros.core.control.laws.load_law`); the one loaded is ``custom_law`` (None: the
+    built-in LQR).  ``timings`` says how long the LQR's design and the law's import and
+    construction took: ``(('lqr', s), ('law', s))``, wall seconds (the law's 0 for the
     built-in LQR).
     """
 
@@ -87,11 +90,13 @@ class ControllerNodeConfig:
 
     def __post_init__(self):
         validate_fields(self)
+        started = time.perf_counter()
         try:
             gains = design_lqr(self.robot, self.control)
         except ControlDesignError as err:
             raise ParameterError(f'no stabilising LQR for these parameters: {err}') from None
         object.__setattr__(self, 'gains', gains)
+        designed = time.perf_counter()
         filter_gains = None
         if self.estimation.kind != 'direct':
             noise = self.estimation.noise
@@ -101,6 +106,7 @@ class ControllerNodeConfig:
             except EstimatorDesignError as err:
                 raise ParameterError(f'no estimator for these noise figures: {err}') from None
         object.__setattr__(self, 'filter_gains', filter_gains)
+        loading = time.perf_counter()
         custom = None
         if self.law:
             try:
@@ -108,6 +114,9 @@ class ControllerNodeConfig:
             except LawError as err:
                 raise ParameterError(str(err)) from None
         object.__setattr__(self, 'custom_law', custom)
+        object.__setattr__(self, 'timings', (('lqr', designed - started),
+                                             ('law', time.perf_counter() - loading
+                                              if custom is not None else 0.0)))
 
 
 CONTROLLER_NODE_SETTINGS = specs(ControllerNodeConfig)
