@@ -219,3 +219,22 @@ def write_module(folder, name: str, source: str) -> str:
     path = folder / f'{name}.py'
     path.write_text(source)
     return str(folder)
+
+
+def throttled_count(lines) -> int:
+    """
+    Return how many log lines the throttled ``lines`` stand for, by the counts they carry.
+
+    A line "... (N similar lines suppressed in the last T s)" stands for itself and the N
+    before it, "... (the newest of N similar lines suppressed ...)" for N (it is one of
+    them), any other for itself.
+    """
+    total = 0
+    for line in lines:
+        if '(the newest of ' in line:
+            total += int(line.split('(the newest of ')[1].split(' ')[0])
+        elif 'suppressed in the last' in line:
+            total += 1 + int(line.rsplit('(', 1)[1].split(' ')[0])
+        else:
+            total += 1
+    return total

@@ -34,7 +34,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
-from helpers import pitch_of, stamp_ns, stamp_seconds, STATE_FEEDBACK_LAW, write_module
+from helpers import (pitch_of, stamp_ns, stamp_seconds, STATE_FEEDBACK_LAW, throttled_count,
+                     write_module)
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.parameter import Parameter
@@ -523,19 +524,6 @@ def upright_imu(stamp, pitch=0.0):
     return imu
 
 
-def suppressed_count(lines):
-    """Return how many lines the throttle said ``lines`` stand for (each, and its count)."""
-    total = 0
-    for line in lines:
-        if '(the newest of ' in line:           # a flush: one of those it counts
-            total += int(line.split('(the newest of ')[1].split(' ')[0])
-        elif 'suppressed in the last' in line:  # a line, and those suppressed before it
-            total += 1 + int(line.rsplit('(', 1)[1].split(' ')[0])
-        else:
-            total += 1
-    return total
-
-
 def test_a_flood_of_restarts_and_falls_is_throttled_with_a_count_of_what_it_suppressed(ros):
     """
     Samples of two clocks interleaved (two bags replayed at once), of a robot lying down.
@@ -573,8 +561,8 @@ def test_a_flood_of_restarts_and_falls_is_throttled_with_a_count_of_what_it_supp
     # Every restart and every fall (the first sample's too) is counted once the flood is
     # over, in lines that say how many each stands for.
     assert probe.spin_until(
-        lambda: suppressed_count(lines('went backwards')) == backwards
-        and suppressed_count(lines('fallen: |pitch|')) == backwards + 1, 10.0), ctl.output()
+        lambda: throttled_count(lines('went backwards')) == backwards
+        and throttled_count(lines('fallen: |pitch|')) == backwards + 1, 10.0), ctl.output()
     restarts, falls = lines('went backwards'), lines('fallen: |pitch|')
     # At most one line per 2 s, and one at the end: not one per sample.
     assert len(restarts) <= 10 and len(falls) <= 10, ctl.output()

@@ -30,12 +30,13 @@ import tempfile
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from helpers import quaternion_matrix, rot_y, rot_z, stamp_ns
+from helpers import quaternion_matrix, rot_y, rot_z, stamp_ns, throttled_count
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_harness import BEST_EFFORT, DEEP, next_domain_id, Probe, RELIABLE, RosProcess
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from twbmr_ros.core.physics.model import Dynamics, State
@@ -589,6 +590,56 @@ def test_bad_commands_are_dropped_with_a_warning(ros):
     check_unchanged()
     assert sim.proc.poll() is None
     drive(probe, joints, pub, joint_command((0.4, 0.5)), [0.4, 0.5])
+    assert_clean_stop(sim)
+
+
+def test_a_burst_of_resets_and_falls_is_throttled_with_a_count_of_what_it_suppressed(ros):
+    """
+    A client resets a robot that falls at once, 20 times in a row, each once the last is done.
+
+    Each reset and each fall was a line of its own; a repeated line now comes once per
+    WARN_PERIOD, the next one (or one once the burst is over) with how many were
+    suppressed, which /diagnostics counts too.
+    """
+    probe = ros.probe()
+    resets = probe.collect(Header, 'sim_reset', RELIABLE)
+    diagnostics = probe.collect(DiagnosticArray, '/diagnostics', RELIABLE)
+    sim = start_simulator(ros, {'initial_state.pitch': 1.5, 'real_time_factor': 0.0})
+    client = probe.node.create_client(Trigger, f'/{NODE}/reset')
+    assert probe.wait_for_publishers(), sim.output()
+    assert probe.spin_until(lambda: 'fell at' in sim.output(), 10.0), sim.output()
+    bursts = 20
+    for k in range(bursts):
+        response = probe.call(client, Trigger.Request(), 10.0)
+        assert response is not None and response.success, sim.output()
+        assert probe.spin_until(lambda: len(resets) > k, 10.0), sim.output()
+
+    def lines(text):
+        return [line for line in sim.output().splitlines() if text in line]
+
+    assert probe.spin_until(
+        lambda: throttled_count(lines('reset to the initial state')) == bursts, 10.0), \
+        sim.output()
+    said = lines('reset to the initial state')
+    assert len(said) <= bursts // 2 and any('(the newest of ' in line for line in said), said
+    # The falls (one before the burst, one after each reset that the next one did not come
+    # before) are throttled alike.
+    assert probe.spin_until(lambda: '(the newest of ' in ''.join(lines('fell at')), 10.0), \
+        sim.output()
+    falls = lines('fell at')
+    assert 1 < throttled_count(falls) <= bursts + 1 and len(falls) <= bursts // 2, falls
+    suppressed = throttled_count(said + falls) - sum('(the newest of ' not in line
+                                                     for line in said + falls)
+
+    def counted():
+        for array in reversed(diagnostics):
+            for status in array.status:
+                values = {kv.key: kv.value for kv in status.values}
+                if 'log_lines_suppressed' in values:
+                    return int(values['log_lines_suppressed'])
+        return -1
+
+    assert probe.spin_until(lambda: counted() >= suppressed, 5.0), (counted(), suppressed)
     assert_clean_stop(sim)
 
 
