@@ -459,9 +459,20 @@ def test_a_stall_of_the_controller_itself_is_said_as_its_own_not_the_simulator_s
     _, (config,) = lockstep()
     level = ImuSample(0, 'imu_link', (0.0, 0.0, 0.0, 1.0), True, (0.0, 0.0, 0.0),
                       (0.0, 0.0, 9.81))
-    state = initial_controller(config)
-    state, _ = receive_odometry(config, state, OdometrySample(0, (0.0, 0.0), 0.0, 0.0))
-    state, _ = receive_imu(config, state, level, wall=10.0)
+
+    def sample(state, k, wall):
+        """Take the odom and the imu of sample ``k`` (5 ms apart) at ``wall``."""
+        state, _ = receive_odometry(config, state, OdometrySample(5_000_000 * k, (0.0, 0.0),
+                                                                  0.0, 0.0))
+        return receive_imu(config, state, level._replace(stamp_ns=5_000_000 * k), wall=wall)
+
+    def looks(state, now_ns, first, last):
+        """Run the watchdog every 50 ms of wall time from ``first`` to ``last``."""
+        for k in range(round((last - first) / 0.05) + 1):
+            state, output = watchdog(config, state, now_ns, first + 0.05 * k)
+        return state, output
+
+    state, _ = sample(initial_controller(config), 0, 10.0)
     state, output = watchdog(config, state, 0, 10.04)
     assert output == NOTHING
     state, output = watchdog(config, state, 0, 12.04)           # stopped for 2 s
@@ -472,46 +483,36 @@ def test_a_stall_of_the_controller_itself_is_said_as_its_own_not_the_simulator_s
     state, output = watchdog(config, state, 0, 12.09)
     assert output == NOTHING
     # The samples queued meanwhile are answered, without a word about the simulator.
-    state, _ = receive_odometry(config, state, OdometrySample(5_000_000, (0.0, 0.0), 0.0,
-                                                              0.0))
-    state, output = receive_imu(config, state, level._replace(stamp_ns=5_000_000),
-                                wall=12.1)
+    state, output = sample(state, 1, 12.1)
     assert len(output.answers) == 1 and output.logs == ()
-    # A simulator that stops while the controller runs is still the simulator's stall.
-    for k in range(1, 23):
-        state, output = watchdog(config, state, 5_000_000, 12.1 + 0.05 * k)
-    ((kind, key, text),) = output.logs
-    assert (kind, key) == ('error', 'imu_stall') and 'is the simulator' in text
-    assert state.stalled
-    state, _ = receive_odometry(config, state, OdometrySample(10_000_000, (0.0, 0.0), 0.0,
-                                                              0.0))
-    state, output = receive_imu(config, state, level._replace(stamp_ns=10_000_000),
-                                wall=13.3)
-    assert [key for _, key, _ in output.logs] == ['stall_over']
-    # A stall of its own during the simulator's keeps the simulator's stall (it was first).
-    stalled, output = watchdog(config, state._replace(stalled=True), 10_000_000, 16.0)
-    assert [key for _, key, _ in output.logs] == ['own_stall']
-    assert stalled.stalled and stalled.last_sample_wall == state.last_sample_wall
-    stalled, output = watchdog(config, stalled, 10_000_000, 16.05)
-    assert 'is the simulator' in output.logs[0][2]
-    # No sample since its own stall: the middleware may take a while to deliver again to a
-    # reader that stopped (1.6 s over DDS here): said as that, not as the simulator's stall.
-    state, _ = watchdog(config, state, 10_000_000, 20.0)
-    for k in range(1, 23):
-        state, output = watchdog(config, state, 10_000_000, 20.0 + 0.05 * k)
+    # Then none for 1.6 s (the middleware delivering again to a reader that stopped, as seen
+    # over DDS): a silence that began as the controller came back, said as that.
+    state, output = looks(state, 5_000_000, 12.15, 13.2)
     ((kind, key, text),) = output.logs
     assert (kind, key) == ('error', 'imu_stall') and 'is the simulator' not in text
-    assert 'no imu for 1.100 s of wall time since this controller came back from its own ' \
-        'stall' in text and state.stalled
-    state, _ = receive_odometry(config, state, OdometrySample(15_000_000, (0.0, 0.0), 0.0,
-                                                              0.0))
-    state, output = receive_imu(config, state, level._replace(stamp_ns=15_000_000),
-                                wall=21.5)
+    assert text.startswith('no imu for 1.100 s of wall time (sensor_stall_timeout 1.0 s), a '
+                           'silence that began as this controller came back from its own '
+                           'stall') and state.stalled
+    state, _ = looks(state, 5_000_000, 13.25, 13.65)
+    state, output = sample(state, 2, 13.7)
     ((kind, key, text),) = output.logs
-    assert key == 'stall_over' and 'runs again' not in text
-    assert text == 'imu is back, 1.500 s of wall time after this controller came back from ' \
-        'its own stall'
-    assert state.resumed_wall is None and not state.stalled
+    assert text == ('imu is back after 1.600 s of wall time without it, a silence that began '
+                    'as this controller came back from its own stall') and not state.stalled
+    # A simulator that stops later, while the controller runs, is the simulator's stall.
+    state, output = looks(state, 10_000_000, 13.75, 14.8)
+    ((kind, key, text),) = output.logs
+    assert (kind, key) == ('error', 'imu_stall') and 'is the simulator' in text
+    state, output = sample(state, 3, 15.0)
+    assert [text for _, _, text in output.logs] == [
+        'imu is back after 1.300 s of wall time without it: the simulator runs again']
+    # A stall of its own during the simulator's keeps the simulator's stall (it was first).
+    state, output = looks(state, 15_000_000, 15.05, 16.1)
+    assert 'is the simulator' in output.logs[0][2]
+    stalled, output = watchdog(config, state, 15_000_000, 19.0)
+    assert [key for _, key, _ in output.logs] == ['own_stall']
+    assert stalled.stalled and stalled.last_sample_wall == state.last_sample_wall
+    _, output = watchdog(config, stalled, 15_000_000, 19.05)
+    assert 'is the simulator' in output.logs[0][2]
 
 
 def test_the_sensors_of_n_robots_are_each_robot_s_through_a_reset():

@@ -91,8 +91,7 @@ class ControllerNodeState(NamedTuple):
     watchdog_wall: Optional[float] = None
     """Wall time (s) of the watchdog's previous look (`watchdog`)."""
     resumed_wall: Optional[float] = None
-    """Wall time (s) at which the controller came back from a stall of its own (None: a
-    sample came since)."""
+    """Wall time (s) at which the controller last came back from a stall of its own."""
 
 
 class Output(NamedTuple):
@@ -313,15 +312,13 @@ def _answer(config, state, imu, wall):
     state = state._replace(supervisor=supervisor)
     logs = ()
     if paired and wall is not None:
-        if state.stalled and state.resumed_wall is not None:
-            logs += (('info', 'stall_over', (
-                f'imu is back, {wall - state.resumed_wall:.3f} s of wall time after this '
-                'controller came back from its own stall')),)
-        elif state.stalled:
+        if state.stalled:
             logs += (('info', 'stall_over', (
                 f'imu is back after {wall - state.last_sample_wall:.3f} s of wall time '
-                'without it: the simulator runs again')),)
-        state = state._replace(last_sample_wall=wall, stalled=False, resumed_wall=None)
+                'without it' + (', a silence that began as this controller came back from '
+                                'its own stall' if _own_silence(config, state) else
+                                ': the simulator runs again'))),)
+        state = state._replace(last_sample_wall=wall, stalled=False)
     state, events = _events(config, state, decision.events, values[0], companion is None,
                             decision.info)
     return state, Output(answers=((stamp_ns, torques),), logs=logs + events,
@@ -424,10 +421,10 @@ def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: i
     one finds the controller itself stalled (its process stopped, e.g. by ``kill -STOP``,
     starved of CPU, or its state held that long by a call of the law): it says so, and the
     silence of the sensors is measured afresh from then on, since nothing listened to them
-    meanwhile (they are answered from their queues now).  Until a sample comes, a stall is
-    said as what it is: no sensors since this controller's own stall (the middleware may
-    take a while to deliver again to a reader that stopped, and the simulator may have
-    stopped meanwhile).
+    meanwhile (they are answered from their queues now).  A silence that begins within
+    ``sensor_stall_timeout`` of that is said as what it is, one that began as the controller
+    came back (the middleware may take a second or two to deliver again to a reader that
+    stopped, and the simulator may have stopped meanwhile), not as the simulator's.
     """
     previous, state = state.watchdog_wall, state._replace(watchdog_wall=wall)
     if previous is not None and wall - previous > OWN_STALL * config.sensor_stall_timeout:
@@ -449,13 +446,12 @@ def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: i
             answers=((max(now_ns, 0), ZERO),), logs=(('error', 'imu_stale', (
                 f'no imu for {clock_age:.3f} s (sensor_timeout {config.sensor_timeout} s): '
                 'zero torque')),))
-    if wall_age > config.sensor_stall_timeout and state.resumed_wall is not None:
+    if wall_age > config.sensor_stall_timeout and _own_silence(config, state):
         return state._replace(stalled=True), Output(logs=(('error', 'imu_stall', (
-            f'no imu for {wall - state.resumed_wall:.3f} s of wall time since this controller '
-            'came back from its own stall (sensor_stall_timeout '
-            f'{config.sensor_stall_timeout} s): the sensor streams have not come back yet '
-            '(the middleware delivering again to a reader that stopped, or the simulator '
-            'stopped meanwhile)')),))
+            f'no imu for {wall_age:.3f} s of wall time (sensor_stall_timeout '
+            f'{config.sensor_stall_timeout} s), a silence that began as this controller came '
+            'back from its own stall: the middleware may still be catching up with a reader '
+            'that stopped, or the simulator stopped meanwhile')),))
     if wall_age > config.sensor_stall_timeout:
         return state._replace(stalled=True), Output(logs=(('error', 'imu_stall', (
             f'no imu for {wall_age:.3f} s of wall time (sensor_stall_timeout '
@@ -463,6 +459,13 @@ def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: i
             f'{max(clock_age, 0.0):.3f} s: is the simulator (the source of imu and /clock) '
             'running?')),))
     return state, NOTHING
+
+
+def _own_silence(config, state) -> bool:
+    """Whether the sensors' silence began as the controller came back from its own stall."""
+    resumed, seen = state.resumed_wall, state.last_sample_wall
+    return resumed is not None and seen is not None and \
+        seen - resumed <= config.sensor_stall_timeout
 
 
 def status(state: ControllerNodeState) -> Tuple[str, str]:
