@@ -627,6 +627,46 @@ def test_a_law_from_a_file_outside_the_package_balances_the_robot(ros, private_l
     loop.stop()
 
 
+def test_a_law_that_loads_for_long_is_timed_apart_and_its_controller_seen_meanwhile(
+        ros, private_logs, monkeypatch):
+    """
+    A law whose import takes long (one that imports torch: 8 to 12 s), as a user writes it.
+
+    The start-up line said "LQR designed in 11038.4 ms": the import was in it.  The law's
+    import and construction are timed apart from the design, and the controller's
+    wheel_torques publisher is there while its law loads, for a simulator to see.  (The
+    import here says that it began in a file, and waits for a file that the test writes
+    once it saw the publisher, and 1 s after the import began.)
+    """
+    began, go = pathlib.Path(private_logs) / 'began', pathlib.Path(private_logs) / 'go'
+    source = (f'import pathlib\nimport time\npathlib.Path({str(began)!r}).touch()\n'
+              f'while not pathlib.Path({str(go)!r}).exists():\n'
+              '    time.sleep(0.01)\n' + STATE_FEEDBACK_LAW)
+    folder = write_module(pathlib.Path(private_logs), 'dds_slow_law', source)
+    monkeypatch.setenv('PYTHONPATH', os.pathsep.join(
+        [folder] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
+    ctl = ros.start('controller', params=node_params(CONTROLLER, {'law': 'dds_slow_law:law'}))
+    probe = ros.probe()
+    assert probe.spin_until(lambda: any(
+        info.node_name == CONTROLLER
+        for info in probe.node.get_publishers_info_by_topic('/wheel_torques')), 30.0), \
+        ctl.output()
+    assert probe.spin_until(began.exists, 30.0), ctl.output()
+    assert 'LQR designed' not in ctl.output(), ctl.output()       # the law still loading
+    probe.spin_for(1.0)
+    go.touch()
+    assert probe.spin_until(lambda: 'loaded (imported and constructed)' in ctl.output(),
+                            30.0), ctl.output()
+    output = ctl.output()
+    law = output.split("law 'dds_slow_law:law' loaded (imported and constructed) in ")[1]
+    lqr = output.split('LQR designed in ')[1]
+    law_ms, lqr_ms = float(law.split(' ms')[0]), float(lqr.split(' ms')[0])
+    report('slow law', law_ms=law_ms, lqr_ms=lqr_ms)
+    assert law_ms >= 1000.0 and lqr_ms < law_ms, output
+    assert ctl.stop(signal.SIGINT) == 0, ctl.output()
+    assert not has_traceback(ctl.output()), ctl.output()
+
+
 FAILING_ON_COMMAND = STATE_FEEDBACK_LAW + '''
 
 class FailingOnCommand(StateFeedback):
