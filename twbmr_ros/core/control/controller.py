@@ -51,9 +51,10 @@ sooner; in lockstep the simulator's resend of the same sample does (after 0.25 s
 time), so that however loaded the machine is, the answer does not depend on the wait."""
 SCHEDULE_HORIZON = 60.0
 """s: a stamped cmd_vel may be sent this far ahead of its time."""
-OWN_STALL = 0.5
-"""Share of ``sensor_stall_timeout``: a gap this long between two looks of the watchdog
-(which looks every 50 ms) is the controller's own stall, not its sensors' (`watchdog`)."""
+OWN_STALL = (0.5, 0.25)
+"""(share of ``sensor_stall_timeout``, s at least): a gap this long between two looks of
+the watchdog (which looks every 50 ms) is the controller's own stall, not its sensors'
+(`watchdog`)."""
 ZERO = (0.0, 0.0)
 
 
@@ -417,9 +418,10 @@ def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: i
     an error and nothing sent (the frozen robot needs no torque; a lockstep simulator
     waiting for another robot's controller would take one as this robot's answer).
 
-    A look that comes more than `OWN_STALL` x ``sensor_stall_timeout`` after the previous
-    one finds the controller itself stalled (its process stopped, e.g. by ``kill -STOP``,
-    starved of CPU, or its state held that long by a call of the law): it says so, and the
+    A look that comes more than `OWN_STALL` (half ``sensor_stall_timeout``, 0.25 s at least)
+    after the previous one finds the controller itself stalled (its process stopped, e.g. by
+    ``kill -STOP``, starved of CPU, or busy that long: its state held by a call of the law,
+    its executor by a parameter change that loaded the law again): it says so, and the
     silence of the sensors is measured afresh from then on, since nothing listened to them
     meanwhile (they are answered from their queues now).  A silence that begins within
     ``sensor_stall_timeout`` of that is said as what it is, one that began as the controller
@@ -427,15 +429,17 @@ def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: i
     stopped, and the simulator may have stopped meanwhile), not as the simulator's.
     """
     previous, state = state.watchdog_wall, state._replace(watchdog_wall=wall)
-    if previous is not None and wall - previous > OWN_STALL * config.sensor_stall_timeout:
+    share, least = OWN_STALL
+    if previous is not None and wall - previous > max(share * config.sensor_stall_timeout,
+                                                      least):
         if not state.stalled:       # (else the simulator's stall came first: it goes on)
             state = state._replace(resumed_wall=wall, last_sample_wall=None
                                    if state.last_sample_wall is None else wall)
         return state, Output(logs=(('warning', 'own_stall', (
             f'this controller did not run for {wall - previous:.3f} s of wall time (its '
-            'process was stopped, e.g. by kill -STOP, or starved of CPU, or a call of the law '
-            'took that long): no sample was answered meanwhile; the stall was this '
-            "controller's, not the simulator's")),))
+            'process was stopped, e.g. by kill -STOP, or starved of CPU, or busy that long in '
+            'a call of the law or a parameter change): no sample was answered meanwhile; the '
+            "stall was this controller's, not the simulator's")),))
     last, seen = state.supervisor.last_stamp_ns, state.last_sample_wall
     if last is None or seen is None or state.paused:
         return state, NOTHING
