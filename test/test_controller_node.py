@@ -721,9 +721,11 @@ def test_a_failing_law_holds_zero_torque_logs_an_error_and_recovers_over_dds(ros
     assert len(zeros) >= 35, len(zeros)
     after = [t for t in stamps if t >= end_ns]
     assert len(after) > 250 and all(answers[t] != (0.0, 0.0) for t in after), loop.logs()
-    # One ERROR for the failure (not one per sample), naming the law, the sample and why.
+    # One ERROR for the failure (not one per sample), naming the law, the sample and why;
+    # once the throttle's period is over, the newest with the count of the others.
     output = loop.ctl.output()
-    errors = [line for line in output.splitlines() if '[ERROR]' in line]
+    errors = [line for line in output.splitlines()
+              if '[ERROR]' in line and 'similar line' not in line]
     assert len(errors) == 1, loop.logs()
     assert 'law dds_failing_law:failing failed at the sample of t = ' in errors[0], errors
     assert 'broken on purpose' in errors[0] and 'zero torque' in errors[0], errors
@@ -732,4 +734,10 @@ def test_a_failing_law_holds_zero_torque_logs_an_error_and_recovers_over_dds(ros
     assert 'answers again' in output, output
     assert loop.worst_pitch(t0) < UPRIGHT, loop.logs()
     assert loop.ctl.proc.poll() is None, loop.logs()        # still running
+
+    def failures():
+        return [line for line in loop.ctl.output().splitlines() if 'failed at the sample' in line]
+
+    assert loop.probe.spin_until(lambda: throttled_count(failures()) == 40, 10.0), failures()
+    assert len(failures()) == 2 and '[ERROR]' in failures()[1], failures()
     loop.stop()
