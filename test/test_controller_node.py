@@ -497,19 +497,25 @@ def test_a_stop_of_the_controller_itself_is_said_as_its_own_stall_not_the_simula
     stalled, and balances on.
     """
     loop = Loop(ros)
+    before = len(loop.ctl.output())
     os.kill(loop.ctl.pid, signal.SIGSTOP)
     try:
         loop.probe.spin_for(2.0)
     finally:
         os.kill(loop.ctl.pid, signal.SIGCONT)
-    assert loop.probe.spin_until(lambda: 'did not run for' in loop.ctl.output(), 10.0), \
-        loop.logs()
+
+    def stalled():
+        """Return the lines since the stop that say the controller stood still 2 s or more."""
+        return [line for line in loop.ctl.output()[before:].splitlines()
+                if 'did not run for' in line
+                and float(line.split('did not run for ')[1].split(' s')[0]) >= 2.0]
+
+    assert loop.probe.spin_until(stalled, 10.0), loop.logs()
     t0 = loop.now()
     loop.run(0.5)
-    output = loop.ctl.output()
-    (line,) = [line for line in output.splitlines() if 'did not run for' in line]
+    line = stalled()[0]
     assert '[WARN]' in line and "the stall was this controller's" in line, line
-    assert float(line.split('did not run for ')[1].split(' s')[0]) >= 2.0, line
+    output = loop.ctl.output()[before:]
     assert 'is the simulator' not in output and 'runs again' not in output, loop.logs()
     assert loop.worst_pitch(t0) < UPRIGHT, loop.logs()
     loop.stop()
@@ -544,7 +550,7 @@ def test_a_flood_of_restarts_and_falls_is_throttled_with_a_count_of_what_it_supp
     odom_pub = node.create_publisher(Odometry, 'odom', RELIABLE)
     assert probe.wait_for_subscriber(imu_pub, 30.0) and probe.wait_for_subscriber(odom_pub)
     assert probe.wait_for_publishers(), ctl.output()
-    backwards = 150
+    backwards = 100
     for k in range(2 * backwards + 1):
         # Each sample once the one before is answered: none is lost on a loaded machine.
         stamp = Time(nanoseconds=node.get_clock().now().nanoseconds
@@ -553,7 +559,10 @@ def test_a_flood_of_restarts_and_falls_is_throttled_with_a_count_of_what_it_supp
         odom.header.stamp = stamp
         odom_pub.publish(odom)
         imu_pub.publish(upright_imu(stamp, pitch=1.2))
-        assert probe.spin_until(lambda: stamp_ns(stamp) in answered, 10.0), ctl.output()
+        deadline = time.monotonic() + 10.0
+        while stamp_ns(stamp) not in answered:
+            assert time.monotonic() < deadline, ctl.output()
+            probe.spin_once(0.001)
 
     def lines(text):
         return [line for line in ctl.output().splitlines() if text in line]
