@@ -321,14 +321,15 @@ def test_an_entity_s_acceleration_is_the_rate_of_change_of_its_twist():
 def test_the_control_s_requests_are_numbered_handed_over_and_counted_done():
     from twbmr_ros.core.engine import (ask_placement, ask_reset, ask_step, change_state,
                                        edits_waiting, PAUSED, Placement, PLACED, PLAYING,
-                                       QUITTING, Requests, RESET, RESTARTED, simulation_state,
-                                       step_refusal, STOPPED, unanswered_note)
+                                       QUITTING, Requests, RESET, RESTARTED, retract_steps,
+                                       run_end, simulation_state, step_refusal, STOPPED,
+                                       unanswered_note)
     engine, _ = lockstep(**{'initial_state.pitch': 0.05})
     state, _ = engine.sample(engine.start())
     asked = Requests(paused=False)
     assert simulation_state(asked) == PLAYING
-    assert step_refusal(asked, 0).kind == 'running' and 'pause it first' in \
-        step_refusal(asked, 0).message
+    assert step_refusal(asked).kind == 'running' and 'pause it first' in \
+        step_refusal(asked).message
 
     def period(state, asked):
         """Do what the physics thread does at a publish period, then go one period on."""
@@ -353,7 +354,7 @@ def test_the_control_s_requests_are_numbered_handed_over_and_counted_done():
     state, asked, sample = period(state, asked)
     assert state.step == 0 and sample.causes == ('',)
     # Two steps, numbered; a step leaves stopped for paused.
-    assert step_refusal(asked, 0) is None
+    assert step_refusal(asked) is None
     asked, first = ask_step(asked)
     asked, second = ask_step(asked)
     assert (first, second) == (1, 2) and simulation_state(asked) == PAUSED
@@ -372,13 +373,27 @@ def test_the_control_s_requests_are_numbered_handed_over_and_counted_done():
     asked, _ = ask_step(asked)
     asked, change = change_state(asked, PLAYING, state.steps_done)
     assert asked.steps == state.steps_done == 2 and not asked.paused
-    assert step_refusal(asked, 3).kind == 'failed' and 'after 3 steps' in \
-        step_refusal(asked, 3).message
+    assert run_end(asked, 3).kind == 'failed' and 'after 3 steps' in run_end(asked, 3).message
     asked, _ = change_state(asked, STOPPED, 2)
+    assert 'stopped after 1 steps' in run_end(asked, 1).message
     assert change_state(asked, PAUSED, 2)[1].outcome == 'incorrect'
     asked, change = change_state(asked, QUITTING, 2)
     assert change.quits and simulation_state(asked) == QUITTING
-    assert step_refusal(asked, 0).kind == 'failed'
+    assert step_refusal(asked).kind == run_end(asked, 0).kind == 'failed'
+    # Several steps asked at once are numbered after those done, granted one per period, and
+    # those not begun are retracted when the run ends (the one under way is finished).
+    asked = Requests(paused=True, steps=2)
+    asked, last = ask_step(asked, 5, steps_done=3)
+    assert last == 8 and run_end(asked, 0) is None
+    state = engine.pause(state, True)
+    state, asked, _ = period(state, asked)
+    state, asked, _ = period(state, asked)
+    assert state.steps_requested == 8 and state.stepping
+    done = state.steps_done
+    state, asked, _ = period(state, retract_steps(asked, done))
+    assert state.steps_requested == done + 1 and not state.stepping
+    state, asked, _ = period(state, asked)
+    assert state.steps_done == done + 1 and engine.held(state)
     # Lockstep samples gone on from without an answer are counted, and said.
     assert engine.go_on(engine.go_on(state)).unanswered == 2
     assert unanswered_note(0, 0.1) == '' and '2 samples' in unanswered_note(2, 0.1)

@@ -348,13 +348,15 @@ def test_steps_are_exact_in_lockstep_and_the_action_reports_and_cancels(ros):
     # Every step's samples were answered: the robot balances, no lockstep wait gave up.
     assert 'lockstep: no wheel_torques' not in sim.output()
     assert max(abs(pitch_of(m)) for m in si.imu.values()) < 0.05
-    # Playing: steps are refused with RESULT_INCORRECT_STATE, the simulation unchanged.
+    # Playing: steps are refused with RESULT_OPERATION_FAILED (the service's comment, and
+    # Gazebo), the simulation unchanged.
     assert si.set_state(si.msg.SimulationState.STATE_PLAYING).result == Result.RESULT_OK
     refused = si.step(1)
-    assert refused.result == Result.RESULT_INCORRECT_STATE and 'pause' in refused.error_message
+    assert refused.result == Result.RESULT_OPERATION_FAILED and 'pause' in \
+        refused.error_message
     aborted = run_goal(5)
     assert aborted.status == GoalStatus.STATUS_ABORTED
-    assert aborted.result.result.result == Result.RESULT_INCORRECT_STATE and feedback == []
+    assert aborted.result.result.result == Result.RESULT_OPERATION_FAILED and feedback == []
     # A reset of everything while playing in lockstep: time back to 0, the controller
     # starts afresh and balances from the initial state.
     assert si.probe.spin_until(lambda: si.newest() >= 0.5e9, 60.0), sim.output()

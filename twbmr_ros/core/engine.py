@@ -353,26 +353,59 @@ class StepOutcome(NamedTuple):
     """Lockstep samples in them the simulation went on from without every answer."""
 
 
-def step_refusal(requests: Requests, done: int) -> Optional[StepOutcome]:
+def step_refusal(requests: Requests) -> Optional[StepOutcome]:
     """
-    Return why step ``done + 1`` of a run cannot be asked for, or None if it can.
+    Return why a run of steps cannot be asked for now, or None if it can.
 
-    Only a paused (or stopped) simulation steps: playing refuses a run ('running'); leaving
-    the pause or quitting in the middle of one ends it ('failed').
+    Only a paused (or stopped) simulation steps: playing refuses a run ('running'), and so
+    does quitting ('failed').
     """
     if requests.paused and not requests.quitting:
         return None
-    if done == 0 and not requests.quitting:
+    if not requests.quitting:
         return StepOutcome('running', 0, (
             'the simulation is running: pause it first (~/pause true, or SetSimulationState '
             'STATE_PAUSED); a step advances a paused simulation'))
-    return StepOutcome('failed', done, f'the simulation left the pause after {done} steps')
+    return StepOutcome('failed', 0, 'the simulator is quitting')
 
 
-def ask_step(requests: Requests) -> Tuple[Requests, int]:
-    """Ask for one more step (a stopped simulation is then paused); return its number."""
-    steps = requests.steps + 1
+def run_end(requests: Requests, done: int) -> Optional[StepOutcome]:
+    """
+    Return why a run of steps under way (``done`` of them done) ends early, or None.
+
+    Leaving the pause (playing), a stop (`STOPPED` resets: what was asked of the simulation
+    before is gone) and quitting end it ('failed').
+    """
+    if requests.quitting:
+        return StepOutcome('failed', done, f'the simulator is quitting: {done} steps done')
+    if not requests.paused:
+        return StepOutcome('failed', done, f'the simulation left the pause after {done} steps')
+    if requests.stopped:
+        return StepOutcome('failed', done, f'the simulation was stopped after {done} steps')
+    return None
+
+
+def ask_step(requests: Requests, count: int = 1, steps_done: int = 0
+             ) -> Tuple[Requests, int]:
+    """
+    Ask for ``count`` more steps (a stopped simulation is then paused); return the last's number.
+
+    They are numbered after those asked for and after ``steps_done``
+    (`EngineState.steps_done`, which a step under way when the simulation was played may
+    have passed), and granted one after the other at consecutive publish periods
+    (`Engine.hand`).
+    """
+    steps = max(requests.steps, steps_done) + count
     return requests._replace(steps=steps, stopped=False), steps
+
+
+def retract_steps(requests: Requests, done: int) -> Requests:
+    """
+    Return the requests without the steps asked for after number ``done`` (a run that ends).
+
+    ``done`` is `EngineState.steps_done`; a step under way is finished all the same.
+    """
+    return requests._replace(steps=min(requests.steps, done))
 
 
 def ask_reset(requests: Requests, indices, time: bool = False) -> Requests:
@@ -619,8 +652,9 @@ class Engine:
             state = self.request_placement(state, index, placement)
         if requests.paused != state.paused:
             state = self.pause(state, requests.paused)
-        if state.steps_requested < requests.steps:
-            state = state._replace(steps_requested=requests.steps)
+        # The steps asked for, fewer if some were retracted; never the one under way.
+        under_way = state.steps_done + (1 if state.stepping else 0)
+        state = state._replace(steps_requested=max(requests.steps, under_way))
         return (state._replace(edits_handed=requests.edits),
                 requests._replace(resets=frozenset(), time_reset=False, placements=()))
 

@@ -41,8 +41,9 @@ import time
 from typing import Callable, List, NamedTuple, Optional, Protocol, Sequence, Tuple
 
 from .engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting, Engine,
-                     OK, PLACED, Placement, Requests, RESET, Sample, simulation_state,
-                     step_refusal, StepOutcome, Transition, unanswered_note)
+                     OK, PLACED, Placement, Requests, RESET, retract_steps, run_end, Sample,
+                     simulation_state, step_refusal, StepOutcome, Transition,
+                     unanswered_note)
 
 RESEND_PERIOD = 0.25     # s of wall time before an unanswered sample is published again
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
@@ -128,12 +129,14 @@ class SimulationLoop:
         self.ports = ports
         self.names = tuple(name or 'the robot' for name in names)
         self.state = engine.start()
-        self.stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0, 'resends': 0}
+        self.stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0, 'resends': 0,
+                      'steps_refused': 0}
         self._requests = threading.Condition()  # guards the three below (service threads)
         self._asked = Requests(paused=self.config.start_paused)
         self._disturbances = []
         self._pending_configs = None
-        self._step_lock = threading.Lock()      # one stepping request at a time
+        self._step_lock = threading.Lock()      # one run of steps at a time
+        self._run_progress = (0, 0)             # its steps done and asked for
         self._stop = threading.Event()
         self._falls = set()
 
@@ -175,43 +178,95 @@ class SimulationLoop:
         One step is one publish period (``1 / publish_rate`` of simulation time, the physics
         steps and IMU samples in it; in lockstep every sample's answer is awaited as when
         running, and a positive ``lockstep_timeout`` bounds each wait: the step goes on with
-        the last command and the outcome counts the samples not answered).  Each step is
-        asked for once the one before is done, so that ``on_step(n)`` (called after step n)
-        and ``cancelled()`` (checked before each step) see every step.  Refused while
-        running ('running'); a stopped simulation is stepped and left paused.
+        the last command and the outcome counts the samples not answered).  The steps are
+        asked for at once and run back to back, paced as when playing; ``on_step(n)`` is
+        called after step n, and ``cancelled()`` is checked after each step and every
+        `IDLE_WAIT` (a cancel finishes the step under way and retracts the others).  Refused
+        while running ('running') and while another run is under way ('busy': one run at a
+        time, and a refusal holds no thread); a stopped simulation is stepped and left
+        paused.  Playing, stopping or quitting ends a run ('failed').
         """
-        with self._step_lock:
-            done, unanswered = 0, self.state.unanswered
-            while done < count:
-                if cancelled is not None and cancelled():
-                    return self._stepped('cancelled', done, unanswered,
-                                         f'cancelled after {done} steps')
-                with self._requests:
-                    if self._stop.is_set() and not self._asked.quitting:
-                        return StepOutcome('failed', done, 'the simulator is stopping')
-                    refusal = step_refusal(self._asked, done)
-                    if refusal is not None:
-                        return refusal
-                    self._asked, target = ask_step(self._asked)
-                    self.ports.wake()
-                    wait = self._step_wait()
-                    self._requests.wait_for(
-                        lambda: self.state.steps_done >= target or not self._asked.paused
-                        or self._stop.is_set(), wait)
-                    if self.state.steps_done < target:
-                        return self._stepped('failed', done, unanswered, (
-                            f'step {done + 1} did not complete within {wait:g} s (in lockstep '
-                            'it waits for the answers of the controllers there, with '
-                            f'lockstep_timeout {self.config.lockstep_timeout:g} s: 0 waits '
-                            'as long as a controller is there)'
-                            if self._asked.paused and not self._stop.is_set() else
-                            f'the simulation left the pause after {done} steps'))
-                done += 1
+        if not self._step_lock.acquire(blocking=False):
+            done, asked = self._run_progress
+            self.stats['steps_refused'] += 1
+            return StepOutcome('busy', 0, (
+                f'another run of steps is under way ({done} of {asked} done): wait for its '
+                'end, cancel its SimulateSteps goal, or end it with SetSimulationState '
+                'STATE_PLAYING (~/pause false) or STATE_STOPPED'))
+        self._run_progress = (0, count)
+        try:
+            return self._run(count, on_step, cancelled)
+        finally:
+            self._step_lock.release()
+
+    def _run(self, count, on_step, cancelled):
+        """Run `run_steps` (its lock held)."""
+        with self._requests:
+            if self._stop.is_set() and not self._asked.quitting:
+                return StepOutcome('failed', 0, 'the simulator is stopping')
+            refusal = step_refusal(self._asked)
+            if refusal is not None:
+                self.stats['steps_refused'] += 1
+                return refusal
+            if cancelled is not None and cancelled():
+                return StepOutcome('cancelled', 0, 'cancelled after 0 steps')
+            unanswered = self.state.unanswered
+            self._asked, last = ask_step(self._asked, count, self.state.steps_done)
+            self.ports.wake()
+        done, wait = 0, self._step_wait()
+        deadline = time.monotonic() + wait
+        while True:
+            with self._requests:
+                self._requests.wait_for(
+                    lambda: self._reached(last, count) > done or self._stop.is_set()
+                    or run_end(self._asked, done) is not None,
+                    max(0.0, min(IDLE_WAIT, deadline - time.monotonic())))
+                reached = self._reached(last, count)
+                ended = run_end(self._asked, reached)
+            for step in range(done + 1, reached + 1):
+                self._run_progress = (step, count)
                 if on_step is not None:
-                    on_step(done)
-            return self._stepped('ok', done, unanswered, (
-                f'{done} steps of {1.0 / self.config.publish_rate:g} s to t = '
-                f'{self.state.step / self.config.physics_rate:.3f} s'))
+                    on_step(step)
+            if reached > done:
+                done, deadline = reached, time.monotonic() + wait
+            if done >= count:
+                return self._stepped('ok', done, unanswered, (
+                    f'{done} steps of {1.0 / self.config.publish_rate:g} s to t = '
+                    f'{self.state.step / self.config.physics_rate:.3f} s'))
+            if self._stop.is_set():
+                return self._stepped('failed', done, unanswered, 'the simulator is stopping')
+            if ended is not None:
+                self._retract()
+                return self._stepped(ended.kind, done, unanswered, ended.message)
+            if cancelled is not None and cancelled():
+                self._retract(wait)
+                done = self._reached(last, count)
+                return self._stepped('cancelled', done, unanswered,
+                                     f'cancelled after {done} steps')
+            if time.monotonic() >= deadline:
+                self._retract()
+                return self._stepped('failed', done, unanswered, (
+                    f'step {done + 1} did not complete within {wait:g} s (in lockstep it waits '
+                    'for the answers of the controllers there, with lockstep_timeout '
+                    f'{self.config.lockstep_timeout:g} s: 0 waits as long as a controller is '
+                    'there); the steps after it were dropped'))
+
+    def _reached(self, last, count):
+        """Return how many of the run's steps (numbered up to ``last``) are done."""
+        return min(max(self.state.steps_done - (last - count), 0), count)
+
+    def _retract(self, wait=0.0):
+        """
+        Drop the steps asked for and not begun (the one under way is finished).
+
+        With ``wait``, wait up to that long (wall s) for the physics to hold again.
+        """
+        with self._requests:
+            self._asked = retract_steps(self._asked, self.state.steps_done)
+            self.ports.wake()
+            self._requests.wait_for(
+                lambda: self.state.steps_done >= self.state.steps_requested
+                or not self.state.paused or self._stop.is_set(), wait)
 
     def _stepped(self, kind, done, unanswered_before, message):
         """Return the `StepOutcome` of a run, with the lockstep answers it went on without."""
@@ -305,9 +360,8 @@ class SimulationLoop:
             if self.state.step % self.engine.steps_per_publish == 0:
                 self._sync()
                 self._begin_period()
-                if self.state.paused:
-                    anchor = None
                 if self.engine.held(self.state):
+                    anchor = None           # steps granted back to back are paced as playing
                     self._hold()
             if self._stop.is_set():
                 break

@@ -55,7 +55,7 @@ class StandardServices:
                                 callback_group=group)
         self.action = ActionServer(
             node, types.action.SimulateSteps, '~/simulate_steps', self._simulate_steps,
-            goal_callback=lambda goal: GoalResponse.ACCEPT,
+            goal_callback=self._goal,
             cancel_callback=lambda goal_handle: CancelResponse.ACCEPT,
             callback_group=blocking)
 
@@ -101,12 +101,20 @@ class StandardServices:
         return set_result(response, code, '' if change.outcome == OK else change.message)
 
     def _step_result(self, outcome):
-        code = {'ok': self.codes.ok, 'running': self.codes.incorrect_state,
-                'cancelled': self.codes.ok}.get(outcome.kind, self.codes.failed)
+        """Return the result code and message of a run of steps (refused: OPERATION_FAILED)."""
+        code = self.codes.ok if outcome.kind in ('ok', 'cancelled') else self.codes.failed
         return code, '' if outcome.kind == 'ok' and not outcome.unanswered else outcome.message
 
+    def _steps_asked(self, value):
+        """Return the steps asked for (`step_count`); count a refused number, then raise."""
+        try:
+            return step_count(value)
+        except MessageError:
+            self.node.loop.stats['steps_refused'] += 1
+            raise
+
     def _step(self, request, response):
-        outcome = self.node.loop.run_steps(step_count(request.steps))
+        outcome = self.node.loop.run_steps(self._steps_asked(request.steps))
         return set_result(response, *self._step_result(outcome))
 
     def _settle(self, goal_handle, how):
@@ -122,15 +130,25 @@ class StandardServices:
             if not self.node.stopping():
                 self.node.get_logger().error(f'simulate_steps: {how}: {err!r}')
 
+    def _goal(self, goal):
+        """
+        Accept a SimulateSteps goal of 1..MAX_STEPS steps; reject another, saying why.
+
+        A rejected goal carries no message to its client: the reason goes to the log
+        (throttled) and the refusal is counted in /diagnostics (``steps_refused``).
+        """
+        try:
+            self._steps_asked(goal.steps)
+        except MessageError as err:
+            self.node.warn_throttled('goal', f'simulate_steps: rejected a goal: {err} '
+                                     '(counted in /diagnostics as steps_refused)')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
     def _simulate_steps(self, goal_handle):
         action = self.types.action.SimulateSteps
         result = action.Result()
-        try:
-            steps = step_count(goal_handle.request.steps)
-        except MessageError as err:
-            result.result = result_msg(self.types, self.codes.failed, str(err))
-            self._settle(goal_handle, 'abort')
-            return result
+        steps = int(goal_handle.request.steps)
 
         def feedback(done):
             try:

@@ -84,7 +84,6 @@ class Codes(NamedTuple):
     ok: int
     unsupported: int
     not_found: int
-    incorrect_state: int
     failed: int
     already: int
     incorrect_transition: int
@@ -95,9 +94,7 @@ def codes(types: Types) -> Codes:
     """Return the result codes: those of `Result`, and the services' own."""
     result, state = types.msg.Result, types.srv.SetSimulationState.Response
     return Codes(ok=result.RESULT_OK, unsupported=result.RESULT_FEATURE_UNSUPPORTED,
-                 not_found=result.RESULT_NOT_FOUND,
-                 incorrect_state=result.RESULT_INCORRECT_STATE,
-                 failed=result.RESULT_OPERATION_FAILED, already=state.ALREADY_IN_TARGET_STATE,
+                 not_found=result.RESULT_NOT_FOUND, failed=result.RESULT_OPERATION_FAILED, already=state.ALREADY_IN_TARGET_STATE,
                  incorrect_transition=state.INCORRECT_TRANSITION,
                  invalid_pose=types.srv.SetEntityState.Response.INVALID_POSE)
 
@@ -189,11 +186,19 @@ def reset_scope(types: Types, request) -> ResetScope:
     return ResetScope(bool(scope & scopes.SCOPE_STATE), bool(scope & scopes.SCOPE_TIME))
 
 
+MAX_STEPS = 2 ** 32 - 1
+"""The most steps one StepSimulation request or SimulateSteps goal may ask for (uint32 max,
+as Gazebo bounds them: its WorldControl counts steps in a uint32)."""
+
+
 def step_count(value) -> int:
-    """Return the steps a StepSimulation request or SimulateSteps goal asks for (>= 1)."""
+    """Return the steps a StepSimulation request or SimulateSteps goal asks for (1..MAX_STEPS)."""
     steps = int(value)
     if steps < 1:
         raise MessageError(f'steps must be at least 1, got {steps}')
+    if steps > MAX_STEPS:
+        raise MessageError(f'steps must be at most {MAX_STEPS} (uint32 max, as Gazebo), got '
+                           f'{steps}: ask for fewer, or play the simulation (STATE_PLAYING)')
     return steps
 
 
