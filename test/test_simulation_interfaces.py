@@ -440,6 +440,84 @@ def test_lockstep_steps_whose_controller_never_answers_go_on_at_the_timeout(ros)
     assert sim.stop() == 0 and 'Traceback' not in sim.output()
 
 
+def test_a_huge_step_and_the_calls_behind_it_wedge_nothing(ros):
+    # The user's session, as ros2 service call and ros2 action send_goal make it: paused,
+    # step_simulation {steps: 18446744073709551615}, two {steps: 1}, a simulate_steps goal.
+    # More than uint32 max is refused at once (as Gazebo does); the longest run allowed goes
+    # on while every other call answers at once (the steps asked for meanwhile are refused,
+    # one run at a time: none of them holds an executor thread); playing ends the run.
+    _share()
+    from action_msgs.msg import GoalStatus
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.action import ActionClient
+    sim = ros.start('simulator', params={'start_paused': True, 'startup_timeout': 0.0})
+    si = Standard(ros, sim)
+    Result, State = si.msg.Result, si.msg.SimulationState
+    diagnostics = []
+    si.probe.subscribe(DiagnosticArray, '/diagnostics', diagnostics.append, DEEP)
+    start = si.time_ns('twbmr')
+    huge = si.step(18446744073709551615)
+    assert huge.result == Result.RESULT_OPERATION_FAILED and 'at most 4294967295' in \
+        huge.error_message and si.time_ns('twbmr') == start
+    stepper = si.probe.node.create_client(si.srv.StepSimulation,
+                                          '/twbmr_simulator/step_simulation')
+    long_run = stepper.call_async(si.srv.StepSimulation.Request(steps=4294967295))
+    assert si.probe.spin_until(lambda: si.time_ns('twbmr') > start, 30.0), sim.output()
+    for _ in range(2):
+        busy = si.step(1)
+        assert busy.result == Result.RESULT_OPERATION_FAILED and 'another run of steps is ' \
+            'under way' in busy.error_message and 'of 4294967295 done' in busy.error_message
+    client = ActionClient(si.probe.node, si.action.SimulateSteps,
+                          '/twbmr_simulator/simulate_steps')
+    assert client.wait_for_server(timeout_sec=30.0), sim.output()
+
+    def goal(steps):
+        sent = client.send_goal_async(si.action.SimulateSteps.Goal(steps=steps))
+        assert si.probe.spin_until(sent.done, 30.0), sim.output()
+        return sent.result()
+
+    handle = goal(10)
+    result = handle.get_result_async()
+    assert handle.accepted and si.probe.spin_until(result.done, 30.0), sim.output()
+    assert result.result().status == GoalStatus.STATUS_ABORTED
+    assert result.result().result.result.result == Result.RESULT_OPERATION_FAILED and \
+        'under way' in result.result().result.result.error_message
+    # A goal of 0 steps, or of more than uint32 max, is rejected at the goal, and logged.
+    assert not goal(0).accepted and not goal(4294967296).accepted
+    assert 'rejected a goal: steps must be at least 1, got 0' in sim.output()
+    assert 'rejected a goal: steps must be at most 4294967295' in sim.output()
+    # Every other service answers meanwhile: the state, a pause, a reset, the parameters.
+    assert si.state() == State.STATE_PAUSED
+    assert si.set_state(State.STATE_PAUSED).result == \
+        si.srv.SetSimulationState.Response.ALREADY_IN_TARGET_STATE
+    reset = si.call('reset_simulation', si.srv.ResetSimulation.Request(
+        scope=si.srv.ResetSimulation.Request.SCOPE_STATE))
+    assert reset.result.result == Result.RESULT_OK
+    assert si.probe.get_parameters('twbmr_simulator', ['real_time_factor']) == {
+        'real_time_factor': 1.0}
+    assert si.probe.set_parameters('twbmr_simulator', {'real_time_factor': 2.0})[0].successful
+    assert not long_run.done()
+    # Playing ends the run; its answer says how many steps were done.
+    assert si.set_state(State.STATE_PLAYING).result == Result.RESULT_OK
+    assert si.probe.spin_until(long_run.done, 30.0), sim.output()
+    ended = long_run.result().result
+    assert ended.result == Result.RESULT_OPERATION_FAILED and 'the simulation left the ' \
+        'pause after' in ended.error_message
+    # Every refusal is counted: the huge step, the two steps, the goal and the two rejected.
+    assert si.probe.spin_until(lambda: '6' in [
+        v.value for d in diagnostics for status in d.status for v in status.values
+        if v.key == 'steps_refused'], 30.0), sim.output()
+    # Quitting answers while a long run is under way, and ends the simulator cleanly.
+    assert si.set_state(State.STATE_PAUSED).result == Result.RESULT_OK
+    long_run = stepper.call_async(si.srv.StepSimulation.Request(steps=4294967295))
+    assert si.step(1).result == Result.RESULT_OPERATION_FAILED
+    assert si.set_state(State.STATE_QUITTING).result == Result.RESULT_OK
+    assert sim.wait_exit(30.0) == 0, sim.output()
+    client.destroy()
+    assert 'Traceback' not in sim.output() and 'never retrieved' not in sim.output(), \
+        sim.output()
+
+
 def test_entities_their_states_round_trip_and_the_reset_scopes(ros):
     _share()
     sim = ros.start('simulator', params={'robots': ['alpha', 'beta'], 'start_paused': True,
@@ -618,3 +696,4 @@ def test_a_signal_ends_the_simulator_cleanly_while_a_goal_and_a_call_wait_for_st
     assert sim.stop(getattr(signal, signal_name)) == 0, sim.output()
     client.destroy()
     assert 'Traceback' not in sim.output() and '[ERROR]' not in sim.output(), sim.output()
+    assert 'never retrieved' not in sim.output(), sim.output()
