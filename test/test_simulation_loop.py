@@ -170,6 +170,50 @@ def test_paused_it_steps_whole_publish_periods_and_stopping_resets_the_time():
     assert not thread.is_alive()
 
 
+def test_one_run_of_steps_at_a_time_ended_by_a_cancel_a_stop_or_playing():
+    loop, ports = loop_of(start_paused=True)
+    thread = running(loop)
+    per_publish = loop.engine.steps_per_publish
+    try:
+        def long_run(cancel=None):
+            """Start a run of uint32 max steps on a thread; return its steps and outcome."""
+            seen, outcome = [], []
+            runner = threading.Thread(target=lambda: outcome.append(loop.run_steps(
+                2 ** 32 - 1, seen.append, cancel and cancel.is_set)), daemon=True)
+            runner.start()
+            while len(seen) < 3:
+                threading.Event().wait(0.005)
+            return seen, outcome, runner
+
+        cancel = threading.Event()
+        seen, outcome, runner = long_run(cancel)
+        busy = loop.run_steps(1)
+        assert busy.kind == 'busy' and busy.done == 0 and 'under way' in busy.message
+        cancel.set()
+        runner.join(10.0)
+        cancelled = outcome[0]
+        assert cancelled.kind == 'cancelled' and cancelled.done >= len(seen) >= 3
+        assert seen == list(range(1, len(seen) + 1))
+        # The steps not begun were retracted: the physics holds after the last one done.
+        assert loop.state.steps_done == loop.state.steps_requested == cancelled.done
+        assert loop.state.step == cancelled.done * per_publish
+        assert loop.stats['steps_refused'] == 1
+        # A stop ends a run (and resets); so does playing.
+        _, outcome, runner = long_run()
+        assert loop.set_simulation_state(STOPPED).outcome == 'ok'
+        runner.join(10.0)
+        assert outcome[0].kind == 'failed' and 'stopped after' in outcome[0].message
+        assert loop.simulation_state() == STOPPED and loop.state.step == 0
+        _, outcome, runner = long_run()
+        assert loop.set_simulation_state(PLAYING).outcome == 'ok'
+        runner.join(10.0)
+        assert outcome[0].kind == 'failed' and 'left the pause after' in outcome[0].message
+    finally:
+        loop.stop()
+        thread.join(10.0)
+    assert not thread.is_alive()
+
+
 def test_a_reset_asked_for_while_running_is_done_at_a_publish_period_and_published():
     loop, ports = loop_of(**{'initial_state.pitch': 0.02})
     thread = running(loop)
