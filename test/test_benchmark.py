@@ -43,7 +43,8 @@ FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_l
                ('gym_vector_env',) if importlib.util.find_spec('gymnasium') else ()) + (
                ('batch_integrator_numba', 'batch_closed_loop_numba')
                if importlib.util.find_spec('numba') else ()) + (
-               ('batch_sweep_dask',) if importlib.util.find_spec('distributed') else ())
+               ('batch_sweep_dask',) if importlib.util.find_spec('distributed') else ()) + (
+               ('paused_steps',) if importlib.util.find_spec('simulation_interfaces') else ())
 ZERO_IS_IDEAL = ('overruns_per_minute',)
 """Counts whose ideal value is 0: measured, but possibly 0."""
 TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total') + tuple(

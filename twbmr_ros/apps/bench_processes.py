@@ -43,6 +43,7 @@ from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import tf_message_type, wheel_torques_bytes
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import STOPPING
+from ..ros.standard import standard_types
 
 PUBLISH_RATE = SimulatorConfig.publish_rate
 """Hz: samples (odom, imu, joint_states, /tf) and /clock per simulated second: the default,
@@ -474,3 +475,67 @@ def ping_executor(group, seconds):
         group.node.destroy_subscription(sub)
         group.node.destroy_publisher(pub)
     return state['times'], 0
+
+
+# --------------------------------------------------------------------------------------------
+# Steps of a paused simulation: one SimulateSteps goal, as ros2 action send_goal sends it
+# --------------------------------------------------------------------------------------------
+
+def step_paused(group, steps: int, timeout: float = STARTUP_TIMEOUT):
+    """
+    Pause the group's simulator, step it by one SimulateSteps goal, play it again.
+
+    Returns
+    -------
+    float or None
+        The wall time (s) from sending the goal to its result, as ``ros2 action send_goal``
+        waits for it; None where simulation_interfaces is not installed.
+
+    """
+    types, _ = standard_types()
+    if types is None:
+        return None
+    from rclpy.action import ActionClient
+    executor = SingleThreadedExecutor(context=group.context)
+    executor.add_node(group.node)
+    state = group.node.create_client(types.srv.SetSimulationState,
+                                     '/twbmr_simulator/set_simulation_state')
+    action = ActionClient(group.node, types.action.SimulateSteps,
+                          '/twbmr_simulator/simulate_steps')
+    ok = types.msg.Result.RESULT_OK
+
+    def wait(future, what):
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=POLL)
+            group.check()
+        if not future.done():
+            raise BenchmarkError(f'no {what} within {timeout:g} s')
+        return future.result()
+
+    def set_state(value):
+        request = types.srv.SetSimulationState.Request()
+        request.state.state = value
+        result = wait(state.call_async(request), 'answer of set_simulation_state').result
+        if result.result != ok:
+            raise BenchmarkError(f'set_simulation_state {value}: {result.error_message}')
+
+    try:
+        if not (state.wait_for_service(timeout_sec=timeout)
+                and action.wait_for_server(timeout_sec=timeout)):
+            raise BenchmarkError("no simulator's set_simulation_state and simulate_steps")
+        set_state(types.msg.SimulationState.STATE_PAUSED)
+        started = time.monotonic()
+        handle = wait(action.send_goal_async(types.action.SimulateSteps.Goal(steps=steps)),
+                      'answer to the SimulateSteps goal')
+        result = wait(handle.get_result_async(), 'SimulateSteps result').result.result
+        wall = time.monotonic() - started
+        if result.result != ok:
+            raise BenchmarkError(f'SimulateSteps of {steps} steps: {result.error_message}')
+        set_state(types.msg.SimulationState.STATE_PLAYING)
+        return wall
+    finally:
+        action.destroy()
+        group.node.destroy_client(state)
+        executor.remove_node(group.node)
+        executor.shutdown()

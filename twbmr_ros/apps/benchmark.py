@@ -53,7 +53,7 @@ from .bench_in_process import core_figures, gym_figures, measure_bag_write, meas
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
                               clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
                               ping_executor, ping_hotwait, POLL, PUBLISH_RATE, qos,
-                              STARTUP_TIMEOUT, thread_seconds, wait_clock)
+                              STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
 from .bench_report import (clean, compare, fmt, machine_info, percentile, print_comparison,
                            print_table, Report, TARGETS)
 from .cli import interrupt_once
@@ -88,12 +88,14 @@ class Durations:
     """Each window of each fleet size (real time, then lockstep)."""
     fleet_sizes: tuple
     """Numbers of robots in one simulator, each with its controller (besides one robot)."""
+    paused_steps: int
+    """Steps of the SimulateSteps goal that steps the paused real-time simulator (a count)."""
 
 
 FULL = Durations(core=2.0, batch_sim=2.0, pingpong=4.0, free=6.0, lockstep=6.0,
-                 realtime=60.0, fleet=4.0, fleet_sizes=(2, 4, 8))
+                 realtime=60.0, fleet=4.0, fleet_sizes=(2, 4, 8), paused_steps=1000)
 QUICK = Durations(core=0.3, batch_sim=0.4, pingpong=0.5, free=0.5, lockstep=0.5, realtime=2.0,
-                  fleet=0.5, fleet_sizes=(2,))
+                  fleet=0.5, fleet_sizes=(2,), paused_steps=100)
 
 
 def pingpong_figures(report, durations, domain, logdir):
@@ -269,8 +271,10 @@ def realtime_window(durations, domain, logdir) -> dict:
         ``clocks`` (DDS reception time, /clock stamp, ns), ``imu_sent`` and ``torque_sent``
         (sample stamp -> DDS source timestamp, ns), ``counters`` (reception time, the
         simulator's /diagnostics counters; the first one from before the window), ``cpu``
-        (% of one core of simulator and controller), ``threads`` (the same per thread) and
-        ``wall`` (s, the window).
+        (% of one core of simulator and controller), ``threads`` (the same per thread),
+        ``wall`` (s, the window) and ``paused_wall`` (s: after the window, the simulator
+        paused and stepped by one SimulateSteps goal of ``durations.paused_steps``, from the
+        goal sent to its result; None without simulation_interfaces).
 
     """
     group = Group(domain, logdir, 'twbmr_bench_realtime')
@@ -325,20 +329,23 @@ def realtime_window(durations, domain, logdir) -> dict:
         window_end = time.time_ns()
         group.wait_for(lambda: counted_since(window_end),
                        "the simulator's /diagnostics after the window")
+        paused = step_paused(group, durations.paused_steps)
         group.check()
         group.stop(ctl)
         group.stop(sim)
     finally:
         group.close()
     return {'clocks': clocks, 'imu_sent': imu_sent, 'torque_sent': torque_sent,
-            'counters': counters, 'cpu': cpu, 'threads': threads, 'wall': wall}
+            'counters': counters, 'cpu': cpu, 'threads': threads, 'wall': wall,
+            'paused_wall': paused}
 
 
 def realtime_figures(report, durations, domain, logdir, core_rates, supervise_time):
     """
     Measure one run at real_time_factor 1.0 with the controller (`realtime_window`).
 
-    Pacing drift, sensor-to-torque latency, CPU per node and overruns, all over one window.
+    Pacing drift, sensor-to-torque latency, CPU per node and overruns, all over one window;
+    then the steps of the same simulator paused, against its rate while playing.
     """
     window = realtime_window(durations, domain, logdir)
     clocks, imu_sent, torque_sent = window['clocks'], window['imu_sent'], window['torque_sent']
@@ -416,6 +423,21 @@ def realtime_figures(report, durations, domain, logdir, core_rates, supervise_ti
                ('sample periods per minute', 60.0 * PUBLISH_RATE, '/min',
                 'the ratio is the fraction of periods overrun'),
                extra={'resyncs': resyncs}, setup=setup)
+    paused_wall = window['paused_wall']
+    if paused_wall is None:
+        print('paused_steps: not measured: simulation_interfaces is not installed here',
+              flush=True)
+        return
+    report.add('paused_steps', 'steps/s of the paused simulator, stepped by one SimulateSteps '
+               'goal', durations.paused_steps / paused_wall, 'steps/s',
+               {'how': f'one goal of {durations.paused_steps} steps (publish periods) after the '
+                       'window, the simulator paused by SetSimulationState; wall time from the '
+                       'goal sent to its result, as ros2 action send_goal waits for it',
+                'wall_seconds': paused_wall},
+               ('playing', (clocks[-1][1] - s0) / (clocks[-1][0] - w0) * PUBLISH_RATE,
+                'steps/s', 'publish periods per second of wall time while playing, from the '
+                "window's /clock: a paused simulation steps at the same pace"),
+               setup=setup)
 
 
 # --------------------------------------------------------------------------------------------

@@ -94,7 +94,8 @@ def codes(types: Types) -> Codes:
     """Return the result codes: those of `Result`, and the services' own."""
     result, state = types.msg.Result, types.srv.SetSimulationState.Response
     return Codes(ok=result.RESULT_OK, unsupported=result.RESULT_FEATURE_UNSUPPORTED,
-                 not_found=result.RESULT_NOT_FOUND, failed=result.RESULT_OPERATION_FAILED, already=state.ALREADY_IN_TARGET_STATE,
+                 not_found=result.RESULT_NOT_FOUND, failed=result.RESULT_OPERATION_FAILED,
+                 already=state.ALREADY_IN_TARGET_STATE,
                  incorrect_transition=state.INCORRECT_TRANSITION,
                  invalid_pose=types.srv.SetEntityState.Response.INVALID_POSE)
 
