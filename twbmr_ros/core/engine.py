@@ -296,7 +296,7 @@ class Requests(NamedTuple):
     paused: bool = False
     """Paused (PAUSED or STOPPED) rather than playing."""
     steps: int = 0
-    """Steps asked for since the start (the number of the newest)."""
+    """Steps asked for since the start and not retracted (the number of the newest)."""
     resets: frozenset = frozenset()
     """Robots to put back to their initial state, not yet handed over."""
     time_reset: bool = False
@@ -325,17 +325,17 @@ def change_state(requests: Requests, target: str, steps_done: int
     """
     Return the requests after asking for ``target`` (`transition`), and the change.
 
-    ``steps_done`` is `EngineState.steps_done`: playing forgets the steps asked for and not
-    done.  The reset a stop asks for (``Transition.reset``) is the caller's to ask
-    (`ask_reset`), so that it gets its ticket.
+    ``steps_done`` is `EngineState.steps_done`: playing and stopping forget the steps asked
+    for and not begun (`retract_steps`).  The reset a stop asks for (``Transition.reset``) is
+    the caller's to ask (`ask_reset`), so that it gets its ticket.
     """
     change = transition(simulation_state(requests), target)
     if change.outcome != OK:
         return requests, change
     if change.paused is not None:
         requests = requests._replace(paused=change.paused)
-        if not change.paused:
-            requests = requests._replace(steps=steps_done)
+    if change.paused is False or target == STOPPED:
+        requests = retract_steps(requests, steps_done)
     return requests._replace(quitting=requests.quitting or change.quits,
                              stopped=target == STOPPED), change
 
