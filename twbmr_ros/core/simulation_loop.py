@@ -561,15 +561,15 @@ class SimulationLoop:
             return None
         step_wall = config.physics_period / rtf
         now = time.monotonic()
-        if anchor is None:
-            anchor = (now - (k - step) * step_wall, step)
+        if anchor is None or anchor[2] != rtf:     # a new real_time_factor: pace afresh
+            anchor = (now - (k - step) * step_wall, step, rtf)
         due_end = anchor[0] + (end - anchor[1]) * step_wall
         if now - due_end > RESYNC_LAG:
             self.stats['resyncs'] += 1
             self.ports.log('warning', (
                 f'{now - due_end:.3f} s behind real_time_factor {rtf:g} (the machine is too '
                 'slow or was stalled): pacing starts afresh from now'), key='resync')
-            anchor = (now - (k - step) * step_wall, step)
+            anchor = (now - (k - step) * step_wall, step, rtf)
             due_end = anchor[0] + count * step_wall
         # Sleep until the next sample is due; then run the steps of the period, each command
         # in force from the first step that starts after it was received (what a motor drive
