@@ -31,6 +31,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from ros_harness import next_domain_id
 
+from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.physics.simulation import (simulator_config_from_mapping, SIMULATOR_SETTINGS,
                                                SimulatorConfig)
 from twbmr_ros.core.settings import between, ParameterError, POSITIVE, setting, Spec, specs
@@ -128,7 +129,21 @@ def test_run_time_changes_are_validated_as_a_whole(context):
     result = set_one('max_wheel_torque', 3)
     assert not result.successful
     assert applied == []
-    assert set_one('use_sim_time', True).successful      # not ours: not our call
+    node.destroy_node()
+
+
+@pytest.mark.parametrize('start', [False, True])
+def test_use_sim_time_is_refused_at_run_time_with_the_reason(context, start):
+    # Set false on a controller that runs on /clock, or true on the simulator: its clock,
+    # timers and /clock subscription were made at start, so a change would half apply.
+    node = make_node(context, [Parameter('use_sim_time', value=start)])
+    ParameterTable(node, SIMULATOR_SETTINGS, simulator_config_from_mapping, print)
+    result = node.set_parameters([Parameter('use_sim_time', value=not start)])[0]
+    assert not result.successful
+    assert 'use_sim_time cannot change at run time' in result.reason
+    assert '-p use_sim_time:=' in result.reason
+    assert node.get_parameter('use_sim_time').value is start
+    assert node.get_clock().ros_time_is_active is start
     node.destroy_node()
 
 
@@ -144,6 +159,49 @@ def test_start_up_values_that_break_a_rule_are_refused(context, name, value, tex
     node = make_node(context, [Parameter(name, value=value)])
     with pytest.raises(ParameterError, match=re.escape(text)):
         ParameterTable(node, SIMULATOR_SETTINGS, simulator_config_from_mapping, print)
+    node.destroy_node()
+
+
+@pytest.mark.parametrize('specs, name, value, text', [
+    (CONTROLLER_NODE_SETTINGS, 'max_speed', 'fast',
+     "max_speed must be a floating-point number (write 1.0, not 1), got 'fast' (a string)"),
+    (CONTROLLER_NODE_SETTINGS, 'start_enabled', 'maybe',
+     "start_enabled must be true or false, got 'maybe' (a string)"),
+    (SIMULATOR_SETTINGS, 'lockstep', 'yes', "lockstep must be true or false, got 'yes' (a string)"),
+    (SIMULATOR_SETTINGS, 'robots', 'r1', "robots must be a list of strings, got 'r1' (a string)"),
+    (SIMULATOR_SETTINGS, 'robot.body_inertia', [1, 2, 3],
+     'robot.body_inertia must be a list of floating-point numbers (write [1.0, 2.0], not [1, '
+     "2]), got [1, 2, 3] (a list of integers)"),
+])
+def test_a_value_of_the_wrong_type_at_start_names_the_value_and_the_type(context, specs, name,
+                                                                        value, text):
+    # As from ``-p max_speed:=fast`` or ``lockstep: "yes"`` in a file: refused, not the
+    # default kept.
+    node = make_node(context, [Parameter(name, value=value)])
+    with pytest.raises(ParameterError, match=re.escape(text)):
+        ParameterTable(node, specs, lambda values: values, print)
+    node.destroy_node()
+
+
+def test_unknown_parameters_are_said_once_with_the_closest_name(context):
+    given = {'max_sped': 3.0, 'real_time_factr': 2.0, 'robot.body_mas': 40.0,
+             'lockstep': True, 'r2.initial_state.y': 1.0}
+    node = make_node(context, [Parameter(name, value=value) for name, value in given.items()])
+    table = ParameterTable(node, CONTROLLER_NODE_SETTINGS, lambda values: values, print)
+    assert table.diagnostic()[0] == 'ok'
+    # From a file for both nodes: the simulator's lockstep and r2.* are no typos; by -p
+    # they are the wrong node's.
+    table.report_unknown(argv=['controller', '--ros-args', '-p', 'lockstep:=true'])
+    notes = dict(table.unknown)
+    assert list(notes) == ['max_sped', 'real_time_factr', 'robot.body_mas', 'lockstep']
+    assert 'did you mean max_speed?' in notes['max_sped']
+    assert 'did you mean real_time_factor?' in notes['real_time_factr']
+    assert 'did you mean robot.body_mass?' in notes['robot.body_mas']
+    assert 'parameters_test has no such parameter' in notes['lockstep']
+    level, message, values = table.diagnostic()
+    assert level == 'warn' and 'ignored 4 unknown parameters' in message
+    assert values['unknown_parameters'] == '4'
+    assert values['unknown_parameter_names'].split() == list(notes)
     node.destroy_node()
 
 

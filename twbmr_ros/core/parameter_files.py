@@ -12,15 +12,37 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Reading ROS parameter files (the format of config/*.yaml) outside a node."""
+"""
+Reading ROS parameter files (the format of config/*.yaml) outside a node, and checking them.
 
+A parameter that no node of the package has (a misspelled ``max_sped``) is not applied; it is
+said once, with the closest known name (`unknown_parameters`): as an
+`UnknownParameterWarning` where a file is read here (``sweep``, ``gym``'s ``params_files``),
+in the log by the nodes.
+"""
+
+import difflib
 import os
+import re
+from typing import Iterable, Optional, Sequence, Tuple
+import warnings
 
 from .physics.robot_params import robot_params_from_mapping, RobotParams
 
 
 class ConfigFileError(ValueError):
     """A parameter file that cannot be found or read; the message names the file."""
+
+
+class UnknownParameterWarning(UserWarning):
+    """A parameter file names a parameter that no node of the package has: it is not applied."""
+
+
+ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+"""The parameters rclpy declares on every node (known to every node)."""
+ROS_PREFIXES = ('qos_overrides.',)
+"""rclpy's own families of parameters (QoS overrides of publishers and subscriptions)."""
+_ROBOT_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
 
 
 def config_path(name: str) -> str:
@@ -61,13 +83,62 @@ def _flatten(values, prefix=''):
     return flat
 
 
+def _load(path: str):
+    """Return the YAML document of a file, or raise `ConfigFileError` saying why not."""
+    import yaml
+    try:
+        with open(path) as handle:
+            # libyaml's safe loader where PyYAML has it (the same YAML, ten times faster)
+            data = yaml.load(handle, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+    except OSError as error:
+        raise ConfigFileError(f'cannot read parameters from {path}: '
+                              f'{error.strerror or error}') from None
+    except yaml.YAMLError as error:
+        text = ' '.join(str(error).split())
+        raise ConfigFileError(f'cannot read parameters from {path}: not valid YAML: '
+                              f'{text}') from None
+    if not isinstance(data, dict):
+        raise ConfigFileError(
+            f'{path} is not a ROS parameter file: it holds '
+            f'{"nothing" if data is None else type(data).__name__ + " " + repr(data)[:40]}, '
+            'not a mapping of node names (or /**) to {ros__parameters: {name: value}}')
+    return data
+
+
+def _holds_parameters(data) -> bool:
+    """Return whether a mapping has a ``ros__parameters`` section at any depth (namespaces)."""
+    return isinstance(data, dict) and (isinstance(data.get('ros__parameters'), dict) or any(
+        _holds_parameters(value) for key, value in data.items() if key != 'ros__parameters'))
+
+
+def check_parameter_file(path: str) -> None:
+    """
+    Check a ``--params-file`` of a node as far as rcl leaves it unchecked; raise if it is bad.
+
+    rcl refuses a file it cannot parse with a traceback, and accepts an empty one, or one that
+    is a plain string, in silence: both apply nothing.
+
+    Raises
+    ------
+    ConfigFileError
+        If the file cannot be read, is not YAML, not a mapping, or has no
+        ``ros__parameters`` section (under a node name, ``/**`` or a namespace).
+
+    """
+    if not _holds_parameters(_load(path)):
+        raise ConfigFileError(f'{path} has no ros__parameters section: write '
+                              '"/**:" (or the node\'s name), then "  ros__parameters:", then '
+                              'the parameters indented under it')
+
+
 def read_parameters(*paths: str) -> dict:
     """
     Return the parameters of ROS parameter files by name, as a node would see them.
 
     Every section's ``ros__parameters`` counts (``/**``, a node name...), later files and
     sections win; nested mappings become dotted names (``robot: {body_mass: 41.0}`` is
-    ``robot.body_mass``).
+    ``robot.body_mass``).  A name that no node of the package has is warned about once
+    (`UnknownParameterWarning`, with the closest known name): it is not applied.
 
     Raises
     ------
@@ -75,23 +146,112 @@ def read_parameters(*paths: str) -> dict:
         If a file cannot be read or has no ``ros__parameters`` section.
 
     """
-    import yaml
     values = {}
     for path in paths:
-        try:
-            with open(path) as handle:
-                # libyaml's safe loader where PyYAML has it (the same YAML, ten times faster)
-                data = yaml.load(handle, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
-        except (OSError, yaml.YAMLError) as error:
-            raise ConfigFileError(f'cannot read parameters from {path}: {error}') from None
-        sections = [section['ros__parameters'] for section in (data or {}).values()
+        data = _load(path)
+        sections = [section['ros__parameters'] for section in data.values()
                     if isinstance(section, dict)
                     and isinstance(section.get('ros__parameters'), dict)]
         if not sections:
             raise ConfigFileError(f'{path} has no ros__parameters section')
+        given = {}
         for section in sections:
-            values.update(_flatten(section))
+            given.update(_flatten(section))
+        for name, closest in unknown_parameters(given):
+            # (the same text from this line is shown once: the default warnings filter)
+            warnings.warn(f'{path}: {unknown_parameter_text(name, closest)}',
+                          UnknownParameterWarning)
+        values.update(given)
     return values
+
+
+def package_parameters() -> frozenset:
+    """Return the name of every parameter of the package's nodes (simulator, controller)."""
+    from .control.supervisor import CONTROLLER_NODE_SETTINGS
+    from .physics.simulation import SIMULATOR_SETTINGS
+    return frozenset(spec.name for spec in SIMULATOR_SETTINGS + CONTROLLER_NODE_SETTINGS)
+
+
+def _robot_settings() -> frozenset:
+    from .physics.simulation import ROBOT_SETTINGS
+    return frozenset(spec.name for spec in ROBOT_SETTINGS)
+
+
+def unknown_parameters(names: Iterable[str], known: Optional[Iterable[str]] = None,
+                       robots: Optional[Sequence[str]] = None) -> Tuple[Tuple[str, str], ...]:
+    """
+    Return each of ``names`` that is not a known parameter, with the closest known name.
+
+    Parameters
+    ----------
+    names : iterable of str
+        The parameters given (a file's, a node's overrides).
+    known : iterable of str, optional
+        The known names (a node's own); default: every parameter of the package's nodes
+        (`package_parameters`).  rclpy's own (`ROS_PARAMETERS`, `ROS_PREFIXES`) are known.
+    robots : sequence of str, optional
+        The simulated robots: a robot's own ``<name>.<setting>`` is known for these.  None:
+        for any robot name (a file read for both nodes, or by the controller).
+
+    Returns
+    -------
+    tuple of (str, str)
+        ``(name, closest)`` in the order given; ``closest`` is '' where nothing is close.
+
+    """
+    known = set(package_parameters() if known is None else known) | set(ROS_PARAMETERS)
+    per_robot = _robot_settings()
+    if robots is not None:
+        known |= {f'{robot}.{name}' for robot in robots for name in per_robot}
+
+    def is_known(name):
+        if name in known or name.startswith(ROS_PREFIXES):
+            return True
+        robot, _, rest = name.partition('.')
+        return robots is None and rest in per_robot and bool(_ROBOT_NAME.match(robot))
+
+    candidates = sorted(known)
+    return tuple((name, next(iter(difflib.get_close_matches(name, candidates, 1)), ''))
+                 for name in names if not is_known(name))
+
+
+def unknown_parameter_text(name: str, closest: str, owner: str = '', robots=None) -> str:
+    """
+    Return the warning about an unknown parameter (`unknown_parameters`).
+
+    ``owner``: the node that has no such parameter ('': no node of the package has it);
+    ``robots`` as given to `unknown_parameters`.
+    """
+    robot, _, rest = name.partition('.')
+    if robots is not None and rest in _robot_settings() and _ROBOT_NAME.match(robot):
+        hint = (f"{robot} is not one of robots (a robot's own <name>.{rest} needs its "
+                'name in robots)')
+    elif closest:
+        hint = f'did you mean {closest}?'
+    elif owner and name in package_parameters():
+        hint = 'it is a parameter of the other node of twbmr_ros: give it to that one'
+    else:
+        hint = "the README's Parameters section lists every parameter"
+    who = f'{owner} has no such parameter' if owner else 'no node of twbmr_ros has it'
+    return f'unknown parameter {name} ignored ({who}): {hint}'
+
+
+def ros_arguments(argv: Sequence[str]) -> Tuple[Tuple[str, str], ...]:
+    """
+    Return the ``--params-file`` and ``-p`` arguments of a ROS command line, in order.
+
+    ``(('--params-file', path), ('-p', 'name:=value'), ...)``: those between ``--ros-args``
+    and ``--`` (or the end), as rcl reads them.
+    """
+    found, inside, args = [], False, list(argv)
+    for index, arg in enumerate(args):
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside and arg in ('--params-file', '-p', '--param') and index + 1 < len(args):
+            found.append(('-p' if arg == '--param' else arg, args[index + 1]))
+    return tuple(found)
 
 
 def load_robot(path: str) -> RobotParams:

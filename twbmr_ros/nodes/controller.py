@@ -83,6 +83,7 @@ class ControllerNode(Node):
         self._params = ParameterTable(self, CONTROLLER_NODE_SETTINGS, controller_node_config,
                                       self._on_config)
         self._config = config = self._params.config
+        self._params.report_unknown()
         for line in core.start_up_lines(config, time.perf_counter() - started):
             self.get_logger().info(line)
         self._lock = threading.Lock()        # the state is the hot thread's and the executor's
@@ -90,7 +91,6 @@ class ControllerNode(Node):
         self._throttle = LogThrottle()
         self._compute = (0, 0.0, 0.0, 0.0)  # samples, control work total/worst, answer total (s)
         self._stop = threading.Event()
-        self._rebuild = False
         self.hot_group = NeverExecute()
         self._torque_pub = self.create_publisher(JointState, 'wheel_torques', RELIABLE)
         # Woken by imu, commands and events; at each wake every one is read, in this order,
@@ -117,7 +117,6 @@ class ControllerNode(Node):
         self.create_timer(0.05, self._watchdog, clock=steady)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        self.add_post_set_parameters_callback(self._on_use_sim_time)
         self._hot = self._hot_wait()
         self._thread = threading.Thread(target=self._run, name='control', daemon=True)
 
@@ -153,11 +152,6 @@ class ControllerNode(Node):
                 self._clock_sub = sub
                 polled.append(sub)
         return HotWait(self, self._subscriptions_hot, polled)
-
-    def _on_use_sim_time(self, parameters):
-        if any(p.name == 'use_sim_time' for p in parameters):
-            self._rebuild = True      # the time source made a new /clock subscription
-            self._hot.wake()
 
     def _on_config(self, config):
         with self._lock:
@@ -201,12 +195,10 @@ class ControllerNode(Node):
     def _run(self):
         try:
             while not self._stop.is_set():
-                if self._rebuild or (self._state.wants_wheels and len(self._topics) == 5):
+                if self._state.wants_wheels and len(self._topics) == 5:
                     # (the topics and the wait set over them change together, between wakes:
                     # the messages of each slot are the types its handler decodes)
-                    self._rebuild = False
-                    if self._state.wants_wheels and len(self._topics) == 5:
-                        self._subscribe_joint_states()
+                    self._subscribe_joint_states()
                     self._hot.close()
                     self._hot = self._hot_wait()
                 until = self._state.pending_until
@@ -291,7 +283,9 @@ class ControllerNode(Node):
         level, message = core.status(state)
         self._diag_pub.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
             f'{self.get_fully_qualified_name()[1:]}: control', NODE_NAME, level, message,
-            core.status_values(state, self._compute))]))
+            core.status_values(state, self._compute)),
+            (f'{self.get_fully_qualified_name()[1:]}: parameters', NODE_NAME,
+             *self._params.diagnostic())]))
 
 
 def main(args=None):

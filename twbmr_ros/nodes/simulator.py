@@ -87,6 +87,7 @@ class SimulatorNode(Node):
                         if spec.name != 'frame_prefix' else
                         self._params.values()['frame_prefix'] + f'{name}/'))
             self._config, configs = self._params.rebuild()
+        self._params.report_unknown(self._config.robots)
         self.robots = [RobotTopics(self, i, name, config)
                        for i, (name, config) in enumerate(configs)]
         self.ports = TopicPorts(self, self.robots, self._config, self._throttle)
@@ -228,6 +229,8 @@ class SimulatorNode(Node):
                 self.loop.stats, robot.has_controller())
             statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID, level,
                              message, values))
+        statuses.append((f'{self.get_fully_qualified_name()[1:]}: parameters',
+                         SIMULATION_HARDWARE_ID, *self._params.diagnostic()))
         self._diag_pub.publish(diagnostics_msg(self.stamp(state.step), statuses))
 
     # ---- the physics thread: the loop, and its ports (`Ports`) --------------------------

@@ -16,15 +16,23 @@
 
 import math
 import os
+import re
 import signal
 import sys
+import tempfile
 import threading
 import time
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
+from ..core.parameter_files import check_parameter_file, ConfigFileError, ros_arguments
 from ..core.settings import ParameterError
+
+BAD_START = 2
+"""The exit status of a node refused at start (a bad parameter, parameter file or argument)."""
 
 
 class StopFlag:
@@ -157,6 +165,56 @@ def install_stop_handlers():
     signal.signal(signal.SIGTERM, _on_signal)
 
 
+class StartError(Exception):
+    """The node cannot start as it was asked to (its command line); the text says why."""
+
+
+def _rcl_text(error) -> str:
+    """Return the gist of an RCLError of rcl's argument parsing, on one line."""
+    text = re.sub(r', at \S+:\d+', '', str(error)).replace('failed to initialize rcl: ', '')
+    return ' '.join(text.split())
+
+
+def init_ros(args=None) -> None:
+    """
+    ``rclpy.init(args=args)``, with the ``--params-file`` files checked first.
+
+    rcl refuses a missing or malformed file with a log line of its own and an RCLError (a
+    traceback), and takes an empty file, or one that is a plain string, in silence.  Here
+    each file is checked first (`check_parameter_file`), and what rcl writes to stderr while
+    it parses the arguments is held back: on success it is written out, on failure the
+    RCLError says the same in one line.
+
+    Raises
+    ------
+    StartError
+        Naming the file or the argument and what is wrong with it.
+
+    """
+    for flag, path in ros_arguments(sys.argv if args is None else args):
+        if flag == '--params-file':
+            try:
+                check_parameter_file(path)
+            except ConfigFileError as error:
+                raise StartError(f'--params-file: {error}') from None
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args)
+        except _rclpy.RCLError as error:
+            raise StartError(f'cannot start: {_rcl_text(error)}') from None
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        held.seek(0)
+        said = held.read()
+    if said:
+        sys.stderr.buffer.write(said)
+        sys.stderr.flush()
+
+
 def run_node(create_node, name, args=None, until=None) -> int:
     """
     Create a node, spin it until SIGINT/SIGTERM (or ``until``), and shut down cleanly.
@@ -178,11 +236,17 @@ def run_node(create_node, name, args=None, until=None) -> int:
     Returns
     -------
     int
-        The process exit status: 0 on a normal stop, 1 for an invalid parameter.
+        The process exit status: 0 on a normal stop, `BAD_START` (2) for an invalid
+        parameter or parameter file (said in one line).
 
     """
     install_stop_handlers()
-    rclpy.init(args=args)
+    try:
+        init_ros(args)
+    except StartError as err:
+        sys.stderr.write(f'[FATAL] [{name}]: {err}\n')
+        sys.stderr.flush()
+        return BAD_START
     node = executor = None
     status = 0
     try:
@@ -202,9 +266,10 @@ def run_node(create_node, name, args=None, until=None) -> int:
                 executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ParameterError as err:
+    except (ParameterError, ParameterException) as err:
+        # ParameterException: rclpy's own, of a parameter it declares (use_sim_time: maybe)
         rclpy.logging.get_logger(name).fatal(f'invalid parameter: {err}')
-        status = 1
+        status = BAD_START
     except Exception:
         # SIGINT/SIGTERM interrupt whatever runs at that moment: a take_message fails with
         # a RuntimeError, a publish with RCLError "context is invalid".  That is a normal

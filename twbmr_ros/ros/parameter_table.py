@@ -21,6 +21,12 @@ with descriptors (the rule's numeric bounds as a ``FloatingPointRange``/``Intege
 tools that read ranges get them), reads the values, and validates a proposed run-time change
 as a whole with the node's ``build`` function (which raises a core `ParameterError` naming
 the parameter and the rule).  The configuration is built once per accepted change.
+
+What a node was given and does not apply is said: a value of the wrong type at start is a
+`StartupParameterError` naming the parameter, the value and the type it takes; a parameter
+that no node of the package has is warned about once, with the closest known name, and kept
+in the node's ``/diagnostics`` (`report_unknown`, `diagnostic`); ``use_sim_time`` is refused
+at run time (`USE_SIM_TIME_FIXED`).
 """
 
 import math
@@ -33,6 +39,8 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException, ParameterUninitializedException)
 from rclpy.parameter import Parameter
 
+from ..core.parameter_files import (package_parameters, ros_arguments, unknown_parameter_text,
+                                    unknown_parameters)
 from ..core.settings import ParameterError, Spec
 
 _TYPES = {'bool': ParameterType.PARAMETER_BOOL, 'integer': ParameterType.PARAMETER_INTEGER,
@@ -44,6 +52,18 @@ _KINDS = {'bool': 'true or false', 'integer': 'an integer (write 3, not 3.0)',
           'string': 'a string',
           'double_array': 'a list of floating-point numbers (write [1.0, 2.0], not [1, 2])',
           'string_array': 'a list of strings'}
+_GIVEN = {Parameter.Type.BOOL: 'a bool', Parameter.Type.INTEGER: 'an integer',
+          Parameter.Type.DOUBLE: 'a floating-point number', Parameter.Type.STRING: 'a string',
+          Parameter.Type.BYTE_ARRAY: 'a list of bytes',
+          Parameter.Type.BOOL_ARRAY: 'a list of bools',
+          Parameter.Type.INTEGER_ARRAY: 'a list of integers',
+          Parameter.Type.DOUBLE_ARRAY: 'a list of floating-point numbers',
+          Parameter.Type.STRING_ARRAY: 'a list of strings'}
+USE_SIM_TIME_FIXED = (
+    'use_sim_time cannot change at run time: the node chose its clock at start (its timers, '
+    'the stamps it compares and its /clock subscription are made for it then); restart the '
+    'node with -p use_sim_time:=true or false')
+"""The reason a run-time change of ``use_sim_time`` is refused."""
 
 
 def _bound(value: float) -> float:
@@ -104,6 +124,7 @@ class ParameterTable:
         self._build = build
         self._apply = apply
         self._candidate = None      # (proposed values, config) validated by _on_set
+        self.unknown = ()           # (name, warning) of `report_unknown`
         for spec in specs:
             self.declare(spec)
         self.config = build(self.values())
@@ -118,9 +139,13 @@ class ParameterTable:
             _TYPES[spec.kind])
         try:
             self._node.declare_parameter(spec.name, default, descriptor(spec))
-        except InvalidParameterTypeException as err:
+        except InvalidParameterTypeException:
+            # Declare it without a type to read what was given, and say both.
+            given = self._node.declare_parameter(
+                spec.name, None, ParameterDescriptor(dynamic_typing=True))
             raise StartupParameterError(
-                f'parameter {spec.name} must be {_KINDS[spec.kind]}: {err}') from None
+                f'{spec.name} must be {_KINDS[spec.kind]}, got {_text(given.value)} '
+                f'({_GIVEN.get(given.type_, "untyped")})') from None
         except InvalidParameterValueException as err:
             # Outside the descriptor's range: declare without the range to read the value,
             # and let the spec say what is wrong with it (e.g. "must be finite").
@@ -151,10 +176,51 @@ class ParameterTable:
         self.config = self._build(self.values())
         return self.config
 
+    def report_unknown(self, robots=None, argv=None):
+        """
+        Warn once about each parameter given to the node that it does not have (not applied).
+
+        Call once every parameter is declared.  A name in a ``--params-file`` may be another
+        node's of the package (a ``/**`` file for both nodes); one given by ``-p`` (in
+        ``argv``, default ``sys.argv``) must be the node's own.  ``robots``: the simulator's
+        (see `unknown_parameters`).  The warnings are kept for `diagnostic`.
+        """
+        node, name = self._node, self._node.get_name()
+        # rclpy keeps the parameters given to the node (its files and -p) in this attribute
+        # only: it has no public accessor for them.
+        given = [key for key in node._parameter_overrides if not node.has_parameter(key)]
+        by_hand = {rule.partition(':=')[0].rpartition(':')[2] for flag, rule in ros_arguments(
+            sys.argv if argv is None else argv) if flag == '-p'}
+        declared = set(node.list_parameters([], 0).names)
+        found = []
+        for key in given:
+            typed = key in by_hand          # given by -p: to this node, not to the others
+            for unknown, closest in unknown_parameters(
+                    [key], declared if typed else declared | package_parameters(),
+                    (robots or ()) if typed else robots):
+                found.append((unknown, unknown_parameter_text(
+                    unknown, closest, name if typed else '', robots)))
+        for _, note in found:
+            node.get_logger().warning(note)
+        self.unknown = tuple(found)
+
+    def diagnostic(self):
+        """Return ``(level, message, values)`` of the parameters' diagnostic status."""
+        names = [name for name, _ in self.unknown]
+        if not names:
+            return 'ok', 'every parameter given is applied', {'unknown_parameters': '0'}
+        return ('warn', f'ignored {len(names)} unknown parameter{"s" * (len(names) > 1)}: '
+                + ', '.join(names), {'unknown_parameters': str(len(names)),
+                                     'unknown_parameter_names': ' '.join(names)})
+
     def _on_set(self, parameters):
         proposed = self.values()
         owned = False
         for param in parameters:
+            if param.name == 'use_sim_time':
+                self._node.get_logger().warning(
+                    f'refused a set_parameters call: {USE_SIM_TIME_FIXED}')
+                return SetParametersResult(successful=False, reason=USE_SIM_TIME_FIXED)
             if param.name not in self._specs:
                 continue            # not ours (use_sim_time, another table): not our call
             owned = True
@@ -182,6 +248,15 @@ class ParameterTable:
         self._candidate = None
         self.config = config
         self._apply(config)
+
+
+def _text(value) -> str:
+    """Return a parameter value as written in a file or after -p (strings quoted)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
+        return '[' + ', '.join(_text(v) for v in list(value)) + ']'
+    return repr(value) if isinstance(value, str) else str(value)
 
 
 def _plain(value):
