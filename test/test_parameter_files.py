@@ -26,10 +26,10 @@ import warnings
 
 import pytest
 
-from twbmr_ros.core.parameter_files import (check_parameter_file, ConfigFileError,
-                                            node_configs, read_parameters, ros_arguments,
-                                            unknown_parameter_text, unknown_parameters,
-                                            UnknownParameterWarning)
+from twbmr_ros.core.parameter_files import (check_parameter_file, ConfigFileError, fits_kind,
+                                            given_parameters, node_configs, read_parameters,
+                                            ros_arguments, unknown_parameter_text,
+                                            unknown_parameters, UnknownParameterWarning)
 
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
 
@@ -138,3 +138,38 @@ def test_the_ros_arguments_of_a_command_line():
     assert ros_arguments(argv) == (('--params-file', 'a.yaml'), ('-p', 'max_speed:=1.0'),
                                    ('-p', 'twbmr_controller:lockstep:=true'),
                                    ('--params-file', 'b.yaml'))
+
+
+def test_every_value_a_command_line_gives_a_node_in_order(tmp_path):
+    # rcl merges these into one value per name and drops, without a word, a later value of
+    # another type than an earlier one: -p max_speed:=fast after a file's max_speed: 2.5.
+    shared = write(tmp_path, '/**:\n  ros__parameters:\n    max_speed: 2.5\n'
+                             '    robot: {body_mass: 41.0}\n', 'shared.yaml')
+    sections = write(tmp_path, 'twbmr_controller:\n  ros__parameters:\n    max_speed: 1.0\n'
+                               'twbmr_simulator:\n  ros__parameters:\n    lockstep: true\n'
+                               '/**/twbmr_controller:\n  ros__parameters:\n    law: "x"\n'
+                               'r1:\n  twbmr_controller:\n    ros__parameters:\n'
+                               '      fall_angle: 0.5\n', 'sections.yaml')
+    argv = ['controller', '--ros-args', '--params-file', shared, '--params-file', sections,
+            '-p', 'max_speed:=fast', '-p', 'twbmr_simulator:lockstep:=maybe',
+            '-p', 'twbmr_controller:start_enabled:=false']
+    assert given_parameters(argv, '/twbmr_controller') == (
+        ('max_speed', 2.5, f'--params-file {shared}'),
+        ('robot.body_mass', 41.0, f'--params-file {shared}'),
+        ('max_speed', 1.0, f'--params-file {sections}'),
+        ('law', 'x', f'--params-file {sections}'),
+        ('max_speed', 'fast', '-p'), ('start_enabled', False, '-p'))
+    in_r1 = given_parameters(argv, '/r1/twbmr_controller')
+    assert ('fall_angle', 0.5, f'--params-file {sections}') in in_r1
+    assert ('max_speed', 1.0, f'--params-file {sections}') not in in_r1
+
+
+@pytest.mark.parametrize('value, kind, fits', [
+    (2.5, 'double', True), (1, 'double', False), ('fast', 'double', False),
+    ('1e3', 'double', True), ('yes', 'bool', False), (True, 'bool', True),
+    (3, 'integer', True), (3.0, 'integer', False), ('3', 'string', True),
+    ([1.0, 2.0], 'double_array', True), ([1, 2], 'double_array', False),
+    ([], 'string_array', True), ('r1', 'string_array', False),
+])
+def test_a_value_from_yaml_fits_a_parameter_type_as_rcl_reads_it(value, kind, fits):
+    assert fits_kind(value, kind) is fits

@@ -167,14 +167,15 @@ def test_start_up_values_that_break_a_rule_are_refused(context, name, value, tex
      "max_speed must be a floating-point number (write 1.0, not 1), got 'fast' (a string)"),
     (CONTROLLER_NODE_SETTINGS, 'start_enabled', 'maybe',
      "start_enabled must be true or false, got 'maybe' (a string)"),
-    (SIMULATOR_SETTINGS, 'lockstep', 'yes', "lockstep must be true or false, got 'yes' (a string)"),
+    (SIMULATOR_SETTINGS, 'lockstep', 'yes',
+     "lockstep must be true or false, got 'yes' (a string)"),
     (SIMULATOR_SETTINGS, 'robots', 'r1', "robots must be a list of strings, got 'r1' (a string)"),
     (SIMULATOR_SETTINGS, 'robot.body_inertia', [1, 2, 3],
      'robot.body_inertia must be a list of floating-point numbers (write [1.0, 2.0], not [1, '
-     "2]), got [1, 2, 3] (a list of integers)"),
+     '2]), got [1, 2, 3] (a list of integers)'),
 ])
-def test_a_value_of_the_wrong_type_at_start_names_the_value_and_the_type(context, specs, name,
-                                                                        value, text):
+def test_a_value_of_the_wrong_type_at_start_names_the_value_and_the_type(
+        context, specs, name, value, text):
     # As from ``-p max_speed:=fast`` or ``lockstep: "yes"`` in a file: refused, not the
     # default kept.
     node = make_node(context, [Parameter(name, value=value)])
@@ -183,15 +184,16 @@ def test_a_value_of_the_wrong_type_at_start_names_the_value_and_the_type(context
     node.destroy_node()
 
 
-def test_unknown_parameters_are_said_once_with_the_closest_name(context):
+def test_unknown_parameters_are_said_once_with_the_closest_name(context, monkeypatch):
     given = {'max_sped': 3.0, 'real_time_factr': 2.0, 'robot.body_mas': 40.0,
              'lockstep': True, 'r2.initial_state.y': 1.0}
     node = make_node(context, [Parameter(name, value=value) for name, value in given.items()])
+    # From a file for both nodes the simulator's lockstep and r2.* are no typos; by -p
+    # they are the wrong node's.
+    monkeypatch.setattr(sys, 'argv', ['controller', '--ros-args', '-p', 'lockstep:=true'])
     table = ParameterTable(node, CONTROLLER_NODE_SETTINGS, lambda values: values, print)
     assert table.diagnostic()[0] == 'ok'
-    # From a file for both nodes: the simulator's lockstep and r2.* are no typos; by -p
-    # they are the wrong node's.
-    table.report_unknown(argv=['controller', '--ros-args', '-p', 'lockstep:=true'])
+    table.report_unknown()
     notes = dict(table.unknown)
     assert list(notes) == ['max_sped', 'real_time_factr', 'robot.body_mas', 'lockstep']
     assert 'did you mean max_speed?' in notes['max_sped']

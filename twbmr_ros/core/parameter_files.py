@@ -236,6 +236,89 @@ def unknown_parameter_text(name: str, closest: str, owner: str = '', robots=None
     return f'unknown parameter {name} ignored ({who}): {hint}'
 
 
+def _node_pattern(name: str):
+    """Return the regular expression of a section's node name (``/**``, ``/*/node``...)."""
+    tokens = [token for token in name.split('/') if token]
+    return re.compile(''.join('(/[^/]+)*' if token == '**' else '/[^/]+' if token == '*'
+                              else '/' + re.escape(token) for token in tokens) + '$')
+
+
+def _sections(data, prefix=''):
+    """Yield ``(node name, ros__parameters)`` of a parameter file's document (namespaces)."""
+    for key, value in data.items():
+        if isinstance(value, dict) and key != 'ros__parameters':
+            name = f'{prefix}/{key}'
+            if isinstance(value.get('ros__parameters'), dict):
+                yield name, value['ros__parameters']
+            yield from _sections(value, name)
+
+
+def given_parameters(argv: Sequence[str], node: str) -> Tuple[Tuple[str, object, str], ...]:
+    """
+    Return every value a ROS command line gives the node ``node`` (its fully qualified name).
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The command line (`ros_arguments`); its files were checked (`check_parameter_file`).
+    node : str
+        ``/namespace/name`` of the node.
+
+    Returns
+    -------
+    tuple of (str, object, str)
+        ``(name, value, source)`` in the order given: the values of every section of a
+        ``--params-file`` whose node name matches (``/**``, ``/**/name``, ``name``...), and of
+        every ``-p [node:]name:=value`` for it, as YAML reads them; ``source`` is
+        ``--params-file PATH`` or ``-p``.  rcl merges them into one value per name, and a
+        later value whose type differs from an earlier one's is dropped without a word, so
+        this is how a node sees each.
+
+    """
+    import yaml
+    found = []
+    for flag, text in ros_arguments(argv):
+        if flag == '--params-file':
+            for name, section in _sections(_load(text)):
+                if _node_pattern(name).match(node):
+                    found += [(key, value, f'--params-file {text}')
+                              for key, value in _flatten(section).items()]
+            continue
+        rule, _, value = text.partition(':=')
+        target, _, key = rule.rpartition(':')
+        if target and not _node_pattern(target).match(node):
+            continue
+        try:
+            found.append((key, yaml.safe_load(value), '-p'))
+        except yaml.YAMLError:
+            found.append((key, value, '-p'))
+    return tuple(found)
+
+
+def fits_kind(value, kind: str) -> bool:
+    """
+    Return whether a value from YAML has the ROS parameter type ``kind`` (`Spec.kind`).
+
+    As rcl reads YAML where it differs from PyYAML: a plain ``1e3`` is a number.  An empty
+    list fits a list of any type.
+    """
+    if isinstance(value, (list, tuple)):
+        return kind.endswith('_array') and all(fits_kind(item, kind[:-6]) for item in value)
+    if isinstance(value, str) and kind in ('integer', 'double'):
+        try:
+            int(value)
+            return kind == 'integer'
+        except ValueError:
+            pass
+        try:
+            float(value)
+            return kind == 'double'
+        except ValueError:
+            return False
+    names = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
+    return names.get(type(value)) == kind
+
+
 def ros_arguments(argv: Sequence[str]) -> Tuple[Tuple[str, str], ...]:
     """
     Return the ``--params-file`` and ``-p`` arguments of a ROS command line, in order.

@@ -39,7 +39,8 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException, ParameterUninitializedException)
 from rclpy.parameter import Parameter
 
-from ..core.parameter_files import (package_parameters, ros_arguments, unknown_parameter_text,
+from ..core.parameter_files import (ConfigFileError, fits_kind, given_parameters,
+                                    package_parameters, ROS_PARAMETERS, unknown_parameter_text,
                                     unknown_parameters)
 from ..core.settings import ParameterError, Spec
 
@@ -105,6 +106,9 @@ class ParameterTable:
     """
     The parameters a node owns, declared from specs and validated together.
 
+    What the command line (``sys.argv``) gives each parameter is checked against the
+    parameter's type (`given_parameters`).
+
     Parameters
     ----------
     node : rclpy.node.Node
@@ -125,6 +129,15 @@ class ParameterTable:
         self._apply = apply
         self._candidate = None      # (proposed values, config) validated by _on_set
         self.unknown = ()           # (name, warning) of `report_unknown`
+        self._given = {}            # name: [(value, source)] of the command line
+        try:
+            for name, value, source in given_parameters(sys.argv,
+                                                        node.get_fully_qualified_name()):
+                self._given.setdefault(name, []).append((value, source))
+        except ConfigFileError as err:
+            raise StartupParameterError(str(err)) from None
+        for name in ROS_PARAMETERS:         # rclpy's own, declared by then, of type bool
+            self._check_given(name, 'bool')
         for spec in specs:
             self.declare(spec)
         self.config = build(self.values())
@@ -145,7 +158,7 @@ class ParameterTable:
                 spec.name, None, ParameterDescriptor(dynamic_typing=True))
             raise StartupParameterError(
                 f'{spec.name} must be {_KINDS[spec.kind]}, got {_text(given.value)} '
-                f'({_GIVEN.get(given.type_, "untyped")})') from None
+                f'({_type_text(given.value)})') from None
         except InvalidParameterValueException as err:
             # Outside the descriptor's range: declare without the range to read the value,
             # and let the spec say what is wrong with it (e.g. "must be finite").
@@ -159,7 +172,17 @@ class ParameterTable:
             raise StartupParameterError(f'parameter {spec.name}: {err}') from None
         except ParameterException as err:
             raise StartupParameterError(f'parameter {spec.name}: {err}') from None
+        self._check_given(spec.name, spec.kind)
         self._specs[spec.name] = spec
+
+    def _check_given(self, name: str, kind: str):
+        # rcl keeps one value per name, and drops a later one of another type in silence
+        # (``-p max_speed:=fast`` after a file with max_speed: 2.5): each is checked here.
+        for value, source in self._given.get(name, ()):
+            if not fits_kind(value, kind):
+                raise StartupParameterError(
+                    f'{name} must be {_KINDS[kind]}, got {_text(value)} ({_type_text(value)}) '
+                    f'from {source}')
 
     def values(self) -> dict:
         """Return the current values of the owned parameters, by name (unset: default)."""
@@ -176,21 +199,21 @@ class ParameterTable:
         self.config = self._build(self.values())
         return self.config
 
-    def report_unknown(self, robots=None, argv=None):
+    def report_unknown(self, robots=None):
         """
         Warn once about each parameter given to the node that it does not have (not applied).
 
         Call once every parameter is declared.  A name in a ``--params-file`` may be another
-        node's of the package (a ``/**`` file for both nodes); one given by ``-p`` (in
-        ``argv``, default ``sys.argv``) must be the node's own.  ``robots``: the simulator's
+        node's of the package (a ``/**`` file for both nodes); one given by ``-p`` must be
+        the node's own.  ``robots``: the simulator's
         (see `unknown_parameters`).  The warnings are kept for `diagnostic`.
         """
         node, name = self._node, self._node.get_name()
         # rclpy keeps the parameters given to the node (its files and -p) in this attribute
         # only: it has no public accessor for them.
         given = [key for key in node._parameter_overrides if not node.has_parameter(key)]
-        by_hand = {rule.partition(':=')[0].rpartition(':')[2] for flag, rule in ros_arguments(
-            sys.argv if argv is None else argv) if flag == '-p'}
+        by_hand = {name for name, values in self._given.items()
+                   if any(source == '-p' for _, source in values)}
         declared = set(node.list_parameters([], 0).names)
         found = []
         for key in given:
@@ -248,6 +271,14 @@ class ParameterTable:
         self._candidate = None
         self.config = config
         self._apply(config)
+
+
+def _type_text(value) -> str:
+    """Return the ROS type of a parameter value in words ('a string')."""
+    try:
+        return _GIVEN.get(Parameter.Type.from_parameter_value(value), 'untyped')
+    except TypeError:
+        return 'a list of mixed types'
 
 
 def _text(value) -> str:
