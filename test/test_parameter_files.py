@@ -52,22 +52,20 @@ def write(tmp_path, text, name='params.yaml'):
     return str(path)
 
 
-def unknown_warnings(caught):
-    return [str(w.message) for w in caught if issubclass(w.category, UnknownParameterWarning)]
-
-
 def test_a_misspelled_name_is_warned_about_once_with_the_closest_known_name(tmp_path):
     path = write(tmp_path, TYPOS)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('default')            # as a user's Python shows warnings
         engine, _ = node_configs([path])            # the gym's and the sweep's reading
         node_configs([path])                        # (a second env of the same files)
-    texts = unknown_warnings(caught)
-    assert len(texts) == 3, texts
-    for typo, name in (('max_sped', 'max_speed'), ('real_time_factr', 'real_time_factor'),
-                       ('robot.body_mas', 'robot.body_mass')):
-        (text,) = [t for t in texts if f'parameter {typo} ' in t]
-        assert text.startswith(path) and f'did you mean {name}?' in text, text
+    shown = [w for w in caught if issubclass(w.category, UnknownParameterWarning)]
+    assert len(shown) == 3, [str(w.message) for w in shown]
+    for typo, name, line in (('max_sped', 'max_speed', 4),
+                             ('real_time_factr', 'real_time_factor', 5),
+                             ('robot.body_mas', 'robot.body_mass', 7)):
+        (warning,) = [w for w in shown if f'parameter {typo} ' in str(w.message)]
+        assert f'did you mean {name}?' in str(warning.message), warning
+        assert (warning.filename, warning.lineno) == (path, line)    # where to fix it
     assert engine.config.lockstep            # what is spelled right is applied
     assert engine.configs[0].robot.body_mass == 41.0
 
@@ -173,3 +171,17 @@ def test_every_value_a_command_line_gives_a_node_in_order(tmp_path):
 ])
 def test_a_value_from_yaml_fits_a_parameter_type_as_rcl_reads_it(value, kind, fits):
     assert fits_kind(value, kind) is fits
+
+
+def test_the_sweep_warns_about_a_misspelled_robot_parameter_of_its_params_file(tmp_path):
+    from twbmr_ros.apps import sweep
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    robot:\n      body_mas: 30.0\n')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('default')
+        assert sweep.main(['--workers', '0', '--output', str(tmp_path / 'out'), '--axis', 'I1',
+                           '0.6', '2.0', '2', '--fixed', 'I2=1.9', '--fixed', 'I3=2.0',
+                           '--impulse-time', '0.2', '--duration', '0.4',
+                           '--params-file', path]) == 0
+    (warning,) = [w for w in caught if issubclass(w.category, UnknownParameterWarning)]
+    assert 'robot.body_mas' in str(warning.message) and 'robot.body_mass' in str(warning.message)
+    assert (warning.filename, warning.lineno) == (path, 4)

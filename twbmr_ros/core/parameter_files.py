@@ -43,6 +43,8 @@ ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 ROS_PREFIXES = ('qos_overrides.',)
 """rclpy's own families of parameters (QoS overrides of publishers and subscriptions)."""
 _ROBOT_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
+_WARNED = {}
+"""The warnings registry of `read_parameters` (what it has shown, as `warnings` keeps it)."""
 
 
 def config_path(name: str) -> str:
@@ -111,6 +113,16 @@ def _holds_parameters(data) -> bool:
         _holds_parameters(value) for key, value in data.items() if key != 'ros__parameters'))
 
 
+def _line_of(path: str, name: str) -> int:
+    """Return the line of a parameter file that names ``name``'s last part (1 if none)."""
+    leaf = name.rpartition('.')[2]
+    with open(path) as handle:
+        for number, line in enumerate(handle, 1):
+            if line.strip().startswith((f'{leaf}:', f'{name}:')):
+                return number
+    return 1
+
+
 def check_parameter_file(path: str) -> None:
     """
     Check a ``--params-file`` of a node as far as rcl leaves it unchecked; raise if it is bad.
@@ -158,9 +170,11 @@ def read_parameters(*paths: str) -> dict:
         for section in sections:
             given.update(_flatten(section))
         for name, closest in unknown_parameters(given):
-            # (the same text from this line is shown once: the default warnings filter)
-            warnings.warn(f'{path}: {unknown_parameter_text(name, closest)}',
-                          UnknownParameterWarning)
+            # At the file's line, as a compiler says it; shown once per file, line and text
+            # (the default warnings filter, with this module's registry).
+            warnings.warn_explicit(unknown_parameter_text(name, closest),
+                                   UnknownParameterWarning, path, _line_of(path, name),
+                                   module=__name__, registry=_WARNED)
         values.update(given)
     return values
 
