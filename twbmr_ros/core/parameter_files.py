@@ -284,9 +284,9 @@ def given_parameters(argv: Sequence[str], node: str) -> Tuple[Tuple[str, object,
         ``(name, value, source)`` in the order given: the values of every section of a
         ``--params-file`` whose node name matches (``/**``, ``/**/name``, ``name``...), and of
         every ``-p [node:]name:=value`` for it, as YAML reads them; ``source`` is
-        ``--params-file PATH`` or ``-p``.  rcl merges them into one value per name, and a
-        later value whose type differs from an earlier one's is dropped without a word, so
-        this is how a node sees each.
+        ``--params-file PATH`` or ``-p``.  rcl merges them into one value per name, and of
+        two values of different types it drops one without a word, so this is how a node
+        sees each.
 
     """
     import yaml

@@ -176,8 +176,8 @@ class ParameterTable:
         self._specs[spec.name] = spec
 
     def _check_given(self, name: str, kind: str):
-        # rcl keeps one value per name, and drops a later one of another type in silence
-        # (``-p max_speed:=fast`` after a file with max_speed: 2.5): each is checked here.
+        # rcl keeps one value per name: of two of different types it drops one in silence
+        # (``-p max_speed:=fast`` with a file's max_speed: 2.5), so each is checked here.
         for value, source in self._given.get(name, ()):
             if not fits_kind(value, kind):
                 raise StartupParameterError(
@@ -205,14 +205,14 @@ class ParameterTable:
 
         Call once every parameter is declared.  A name in a ``--params-file`` may be another
         node's of the package (a ``/**`` file for both nodes); one given by ``-p`` must be
-        the node's own.  ``robots``: the simulator's
-        (see `unknown_parameters`).  The warnings are kept for `diagnostic`.
+        the node's own.  ``robots``: the simulator's (see `unknown_parameters`).  The
+        warnings are kept for `diagnostic`.
         """
-        node, name = self._node, self._node.get_name()
+        node, owner = self._node, self._node.get_name()
         # rclpy keeps the parameters given to the node (its files and -p) in this attribute
         # only: it has no public accessor for them.
         given = [key for key in node._parameter_overrides if not node.has_parameter(key)]
-        by_hand = {name for name, values in self._given.items()
+        by_hand = {key for key, values in self._given.items()
                    if any(source == '-p' for _, source in values)}
         declared = set(node.list_parameters([], 0).names)
         found = []
@@ -222,7 +222,7 @@ class ParameterTable:
                     [key], declared if typed else declared | package_parameters(),
                     (robots or ()) if typed else robots):
                 found.append((unknown, unknown_parameter_text(
-                    unknown, closest, name if typed else '', robots)))
+                    unknown, closest, owner if typed else '', robots)))
         for _, note in found:
             node.get_logger().warning(note)
         self.unknown = tuple(found)
@@ -245,7 +245,7 @@ class ParameterTable:
                     f'refused a set_parameters call: {USE_SIM_TIME_FIXED}')
                 return SetParametersResult(successful=False, reason=USE_SIM_TIME_FIXED)
             if param.name not in self._specs:
-                continue            # not ours (use_sim_time, another table): not our call
+                continue            # not ours (another table's): not our call
             owned = True
             if param.type_ == Parameter.Type.NOT_SET:
                 return SetParametersResult(successful=False,
