@@ -121,6 +121,8 @@ def test_a_file_that_is_no_parameter_file_is_refused_naming_it(tmp_path, text, s
     with pytest.raises(ConfigFileError, match=says) as error:
         check_parameter_file(path)
     assert path in str(error.value) and '\n' not in str(error.value)
+    with pytest.raises(ConfigFileError, match=path):     # sweep's and gym's reading
+        read_parameters(path)
 
 
 def test_parameter_files_in_namespaces_are_parameter_files(tmp_path):

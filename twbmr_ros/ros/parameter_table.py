@@ -39,6 +39,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException, ParameterUninitializedException)
 from rclpy.parameter import Parameter
 
+from .node_main import LogThrottle
 from ..core.parameter_files import (ConfigFileError, fits_kind, given_parameters,
                                     package_parameters, ROS_PARAMETERS, unknown_parameter_text,
                                     unknown_parameters)
@@ -129,6 +130,7 @@ class ParameterTable:
         self._apply = apply
         self._candidate = None      # (proposed values, config) validated by _on_set
         self.unknown = ()           # (name, warning) of `report_unknown`
+        self._throttle = LogThrottle()  # the refusals of use_sim_time said
         self._given = {}            # name: [(value, source)] of the command line
         try:
             for name, value, source in given_parameters(sys.argv,
@@ -241,8 +243,9 @@ class ParameterTable:
         owned = False
         for param in parameters:
             if param.name == 'use_sim_time':
-                self._node.get_logger().warning(
-                    f'refused a set_parameters call: {USE_SIM_TIME_FIXED}')
+                if self._throttle.due('use_sim_time'):
+                    self._node.get_logger().warning(
+                        f'refused a set_parameters call: {USE_SIM_TIME_FIXED}')
                 return SetParametersResult(successful=False, reason=USE_SIM_TIME_FIXED)
             if param.name not in self._specs:
                 continue            # not ours (another table's): not our call
