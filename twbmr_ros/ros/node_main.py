@@ -211,8 +211,7 @@ def init_ros(args=None) -> None:
         held.seek(0)
         said = held.read()
     if said:
-        sys.stderr.buffer.write(said)
-        sys.stderr.flush()
+        os.write(2, said)
 
 
 def run_node(create_node, name, args=None, until=None) -> int:
