@@ -63,6 +63,8 @@ def test_wrong_types_and_bad_parameter_files_end_the_node_at_start_in_one_line(r
          ('start_enabled', "'maybe'", 'true or false')),
         (ros.start('controller', params={'use_sim_time': 'maybe'}),     # after its true
          ('use_sim_time', "'maybe'", 'true or false')),
+        (ros.start('simulator', param_files=[], params={'use_sim_time': 'maybe'}),
+         ('use_sim_time', "'maybe'", 'true or false')),
         (ros.start('simulator', param_files=['robot.yaml', 'simulator.yaml', lockstep_yes]),
          ('lockstep', "'yes'", 'true or false')),
         (ros.start('controller', param_files=controller_files + [missing]),

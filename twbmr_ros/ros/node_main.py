@@ -175,6 +175,22 @@ def _rcl_text(error) -> str:
     return ' '.join(text.split())
 
 
+_RCLPY_TYPE_ERROR = re.compile(r"Trying to set parameter '(?P<name>[^']+)' to '(?P<value>.*)' "
+                               r"of type '(?P<given>\w+)', expecting type '(?P<kind>\w+)'")
+_TYPE_WORDS = {'BOOL': 'true or false', 'INTEGER': 'an integer', 'DOUBLE': 'a number',
+               'STRING': 'a string'}
+
+
+def _parameter_text(error) -> str:
+    """Return a start-up parameter error as the package words it (rclpy's type errors too)."""
+    match = _RCLPY_TYPE_ERROR.match(str(error))
+    if isinstance(error, ParameterError) or match is None:
+        return str(error)
+    given, kind = match['given'], match['kind']
+    return (f"{match['name']} must be {_TYPE_WORDS.get(kind, kind.lower())}, got "
+            f"'{match['value']}' ({_TYPE_WORDS.get(given, given.lower())})")
+
+
 def init_ros(args=None) -> None:
     """
     ``rclpy.init(args=args)``, with the ``--params-file`` files checked first.
@@ -267,7 +283,7 @@ def run_node(create_node, name, args=None, until=None) -> int:
         pass
     except (ParameterError, ParameterException) as err:
         # ParameterException: rclpy's own, of a parameter it declares (use_sim_time: maybe)
-        rclpy.logging.get_logger(name).fatal(f'invalid parameter: {err}')
+        rclpy.logging.get_logger(name).fatal(f'invalid parameter: {_parameter_text(err)}')
         status = BAD_START
     except Exception:
         # SIGINT/SIGTERM interrupt whatever runs at that moment: a take_message fails with
