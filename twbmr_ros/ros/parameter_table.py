@@ -278,6 +278,8 @@ class ParameterTable:
 
 def _type_text(value) -> str:
     """Return the ROS type of a parameter value in words ('a string')."""
+    if value is None:
+        return 'a string'                   # YAML's ~ or null, as rcl reads it
     try:
         return _GIVEN.get(Parameter.Type.from_parameter_value(value), 'untyped')
     except TypeError:
@@ -286,6 +288,8 @@ def _type_text(value) -> str:
 
 def _text(value) -> str:
     """Return a parameter value as written in a file or after -p (strings quoted)."""
+    if value is None:
+        return '~'
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
