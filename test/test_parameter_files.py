@@ -171,6 +171,7 @@ def test_every_value_a_command_line_gives_a_node_in_order(tmp_path):
     ([1.0, 2.0], 'double_array', True), ([1, 2], 'double_array', False),
     ([], 'string_array', True), ('r1', 'string_array', False),
     (None, 'bool', False), (None, 'string', True),      # ~: rcl's string '~'
+    ('y', 'bool', True), ('maybe', 'bool', False),
 ])
 def test_a_value_from_yaml_fits_a_parameter_type_as_rcl_reads_it(value, kind, fits):
     assert fits_kind(value, kind) is fits

@@ -313,11 +313,13 @@ def fits_kind(value, kind: str) -> bool:
     """
     Return whether a value from YAML has the ROS parameter type ``kind`` (`Spec.kind`).
 
-    As rcl reads YAML where it differs from PyYAML: a plain ``1e3`` is a number, ``~`` (None
-    here) a string.  An empty list fits a list of any type.
+    As rcl reads YAML where it differs from PyYAML: a plain ``1e3`` is a number, ``y`` a
+    bool, ``~`` (None here) a string.  An empty list fits a list of any type.
     """
     if value is None:
         return kind == 'string'
+    if isinstance(value, str) and kind == 'bool':
+        return value in ('y', 'Y', 'n', 'N')    # rcl's bools that PyYAML leaves strings
     if isinstance(value, (list, tuple)):
         return kind.endswith('_array') and all(fits_kind(item, kind[:-6]) for item in value)
     if isinstance(value, str) and kind in ('integer', 'double'):
