@@ -107,12 +107,6 @@ def _load(path: str):
     return data
 
 
-def _holds_parameters(data) -> bool:
-    """Return whether a mapping has a ``ros__parameters`` section at any depth (namespaces)."""
-    return isinstance(data, dict) and (isinstance(data.get('ros__parameters'), dict) or any(
-        _holds_parameters(value) for key, value in data.items() if key != 'ros__parameters'))
-
-
 def _line_of(path: str, name: str) -> int:
     """Return the line of a parameter file that names ``name``'s last part (1 if none)."""
     leaf = name.rpartition('.')[2]
@@ -137,7 +131,7 @@ def check_parameter_file(path: str) -> None:
         ``ros__parameters`` section (under a node name, ``/**`` or a namespace).
 
     """
-    if not _holds_parameters(_load(path)):
+    if next(_sections(_load(path)), None) is None:
         raise ConfigFileError(f'{path} has no ros__parameters section: write '
                               '"/**:" (or the node\'s name), then "  ros__parameters:", then '
                               'the parameters indented under it')
