@@ -37,7 +37,7 @@ def hand_written(tmp_path, name, text):
 
 def one_line_exit_2(process, *texts):
     """Check that the process ended with status 2, one line holding every one of ``texts``."""
-    status = process.wait_exit(30.0)
+    status = process.wait_exit(60.0)     # (all start at once on a loaded machine)
     output = process.output()
     lines = output.strip().splitlines()
     assert status == 2, (' '.join(process.command), status, output)
