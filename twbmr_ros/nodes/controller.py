@@ -82,6 +82,7 @@ class ControllerNode(Node):
         self._params = ParameterTable(self, CONTROLLER_NODE_SETTINGS, controller_node_config,
                                       self._on_config)
         self._config = config = self._params.config
+        self._params.report_unknown()
         for line in core.start_up_lines(config):
             self.get_logger().info(line)
         self._lock = threading.Lock()        # the state is the hot thread's and the executor's
@@ -89,7 +90,6 @@ class ControllerNode(Node):
         self._throttle = LogThrottle(self.get_logger())
         self._compute = (0, 0.0, 0.0, 0.0)  # samples, control work total/worst, answer total (s)
         self._stop = threading.Event()
-        self._rebuild = False
         self.hot_group = NeverExecute()
         # Woken by imu, commands and events; at each wake every one is read, in this order,
         # so that a reset published before a sample is seen before it, and the odom of a
@@ -116,7 +116,6 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.create_timer(1.0, lambda: self._throttle.flush(time.monotonic()), clock=steady)
-        self.add_post_set_parameters_callback(self._on_use_sim_time)
         self._hot = self._hot_wait()
         self._thread = threading.Thread(target=self._run, name='control', daemon=True)
 
@@ -152,11 +151,6 @@ class ControllerNode(Node):
                 self._clock_sub = sub
                 polled.append(sub)
         return HotWait(self, self._subscriptions_hot, polled)
-
-    def _on_use_sim_time(self, parameters):
-        if any(p.name == 'use_sim_time' for p in parameters):
-            self._rebuild = True      # the time source made a new /clock subscription
-            self._hot.wake()
 
     def _on_config(self, config):
         with self._lock:
@@ -199,12 +193,10 @@ class ControllerNode(Node):
     def _run(self):
         try:
             while not self._stop.is_set():
-                if self._rebuild or (self._state.wants_wheels and len(self._topics) == 5):
+                if self._state.wants_wheels and len(self._topics) == 5:
                     # (the topics and the wait set over them change together, between wakes:
                     # the messages of each slot are the types its handler decodes)
-                    self._rebuild = False
-                    if self._state.wants_wheels and len(self._topics) == 5:
-                        self._subscribe_joint_states()
+                    self._subscribe_joint_states()
                     self._hot.close()
                     self._hot = self._hot_wait()
                 until = self._state.pending_until
@@ -290,7 +282,9 @@ class ControllerNode(Node):
         self._diag_pub.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
             f'{self.get_fully_qualified_name()[1:]}: control', NODE_NAME, level, message,
             dict(core.status_values(state, self._compute),
-                 log_lines_suppressed=str(self._throttle.suppressed)))]))
+                 log_lines_suppressed=str(self._throttle.suppressed))),
+            (f'{self.get_fully_qualified_name()[1:]}: parameters', NODE_NAME,
+             *self._params.diagnostic())]))
 
 
 def main(args=None):
