@@ -23,7 +23,7 @@ import warnings
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control.laws import lqr, vectorised
+from twbmr_ros.core.control.laws import LawError, lqr, vectorised
 from twbmr_ros.core.loops.closed_loop import run_nodes
 from twbmr_ros.core.loops.scenario import Manoeuvre, run_manoeuvre
 from twbmr_ros.core.parameter_files import node_configs
@@ -317,3 +317,193 @@ def test_the_vector_environment_gives_the_same_robots_in_one_thread_or_several()
     with pytest.raises(ValueError, match='backend must be one of'):
         make_vec(2, backend='cuda')
     assert np.any(one[1][2]) and np.any(one[20][3])        # falls, time limits: restarts
+
+
+# ---- a stranger's call patterns (issue 28) ------------------------------------------------
+def sb3_make_vec_env(env_id, n_envs, seed):
+    """
+    Stable-Baselines3 2.x's ``make_vec_env`` with its ``DummyVecEnv``, as it calls Gymnasium.
+
+    Its ``make_env`` asks for ``render_mode='rgb_array'`` and retries without it on a
+    TypeError only; it seeds each action space with ``seed + rank`` and wraps each in its
+    Monitor (here Gymnasium's RecordEpisodeStatistics); ``DummyVecEnv`` reads each
+    ``render_mode``, resets each with ``seed + rank`` and resets one when it is done.
+    """
+    envs = []
+    for rank in range(n_envs):
+        kwargs = {'render_mode': 'rgb_array'}
+        try:
+            env = gymnasium.make(env_id, **kwargs)
+        except TypeError:
+            env = gymnasium.make(env_id)
+        env.action_space.seed(seed + rank)
+        envs.append(gymnasium.wrappers.RecordEpisodeStatistics(env))
+    render_modes = [env.render_mode for env in envs]
+    observations = [env.reset(seed=seed + rank)[0] for rank, env in enumerate(envs)]
+    return envs, render_modes, np.array(observations)
+
+
+def test_stable_baselines3s_make_vec_env_builds_the_environments_without_rendering():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('default')
+        envs, render_modes, observations = sb3_make_vec_env(tg.ENV_ID, 8, seed=3)
+        vector = make_vec(2, render_mode='rgb_array')
+    told = [str(w.message) for w in caught if 'built without rendering' in str(w.message)]
+    assert len(told) == 1 and "render_mode='rgb_array'" in told[0]     # said once
+    assert render_modes == [None] * 8 and vector.render_mode is None
+    assert observations.shape == (8, 6)
+    for env in envs:
+        for _ in range(3):
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                env.reset()
+    # The same robots as without the render_mode (nothing else changed).
+    assert np.array_equal(observations[0], make().reset(seed=3)[0])
+    assert vector.reset(seed=0)[0].shape == (2, 6)
+
+
+@pytest.mark.parametrize('files', [(), ('realistic.yaml',)])
+def test_an_unseeded_reset_of_the_vector_environment_goes_on_with_the_seeded_stream(files):
+    runs = []
+    for _ in range(2):
+        envs = make_vec(2, params_files=files)
+        envs.reset(seed=10)
+        runs.append(envs.reset()[0])
+    assert np.array_equal(runs[0], runs[1])
+    for i in range(2):      # each robot as the single environment: reset(seed=10 + i); reset()
+        env = make(params_files=files)
+        first = env.reset(seed=10 + i)[0]
+        second = env.reset()[0]
+        assert not np.array_equal(first, second)
+        assert np.allclose(runs[0][i], second, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize('files', [(), ('realistic.yaml',)])
+def test_reset_mask_starts_only_the_robots_it_names(files):
+    # Gymnasium 1.x partial reset: robot 1 starts again (its generator going on, or from a
+    # new seed), robots 0 and 2 go on as if nothing happened.
+    n, actions = 3, np.random.default_rng(4).uniform(-3.0, 3.0, size=(6, 3, 2))
+    plain, masked = make_vec(n, params_files=files), make_vec(n, params_files=files)
+    for envs in (plain, masked):
+        envs.reset(seed=20)
+        for action in actions[:3]:
+            before = envs.step(action)[0]
+    mask = np.array([False, True, False])
+    observations, info = masked.reset(options={'reset_mask': mask})
+    assert np.array_equal(observations[[0, 2]], before[[0, 2]])
+    assert info['time'][1] == 0.0 and info['time'][0] > 0.0
+    single = make(params_files=files)
+    single.reset(seed=21)
+    assert np.allclose(observations[1], single.reset()[0], rtol=1e-12, atol=1e-12)
+    for action in actions[3:]:
+        a, b = plain.step(action), masked.step(action)
+        assert np.array_equal(a[0][[0, 2]], b[0][[0, 2]])
+        assert np.array_equal(a[1][[0, 2]], b[1][[0, 2]])
+        expected = single.step(action[1])
+        assert np.allclose(b[0][1], expected[0], rtol=1e-12, atol=1e-12)
+    seeded = masked.reset(seed=[0, 7, 0], options={'reset_mask': mask})[0]
+    assert np.allclose(seeded[1], make(params_files=files).reset(seed=7)[0], rtol=1e-12,
+                       atol=1e-12)
+    for bad, text in ((np.array([0, 1, 0]), 'bool array of shape'),
+                      (np.array([True, False]), r'shape \(3,\)'),
+                      (np.zeros(3, dtype=bool), 'all false')):
+        with pytest.raises(ValueError, match=text):
+            masked.reset(options={'reset_mask': bad})
+    with pytest.raises(ValueError, match='without it first'):
+        make_vec(n, params_files=files).reset(options={'reset_mask': mask})
+    with pytest.raises(ValueError, match='unknown reset option.*reset_mask'):
+        masked.reset(options={'mask': mask})
+
+
+def test_complex_bool_and_none_actions_are_refused_for_what_they_are():
+    env = make()
+    env.reset(seed=1)
+    for bad, text in (((1.0 + 2.0j, 0.0), 'complex'), ((True, False), 'booleans'),
+                      (None, 'not numbers'), ((None, None), 'not numbers'),
+                      ((None, 1.0), 'not numbers')):
+        with warnings.catch_warnings():
+            warnings.simplefilter('error')          # no numpy ComplexWarning either
+            with pytest.raises(ValueError, match=text) as raised:
+                env.step(bad)
+        assert 'non-finite' not in str(raised.value)
+    assert env.step(np.array([1, -1], dtype=np.int32))[0].shape == (6,)
+    vec = make_vec(2)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match='complex'):
+        vec.step(np.zeros((2, 2), dtype=complex))
+
+
+def test_the_episode_length_is_episode_steps_not_a_spec_time_limit():
+    # Both environments truncate themselves (the vector one has no TimeLimit wrapper), so the
+    # spec has no max_episode_steps that could cut a longer episode_steps short.
+    assert gymnasium.spec(tg.ENV_ID).max_episode_steps is None
+    env = gymnasium.make(tg.ENV_ID, episode_steps=3)
+    env.reset(seed=0)
+    assert [env.step((0.0, 0.0))[3] for _ in range(3)] == [False, False, True]
+    with pytest.raises(ValueError, match='max_episode_steps.*episode length is episode_steps'):
+        make_vec(2, max_episode_steps=100)
+
+
+class Recording:
+    """A batched law that records its calls and resets (the observation it was given)."""
+
+    period = 0.005
+    batched = True
+
+    def __init__(self):
+        self.calls = []
+
+    def reset(self, mask=None):
+        self.calls.append(('reset', None if mask is None else np.array(mask)))
+
+    def __call__(self, observations):
+        self.calls.append(('call', np.array(observations)))
+        return np.zeros((len(observations), 2))
+
+
+def test_evaluate_starts_the_law_afresh_on_each_episodes_first_observation():
+    envs = make_vec(1, episode_steps=3)
+    law = Recording()
+    result = tg.evaluate(envs, law, 8, seed=5)
+    # The single robot's episodes: three steps each, then the autoreset step.
+    env = make(episode_steps=3)
+    firsts, rewards = [env.reset(seed=5)[0]], []
+    for _ in range(2):
+        rewards += [env.step((0.0, 0.0))[1] for _ in range(3)]
+        firsts.append(env.reset()[0])
+    calls = law.calls[1:]                   # after the reset of vectorised
+    assert law.calls[0] == ('reset', None)
+    resets = [k for k, call in enumerate(calls) if call[0] == 'reset']
+    assert len(resets) == 2
+    assert [calls[k][1].tolist() for k in resets] == [[True], [True]]
+    # Each reset comes after the autoreset step (4th and 8th calls), before the next call.
+    assert resets == [4, 9]
+    assert np.array_equal(calls[0][1][0], firsts[0])
+    assert np.allclose(calls[resets[0] + 1][1][0], firsts[1], rtol=1e-12, atol=1e-12)
+    # The mean reward of the six steps of the two episodes, not of 8 steps with two zeros.
+    assert result['return'] == pytest.approx(np.mean(rewards), rel=1e-12)
+    assert result['falls'] == 0 and result['torques'].shape == (8, 1, 2)
+
+
+def test_evaluate_names_the_law_that_fails():
+    envs = make_vec(2, episode_steps=5)
+
+    class Broken:
+        period = 0.005
+
+        def __init__(self, answer):
+            self.answer = answer
+
+        def reset(self):
+            pass
+
+        def __call__(self, observation):
+            if self.answer is None:
+                raise RuntimeError('broken on purpose')
+            return self.answer
+
+    for answer, text in ((None, 'RuntimeError: broken on purpose'),
+                         ((math.nan, 0.0), r'non-finite torques \[nan, 0.0\] at step 0'),
+                         ((1.0, 2.0, 3.0), r'returned shape \(3,\), not \(2,\)')):
+        with pytest.raises(LawError, match=rf'the law \S*Broken .*{text}'):
+            tg.evaluate(envs, Broken(answer), 3, seed=0)

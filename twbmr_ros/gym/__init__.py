@@ -22,11 +22,14 @@ vectorization_mode='vector_entry_point')`` N robots on the batch engine (`Balanc
 The nodes never import this package.
 """
 
+import math
+
 import gymnasium
+from gymnasium.vector import AutoresetMode
 import numpy as np
 
 from .balance import BalanceEnv, BalanceTask, BalanceVectorEnv, RANDOMISABLE, reward
-from ..core.control.laws import vectorised
+from ..core.control.laws import LawError, vectorised
 
 ENV_ID = 'twbmr_ros/Balance-v0'
 
@@ -39,7 +42,11 @@ def evaluate(envs, law, steps: int, seed=None):
     """
     Run ``law`` on every robot of a vector environment for ``steps`` steps.
 
-    The law's memory of a robot is reset where its episode starts again (autoreset).
+    The law's memory of a robot is reset where its episode starts again, before it sees
+    that episode's first observation: with ``NEXT_STEP`` autoreset (this task's) after the
+    step that starts it (whose action the environment ignores), with ``SAME_STEP`` after
+    the step that ended the episode, and with ``DISABLED`` after the ``reset_mask`` reset
+    that `evaluate` then makes.
 
     Parameters
     ----------
@@ -55,24 +62,67 @@ def evaluate(envs, law, steps: int, seed=None):
     Returns
     -------
     dict
-        ``'return'``: mean reward per step over all robots and steps; ``'falls'``: episodes
-        terminated by a fall; ``'torques'``: the actions, shape (steps, N, 2).
+        ``'return'``: mean reward per step over the steps of the robots' episodes (the
+        autoreset steps, which start an episode, ignore the action and give reward 0, are
+        not counted); ``'falls'``: episodes terminated by a fall; ``'torques'``: the
+        actions, shape (steps, N, 2).
+
+    Raises
+    ------
+    LawError
+        Naming the law, the step and what it did, where it raises or does not answer
+        finite torques (T_L, T_R) for every robot.
 
     """
+    name = _name(law)
     policy = vectorised(law, envs.num_envs)
+    mode = envs.metadata.get('autoreset_mode', AutoresetMode.NEXT_STEP)
     observations, _ = envs.reset(seed=seed)
-    started = np.zeros(envs.num_envs, dtype=bool)
-    total, falls, actions = 0.0, 0, []
-    for _ in range(steps):
-        policy.reset(started)
-        torques = policy(observations)
+    starting = np.zeros(envs.num_envs, dtype=bool)     # this step starts their next episode
+    total, counted, falls, actions = 0.0, 0, 0, []
+    for step in range(steps):
+        torques = _answer(policy, observations, name, step, envs.num_envs)
         actions.append(torques)
         observations, rewards, terminated, truncated, _ = envs.step(torques)
-        total += float(np.sum(rewards))
+        rewards = np.asarray(rewards, dtype=float)
+        if mode == AutoresetMode.NEXT_STEP:
+            total += float(np.sum(rewards[~starting]))
+            counted += int(np.sum(~starting))
+            if starting.any():
+                policy.reset(starting)
+        else:
+            total += float(np.sum(rewards))
+            counted += envs.num_envs
         falls += int(np.sum(terminated))
-        started = terminated | truncated
-    return {'return': total / (steps * envs.num_envs), 'falls': falls,
+        ended = np.asarray(terminated) | np.asarray(truncated)
+        if mode == AutoresetMode.NEXT_STEP:
+            starting = ended
+        elif ended.any():
+            if mode == AutoresetMode.DISABLED:
+                observations, _ = envs.reset(options={'reset_mask': ended})
+            policy.reset(ended)
+    return {'return': total / counted if counted else math.nan, 'falls': falls,
             'torques': np.array(actions)}
+
+
+def _name(law) -> str:
+    kind = type(law)
+    return f'{kind.__module__}.{kind.__qualname__}'
+
+
+def _answer(policy, observations, name: str, step: int, num: int) -> np.ndarray:
+    """Return the policy's torques (num, 2), or raise a LawError naming the law and the step."""
+    try:
+        torques = policy(observations)
+    except Exception as err:     # noqa: B902 - any error of a foreign law is named
+        raise LawError(f'the law {name} failed at step {step}: {type(err).__name__}: '
+                       f'{err}') from err
+    bad = np.argwhere(~np.isfinite(torques))
+    if bad.size:
+        robot = int(bad[0][0])
+        raise LawError(f'the law {name} answered non-finite torques {torques[robot].tolist()} '
+                       f'at step {step} (robot {robot}); (T_L, T_R) must be finite N m')
+    return torques
 
 
 __all__ = ['BalanceEnv', 'BalanceTask', 'BalanceVectorEnv', 'ENV_ID', 'evaluate',

@@ -52,6 +52,7 @@ seed is drawn from the episode's generator); the vector environment seeds robot 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields, replace
 import math
+import numbers
 from typing import Mapping, Optional, Tuple
 
 import gymnasium
@@ -150,8 +151,10 @@ class BalanceTask:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(kwargs) - known)
         if unknown:
+            hint = ('; the episode length is episode_steps (both environments truncate '
+                    'themselves)' if 'max_episode_steps' in unknown else '')
             raise ValueError(f'unknown argument(s) {", ".join(unknown)} of twbmr_ros/Balance-v0;'
-                             f' the arguments are {", ".join(sorted(known))}')
+                             f' the arguments are {", ".join(sorted(known))}{hint}')
         return cls(**kwargs)
 
 
@@ -184,12 +187,19 @@ def reward(task: BalanceTask, state, command, torques, limit: float):
 
 def _check_actions(action, shape) -> np.ndarray:
     try:
-        values = None if isinstance(action, str) else np.asarray(action, dtype=float)
+        raw = None if isinstance(action, str) else np.asarray(action)
     except (TypeError, ValueError):
-        values = None
-    if values is None:
-        raise ValueError(f'action must be wheel torques (T_L, T_R) in N m, numbers of shape '
-                         f'{shape}; got {action!r}')
+        raw = None
+    kind = None if raw is None else raw.dtype.kind
+    if kind == 'O':         # Python objects (None, a dict, a mixed list): real numbers only
+        kind = 'f' if all(isinstance(value, numbers.Real) and not isinstance(value, bool)
+                          for value in raw.ravel().tolist()) else None
+    if kind not in ('f', 'i', 'u'):
+        what = {'c': 'complex numbers (the imaginary part is not a torque)',
+                'b': 'booleans, not torques'}.get(kind, 'not numbers')
+        raise ValueError(f'action must be wheel torques (T_L, T_R) in N m, real numbers of '
+                         f'shape {shape}; got {action!r}: {what}')
+    values = raw.astype(float)
     if values.shape != shape:
         raise ValueError(f'action must be wheel torques (T_L, T_R) in N m of shape {shape}, '
                          f'got shape {values.shape}')
@@ -198,6 +208,15 @@ def _check_actions(action, shape) -> np.ndarray:
         raise ValueError(f'action has non-finite torques (NaN or inf) at {bad}; nothing was '
                          'done')
     return values
+
+
+def _no_rendering(render_mode) -> None:
+    """Warn of a ``render_mode`` (as ``gymnasium.make`` does); nothing renders."""
+    if render_mode is not None:
+        gymnasium.logger.warn(
+            f'render_mode={render_mode!r}: twbmr_ros/Balance-v0 does not render (render_modes '
+            '[]); the environment is built without rendering (render_mode None; watch the '
+            'robot in rviz through the nodes)')
 
 
 class _Setup:
@@ -261,6 +280,20 @@ def sensor_models(setup: '_Setup') -> Tuple[str, ...]:
     return tuple(reasons)
 
 
+def _reset_mask(mask, n: int, started: bool) -> np.ndarray:
+    """Return the robots of ``options['reset_mask']`` (indices), or raise naming what is wrong."""
+    values = np.asarray(mask)
+    if values.dtype != np.bool_ or values.shape != (n,):
+        raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},), got "
+                         f'{values.dtype} of shape {values.shape}')
+    if not values.any():
+        raise ValueError("options['reset_mask'] is all false: it resets no robot")
+    if not started:
+        raise ValueError("options['reset_mask'] resets robots of running episodes: call "
+                         'reset() without it first')
+    return np.flatnonzero(values)
+
+
 class BalanceEnv(gymnasium.Env):
     """
     One robot on the simulator's engine (see the module docstring).
@@ -268,7 +301,8 @@ class BalanceEnv(gymnasium.Env):
     Parameters
     ----------
     render_mode : None
-        No rendering.
+        No rendering: another (``'rgb_array'``, as Stable-Baselines3's ``make_vec_env`` asks
+        for) warns, as ``gymnasium.make`` does, and the environment is built without.
     **kwargs
         `BalanceTask`.
 
@@ -277,9 +311,7 @@ class BalanceEnv(gymnasium.Env):
     metadata = {'render_modes': []}
 
     def __init__(self, render_mode=None, **kwargs):
-        if render_mode is not None:
-            raise ValueError(f'render_mode {render_mode!r}: twbmr_ros/Balance-v0 does not '
-                             'render (watch it in rviz through the nodes)')
+        _no_rendering(render_mode)
         task = BalanceTask.of(kwargs)
         self._configure(task, _Setup(task))
 
@@ -377,9 +409,7 @@ class BalanceVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, render_mode=None, workers: Optional[int] = None,
                  backend: str = 'auto', **kwargs):
-        if render_mode is not None:
-            raise ValueError(f'render_mode {render_mode!r}: twbmr_ros/Balance-v0 does not '
-                             'render')
+        _no_rendering(render_mode)
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f'num_envs must be an integer >= 1, got {num_envs!r}')
         if workers is not None and not (isinstance(workers, (int, np.integer))
@@ -400,7 +430,7 @@ class BalanceVectorEnv(VectorEnv):
         self._rngs = [None] * self.num_envs
         self._episodes = [None] * self.num_envs
         self._coefficients = [None] * self.num_envs
-        self._state = None
+        self._state = self._observations = None
         self._started = False
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
@@ -500,7 +530,8 @@ class BalanceVectorEnv(VectorEnv):
                 torques[i])
             times[i] = info['time']
         self._autoreset = terminated | truncated
-        return observations, rewards, terminated, truncated, {'time': times}
+        self._observations = observations
+        return observations.copy(), rewards, terminated, truncated, {'time': times}
 
     def close_extras(self, **kwargs):
         """Stop the threads."""
@@ -509,23 +540,37 @@ class BalanceVectorEnv(VectorEnv):
             self._pool = None
 
     def reset(self, *, seed=None, options: Optional[dict] = None):
-        """Start every robot's episode; return ``(observations (N, 6), info)``."""
+        """
+        Start every robot's episode; return ``(observations (N, 6), info)``.
+
+        ``options={'reset_mask': mask}`` (a bool array (N,), Gymnasium 1.x) starts those of
+        the robots where ``mask`` is true only; the others go on.  Without ``seed`` each
+        robot's generator goes on from where it is (seeded by an earlier ``reset(seed=...)``,
+        else from fresh entropy).
+        """
+        options = dict(options or {})
+        mask = options.pop('reset_mask', None)
         if options:
-            raise ValueError(f'unknown reset option(s) {", ".join(sorted(options))}')
+            raise ValueError(f'unknown reset option(s) {", ".join(sorted(options))}; the '
+                             'option is reset_mask')
         n = self.num_envs
         if seed is None:
-            seeds = [None] * n
+            seeds = None
         elif isinstance(seed, (int, np.integer)):
             seeds = [int(seed) + i for i in range(n)]
         else:
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f'seed must be an int or {n} seeds, got {len(seeds)}')
+        if mask is not None:
+            return self._reset_some(_reset_mask(mask, n, self._started), seeds)
         self._started = True
         if self._singles is not None:
-            observations = [env.reset(seed=s)[0] for env, s in zip(self._singles, seeds)]
+            observations = [env.reset(seed=None if seeds is None else seeds[i])[0]
+                            for i, env in enumerate(self._singles)]
+            self._observations = np.array(observations)
             self._autoreset[:] = False
-            return np.array(observations), {'time': np.zeros(n)}
+            return self._observations.copy(), {'time': np.zeros(n)}
         if not self.task.randomise:
             self._coefficients = [None] * n
         self._begin(range(n), seeds)
@@ -536,6 +581,45 @@ class BalanceVectorEnv(VectorEnv):
         self._state = engine.start([sim], sensors=False)
         self._autoreset[:] = False
         return self._observe(), {'time': np.zeros(n)}
+
+    def _reset_some(self, indices: np.ndarray, seeds):
+        """Start the episodes of the robots ``indices`` only (``reset_mask``)."""
+        mine = None if seeds is None else [seeds[i] for i in indices]
+        if self._singles is not None:
+            for k, i in enumerate(indices):
+                self._observations[i] = self._singles[i].reset(
+                    seed=None if mine is None else mine[k])[0]
+            self._autoreset[indices] = False
+            times = np.array([env._state.step * env._engine.config.physics_period
+                              for env in self._singles])
+            return self._observations.copy(), {'time': times}
+        self._state = self._restart(self._state, indices, mine)
+        self._autoreset[indices] = False
+        return self._observe(), {'time': self._times()}
+
+    def _restart(self, state, indices, seeds=None):
+        """Return the engine state with new episodes of the robots ``indices`` begun."""
+        self._begin(indices, seeds)
+        if self.task.randomise:
+            self._restack(indices)
+        sim = state.robots[0].sim
+        columns = sim.state.copy()
+        columns[:, indices] = self._initial_columns(indices)
+        fallen = sim.fallen.copy()
+        fallen[indices] = False
+        sim = sim._replace(state=columns, fallen=fallen)
+        # As a new engine starts: no command in force (the ignored action's is dropped).
+        command = state.robots[0].command
+        held = (command.torques[0].copy(), command.torques[1].copy())
+        held[0][indices] = 0.0
+        held[1][indices] = 0.0
+        return state._replace(robots=(state.robots[0]._replace(
+            sim=sim, command=command._replace(torques=held)),))
+
+    def _times(self) -> np.ndarray:
+        """Return each robot's time in its episode (s)."""
+        config = self._setup.config
+        return self._steps * config.steps_per_imu * config.physics_period
 
     def step(self, actions):
         """Apply torques (N, 2) for a sample; return obs, rewards, terminated, truncated, info."""
@@ -554,22 +638,7 @@ class BalanceVectorEnv(VectorEnv):
         state = self._integrate(state)
         self._steps += 1
         if resetting.size:
-            self._begin(resetting)
-            if self.task.randomise:
-                self._restack(resetting)
-            sim = state.robots[0].sim
-            columns = sim.state.copy()
-            columns[:, resetting] = self._initial_columns(resetting)
-            fallen = sim.fallen.copy()
-            fallen[resetting] = False
-            sim = sim._replace(state=columns, fallen=fallen)
-            # As a new engine starts: no command in force (the ignored action's is dropped).
-            command = state.robots[0].command
-            held = (command.torques[0].copy(), command.torques[1].copy())
-            held[0][resetting] = 0.0
-            held[1][resetting] = 0.0
-            state = state._replace(robots=(state.robots[0]._replace(
-                sim=sim, command=command._replace(torques=held)),))
+            state = self._restart(state, resetting)
         self._state = state
         sim = state.robots[0].sim
         true = sim.state
@@ -581,5 +650,4 @@ class BalanceVectorEnv(VectorEnv):
             truncated[resetting] = False
             rewards[resetting] = 0.0
         self._autoreset = terminated | truncated
-        return self._observe(), rewards, terminated, truncated, {
-            'time': self._steps * setup.config.steps_per_imu * setup.config.physics_period}
+        return self._observe(), rewards, terminated, truncated, {'time': self._times()}

@@ -171,9 +171,19 @@ class VectorLaw:
         """Return the torques (N m), shape (N, 2), for observations of shape (N, 6)."""
         observations = np.asarray(observations, dtype=float)
         if self.batched:
-            return np.asarray(self.laws[0](observations), dtype=float).reshape(self.num, 2)
-        return np.array([np.asarray(each(row), dtype=float).reshape(2)
-                         for each, row in zip(self.laws, observations)])
+            return _torques(self.laws[0](observations), (self.num, 2))
+        return np.array([_torques(each(row), (2,)) for each, row in zip(self.laws, observations)])
+
+
+def _torques(answer, shape) -> np.ndarray:
+    """Return a law's answer as torques of ``shape``; else a LawError saying what it was."""
+    try:
+        values = np.asarray(answer, dtype=float)
+    except (TypeError, ValueError):
+        raise LawError(f'returned {answer!r}: not numbers (T_L, T_R)') from None
+    if values.shape != shape:
+        raise LawError(f'returned shape {values.shape}, not {shape} (T_L, T_R)')
+    return values
 
 
 def vectorised(law_, num: int) -> VectorLaw:
