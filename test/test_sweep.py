@@ -241,7 +241,8 @@ def test_a_law_is_evaluated_by_the_sweep_in_the_nodes_loop(tmp_path, monkeypatch
                     '--law', 'sweep_outside_law:law']) == 0
     with open(out / 'sweep_custom.csv') as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 2 and all(row['valid'] == '1' and row['fell'] == '0' for row in rows)
+    assert len(rows) == 2 and all(row['valid'] == '1' and row['fell'] == '0'
+                                  and row['error'] == '' for row in rows)
     lqr_rows = sw.sweep({'I1': [0.6, 2.0]}, manoeuvre=NODES_MANOEUVRE,
                         fixed={'I2': 1.9, 'I3': 2.0})
     own = np.array([float(row['rms_deviation']) for row in rows])
@@ -265,3 +266,135 @@ def test_a_realistic_sweep_is_the_same_bytes_in_chunks_of_one_and_of_all(tmp_pat
         sw.write_csv(str(path), result)
         texts.append(path.read_bytes())
     assert texts[0] == texts[1]
+
+
+# ---- a stranger's law, files and folders (issue 28) ------------------------------------------
+BROKEN_LAWS = '''
+"""Laws as a stranger writes them: a class of gains, and three that fail."""
+import math
+
+
+class PD:
+    """A PD on the pitch; its gains are its constructor's (it is not a factory)."""
+
+    period = 0.005
+
+    def __init__(self, kp=60.0, kd=12.0):
+        self.kp, self.kd = kp, kd
+
+    def reset(self):
+        pass
+
+    def __call__(self, observation):
+        torque = self.kp * observation[0] + self.kd * observation[2]
+        return (torque, torque)
+
+
+class Answer:
+    period = 0.005
+
+    def __init__(self, answer):
+        self.answer = answer
+
+    def reset(self):
+        pass
+
+    def __call__(self, observation):
+        if self.answer is None:
+            raise RuntimeError('broken on purpose')
+        return self.answer
+
+
+raising, not_finite, three = Answer(None), Answer((math.nan, 0.0)), Answer((1.0, 2.0, 3.0))
+pushing = Answer((5.0, 5.0))
+'''
+"""The source of ``sweep_broken_laws``: ``PD`` (a class given as the law), ``raising``,
+``not_finite`` and ``three`` (three torques), and ``pushing`` (5 N m on both wheels, a law
+that answers but does not balance)."""
+
+LAW_SWEEP = ['--workers', '0', '--axis', 'I1', '0.6', '2.0', '2', '--fixed', 'I2=1.9',
+             '--fixed', 'I3=2.0']
+
+
+@pytest.mark.parametrize('attribute, text', [
+    ('PD', "TypeError: unsupported operand type(s) for *: 'ControllerNodeConfig'"),
+    ('raising', 'RuntimeError: broken on purpose'), ('not_finite', 'not finite'),
+    ('three', 'not (T_L, T_R) (shape (3,))')])
+def test_a_law_that_fails_is_told_per_point_in_the_csv_and_by_the_exit_status(
+        tmp_path, monkeypatch, capsys, attribute, text):
+    monkeypatch.syspath_prepend(write_module(tmp_path, 'sweep_broken_laws', BROKEN_LAWS))
+    out = tmp_path / 'out'
+    assert sw.main(LAW_SWEEP + ['--output', str(out), '--impulse-time', '0.2', '--duration',
+                                '0.4', '--law', f'sweep_broken_laws:{attribute}']) == 1
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    for i, i1 in enumerate(('0.6', '2')):       # the first error of each point, once
+        told = [line for line in lines if line.startswith(f'sweep custom: point {i} (I1 = '
+                                                          f'{i1}): law ')]
+        assert len(told) == 1 and text in told[0] and 'at the sample of t = 0.000 s' in told[0]
+    assert len(lines) == 3 and lines[2].startswith(
+        f'sweep custom: the law sweep_broken_laws:{attribute} failed at 2 of 2 points; the '
+        'first error of each is in the error column of ')
+    assert 'the law failed at 2 points (not ranked)' in captured.out
+    assert 'RMS pitch deviation' not in captured.out
+    with open(out / 'sweep_custom.csv') as handle:
+        rows = list(csv.DictReader(handle))
+    assert [row['valid'] for row in rows] == ['1', '1']
+    assert all(text in row['error'] for row in rows)
+
+
+def test_a_robot_down_before_the_impulse_has_no_metrics_not_zero(tmp_path, monkeypatch):
+    # The pushing law answers at every sample (no error) and drives the robot over before the
+    # impulse at 1 s: its pitch after that was not measured, so it cannot rank as the best.
+    monkeypatch.syspath_prepend(write_module(tmp_path, 'sweep_broken_laws', BROKEN_LAWS))
+    out = tmp_path / 'out'
+    assert sw.main(LAW_SWEEP + ['--output', str(out), '--impulse-time', '1', '--duration',
+                                '1.2', '--law', 'sweep_broken_laws:pushing']) == 0
+    with open(out / 'sweep_custom.csv') as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        assert row['fell'] == '1' and 0.0 < float(row['fall_time']) < 1.0 and row['error'] == ''
+        assert [row[name] for name in sw.METRICS] == ['', '', '']
+    result = sw.sweep({'I1': [0.6]}, manoeuvre=sw.spin_impulse(impulse_time=1.0, duration=1.2),
+                      fixed={'I2': 1.9, 'I3': 2.0}, law='sweep_broken_laws:pushing')
+    assert result.fell[0] and all(math.isnan(getattr(result, name)[0]) for name in sw.METRICS)
+    # A robot that stays up is measured; an invalid point's cells are empty too.
+    result = sw.sweep({'I1': [0.6, 0.05]}, manoeuvre=sw.spin_impulse(impulse_time=0.2,
+                                                                     duration=0.4),
+                      fixed={'I2': 1.9, 'I3': 2.0})
+    sw.write_csv(str(tmp_path / 'lqr.csv'), result)
+    with open(tmp_path / 'lqr.csv') as handle:
+        good, invalid = csv.DictReader(handle)
+    assert float(good['rms_deviation']) > 0.0 and good['fall_time'] == ''
+    assert invalid['valid'] == '0' and invalid['rms_deviation'] == invalid['k'] == ''
+
+
+def one_line(capsys, *texts):
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('sweep: ') and 'Traceback' not in captured.err
+    assert all(text in lines[0] for text in texts), lines[0]
+    assert 'robot-steps' not in captured.out           # refused before any run
+    return lines[0]
+
+
+def test_bad_files_seeds_and_folders_are_refused_in_one_line_before_the_run(tmp_path, capsys):
+    quick = ['--workers', '0', '--axis', 'I1', '0.6', '2.0', '2', '--duration', '0.4',
+             '--impulse-time', '0.2']
+    out = ['--output', str(tmp_path / 'out')]
+    for text in ('- robot.body_mass: 41.0\n', 'robot.body_mass 41.0\n'):
+        listed = tmp_path / 'listed.yaml'
+        listed.write_text(text)
+        assert sw.main(quick + out + ['--params-file', str(listed)]) == 2
+        one_line(capsys, str(listed), 'is not a ROS parameter file', 'not a mapping')
+    for extra in ([], ['--random', '3'], ['--params-file', 'robot.yaml']):
+        assert sw.main(quick + out + ['--seed', '-1'] + extra) == 2
+        one_line(capsys, '--seed must be an integer >= 0, got -1')
+    with pytest.raises(sw.AxisValuesError, match='seed'):
+        sw.sweep({'I1': [0.6]}, seed=-1)
+    a_file = tmp_path / 'a_file'
+    a_file.write_text('')
+    for folder in (a_file, a_file / 'out'):
+        assert sw.main(quick + ['--output', str(folder)]) == 2
+        one_line(capsys, f'--output {folder}: {a_file} is a file, not a folder')
+    assert not (tmp_path / 'out').exists()

@@ -120,7 +120,14 @@ def draw(distributions: Mapping[str, Distribution], count: int, seed: int = 0
     -------
     dict of str to ndarray, each shape (count,)
 
+    Raises
+    ------
+    DistributionError
+        For a ``seed`` < 0.
+
     """
+    if int(seed) < 0:
+        raise DistributionError(f'the seed must be an integer >= 0, got {seed}')
     return {name: distribution.sample(np.random.default_rng(np.random.SeedSequence(
         (int(seed), zlib.crc32(name.encode())))), int(count))
         for name, distribution in distributions.items()}
@@ -158,9 +165,11 @@ def importance(points: Mapping[str, np.ndarray], valid, fell, rms) -> Tuple[str,
     against = 'fall'
     if outcome.size == 0 or outcome.min() == outcome.max():
         outcome, against = rms[valid], 'rms_deviation'
+    measured = np.isfinite(outcome)         # no RMS of a robot down before the impulse
+    outcome = outcome[measured]
     scores = {}
     for name, values in points.items():
-        x = values[valid]
+        x = values[valid][measured]
         if x.size < 3 or np.ptp(x) == 0.0 or np.ptp(outcome) == 0.0:
             scores[name] = 0.0
             continue

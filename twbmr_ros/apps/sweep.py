@@ -55,6 +55,7 @@ import csv
 import inspect
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -219,6 +220,9 @@ class SweepResult(NamedTuple):
     compile_seconds: float = 0.0
     """Wall time to compile or load the numba kernel (s; 0 once done in this process), the
     longest of the chunks."""
+    error: Tuple[str, ...] = ()
+    """The law's first error at each point (``''`` where it answered at every sample; the
+    text the controller node logs), with ``law``; () without."""
 
 
 def point_seed(seed: int, index: int) -> int:
@@ -266,6 +270,8 @@ class Chunk(NamedTuple):
     robot_steps: int
     design_seconds: float
     compile_seconds: float
+    error: Tuple[str, ...] = ()
+    """The law's first error at each point of the chunk (see `SweepResult`)."""
 
 
 def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chunk:
@@ -351,7 +357,7 @@ def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
             metrics[name][index] = getattr(result, name)
     return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
                  metrics=metrics, robot_steps=len(runs) * steps, design_seconds=design_seconds,
-                 compile_seconds=0.0)
+                 compile_seconds=0.0, error=('',) * count)
 
 
 def _point_configs(study, first, robots, configs, reason):
@@ -402,14 +408,18 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
             [engine for _, engine, _ in points], [controller for _, _, controller in points],
             array_math(study.backend)))] if points else []
     robot_steps = 0
+    errors = [''] * count
     for index, engine, controllers in runs:
         valid[index] = True
         window_metrics = PitchWindow(np.full(len(index), manoeuvre.initial_state.pitch),
                                      engine.config.physics_period, _window(manoeuvre))
         latched = [False]           # the controllers' fall latch, at their newest sample
 
-        def observe(record, latched=latched):
+        def observe(record, latched=latched, point=index[0]):
             latched[0] = record.controllers[0].supervisor.fallen
+            if not errors[point]:   # a law object runs one point: its first error
+                errors[point] = next((text for _, key, text in record.logs[0]
+                                      if key == 'law_error'), '')
 
         def observe_step(state, latched=latched, window_metrics=window_metrics, n=len(index)):
             sim = state.robots[0].sim
@@ -424,7 +434,7 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
             metrics[name][index] = result[name]
     return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
                  metrics=metrics, robot_steps=robot_steps, design_seconds=design_seconds,
-                 compile_seconds=0.0)
+                 compile_seconds=0.0, error=tuple(errors))
 
 
 def chunk_size(points: int, workers: int, batch: bool = True) -> int:
@@ -446,7 +456,8 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
           shape: Optional[Tuple[int, ...]] = None, chunk: Optional[int] = None,
           files: Optional[Sequence[str]] = None, seed: int = 0,
           law: Optional[str] = None, backend: str = 'auto', client=None,
-          progress: Optional[Callable] = None) -> SweepResult:
+          progress: Optional[Callable] = None,
+          law_errors: Optional[Callable[[int, str], None]] = None) -> SweepResult:
     """
     Simulate every point of a sweep and measure the pitch after the impulse.
 
@@ -501,6 +512,10 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         per task (the workers are the parallelism).
     progress : callable, optional
         ``progress(chunks, points)`` returns a `sweep_cluster.Progress` for the run.
+    law_errors : callable, optional
+        With ``law``: ``law_errors(point, text)`` for each point where the law failed (raised,
+        or answered anything but two finite torques), with its first error, as soon as the
+        point's chunk is done (the result's ``error`` holds them all).
 
     Returns
     -------
@@ -509,13 +524,16 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     Raises
     ------
     UnknownAxisError, AxisValuesError
-        For a bad specification (not for impossible robots: those are marked invalid).
+        For a bad specification (not for impossible robots: those are marked invalid), or a
+        ``seed`` < 0.
     sweep_cluster.Interrupted
         On SIGINT: the tasks not done are cancelled.
 
     """
     manoeuvre = spin_impulse() if manoeuvre is None else manoeuvre
     backend = resolve_backend(backend)
+    if int(seed) < 0:
+        raise AxisValuesError(f'the seed must be an integer >= 0, got {seed}')
     controller = dict(NODES_CONTROLLER, **({'law': law} if law else {}))
     if law and files is None:
         files = ()
@@ -553,11 +571,18 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     chunks = [(first, {name: values[first:first + int(chunk)]
                        for name, values in checked.items()})
               for first in range(0, count, int(chunk))]
+
+    def chunk_done(index, part):
+        for offset, text in enumerate(part.error):
+            if text:
+                law_errors(chunks[index][0] + offset, text)
+
     started = time.perf_counter()
     parts = run_chunks(run_chunk, study, chunks, client=client,
                        progress=None if progress is None else progress(len(chunks), count),
                        steps=lambda part: part.robot_steps,
-                       points=lambda chunk: next(iter(chunk[1].values())).size)
+                       points=lambda chunk: next(iter(chunk[1].values())).size,
+                       arrived=None if law_errors is None else chunk_done)
     seconds = time.perf_counter() - started
 
     def joined(name):
@@ -571,6 +596,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         design_seconds=sum(part.design_seconds for part in parts),
         backend='nodes' if nodes is not None else backend,
         compile_seconds=max(part.compile_seconds for part in parts),
+        error=tuple(text for part in parts for text in part.error) if law else (),
         **{name: np.concatenate([part.metrics[name] for part in parts]) for name in METRICS})
 
 
@@ -584,18 +610,29 @@ def _client_threads(client) -> int:
 # --------------------------------------------------------------------------------------------
 
 def write_csv(path: str, result: SweepResult) -> None:
-    """Write one row per point: the axis values, validity, fall and the metrics."""
+    """
+    Write one row per point: the axis values, validity, fall, the metrics and why not.
+
+    A value that was not measured (an invalid point, no fall, a robot down before the
+    impulse) is an empty cell; ``reason`` says why a point is invalid, ``error`` what the law
+    did where it failed (``--law``).
+    """
     names = list(result.points)
     with open(path, 'w', newline='') as handle:
         writer = csv.writer(handle)
         writer.writerow(names + ['valid', 'fell', 'fall_time', 'k'] + list(METRICS)
-                        + ['reason'])
+                        + ['reason', 'error'])
         for i in range(result.valid.size):
             writer.writerow([f'{result.points[n][i]:.9g}' for n in names]
                             + [int(result.valid[i]), int(result.fell[i]),
-                               f'{result.fall_time[i]:.4g}', f'{result.k[i]:.6g}']
-                            + [f'{getattr(result, m)[i]:.9g}' for m in METRICS]
-                            + [result.reason[i]])
+                               _cell(result.fall_time[i], '.4g'), _cell(result.k[i], '.6g')]
+                            + [_cell(getattr(result, m)[i], '.9g') for m in METRICS]
+                            + [result.reason[i], result.error[i] if result.error else ''])
+
+
+def _cell(value: float, spec: str) -> str:
+    """Return a CSV cell: ``value`` formatted, or empty where it was not measured (NaN)."""
+    return '' if math.isnan(value) else format(value, spec)
 
 
 def plot(path: str, result: SweepResult, metric: str = 'rms_deviation',
@@ -676,7 +713,11 @@ def describe(name: str, result: SweepResult) -> str:
              f'{result.design_seconds:.2f} s; {result.backend}'
              + (f', kernel ready in {result.compile_seconds:.2f} s'
                 if result.backend == 'numba' else '') + ')']
-    ok = result.valid & ~result.fell
+    erred = np.zeros(result.valid.size, dtype=bool)
+    erred[[i for i, text in enumerate(result.error) if text]] = True
+    if erred.any():
+        lines[0] += f'; the law failed at {int(erred.sum())} points (not ranked)'
+    ok = result.valid & ~result.fell & ~erred
     if ok.any():
         rms = result.rms_deviation[ok]
         best, worst = np.argmin(rms), np.argmax(rms)
@@ -717,7 +758,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--model', help="model variant (default 'exact', or the files')")
     parser.add_argument('--law', metavar='PACKAGE.MODULE:ATTRIBUTE',
                         help="a control law instead of the LQR (as the controller's law "
-                        "parameter): every point runs through the two nodes' own loop")
+                        "parameter): every point runs through the two nodes' own loop; where "
+                        'it fails, its first error is printed and in the error column, and the '
+                        'exit status is 1')
     manoeuvre_default = {name: parameter.default for name, parameter in
                          inspect.signature(spin_impulse).parameters.items()}
     parser.add_argument('--spin-rate', type=float, default=manoeuvre_default['spin_rate'],
@@ -802,6 +845,32 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _check_output(folder: str) -> None:
+    """Check, before any run, that the folder ``--output`` can be made and written."""
+    existing = os.path.abspath(folder)
+    while not os.path.exists(existing):
+        existing = os.path.dirname(existing)
+    if not os.path.isdir(existing):
+        raise SweepError(f'--output {folder}: {existing} is a file, not a folder')
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise SweepError(f'--output {folder}: cannot write in {existing} (permission denied)')
+
+
+LAW_ERROR_LINES = 20
+"""The most points of a sweep whose law error is printed (the others are counted)."""
+
+
+def _law_errors(name: str, points: Mapping[str, np.ndarray], said: list):
+    """Return the ``law_errors`` of `sweep`: one line on stderr per point (`LAW_ERROR_LINES`)."""
+    def say(index: int, text: str) -> None:
+        said.append(index)
+        if len(said) <= LAW_ERROR_LINES:
+            where = ', '.join(f'{n} = {points[n][index]:.4g}' for n in points)
+            print(f'sweep {name}: point {index} ({where}): {text}', file=sys.stderr,
+                  flush=True)
+    return say
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run sweeps from the command line; write CSV and PNG per sweep into --output."""
     options = _parser().parse_args(argv)
@@ -816,9 +885,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 def _run(options) -> int:
     """Run the sweeps of parsed options (see `main`); return the exit status."""
-    name = None
+    name, failed = None, False
     try:
         resolve_backend(options.backend)
+        if options.seed < 0:
+            raise AxisValuesError(f'--seed must be an integer >= 0, got {options.seed}')
         manoeuvre = spin_impulse(options.spin_rate, options.impulse_time, options.duration,
                                  options.impulse)
         specs = _specs(options)
@@ -830,14 +901,18 @@ def _run(options) -> int:
             if not workers and options.scheduler is None:
                 print('sweep: dask.distributed is not installed: running in this process '
                       '(--workers 0)', file=sys.stderr)
+        _check_output(options.output)
         with connect(workers, options.scheduler) as client:
             for name, points, shape, held in specs:
+                said = []
                 result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
                                shape=shape, chunk=options.chunk_size,
                                files=options.params_file, seed=options.seed, law=options.law,
                                backend=options.backend, client=client,
                                progress=lambda chunks, count, name=name: Progress(
-                                   f'sweep {name}', chunks, count))
+                                   f'sweep {name}', chunks, count),
+                               law_errors=_law_errors(name, points, said) if options.law
+                               else None)
                 title = (f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
                          f'{options.impulse:g} N m impulse at {options.impulse_time:g} s'
                          + (f' ({", ".join(f"{k}={v:g}" for k, v in held.items())})'
@@ -851,10 +926,23 @@ def _run(options) -> int:
                     files[f'sweep_{name}.json'] = lambda path: _write_json(path, report)
                     files[f'sweep_{name}_fall.png'] = \
                         lambda path: montecarlo.plot_fall_probability(path, result, report)
-                write_all(options.output, files)
+                try:
+                    write_all(options.output, files)
+                except OSError as error:
+                    raise SweepError(f'cannot write sweep_{name}.* into {options.output}: '
+                                     f'{error}') from None
                 print(describe(name, result))
                 if report is not None:
                     print(montecarlo.describe(report))
+                if said:
+                    failed = True
+                    hidden = len(said) - LAW_ERROR_LINES
+                    print(f'sweep {name}: the law {options.law} failed at {len(said)} of '
+                          f'{int(result.valid.sum())} points'
+                          + (f' ({hidden} not shown above)' if hidden > 0 else '')
+                          + f'; the first error of each is in the error column of '
+                          f'{os.path.join(options.output, f"sweep_{name}.csv")}',
+                          file=sys.stderr)
     except Interrupted as stop:
         print(f'sweep: interrupted: {stop.done} of {stop.total} chunks of {name} done, the '
               f'rest cancelled; sweep_{name}.* not written', file=sys.stderr)
@@ -868,7 +956,7 @@ def _run(options) -> int:
         print(f'sweep: {error}', file=sys.stderr)
         return 2
     print(f'wrote {options.output}/sweep_*.csv and .png')
-    return 0
+    return 1 if failed else 0
 
 
 def _write_json(path: str, report: dict) -> None:

@@ -141,7 +141,7 @@ class Progress:
 
 def run_chunks(function: Callable, shared, chunks: Sequence[tuple], client=None,
                progress: Optional[Progress] = None, steps=lambda result: 0,
-               points=lambda chunk: 1) -> List:
+               points=lambda chunk: 1, arrived: Optional[Callable] = None) -> List:
     """
     Return ``[function(shared, *chunk) for chunk in chunks]``, on ``client`` if one is given.
 
@@ -163,6 +163,8 @@ def run_chunks(function: Callable, shared, chunks: Sequence[tuple], client=None,
         Told after each chunk.
     steps, points : callable
         The robot-steps of a result and the points of a chunk, for ``progress``.
+    arrived : callable, optional
+        ``arrived(index, result)`` as each chunk's result comes (in the order they finish).
 
     Raises
     ------
@@ -178,6 +180,8 @@ def run_chunks(function: Callable, shared, chunks: Sequence[tuple], client=None,
         results[index] = result
         done, done_points = done + 1, done_points + points(chunks[index])
         done_steps += steps(result)
+        if arrived is not None:
+            arrived(index, result)
         if progress is not None:
             progress.update(done, done_points, done_steps)
 

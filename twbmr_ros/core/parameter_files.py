@@ -84,6 +84,10 @@ def read_parameters(*paths: str) -> dict:
                 data = yaml.load(handle, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
         except (OSError, yaml.YAMLError) as error:
             raise ConfigFileError(f'cannot read parameters from {path}: {error}') from None
+        if data is not None and not isinstance(data, dict):
+            raise ConfigFileError(f'{path} is not a ROS parameter file: its top level is a '
+                                  f'{type(data).__name__}, not a mapping of node names to '
+                                  'ros__parameters')
         sections = [section['ros__parameters'] for section in (data or {}).values()
                     if isinstance(section, dict)
                     and isinstance(section.get('ros__parameters'), dict)]

@@ -511,12 +511,21 @@ class PitchWindow:
                 self.count += 1
 
     def result(self) -> dict:
-        """Return ``fallen``, ``fall_time`` and the metrics, as the fields of `BatchResult`."""
+        """
+        Return ``fallen``, ``fall_time`` and the metrics, as the fields of `BatchResult`.
+
+        The metrics are NaN (not measured) without a window, and for a robot that was down
+        by the window's start (its pitch after that is not a response to anything).
+        """
         nan, count = np.full(self.fall_time.shape, math.nan), self.count
+        if not count:
+            return {'fallen': ~np.isnan(self.fall_time), 'fall_time': self.fall_time,
+                    'peak_deviation': nan, 'rms_deviation': nan, 'peak_pitch': nan}
+        down = self.fall_time <= self.first * self.dt
         return {'fallen': ~np.isnan(self.fall_time), 'fall_time': self.fall_time,
-                'peak_deviation': self.peak if count else nan,
-                'rms_deviation': np.sqrt(self.squares / count) if count else nan,
-                'peak_pitch': self.peak_abs if count else nan}
+                'peak_deviation': np.where(down, math.nan, self.peak),
+                'rms_deviation': np.where(down, math.nan, np.sqrt(self.squares / count)),
+                'peak_pitch': np.where(down, math.nan, self.peak_abs)}
 
 
 def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,

@@ -214,6 +214,8 @@ class NodesStep(NamedTuple):
     """The engine after the answers were taken, before the physics steps to the next sample."""
     controllers: tuple = ()
     """Each robot's `ControllerNodeState` after it answered."""
+    logs: tuple = ()
+    """Per robot what its controller logged at this sample (`controller.Output.logs`)."""
 
 
 def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: int,
@@ -277,10 +279,10 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
         if state.step % engine.steps_per_publish == 0:
             state = engine.begin_period(state)
         state, sample = engine.sample(state)
-        answers = []
+        answers, logs = [], []
         for index, config in enumerate(configs):
             odometry, wheels, imu = received(engine, sample, index)
-            controller, sent = controllers[index], ()
+            controller, sent, said = controllers[index], (), ()
             if sample.reset[index]:
                 controller, _ = node.receive_reset(
                     controller, engine.config.step_nanoseconds(sample.step))
@@ -289,15 +291,16 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
                                      (node.receive_imu, imu)):
                 if message is not None:
                     controller, output = receive(config, controller, message)
-                    sent += output.answers
+                    sent, said = sent + output.answers, said + output.logs
             controller, output = node.poll(config, controller, waited=True)
-            sent += output.answers
+            sent, said = sent + output.answers, said + output.logs
             controllers[index] = controller
             for stamp_ns, torques in sent:
                 state = engine.take_torques(state, index, torques, stamp_ns, state.step + 1)
             answers.append(sent)
+            logs.append(said)
         if observe is not None:
-            observe(NodesStep(sample, tuple(answers), state, tuple(controllers)))
+            observe(NodesStep(sample, tuple(answers), state, tuple(controllers), tuple(logs)))
         if observe_step is None:
             state = engine.integrate(state, engine.steps_per_imu)
         else:
