@@ -389,7 +389,8 @@ class BalanceVectorEnv(VectorEnv):
     Gymnasium 1.x semantics: ``metadata['autoreset_mode']`` is ``NEXT_STEP`` (the step after
     an episode ended resets that robot, returns its first observation with reward 0 and
     ignores its action); ``reset(seed=s)`` seeds robot i with ``s + i`` (or takes a list of
-    seeds); ``info`` holds arrays (N,).
+    seeds), ``reset()`` goes on with each robot's generator, ``reset(options={'reset_mask':
+    mask})`` starts the robots of ``mask`` only; ``info`` holds arrays (N,).
 
     ``backend`` is the batch engine's (`twbmr_ros.core.kernel`: ``'auto'``, the compiled
     kernel where numba is installed, else ``'numpy'``); the compiled kernel runs the physics
