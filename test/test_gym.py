@@ -507,3 +507,27 @@ def test_evaluate_names_the_law_that_fails():
                          ((1.0, 2.0, 3.0), r'returned shape \(3,\), not \(2,\)')):
         with pytest.raises(LawError, match=rf'the law \S*Broken .*{text}'):
             tg.evaluate(envs, Broken(answer), 3, seed=0)
+
+
+@pytest.mark.parametrize('mode', ['NEXT_STEP', 'SAME_STEP', 'DISABLED'])
+def test_evaluate_keeps_each_autoreset_mode_of_gymnasiums_own_vector_environment(mode):
+    # Gymnasium's SyncVectorEnv of single environments, in each autoreset mode (disabled:
+    # evaluate resets the ended robots with reset_mask): every episode's first observation
+    # reaches a freshly reset law, and the return is the mean reward of the episodes' steps.
+    envs = gymnasium.make_vec(tg.ENV_ID, num_envs=1, vectorization_mode='sync',
+                              vector_kwargs={'autoreset_mode': AutoresetMode[mode]},
+                              episode_steps=3)
+    law = Recording()
+    result = tg.evaluate(envs, law, 9, seed=5)
+    env = make(episode_steps=3)
+    firsts, rewards = [env.reset(seed=5)[0]], []
+    while len(rewards) < (7 if mode == 'NEXT_STEP' else 9):     # next step: 2 autoresets
+        rewards.append(env.step((0.0, 0.0))[1])
+        if len(rewards) % 3 == 0:
+            firsts.append(env.reset()[0])
+    calls = law.calls[1:]
+    after_resets = [calls[k + 1][1][0] for k, call in enumerate(calls[:-1])
+                    if call[0] == 'reset']
+    assert len(after_resets) == 2
+    assert np.allclose(after_resets, firsts[1:3], rtol=1e-12, atol=1e-12)
+    assert result['return'] == pytest.approx(np.mean(rewards), rel=1e-12)

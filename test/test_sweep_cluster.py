@@ -88,6 +88,39 @@ def test_the_bytes_do_not_depend_on_the_workers(cluster, reference, tmp_path):
     assert csv_bytes(runs[0], tmp_path, 'nodes0') == csv_bytes(runs[1], tmp_path, 'nodes1')
 
 
+RAISING_LAW = """
+class Raising:
+    period = 0.005
+
+    def reset(self):
+        pass
+
+    def __call__(self, observation):
+        raise RuntimeError('broken on purpose')
+
+
+law = Raising()
+"""
+
+
+def test_a_laws_errors_on_the_workers_are_told_here_as_each_chunk_comes(
+        cluster, tmp_path, monkeypatch):
+    _, client = cluster
+    path = tmp_path / 'cluster_failing_law.py'
+    path.write_text(RAISING_LAW)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    client.upload_file(str(path))           # as a Dask user ships a module to the workers
+    told = []
+    result = sw.sweep(NODES_POINTS, manoeuvre=MANOEUVRE, fixed=NODES_FIXED, chunk=1,
+                      law='cluster_failing_law:law', client=client,
+                      law_errors=lambda point, text: told.append((point, text)))
+    assert sorted(point for point, _ in told) == [0, 1, 2]
+    assert all('law cluster_failing_law:law failed at the sample of t = 0.000 s' in text
+               and 'RuntimeError: broken on purpose' in text
+               for _, text in told)
+    assert result.error == tuple(text for _, text in sorted(told))
+
+
 def test_the_command_line_writes_the_same_bytes_for_workers_0_1_2(cluster, tmp_path):
     local, _ = cluster
     grid = ['--axis', 'I1', '0.3', '2.8', '4', '--axis', 'I3', '0.3', '2.8', '3', '--fixed',
