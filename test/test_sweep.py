@@ -392,6 +392,19 @@ def test_bad_files_seeds_and_folders_are_refused_in_one_line_before_the_run(tmp_
         one_line(capsys, '--seed must be an integer >= 0, got -1')
     with pytest.raises(sw.AxisValuesError, match='seed'):
         sw.sweep({'I1': [0.6]}, seed=-1)
+    for extra, text in ((['--impulse-time', '5'], 'the impulse at 5 s (--impulse-time) is not '
+                         'within the run, 0 to 0.4 s (--duration)'),
+                        (['--impulse-time', '-1'], 'the impulse at -1 s')):
+        assert sw.main(quick + out + extra) == 2
+        one_line(capsys, text)
+    for extra, text in ((['--model', 'exakt'], "argument --model: invalid choice: 'exakt'"),
+                        (['--metric', 'rms'], "argument --metric: invalid choice: 'rms'")):
+        with pytest.raises(SystemExit) as raised:       # argparse's exit, in one line
+            sw.main(quick + out + extra)
+        assert raised.value.code == 2
+        one_line(capsys, text, '(see sweep --help)')
+    with pytest.raises(sw.SweepError, match="unknown model 'exakt'"):
+        sw.sweep({'I1': [0.6]}, variant='exakt')
     a_file = tmp_path / 'a_file'
     a_file.write_text('')
     for folder in (a_file, a_file / 'out'):

@@ -75,6 +75,7 @@ from ..core.loops.batch import (build_robots, design_each, nodes_batch, PitchWin
 from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
                                    simulator_config, spin_impulse)
 from ..core.parameter_files import ConfigFileError, configs_from_parameters, node_parameters
+from ..core.physics.model import MODEL_VARIANTS
 from ..core.physics.robot_params import ParameterError, RobotParams
 from ..core.settings import values_of
 
@@ -534,6 +535,14 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     backend = resolve_backend(backend)
     if int(seed) < 0:
         raise AxisValuesError(f'the seed must be an integer >= 0, got {seed}')
+    start = manoeuvre.disturbance_time
+    if start is not None and not 0.0 <= start < manoeuvre.duration:
+        raise SweepError(f'the impulse at {start:g} s (--impulse-time) is not within the run, '
+                         f'0 to {manoeuvre.duration:g} s (--duration): nothing would be '
+                         'measured')
+    if variant is not None and variant not in MODEL_VARIANTS:
+        raise SweepError(f'unknown model {variant!r} (--model); the models are '
+                         f'{", ".join(MODEL_VARIANTS)}')
     controller = dict(NODES_CONTROLLER, **({'law': law} if law else {}))
     if law and files is None:
         files = ()
@@ -717,7 +726,7 @@ def describe(name: str, result: SweepResult) -> str:
     erred[[i for i, text in enumerate(result.error) if text]] = True
     if erred.any():
         lines[0] += f'; the law failed at {int(erred.sum())} points (not ranked)'
-    ok = result.valid & ~result.fell & ~erred
+    ok = result.valid & ~result.fell & ~erred & np.isfinite(result.rms_deviation)
     if ok.any():
         rms = result.rms_deviation[ok]
         best, worst = np.argmin(rms), np.argmax(rms)
@@ -732,8 +741,16 @@ VARY_ALIASES = {f'robot.{name}': name for name in ROBOT_COLUMNS}
 """The nodes' names of the robot parameters, accepted by ``--vary`` (``robot.body_mass``)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser whose refusal is one line (exit 2), without the usage."""
+
+    def error(self, message):
+        """Exit 2 with ``message`` in one line."""
+        self.exit(2, f'{self.prog}: {message} (see {self.prog} --help)\n')
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='sweep', description=__doc__.strip().splitlines()[0])
+    parser = _Parser(prog='sweep', description=__doc__.strip().splitlines()[0])
     parser.add_argument('--output', default='sweep_output', help='folder for CSV and PNG')
     parser.add_argument('--preset', action='append', choices=sorted(PRESETS),
                         help='ready-made sweep (repeatable; default: inertia and length_mass)')
@@ -755,7 +772,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=int, default=0,
                         help='seed of --random, --samples and of the sensor noise (point i '
                         'draws from its own stream of the seed)')
-    parser.add_argument('--model', help="model variant (default 'exact', or the files')")
+    parser.add_argument('--model', choices=MODEL_VARIANTS,
+                        help="model variant (default 'exact', or the files')")
     parser.add_argument('--law', metavar='PACKAGE.MODULE:ATTRIBUTE',
                         help="a control law instead of the LQR (as the controller's law "
                         "parameter): every point runs through the two nodes' own loop; where "
