@@ -531,3 +531,18 @@ def test_evaluate_keeps_each_autoreset_mode_of_gymnasiums_own_vector_environment
     assert len(after_resets) == 2
     assert np.allclose(after_resets, firsts[1:3], rtol=1e-12, atol=1e-12)
     assert result['return'] == pytest.approx(np.mean(rewards), rel=1e-12)
+
+
+def test_evaluate_refuses_a_law_of_another_sample_period_and_no_steps():
+    # Run at the environments' 5 ms, a law written for 10 ms would be silently wrong.
+    class Slow(Recording):
+        period = 0.01
+
+    for envs in (make_vec(2), gymnasium.make_vec(tg.ENV_ID, num_envs=2,
+                                                 vectorization_mode='sync')):
+        with pytest.raises(LawError, match=r'Slow is written for a sample period of 0.01 s, '
+                           r'the controller samples every 0.005 s'):
+            tg.evaluate(envs, Slow(), 3, seed=0)
+    assert make_vec(1).unwrapped.sample_period == make().sample_period == 0.005
+    with pytest.raises(ValueError, match='steps must be an integer >= 1, got 0'):
+        tg.evaluate(make_vec(1), Recording(), 0)

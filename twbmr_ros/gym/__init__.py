@@ -23,13 +23,14 @@ The nodes never import this package.
 """
 
 import math
+from typing import Optional
 
 import gymnasium
 from gymnasium.vector import AutoresetMode
 import numpy as np
 
 from .balance import BalanceEnv, BalanceTask, BalanceVectorEnv, RANDOMISABLE, reward
-from ..core.control.laws import LawError, vectorised
+from ..core.control.laws import check_law, LawError, vectorised
 
 ENV_ID = 'twbmr_ros/Balance-v0'
 
@@ -70,11 +71,15 @@ def evaluate(envs, law, steps: int, seed=None):
     Raises
     ------
     LawError
-        Naming the law, the step and what it did, where it raises or does not answer
-        finite torques (T_L, T_R) for every robot.
+        Naming the law: one written for another sample period than the environments'
+        (``sample_period``), or, naming the step and what it did, one that raises or does
+        not answer finite torques (T_L, T_R) for every robot.
 
     """
+    if not (isinstance(steps, (int, np.integer)) and steps >= 1):
+        raise ValueError(f'steps must be an integer >= 1, got {steps!r}')
     name = _name(law)
+    check_law(law, f'the law {name}', _sample_period(envs))
     policy = vectorised(law, envs.num_envs)
     mode = envs.metadata.get('autoreset_mode', AutoresetMode.NEXT_STEP)
     observations, _ = envs.reset(seed=seed)
@@ -103,6 +108,17 @@ def evaluate(envs, law, steps: int, seed=None):
             policy.reset(ended)
     return {'return': total / counted if counted else math.nan, 'falls': falls,
             'torques': np.array(actions)}
+
+
+def _sample_period(envs) -> Optional[float]:
+    """Return the controller sample period of a vector environment of this task, or None."""
+    own = getattr(envs.unwrapped, 'sample_period', None)
+    if own is None and hasattr(envs, 'get_attr'):      # Gymnasium's vector of single ones
+        try:
+            own = envs.get_attr('sample_period')[0]
+        except AttributeError:
+            own = None
+    return own
 
 
 def _name(law) -> str:

@@ -34,6 +34,8 @@ max_wheel_torque)``, clipped to it as the simulator clips commands; a NaN or a w
 raises a `ValueError` and changes nothing.  An action answers the observation it follows and
 is held for one controller sample (``1 / publish_rate``, 5 ms by default) with the lockstep
 answer rule: it acts from the physics step after that sample's (`answer_in_force`).
+``sample_period`` (s) is the controller's ``sample_period``, the period of a law that runs
+here (`twbmr_ros.gym.evaluate` refuses a law of another).
 
 Episode: the initial pitch and the command are drawn from ``initial_pitch`` and the command
 ranges; with ``randomise`` the robot's parameters too.  ``terminated`` when ``|pitch|`` (the
@@ -317,6 +319,7 @@ class BalanceEnv(gymnasium.Env):
 
     def _configure(self, task: BalanceTask, setup: '_Setup'):
         self.task, self._setup = task, setup
+        self.sample_period = setup.control.control.period
         self.observation_space, self.action_space = _spaces(setup.limit)
         self._engine = self._state = self._controller = self._episode = None
         self._steps = 0
@@ -419,6 +422,7 @@ class BalanceVectorEnv(VectorEnv):
         self._xp = array_math(backend)         # a BackendError (ValueError) names a bad one
         self.task = BalanceTask.of(kwargs)
         setup = self._setup = _Setup(self.task)
+        self.sample_period = setup.control.control.period
         self.num_envs = int(num_envs)
         self.sensor_models = sensor_models(setup)
         self._singles = [BalanceEnv.of_setup(self.task, setup) for _ in range(self.num_envs)] \
