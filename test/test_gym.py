@@ -351,6 +351,7 @@ def test_stable_baselines3s_make_vec_env_builds_the_environments_without_renderi
     told = [str(w.message) for w in caught if 'built without rendering' in str(w.message)]
     assert len(told) == 1 and "render_mode='rgb_array'" in told[0]     # said once
     assert render_modes == [None] * 8 and vector.render_mode is None
+    assert envs[0].unwrapped.render() is None and vector.render() is None
     assert observations.shape == (8, 6)
     for env in envs:
         for _ in range(3):

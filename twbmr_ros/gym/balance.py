@@ -324,6 +324,10 @@ class BalanceEnv(gymnasium.Env):
         self._engine = self._state = self._controller = self._episode = None
         self._steps = 0
 
+    def render(self):
+        """Return None: render_mode is None (nothing renders yet)."""
+        return None
+
     @classmethod
     def of_setup(cls, task: BalanceTask, setup: '_Setup') -> 'BalanceEnv':
         """Return an environment of a task whose files are read already (the vector one's)."""
@@ -537,6 +541,10 @@ class BalanceVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         self._observations = observations
         return observations.copy(), rewards, terminated, truncated, {'time': times}
+
+    def render(self):
+        """Return None: render_mode is None (nothing renders yet)."""
+        return None
 
     def close_extras(self, **kwargs):
         """Stop the threads."""
