@@ -547,3 +547,5 @@ def test_evaluate_refuses_a_law_of_another_sample_period_and_no_steps():
     assert make_vec(1).unwrapped.sample_period == make().sample_period == 0.005
     with pytest.raises(ValueError, match='steps must be an integer >= 1, got 0'):
         tg.evaluate(make_vec(1), Recording(), 0)
+    with pytest.raises(LawError, match=r'the law \S*Recording is not a control law'):
+        tg.evaluate(make_vec(1), Recording, 3)          # the class, not a law

@@ -122,7 +122,8 @@ def _sample_period(envs) -> Optional[float]:
 
 
 def _name(law) -> str:
-    kind = type(law)
+    """Return how the errors name a law: its class (or the class given instead of one)."""
+    kind = law if isinstance(law, type) else type(law)
     return f'{kind.__module__}.{kind.__qualname__}'
 
 
