@@ -20,6 +20,15 @@ Where ros2bag is not installed (PyPI-only ROS), this records with rclpy raw subs
 ``rosbags`` library.  Receive timestamps follow simulation time by default (as ``ros2 bag
 record --use-sim-time``), so ``ros2 bag play --clock`` replays it meaningfully.
 
+By default it records every topic that has a publisher (``ros2 bag record -a``: hidden topics
+such as the actions' ``_action/`` ones excluded), ``--topics`` only those.  As ``ros2 bag
+record`` it subscribes to a topic with the QoS its publishers offer (best effort if one of
+them is best effort, transient local if all of them are, so that a latched ``/tf_static`` or
+``robot_description`` published before is recorded too) and writes their offered QoS
+profiles into the bag (``offered_qos_profiles`` of the metadata and of the mcap channel),
+which ``ros2 bag play`` needs to offer ``/clock`` best effort and the latched topics
+transient local again.
+
 One thread records: it takes the serialized messages straight from a wait set
 (`twbmr_ros.ros.fastpath.HotWait`) instead of executor callbacks, which cost about 0.1 ms
 each where the free-running simulator publishes tens of thousands of messages per second.
@@ -39,15 +48,14 @@ import time
 
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rosgraph_msgs.msg import Clock
 
 from ..ros.cdr import first_stamp_ns
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import run_node, STOPPING
 
-DEFAULT_TOPICS = ('/clock', '/odom', '/imu', '/joint_states', '/wheel_torques', '/cmd_vel',
-                  '/disturbance_torques', '/diagnostics')
 CLOCK_TOPIC = '/clock'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 CLOCK_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -64,10 +72,61 @@ def message_class(type_name):
     return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
-class BagRecorder(Node):
-    """Subscribe raw to topics as they appear and write every message to an mcap bag."""
+def offered_qos(publishers) -> list:
+    """
+    Return the QoS profiles that publishers offer, as rosbags writes them into a bag.
 
-    def __init__(self, output, topics, sim_time=True, duration=0.0):
+    Parameters
+    ----------
+    publishers : sequence of rclpy.topic_endpoint_info.TopicEndpointInfo
+        ``get_publishers_info_by_topic`` of a topic.
+
+    Returns
+    -------
+    list of rosbags.interfaces.Qos
+        One per publisher, as ``ros2 bag record`` takes them from the graph (history and
+        depth are not part of what the graph says: ``unknown`` and 0, as there).
+
+    """
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+
+    def time(duration):
+        return QosTime(*divmod(duration.nanoseconds, 1_000_000_000))
+
+    return [Qos(QosHistory[qos.history.name], qos.depth, QosReliability[qos.reliability.name],
+                QosDurability[qos.durability.name], time(qos.deadline), time(qos.lifespan),
+                QosLiveliness[qos.liveliness.name], time(qos.liveliness_lease_duration),
+                qos.avoid_ros_namespace_conventions)
+            for qos in (info.qos_profile for info in publishers)]
+
+
+def subscription_qos(publishers) -> QoSProfile:
+    """
+    Return the QoS of a recording subscription that matches every publisher of a topic.
+
+    Reliable if all publishers are (best effort takes both), transient local if all are (it
+    receives the message a latched publisher published before), as ``ros2 bag record``
+    adapts its subscriptions; deep enough to keep every message of a burst.
+    """
+    profiles = [info.qos_profile for info in publishers]
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in profiles)
+    latched = bool(profiles) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                     for q in profiles)
+    return QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+class BagRecorder(Node):
+    """
+    Subscribe raw to topics as they appear and write every message to an mcap bag.
+
+    ``topics`` None: every topic that is not hidden, as ``ros2 bag record -a``.
+    """
+
+    def __init__(self, output, topics=None, sim_time=True, duration=0.0):
         super().__init__('twbmr_record')
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import get_typestore, Stores
@@ -76,7 +135,7 @@ class BagRecorder(Node):
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
-        self._topics = set(topics)
+        self._topics = None if topics is None else set(topics)
         self._output = output
         self._sim_time = sim_time
         self._end = time.monotonic() + duration if duration > 0 else None
@@ -86,6 +145,7 @@ class BagRecorder(Node):
         self._counts = []                # per subscription: messages written
         self._connections = {}           # topic -> connection (None: cannot be recorded)
         self._now_ns = 0                 # simulation time: the newest /clock (0 before it)
+        self._clock_waiting = []         # (time, data) of /clock before its publisher is known
         self._stop = threading.Event()
         self._hot_lock = threading.Lock()   # guards replacing self._hot against wake()
         if sim_time:
@@ -111,16 +171,26 @@ class BagRecorder(Node):
         self._counts.append(0)
 
     def _complete(self) -> bool:
-        return self._topics.issubset(self._connections)
+        return self._topics is not None and self._topics.issubset(self._connections)
+
+    def _wanted(self, topic) -> bool:
+        if self._topics is None:
+            return not topic_or_service_is_hidden(topic)
+        return topic in self._topics
 
     def _discover(self) -> bool:
         """Subscribe to the requested topics that have a publisher now; True if any was new."""
         added = False
         for topic, types in self.get_topic_names_and_types():
-            if topic not in self._topics or topic in self._connections or not types:
+            if not self._wanted(topic) or topic in self._connections or not types:
                 continue
             type_name = types[0]
-            if type_name not in self._typestore.types:
+            try:
+                msg_type = message_class(type_name) if type_name in self._typestore.types \
+                    else None
+            except (ImportError, AttributeError):
+                msg_type = None
+            if msg_type is None:
                 self.get_logger().warning(f'cannot record {topic}: unknown type {type_name}')
                 self._connections[topic] = None
                 continue
@@ -128,16 +198,13 @@ class BagRecorder(Node):
             if not publishers:
                 continue        # known only from subscribers (our own /clock one): wait
             if topic == CLOCK_TOPIC and self._sim_time:
-                self._record_clock()            # the time source records it as well
+                self._record_clock(publishers)  # the time source records it as well
                 continue
-            connection = self._writer.add_connection(topic, type_name,
-                                                     typestore=self._typestore)
+            connection = self._writer.add_connection(
+                topic, type_name, typestore=self._typestore,
+                offered_qos_profiles=offered_qos(publishers))
             self._connections[topic] = connection
-            best_effort = any(info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-                              for info in publishers)
-            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT
-                             if best_effort else ReliabilityPolicy.RELIABLE)
-            self._subscribe(message_class(type_name), topic, qos, connection)
+            self._subscribe(msg_type, topic, subscription_qos(publishers), connection)
             added = True
         return added
 
@@ -186,28 +253,41 @@ class BagRecorder(Node):
             connection, is_clock = sinks[index]
             if is_clock:
                 now_ns = first_stamp_ns(data)
-                if connection is None and CLOCK_TOPIC in self._topics:
-                    connection = self._record_clock()
+                if connection is None and self._wanted(CLOCK_TOPIC):
+                    connection = self._record_clock(
+                        self.get_publishers_info_by_topic(CLOCK_TOPIC))
+                    if connection is None:
+                        self._clock_waiting.append((now_ns if sim_time else received, data))
+                        continue
             if connection is not None:
                 write(connection, now_ns if sim_time else received, data)
                 counts[index] += 1
         self._now_ns = now_ns
 
-    def _record_clock(self):
+    def _record_clock(self, publishers):
         """
         Record /clock (the time source's subscription) from now on; return its connection.
 
         Called at its first message, or when the graph shows its publisher, whichever comes
-        first.
+        first; None while the graph does not show the publisher (whose offered QoS the bag
+        needs): the messages received until then wait in ``_clock_waiting`` and are written
+        with it.
 
         The time source's subscription takes /clock from the start, and a message is proof
         of a publisher that the graph may not show yet: waiting for the graph (the next look
-        for topics, `DISCOVERY_PERIOD`) lost the first /clock messages from the bag while the
-        other topics were recorded already.
+        for topics, `DISCOVERY_PERIOD`) before taking them lost the first /clock messages
+        from the bag while the other topics were recorded already.
         """
-        connection = self._writer.add_connection(CLOCK_TOPIC, CLOCK_TYPE,
-                                                 typestore=self._typestore)
+        if not publishers:
+            return None
+        connection = self._writer.add_connection(
+            CLOCK_TOPIC, CLOCK_TYPE, typestore=self._typestore,
+            offered_qos_profiles=offered_qos(publishers))
         self._connections[CLOCK_TOPIC] = self._sinks[0][0] = connection
+        for stamp, data in self._clock_waiting:
+            self._writer.write(connection, stamp, data)
+        self._counts[0] += len(self._clock_waiting)
+        self._clock_waiting = []
         return connection
 
     # ---- the main thread -------------------------------------------------------------------
@@ -241,7 +321,9 @@ def main(args=None):
     argv = sys.argv if args is None else args
     parser = argparse.ArgumentParser(prog='record', description=__doc__.splitlines()[1])
     parser.add_argument('--output', '-o', required=True, help='bag directory to create')
-    parser.add_argument('--topics', nargs='+', default=list(DEFAULT_TOPICS))
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
+                        help='record only these (default: every topic that has a publisher '
+                        'and is not hidden, as ros2 bag record -a)')
     parser.add_argument('--duration', type=float, default=0.0,
                         help='stop after this many wall seconds (0: until interrupted)')
     parser.add_argument('--wall-time', action='store_true',
