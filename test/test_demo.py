@@ -173,6 +173,7 @@ def test_the_demo_in_the_users_domain_records_every_topic_from_the_first_sample(
                                  '/tf', '/wheel_torques', '/cmd_vel', '/diagnostics',
                                  '/robot_description', '/sim_paused'}
     assert expected <= set(channels), expected - set(channels)
+    assert log_times['/robot_description'], 'the latched description, published before'
     qos = {topic: qos_of(channel.metadata['offered_qos_profiles'])
            for topic, channel in channels.items()}
     assert qos['/clock'] == {'best_effort volatile'}, qos

@@ -19,11 +19,13 @@ The same CSV bytes whatever the chunks and the workers, a worker killed mid-run,
 input refused with exit 2 and no file written.  One real 2-process LocalCluster for the module.
 """
 
+import http.server
 import logging
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -216,6 +218,10 @@ def test_ctrl_c_on_the_process_group_stops_the_embedded_cluster_quietly(tmp_path
     (['--axis', 'I1', '0.5', '1', '2', '--workers', '-1'], '--workers must be >= 0'),
     (['--axis', 'I1', '0.5', '1', '2', '--scheduler', 'tcp://127.0.0.1:9'],
      'cannot reach the Dask scheduler tcp://127.0.0.1:9'),
+    (['--axis', 'I1', '0.5', '1', '2', '--scheduler', 'bogus'],
+     '--scheduler bogus: not a Dask scheduler address (tcp://HOST:PORT): missing port number'),
+    (['--axis', 'I1', '0.5', '1', '2', '--scheduler', 'tcp://host:port'],
+     '--scheduler tcp://host:port: not a Dask scheduler address'),
 ])
 def test_bad_input_is_refused_with_exit_2_and_no_file(args, message, tmp_path, capsys,
                                                       monkeypatch):
@@ -227,6 +233,47 @@ def test_bad_input_is_refused_with_exit_2_and_no_file(args, message, tmp_path, c
     err = capsys.readouterr().err
     assert message in err, err
     assert not out.exists()
+
+
+@pytest.fixture
+def dashboard():
+    """Yield the address of an HTTP server, as the dashboard's port (8787) of a scheduler."""
+    server = http.server.HTTPServer(('127.0.0.1', 0), http.server.BaseHTTPRequestHandler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f'tcp://127.0.0.1:{server.server_address[1]}'
+    server.shutdown()
+    server.server_close()
+
+
+def test_a_scheduler_address_that_is_wrong_is_one_line_and_exit_2(dashboard, tmp_path):
+    # As the user typed them: an address that cannot be parsed, the dashboard's port instead
+    # of the scheduler's: one line each, no Client.__del__ traceback at exit.
+    pytest.importorskip('distributed')
+    cases = {'bogus': 'sweep: --scheduler bogus: not a Dask scheduler address '
+             "(tcp://HOST:PORT): missing port number in address 'bogus'",
+             dashboard: f'sweep: cannot reach the Dask scheduler {dashboard} within 5 s: '
+             f'{dashboard} does not answer as a Dask scheduler'}
+    runs = {address: subprocess.Popen(
+        [executable('sweep'), '--axis', 'I1', '0.5', '1', '2', '--scheduler', address,
+         '--output', str(tmp_path / 'out')], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True) for address in cases}
+    for address, run in runs.items():
+        _, stderr = run.communicate(timeout=120)
+        lines = stderr.strip().splitlines()
+        assert run.returncode == 2 and len(lines) == 1, stderr
+        assert lines[0].startswith(cases[address]), lines
+    assert not (tmp_path / 'out').exists()
+
+
+def test_a_workers_address_for_the_schedulers_is_refused(cluster, tmp_path, capsys):
+    local, client = cluster
+    worker = next(iter(client.scheduler_info()['workers']))
+    assert sw.main(['--output', str(tmp_path / 'out'), '--axis', 'I1', '0.5', '1', '2',
+                    '--scheduler', worker]) == 2
+    err = capsys.readouterr().err
+    assert f'--scheduler {worker} is not a Dask scheduler: a Worker answers there' in err, err
+    assert not (tmp_path / 'out').exists()
 
 
 def test_a_failed_write_leaves_no_partial_file(tmp_path):

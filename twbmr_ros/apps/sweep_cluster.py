@@ -24,6 +24,7 @@ here, and only when a cluster is asked for: the nodes never import it.
 
 import contextlib
 import signal
+import socket
 import sys
 import threading
 import time
@@ -51,6 +52,72 @@ def dask_available() -> bool:
     return importlib.util.find_spec('distributed') is not None
 
 
+def scheduler_address(scheduler: str, timeout: float) -> str:
+    """
+    Return the address of a Dask scheduler that answers as one (normalized: with its scheme).
+
+    Checked before a ``Client`` is made, without one: a client that fails to connect stays
+    behind, and at exit it prints a ``Client.__del__`` traceback after 10 s of trying to
+    close.
+
+    Parameters
+    ----------
+    scheduler : str
+        ``tcp://HOST:PORT`` (or another scheme of ``distributed.comm``; ``HOST:PORT`` is tcp).
+    timeout : float
+        Seconds to wait for the connection and for the scheduler's answer.
+
+    Raises
+    ------
+    ClusterError
+        If the address cannot be parsed (said so, at once), nothing listens at its host and
+        port (refused at once, or no answer in ``timeout``), or what answers there is not a
+        Dask scheduler.
+
+    """
+    import asyncio
+    from distributed.comm import connect as open_comm
+    from distributed.comm.addressing import normalize_address, parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+    try:
+        scheme, location = parse_address(scheduler)
+        get_backend(scheme)
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError) as error:
+        raise ClusterError(f'--scheduler {scheduler}: not a Dask scheduler address '
+                           f'(tcp://HOST:PORT): {error}') from None
+    unreachable = f'cannot reach the Dask scheduler {scheduler} within {timeout:g} s'
+    if scheme in ('tcp', 'tls'):
+        # (distributed's own connect retries a refused connection until its timeout)
+        try:
+            socket.create_connection((host, port), timeout=timeout).close()
+        except OSError as error:
+            raise ClusterError(f'{unreachable}: nothing answers at {host}:{port} '
+                               f'({error or type(error).__name__})') from None
+    address = normalize_address(scheduler)
+
+    async def identity():
+        comm = await open_comm(address, timeout=timeout)
+        try:
+            await comm.write({'op': 'identity', 'reply': True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        # (a server that is not Dask may wait for more of what it expects: the timeout is
+        # on the whole exchange, the handshake of the connection included)
+        answer = asyncio.run(asyncio.wait_for(identity(), timeout))
+    except Exception as error:  # noqa: B902 - whatever the other end does, it is not Dask
+        raise ClusterError(f'{unreachable}: {address} does not answer as a Dask scheduler '
+                           f'({type(error).__name__}: {error})') from None
+    if not isinstance(answer, dict) or answer.get('type') != 'Scheduler':
+        kind = answer.get('type') if isinstance(answer, dict) else type(answer).__name__
+        raise ClusterError(f'--scheduler {scheduler} is not a Dask scheduler: a {kind} '
+                           "answers there (give the scheduler's address)")
+    return address
+
+
 @contextlib.contextmanager
 def connect(workers: int, scheduler: Optional[str] = None, timeout: Optional[float] = None):
     """
@@ -69,8 +136,8 @@ def connect(workers: int, scheduler: Optional[str] = None, timeout: Optional[flo
     Raises
     ------
     ClusterError
-        If Dask is not installed, the workers are negative, or the scheduler cannot be
-        reached in ``timeout``.
+        If Dask is not installed, the workers are negative, the scheduler's address cannot
+        be parsed, or the scheduler cannot be reached in ``timeout`` (`scheduler_address`).
 
     """
     timeout = CONNECT_TIMEOUT if timeout is None else float(timeout)
@@ -88,8 +155,9 @@ def connect(workers: int, scheduler: Optional[str] = None, timeout: Optional[flo
                            'process with --workers 0') from None
     with contextlib.ExitStack() as stack:
         if scheduler is not None:
+            address = scheduler_address(scheduler, timeout)
             try:
-                client = Client(scheduler, timeout=f'{timeout}s', set_as_default=False)
+                client = Client(address, timeout=f'{timeout}s', set_as_default=False)
             except (OSError, TimeoutError, ValueError, TypeError) as error:
                 raise ClusterError(f'cannot reach the Dask scheduler {scheduler} within '
                                    f'{timeout:g} s: {error}') from None

@@ -51,6 +51,38 @@ def config_path(name: str) -> str:
                           'share/twbmr_ros/config')
 
 
+def parameter_file(name: str) -> str:
+    """
+    Return the path of a parameter file named as ``--params-file`` takes it.
+
+    A path to a file from the working directory (or an absolute path) as it is; else a name
+    in the package's share folder, ``config/realistic.yaml`` (as the README writes it from
+    the repository, so that it works from any folder), or in its config folder,
+    ``realistic.yaml``: the source tree's where it runs from it, else the installed one.
+
+    Raises
+    ------
+    ConfigFileError
+        If it is none of these; the message says where it was looked for.
+
+    """
+    if os.path.isabs(name) or os.path.isfile(name):
+        return name
+    package = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    roots = [os.path.dirname(package)]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        roots.append(get_package_share_directory('twbmr_ros'))
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    for relative in (name, os.path.join('config', name)):
+        for root in roots:
+            if os.path.isfile(os.path.join(root, relative)):
+                return os.path.join(root, relative)
+    raise ConfigFileError(f'parameter file {name} found neither in {os.getcwd()} nor in the '
+                          f"package's folders or their config/ ({', '.join(roots)})")
+
+
 def _flatten(values, prefix=''):
     flat = {}
     for key, value in values.items():
@@ -132,12 +164,12 @@ def node_parameters(node: str, files=(), overrides=None) -> dict:
     """
     Return the parameters that ``node`` ('simulator' or 'controller') sees, by name.
 
-    As the README starts it: its own files, then ``files`` (names in config/ or paths;
-    later files win), then ``overrides`` (``-p name:=value``).
+    As the README starts it: its own files, then ``files`` (paths, or names in the
+    package's share folder or config/: `parameter_file`; later files win), then
+    ``overrides`` (``-p name:=value``).
     """
     paths = [config_path(name) for name in NODE_FILES[node]]
-    paths += [name if os.path.sep in name or os.path.isfile(name) else config_path(name)
-              for name in files]
+    paths += [parameter_file(name) for name in files]
     values = read_parameters(*paths)
     values.update(overrides or {})
     return values
