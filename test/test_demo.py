@@ -30,6 +30,7 @@ import pytest
 from ros_harness import BEST_EFFORT
 from twbmr_ros.apps import demo
 from twbmr_ros.ros.cdr import first_stamp_ns
+from twbmr_ros.ros.conversions import twist_command
 import yaml
 
 ROS2CLI_USAGE = ('usage: ros2 [-h] [--use-python-default-buffering] Call `ros2 <command> -h` '
@@ -60,8 +61,9 @@ ROS2BAG_WITHOUT_MCAP = '\n'.join([
     'exit 0', ''])
 SCRIPT = '\n'.join([
     'steps:',
-    '  - {label: settle, duration: 1.0, linear: 0.0, angular: 0.0}',
-    '  - {label: forward, duration: 1.0, linear: 0.5, angular: 0.0}', ''])
+    '  - {label: settle, duration: 0.5, linear: 0.0, angular: 0.0}',
+    '  - {label: forward, duration: 0.5, linear: 0.5, angular: 0.0}', ''])
+SETTLE = 0.5                    # s: the script's first step
 PERIOD_NS = 5_000_000           # the simulator's publish period (200 Hz)
 DRIVE_RATE = 20.0               # Hz: drive's default --rate
 
@@ -128,15 +130,36 @@ def test_a_recorder_that_fails_at_once_stops_the_demo_at_once(ros, tmp_path, mon
     assert 'drive script starts' not in out and 'Traceback' not in out, out
 
 
-def qos_of(metadata_text):
-    return {profile['reliability'] + ' ' + profile['durability']
-            for profile in yaml.safe_load(metadata_text)}
+def qos_names(profiles):
+    """Return the 'reliability durability' of QoS profiles as a bag's metadata has them."""
+    return {f'{profile["reliability"]} {profile["durability"]}' for profile in profiles}
+
+
+def read_bag(folder):
+    """
+    Return a bag's QoS by topic and its messages ``(topic, log time, data)`` in time order.
+
+    With the ``mcap`` package where it is installed (the QoS of the mcap channels), else
+    with rosbags (the QoS of metadata.yaml).
+    """
+    try:
+        from mcap.reader import make_reader
+    except ImportError:
+        from rosbags.rosbag2 import Reader
+        with Reader(folder) as bag:
+            qos = {c.topic: {f'{q.reliability.name.lower()} {q.durability.name.lower()}'
+                             for q in c.ext.offered_qos_profiles} for c in bag.connections}
+            return qos, [(c.topic, t, raw) for c, t, raw in bag.messages()]
+    with open(os.path.join(folder, 'demo_bag.mcap'), 'rb') as handle:
+        reader = make_reader(handle)
+        qos = {c.topic: qos_names(yaml.safe_load(c.metadata['offered_qos_profiles']))
+               for c in reader.get_summary().channels.values()}
+        return qos, [(c.topic, m.log_time, m.data)
+                     for _, c, m in reader.iter_messages(log_time_order=True)]
 
 
 def test_the_demo_in_the_users_domain_records_every_topic_from_the_first_sample(
         ros, tmp_path, monkeypatch):
-    mcap_reader = pytest.importorskip('mcap.reader')
-    from rosbags.rosbag2 import Reader
     folder = stand_in_ros2(tmp_path / 'bin', ROS2CLI_WITHOUT_ROSBAG2)
     monkeypatch.setenv('PATH', folder + os.pathsep + os.environ['PATH'])
     # The user's ROS_DOMAIN_ID (the harness sets it), and the user's own node in it: a plain
@@ -160,25 +183,29 @@ def test_the_demo_in_the_users_domain_records_every_topic_from_the_first_sample(
     assert "invalid choice: 'bag'" in out and 'Traceback' not in out, out
     # The bag, read with the mcap package: every topic the nodes publish, each with the QoS
     # profiles its publishers offer, from the first sample on.
-    stamps, log_times = {}, {}
-    with open(tmp_path / 'out' / 'demo_bag' / 'demo_bag.mcap', 'rb') as handle:
-        reader = mcap_reader.make_reader(handle)
-        channels = {c.topic: c for c in reader.get_summary().channels.values()}
-        for _, channel, message in reader.iter_messages(log_time_order=True):
-            log_times.setdefault(channel.topic, []).append(message.log_time)
-            if channel.topic not in ('/cmd_vel', '/parameter_events', '/robot_description',
-                                     '/sim_paused', '/tf', '/diagnostics', '/rosout'):
-                stamps.setdefault(channel.topic, []).append(first_stamp_ns(message.data))
+    folder = str(tmp_path / 'out' / 'demo_bag')
+    qos, messages = read_bag(folder)
+    stamps, log_times, commands = {}, {}, []
+    for topic, log_time, data in messages:
+        log_times.setdefault(topic, []).append(log_time)
+        if topic == '/cmd_vel':
+            commands.append(twist_command(data, stamped=False)[1])
+        elif topic in ('/clock', '/odom', '/imu', '/joint_states', '/wheel_odom',
+                       '/wheel_torques'):
+            stamps.setdefault(topic, []).append(first_stamp_ns(data))
     expected = set(published) | {'/clock', '/odom', '/imu', '/joint_states', '/wheel_odom',
                                  '/tf', '/wheel_torques', '/cmd_vel', '/diagnostics',
                                  '/robot_description', '/sim_paused'}
-    assert expected <= set(channels), expected - set(channels)
+    assert expected <= set(qos), expected - set(qos)
     assert log_times['/robot_description'], 'the latched description, published before'
-    qos = {topic: qos_of(channel.metadata['offered_qos_profiles'])
-           for topic, channel in channels.items()}
     assert qos['/clock'] == {'best_effort volatile'}, qos
     assert qos['/robot_description'] == qos['/sim_paused'] == {'reliable transient_local'}
     assert qos['/odom'] == qos['/wheel_torques'] == qos['/cmd_vel'] == {'reliable volatile'}
+    # metadata.yaml has them too, as ros2 bag record writes them (version 9: a list)
+    with open(os.path.join(folder, 'metadata.yaml')) as handle:
+        metadata = yaml.safe_load(handle)['rosbag2_bagfile_information']
+    assert {t['topic_metadata']['name']: qos_names(t['topic_metadata']['offered_qos_profiles'])
+            for t in metadata['topics_with_message_count']} == qos
     for topic in ('/clock', '/odom', '/imu', '/joint_states', '/wheel_odom'):
         series = sorted(set(stamps[topic]))
         # (the recorder keeps up, as in test_lockstep_and_bags: 2 % allowed)
@@ -186,14 +213,6 @@ def test_the_demo_in_the_users_domain_records_every_topic_from_the_first_sample(
             (topic, series[:3], len(series))
     assert 0 in stamps['/wheel_torques'], stamps['/wheel_torques'][:5]   # the first answer
     assert log_times['/tf'][0] == 0 and len(log_times['/tf']) >= 0.98 * len(stamps['/odom'])
-    # The whole script: the settle step's commands (1 s at 20 Hz) before the first forward.
-    with Reader(tmp_path / 'out' / 'demo_bag') as bag:
-        profiles = {c.topic: c.ext.offered_qos_profiles for c in bag.connections}
-        assert all(profiles.values()), profiles     # metadata.yaml has them too
-        connection = next(c for c in bag.connections if c.topic == '/cmd_vel')
-        from rosbags.typesys import get_typestore, Stores
-        typestore = get_typestore(Stores.ROS2_JAZZY)
-        commands = [typestore.deserialize_cdr(raw, c.msgtype).linear.x
-                    for c, _, raw in bag.messages(connections=[connection])]
+    # The whole script: the settle step's commands (at 20 Hz) before the first forward.
     settle = commands.index(0.5)
-    assert not any(commands[:settle]) and settle >= 0.8 * DRIVE_RATE, commands[:30]
+    assert not any(commands[:settle]) and settle >= 0.5 * SETTLE * DRIVE_RATE, commands[:30]

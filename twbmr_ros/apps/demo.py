@@ -139,16 +139,21 @@ def _start(command, env, log_path):
                             stdin=subprocess.DEVNULL, start_new_session=True), log
 
 
-def _stop(proc, timeout=15.0):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+def _stop(procs, timeout=15.0):
+    """Send SIGINT to every process still running, then wait; return their exit statuses."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    codes = []
+    deadline = time.monotonic() + timeout
+    for proc in procs:
         try:
-            proc.wait(timeout)
+            codes.append(proc.wait(max(0.0, deadline - time.monotonic())))
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-            return -9
-    return proc.returncode
+            codes.append(-9)
+    return codes
 
 
 def _tail(path, lines=3):
@@ -349,14 +354,13 @@ def main(args=None):
         if watch is not None:
             watch.close()
         if drive is not None and drive.poll() is None:
-            _stop(drive)
-        for name in ('record', 'controller', 'simulator'):
-            if name in processes:
-                proc, log = processes[name]
-                code = _stop(proc)
-                log.close()
-                if code != 0 and not failed:
-                    failed.append(f'{name} exited {code} (see {output}/{name}.log)')
+            _stop([drive])
+        # (all at once: the recorder finishes the bag while the nodes stop)
+        codes = _stop([proc for proc, _ in processes.values()])
+        for (name, (_, log)), code in zip(processes.items(), codes):
+            log.close()
+            if code != 0 and not failed:
+                failed.append(f'{name} exited {code} (see {output}/{name}.log)')
     try:
         series = read_bag(bag)
     except Exception as error:  # noqa: B902 - rosbags' errors have no common base
