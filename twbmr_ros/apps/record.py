@@ -36,7 +36,8 @@ Each batch it takes is written in the order the middleware received the messages
 stamped with the simulation time of the newest ``/clock`` received before it (what rclpy's
 time source would have said at that moment), or with its reception time on the system clock
 (``--wall-time``).  The same thread looks for the requested topics every 0.2 s until all of
-them are recorded; the executor in the main thread only serves parameters.
+them are recorded (for every topic: as long as it runs); the executor in the main thread only
+serves parameters.
 """
 
 import argparse
@@ -191,7 +192,9 @@ class BagRecorder(Node):
             except (ImportError, AttributeError):
                 msg_type = None
             if msg_type is None:
-                self.get_logger().warning(f'cannot record {topic}: unknown type {type_name}')
+                self.get_logger().warning(
+                    f'cannot record {topic}: unknown type {type_name} (not in the Jazzy type '
+                    'store of rosbags, or its Python module not installed)')
                 self._connections[topic] = None
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
