@@ -104,13 +104,25 @@ def scheduler_address(scheduler: str, timeout: float) -> str:
         finally:
             comm.abort()
 
-    try:
+    def ask(outcome):
         # (a server that is not Dask may wait for more of what it expects: the timeout is
         # on the whole exchange, the handshake of the connection included)
-        answer = asyncio.run(asyncio.wait_for(identity(), timeout))
-    except Exception as error:  # noqa: B902 - whatever the other end does, it is not Dask
+        try:
+            outcome['answer'] = asyncio.run(asyncio.wait_for(identity(), timeout))
+        except Exception as error:  # noqa: B902 - whatever the other end does, not Dask
+            outcome['error'] = error
+
+    # In a thread of its own: its event loop, whatever loop the caller's thread runs.
+    outcome = {}
+    thread = threading.Thread(target=ask, args=(outcome,), name='scheduler-identity',
+                              daemon=True)
+    thread.start()
+    thread.join()
+    if 'error' in outcome:
+        error = outcome['error']
         raise ClusterError(f'{unreachable}: {address} does not answer as a Dask scheduler '
-                           f'({type(error).__name__}: {error})') from None
+                           f'({type(error).__name__}: {error})')
+    answer = outcome['answer']
     if not isinstance(answer, dict) or answer.get('type') != 'Scheduler':
         kind = answer.get('type') if isinstance(answer, dict) else type(answer).__name__
         raise ClusterError(f'--scheduler {scheduler} is not a Dask scheduler: a {kind} '
