@@ -212,7 +212,9 @@ def test_the_demo_in_the_users_domain_records_every_topic_from_the_first_sample(
         assert series[0] == 0 and len(series) >= 0.98 * (series[-1] / PERIOD_NS + 1), \
             (topic, series[:3], len(series))
     assert 0 in stamps['/wheel_torques'], stamps['/wheel_torques'][:5]   # the first answer
-    assert log_times['/tf'][0] == 0 and len(log_times['/tf']) >= 0.98 * len(stamps['/odom'])
+    # (/tf once per sample: not with the sample published again while the simulator waits)
+    assert log_times['/tf'][0] == 0 and \
+        len(log_times['/tf']) >= 0.98 * len(set(stamps['/odom'])), log_times['/tf'][:10]
     # The whole script: the settle step's commands (at 20 Hz) before the first forward.
     settle = commands.index(0.5)
     assert not any(commands[:settle]) and settle >= 0.5 * SETTLE * DRIVE_RATE, commands[:30]
