@@ -37,6 +37,7 @@ from twbmr_ros.core.loops.closed_loop import received, run_nodes
 from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
 from twbmr_ros.core.parameter_files import configs_from_parameters, node_configs, node_parameters
 from twbmr_ros.core.physics.model import State
+from twbmr_ros.core.physics.simulation import TimedInput
 
 NS = 1_000_000_000
 
@@ -64,6 +65,23 @@ def test_the_answer_to_a_sample_acts_from_the_next_physics_step():
     # An older answer that comes late does not replace a newer one.
     newer = engine.take_torques(answered, 0, (1.0, 1.0), -1, 1)
     assert newer.robots[0].answer == ((5.0, 5.0), 0)
+
+
+def test_free_running_a_command_acts_whatever_its_stamp_in_lockstep_one_ahead_is_refused():
+    # A node without use_sim_time stamps with the wall clock: decades ahead.
+    wall_ns = 1_766_000_000 * NS
+    for lockstep_on in (False, True):
+        engine, _ = node_configs((), simulator={'lockstep': lockstep_on})
+        state, _ = engine.sample(engine.integrate(engine.start(), 5))
+        assert engine.stamped_ahead(state, 0, wall_ns)
+        assert not engine.stamped_ahead(state, 0, 5 * 10 ** 6)
+        taken = engine.take_torques(state, 0, (1.0, -1.0), wall_ns, 5)
+        if lockstep_on:
+            assert taken == state and engine.waiting(taken, 0)
+        else:
+            # In force from the step it arrived at; it answers the current sample.
+            assert taken.robots[0].command == TimedInput((1.0, -1.0), 5)
+            assert taken.robots[0].answered_ns == 5 * 10 ** 6 and not engine.waiting(taken, 0)
 
 
 def test_the_nodes_loop_balances_tracks_and_a_reset_is_a_fresh_start():
@@ -273,8 +291,12 @@ def test_a_time_reset_and_a_placement():
     assert sample.restarted and sample.step == 0 and state.step == 0 and sample.reset == (True,)
     assert state.robots[0].sim.state == moved and state.robots[0].sim.step == 0
     assert engine.waiting(state, 0) and state.robots[0].answered_ns == -1
-    # An answer stamped after the current step (from before the time reset) is dropped.
+    # An answer stamped after the current step is dropped: from before the time reset
+    # (stamped at most the time reached then), or on another clock (said by the loop).
     assert engine.take_torques(state, 0, (9.0, 9.0), 10 ** 9, 1) == state
+    assert state.reached_ns == 10 * 10 ** 6
+    assert not engine.stamped_ahead(state, 0, 10 * 10 ** 6)
+    assert engine.stamped_ahead(state, 0, 10 ** 9)
     # A placement: x, y, yaw, v and the yaw rate at once; the pitch is kept.
     state, sample = engine.sample(engine.request_placement(
         state, 0, Placement(1.0, -2.0, 0.5 + 2 * math.pi, 0.25, -0.5)))
@@ -414,6 +436,15 @@ def test_the_simulator_s_diagnostic_values_are_the_engine_s_state():
     assert mark == state.robots[0].saturation and mark[1] == 2000
     assert values['motor_saturated_share'] == f'{mark[0] / 1000:.4f}'
     assert values['simulation_time'] == '2.000' and values['real_time_factor_measured'] == '2.000'
+    # Waiting for its controller is a warning; another publisher of its topics an error.
+    level, message, values, _ = simulation_status(
+        engine.config, engine.configs[0], engine.start(), 0, 0.0, (0, 0), {}, True, 2.5)
+    assert (level, message) == ('warn', 'waiting 2.5 s for its controller to answer')
+    assert values['waiting_for_controller'] == '2.5'
+    level, message, _, _ = simulation_status(
+        engine.config, engine.configs[0], state, 0, 0.0, (0, 0), {}, True, 1.5, 'another')
+    assert level == 'error' and message == ('fallen: lying on the ground; another; waiting '
+                                            '1.5 s for its controller to answer')
 
 
 def test_the_controllers_start_up_line_names_its_design_and_a_stable_loop():

@@ -23,6 +23,7 @@ tests keep the wiring, QoS, services and processes.
 """
 
 import threading
+import time
 
 from twbmr_ros.core.control import controller as core
 from twbmr_ros.core.engine import PAUSED, PLAYING, STOPPED
@@ -225,3 +226,137 @@ def test_a_silent_controller_is_waited_for_lockstep_timeout_then_gone_on_from_an
     assert loop.state.unanswered == len(published) - 3 - 1
     warnings = [text for level, text in ports.lines if level == 'warning']
     assert len(warnings) == 1 and 'lockstep_timeout 0.05 s' in warnings[0], warnings
+
+
+class PlainNode(ControllerPorts):
+    """
+    A user's first controller: a plain rclpy node (use_sim_time false).
+
+    It answers every sample, but stamps its commands with its own clock: ``stamp(sample
+    stamp)`` gives the stamp it writes (the wall clock, 1 s ahead, or 0).
+    """
+
+    def __init__(self, *args, stamp, gone_at=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.stamp, self.gone_at = stamp, gone_at
+
+    def torques(self, index):
+        return [(received, torques, self.stamp(stamp))
+                for received, torques, stamp in super().torques(index)]
+
+    def controlled(self, index):
+        return self.gone_at is None or time.monotonic() < self.gone_at
+
+
+def plain_loop(stamp, gone_at=None, **simulator):
+    engine, configs = node_configs((), simulator=dict({'real_time_factor': 0.0}, **simulator))
+    ports = PlainNode(engine, configs, stamp=stamp, gone_at=gone_at)
+    ports.loop = SimulationLoop(engine, ports, engine.names)
+    return ports.loop, ports
+
+
+def wait_until(predicate, timeout=20.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not predicate():
+        threading.Event().wait(0.01)
+    return predicate()
+
+
+def said(ports, level, text):
+    return [line for kind, line in ports.lines if kind == level and text in line]
+
+
+def test_free_running_commands_stamped_on_another_clock_are_applied_and_said_once():
+    # get_clock().now() of a node without use_sim_time: the wall clock, decades ahead.
+    loop, ports = plain_loop(lambda stamp: time.time_ns(), startup_timeout=5.0)
+    ports.stop_at = 200
+    loop.run()
+    assert loop.state.step >= 200     # it counted as an answer: the start-up is over
+    assert said(ports, 'info', "every robot's controller answered the first sample")
+    robot = loop.state.robots[0]
+    assert robot.command.torques != (0.0, 0.0) and robot.answered_ns <= 200 * 10**6
+    lines = said(ports, 'info', 'ahead of the simulation time')
+    assert len(lines) == 1 and 'applied as it arrives' in lines[0], ports.lines
+    assert 'use_sim_time' in lines[0] and 'torques_ahead' in lines[0]
+    assert loop.robot_stats[0]['torques_ahead'] >= 40
+
+
+def test_in_lockstep_a_command_stamped_ahead_is_refused_said_once_and_the_wait_seen():
+    # One second ahead of the sample: it answers no sample.  In lockstep the simulation
+    # waits (as long as the publisher is there), says why, and /diagnostics sees the wait.
+    loop, ports = plain_loop(lambda stamp: stamp + NS, lockstep=True, startup_timeout=0.2)
+    thread = running(loop)
+    try:
+        assert wait_until(lambda: loop.waited(0) > 0.0), ports.lines
+        assert wait_until(lambda: said(ports, 'info', 'start-up: waited'))
+        assert loop.state.step == 0 and loop.state.robots[0].answered_ns < 0
+        refused = said(ports, 'warning', 'ahead of the simulation time')
+        assert len(refused) == 1 and 'refused' in refused[0] and 'use_sim_time' in refused[0]
+        note = said(ports, 'info', 'start-up: waited')[0]
+        assert "the robot's controller (its wheel_torques has a publisher)" in note
+        assert 'none of them an answer (the newest stamped t = 1.000 s)' in note
+        assert loop.robot_stats[0]['torques_ahead'] > 1
+    finally:
+        loop.stop()
+        thread.join(10.0)
+    assert not thread.is_alive() and loop.waited(0) == 0.0
+    assert not said(ports, 'warning', 'starting without')
+
+
+def test_a_lockstep_wait_for_a_controller_is_said_and_so_is_its_publisher_gone():
+    # A controller that stamps every command 0 answers the first sample only; then it is
+    # killed: its publisher stays (DDS drops it later), the wait is said after WAIT_NOTE,
+    # and when the publisher is gone the run goes on and says so.
+    gone_at = time.monotonic() + 2.0
+    loop, ports = plain_loop(lambda stamp: 0, gone_at=gone_at, lockstep=True,
+                             startup_timeout=5.0)
+    thread = running(loop)
+    try:
+        assert wait_until(lambda: loop.waited(0) > 0.0), ports.lines
+        assert loop.state.step == loop.engine.steps_per_imu    # held at t = 0.005
+        assert wait_until(lambda: said(ports, 'warning', 'lockstep: waited'))
+        note = said(ports, 'warning', 'lockstep: waited')[0]
+        assert "the robot's controller (its wheel_torques has a publisher) to answer " \
+            't = 0.005 s' in note, note
+        assert 'the newest stamped t = 0.000 s' in note and 'use_sim_time' in note
+        assert 'kill -9' in note and 'lockstep_timeout 0' in note
+        assert wait_until(lambda: loop.state.step > 100), ports.lines
+    finally:
+        loop.stop()
+        thread.join(10.0)
+    assert not thread.is_alive()
+    gone = said(ports, 'warning', 'lockstep: stopped waiting for the robot after')
+    assert len(gone) == 1 and 'no publisher any more' in gone[0], ports.lines
+    assert len(said(ports, 'warning', 'lockstep: waited')) == 1
+    assert not said(ports, 'warning', 'behind real_time_factor')
+
+
+class Late(ControllerPorts):
+    """A controller that is there (its publisher matched) but answers only from ``ready``."""
+
+    def __init__(self, *args, ready, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.ready = ready
+
+    def publish(self, sample, again=False):
+        self.answering = time.monotonic() >= self.ready
+        super().publish(sample, again)
+
+    def controlled(self, index):
+        return True
+
+
+def test_a_controller_there_that_answers_after_the_startup_timeout_is_waited_for():
+    # A law that imports a large library: its node exists (wheel_torques matched) for
+    # seconds before it answers.  Free running, the robot would fall if it started without.
+    engine, configs = node_configs((), simulator={
+        'real_time_factor': 0.0, 'startup_timeout': 0.2, 'initial_state.pitch': 0.05})
+    ports = Late(engine, configs, stop_at=1500, ready=time.monotonic() + 1.5)
+    loop = ports.loop = SimulationLoop(engine, ports, engine.names)
+    loop.run()
+    assert not said(ports, 'warning', 'starting without'), ports.lines
+    note = said(ports, 'info', 'start-up: waited')
+    assert len(note) == 1 and "the robot's controller (its wheel_torques has a publisher)" \
+        in note[0] and 'startup_timeout 0.2 s' in note[0], ports.lines
+    assert said(ports, 'info', "every robot's controller answered the first sample after")
+    assert loop.state.step >= 1500 and not loop.state.robots[0].sim.fallen

@@ -253,6 +253,8 @@ class EngineState(NamedTuple):
     """The newest ticket of those done: every reset and placement up to it is done."""
     unanswered: int = 0
     """Lockstep samples the simulation went on from without every answer (`go_on`)."""
+    reached_ns: int = -1
+    """The simulation time reached when it last went back to 0 (ns; -1: it never did)."""
 
 
 class Sample(NamedTuple):
@@ -558,9 +560,11 @@ class Engine:
             robots.append(robot)
             causes.append(RESET if i in state.resets else PLACED if i in placed
                           else RESTARTED if state.time_reset else '')
+        reached = max(state.reached_ns, self.config.step_nanoseconds(state.step)) \
+            if state.time_reset else state.reached_ns
         return state._replace(step=step, robots=tuple(robots), resets=frozenset(),
                               time_reset=False, placements=(),
-                              edits_done=state.edits_handed), tuple(causes)
+                              edits_done=state.edits_handed, reached_ns=reached), tuple(causes)
 
     def _sensing_afresh(self, config: SimulatorConfig, robot: RobotState, sim=None):
         """Return the sensor models started afresh (at ``sim``'s pose, default the start)."""
@@ -635,12 +639,17 @@ class Engine:
         Take a torque command for robot ``index``, stamped with the sample it answers.
 
         In lockstep it is held (the newest answer wins; an older one comes too late) and acts
-        from the step after its sample (`integrate`); otherwise it is in force from
-        ``from_step``.  A command stamped after the current step answers a sample from before
-        a time reset: it is dropped.
+        from the step after its sample (`integrate`); a command stamped after the current
+        step cannot answer a sample (it answers one from before a time reset, or was stamped
+        on another clock, `stamped_ahead`): it is refused.  Free running, it is in force from
+        ``from_step`` whatever its stamp, as a motor drive applies a command when it arrives
+        (stamped ahead, it counts as answering the current step).
         """
-        if stamp_ns > self.config.step_nanoseconds(state.step):
-            return state
+        now_ns = self.config.step_nanoseconds(state.step)
+        if stamp_ns > now_ns:
+            if self.lockstep:
+                return state
+            stamp_ns = now_ns
         sim, sensing, command, answer, answered, disturbance, reading, saturation = \
             state.robots[index]
         answered = answered if answered > stamp_ns else stamp_ns
@@ -651,6 +660,19 @@ class Engine:
         robot = RobotState(sim, sensing, command, answer, answered, disturbance, reading,
                            saturation)
         return self._with_robot(state, index, robot)
+
+    def stamped_ahead(self, state: EngineState, index: int, stamp_ns: int) -> bool:
+        """
+        Whether a command's stamp is on a clock other than the simulation's.
+
+        That is: after the current step, and not an answer from before the time went back
+        to 0 (stamped at most the time reached then, and robot ``index`` has not answered
+        since).  A node stamping with its own clock without ``use_sim_time`` (the wall
+        clock), or ahead of time, does this.
+        """
+        if stamp_ns <= self.config.step_nanoseconds(state.step):
+            return False
+        return not (stamp_ns <= state.reached_ns and state.robots[index].answered_ns < 0)
 
     def take_disturbance(self, state: EngineState, index: int, torques,
                          from_step: int) -> EngineState:
@@ -767,7 +789,8 @@ class Engine:
 
 def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
                       state: EngineState, index: int, real_time_factor: float,
-                      saturation_mark: Tuple[int, int], counters, controller: bool):
+                      saturation_mark: Tuple[int, int], counters, controller: bool,
+                      waited: float = 0.0, conflict: str = ''):
     """
     Return robot ``index``'s diagnostic status: level, message, key-value pairs as text.
 
@@ -787,12 +810,18 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
         The node's counters (overruns, resyncs, ...), reported as they are.
     controller : bool
         Whether a controller answers the robot.
+    waited : float
+        How long (wall s) the simulation has waited for the robot's controller, if it waits
+        for it (0: it does not).
+    conflict : str
+        What else publishes the robot's topics ('' if nothing does).
 
     Returns
     -------
     tuple
-        ``(level, message, values, mark)``: 'ok' or 'error' (fallen), what the robot does,
-        the values, and the saturation counts to give as ``saturation_mark`` next time.
+        ``(level, message, values, mark)``: 'error' (fallen, or a conflict), 'warn' (waiting
+        for the controller) or 'ok', what the robot does, the values, and the saturation
+        counts to give as ``saturation_mark`` next time.
 
     """
     robot = state.robots[index]
@@ -812,6 +841,11 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
                                                  else 'n/a')
     values.update({key: str(value) for key, value in counters.items()})
     values['lockstep_timeouts'] = str(state.unanswered)
-    if sim.fallen:
-        return 'error', 'fallen: lying on the ground', values, robot.saturation
-    return 'ok', 'upright', values, robot.saturation
+    values['waiting_for_controller'] = f'{waited:.1f}'
+    problems = [(level, text) for level, text, on in (
+        ('error', 'fallen: lying on the ground', sim.fallen), ('error', conflict, conflict),
+        ('warn', f'waiting {waited:.1f} s for its controller to answer', waited > 0.0)) if on]
+    if not problems:
+        return 'ok', 'upright', values, robot.saturation
+    level = 'error' if any(level == 'error' for level, _ in problems) else 'warn'
+    return level, '; '.join(text for _, text in problems), values, robot.saturation

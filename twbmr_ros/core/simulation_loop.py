@@ -25,10 +25,13 @@ imports rclpy or knows a message field.
 The run, sample by sample (the engine's schedule, `twbmr_ros.core.engine`):
 
 * the start-up: the first sample is published and every robot's controller is waited for,
-  up to ``startup_timeout``;
+  up to ``startup_timeout``; a controller that is there (a wheel_torques publisher) and has
+  not answered by then is waited for on, as lockstep waits;
 * in lockstep each sample's answers are awaited (published again every `RESEND_PERIOD` while
-  waited for, bounded by ``lockstep_timeout`` if it is set); free running, the commands
-  received act from the first physics step that starts after they arrived;
+  waited for, bounded by ``lockstep_timeout`` if it is set); a wait longer than `WAIT_NOTE`
+  is said, with what the robot's controller sent meanwhile, and seen in `waited`; free
+  running, the commands received act from the first physics step that starts after they
+  arrived, whatever their stamps;
 * at publish periods the requests are handed to the engine (resets, placements, pause and
   steps, new parameters); while paused the sample is published again every
   `PAUSED_REPUBLISH`;
@@ -49,6 +52,7 @@ RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing sta
 IDLE_WAIT = 0.1          # s of wall time: the longest sleep, so that a stop is seen soon
 STEP_WAIT = 10.0         # s of wall time a step (or a reset) may take before it is given up
 PAUSED_REPUBLISH = 0.5   # s of wall time between two publications of the paused state
+WAIT_NOTE = 1.0          # s of wall time waiting for a controller after which it is said
 FAILED = 'failed'        # a transition that was allowed but did not complete
 
 
@@ -129,6 +133,12 @@ class SimulationLoop:
         self.names = tuple(name or 'the robot' for name in names)
         self.state = engine.start()
         self.stats = {'overruns': 0, 'resyncs': 0, 'lockstep_waits': 0, 'resends': 0}
+        self.robot_stats = tuple({'torques_ahead': 0} for _ in self.names)
+        """Each robot's counters: commands stamped ahead of the simulation time."""
+        self._waiting = None    # (since [monotonic s], robots) of the wait under way
+        self._strays = {}       # robot -> (count, newest stamp) of commands not answering
+        self._long_wait = False  # the last wait was said (pacing starts afresh after it)
+        self.starting = True    # the start-up (the wait for the first answers) is under way
         self._requests = threading.Condition()  # guards the three below (service threads)
         self._asked = Requests(paused=self.config.start_paused)
         self._disturbances = []
@@ -276,6 +286,18 @@ class SimulationLoop:
         """Whether the run was ended (`stop`, or a quit)."""
         return self._stop.is_set()
 
+    def waited(self, index: int) -> float:
+        """
+        Return how long (wall s) the run has waited for robot ``index``'s controller.
+
+        0 unless it waits for it now, and has for `WAIT_NOTE` at least (any thread).
+        """
+        waiting = self._waiting
+        if waiting is None or index not in waiting[1]:
+            return 0.0
+        waited = time.monotonic() - waiting[0]
+        return waited if waited >= WAIT_NOTE else 0.0
+
     @property
     def stop_event(self) -> threading.Event:
         """Return the flag `stop` sets (what a thread waiting for the run's end waits on)."""
@@ -299,7 +321,10 @@ class SimulationLoop:
                             f'{self._stamp(self.state.step) * 1e-9:.3f} s within '
                             f'lockstep_timeout {config.lockstep_timeout} s; going on with the '
                             'last command: this run is no longer reproducible (warned once; '
-                            'counted in /diagnostics as lockstep_timeouts)'))
+                            'counted in /diagnostics as lockstep_timeouts)'
+                            + ''.join(f'; {self._received(index)}' for index in self._strays)))
+                if self._long_wait:
+                    anchor = None           # the wait was said: pace afresh, no resync
             else:
                 self._poll(self.state.step)
             if self.state.step % self.engine.steps_per_publish == 0:
@@ -395,18 +420,76 @@ class SimulationLoop:
     def _apply(self, arrival, step):
         """Put a command or disturbance in force from ``step`` (lockstep: hold answers)."""
         if arrival.torques is not None:
-            self.state = self.engine.take_torques(self.state, arrival.index,
-                                                  *arrival.torques, step)
+            index, (torques, stamp_ns) = arrival.index, arrival.torques
+            if self.engine.stamped_ahead(self.state, index, stamp_ns):
+                self._ahead(index, stamp_ns)
+            self.state = self.engine.take_torques(self.state, index, torques, stamp_ns, step)
+            if self.engine.waiting(self.state, index):
+                count, _ = self._strays.get(index, (0, 0))
+                self._strays[index] = (count + 1, stamp_ns)
         if arrival.disturbance is not None:
             self.state = self.engine.take_disturbance(self.state, arrival.index,
                                                       arrival.disturbance, step)
+
+    def _ahead(self, index, stamp_ns):
+        """Count a command stamped ahead of the simulation time; say the first one."""
+        stats = self.robot_stats[index]
+        stats['torques_ahead'] += 1
+        if stats['torques_ahead'] > 1:
+            return
+        said = (f'{self.names[index]}: wheel_torques stamped t = {stamp_ns * 1e-9:.3f} s, ahead '
+                f'of the simulation time t = {self._stamp(self.state.step) * 1e-9:.3f} s: '
+                'stamped on another clock (a node without use_sim_time stamps with the wall '
+                'clock)')
+        if self.engine.lockstep:
+            self.ports.log('warning', said + '; refused: in lockstep a command answers the '
+                           'imu sample whose stamp it carries, and this one answers none.  Set '
+                           'use_sim_time true on that node, or stamp each command with the '
+                           'header.stamp of the imu message it answers (said once; counted in '
+                           '/diagnostics as torques_ahead)')
+        else:
+            self.ports.log('info', said + '; applied as it arrives, as every command is when '
+                           'free running (in lockstep it would be refused; said once, counted '
+                           'in /diagnostics as torques_ahead)')
+
+    def _received(self, index):
+        """Return what robot ``index``'s controller sent in the wait that answered nothing."""
+        count, stamp_ns = self._strays[index]
+        return (f'{self.names[index]} sent {count} wheel_torques meanwhile, none of them an '
+                f'answer (the newest stamped t = {stamp_ns * 1e-9:.3f} s): an answer carries the '
+                'header.stamp of the imu sample it answers (on simulation time: a node that '
+                'stamps with get_clock().now() needs use_sim_time true)')
+
+    def _waiting_note(self, waiting, waited, startup):
+        """Return what a wait of ``waited`` s for the robots ``waiting`` says."""
+        config, parts = self.config, []
+        for index in waiting:
+            name = self.names[index]
+            parts.append(f"{name}'s controller (its wheel_torques has a publisher)"
+                         if self.ports.controlled(index) else
+                         f'a controller of {name} (no wheel_torques publisher yet)')
+        received = ''.join(f'; {self._received(index)}' for index in waiting
+                           if index in self._strays)
+        if startup:
+            return (f'start-up: waited {waited:.1f} s for {", ".join(parts)} to answer the first '
+                    f'sample{received}.  After startup_timeout {config.startup_timeout:g} s it '
+                    'starts without the robots that have no controller; one whose controller is '
+                    'there (a law that loads a large library takes seconds) is waited for as '
+                    'lockstep waits')
+        bound = (f'up to lockstep_timeout {config.lockstep_timeout:g} s'
+                 if config.lockstep_timeout > 0.0 else
+                 'as long as the controller is there (lockstep_timeout 0): one that hangs '
+                 'holds the simulation, and one killed (kill -9) holds it until DDS drops its '
+                 'publisher, about 20 s later')
+        return (f'lockstep: waited {waited:.1f} s for {", ".join(parts)} to answer t = '
+                f'{self._stamp(self.state.step) * 1e-9:.3f} s{received}; it waits {bound}')
 
     def _poll(self, step, ready=None):
         for arrival in self._take_arrivals(range(len(self.names)) if ready is None
                                            else ready):
             self._apply(arrival, step)
 
-    def _await_answers(self, deadline=None, everyone=False):
+    def _await_answers(self, deadline=None, everyone=False, began=None, startup=False):
         """
         Wait until the robots answered the sample published last; True if all did.
 
@@ -415,28 +498,60 @@ class SimulationLoop:
         `RESEND_PERIOD` to every robot: a controller that just appeared may have missed it,
         and one that answered sees that the simulator is alive (waiting for another robot's
         controller is no stall).  ``deadline`` (monotonic s) bounds the wait; without it
-        ``lockstep_timeout`` does, if it is set.
+        ``lockstep_timeout`` does, if it is set.  A wait (since ``began``, default now) longer
+        than `WAIT_NOTE` is said once, and its end (`_waiting_note`; ``startup``: the
+        start-up's wait, whose end its caller says).
         """
         config = self.config
+        now = time.monotonic()
+        if began is None:
+            began, self._strays = now, {}
         if deadline is None and config.lockstep_timeout > 0.0:
-            deadline = time.monotonic() + config.lockstep_timeout
-        resend = time.monotonic() + RESEND_PERIOD
-        while not self._stop.is_set():
-            waiting = [index for index in range(len(self.names))
-                       if self.engine.waiting(self.state, index)
-                       and (everyone or self.ports.controlled(index))]
-            if not waiting or edits_waiting(self.state, self._asked):
-                return True
-            now = time.monotonic()
-            if deadline is not None and now >= deadline:
-                return False
-            if now >= resend:
-                self.stats['resends'] += 1
-                self.ports.publish(self.engine.last_sample(self.state), again=True)
-                resend = now + RESEND_PERIOD
-            until = min(resend, deadline if deadline is not None else resend)
-            self._poll(self.state.step + 1, self.ports.wait(min(until - now, IDLE_WAIT)))
-        return False
+            deadline = now + config.lockstep_timeout
+        resend = now + RESEND_PERIOD
+        noted, self._long_wait = (), False
+        try:
+            while not self._stop.is_set():
+                waiting = [index for index in range(len(self.names))
+                           if self.engine.waiting(self.state, index)
+                           and (everyone or self.ports.controlled(index))]
+                if not waiting or edits_waiting(self.state, self._asked):
+                    if noted and not startup:
+                        self._waited_out(noted, time.monotonic() - began)
+                    return True
+                now = time.monotonic()
+                self._waiting = (began, tuple(waiting))
+                if not noted and now - began >= WAIT_NOTE:
+                    noted, self._long_wait = tuple(waiting), True
+                    self.ports.log('info' if startup else 'warning',
+                                   self._waiting_note(waiting, now - began, startup))
+                if deadline is not None and now >= deadline:
+                    return False
+                if now >= resend:
+                    self.stats['resends'] += 1
+                    self.ports.publish(self.engine.last_sample(self.state), again=True)
+                    resend = now + RESEND_PERIOD
+                until = min(resend, deadline if deadline is not None else resend)
+                self._poll(self.state.step + 1, self.ports.wait(min(until - now, IDLE_WAIT)))
+            return False
+        finally:
+            self._waiting = None
+
+    def _waited_out(self, noted, waited):
+        """Say how a lockstep wait that was said ended: answered, or the controller gone."""
+        gone = [self.names[index] for index in noted
+                if self.engine.waiting(self.state, index) and not self.ports.controlled(index)]
+        answered = [self.names[index] for index in noted
+                    if not self.engine.waiting(self.state, index)]
+        if gone:
+            self.ports.log('warning', (
+                f'lockstep: stopped waiting for {", ".join(gone)} after {waited:.1f} s: its '
+                'wheel_torques has no publisher any more (its controller ended, or DDS dropped '
+                'a killed one); going on with the last command, then zero torque after '
+                'torque_timeout'))
+        if answered:
+            self.ports.log('info', f'lockstep: {", ".join(answered)} answered after '
+                           f'{waited:.1f} s of waiting')
 
     def _start_up(self):
         """
@@ -453,7 +568,11 @@ class SimulationLoop:
                 self.ports.log('info', 'starting at once (startup_timeout 0)')
             else:
                 started = time.monotonic()
-                if self._await_answers(started + timeout, everyone=True):
+                # A controller that is there (its wheel_torques publisher matched) but has not
+                # answered by startup_timeout is waited for on, as lockstep waits.
+                if not self._await_answers(started + timeout, everyone=True, startup=True):
+                    self._await_answers(began=started, startup=True)
+                if all(robot.answered_ns >= 0 for robot in self.state.robots):
                     self.ports.log('info', (
                         "every robot's controller answered the first sample after "
                         f'{time.monotonic() - started:.2f} s: starting'))
@@ -464,6 +583,7 @@ class SimulationLoop:
                         f'no controller answered the first sample of {", ".join(missing)} '
                         f'within startup_timeout {timeout:g} s: starting without'))
         finally:
+            self.starting = False
             self.ports.claim_clock()
             self.ports.clock(0)
 

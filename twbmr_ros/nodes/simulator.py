@@ -45,7 +45,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
-from .simulator_topics import NODE_NAME, RELIABLE, RobotTopics, TopicPorts
+from .simulator_topics import GraphWatch, NODE_NAME, RELIABLE, RobotTopics, TopicPorts
 from ..core.engine import (Engine, INCORRECT, OK, PAUSED, PLAYING, realism, simulation_status,
                            unanswered_note)
 from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
@@ -60,6 +60,9 @@ from ..ros.standard import standard_types
 
 QUIT_GRACE = 0.5         # s of wall time between a quit request and the end (its answer goes out)
 EXECUTOR_THREADS = 4     # the executor's threads: steps and resets waiting block none of the rest
+GRAPH_PERIOD = 0.5       # s of wall time between two looks at the graph (`GraphWatch`)
+START_CHECK = 2.0        # s of wall time from the start in which another publisher ends it
+CONFLICT_STATUS = 2      # the exit status of a simulator that found another one at its start
 
 
 def package_version() -> str:
@@ -111,6 +114,10 @@ class SimulatorNode(Node):
             self.standard = StandardServices(self, types)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.ports.clock_owner.check(self.config.publish_clock))
+        self.graph = GraphWatch(self, self.robots)
+        self.exit_status = 0
+        self._started = time.monotonic()
+        self.create_timer(GRAPH_PERIOD, self._watch_graph)
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self._log_start(configs)
 
@@ -217,6 +224,22 @@ class SimulatorNode(Node):
             return
         self.loop.disturb(index, torques)
 
+    def _watch_graph(self):
+        """
+        Timer: other publishers of the robots' topics and wheel_torques (`GraphWatch`).
+
+        Another simulator's found at the start (`START_CHECK`, or the start-up wait) ends
+        this one with `CONFLICT_STATUS` and one line; later it is said and reported.
+        """
+        if self.exit_status:
+            return
+        ending = self.graph.check(self.loop.starting
+                                  or time.monotonic() - self._started < START_CHECK)
+        if ending is not None:
+            self.exit_status = CONFLICT_STATUS
+            self.get_logger().fatal(ending)
+            self.context.try_shutdown()
+
     def _publish_diagnostics(self):
         config, state, now = self._config, self.loop.state, time.monotonic()
         (wall0, step0), self._diag_mark = self._diag_mark, (now, state.step)
@@ -225,7 +248,9 @@ class SimulatorNode(Node):
         for robot in self.robots:
             level, message, values, robot.saturation_mark = simulation_status(
                 config, robot.config, state, robot.index, measured, robot.saturation_mark,
-                self.loop.stats, robot.has_controller())
+                dict(self.loop.stats, **self.loop.robot_stats[robot.index]),
+                robot.has_controller(), self.loop.waited(robot.index),
+                self.graph.problem(robot.index))
             statuses.append((f'{robot.label}: simulation', SIMULATION_HARDWARE_ID, level,
                              message, values))
         self._diag_pub.publish(diagnostics_msg(self.stamp(state.step), statuses))
@@ -250,8 +275,19 @@ class SimulatorNode(Node):
 
 
 def main(args=None):
-    """Run the simulator node until SIGINT/SIGTERM or a quit request; return the exit status."""
-    return run_node(SimulatorNode, NODE_NAME, args)
+    """
+    Run the simulator node until SIGINT/SIGTERM or a quit request; return the exit status.
+
+    `CONFLICT_STATUS` if another simulator of its robots was found at its start.
+    """
+    nodes = []
+
+    def create():
+        nodes.append(SimulatorNode())
+        return nodes[-1]
+
+    status = run_node(create, NODE_NAME, args)
+    return nodes[0].exit_status if nodes and nodes[0].exit_status else status
 
 
 if __name__ == '__main__':

@@ -17,10 +17,14 @@ The simulator node's topics: each robot's publishers and subscriptions, and its 
 
 `RobotTopics` are one robot's sensor topics, its wheel_torques subscription (taken by the
 node's wait set), its services and message encoders; `ClockOwner` publishes /clock while no
-other node of the domain does (one simulation time per domain); `TopicPorts` are all of them
-as the ports of the simulator's run (`twbmr_ros.core.simulation_loop.Ports`).  Wiring only:
+other node of the domain does (one simulation time per domain); `GraphWatch` finds another
+publisher of a robot's topics (a second simulator) and of its wheel_torques (a second
+controller, or one gone); `TopicPorts` are all of them as the ports of the simulator's run
+(`twbmr_ros.core.simulation_loop.Ports`).  Wiring only:
 what is published is the engine's (`twbmr_ros.core.engine`).
 """
+
+from collections import Counter
 
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -64,6 +68,10 @@ class RobotTopics:
         self.paused = node.create_publisher(Bool, prefix + 'sim_paused', LATCHED)
         self.description = node.create_publisher(String, prefix + 'robot_description',
                                                  LATCHED)
+        # What no other node should publish for this robot (robot_description is left out:
+        # robot_state_publisher publishes it too).
+        self.watched = (self.odom, self.imu, self.joints, self.wheel_odom, self.reset,
+                        self.paused)
         self.torques = node.create_subscription(
             JointState, prefix + 'wheel_torques', lambda data: None, RELIABLE, raw=True,
             callback_group=node.hot_group)
@@ -149,6 +157,105 @@ class ClockOwner:
             self.publisher = None
         if self.publisher is not None:
             self.publisher.publish(clock_bytes(stamp_ns))
+
+
+def publisher_names(node, topic):
+    """Return the nodes that publish ``topic`` ('namespace/name', one per publisher), sorted."""
+    return sorted(f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                  for info in node.get_publishers_info_by_topic(topic))
+
+
+class GraphWatch:
+    """
+    Who else publishes the robots' topics, and who publishes their wheel_torques.
+
+    Two simulations of one robot corrupt each other (their samples interleave, the time
+    jumps back), and two controllers of one robot drive it by turns: `check` says each once,
+    as an ERROR, and when it ends; `problem` is what ``/diagnostics`` reports of it.  A
+    controller whose wheel_torques publisher disappears is said too.
+    """
+
+    def __init__(self, node, robots):
+        self.node, self.robots = node, robots
+        self.others = [{} for _ in robots]      # per robot: {topic: other publishers}
+        self.controllers = [() for _ in robots]  # per robot: its wheel_torques publishers
+
+    def _others(self, robot):
+        """Return ``{topic: names}`` of the nodes other than this one that publish them."""
+        me, found = self.node.get_fully_qualified_name(), {}
+        for publisher in robot.watched:
+            names = publisher_names(self.node, publisher.topic_name)
+            if me in names:
+                names.remove(me)            # ours; a twin of the same name stays in
+            if names:
+                found[publisher.topic_name] = tuple(names)
+        return found
+
+    def check(self, starting):
+        """
+        Look at the graph and say what changed (timer).
+
+        Return the line to end with if ``starting`` and another node publishes a robot's
+        topics, else None.
+        """
+        logger = self.node.get_logger()
+        for index, robot in enumerate(self.robots):
+            name = robot.name or 'the robot'
+            others = self._others(robot)
+            if others and starting:
+                return (f'another node publishes the topics of {name} in this ROS domain '
+                        f'({describe(others)}): two simulations of one robot would corrupt '
+                        'each other; not starting.  Stop the other one, or run this one in '
+                        'its own namespace (-r __ns:=/name) or ROS_DOMAIN_ID')
+            if others and any(others.get(t) != self.others[index].get(t) for t in others):
+                logger.error(
+                    f'{name}: another node publishes its topics besides this simulator '
+                    f'({describe(others)}): two simulations of one robot corrupt each other '
+                    '(their samples interleave, the time jumps back, the robot falls).  Stop '
+                    'the other one, or run each in its own namespace (-r __ns:=/name) or '
+                    'ROS_DOMAIN_ID (said once; in /diagnostics while it lasts)')
+            elif self.others[index] and not others:
+                logger.info(f'{name}: no other node publishes its topics any more')
+            self.others[index] = others
+            self._check_controllers(index, name, tuple(publisher_names(
+                self.node, robot.torques.topic_name)))
+        return None
+
+    def _check_controllers(self, index, name, controllers):
+        """Say a second wheel_torques publisher of a robot, and one that is gone."""
+        logger, before = self.node.get_logger(), self.controllers[index]
+        self.controllers[index] = controllers
+        gone = sorted((Counter(before) - Counter(controllers)).elements())
+        if len(controllers) > 1 and Counter(controllers) - Counter(before):
+            logger.error(
+                f'{name}: {len(controllers)} nodes publish its wheel_torques '
+                f'({", ".join(controllers)}): the simulator applies whichever command came '
+                'last (in lockstep the newest answer), so no controller drives the robot as '
+                'it means to.  Stop all but one: one controller per robot, in its namespace '
+                '(said once; in /diagnostics while it lasts)')
+        elif gone:
+            logger.warning(
+                f'{name}: {", ".join(gone)} no longer publishes its wheel_torques (the node '
+                'ended, or DDS dropped one that was killed, about 20 s after it died); '
+                + (f'{", ".join(controllers)} still does' if controllers else
+                   'the robot has no controller now: its command goes to zero after '
+                   'torque_timeout, and lockstep no longer waits for it'))
+
+    def problem(self, index):
+        """Return what /diagnostics reports of robot ``index``'s conflicts ('' if none)."""
+        problems = []
+        if self.others[index]:
+            problems.append(f'another node publishes its topics ({describe(self.others[index])})')
+        if len(self.controllers[index]) > 1:
+            problems.append(f'{len(self.controllers[index])} nodes publish its wheel_torques '
+                            f'({", ".join(self.controllers[index])})')
+        return '; '.join(problems)
+
+
+def describe(others):
+    """Return ``{topic: names}`` as text: the nodes, and the topics they publish."""
+    names = sorted({name for found in others.values() for name in found})
+    return f'{", ".join(names)} on {", ".join(sorted(others))}'
 
 
 class TopicPorts:
