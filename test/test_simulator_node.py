@@ -849,3 +849,126 @@ def test_disturbance_duration(ros):
         assert len(matching) == 1, (name, matching)
         assert all(list(j.effort[:2]) == [0.0, 0.0] for j in rec.messages['joint_states'])
         assert 'Traceback' not in sims[name].output()
+
+
+# ---- 10. what is not applied, or waits, is said (issue 28) ---------------------------------
+def own_clock_command(node, efforts):
+    """Return a wheel_torques stamped as a plain node stamps it: ``get_clock().now()``."""
+    msg = joint_command(efforts)
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
+
+
+def newest_status(diagnostics, name):
+    """Return the newest DiagnosticStatus named ``name`` received (None if none)."""
+    found = [status for msg in diagnostics for status in msg.status if status.name == name]
+    return found[-1] if found else None
+
+
+def test_a_plain_node_stamping_with_its_own_clock_is_applied_or_refused_and_said(ros):
+    # The user's first controller: a plain rclpy node (use_sim_time false) stamping its
+    # commands with get_clock().now().  Free running they drive the robot; in lockstep they
+    # answer no sample: refused, said once naming use_sim_time, and /diagnostics warns.
+    probe = ros.probe()
+    joints = probe.collect(JointState, 'joint_states')
+    lockstep_joints = probe.collect(JointState, '/lock/joint_states')
+    diagnostics = probe.collect(DiagnosticArray, '/diagnostics', RELIABLE)
+    pubs = [probe.node.create_publisher(JointState, topic, RELIABLE)
+            for topic in ('wheel_torques', '/lock/wheel_torques')]
+    free = start_simulator(ros, {'torque_timeout': 100.0})
+    locked = start_simulator(ros, {'lockstep': True, 'publish_clock': False}, 'lock')
+    assert all(probe.wait_for_subscriber(pub) for pub in pubs)
+
+    def applied():
+        for pub in pubs:
+            pub.publish(own_clock_command(probe.node, (0.4, -0.2)))
+        return any(list(j.effort[:2]) == [0.4, -0.2] for j in joints)
+
+    assert probe.spin_until(applied, 20.0), free.output()
+    line = [ln for ln in free.output().splitlines() if 'ahead of the simulation time' in ln]
+    assert len(line) == 1 and 'INFO' in line[0] and 'applied as it arrives' in line[0], line
+    assert probe.spin_until(lambda: 'refused' in locked.output(), 10.0), locked.output()
+    refused = [ln for ln in locked.output().splitlines() if 'ahead of the simulation' in ln]
+    assert len(refused) == 1 and 'WARN' in refused[0] and 'use_sim_time' in refused[0]
+
+    def warned():
+        for pub in pubs:
+            pub.publish(own_clock_command(probe.node, (0.4, -0.2)))
+        status = newest_status(diagnostics, f'lock/{NODE}: simulation')
+        return status is not None and status.level == DiagnosticStatus.WARN
+
+    assert probe.spin_until(warned, 20.0), locked.output()
+    status = newest_status(diagnostics, f'lock/{NODE}: simulation')
+    assert 'waiting' in status.message and 'for its controller' in status.message
+    values = {kv.key: kv.value for kv in status.values}
+    assert int(values['torques_ahead']) > 1 and 'lockstep: waited' in locked.output()
+    # (it ran free until the probe's publisher matched; from then on it waits)
+    assert probe.spin_until(lambda: newest_status(diagnostics, f'lock/{NODE}: simulation')
+                            is not status, 5.0)
+    later = newest_status(diagnostics, f'lock/{NODE}: simulation')
+    assert {kv.key: kv.value for kv in later.values}['simulation_time'] == \
+        values['simulation_time'] and later.level == DiagnosticStatus.WARN
+    assert all(list(j.effort[:2]) == [0.0, 0.0] for j in lockstep_joints)
+    assert_clean_stop(free)
+    assert_clean_stop(locked)
+
+
+def test_a_second_simulator_of_the_same_robot_exits_2_and_the_first_says_so(ros):
+    probe = ros.probe()
+    rec = Recorder(probe, topics=('odom',))
+    diagnostics = probe.collect(DiagnosticArray, '/diagnostics', RELIABLE)
+    first = start_simulator(ros)
+    # (past its own start: it publishes /diagnostics once a second from then on)
+    assert probe.spin_until(lambda: rec.count('odom') > 0 and len(diagnostics) >= 4, 30.0), \
+        first.output()
+    # Started again with the same command (the same node name), and under another name:
+    # each finds another at its start and exits 2 with one line naming it.  (A long
+    # start-up wait: discovery may take seconds, after a missed announcement.)
+    files = ['robot.yaml', 'simulator.yaml', override_file({'startup_timeout': 30.0})]
+    started = [ros.start('simulator', param_files=files, extra_args=extra)
+               for extra in ((), ('--ros-args', '-r', '__node:=other_simulator'))]
+    for process in started:
+        assert process.wait_exit(40.0) == 2, process.output() + first.output()
+        lines = [ln for ln in process.output().splitlines() if 'not starting' in ln]
+        assert len(lines) == 1 and 'another node publishes' in lines[0], lines
+        assert any(f'/{name} on ' in lines[0] for name in (NODE, 'other_simulator'))
+        assert '/odom' in lines[0] and 'Traceback' not in process.output()
+    # One met later (a stranger's node publishing odom: a bag played, another simulator)
+    # is said once, as an ERROR, and reported in /diagnostics while it lasts.
+    stranger = probe.node.create_publisher(Odometry, 'odom', RELIABLE)
+
+    def reported(level, text=''):
+        status = newest_status(diagnostics, f'{NODE}: simulation')
+        return status is not None and status.level == level and text in status.message
+
+    assert probe.spin_until(lambda: reported(DiagnosticStatus.ERROR, '/probe on /odom'),
+                            20.0), first.output()
+    probe.node.destroy_publisher(stranger)
+    assert probe.spin_until(lambda: reported(DiagnosticStatus.OK), 20.0), first.output()
+    assert 'no other node publishes its topics any more' in first.output()
+    errors = [ln for ln in first.output().splitlines() if 'ERROR' in ln and '/probe' in ln]
+    assert len(errors) == 1 and 'another node publishes its topics' in errors[0], errors
+    assert_clean_stop(first)
+
+
+def test_a_second_controller_of_a_robot_is_said_and_one_gone_too(ros):
+    probe = ros.probe()
+    diagnostics = probe.collect(DiagnosticArray, '/diagnostics', RELIABLE)
+    sim = start_simulator(ros)
+    first = probe.node.create_publisher(JointState, 'wheel_torques', RELIABLE)
+    assert probe.wait_for_subscriber(first), sim.output()
+    other = ros.probe('second_controller')
+    second = other.node.create_publisher(JointState, 'wheel_torques', RELIABLE)
+    assert probe.spin_until(lambda: '2 nodes publish its wheel_torques' in sim.output(),
+                            20.0), sim.output()
+    line = next(ln for ln in sim.output().splitlines() if '2 nodes publish' in ln)
+    assert 'ERROR' in line and '/probe, /second_controller' in line, line
+    assert probe.spin_until(lambda: any(
+        status.level == DiagnosticStatus.ERROR and '2 nodes publish its wheel_torques'
+        in status.message for msg in diagnostics for status in msg.status), 20.0)
+    other.node.destroy_publisher(second)
+    assert probe.spin_until(lambda: 'no longer publishes its wheel_torques' in sim.output(),
+                            20.0), sim.output()
+    line = next(ln for ln in sim.output().splitlines() if 'no longer publishes' in ln)
+    assert 'WARN' in line and '/second_controller' in line and '/probe still does' in line
+    assert_clean_stop(sim)
