@@ -218,7 +218,9 @@ class SimulatorConfig:
     """Start paused."""
     startup_timeout: float = setting(10.0, 's', 'before the first step, wait this long (wall '
                                      'time) at most for a controller to answer the first '
-                                     'sample; 0: start at once', NON_NEGATIVE, read_only=True)
+                                     'sample (one that is there, its wheel_torques publisher '
+                                     'matched, is waited for on as lockstep waits); 0: start '
+                                     'at once', NON_NEGATIVE, read_only=True)
     """Longest start-up wait for the controllers (s, wall time)."""
     publish_tf: bool = setting(True, '', 'broadcast odom -> base_link on /tf for every '
                                'published sample', read_only=True)
