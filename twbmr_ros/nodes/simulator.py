@@ -60,7 +60,7 @@ from ..ros.standard import standard_types
 
 QUIT_GRACE = 0.5         # s of wall time between a quit request and the end (its answer goes out)
 EXECUTOR_THREADS = 4     # the executor's threads: steps and resets waiting block none of the rest
-GRAPH_PERIOD = 0.5       # s of wall time between two looks at the graph (`GraphWatch`)
+GRAPH_PERIOD = 1.0       # s of wall time between two looks at the graph (`GraphWatch`)
 START_CHECK = 3.0        # s of wall time from the start in which another publisher ends it
 CONFLICT_STATUS = 2      # the exit status of a simulator that found another one at its start
 
