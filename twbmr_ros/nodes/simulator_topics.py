@@ -207,7 +207,7 @@ class GraphWatch:
                         f'({describe(others)}): two simulations of one robot would corrupt '
                         'each other; not starting.  Stop the other one, or run this one in '
                         'its own namespace (-r __ns:=/name) or ROS_DOMAIN_ID')
-            if others and any(others.get(t) != self.others[index].get(t) for t in others):
+            if names_of(others) - names_of(self.others[index]):     # someone new
                 logger.error(
                     f'{name}: another node publishes its topics besides this simulator '
                     f'({describe(others)}): two simulations of one robot corrupt each other '
@@ -252,10 +252,14 @@ class GraphWatch:
         return '; '.join(problems)
 
 
+def names_of(others):
+    """Return the set of nodes in ``{topic: names}``."""
+    return {name for found in others.values() for name in found}
+
+
 def describe(others):
     """Return ``{topic: names}`` as text: the nodes, and the topics they publish."""
-    names = sorted({name for found in others.values() for name in found})
-    return f'{", ".join(names)} on {", ".join(sorted(others))}'
+    return f'{", ".join(sorted(names_of(others)))} on {", ".join(sorted(others))}'
 
 
 class TopicPorts:
