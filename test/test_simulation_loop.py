@@ -306,10 +306,11 @@ def test_in_lockstep_a_command_stamped_ahead_is_refused_said_once_and_the_wait_s
 def test_a_lockstep_wait_for_a_controller_is_said_and_so_is_its_publisher_gone():
     # A controller that stamps every command 0 answers the first sample only; then it is
     # killed: its publisher stays (DDS drops it later), the wait is said after WAIT_NOTE,
-    # and when the publisher is gone the run goes on and says so.
+    # and when the publisher is gone the run goes on and says so (paced at real time: the
+    # wait said, pacing starts afresh, without a resync warning).
     gone_at = time.monotonic() + 2.0
     loop, ports = plain_loop(lambda stamp: 0, gone_at=gone_at, lockstep=True,
-                             startup_timeout=5.0)
+                             startup_timeout=5.0, real_time_factor=1.0)
     thread = running(loop)
     try:
         assert wait_until(lambda: loop.waited(0) > 0.0), ports.lines
