@@ -971,4 +971,7 @@ def test_a_second_controller_of_a_robot_is_said_and_one_gone_too(ros):
                             20.0), sim.output()
     line = next(ln for ln in sim.output().splitlines() if 'no longer publishes' in ln)
     assert 'WARN' in line and '/second_controller' in line and '/probe still does' in line
+    probe.node.destroy_publisher(first)
+    assert probe.spin_until(lambda: 'the robot has no controller now' in sim.output(), 20.0), \
+        sim.output()
     assert_clean_stop(sim)

@@ -61,7 +61,7 @@ from ..ros.standard import standard_types
 QUIT_GRACE = 0.5         # s of wall time between a quit request and the end (its answer goes out)
 EXECUTOR_THREADS = 4     # the executor's threads: steps and resets waiting block none of the rest
 GRAPH_PERIOD = 1.0       # s of wall time between two looks at the graph (`GraphWatch`)
-START_CHECK = 3.0        # s of wall time from the start in which another publisher ends it
+START_CHECK = 3.0        # s of wall time after the start-up in which another publisher ends it
 CONFLICT_STATUS = 2      # the exit status of a simulator that found another one at its start
 
 
@@ -228,13 +228,14 @@ class SimulatorNode(Node):
         """
         Timer: other publishers of the robots' topics and wheel_torques (`GraphWatch`).
 
-        Another simulator's found at the start (`START_CHECK`, or the start-up wait) ends
-        this one with `CONFLICT_STATUS` and one line; later it is said and reported.
+        Another simulator's found at the start (the start-up wait and `START_CHECK` after
+        it) ends this one with `CONFLICT_STATUS` and one line; later it is said and reported.
         """
         if self.exit_status:
             return
-        ending = self.graph.check(self.loop.starting
-                                  or time.monotonic() - self._started < START_CHECK)
+        if self.loop.starting:
+            self._started = time.monotonic()
+        ending = self.graph.check(time.monotonic() - self._started < START_CHECK)
         if ending is not None:
             self.exit_status = CONFLICT_STATUS
             self.get_logger().fatal(ending)
