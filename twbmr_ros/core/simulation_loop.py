@@ -440,7 +440,7 @@ class SimulationLoop:
         said = (f'{self.names[index]}: wheel_torques stamped t = {stamp_ns * 1e-9:.3f} s, ahead '
                 f'of the simulation time t = {self._stamp(self.state.step) * 1e-9:.3f} s: '
                 'stamped on another clock (a node without use_sim_time stamps with the wall '
-                'clock)')
+                'clock; an answer to another simulator of the robot with a time of its own)')
         if self.engine.lockstep:
             self.ports.log('warning', said + '; refused: in lockstep a command answers the '
                            'imu sample whose stamp it carries, and this one answers none.  Set '
