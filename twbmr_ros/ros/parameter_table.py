@@ -31,6 +31,7 @@ at run time (`USE_SIM_TIME_FIXED`).
 
 import math
 import sys
+import time
 from typing import Callable, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -130,7 +131,7 @@ class ParameterTable:
         self._apply = apply
         self._candidate = None      # (proposed values, config) validated by _on_set
         self.unknown = ()           # (name, warning) of `report_unknown`
-        self._throttle = LogThrottle()  # the refusals of use_sim_time said
+        self._throttle = LogThrottle(node.get_logger())  # refusals of use_sim_time
         self._given = {}            # name: [(value, source)] of the command line
         try:
             for name, value, source in given_parameters(sys.argv,
@@ -243,9 +244,9 @@ class ParameterTable:
         owned = False
         for param in parameters:
             if param.name == 'use_sim_time':
-                if self._throttle.due('use_sim_time'):
-                    self._node.get_logger().warning(
-                        f'refused a set_parameters call: {USE_SIM_TIME_FIXED}')
+                self._throttle.log('warning', 'use_sim_time',
+                                   f'refused a set_parameters call: {USE_SIM_TIME_FIXED}',
+                                   time.monotonic())
                 return SetParametersResult(successful=False, reason=USE_SIM_TIME_FIXED)
             if param.name not in self._specs:
                 continue            # not ours (another table's): not our call
