@@ -27,8 +27,9 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
 # rosbags has no rosdep key (pip install rosbags); gymnasium (twbmr_ros.gym, which the nodes
 # never import) has no apt one on Ubuntu 24.04 (pip install gymnasium; see package.xml);
 # distributed (sweep --workers/--scheduler only) has apt packages but no rosdep key we could
-# confirm (see package.xml).
-OPTIONAL = {'rosbags', 'gymnasium', 'distributed'}
+# confirm (see package.xml); mcap (a test's independent bag reader, which falls back to
+# rosbags without it) has no rosdep key (pip install mcap; setup.py extra 'test').
+OPTIONAL = {'rosbags', 'gymnasium', 'distributed', 'mcap'}
 
 
 def imported_modules(directory):
