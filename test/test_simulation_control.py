@@ -322,3 +322,70 @@ def test_lockstep_runs_the_same_whatever_the_start_order(ros):
             process.kill()
     assert len(runs[0]) == len(runs[1]) == 401
     assert runs[0] == runs[1]
+
+
+def test_a_time_reset_a_placement_and_a_state_reset_while_driving_do_not_throw_it(ros):
+    # What a user does with ros2cli while `ros2 topic pub -r` sends 1 m/s: ResetSimulation
+    # SCOPE_TIME (time back to 0, the robot driving on), SetEntityState keeping the speed,
+    # ResetSimulation SCOPE_STATE (back at rest, the command still 1 m/s).  The controller
+    # starts afresh from the measured state each time: the peak pitch after each call is at
+    # most that of the same command from rest, measured first.
+    import pytest
+    try:
+        from simulation_interfaces.srv import ResetSimulation, SetEntityState
+    except ImportError:
+        pytest.skip('simulation_interfaces is not installed')
+    pair = Pair(ros, LOCKSTEP)
+    seconds = 3.0
+
+    def peak(start, end_ns=None):
+        """Spin to ``seconds`` after ``start`` (ns); return the peak |pitch| from it."""
+        end = start + int(seconds * NS) if end_ns is None else end_ns
+        assert pair.probe.spin_until(lambda: end in pair.odom and end in pair.imu, 60.0), \
+            pair.logs()
+        rows = [(s, imu) for s, imu in pair.imu.items() if start <= s <= end]
+        assert len(rows) > 0.95 * (end - start) / PERIOD_NS, (len(rows), pair.logs())
+        return max(abs(pitch_of(imu)) for _, imu in rows)
+
+    def speed():
+        return pair.odom[pair.newest()].twist.twist.linear.x
+
+    pair.command = (1.0, 0.0)
+    from_rest = peak(pair.newest())
+    assert abs(speed() - 1.0) < 0.05 and from_rest > 0.05, (speed(), from_rest)
+    # SCOPE_TIME: the samples from before are dropped by when they were sent (their stamps
+    # come again).
+    pair.since_ns = time.time_ns()
+    pair.odom.clear()
+    pair.imu.clear()
+    answer = pair.call('reset_simulation', ResetSimulation,
+                       ResetSimulation.Request(scope=ResetSimulation.Request.SCOPE_TIME))
+    assert answer.result.result == 1, answer.result
+    after_time_reset = peak(0, int(seconds * NS))
+    assert pair.odom[0].twist.twist.linear.x > 0.9, pair.logs()
+    assert abs(speed() - 1.0) < 0.05, (speed(), pair.logs())
+    # SetEntityState: placed elsewhere with its speed.
+    before = pair.newest()
+    request = SetEntityState.Request(entity='twbmr')
+    request.state.pose.orientation.w = 1.0
+    request.state.twist.linear.x = speed()
+    answer = pair.call('set_entity_state', SetEntityState, request)
+    assert answer.result.result == 1, answer.result
+    after_placement = peak(before)
+    assert abs(speed() - 1.0) < 0.05, (speed(), pair.logs())
+    # SCOPE_STATE: back at rest, the command still 1 m/s: it starts as from any standstill.
+    before = pair.newest()
+    answer = pair.call('reset_simulation', ResetSimulation,
+                       ResetSimulation.Request(scope=ResetSimulation.Request.SCOPE_STATE))
+    assert answer.result.result == 1, answer.result
+    start = pair._reset_stamp(before)
+    assert start is not None, pair.logs()
+    after_state_reset = peak(start)
+    assert abs(speed() - 1.0) < 0.05, (speed(), pair.logs())
+    figures = (from_rest, after_time_reset, after_placement, after_state_reset)
+    print(f'\n[driving at 1 m/s] peak pitch from rest, after a time reset, a placement, a '
+          f'state reset: {figures}')
+    # (the command's arrival on the wall clock shifts the start by a sample or two)
+    assert after_time_reset <= from_rest and after_placement <= from_rest, figures
+    assert after_state_reset <= 1.02 * from_rest, figures
+    assert 'fallen' not in pair.ctl.output() and 'Traceback' not in pair.logs()

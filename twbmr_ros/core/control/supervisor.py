@@ -200,21 +200,37 @@ def initial_state(enabled: bool = True) -> SupervisorState:
     return SupervisorState(enabled=enabled, start_enabled=enabled)
 
 
-def restart(state: SupervisorState, keep_from: Optional[int] = None) -> SupervisorState:
-    """
-    Return the supervisor as at start-up: no memory, latch open, motors as configured.
+_RESTARTED = ControllerState()
+"""The law's memory after `restart`: the next sample the law runs on starts it from the
+measured state (`_measured_start`)."""
 
-    Commands are dropped, except those from ``keep_from`` (ns) on: after a reset the
-    simulation time runs on and a command sent after the reset still counts; after time went
-    backwards (a new simulation) every command belongs to the old one.
+
+def restart(state: SupervisorState, keep_from: Optional[int] = None,
+            moved_to: Optional[int] = None) -> SupervisorState:
     """
-    fresh = initial_state(state.start_enabled)
-    if keep_from is None:
-        return fresh
+    Return the supervisor as at start-up: latch open, motors as configured.
+
+    The law's memory starts again from the robot's measured state at the next sample it
+    runs on (its speed and yaw rate: a robot still moving goes on as it was).  Commands are
+    dropped, except those from ``keep_from`` (ns) on: after a reset the simulation time
+    runs on and a command sent after the reset still counts.  After time went backwards (a
+    new simulation, ``moved_to`` the first stamp of the new time) every stamped command
+    belongs to the old one; the command received last without a stamp (a live sender on
+    the wall clock, still sending) stays in force, moved to the new time with its age.
+    """
+    fresh = initial_state(state.start_enabled)._replace(law=_RESTARTED)
     live = state.live_command
-    return fresh._replace(commands=tuple(c for c in state.commands if c[0] >= keep_from),
-                          live_command=live if live is not None and live[0] >= keep_from
-                          else None)
+    if keep_from is not None:
+        return fresh._replace(commands=tuple(c for c in state.commands if c[0] >= keep_from),
+                              live_command=live if live is not None and live[0] >= keep_from
+                              else None)
+    entry = None if live is None or moved_to is None else next(
+        (c for c in state.commands if c[0] == live[0]), None)
+    if entry is None:
+        return fresh
+    age = 0 if state.last_stamp_ns is None else max(state.last_stamp_ns - live[0], 0)
+    when = int(moved_to) - age
+    return fresh._replace(commands=((when,) + tuple(entry[1:]),), live_command=(when, live[1]))
 
 
 def restarts(state: SupervisorState, stamp_ns: int) -> bool:
@@ -341,6 +357,24 @@ def _fresh(xp, like) -> ControllerState:
     return ControllerState(zero, zero, zero, zero, xp.full(False, like), zero, zero)
 
 
+def _measured_start(xp, config: ControllerConfig, measurement) -> ControllerState:
+    """
+    Return the law's memory started from the measured state, after a restart.
+
+    The shaped references are the measured speed and yaw rate (within the limits), their
+    accelerations and the integrals zero: a robot driving on when the simulation is reset
+    (time back to 0, or placed with its speed) goes on as it was, a robot at rest starts
+    from rest.
+    """
+    pitch, velocity, _, yaw_rate = measurement
+    zero = xp.full(0.0, pitch)
+    finite = xp.isfinite(velocity) & xp.isfinite(yaw_rate)
+    v_ref = xp.where(finite, xp.clip(velocity, config.max_speed), zero)
+    w_ref = xp.where(finite, xp.clip(yaw_rate, config.max_yaw_rate), zero)
+    return ControllerState(v_ref + zero, w_ref + zero, zero, zero, xp.full(False, pitch), zero,
+                           zero)
+
+
 def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, stamp_ns: int,
               measurement, sensors_ok: bool = True, xp=SCALAR,
               wall_s: Optional[float] = None,
@@ -392,7 +426,7 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
     if last is not None and stamp_ns == last and state.last_answer is not None:
         return state, state.last_answer[1], Decision(('repeat',))
     if last is not None and stamp_ns < last:
-        state, events = restart(state), ('time_backwards',)
+        state, events = restart(state, moved_to=stamp_ns), ('time_backwards',)
     if state.restart_at is not None and stamp_ns >= state.restart_at:
         if state.last_stamp_ns is None:
             state = state._replace(restart_at=None)      # nothing ran before the reset
@@ -401,6 +435,8 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
     if not sensors_ok:
         return state._replace(last_pitch=pitch), (zero, zero), Decision(('no_odom',))
     law_state = state.law
+    if law_state is _RESTARTED:
+        law_state = _measured_start(xp, config, measurement)
     if state.stale:
         law_state = _fresh(xp, pitch)
         events += ('sensors_back',)
