@@ -470,3 +470,72 @@ def test_the_sensors_of_n_robots_are_each_robot_s_through_a_reset():
                     list(own_wheels.velocities)
     assert np.allclose(ours.robots[0].sim.state[3],
                        [state.robots[0].sim.state.pitch for state in theirs], rtol=0, atol=1e-12)
+
+
+def test_a_start_up_estimate_is_not_a_fall():
+    # Issue 29: a Monte Carlo sample of realistic.yaml with a 0.031 m pendulum "fell" at
+    # 0.036 s: the fall latch closed on the estimator's start-up estimate (0.82 rad) while the
+    # robot stood at 0.003 rad, and the motors went off.  The estimator starts at its first
+    # sample with a measured encoder rate, and until it has converged a fall must be seen by
+    # the gyro too.
+    from twbmr_ros.apps.sweep import point_seed
+    robot = {'robot.pendulum_length': 0.031}
+    engine, controllers = node_configs(
+        ['realistic.yaml'], simulator=dict(robot, noise_seed=point_seed(3, 185)),
+        controller=dict(robot, cmd_vel_stamped=True))
+    latched, pitch = [], []
+    state, final = run_manoeuvre(
+        engine, controllers, spin_impulse(),
+        observe=lambda step: latched.append(bool(step.controllers[0].supervisor.fallen)),
+        observe_step=lambda s: pitch.append(abs(s.robots[0].sim.state.pitch)))
+    fall_angle = controllers[0].control.fall_angle
+    assert not any(latched) and not state.robots[0].sim.fallen
+    assert max(pitch) < 0.25 * fall_angle, max(pitch)
+    assert final[0].estimator.pitch_covariance is not None     # still starting up at 6 s
+
+
+def test_a_time_reset_a_placement_and_a_state_reset_while_driving_on_the_estimator():
+    # What the DDS test in test_simulation_control.py does, on realistic.yaml (the estimator
+    # from the gyro, the accelerometer and the encoders, whose first rate after the sensors
+    # start afresh is zero): a teleop sends 1 m/s every 0.1 s (plain Twist: a wall clock);
+    # the peak pitch after each call is at most that of the same command from rest.
+    from twbmr_ros.core.control.controller import node_time, receive_command
+    from twbmr_ros.core.engine import Placement
+    engine, configs = lockstep(('realistic.yaml',))
+    config = configs[0]
+    run = {'state': engine.start(), 'controllers': (initial_controller(config),),
+           'wall': 0.0, 'peak': 0.0}
+
+    def observe_step(state):
+        run['peak'] = max(run['peak'], abs(state.robots[0].sim.state.pitch))
+
+    def drive(seconds):
+        run['peak'] = 0.0
+        for _ in range(int(round(seconds * 10))):
+            run['wall'] += 0.1
+            controller = run['controllers'][0]
+            controller, _ = receive_command(config, controller, None, 1.0, 0.0,
+                                            node_time(controller, 0), run['wall'])
+            run['state'], run['controllers'] = run_nodes(
+                engine, configs, 20 * engine.steps_per_imu, state=run['state'],
+                controllers=(controller,), observe_step=observe_step)
+        return run['peak'], engine.placement(run['state'], 0).velocity
+
+    from_rest, speed = drive(4.0)
+    assert abs(speed - 1.0) < 0.02 and from_rest > 0.05
+    run['state'] = engine.request_reset(run['state'], (), time=True)
+    after_time_reset, speed = drive(3.0)
+    assert run['state'].step == round(3.0 / engine.config.physics_period)
+    assert abs(speed - 1.0) < 0.02
+    here = engine.placement(run['state'], 0)
+    run['state'] = engine.request_placement(run['state'], 0,
+                                            Placement(0.0, 0.0, 0.0, here.velocity, 0.0))
+    after_placement, speed = drive(3.0)
+    assert abs(speed - 1.0) < 0.02
+    run['state'] = engine.request_reset(run['state'])
+    after_state_reset, speed = drive(4.0)
+    assert abs(speed - 1.0) < 0.02
+    figures = (from_rest, after_time_reset, after_placement, after_state_reset)
+    assert after_time_reset <= from_rest and after_placement <= from_rest, figures
+    assert after_state_reset <= 1.02 * from_rest, figures
+    assert not run['controllers'][0].supervisor.fallen

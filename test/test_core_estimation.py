@@ -37,7 +37,7 @@ from twbmr_ros.core.control.estimation import (design_filter, direct_measurement
                                                estimator_config_from_mapping,
                                                ESTIMATOR_SETTINGS, EstimatorConfig,
                                                EstimatorConfigError, EstimatorDesignError,
-                                               initial_estimator_state,
+                                               fall_check_pitch, initial_estimator_state,
                                                InvalidSensorSampleError, NoiseFigures,
                                                stack_filter_gains)
 from twbmr_ros.core.loops import scenario
@@ -320,6 +320,28 @@ def test_start_up_and_a_zero_time_step():
     assert again.pitch_covariance is state.pitch_covariance
 
 
+def test_a_fall_is_checked_on_the_gyro_s_pitch_until_the_filter_has_converged():
+    # Start-up: the gyro's pitch is the first accelerometer pitch plus the gyro's integral,
+    # whatever the encoders make of the estimate (here a wheel speed of 2 m/s that the
+    # accelerometer does not see drags it away).  In steady state: the estimate.
+    gains = design_filter(FIGURES.replace(gyro_bias_random_walk=2e-3), PERIOD, PARAMS)
+    tilt, rate = 0.1, 0.05
+    accel = (-PARAMS.gravity * math.sin(tilt), 0.0, PARAMS.gravity * math.cos(tilt))
+    wheels = (2.0 / PARAMS.wheel_radius,) * 2
+    state, _ = estimate(gains, PARAMS, initial_estimator_state(), (0.0, rate, 0.0), accel,
+                        wheels, 0.0)
+    assert fall_check_pitch(gains, state) == pytest.approx(tilt, abs=1e-12)
+    for k in range(1, 11):
+        state, _ = estimate(gains, PARAMS, state, (0.0, rate, 0.0), accel, (0.0, 0.0), PERIOD)
+        assert state.pitch_covariance is not None
+        assert fall_check_pitch(gains, state) == pytest.approx(tilt + rate * k * PERIOD,
+                                                               abs=1e-12)
+    assert abs(state.pitch - state.gyro_pitch) > 0.01       # the estimate went its own way
+    while state.pitch_covariance is not None:
+        state, _ = estimate(gains, PARAMS, state, (0.0, 0.0, 0.0), accel, (0.0, 0.0), PERIOD)
+    assert fall_check_pitch(gains, state) == state.pitch
+
+
 def test_direct_measurement_is_todays_behaviour():
     state = State(pitch=0.12, yaw=1.0, velocity=0.4, pitch_rate=-0.3, yaw_rate=0.7)
     measured = direct_measurement(body_orientation(state), body_rates(state), state.velocity,
@@ -566,6 +588,9 @@ def test_the_estimator_of_n_robots_is_each_robot_s_estimator():
             assert (alone[i].roll_covariance is None) == bool(np.isnan(roll))
             if alone[i].roll_covariance is not None:
                 assert roll == pytest.approx(alone[i].roll_covariance[0, 0], rel=1e-9)
+            checked = np.broadcast_to(fall_check_pitch(gains, batch, ARRAY), (count,))[i]
+            assert checked == pytest.approx(fall_check_pitch(per_robot[i], alone[i]),
+                                            rel=1e-12, abs=1e-12), (sample, i)
             design = gains.which[i]
             ours = batch.pitch_covariance[design]
             assert (ours is None) == (alone[i].pitch_covariance is None)

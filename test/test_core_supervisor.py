@@ -156,6 +156,87 @@ def test_a_late_reset_event_restarts_at_the_next_sample():
     assert decision.events == ('reset',) and state.law.v_ref == 0.0
 
 
+DRIVING = (0.01, 1.0, 0.0, 0.3)
+"""A robot driving at 1 m/s and turning at 0.3 rad/s."""
+
+
+def test_a_restart_starts_the_law_from_the_measured_speed_and_yaw_rate():
+    # Time back to 0 or a reset while driving: the references start where the robot is, as
+    # for a robot that never stopped; the integrals and reference accelerations at zero.
+    moving = (0.0, 1.0, 0.0, 0.3)
+    state = sv.add_command(sv.initial_state(), 0, 1.0, 0.3)
+    for k in range(1, 401):
+        state, _, _ = answer(state, k * PERIOD_NS, moving)
+    for restarted in (sv.note_reset(state, 401 * PERIOD_NS), state):
+        stamp = 401 * PERIOD_NS if restarted is not state else 0
+        after, _, decision = answer(restarted, stamp, DRIVING)
+        assert decision.events[-1] in ('reset', 'time_backwards'), decision
+        start = sv.sample_dt(CONFIG.period, None, stamp)
+        expected, _, _ = law(GAINS, CONFIG, ControllerState(v_ref=1.0, w_ref=0.3), DRIVING,
+                             (0.0, 0.0), start)
+        assert after.law == expected
+    # Beyond the limits, the references start at the limits; a robot at rest starts at rest.
+    fast = (0.0, 5.0 * CONFIG.max_speed, 0.0, -5.0 * CONFIG.max_yaw_rate)
+    after, _, _ = answer(state, 0, fast)
+    assert abs(after.law.v_ref) <= CONFIG.max_speed and after.law.v_ref > 0.9 * CONFIG.max_speed
+    assert -after.law.w_ref > 0.9 * CONFIG.max_yaw_rate
+    after, _, _ = answer(state, 0, LEAN)
+    assert after.law.v_ref == 0.0 and after.law.w_ref == 0.0
+
+
+def test_time_going_back_keeps_a_live_command_with_its_age_and_drops_stamped_ones():
+    # A teleop sending plain Twist (wall clock) goes on sending through a time reset: its
+    # command stays in force, moved to the new time with the age it had; stamped commands
+    # are of the old clock.
+    state = sv.add_command(sv.initial_state(), 0, 0.2, 0.0)
+    state = sv.add_command(state, 30 * PERIOD_NS, 1.0, 0.1, wall_s=12.0)
+    for k in range(1, 41):
+        state, _, _ = answer(state, k * PERIOD_NS)
+    after, _, decision = answer(state, 2 * PERIOD_NS)
+    assert decision.events == ('time_backwards',)
+    assert after.commands == ((2 * PERIOD_NS - 10 * PERIOD_NS, 1.0, 0.1),)
+    assert after.live_command == (-8 * PERIOD_NS, 12.0)
+    assert sv.command_age(after, after.commands[0], 2 * PERIOD_NS, None) == pytest.approx(
+        10 * PERIOD_NS * 1e-9)
+    # Without a live command nothing is kept.
+    stamped = sv.add_command(sv.initial_state(), 0, 1.0, 0.0)
+    stamped, _, _ = answer(stamped, 10 * PERIOD_NS)
+    after, _, _ = answer(stamped, 0)
+    assert after.commands == () and after.live_command is None
+
+
+def test_the_estimator_s_first_sample_gets_zero_torque_and_the_law_starts_at_the_next():
+    state = sv.add_command(sv.initial_state(), 0, 1.0, 0.0)
+    for k in range(1, 41):
+        state, _, _ = answer(state, k * PERIOD_NS, (0.0, 1.0, 0.0, 0.0))
+    state = sv.note_reset(state, 41 * PERIOD_NS)
+    first, torques, decision = answer(state, 41 * PERIOD_NS, DRIVING, starting=True)
+    assert torques == (0.0, 0.0) and decision.events == ('reset', 'starting')
+    assert first.last_stamp_ns is None and decision.info is None
+    second, _, decision = answer(first, 42 * PERIOD_NS, DRIVING)
+    assert decision.events == () and second.law.v_ref == pytest.approx(1.0, abs=0.01)
+
+
+def test_a_fall_is_latched_only_where_the_check_pitch_says_so_too():
+    state = sv.initial_state()
+    # The estimate beyond fall_angle, the gyro's pitch upright: zero torque (the law cuts
+    # it at that sample) but no latch; the next upright sample is balanced again.
+    after, torques, decision = answer(state, 0, (0.8, 0.0, 0.0, 0.0), fall_check=0.01)
+    assert not after.fallen and torques == (0.0, 0.0) and 'fell' not in decision.events
+    after, torques, _ = answer(after, PERIOD_NS, LEAN, fall_check=0.05)
+    assert torques != (0.0, 0.0)
+    # Both beyond: fallen, latched.
+    after, _, decision = answer(after, 2 * PERIOD_NS, (-0.8, 0.0, 0.0, 0.0), fall_check=-0.75)
+    assert after.fallen and decision.events == ('fell',)
+    # For N robots, robot by robot.
+    gains = stack_gains([GAINS, GAINS])
+    pitch = np.array([0.8, 0.8])
+    batch, _, _ = sv.supervise(gains, CONFIG, sv.initial_state(), 0,
+                               (pitch, np.zeros(2), np.zeros(2), np.zeros(2)), xp=ARRAY,
+                               fall_check=np.array([0.0, 0.9]))
+    assert list(batch.fallen) == [False, True]
+
+
 def test_restart_keeps_the_configured_start():
     state = sv.initial_state(enabled=False)
     state, _, _ = sv.enable(state, True, CONFIG)

@@ -24,7 +24,9 @@ Around the supervisor (`twbmr_ros.core.control.supervisor`), which runs the law,
 * the cmd_vel window: a stamped command from far off the node clock is refused;
 * the pairing of each imu sample with the odom (or, for the estimator, the joint_states)
   sample of the same stamp, or the newest one when none of that stamp is due;
-* the estimator's life cycle (a fresh start on a reset or when time goes backwards);
+* the estimator's life cycle (a fresh start on a reset or when time goes backwards, from the
+  sample after the first, whose encoder rate has nothing before it: that one gets zero
+  torque), and its start-up pitch not trusted alone for a fall (`fall_check_pitch`);
 * the watchdog: stale sensors on the node clock (zero torque), a stall on the wall clock.
 
 The in-process closed loop (`twbmr_ros.core.loops.closed_loop`) feeds it what the engine
@@ -38,7 +40,7 @@ from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from .estimation import estimate, initial_estimator_state
+from .estimation import estimate, fall_check_pitch, initial_estimator_state
 from .samples import ImuSample, OdometrySample, WheelRatesSample
 from .supervisor import (add_command, ControllerNodeConfig, enable, initial_state, mark_stale,
                          note_reset, restarts, supervise, SupervisorState)
@@ -74,9 +76,10 @@ class ControllerNodeState(NamedTuple):
     wants_wheels: bool = False
     """The estimator needs joint_states (the node subscribes to it)."""
     estimator: object = None
-    """The estimator's state (None: starts afresh at the next sample)."""
+    """The estimator's state (None: not started; it starts at the sample after the first of
+    a (re)start, whose encoder rate is no measurement yet)."""
     estimated_ns: Optional[int] = None
-    """Stamp of the last sample the estimator took."""
+    """Stamp of the last sample the estimator took (while it is None: of that first one)."""
     odom_missing: bool = False
     """An imu was answered without its odom (and logged)."""
     paused: bool = False
@@ -291,10 +294,15 @@ def _answer(config, state, imu, wall):
         return state, Output(answers=((stamp_ns, ZERO),), logs=(('error', 'no_orientation', (
             'the imu carries no orientation (orientation_covariance[0] = -1) and estimator '
             'is direct: zero torque; set estimator: auto or filter')),))
+    filtered = _filtered(config, imu)
+    starting = filtered and state.estimator is None
+    check = fall_check_pitch(config.filter_gains, state.estimator, config.xp) \
+        if filtered and not starting else None
     supervisor, torques, decision = supervise(config.gains, config.control, state.supervisor,
                                               stamp_ns, values, sensors_ok=paired,
                                               xp=config.xp, wall_s=wall,
-                                              custom=config.custom_law)
+                                              custom=config.custom_law, starting=starting,
+                                              fall_check=check)
     state = state._replace(supervisor=supervisor)
     logs = ()
     if paired and wall is not None:
@@ -313,10 +321,20 @@ def _estimate(config, state, imu, wheel_velocities):
     """Run the estimator on one imu sample; return the state and the law's measurement."""
     stamp_ns = imu.stamp_ns
     estimator, estimated = state.estimator, state.estimated_ns
-    if estimated is None or estimator is None or restarts(state.supervisor, stamp_ns) \
-            or stamp_ns < estimated:
-        estimator, estimated = initial_estimator_state(), None
-    dt = 0.0 if estimated is None else (stamp_ns - estimated) * 1e-9
+    if restarts(state.supervisor, stamp_ns) or (estimated is not None and stamp_ns < estimated):
+        estimator, estimated = None, None
+    if estimator is None and (estimated is None or stamp_ns <= estimated):
+        # The first sample of a (re)start, or that sample again: its encoder rate is a count
+        # difference with nothing before it (zero), not the speed of a robot that may be
+        # moving.  The filter starts at the next sample; this one is not answered by the
+        # law (`_answer`).
+        _, values = estimate(config.filter_gains, config.robot, initial_estimator_state(),
+                             imu.angular_velocity, imu.linear_acceleration,
+                             wheel_velocities, 0.0, config.xp)
+        return state._replace(estimator=None, estimated_ns=stamp_ns), values
+    if estimator is None:
+        estimator, estimated = initial_estimator_state(), stamp_ns
+    dt = (stamp_ns - estimated) * 1e-9
     estimator, values = estimate(config.filter_gains, config.robot, estimator,
                                  imu.angular_velocity, imu.linear_acceleration,
                                  wheel_velocities, dt, config.xp)

@@ -108,8 +108,8 @@ from ..xp import SCALAR
 __all__ = ['BatchFilterGains', 'design_filter', 'direct_measurement', 'ENCODER_REFERENCES',
            'ESTIMATOR_KINDS', 'ESTIMATOR_SETTINGS', 'estimate', 'EstimatorConfig',
            'estimator_config_from_mapping', 'EstimatorConfigError', 'EstimatorDesignError',
-           'EstimatorState', 'FilterGains', 'initial_estimator_state', 'InvalidSensorSampleError',
-           'LinearFilter', 'NoiseFigures', 'stack_filter_gains']
+           'EstimatorState', 'fall_check_pitch', 'FilterGains', 'initial_estimator_state',
+           'InvalidSensorSampleError', 'LinearFilter', 'NoiseFigures', 'stack_filter_gains']
 
 ESTIMATOR_KINDS = ('auto', 'direct', 'filter')
 """``'direct'``: pitch from the IMU orientation, speed and yaw rate from odometry;
@@ -478,6 +478,9 @@ class EstimatorState(NamedTuple):
     roll_covariance: Optional[np.ndarray] = None
     """Variance of b_x while it starts up, shape (1, 1); None in steady state.  For N robots
     an array of shape (N,), NaN where in steady state."""
+    gyro_pitch: float = 0.0
+    """The pitch of the gyro alone (rad): the first accelerometer pitch plus the integral
+    of the gyro's y axis, bias and all (`fall_check_pitch`)."""
 
 
 def initial_estimator_state() -> EstimatorState:
@@ -735,7 +738,8 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
             yaw_rate=yaw_rate,
             forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
             pitch_covariance=_initial(gains, 'pitch', xp),
-            yaw_covariance=_initial(gains, 'yaw', xp), roll_covariance=_initial(gains, 'roll', xp))
+            yaw_covariance=_initial(gains, 'yaw', xp), roll_covariance=_initial(gains, 'roll', xp),
+            gyro_pitch=theta)
         return state, (theta, velocity, wy, yaw_rate)
 
     # Predict: the gyro and the accelerometer integrated by the trapezoidal rule.
@@ -793,9 +797,48 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         point_velocity=velocity, heading_offset=heading, gyro_pitch_rate=wy,
         yaw_rate=yaw_rate, forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
         pitch_covariance=covariances[0], yaw_covariance=covariances[1],
-        roll_covariance=covariances[2])
+        roll_covariance=covariances[2],
+        gyro_pitch=state.gyro_pitch + dt * 0.5 * (state.gyro_pitch_rate + wy))
     speed = velocity - pitch_rate * (pz * c - px * s)      # v = U - rho_x'
     return state, (theta, speed, pitch_rate, yaw_rate)
+
+
+def fall_check_pitch(gains, state: EstimatorState, xp=SCALAR):
+    """
+    Return the pitch that must also be beyond ``fall_angle`` for a fall to be latched (rad).
+
+    In steady state the estimate itself.  While the filter starts up (its pitch gains still
+    those of the start-up recursion) the estimate is not to be trusted on its own: there
+    the start-up gain turns a single encoder count into hundredths of a radian, and under
+    a stiff controller the estimate can run off to beyond ``fall_angle`` while the robot
+    stands (issue 29: 0.82 rad against a true 0.003 rad after 35 ms).  A fall is a
+    rotation, which the gyro measures without that gain: until the filter has converged
+    the gyro's pitch (`EstimatorState.gyro_pitch`) must say so too.  Its drift is the gyro
+    bias times the time since the start (0.5 deg/s, the data sheet's worst turn-on bias,
+    is 0.19 rad after 22 s, the start-up of realistic.yaml's figures); a robot lying on the
+    ground is at 1.57 rad.
+
+    Parameters
+    ----------
+    gains : FilterGains or BatchFilterGains
+        The estimator's design (for N robots, which design is whose).
+    state : EstimatorState
+        After `estimate`.
+    xp : ScalarMath or ArrayMath
+        See `twbmr_ros.core.xp`.
+
+    Returns
+    -------
+    float or ndarray
+        The estimate's pitch, or the gyro's where the filter still starts up.
+
+    """
+    if state.pitch_covariance is None:
+        return state.pitch
+    if xp is SCALAR:
+        return state.gyro_pitch
+    steady = np.array([covariance is None for covariance in state.pitch_covariance])
+    return np.where(steady[gains.which], state.pitch, state.gyro_pitch)
 
 
 def _initial(gains, which: str, xp):

@@ -187,7 +187,8 @@ class Decision(NamedTuple):
     a recent odom: zero torque), ``'sensors_back'`` (after stale sensors; the law starts
     afresh), ``'fell'`` (the fall latch closed), ``'repeat'`` (a sample answered before:
     the same answer again), ``'time_backwards'`` and ``'reset'`` (the simulation started
-    again: so does the controller)."""
+    again: so does the controller), ``'starting'`` (the estimator's first sample: zero
+    torque)."""
     info: Optional[dict] = None
     """The law's info (None where the law did not run)."""
 
@@ -378,7 +379,8 @@ def _measured_start(xp, config: ControllerConfig, measurement) -> ControllerStat
 def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, stamp_ns: int,
               measurement, sensors_ok: bool = True, xp=SCALAR,
               wall_s: Optional[float] = None,
-              custom=None) -> Tuple[SupervisorState, tuple, Decision]:
+              custom=None, starting: bool = False,
+              fall_check=None) -> Tuple[SupervisorState, tuple, Decision]:
     """
     Answer one sensor sample: the torques to apply from it, and the new supervisor state.
 
@@ -410,6 +412,15 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         numbers gives zero torque and the event ``'law_error'`` (the info's
         ``'law_error'`` says what); the next sample resets the law and calls it again
         (``'law_back'`` once it answers).  Its torques are clipped to ``max_wheel_torque``.
+    starting : bool
+        The measurement is not one yet (the estimator's first sample after a start, whose
+        encoder rate has nothing before it): zero torque and the event ``'starting'``; the
+        law runs from the next sample (after a restart, from the state it measures).
+    fall_check : float or ndarray, optional
+        A second pitch (rad) that must be beyond ``fall_angle`` too for the fall latch to
+        close: the gyro's while the estimator starts up
+        (`twbmr_ros.core.control.estimation.fall_check_pitch`).  None: the measured pitch
+        alone.  (The law gives zero torque at any sample whose pitch is beyond it.)
 
     Returns
     -------
@@ -434,6 +445,8 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
             state, events = restart(state, state.restart_at), events + ('reset',)
     if not sensors_ok:
         return state._replace(last_pitch=pitch), (zero, zero), Decision(('no_odom',))
+    if starting:
+        return state._replace(last_pitch=pitch), (zero, zero), Decision(events + ('starting',))
     law_state = state.law
     if law_state is _RESTARTED:
         law_state = _measured_start(xp, config, measurement)
@@ -442,6 +455,8 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         events += ('sensors_back',)
     dt = sample_dt(config.period, state.last_stamp_ns, stamp_ns)
     newly = xp.absolute(pitch) > config.fall_angle
+    if fall_check is not None:
+        newly = newly & (xp.absolute(fall_check) > config.fall_angle)
     fallen = state.fallen | newly
     if xp.any_of(newly & xp.not_(state.fallen)):
         events += ('fell',)

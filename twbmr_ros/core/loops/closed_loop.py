@@ -272,8 +272,9 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
                 controller, _ = node.receive_command(config, controller, stamp_ns, v, w, 0)
             controllers.append(controller)
     controllers = list(controllers)
-    end = state.step + steps
-    while state.step < end:
+    done = 0               # (counted: a time reset puts the step number back)
+    while done < steps:
+        done += engine.steps_per_imu
         if state.step % engine.steps_per_publish == 0:
             state = engine.begin_period(state)
         state, sample = engine.sample(state)
