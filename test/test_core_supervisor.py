@@ -184,25 +184,16 @@ def test_a_restart_starts_the_law_from_the_measured_speed_and_yaw_rate():
     assert after.law.v_ref == 0.0 and after.law.w_ref == 0.0
 
 
-def test_time_going_back_keeps_a_live_command_with_its_age_and_drops_stamped_ones():
-    # A teleop sending plain Twist (wall clock) goes on sending through a time reset: its
-    # command stays in force, moved to the new time with the age it had; stamped commands
-    # are of the old clock.
-    state = sv.add_command(sv.initial_state(), 0, 0.2, 0.0)
-    state = sv.add_command(state, 30 * PERIOD_NS, 1.0, 0.1, wall_s=12.0)
+def test_a_restart_at_a_sample_without_odom_is_said_and_the_law_starts_at_the_next():
+    # A new simulator under a running controller: its first imu may come before its first
+    # odom (the old simulator's is too old): zero torque, and the restart is still said.
+    state = sv.add_command(sv.initial_state(), 0, 1.0, 0.0)
     for k in range(1, 41):
-        state, _, _ = answer(state, k * PERIOD_NS)
-    after, _, decision = answer(state, 2 * PERIOD_NS)
-    assert decision.events == ('time_backwards',)
-    assert after.commands == ((2 * PERIOD_NS - 10 * PERIOD_NS, 1.0, 0.1),)
-    assert after.live_command == (-8 * PERIOD_NS, 12.0)
-    assert sv.command_age(after, after.commands[0], 2 * PERIOD_NS, None) == pytest.approx(
-        10 * PERIOD_NS * 1e-9)
-    # Without a live command nothing is kept.
-    stamped = sv.add_command(sv.initial_state(), 0, 1.0, 0.0)
-    stamped, _, _ = answer(stamped, 10 * PERIOD_NS)
-    after, _, _ = answer(stamped, 0)
-    assert after.commands == () and after.live_command is None
+        state, _, _ = answer(state, k * PERIOD_NS, (0.0, 1.0, 0.0, 0.0))
+    first, torques, decision = answer(state, 0, DRIVING, sensors_ok=False)
+    assert torques == (0.0, 0.0) and decision.events == ('time_backwards', 'no_odom')
+    second, _, decision = answer(first, PERIOD_NS, DRIVING)
+    assert decision.events == () and second.law.v_ref == pytest.approx(1.0, abs=0.01)
 
 
 def test_the_estimator_s_first_sample_gets_zero_torque_and_the_law_starts_at_the_next():

@@ -378,8 +378,10 @@ def test_a_time_reset_a_placement_and_a_state_reset_while_driving_do_not_throw_i
     answer = pair.call('reset_simulation', ResetSimulation,
                        ResetSimulation.Request(scope=ResetSimulation.Request.SCOPE_STATE))
     assert answer.result.result == 1, answer.result
+    # The reset state: the first sample at the initial pose, at rest, after the request.
+    assert pair.probe.spin_until(lambda: pair._reset_stamp(before) is not None, 30.0), \
+        pair.logs()
     start = pair._reset_stamp(before)
-    assert start is not None, pair.logs()
     after_state_reset = peak(start)
     assert abs(speed() - 1.0) < 0.05, (speed(), pair.logs())
     figures = (from_rest, after_time_reset, after_placement, after_state_reset)

@@ -206,32 +206,23 @@ _RESTARTED = ControllerState()
 measured state (`_measured_start`)."""
 
 
-def restart(state: SupervisorState, keep_from: Optional[int] = None,
-            moved_to: Optional[int] = None) -> SupervisorState:
+def restart(state: SupervisorState, keep_from: Optional[int] = None) -> SupervisorState:
     """
     Return the supervisor as at start-up: latch open, motors as configured.
 
     The law's memory starts again from the robot's measured state at the next sample it
     runs on (its speed and yaw rate: a robot still moving goes on as it was).  Commands are
     dropped, except those from ``keep_from`` (ns) on: after a reset the simulation time
-    runs on and a command sent after the reset still counts.  After time went backwards (a
-    new simulation, ``moved_to`` the first stamp of the new time) every stamped command
-    belongs to the old one; the command received last without a stamp (a live sender on
-    the wall clock, still sending) stays in force, moved to the new time with its age.
+    runs on and a command sent after the reset still counts; after time went backwards (a
+    new simulation) every command belongs to the old one.
     """
     fresh = initial_state(state.start_enabled)._replace(law=_RESTARTED)
-    live = state.live_command
-    if keep_from is not None:
-        return fresh._replace(commands=tuple(c for c in state.commands if c[0] >= keep_from),
-                              live_command=live if live is not None and live[0] >= keep_from
-                              else None)
-    entry = None if live is None or moved_to is None else next(
-        (c for c in state.commands if c[0] == live[0]), None)
-    if entry is None:
+    if keep_from is None:
         return fresh
-    age = 0 if state.last_stamp_ns is None else max(state.last_stamp_ns - live[0], 0)
-    when = int(moved_to) - age
-    return fresh._replace(commands=((when,) + tuple(entry[1:]),), live_command=(when, live[1]))
+    live = state.live_command
+    return fresh._replace(commands=tuple(c for c in state.commands if c[0] >= keep_from),
+                          live_command=live if live is not None and live[0] >= keep_from
+                          else None)
 
 
 def restarts(state: SupervisorState, stamp_ns: int) -> bool:
@@ -437,14 +428,14 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
     if last is not None and stamp_ns == last and state.last_answer is not None:
         return state, state.last_answer[1], Decision(('repeat',))
     if last is not None and stamp_ns < last:
-        state, events = restart(state, moved_to=stamp_ns), ('time_backwards',)
+        state, events = restart(state), ('time_backwards',)
     if state.restart_at is not None and stamp_ns >= state.restart_at:
         if state.last_stamp_ns is None:
             state = state._replace(restart_at=None)      # nothing ran before the reset
         else:
             state, events = restart(state, state.restart_at), events + ('reset',)
     if not sensors_ok:
-        return state._replace(last_pitch=pitch), (zero, zero), Decision(('no_odom',))
+        return state._replace(last_pitch=pitch), (zero, zero), Decision(events + ('no_odom',))
     if starting:
         return state._replace(last_pitch=pitch), (zero, zero), Decision(events + ('starting',))
     law_state = state.law
