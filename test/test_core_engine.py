@@ -537,5 +537,5 @@ def test_a_time_reset_a_placement_and_a_state_reset_while_driving_on_the_estimat
     assert abs(speed - 1.0) < 0.02
     figures = (from_rest, after_time_reset, after_placement, after_state_reset)
     assert after_time_reset <= from_rest and after_placement <= from_rest, figures
-    assert after_state_reset <= 1.02 * from_rest, figures
+    assert after_state_reset <= from_rest, figures
     assert not run['controllers'][0].supervisor.fallen

@@ -387,7 +387,6 @@ def test_a_time_reset_a_placement_and_a_state_reset_while_driving_do_not_throw_i
     figures = (from_rest, after_time_reset, after_placement, after_state_reset)
     print(f'\n[driving at 1 m/s] peak pitch from rest, after a time reset, a placement, a '
           f'state reset: {figures}')
-    # (the command's arrival on the wall clock shifts the start by a sample or two)
     assert after_time_reset <= from_rest and after_placement <= from_rest, figures
-    assert after_state_reset <= 1.02 * from_rest, figures
+    assert after_state_reset <= from_rest, figures
     assert 'fallen' not in pair.ctl.output() and 'Traceback' not in pair.logs()
