@@ -361,7 +361,13 @@ def test_a_time_reset_a_placement_and_a_state_reset_while_driving_do_not_throw_i
     answer = pair.call('reset_simulation', ResetSimulation,
                        ResetSimulation.Request(scope=ResetSimulation.Request.SCOPE_TIME))
     assert answer.result.result == 1, answer.result
-    after_time_reset = peak(0, int(seconds * NS))
+    end = int(seconds * NS)
+    after_time_reset = peak(0, end)
+    # The old time's last samples, sent between since_ns and the reset, are the ones after
+    # the end (in order on each topic, they came before it).
+    for store in (pair.odom, pair.imu):
+        for stamp in [stamp for stamp in store if stamp > end]:
+            del store[stamp]
     assert pair.odom[0].twist.twist.linear.x > 0.9, pair.logs()
     assert abs(speed() - 1.0) < 0.05, (speed(), pair.logs())
     # SetEntityState: placed elsewhere with its speed.
