@@ -196,7 +196,8 @@ class Decision(NamedTuple):
     a recent odom: zero torque), ``'sensors_back'`` (after stale sensors; the law starts
     afresh), ``'fell'`` (the fall latch closed), ``'repeat'`` (a sample answered before:
     the same answer again), ``'time_backwards'`` and ``'reset'`` (the simulation started
-    again: so does the controller)."""
+    again: so does the controller), ``'starting'`` (the estimator's first sample: zero
+    torque)."""
     info: Optional[dict] = None
     """The law's info (None where the law did not run)."""
 
@@ -209,15 +210,22 @@ def initial_state(enabled: bool = True) -> SupervisorState:
     return SupervisorState(enabled=enabled, start_enabled=enabled)
 
 
+_RESTARTED = ControllerState()
+"""The law's memory after `restart`: the next sample the law runs on starts it from the
+measured state (`_measured_start`)."""
+
+
 def restart(state: SupervisorState, keep_from: Optional[int] = None) -> SupervisorState:
     """
-    Return the supervisor as at start-up: no memory, latch open, motors as configured.
+    Return the supervisor as at start-up: latch open, motors as configured.
 
-    Commands are dropped, except those from ``keep_from`` (ns) on: after a reset the
-    simulation time runs on and a command sent after the reset still counts; after time went
-    backwards (a new simulation) every command belongs to the old one.
+    The law's memory starts again from the robot's measured state at the next sample it
+    runs on (its speed and yaw rate: a robot still moving goes on as it was).  Commands are
+    dropped, except those from ``keep_from`` (ns) on: after a reset the simulation time
+    runs on and a command sent after the reset still counts; after time went backwards (a
+    new simulation) every command belongs to the old one.
     """
-    fresh = initial_state(state.start_enabled)
+    fresh = initial_state(state.start_enabled)._replace(law=_RESTARTED)
     if keep_from is None:
         return fresh
     live = state.live_command
@@ -350,10 +358,29 @@ def _fresh(xp, like) -> ControllerState:
     return ControllerState(zero, zero, zero, zero, xp.full(False, like), zero, zero)
 
 
+def _measured_start(xp, config: ControllerConfig, measurement) -> ControllerState:
+    """
+    Return the law's memory started from the measured state, after a restart.
+
+    The shaped references are the measured speed and yaw rate (within the limits), their
+    accelerations and the integrals zero: a robot driving on when the simulation is reset
+    (time back to 0, or placed with its speed) goes on as it was, a robot at rest starts
+    from rest.
+    """
+    pitch, velocity, _, yaw_rate = measurement
+    zero = xp.full(0.0, pitch)
+    finite = xp.isfinite(velocity) & xp.isfinite(yaw_rate)
+    v_ref = xp.where(finite, xp.clip(velocity, config.max_speed), zero)
+    w_ref = xp.where(finite, xp.clip(yaw_rate, config.max_yaw_rate), zero)
+    return ControllerState(v_ref + zero, w_ref + zero, zero, zero, xp.full(False, pitch), zero,
+                           zero)
+
+
 def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, stamp_ns: int,
               measurement, sensors_ok: bool = True, xp=SCALAR,
               wall_s: Optional[float] = None,
-              custom=None) -> Tuple[SupervisorState, tuple, Decision]:
+              custom=None, starting: bool = False,
+              fall_check=None) -> Tuple[SupervisorState, tuple, Decision]:
     """
     Answer one sensor sample: the torques to apply from it, and the new supervisor state.
 
@@ -385,6 +412,15 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         numbers gives zero torque and the event ``'law_error'`` (the info's
         ``'law_error'`` says what); the next sample resets the law and calls it again
         (``'law_back'`` once it answers).  Its torques are clipped to ``max_wheel_torque``.
+    starting : bool
+        The measurement is not one yet (the estimator's first sample after a start, whose
+        encoder rate has nothing before it): zero torque and the event ``'starting'``; the
+        law runs from the next sample (after a restart, from the state it measures).
+    fall_check : float or ndarray, optional
+        A second pitch (rad) that must be beyond ``fall_angle`` too for the fall latch to
+        close: the gyro's while the estimator starts up
+        (`twbmr_ros.core.control.estimation.fall_check_pitch`).  None: the measured pitch
+        alone.  (The law gives zero torque at any sample whose pitch is beyond it.)
 
     Returns
     -------
@@ -408,13 +444,19 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         else:
             state, events = restart(state, state.restart_at), events + ('reset',)
     if not sensors_ok:
-        return state._replace(last_pitch=pitch), (zero, zero), Decision(('no_odom',))
+        return state._replace(last_pitch=pitch), (zero, zero), Decision(events + ('no_odom',))
+    if starting:
+        return state._replace(last_pitch=pitch), (zero, zero), Decision(events + ('starting',))
     law_state = state.law
+    if law_state is _RESTARTED:
+        law_state = _measured_start(xp, config, measurement)
     if state.stale:
         law_state = _fresh(xp, pitch)
         events += ('sensors_back',)
     dt = sample_dt(config.period, state.last_stamp_ns, stamp_ns)
     newly = xp.absolute(pitch) > config.fall_angle
+    if fall_check is not None:
+        newly = newly & (xp.absolute(fall_check) > config.fall_angle)
     fallen = state.fallen | newly
     if xp.any_of(newly & xp.not_(state.fallen)):
         events += ('fell',)
