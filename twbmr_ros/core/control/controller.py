@@ -24,9 +24,10 @@ Around the supervisor (`twbmr_ros.core.control.supervisor`), which runs the law,
 * the cmd_vel window: a stamped command from far off the node clock is refused;
 * the pairing of each imu sample with the odom (or, for the estimator, the joint_states)
   sample of the same stamp, or the newest one when none of that stamp is due;
-* the estimator's life cycle (a fresh start on a reset or when time goes backwards, from the
-  sample after the first, whose encoder rate has nothing before it: that one gets zero
-  torque), and its start-up pitch not trusted alone for a fall (`fall_check_pitch`);
+* the estimator's life cycle (it starts at the controller's first sample; a fresh start on a
+  reset or when time goes backwards, from the sample after the first, whose encoder rate has
+  nothing before it: that one gets zero torque), and its start-up pitch not trusted alone
+  for a fall (`fall_check_pitch`);
 * the watchdog: stale sensors on the node clock (zero torque), a stall on the wall clock.
 
 The in-process closed loop (`twbmr_ros.core.loops.closed_loop`) feeds it what the engine
@@ -80,8 +81,9 @@ class ControllerNodeState(NamedTuple):
     wants_wheels: bool = False
     """The estimator needs joint_states (the node subscribes to it)."""
     estimator: object = None
-    """The estimator's state (None: not started; it starts at the sample after the first of
-    a (re)start, whose encoder rate is no measurement yet)."""
+    """The estimator's state (None: not started; it starts at the controller's first sample,
+    and after a restart at the sample after the first, whose encoder rate is no measurement
+    yet)."""
     estimated_ns: Optional[int] = None
     """Stamp of the last sample the estimator took (while it is None: of that first one)."""
     odom_missing: bool = False
@@ -340,8 +342,13 @@ def _estimate(config, state, imu, wheel_velocities):
     estimator, estimated = state.estimator, state.estimated_ns
     if restarts(state.supervisor, stamp_ns) or (estimated is not None and stamp_ns < estimated):
         estimator, estimated = None, None
+    elif estimator is None and estimated is None and state.supervisor.last_stamp_ns is None:
+        # The controller's first sample: the robot stands in its initial state, the filter
+        # starts here (from a sample taken later, a tilted robot would already be falling
+        # under zero torque, and its accelerometer would read less than its tilt).
+        estimator, estimated = initial_estimator_state(), stamp_ns
     if estimator is None and (estimated is None or stamp_ns <= estimated):
-        # The first sample of a (re)start, or that sample again: its encoder rate is a count
+        # The first sample of a restart, or that sample again: its encoder rate is a count
         # difference with nothing before it (zero), not the speed of a robot that may be
         # moving.  The filter starts at the next sample; this one is not answered by the
         # law (`_answer`).
