@@ -946,7 +946,10 @@ def test_a_plain_node_stamping_with_its_own_clock_is_applied_or_refused_and_said
         for pub in pubs:
             pub.publish(own_clock_command(probe.node, (0.4, -0.2)))
         status = newest_status(diagnostics, f'lock/{NODE}: simulation')
-        return status is not None and status.level == DiagnosticStatus.WARN
+        # (a status of the start-up's wait, published before the first command came, is
+        # WARN too: wait for one that has counted the commands)
+        return status is not None and status.level == DiagnosticStatus.WARN and int(
+            {kv.key: kv.value for kv in status.values}['torques_ahead']) > 1
 
     assert probe.spin_until(warned, 20.0), locked.output()
     status = newest_status(diagnostics, f'lock/{NODE}: simulation')
