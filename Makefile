@@ -7,7 +7,7 @@ BENCH_ARGS ?=
 DEMO_OUTPUT ?= demo_output
 CONFIG ?=
 
-.PHONY: all build test demo bench lint clean
+.PHONY: all build test demo bench docs docs-figures docs-benchmark lint clean
 
 all: test
 
@@ -26,6 +26,18 @@ demo:
 # --json FILE, --domain-id N).
 bench:
 	$(WITH_ROS) python3 -m twbmr_ros.apps.benchmark $(BENCH_ARGS)
+
+# The docs site (doc/) into build/docs/html, warnings as errors (a broken reference fails).
+docs:
+	$(WITH_ROS) tools/build_docs.sh
+
+# The pictures of the docs, from the commands that make them (commit doc/figures/).
+docs-figures:
+	$(WITH_ROS) tools/docs_figures.sh
+
+# The figures of the Performance page (commit doc/benchmark.json).
+docs-benchmark:
+	$(WITH_ROS) python3 -m twbmr_ros.apps.benchmark --json doc/benchmark.json
 
 lint:
 	$(WITH_ROS) python3 -m pytest -p no:cacheprovider test -m linter

@@ -40,7 +40,9 @@ setup(
     extras_require={'test': ['pytest', 'mcap'], 'gym': ['gymnasium>=1.0,<2'],
                     'kernel': ['numba>=0.58'],
                     # sweep --workers/--scheduler; 2023.12 is Ubuntu 24.04's python3-dask
-                    'dask': ['dask[distributed]>=2023.12']},
+                    'dask': ['dask[distributed]>=2023.12'],
+                    # make docs: the Sphinx site in doc/ (pinned in requirements-docs.txt)
+                    'docs': ['sphinx>=9.0', 'myst-parser>=5.0']},
     entry_points={
         'console_scripts': [
             'simulator = twbmr_ros.nodes.simulator:main',

@@ -12,16 +12,22 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The README documents every parameter, executable and config file the package has."""
+"""The docs document every parameter, executable and config file the package has."""
 
+import glob
 import itertools
 import os
 import re
+import sys
 
 from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.physics.simulation import SIMULATOR_SETTINGS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DOC = os.path.join(ROOT, 'doc')
+sys.path.insert(0, os.path.join(DOC, '_ext'))
+
+import twbmr_tables  # noqa: E402
 
 
 def read(*parts):
@@ -29,11 +35,48 @@ def read(*parts):
         return handle.read()
 
 
-def test_every_parameter_is_in_the_readme():
-    readme = read('README.md')
-    for settings in (SIMULATOR_SETTINGS, CONTROLLER_NODE_SETTINGS):
+def pages():
+    """Return the doc pages: path relative to doc/ -> text."""
+    return {os.path.relpath(path, DOC): read(path)
+            for path in sorted(glob.glob(os.path.join(DOC, '*.md'))
+                               + glob.glob(os.path.join(DOC, '*.rst')))}
+
+
+def test_every_parameter_is_in_exactly_one_generated_table():
+    """The parameter tables rendered at build time hold each node's every setting once."""
+    groups = twbmr_tables.parameter_groups()
+    for settings, node in ((SIMULATOR_SETTINGS, ('robot', 'simulator', 'realism')),
+                           (CONTROLLER_NODE_SETTINGS, ('robot', 'controller', 'estimator'))):
         for setting in settings:
-            assert f'`{setting.name}`' in readme, setting.name
+            holding = [g for g in node if setting.name in {s.name for s in groups[g]}]
+            assert len(holding) == 1, (setting.name, holding)
+    directives = re.findall(r'^```\{parameter-table\} (\w+)$', ''.join(pages().values()), re.M)
+    assert sorted(directives) == sorted(groups)
+    for group in groups:
+        for row in twbmr_tables.parameter_rows(group):
+            assert len(row) == len(twbmr_tables.PARAMETER_HEADER) and all(
+                isinstance(cell, str) for cell in row), row
+
+
+def test_an_unknown_parameter_table_names_the_known_ones():
+    try:
+        twbmr_tables.parameter_rows('simulater')
+    except KeyError as err:
+        assert 'simulater' in err.args[0] and 'simulator' in err.args[0]
+    else:
+        raise AssertionError('no error for an unknown group')
+
+
+def test_the_performance_tables_come_from_the_committed_benchmark():
+    """doc/benchmark.json is a benchmark --json document with its machine and date."""
+    document = twbmr_tables.read_benchmark(os.path.join(DOC, 'benchmark.json'))
+    assert document['started_utc'] and document['machine']['cpu_model']
+    assert document['figures'] and twbmr_tables.benchmark_rows(document)
+    for name in re.findall(r'^```\{benchmark-table\} (\S+)$', read('doc', 'performance.md'),
+                           re.M):
+        assert os.path.exists(os.path.join(DOC, name)), name
+    conditions = twbmr_tables.benchmark_conditions(document)
+    assert document['machine']['cpu_model'] in conditions
 
 
 def test_every_executable_is_in_the_readme():
@@ -41,7 +84,28 @@ def test_every_executable_is_in_the_readme():
     scripts = re.findall(r"'(\w+) = twbmr_ros\.", read('setup.py'))
     assert {'simulator', 'controller', 'drive'} <= set(scripts)
     for name in scripts:
-        assert name in readme, name
+        assert f'`{name}`' in readme, name
+
+
+def test_the_links_of_the_readme_and_the_pages_resolve():
+    """Every relative link and picture of README.md and doc/ names a file that exists."""
+    documents = {'README.md': read('README.md')}
+    documents.update({os.path.join('doc', name): text for name, text in pages().items()})
+    for name, text in documents.items():
+        for target in re.findall(r'\]\(([^)\s]+)\)', text):
+            if re.match(r'[a-z]+://', target) or target.startswith('#'):
+                continue
+            path = os.path.join(ROOT, os.path.dirname(name), target.split('#')[0])
+            assert os.path.exists(path), f'{name}: {target}'
+
+
+def test_every_page_is_in_the_toctree_and_the_readme_is_short():
+    index = read('doc', 'index.md')
+    listed = set(re.findall(r'^(\w+)$', index, re.M))
+    for name in pages():
+        if name != 'index.md':
+            assert os.path.splitext(name)[0] in listed, name
+    assert len(read('README.md').splitlines()) <= 200
 
 
 CONFIG_FILES = {'robot.yaml': ('simulator', 'controller'),
@@ -50,7 +114,7 @@ CONFIG_FILES = {'robot.yaml': ('simulator', 'controller'),
                 'realistic.yaml': ('simulator', 'controller'),
                 'paper_case1.yaml': ('simulator', 'controller'),
                 'paper_case2.yaml': ('simulator', 'controller')}
-"""The parameter files of config/ and the nodes that read them (README: Running the nodes)."""
+"""The parameter files of config/ and the nodes that read them (doc/ros_interface.md)."""
 
 NODE_SETTINGS = {'simulator': SIMULATOR_SETTINGS, 'controller': CONTROLLER_NODE_SETTINGS}
 

@@ -256,9 +256,9 @@ def test_evaluate_runs_a_law_on_the_vector_environment():
 
 
 def readme_example(name):
-    """Return the code block of README.md marked ``<!-- example:NAME -->``."""
+    """Return the code block of doc/learning.md marked ``<!-- example:NAME -->``."""
     with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                           'README.md')) as handle:
+                           'doc', 'learning.md')) as handle:
         text = handle.read()
     after = text.split(f'<!-- example:{name} -->\n```python\n', 1)[1]
     return after.split('\n```\n', 1)[0] + '\n'

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Reading ROS parameter files (the format of config/*.yaml) outside a node, and checking them.
+Reading ROS parameter files (the format of ``config/*.yaml``) outside a node, and checking them.
 
 A parameter that no node of the package has (a misspelled ``max_sped``) is not applied; it is
 said once, with the closest known name (`unknown_parameters`): as an
@@ -271,7 +271,7 @@ def unknown_parameter_text(name: str, closest: str, owner: str = '', robots=None
     elif owner and name in package_parameters():
         hint = 'it is a parameter of the other node of twbmr_ros: give it to that one'
     else:
-        hint = "the README's Parameters section lists every parameter"
+        hint = "the docs' ROS interface page, Parameters section, lists every parameter"
     who = f'{owner} has no such parameter' if owner else 'no node of twbmr_ros has it'
     return f'unknown parameter {name} ignored ({who}): {hint}'
 

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Regenerate the pictures of the docs (doc/figures/*.png) with the commands that make them:
+# `make docs-figures`.  Run inside tools/with_ros.sh (demo starts the nodes).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+out=doc/figures
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+mkdir -p "$out"
+python3 -m twbmr_ros.apps.demo --output "$work/demo"
+cp "$work/demo/demo.png" "$out/demo.png"
+python3 -m twbmr_ros.apps.reproduce_paper --output "$work/paper"
+cp "$work/paper/fig4.png" "$work/paper/fig5.png" "$out/"
+python3 tools/step_responses.py --output "$out/step_responses.png"
+python3 -m twbmr_ros.apps.sweep --output "$work/sweep" --preset inertia --preset length_mass
+cp "$work/sweep/sweep_inertia.png" "$work/sweep/sweep_length_mass.png" "$out/"
+echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png"
