@@ -138,6 +138,9 @@ def benchmark_conditions(document: dict) -> str:
             f'average {load} at the start, Python {machine.get("python")}, numpy '
             f'{machine.get("numpy")}, rclpy {machine.get("rclpy")}, '
             f'{machine.get("rmw_implementation")}.')
+    if load and machine['load_average'][0] > (machine.get('cores_usable') or 1):
+        text += (' The machine was shared with other work (its load above its usable cores),'
+                 ' so the rates are lower and the times longer than on an idle one.')
     if document.get('errors'):
         text += ' Groups that failed (their figures are missing): ' \
             + '; '.join(document['errors']) + '.'
