@@ -67,7 +67,8 @@ def test_every_import_of_the_package_is_an_exec_depend():
 def test_every_test_import_is_a_dependency():
     third_party = {m for m in imported_modules(os.path.join(ROOT, 'test'))
                    if m not in sys.stdlib_module_names}
-    local = {'helpers', 'ros_harness', 'conftest', 'twbmr_ros'} | {
+    # twbmr_tables: the docs' tables (doc/_ext), which test_docs checks
+    local = {'helpers', 'ros_harness', 'conftest', 'twbmr_ros', 'twbmr_tables'} | {
         name[:-3] for name in os.listdir(os.path.join(ROOT, 'test')) if name.endswith('.py')}
     keys = {'pytest': 'python3-pytest', 'urdf_parser_py': 'urdfdom_py',
             'ament_copyright': 'ament_copyright', 'ament_flake8': 'ament_flake8',
