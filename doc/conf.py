@@ -30,7 +30,7 @@ release = '0.1.0'
 extensions = ['myst_parser', 'sphinx.ext.autodoc', 'sphinx.ext.autosummary',
               'sphinx.ext.napoleon', 'sphinx.ext.mathjax', 'twbmr_docs']
 source_suffix = {'.rst': 'restructuredtext', '.md': 'markdown'}
-exclude_patterns = ['_build', '_api/.gitkeep']
+exclude_patterns = ['_build']
 templates_path = ['_templates']
 
 # The API reference: one page per module, reached from each package's __all__.
