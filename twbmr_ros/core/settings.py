@@ -20,7 +20,7 @@ parameter name, default, unit, rule, description and whether it may change at ru
 there and nowhere else.  From these fields come
 
 * `specs` (the table the nodes declare their ROS parameters from, with descriptors and
-  numeric ranges, and the README tables are generated from),
+  numeric ranges, and the docs' parameter tables are generated from),
 * `build` (a configuration object from ROS parameter values by name) and
 * `validate_fields` (what every configuration's ``__post_init__`` calls).
 

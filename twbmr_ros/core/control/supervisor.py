@@ -81,7 +81,7 @@ class ControllerNodeConfig:
     """How pitch, speed and rates are obtained from the sensors."""
     law: str = setting('', '', 'the control law: package.module:attribute of a law object, '
                        'or of a factory called with this configuration that returns one '
-                       '(README: "Learning and your own controller"); empty: the built-in '
+                       '(docs: "Learning and your own controller"); empty: the built-in '
                        'LQR', read_only=True)
     """Where the control law is (empty: the built-in LQR); loaded on construction."""
 
