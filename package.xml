@@ -47,6 +47,14 @@
        but we could not confirm rosdep keys for them, so they are not declared: install with
        apt (python3-distributed) or pip (setup.py extra 'dask', or the pins in
        requirements-ros.txt). -->
+  <!-- Optional: the benchmark's CPU times of the processes (twbmr_ros/apps/processes.py,
+       psutil); the nodes never import it, nor do the in-process figures.  rosdep key
+       python3-psutil (setup.py extra 'bench'). -->
+  <exec_depend>python3-psutil</exec_depend>
+  <!-- Optional: sweep's progress bar on a terminal (twbmr_ros/apps/sweep_cluster.py, tqdm);
+       without it sweep prints its progress lines.  rosdep key python3-tqdm (setup.py extra
+       'progress'). -->
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>action_msgs</test_depend>
   <test_depend>ament_copyright</test_depend>

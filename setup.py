@@ -40,7 +40,11 @@ setup(
     extras_require={'test': ['pytest', 'mcap'], 'gym': ['gymnasium>=1.0,<2'],
                     'kernel': ['numba>=0.58'],
                     # sweep --workers/--scheduler; 2023.12 is Ubuntu 24.04's python3-dask
-                    'dask': ['dask[distributed]>=2023.12']},
+                    'dask': ['dask[distributed]>=2023.12'],
+                    # sweep's progress bar on a terminal (4.66 is Ubuntu 24.04's python3-tqdm)
+                    'progress': ['tqdm>=4.66'],
+                    # benchmark: the processes' CPU times (5.9 is Ubuntu 24.04's python3-psutil)
+                    'bench': ['psutil>=5.9']},
     entry_points={
         'console_scripts': [
             'simulator = twbmr_ros.nodes.simulator:main',

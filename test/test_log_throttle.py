@@ -14,6 +14,10 @@
 
 """The nodes' log throttle (`twbmr_ros.ros.node_main.LogThrottle`), in-process."""
 
+import os
+import subprocess
+import sys
+
 from twbmr_ros.ros.node_main import LogThrottle, similar, WARN_PERIOD
 
 
@@ -104,3 +108,31 @@ def test_many_problems_at_once_are_each_said_and_none_is_lost_from_the_count():
     throttle.flush(0.0 + WARN_PERIOD)
     assert logger.lines[-1] == ('warning', 'a problem (the newest of 1 similar line '
                                 f'suppressed in the last {WARN_PERIOD:.1f} s)')
+
+
+def test_rclpys_throttle_is_not_the_same_so_the_nodes_keep_their_own():
+    # rclpy's throttle_duration_sec, in a process of its own (its lines go to the C stderr):
+    # one line per call site and period, so the second robot's fall is never said, and no
+    # count of what was suppressed.
+    code = ('import rclpy.logging\n'
+            'log = rclpy.logging.get_logger("probe")\n'
+            'for k in range(3):\n'
+            '    for robot in ("r1", "r2"):\n'
+            '        log.warning(f"{robot} fell at {k}", throttle_duration_sec=60.0)\n')
+    env = dict(os.environ, RCUTILS_LOGGING_BUFFERED_STREAM='0')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert run.returncode == 0, run.stderr
+    said = [line for line in run.stderr.splitlines() if '[probe]' in line]
+    assert len(said) == 1 and said[0].endswith('r1 fell at 0'), run.stderr
+    # The nodes' throttle: each robot's fall at once, then the count of the others.
+    logger = Lines()
+    throttle = LogThrottle(logger)
+    for k in range(3):
+        for robot in ('r1', 'r2'):
+            throttle.log('warning', 'fell', f'{robot} fell at {k}', 100.0 + 0.1 * k)
+    throttle.flush(100.0 + WARN_PERIOD + 1.0)
+    assert [text for _, text in logger.lines[:2]] == ['r1 fell at 0', 'r2 fell at 0']
+    assert [text.split(' (')[0] for _, text in logger.lines[2:]] == ['r1 fell at 2',
+                                                                     'r2 fell at 2']
+    assert all('the newest of 2 similar lines suppressed' in text for _, text in logger.lines[2:])

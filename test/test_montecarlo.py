@@ -31,8 +31,21 @@ from twbmr_ros.apps import montecarlo as mc
 from twbmr_ros.apps import sweep as sw
 
 
+Z_95 = 1.959963984540054               # the two-sided 95 % quantile of the standard normal
+
+
+def closed_form_wilson(successes, trials, z=Z_95):
+    """Return the Wilson score interval by its formula (the hand-written one scipy replaced)."""
+    n, p = float(trials), successes / float(trials)
+    centre = p + z * z / (2 * n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    scale = 1 + z * z / n
+    low = 0.0 if successes <= 0 else max(0.0, (centre - half) / scale)
+    return low, 1.0 if successes >= trials else min(1.0, (centre + half) / scale)
+
+
 def test_the_wilson_interval_against_its_closed_forms():
-    z2 = mc.Z_95 ** 2
+    z2 = Z_95 ** 2
     # No success in n trials: [0, z^2 / (n + z^2)]; n of n: [n / (n + z^2), 1].
     assert mc.wilson_interval(0, 10) == pytest.approx((0.0, z2 / (10 + z2)), rel=1e-12)
     assert mc.wilson_interval(10, 10) == pytest.approx((10 / (10 + z2), 1.0), rel=1e-12)
@@ -41,6 +54,22 @@ def test_the_wilson_interval_against_its_closed_forms():
     assert low + high == pytest.approx(1.0, abs=1e-12)
     assert (round(low, 3), round(high, 3)) == (0.404, 0.596)
     assert all(math.isnan(v) for v in mc.wilson_interval(0, 0))
+
+
+def test_the_wilson_interval_is_the_formula_on_every_count():
+    # scipy's interval against the formula, for every k of n up to 40 and across larger n;
+    # the ends 0 and 1 exactly at 0 and n successes; the 99 % interval too.
+    for trials in list(range(1, 41)) + [97, 1000, 123457]:
+        for successes in sorted(set(range(0, trials + 1, max(1, trials // 24))) | {trials}):
+            got = mc.wilson_interval(successes, trials)
+            assert got == pytest.approx(closed_form_wilson(successes, trials),
+                                        rel=1e-12, abs=1e-15), (successes, trials)
+            assert 0.0 <= got[0] <= successes / trials <= got[1] <= 1.0
+        assert mc.wilson_interval(0, trials)[0] == 0.0
+        assert mc.wilson_interval(trials, trials)[1] == 1.0
+    z_99 = 2.5758293035489004
+    assert mc.wilson_interval(7, 40, 0.99) == pytest.approx(closed_form_wilson(7, 40, z_99),
+                                                            rel=1e-12)
 
 
 def test_a_sample_depends_on_the_seed_its_index_and_its_parameter_only():

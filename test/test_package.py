@@ -22,7 +22,8 @@ import xml.etree.ElementTree as ET
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Python modules whose rosdep key is not the module's name.
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
-               'matplotlib': 'python3-matplotlib', 'numba': 'python3-numba'}
+               'matplotlib': 'python3-matplotlib', 'numba': 'python3-numba',
+               'psutil': 'python3-psutil', 'tqdm': 'python3-tqdm'}
 # Imported only where present, with a clear message otherwise (documented in the README):
 # rosbags has no rosdep key (pip install rosbags); gymnasium (twbmr_ros.gym, which the nodes
 # never import) has no apt one on Ubuntu 24.04 (pip install gymnasium; see package.xml);

@@ -330,6 +330,57 @@ def test_progress_shows_chunks_rate_and_eta(capsys):
         in line, line
 
 
+def terminal_output(run) -> str:
+    """Return what ``run(stream)`` writes on a pseudo-terminal (a stream that is a TTY)."""
+    master, slave = os.openpty()
+    try:
+        with open(slave, 'w') as stream:
+            assert stream.isatty()
+            run(stream)
+        os.set_blocking(master, False)
+        chunks = []
+        while True:
+            try:
+                chunks.append(os.read(master, 65536))
+            except (BlockingIOError, OSError):      # nothing more (EIO: the slave is closed)
+                break
+            if not chunks[-1]:
+                break
+    finally:
+        os.close(master)
+    return b''.join(chunks).decode()
+
+
+def test_on_a_terminal_the_progress_is_a_tqdm_bar():
+    pytest.importorskip('tqdm')
+
+    def run(stream):
+        progress = sweep_cluster.Progress('sweep x', 4, 40, interval=0.0, stream=stream)
+        time.sleep(0.01)
+        for done in range(1, 5):
+            progress.update(done, 10 * done, 5000 * done)
+
+    text = terminal_output(run)
+    final = text.replace('\r\n', '\r').split('\r')
+    final = [line for line in final if line.strip()][-1]
+    # The bar of the points (tqdm's own rate and ETA) with the chunks and the robot-steps/s.
+    assert final.startswith('sweep x: 100%') and '40/40' in final, text
+    assert '4/4 chunks, ' in final and 'robot-steps/s' in final, text
+    assert 'ETA' not in text, text                 # not the lines of a pipe
+
+
+def test_on_a_terminal_without_tqdm_the_progress_prints_its_lines(monkeypatch):
+    monkeypatch.setitem(sys.modules, 'tqdm', None)          # import tqdm: ImportError
+
+    def run(stream):
+        progress = sweep_cluster.Progress('sweep x', 4, 40, interval=0.0, stream=stream)
+        time.sleep(0.01)
+        progress.update(4, 40, 20000)
+
+    line = terminal_output(run).strip()
+    assert line.startswith('sweep x: 4/4 chunks, 40/40 points, ') and 'ETA 0 s' in line, line
+
+
 def test_the_nodes_never_import_dask():
     # The nodes, and a sweep in this process (sweep's --workers 0: no client).
     code = ('import sys; import twbmr_ros.nodes.simulator, twbmr_ros.nodes.controller, '

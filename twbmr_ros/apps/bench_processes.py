@@ -37,7 +37,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .processes import cpu_seconds, executable, RosProcess
+from .processes import executable, RosProcess
 from ..core.physics.simulation import SimulatorConfig
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import tf_message_type, wheel_torques_bytes
@@ -68,20 +68,26 @@ class BenchmarkError(RuntimeError):
 # --------------------------------------------------------------------------------------------
 
 def thread_seconds(pid: int) -> dict:
-    """Return the CPU time of each thread of a process so far, by a readable name (s)."""
-    times = {}
+    """
+    Return the CPU time of each thread of a process so far, by a readable name (s).
+
+    The times are psutil's (``Process.threads``); psutil has no thread names, so the name is
+    the thread's ``/proc/<pid>/task/<tid>/comm``.
+    """
+    import psutil
     try:
-        tids = sorted(int(tid) for tid in os.listdir(f'/proc/{pid}/task'))
-    except OSError:
-        return times
-    for tid in tids:
+        threads = sorted(psutil.Process(pid).threads())
+    except psutil.Error:
+        return {}
+    times = {}
+    for index, thread in enumerate(threads):
         try:
-            with open(f'/proc/{pid}/task/{tid}/comm') as handle:
+            with open(f'/proc/{pid}/task/{thread.id}/comm') as handle:
                 name = handle.read().strip()
-            name = 'main thread' if tid == pid else f'{name} {tids.index(tid)}'
-            times[name] = cpu_seconds(f'{pid}/task/{tid}')
         except OSError:
             continue            # the thread ended
+        name = 'main thread' if thread.id == pid else f'{name} {index}'
+        times[name] = thread.user_time + thread.system_time
     return times
 
 

@@ -33,6 +33,7 @@ broke (a process failed to start, to run or to stop cleanly), 2 for a bad argume
 import argparse
 from dataclasses import dataclass
 import datetime
+import importlib.util
 import json
 import math
 import os
@@ -392,8 +393,8 @@ def realtime_figures(report, durations, domain, logdir, core_rates, supervise_ti
                    setup=setup)
     physics_share = 100.0 * 1000.0 / core_rates['simulator'] if core_rates else None
     control_share = 100.0 * PUBLISH_RATE * supervise_time if supervise_time else None
-    how = {'how': 'utime + stime of /proc/<pid>/stat (every thread) over the window / its '
-                  'wall time'}
+    how = {'how': 'user + system CPU time (psutil cpu_times, every thread) over the window / '
+                  'its wall time'}
     report.add('cpu_simulator', 'CPU of the simulator process, % of one core', cpu[0], '%',
                how, ('physics alone', physics_share, '%', '1000 physics_step calls per second '
                      'at the core_physics_step rate: the integration without ROS'),
@@ -623,6 +624,10 @@ def parse(argv):
         return options
     if options.in_process and options.only:
         parser.error('--only names groups of ROS processes, which --in-process leaves out')
+    if not options.in_process and importlib.util.find_spec('psutil') is None:
+        parser.error('psutil is not installed; the CPU figures of the ROS processes need it '
+                     '(pip install twbmr_ros[bench], or apt install python3-psutil); '
+                     '--in-process runs without it')
     if options.domain_id is None:
         env = os.environ.get('ROS_DOMAIN_ID')
         if env:

@@ -36,8 +36,6 @@ DISTRIBUTIONS = {'normal': ('MEAN', 'STD'), 'uniform': ('LOW', 'HIGH')}
 PERCENTILES = (1, 5, 25, 50, 75, 95, 99)
 """Percentiles of each metric in the report."""
 
-Z_95 = 1.959963984540054
-"""The two-sided 95 % quantile of the standard normal distribution."""
 
 
 class DistributionError(ValueError):
@@ -133,22 +131,20 @@ def draw(distributions: Mapping[str, Distribution], count: int, seed: int = 0
         for name, distribution in distributions.items()}
 
 
-def wilson_interval(successes: int, trials: int, z: float = Z_95) -> Tuple[float, float]:
+def wilson_interval(successes: int, trials: int,
+                    confidence: float = 0.95) -> Tuple[float, float]:
     """
-    Return the Wilson score interval of a binomial proportion (95 % for the default ``z``).
+    Return the Wilson score interval of a binomial proportion (95 % by default).
 
-    ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = successes /
-    trials``; (nan, nan) for no trials.  Unlike the normal approximation it stays in [0, 1] and
-    is not empty at 0 or n successes.
+    scipy's ``binomtest(successes, trials).proportion_ci(confidence, method='wilson')``;
+    (nan, nan) for no trials.  Unlike the normal approximation it stays in [0, 1] and is not
+    empty at 0 or n successes.
     """
     if trials <= 0:
         return math.nan, math.nan
-    n, p = float(trials), successes / float(trials)
-    centre = p + z * z / (2 * n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    scale = 1 + z * z / n
-    low = 0.0 if successes <= 0 else max(0.0, (centre - half) / scale)
-    return low, 1.0 if successes >= trials else min(1.0, (centre + half) / scale)
+    from scipy.stats import binomtest
+    interval = binomtest(int(successes), int(trials)).proportion_ci(confidence, method='wilson')
+    return float(interval.low), float(interval.high)
 
 
 def importance(points: Mapping[str, np.ndarray], valid, fell, rms) -> Tuple[str, Dict]:

@@ -18,7 +18,8 @@ The package's executables as real processes: the one harness of the benchmark an
 `RosProcess` starts an installed executable exactly as ``ros2 run`` would
 (``<prefix>/lib/twbmr_ros/<name> --ros-args --params-file ... -p name:=value``), in its own
 ROS domain with discovery on localhost only and in a session of its own, logs what it prints
-to a file, and stops it by process id.  Nothing here imports rclpy.
+to a file, and stops it by process id.  Nothing here imports rclpy; psutil only for the
+benchmark's CPU times (`cpu_seconds`).
 """
 
 import os
@@ -26,8 +27,6 @@ import signal
 import subprocess
 import tempfile
 from typing import Mapping, Optional, Sequence
-
-TICKS = os.sysconf('SC_CLK_TCK')
 
 
 def package_prefix() -> str:
@@ -90,11 +89,11 @@ def ros_command(name: str, params: Optional[Mapping] = None,
     return command
 
 
-def cpu_seconds(pid) -> float:
-    """Return the CPU time (user + system, all threads) of a process (or pid/task/tid) (s)."""
-    with open(f'/proc/{pid}/stat') as handle:
-        fields = handle.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICKS
+def cpu_seconds(pid: int) -> float:
+    """Return the CPU time (user + system, all threads) of a process so far (s), by psutil."""
+    import psutil
+    times = psutil.Process(pid).cpu_times()
+    return times.user + times.system
 
 
 class RosProcess:

@@ -194,9 +194,12 @@ def connect(workers: int, scheduler: Optional[str] = None, timeout: Optional[flo
 
 class Progress:
     """
-    One line on ``stream`` at most every ``interval`` s: chunks done, robot-steps/s, ETA.
+    The progress of a sweep on ``stream``: chunks done, robot-steps/s, ETA.
 
-    Nothing is printed for a run shorter than ``interval``.
+    On a terminal (``stream.isatty()``) with tqdm installed (the extra ``progress``), a tqdm
+    bar of the points, with the chunks and the robot-steps/s beside it.  Otherwise (a pipe, a
+    file, no tqdm) one line at most every ``interval`` s, which a log or a script reads.
+    Either way nothing is shown for a run shorter than ``interval``.
     """
 
     def __init__(self, label: str, chunks: int, points: int, interval: float = 1.0,
@@ -204,15 +207,32 @@ class Progress:
         self.label, self.chunks, self.points, self.interval = label, chunks, points, interval
         self.stream = sys.stderr if stream is None else stream
         self.started = self.last = time.monotonic()
+        self.bar = None
+        """The tqdm bar on a terminal, else None."""
+        isatty = getattr(self.stream, 'isatty', None)
+        if isatty is not None and isatty():
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                return
+            self.bar = tqdm(total=points, desc=label, unit='point', file=self.stream,
+                            delay=interval, dynamic_ncols=True)
 
     def update(self, chunks: int, points: int, robot_steps: int) -> None:
         """Take the chunks and points done so far and their robot-steps."""
         now = time.monotonic()
-        if now - self.started < self.interval or (now - self.last < self.interval
-                                                  and chunks < self.chunks):
+        elapsed = now - self.started
+        if self.bar is not None:
+            rate = f', {robot_steps / elapsed:,.0f} robot-steps/s' if elapsed > 0 else ''
+            self.bar.set_postfix_str(f'{chunks}/{self.chunks} chunks{rate}', refresh=False)
+            self.bar.update(points - self.bar.n)
+            if chunks >= self.chunks:
+                self.bar.close()
+            return
+        if elapsed < self.interval or (now - self.last < self.interval
+                                       and chunks < self.chunks):
             return
         self.last = now
-        elapsed = now - self.started
         eta = elapsed * (self.points - points) / points if points else float('nan')
         print(f'{self.label}: {chunks}/{self.chunks} chunks, {points}/{self.points} points, '
               f'{robot_steps / elapsed:,.0f} robot-steps/s, ETA {eta:.0f} s',

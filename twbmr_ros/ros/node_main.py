@@ -93,6 +93,10 @@ class LogThrottle:
     nodes log from their hot thread and their executor); only the newest 64 problems are
     remembered at once.
 
+    Not rclpy's ``throttle_duration_sec``: that one throttles per call site (another problem
+    logged from the same line within the period is lost), and counts and says nothing of
+    what it suppressed.
+
     Parameters
     ----------
     logger : rclpy logger
