@@ -27,6 +27,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -205,3 +206,71 @@ def test_a_bad_argument_is_refused_with_the_reason(args, message):
     assert run.returncode == 2, run.stdout + run.stderr
     assert message in run.stderr, run.stderr
     assert 'Traceback' not in run.stderr
+
+
+def proc_cpu_seconds(path: str) -> float:
+    """Return utime + stime of /proc/<path>/stat (s): the oracle of the psutil figures."""
+    with open(f'/proc/{path}/stat') as handle:
+        fields = handle.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def test_the_cpu_times_are_those_of_proc():
+    # A process that burns CPU in its main thread and in two others, then only waits: psutil's
+    # times, of the process and of each thread, lie between two readings of /proc (to the
+    # rounding of user / ticks + system / ticks against (user + system) / ticks).
+    pytest.importorskip('psutil')
+    from twbmr_ros.apps.bench_processes import thread_seconds
+    from twbmr_ros.apps.processes import cpu_seconds
+    code = ('import sys, threading, time\n'
+            'burnt = threading.Barrier(3)\n'
+            'def burn():\n'
+            '    end = time.thread_time() + 0.2\n'
+            '    while time.thread_time() < end:\n'
+            '        pass\n'
+            '    burnt.wait()\n'
+            'def burn_and_wait():\n'
+            '    burn()\n'
+            '    threading.Event().wait()\n'
+            'for _ in range(2):\n'
+            '    threading.Thread(target=burn_and_wait, daemon=True).start()\n'
+            'burn()\n'
+            'print("ready", flush=True)\n'
+            'sys.stdin.read()\n')
+    proc = subprocess.Popen([sys.executable, '-c', code], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'ready'
+        pid = proc.pid
+        tids = sorted(int(tid) for tid in os.listdir(f'/proc/{pid}/task'))
+        assert len(tids) == 3 and tids[0] == pid, tids
+        before = [proc_cpu_seconds(f'{pid}/task/{tid}') for tid in tids]
+        total_before = proc_cpu_seconds(str(pid))
+        total, threads = cpu_seconds(pid), thread_seconds(pid)
+        after = [proc_cpu_seconds(f'{pid}/task/{tid}') for tid in tids]
+        rounding = 1e-9
+        assert total_before - rounding <= total <= proc_cpu_seconds(str(pid)) + rounding
+        names = ['main thread']
+        for index, tid in enumerate(tids[1:], 1):
+            with open(f'/proc/{pid}/task/{tid}/comm') as handle:
+                names.append(f'{handle.read().strip()} {index}')     # its name and index
+        assert sorted(threads) == sorted(names), threads
+        for name, low, high in zip(names, before, after):
+            assert low - rounding <= threads[name] <= high + rounding, (name, low, threads[name], high)
+            assert threads[name] >= 0.1, threads                  # each burnt 0.2 s
+        assert total >= sum(before) - rounding
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_without_psutil_the_benchmark_says_so_and_exits_2():
+    # psutil hidden (None in sys.modules: its import fails as where it is not installed).
+    code = ('import sys; sys.modules["psutil"] = None; from twbmr_ros.apps import benchmark; '
+            'sys.exit(benchmark.main(["benchmark", "--quick"]))')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert 'benchmark: error: psutil is not installed' in run.stderr, run.stderr
+    assert 'python3-psutil' in run.stderr and '--in-process' in run.stderr, run.stderr
+    assert 'Traceback' not in run.stderr and run.stdout == '', run.stdout + run.stderr

@@ -19,12 +19,15 @@ The same CSV bytes whatever the chunks and the workers, a worker killed mid-run,
 input refused with exit 2 and no file written.  One real 2-process LocalCluster for the module.
 """
 
+import fcntl
 import http.server
 import logging
 import os
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import threading
 import time
 
@@ -331,8 +334,9 @@ def test_progress_shows_chunks_rate_and_eta(capsys):
 
 
 def terminal_output(run) -> str:
-    """Return what ``run(stream)`` writes on a pseudo-terminal (a stream that is a TTY)."""
+    """Return what ``run(stream)`` writes on a pseudo-terminal of 24 x 120 (a TTY)."""
     master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', 24, 120, 0, 0))
     try:
         with open(slave, 'w') as stream:
             assert stream.isatty()

@@ -624,7 +624,7 @@ def parse(argv):
         return options
     if options.in_process and options.only:
         parser.error('--only names groups of ROS processes, which --in-process leaves out')
-    if not options.in_process and importlib.util.find_spec('psutil') is None:
+    if not (options.in_process or options.echo) and importlib.util.find_spec('psutil') is None:
         parser.error('psutil is not installed; the CPU figures of the ROS processes need it '
                      '(pip install twbmr_ros[bench], or apt install python3-psutil); '
                      '--in-process runs without it')

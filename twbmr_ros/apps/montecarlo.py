@@ -37,7 +37,6 @@ PERCENTILES = (1, 5, 25, 50, 75, 95, 99)
 """Percentiles of each metric in the report."""
 
 
-
 class DistributionError(ValueError):
     """A ``--vary`` that cannot be parsed; the message names it and the expected syntax."""
 
