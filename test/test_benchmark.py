@@ -256,7 +256,7 @@ def test_the_cpu_times_are_those_of_proc():
                 names.append(f'{handle.read().strip()} {index}')     # its name and index
         assert sorted(threads) == sorted(names), threads
         for name, low, high in zip(names, before, after):
-            assert low - rounding <= threads[name] <= high + rounding, (name, low, threads[name], high)
+            assert low - rounding <= threads[name] <= high + rounding, (name, low, high, threads)
             assert threads[name] >= 0.1, threads                  # each burnt 0.2 s
         assert total >= sum(before) - rounding
     finally:

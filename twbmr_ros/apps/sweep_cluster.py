@@ -199,7 +199,9 @@ class Progress:
     On a terminal (``stream.isatty()``) with tqdm installed (the extra ``progress``), a tqdm
     bar of the points, with the chunks and the robot-steps/s beside it.  Otherwise (a pipe, a
     file, no tqdm) one line at most every ``interval`` s, which a log or a script reads.
-    Either way nothing is shown for a run shorter than ``interval``.
+    Either way nothing is shown for a run shorter than ``interval``.  Not dask.distributed's
+    ``progress``: it waits on the futures itself, counts tasks (not points nor robot-steps)
+    and has nothing to follow for a sweep in this process (no client).
     """
 
     def __init__(self, label: str, chunks: int, points: int, interval: float = 1.0,
