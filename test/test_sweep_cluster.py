@@ -333,10 +333,11 @@ def test_progress_shows_chunks_rate_and_eta(capsys):
         in line, line
 
 
-def terminal_output(run) -> str:
-    """Return what ``run(stream)`` writes on a pseudo-terminal of 24 x 120 (a TTY)."""
+def terminal_output(run, columns=120) -> str:
+    """Return what ``run(stream)`` writes on a pseudo-terminal (a TTY), ``columns`` wide."""
     master, slave = os.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', 24, 120, 0, 0))
+    size = (24, columns) if columns else (0, 0)         # no known size: 0 x 0, as `script`'s
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', *size, 0, 0))
     try:
         with open(slave, 'w') as stream:
             assert stream.isatty()
@@ -355,7 +356,8 @@ def terminal_output(run) -> str:
     return b''.join(chunks).decode()
 
 
-def test_on_a_terminal_the_progress_is_a_tqdm_bar():
+@pytest.mark.parametrize('columns', [120, 0])       # 0: a terminal of no known width
+def test_on_a_terminal_the_progress_is_a_tqdm_bar(columns):
     pytest.importorskip('tqdm')
 
     def run(stream):
@@ -364,12 +366,13 @@ def test_on_a_terminal_the_progress_is_a_tqdm_bar():
         for done in range(1, 5):
             progress.update(done, 10 * done, 5000 * done)
 
-    text = terminal_output(run)
+    text = terminal_output(run, columns)
     final = text.replace('\r\n', '\r').split('\r')
     final = [line for line in final if line.strip()][-1]
     # The bar of the points (tqdm's own rate and ETA) with the chunks and the robot-steps/s.
     assert final.startswith('sweep x: 100%') and '40/40' in final, text
-    assert '4/4 chunks, ' in final and 'robot-steps/s' in final, text
+    assert '4/4 chunks, ' in final, text
+    assert 'robot-steps/s' in final or columns == 0, text     # (80 columns: cut there)
     assert 'ETA' not in text, text                 # not the lines of a pipe
 
 

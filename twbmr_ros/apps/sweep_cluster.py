@@ -23,6 +23,7 @@ here, and only when a cluster is asked for: the nodes never import it.
 """
 
 import contextlib
+import os
 import signal
 import socket
 import sys
@@ -217,8 +218,16 @@ class Progress:
                 from tqdm import tqdm
             except ImportError:
                 return
+            try:
+                size = os.get_terminal_size(self.stream.fileno())
+                known = size.columns > 0 and size.lines > 0
+            except (AttributeError, OSError, ValueError):
+                known = False
+            # A terminal of no known size (0 x 0: `script` without a terminal, some CI) is
+            # taken as 80 x 24: there tqdm would draw an empty bar, or none.
             self.bar = tqdm(total=points, desc=label, unit='point', file=self.stream,
-                            delay=interval, dynamic_ncols=True)
+                            delay=interval, dynamic_ncols=known,
+                            ncols=None if known else 80, nrows=None if known else 24)
 
     def update(self, chunks: int, points: int, robot_steps: int) -> None:
         """Take the chunks and points done so far and their robot-steps."""
