@@ -42,7 +42,11 @@ setup(
                     # sweep --workers/--scheduler; 2023.12 is Ubuntu 24.04's python3-dask
                     'dask': ['dask[distributed]>=2023.12'],
                     # make docs: the Sphinx site in doc/ (pinned in requirements-docs.txt)
-                    'docs': ['sphinx>=9.0', 'myst-parser>=5.0']},
+                    'docs': ['sphinx>=9.0', 'myst-parser>=5.0'],
+                    # sweep's progress bar on a terminal (4.66 is Ubuntu 24.04's python3-tqdm)
+                    'progress': ['tqdm>=4.66'],
+                    # benchmark: the processes' CPU times (5.9 is Ubuntu 24.04's python3-psutil)
+                    'bench': ['psutil>=5.9']},
     entry_points={
         'console_scripts': [
             'simulator = twbmr_ros.nodes.simulator:main',

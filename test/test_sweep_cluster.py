@@ -19,12 +19,15 @@ The same CSV bytes whatever the chunks and the workers, a worker killed mid-run,
 input refused with exit 2 and no file written.  One real 2-process LocalCluster for the module.
 """
 
+import fcntl
 import http.server
 import logging
 import os
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import threading
 import time
 
@@ -328,6 +331,61 @@ def test_progress_shows_chunks_rate_and_eta(capsys):
     line = capsys.readouterr().err
     assert line.startswith('sweep x: 1/4 chunks, 10/40 points, ') and 'robot-steps/s, ETA' \
         in line, line
+
+
+def terminal_output(run, columns=120) -> str:
+    """Return what ``run(stream)`` writes on a pseudo-terminal (a TTY), ``columns`` wide."""
+    master, slave = os.openpty()
+    size = (24, columns) if columns else (0, 0)         # no known size: 0 x 0, as `script`'s
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', *size, 0, 0))
+    try:
+        with open(slave, 'w') as stream:
+            assert stream.isatty()
+            run(stream)
+        os.set_blocking(master, False)
+        chunks = []
+        while True:
+            try:
+                chunks.append(os.read(master, 65536))
+            except (BlockingIOError, OSError):      # nothing more (EIO: the slave is closed)
+                break
+            if not chunks[-1]:
+                break
+    finally:
+        os.close(master)
+    return b''.join(chunks).decode()
+
+
+@pytest.mark.parametrize('columns', [120, 0])       # 0: a terminal of no known width
+def test_on_a_terminal_the_progress_is_a_tqdm_bar(columns):
+    pytest.importorskip('tqdm')
+
+    def run(stream):
+        progress = sweep_cluster.Progress('sweep x', 4, 40, interval=0.0, stream=stream)
+        time.sleep(0.01)
+        for done in range(1, 5):
+            progress.update(done, 10 * done, 5000 * done)
+
+    text = terminal_output(run, columns)
+    final = text.replace('\r\n', '\r').split('\r')
+    final = [line for line in final if line.strip()][-1]
+    # The bar of the points (tqdm's own rate and ETA) with the chunks and the robot-steps/s.
+    assert final.startswith('sweep x: 100%') and '40/40' in final, text
+    assert '4/4 chunks, ' in final, text
+    assert 'robot-steps/s' in final or columns == 0, text     # (80 columns: cut there)
+    assert 'ETA' not in text, text                 # not the lines of a pipe
+
+
+def test_on_a_terminal_without_tqdm_the_progress_prints_its_lines(monkeypatch):
+    monkeypatch.setitem(sys.modules, 'tqdm', None)          # import tqdm: ImportError
+
+    def run(stream):
+        progress = sweep_cluster.Progress('sweep x', 4, 40, interval=0.0, stream=stream)
+        time.sleep(0.01)
+        progress.update(4, 40, 20000)
+
+    line = terminal_output(run).strip()
+    assert line.startswith('sweep x: 4/4 chunks, 40/40 points, ') and 'ETA 0 s' in line, line
 
 
 def test_the_nodes_never_import_dask():
