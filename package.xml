@@ -37,7 +37,7 @@
        declared: we know of no apt rosdep key for it on Ubuntu 24.04 (no python3-gymnasium
        package in noble); install it with pip (setup.py extra 'gym', or the pin in
        requirements-ros.txt).  The nodes never import it. -->
-  <!-- Optional: the compiled batch kernel of the sweeps (backend numba, twbmr_ros/core/kernel.py);
+  <!-- Optional: the compiled batch kernel of the sweeps (backend numba, twbmr_ros/core/simulator/kernel.py);
        the nodes never import it and the batch engine falls back to numpy without it.
        rosdep key python3-numba (Debian/Ubuntu python3-numba). -->
   <exec_depend>python3-numba</exec_depend>

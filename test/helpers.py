@@ -24,10 +24,10 @@ import math
 
 import numpy as np
 
-from twbmr_ros.core.control.law import ControllerState, law
-from twbmr_ros.core.loops.batch import stack_gains
+from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.physics.model import State
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.simulator.batch import stack_gains
 from twbmr_ros.core.xp import ARRAY
 
 

@@ -314,8 +314,8 @@ def in_process_run(until_ns, controller_params=None, simulator_params=None,
         ``until_ns`` (one robot), or ``{robot: {...}}`` for named robots.
 
     """
-    from twbmr_ros.core.parameter_files import node_configs
-    from twbmr_ros.core.loops.closed_loop import run_nodes
+    from twbmr_ros.core.config_files import node_configs
+    from twbmr_ros.core.simulator.closed_loop import run_nodes
     simulator = dict({'lockstep': True}, **(simulator_params or {}))
     if robots != ('',):
         simulator['robots'] = list(robots)

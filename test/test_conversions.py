@@ -33,8 +33,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from twbmr_ros.core.physics.model import Dynamics, State
-from twbmr_ros.core.physics.robot_params import RobotParams
-from twbmr_ros.core.physics.simulation import Frames, sensor_reading, SimulationState
+from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.simulator.simulation import Frames, sensor_reading, SimulationState
 from twbmr_ros.ros import conversions as cv
 
 STATE = State(x_c=1.5, y_c=-0.25, x=2.0, pitch=0.3, yaw=2.0, velocity=0.7, pitch_rate=-0.4,

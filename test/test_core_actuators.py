@@ -30,7 +30,7 @@ from twbmr_ros.core.physics.actuators import (check_motor_delay, drive, envelope
                                               initial_motor_state, limit, MOTOR_SETTINGS,
                                               MotorConfig, relative_wheel_rates)
 from twbmr_ros.core.physics.model import matrices, wheel_angles
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.settings import (build, InconsistentParametersError,
                                      OutOfRangeParameterError, ParameterError)
 from twbmr_ros.core.xp import ARRAY, SCALAR

@@ -16,7 +16,7 @@
 The vectorised core against the single-robot code, to 1e-12.
 
 The batch runs the single-robot functions on arrays (`ARRAY`, one column per robot) with the
-constants and gains stacked by `twbmr_ros.core.loops.batch`.  Dynamics: `second_derivatives`
+constants and gains stacked by `twbmr_ros.core.simulator.batch`.  Dynamics: `second_derivatives`
 and `rk4_step` on arrays against `Dynamics.accelerations` and `Dynamics.step` for robots of
 all model variants at once; physics: `simulation.physics_step` on arrays against
 `simulation.physics_step` of one robot (clipping, disturbance, fall); controller: `law` on
@@ -31,18 +31,18 @@ from helpers import batch_law, random_robots, random_states
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control.config import ControllerConfig
-from twbmr_ros.core.control.law import ControllerState, law
-from twbmr_ros.core.control.lqr import design_lqr
-from twbmr_ros.core.loops import batch
-from twbmr_ros.core.loops.scenario import (InvalidCommandError, InvalidDisturbanceError,
-                                           InvalidDurationError, Manoeuvre, run_manoeuvre,
-                                           simulate)
-from twbmr_ros.core.parameter_files import configs_from_parameters, node_parameters
+from twbmr_ros.core.config_files import configs_from_parameters, node_parameters
+from twbmr_ros.core.controller.config import ControllerConfig
+from twbmr_ros.core.controller.law import ControllerState, law
+from twbmr_ros.core.controller.lqr import design_lqr
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, second_derivatives
-from twbmr_ros.core.physics.robot_params import RobotParams
-from twbmr_ros.core.physics.simulation import (physics_step, SimulationState, SimulatorConfig,
-                                               TimedInput)
+from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.simulator import batch
+from twbmr_ros.core.simulator.scenario import (InvalidCommandError, InvalidDisturbanceError,
+                                               InvalidDurationError, Manoeuvre, run_manoeuvre,
+                                               simulate)
+from twbmr_ros.core.simulator.simulation import (physics_step, SimulationState, SimulatorConfig,
+                                                 TimedInput)
 from twbmr_ros.core.xp import ARRAY
 
 TOLERANCE = 1e-12

@@ -15,7 +15,7 @@
 """
 Tests of the pure control design and controller update (no ROS).
 
-The closed-loop cases run the one closed loop (`twbmr_ros.core.loops.scenario.simulate`):
+The closed-loop cases run the one closed loop (`twbmr_ros.core.simulator.scenario.simulate`):
 physics at 1 kHz, the controller at 200 Hz, the command computed from the sample at t_k
 applied from t_k + 1 ms (one physics step of delay) and clipped to the motor limit, as the
 two nodes run it in lockstep.
@@ -31,21 +31,21 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from twbmr_ros.core.control.commands import command_target, is_stale, shape_reference
-from twbmr_ros.core.control.config import (controller_config_from_mapping, CONTROLLER_SETTINGS,
-                                           ControllerConfig, ControllerConfigError,
-                                           NonFiniteConfigError, OutOfRangeConfigError)
-from twbmr_ros.core.control.law import ControllerState, law
-from twbmr_ros.core.control.lqr import (ControlDesignError, design_lqr, discretize_zoh, dlqr,
-                                        linearize, NotStabilisableError,
-                                        UnstableClosedLoopError)
-from twbmr_ros.core.loops import scenario
-from twbmr_ros.core.loops.closed_loop import exact_measurement, imu_measurement
-from twbmr_ros.core.loops.scenario import Manoeuvre
+from twbmr_ros.core.controller.commands import command_target, is_stale, shape_reference
+from twbmr_ros.core.controller.config import (controller_config_from_mapping, CONTROLLER_SETTINGS,
+                                              ControllerConfig, ControllerConfigError,
+                                              NonFiniteConfigError, OutOfRangeConfigError)
+from twbmr_ros.core.controller.law import ControllerState, law
+from twbmr_ros.core.controller.lqr import (ControlDesignError, design_lqr, discretize_zoh, dlqr,
+                                           linearize, NotStabilisableError,
+                                           UnstableClosedLoopError)
 from twbmr_ros.core.physics.ideal_sensors import (body_orientation, body_rates,
                                                   InvalidImuError, measurement_from_imu)
 from twbmr_ros.core.physics.model import State
-from twbmr_ros.core.physics.robot_params import ParameterError, RobotParams
+from twbmr_ros.core.physics.robot import ParameterError, RobotParams
+from twbmr_ros.core.simulator import scenario
+from twbmr_ros.core.simulator.closed_loop import exact_measurement, imu_measurement
+from twbmr_ros.core.simulator.scenario import Manoeuvre
 
 PHYSICS_STEP = 0.001
 """Simulation step (s): 1 kHz."""
@@ -68,7 +68,7 @@ def simulate(gains, commands, duration, config=CONFIG, params=PARAMS, disturbanc
     """
     Run the robot and the controller together; return a dict of time series (SI units).
 
-    The one closed loop (`twbmr_ros.core.loops.scenario.simulate`): ``commands`` are rows
+    The one closed loop (`twbmr_ros.core.simulator.scenario.simulate`): ``commands`` are rows
     ``(t_from, v, w)``; ``disturbance = (start, stop, torque)`` adds ``torque`` (N m) to both
     wheels for ``start <= t < stop``, unknown to the controller.  With ``use_imu`` the pitch
     and pitch rate come through the IMU model and `measurement_from_imu`, as in the node.
@@ -537,7 +537,7 @@ def test_invalid_imu_samples_are_refused(quaternion, rates):
 
 
 def test_module_does_not_import_ros():
-    code = 'import sys, twbmr_ros.core.control; sys.exit("rclpy" in sys.modules)'
+    code = 'import sys, twbmr_ros.core.controller; sys.exit("rclpy" in sys.modules)'
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     assert subprocess.run([sys.executable, '-c', code], cwd=root).returncode == 0
 
@@ -554,7 +554,7 @@ def test_controller_settings_cover_every_field():
 
 
 def test_command_schedule_applies_stamped_commands_from_their_stamp():
-    from twbmr_ros.core.control.commands import schedule_command, select_command
+    from twbmr_ros.core.controller.commands import schedule_command, select_command
     schedule = ()
     for when, v in ((300, 3.0), (100, 1.0), (200, 2.0)):     # arrival order is irrelevant
         schedule = schedule_command(schedule, when, v, -v)

@@ -15,7 +15,7 @@
 """
 The simulator's engine and the nodes' loop in one process, without DDS.
 
-What the simulator node does is the engine's (`twbmr_ros.core.engine`): the answer rule,
+What the simulator node does is the engine's (`twbmr_ros.core.simulator.engine`): the answer rule,
 resets, pause and step, the start-up wait, the sensor delay, the IMU's own rate, several
 robots.  Here each is checked on the engine itself and through `run_nodes` (the engine and
 the controller core as the nodes run them); the DDS tests keep the wiring, QoS, services and
@@ -29,18 +29,17 @@ from helpers import STATE_FEEDBACK_LAW, write_module
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control.controller import (initial_controller, NOTHING, PAIRING_WAIT,
-                                               poll, receive_imu, receive_odometry,
-                                               receive_wheels, start_up_lines, status_values,
-                                               watchdog)
-from twbmr_ros.core.control.samples import ImuSample, OdometrySample
-from twbmr_ros.core.engine import simulation_status
-from twbmr_ros.core.loops.batch import nodes_batch
-from twbmr_ros.core.loops.closed_loop import received, run_nodes
-from twbmr_ros.core.loops.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
-from twbmr_ros.core.parameter_files import configs_from_parameters, node_configs, node_parameters
+from twbmr_ros.core.config_files import configs_from_parameters, node_configs, node_parameters
+from twbmr_ros.core.controller.samples import ImuSample, OdometrySample
+from twbmr_ros.core.controller.supervisor import (initial_controller, NOTHING, PAIRING_WAIT, poll,
+                                                  receive_imu, receive_odometry, receive_wheels,
+                                                  start_up_lines, status_values, watchdog)
 from twbmr_ros.core.physics.model import State
-from twbmr_ros.core.physics.simulation import TimedInput
+from twbmr_ros.core.simulator.batch import nodes_batch
+from twbmr_ros.core.simulator.closed_loop import received, run_nodes
+from twbmr_ros.core.simulator.engine import simulation_status
+from twbmr_ros.core.simulator.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
+from twbmr_ros.core.simulator.simulation import TimedInput
 
 NS = 1_000_000_000
 
@@ -267,8 +266,8 @@ def test_a_manoeuvre_through_the_nodes_loop_is_the_single_robot_scenario():
 
 
 def test_the_simulation_states_and_their_transitions():
-    from twbmr_ros.core.engine import (ALREADY, INCORRECT, OK, PAUSED, PLAYING, QUITTING,
-                                       STOPPED, transition)
+    from twbmr_ros.core.simulator.engine import (ALREADY, INCORRECT, OK, PAUSED, PLAYING, QUITTING,
+                                                 STOPPED, transition)
     assert transition(PLAYING, PAUSED) == transition(PLAYING, PAUSED)._replace(
         outcome=OK, paused=True, reset=False, quits=False)
     assert transition(PAUSED, PLAYING).paused is False
@@ -283,7 +282,7 @@ def test_the_simulation_states_and_their_transitions():
 
 
 def test_a_time_reset_and_a_placement():
-    from twbmr_ros.core.engine import Placement
+    from twbmr_ros.core.simulator.engine import Placement
     engine, _ = lockstep(**{'initial_state.pitch': 0.05})
     state, _ = engine.sample(engine.start())
     state = engine.take_torques(state, 0, (1.0, 1.0), 0, 1)
@@ -344,11 +343,11 @@ def test_an_entity_s_acceleration_is_the_rate_of_change_of_its_twist():
 
 
 def test_the_control_s_requests_are_numbered_handed_over_and_counted_done():
-    from twbmr_ros.core.engine import (ask_placement, ask_reset, ask_step, change_state,
-                                       edits_waiting, PAUSED, Placement, PLACED, PLAYING,
-                                       QUITTING, Requests, RESET, RESTARTED, retract_steps,
-                                       run_end, simulation_state, step_refusal, STOPPED,
-                                       unanswered_note)
+    from twbmr_ros.core.simulator.engine import (ask_placement, ask_reset, ask_step, change_state,
+                                                 edits_waiting, PAUSED, Placement, PLACED, PLAYING,
+                                                 QUITTING, Requests, RESET, RESTARTED,
+                                                 retract_steps, run_end, simulation_state,
+                                                 step_refusal, STOPPED, unanswered_note)
     engine, _ = lockstep(**{'initial_state.pitch': 0.05})
     state, _ = engine.sample(engine.start())
     asked = Requests(paused=False)
@@ -642,8 +641,8 @@ def test_a_time_reset_a_placement_and_a_state_reset_while_driving_on_the_estimat
     # from the gyro, the accelerometer and the encoders, whose first rate after the sensors
     # start afresh is zero): a teleop sends 1 m/s every 0.1 s (plain Twist: a wall clock);
     # the peak pitch after each call is at most that of the same command from rest.
-    from twbmr_ros.core.control.controller import node_time, receive_command
-    from twbmr_ros.core.engine import Placement
+    from twbmr_ros.core.controller.supervisor import node_time, receive_command
+    from twbmr_ros.core.simulator.engine import Placement
     engine, configs = lockstep(('realistic.yaml',))
     config = configs[0]
     run = {'state': engine.start(), 'controllers': (initial_controller(config),),

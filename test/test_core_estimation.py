@@ -32,20 +32,20 @@ import sys
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control.config import ControllerConfig
-from twbmr_ros.core.control.estimation import (design_filter, direct_measurement, estimate,
-                                               estimator_config_from_mapping,
-                                               ESTIMATOR_SETTINGS, EstimatorConfig,
-                                               EstimatorConfigError, EstimatorDesignError,
-                                               fall_check_pitch, initial_estimator_state,
-                                               InvalidSensorSampleError, NoiseFigures,
-                                               stack_filter_gains)
-from twbmr_ros.core.loops import scenario
-from twbmr_ros.core.loops.closed_loop import imu_measurement
-from twbmr_ros.core.loops.scenario import Manoeuvre
+from twbmr_ros.core.controller.config import ControllerConfig
+from twbmr_ros.core.controller.estimation import (design_filter, direct_measurement, estimate,
+                                                  estimator_config_from_mapping,
+                                                  ESTIMATOR_SETTINGS, EstimatorConfig,
+                                                  EstimatorConfigError, EstimatorDesignError,
+                                                  fall_check_pitch, initial_estimator_state,
+                                                  InvalidSensorSampleError, NoiseFigures,
+                                                  stack_filter_gains)
 from twbmr_ros.core.physics.ideal_sensors import body_orientation, body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
-from twbmr_ros.core.physics.robot_params import RobotParams, stack_robot_params
+from twbmr_ros.core.physics.robot import RobotParams, stack_robot_params
+from twbmr_ros.core.simulator import scenario
+from twbmr_ros.core.simulator.closed_loop import imu_measurement
+from twbmr_ros.core.simulator.scenario import Manoeuvre
 from twbmr_ros.core.xp import ARRAY
 
 PARAMS = RobotParams()
@@ -416,7 +416,7 @@ def test_noisy_pitch_error_is_small_and_unbiased(recording, noisy_run):
 
 def test_the_start_up_gains_are_remembered_and_the_same(recording):
     """The start-up updates of a design are computed once; a run with them is the same."""
-    from twbmr_ros.core.control import estimation
+    from twbmr_ros.core.controller import estimation
     gains = design_filter(FIGURES, PERIOD, PARAMS, filter_config(imu_offset=OFFSET))
     estimation._START_UP_MEMO.clear()
     first, first_states = run_estimator(gains, recording['samples'])
@@ -546,7 +546,7 @@ def test_closed_loop_balances_and_tracks_on_the_estimate():
 
 
 def test_module_does_not_import_ros():
-    code = 'import sys, twbmr_ros.core.control.estimation; sys.exit("rclpy" in sys.modules)'
+    code = 'import sys, twbmr_ros.core.controller.estimation; sys.exit("rclpy" in sys.modules)'
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     assert subprocess.run([sys.executable, '-c', code], cwd=root).returncode == 0
 

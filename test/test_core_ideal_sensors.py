@@ -30,7 +30,7 @@ import pytest
 from twbmr_ros.core.physics.ideal_sensors import (body_orientation, body_rates,
                                                   specific_force, yaw_orientation)
 from twbmr_ros.core.physics.model import Dynamics, State
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot import RobotParams
 
 DEFAULT = RobotParams()
 OTHER = RobotParams(wheel_distance=0.45, pendulum_length=0.32, wheel_radius=0.11,

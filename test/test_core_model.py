@@ -31,10 +31,9 @@ import numpy as np
 import pytest
 
 from twbmr_ros.core.physics.energy import dissipated_power, motor_power, total_energy
-from twbmr_ros.core.physics.model import (
-    accelerations, Coefficients, coefficients, Dynamics, matrices, second_derivatives,
-    State, step, wheel_angles)
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.model import (accelerations, Coefficients, coefficients, Dynamics,
+                                          matrices, second_derivatives, State, step, wheel_angles)
+from twbmr_ros.core.physics.robot import RobotParams
 
 DEFAULT = RobotParams()
 OTHER = RobotParams(wheel_distance=0.45, pendulum_length=0.32, wheel_radius=0.11,

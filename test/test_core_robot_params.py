@@ -25,9 +25,9 @@ import os
 
 import pytest
 
-from twbmr_ros.core.physics.robot_params import (
-    InconsistentParametersError, NonFiniteParameterError, OutOfRangeParameterError,
-    ParameterError, ROBOT_PARAMETERS, robot_params_from_mapping, RobotParams)
+from twbmr_ros.core.physics.robot import (InconsistentParametersError, NonFiniteParameterError,
+                                          OutOfRangeParameterError, ParameterError,
+                                          ROBOT_PARAMETERS, robot_params_from_mapping, RobotParams)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -29,20 +29,23 @@ from helpers import random_states, rot_y, rot_z
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
-from twbmr_ros.core.parameter_files import read_parameters
+from twbmr_ros.core.config_files import read_parameters
+from twbmr_ros.core.controller.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.physics.actuators import check_motor_delay, MOTOR_SETTINGS, MotorConfig
 from twbmr_ros.core.physics.ideal_sensors import body_rates, specific_force
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
-from twbmr_ros.core.physics.robot_params import RobotParams, stack_robot_params
-from twbmr_ros.core.physics.sensor_models import (
-    body_angular_acceleration, delay_line, encoder_reading, EncoderConfig, EncoderState,
-    imu_covariances, imu_reading, imu_steps, ImuConfig, ImuState, initial_imu_state,
-    LatencyConfig, OdometryConfig, push, quantise, robot_generators, RobotStreams,
-    SENSING_SETTINGS, SensingConfig, wheel_odometry, WheelOdometryState)
-from twbmr_ros.core.physics.simulation import simulator_config_from_mapping, SIMULATOR_SETTINGS
+from twbmr_ros.core.physics.robot import RobotParams, stack_robot_params
+from twbmr_ros.core.physics.sensor_models import (body_angular_acceleration, delay_line,
+                                                  encoder_reading, EncoderConfig, EncoderState,
+                                                  imu_covariances, imu_reading, imu_steps,
+                                                  ImuConfig, ImuState, initial_imu_state,
+                                                  LatencyConfig, OdometryConfig, push, quantise,
+                                                  robot_generators, RobotStreams, SENSING_SETTINGS,
+                                                  SensingConfig, wheel_odometry,
+                                                  WheelOdometryState)
 from twbmr_ros.core.settings import (build, InconsistentParametersError,
                                      OutOfRangeParameterError, ParameterError)
+from twbmr_ros.core.simulator.simulation import simulator_config_from_mapping, SIMULATOR_SETTINGS
 from twbmr_ros.core.xp import ARRAY
 import yaml
 

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The supervisor (`twbmr_ros.core.control.supervisor`) without ROS.
+The supervisor (`twbmr_ros.core.controller.supervisor`) without ROS.
 
 Time steps, the fall latch, enable, stale sensors, the command schedule, repeated samples,
 resets and restarts, for one robot and for arrays of robots.
@@ -24,12 +24,12 @@ import math
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control import supervisor as sv
-from twbmr_ros.core.control.config import ControllerConfig
-from twbmr_ros.core.control.law import ControllerState, law
-from twbmr_ros.core.control.lqr import design_lqr
-from twbmr_ros.core.loops.batch import stack_gains
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.controller import supervisor as sv
+from twbmr_ros.core.controller.config import ControllerConfig
+from twbmr_ros.core.controller.law import ControllerState, law
+from twbmr_ros.core.controller.lqr import design_lqr
+from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.simulator.batch import stack_gains
 from twbmr_ros.core.xp import ARRAY
 
 CONFIG = ControllerConfig()

@@ -15,7 +15,7 @@
 """
 Tracking of speed and yaw-rate steps: jerk-limited reference and model-based feedforward.
 
-Step responses run the one closed loop (`twbmr_ros.core.loops.scenario.simulate`: physics at
+Step responses run the one closed loop (`twbmr_ros.core.simulator.scenario.simulate`: physics at
 1 kHz, the controller at 200 Hz, its answer applied one physics step later), the default law
 side by side with the legacy one (no jerk limit, no acceleration feedforward: the law the
 goldens hold).  A step is commanded from rest at 0 s and the command drops to zero at
@@ -29,13 +29,13 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from twbmr_ros.core.control.commands import Profile, s_curve, shape_profile_of
-from twbmr_ros.core.control.config import ControllerConfig
-from twbmr_ros.core.control.law import ControllerState, law
-from twbmr_ros.core.control.lqr import design_lqr
-from twbmr_ros.core.loops.scenario import STEP_BAND, step_response
+from twbmr_ros.core.controller.commands import Profile, s_curve, shape_profile_of
+from twbmr_ros.core.controller.config import ControllerConfig
+from twbmr_ros.core.controller.law import ControllerState, law
+from twbmr_ros.core.controller.lqr import design_lqr
 from twbmr_ros.core.physics.model import Dynamics, State
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.simulator.scenario import STEP_BAND, step_response
 
 CONFIG = ControllerConfig()
 LEGACY = ControllerConfig(max_jerk=0.0, max_yaw_jerk=0.0, acceleration_feedforward=False)

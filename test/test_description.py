@@ -33,12 +33,13 @@ from helpers import rot_x, rot_y, rot_z
 import numpy as np
 import pytest
 
-from twbmr_ros.core.physics.description import (
-    DescriptionError, FrameNameClashError, InvalidFrameNameError, InvalidRobotNameError,
-    InvalidRobotParamsError, InvalidTorqueLimitError, robot_description)
+from twbmr_ros.core.physics.description import (DescriptionError, FrameNameClashError,
+                                                InvalidFrameNameError, InvalidRobotNameError,
+                                                InvalidRobotParamsError, InvalidTorqueLimitError,
+                                                robot_description)
 from twbmr_ros.core.physics.ideal_sensors import body_orientation
 from twbmr_ros.core.physics.model import coefficients, State, wheel_angles
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot import RobotParams
 from urdf_parser_py import urdf as urdf_parser
 from urdf_parser_py.xml_reflection import core as xml_reflection
 

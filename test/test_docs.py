@@ -18,8 +18,8 @@ import itertools
 import os
 import re
 
-from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
-from twbmr_ros.core.physics.simulation import SIMULATOR_SETTINGS
+from twbmr_ros.core.controller.supervisor import CONTROLLER_NODE_SETTINGS
+from twbmr_ros.core.simulator.simulation import SIMULATOR_SETTINGS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -91,7 +91,7 @@ def test_every_config_value_is_its_default_or_a_marked_override():
     has an `OVERRIDE_ALL` line (realistic.yaml) holds only overrides: no value of it may be
     the default of every node that reads it.  Every name is a parameter of such a node.
     """
-    from twbmr_ros.core.parameter_files import read_parameters
+    from twbmr_ros.core.config_files import read_parameters
     for config, nodes in CONFIG_FILES.items():
         lines = read('config', config).splitlines()
         header = itertools.takewhile(lambda line: not line.strip() or line.startswith('#'),
@@ -120,10 +120,10 @@ def test_every_config_value_is_its_default_or_a_marked_override():
 
 def test_the_config_files_leave_the_nodes_at_their_defaults():
     """robot.yaml with simulator.yaml or controller.yaml configure what no file would."""
-    from twbmr_ros.core.parameter_files import node_parameters
-    from twbmr_ros.core.control.supervisor import ControllerNodeConfig
-    from twbmr_ros.core.physics.simulation import simulator_config_from_mapping
+    from twbmr_ros.core.config_files import node_parameters
+    from twbmr_ros.core.controller.supervisor import ControllerNodeConfig
     from twbmr_ros.core.settings import build
+    from twbmr_ros.core.simulator.simulation import simulator_config_from_mapping
     assert simulator_config_from_mapping(node_parameters('simulator')) \
         == simulator_config_from_mapping({})
     controller = node_parameters('controller')

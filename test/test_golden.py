@@ -75,7 +75,7 @@ both.
 
 def legacy_config():
     """Return the `ControllerConfig` of `LEGACY_CONTROLLER` (built as the node builds it)."""
-    from twbmr_ros.core.control.config import controller_config_from_mapping
+    from twbmr_ros.core.controller.config import controller_config_from_mapping
     return controller_config_from_mapping(LEGACY_CONTROLLER)
 
 

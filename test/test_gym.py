@@ -23,11 +23,11 @@ import warnings
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control.laws import LawError, lqr, vectorised
-from twbmr_ros.core.loops.closed_loop import run_nodes
-from twbmr_ros.core.loops.scenario import Manoeuvre, run_manoeuvre
-from twbmr_ros.core.parameter_files import node_configs
+from twbmr_ros.core.config_files import node_configs
+from twbmr_ros.core.controller.law_protocol import LawError, lqr, vectorised
 from twbmr_ros.core.physics.model import State
+from twbmr_ros.core.simulator.closed_loop import run_nodes
+from twbmr_ros.core.simulator.scenario import Manoeuvre, run_manoeuvre
 
 gymnasium = pytest.importorskip('gymnasium')
 check_env = pytest.importorskip('gymnasium.utils.env_checker').check_env

@@ -36,16 +36,16 @@ import pytest
 
 from twbmr_ros.apps import sweep
 from twbmr_ros.core import kernel
-from twbmr_ros.core.loops import batch
-from twbmr_ros.core.loops.scenario import Manoeuvre
 from twbmr_ros.core.physics.actuators import MotorConfig
 from twbmr_ros.core.physics.model import MODEL_VARIANTS
-from twbmr_ros.core.physics.simulation import (physics_step, SimulationState, SimulatorConfig,
-                                               TimedInput)
+from twbmr_ros.core.simulator import batch
+from twbmr_ros.core.simulator.scenario import Manoeuvre
+from twbmr_ros.core.simulator.simulation import (physics_step, SimulationState, SimulatorConfig,
+                                                 TimedInput)
 from twbmr_ros.core.xp import ARRAY
 
 numba = pytest.importorskip('numba')
-kernel_numba = pytest.importorskip('twbmr_ros.core.kernel_numba')
+kernel_numba = pytest.importorskip('twbmr_ros.core.simulator.kernel_numba')
 
 SAME_LIBM = kernel.sin_cos_agree()
 PITCH = batch.STATE_ROWS.index('pitch')

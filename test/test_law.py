@@ -23,13 +23,13 @@ from helpers import failing_law, STATE_FEEDBACK_LAW, write_module
 import numpy as np
 import pytest
 
-from twbmr_ros.core.control import controller as node
-from twbmr_ros.core.control.laws import LawError, load_law, LqrLaw, vectorised
-from twbmr_ros.core.control.supervisor import ControllerNodeConfig
-from twbmr_ros.core.loops.closed_loop import received
-from twbmr_ros.core.loops.scenario import run_manoeuvre, spin_impulse
-from twbmr_ros.core.parameter_files import node_configs
+from twbmr_ros.core.config_files import node_configs
+from twbmr_ros.core.controller import supervisor as node
+from twbmr_ros.core.controller.law_protocol import LawError, load_law, LqrLaw, vectorised
+from twbmr_ros.core.controller.supervisor import ControllerNodeConfig
 from twbmr_ros.core.settings import build, ParameterError
+from twbmr_ros.core.simulator.closed_loop import received
+from twbmr_ros.core.simulator.scenario import run_manoeuvre, spin_impulse
 
 STAMPED = {'cmd_vel_stamped': True}
 
@@ -46,7 +46,7 @@ def manoeuvre_torques(law, duration=2.0):
 
 def test_the_lqr_law_object_answers_as_the_built_in_law_bit_for_bit():
     built_in, worst = manoeuvre_torques('')
-    protocol, _ = manoeuvre_torques('twbmr_ros.core.control.laws:lqr')
+    protocol, _ = manoeuvre_torques('twbmr_ros.core.controller.law_protocol:lqr')
     assert protocol == built_in and len(built_in) == 400
     assert 0.001 < worst < 0.3          # the impulse tipped it, the law caught it
 
@@ -135,8 +135,8 @@ def test_a_law_is_vectorised_as_arrays_or_as_copies(tmp_path, monkeypatch):
 def test_loading_a_law_imports_no_gymnasium():
     code = ('import sys\n'
             'from twbmr_ros.apps import sweep\n'
-            'from twbmr_ros.core.parameter_files import node_configs\n'
-            "node_configs((), controller={'law': 'twbmr_ros.core.control.laws:lqr'})\n"
+            'from twbmr_ros.core.config_files import node_configs\n'
+            "node_configs((), controller={'law': 'twbmr_ros.core.controller.law_protocol:lqr'})\n"
             "assert 'gymnasium' not in sys.modules, 'gymnasium was imported'\n"
             "print('ok')\n")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

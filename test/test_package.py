@@ -80,7 +80,7 @@ def test_every_test_import_is_a_dependency():
 
 def test_the_rviz_config_shows_the_simulator_s_frames_and_topics():
     import yaml
-    from twbmr_ros.core.physics.simulation import Frames
+    from twbmr_ros.core.simulator.simulation import Frames
     with open(os.path.join(ROOT, 'config', 'twbmr.rviz')) as handle:
         config = yaml.safe_load(handle)['Visualization Manager']
     assert config['Global Options']['Fixed Frame'] == Frames().odom_frame

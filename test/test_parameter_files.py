@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The parameter files read outside a node (`twbmr_ros.core.parameter_files`), as a user writes them.
+The parameter files read outside a node (`twbmr_ros.core.config_files`), as a user writes them.
 
 A misspelled name is not applied: it is warned about once, with the closest known name, where
 ``sweep`` and ``gym`` read their ``params_files``; a file that is no parameter file is refused
@@ -26,10 +26,10 @@ import warnings
 
 import pytest
 
-from twbmr_ros.core.parameter_files import (check_parameter_file, ConfigFileError, fits_kind,
-                                            given_parameters, node_configs, read_parameters,
-                                            ros_arguments, unknown_parameter_text,
-                                            unknown_parameters, UnknownParameterWarning)
+from twbmr_ros.core.config_files import (check_parameter_file, ConfigFileError, fits_kind,
+                                         given_parameters, node_configs, read_parameters,
+                                         ros_arguments, unknown_parameter_text, unknown_parameters,
+                                         UnknownParameterWarning)
 
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
 

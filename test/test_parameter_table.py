@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-ROS parameters from the core's specs (`twbmr_ros.ros.parameter_table`), on a real in-process node.
+ROS parameters from the core's specs (`twbmr_ros.ros.descriptors`), on a real in-process node.
 
 Descriptors carry the unit, the rule and its numeric range; a start-up value that breaks a
 rule is refused naming the parameter and the rule; a run-time change is validated as a whole
@@ -31,11 +31,11 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from ros_harness import next_domain_id
 
-from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
-from twbmr_ros.core.physics.simulation import (simulator_config_from_mapping, SIMULATOR_SETTINGS,
-                                               SimulatorConfig)
+from twbmr_ros.core.controller.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.settings import between, ParameterError, POSITIVE, setting, Spec, specs
-from twbmr_ros.ros.parameter_table import descriptor, ParameterTable
+from twbmr_ros.core.simulator.simulation import (simulator_config_from_mapping, SIMULATOR_SETTINGS,
+                                                 SimulatorConfig)
+from twbmr_ros.ros.descriptors import descriptor, ParameterTable
 
 SPECS = {spec.name: spec for spec in SIMULATOR_SETTINGS}
 

@@ -18,14 +18,14 @@ import math
 
 import pytest
 
-from twbmr_ros.core.control.commands import command_target
-from twbmr_ros.core.control.config import CONTROLLER_SETTINGS, ControllerConfig
-from twbmr_ros.core.control.law import ControllerState, law
-from twbmr_ros.core.control.laws import LqrLaw
-from twbmr_ros.core.control.lqr import design_lqr
-from twbmr_ros.core.control.supervisor import (CONTROLLER_NODE_SETTINGS, ControllerNodeConfig,
-                                               initial_state, supervise)
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.controller.commands import command_target
+from twbmr_ros.core.controller.config import CONTROLLER_SETTINGS, ControllerConfig
+from twbmr_ros.core.controller.law import ControllerState, law
+from twbmr_ros.core.controller.law_protocol import LqrLaw
+from twbmr_ros.core.controller.lqr import design_lqr
+from twbmr_ros.core.controller.supervisor import (CONTROLLER_NODE_SETTINGS, ControllerNodeConfig,
+                                                  initial_state, supervise)
+from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.settings import build
 
 ROS_NAMES = {s.field: s.name for s in CONTROLLER_SETTINGS if s.field != s.name}
@@ -125,7 +125,7 @@ def test_the_estimator_kind_decides_whether_a_filter_is_designed():
 
 def test_the_law_parameter_selects_the_law_the_supervisor_runs():
     assert node_config().custom_law is None          # the built-in LQR
-    config = node_config(law='twbmr_ros.core.control.laws:lqr', max_wheel_torque=3.0)
+    config = node_config(law='twbmr_ros.core.controller.law_protocol:lqr', max_wheel_torque=3.0)
     law_ = config.custom_law
     assert isinstance(law_, LqrLaw) and law_.period == config.control.period
     # Run by the supervisor in place of the built-in law, and clipped by it.

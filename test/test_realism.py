@@ -38,9 +38,9 @@ from ros_harness import (BEST_EFFORT, DEEP, deterministic_run, LOCKSTEP_PACE, ne
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
-from twbmr_ros.core.loops.closed_loop import run_nodes
-from twbmr_ros.core.parameter_files import node_configs
+from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.physics.actuators import envelope, MotorConfig
+from twbmr_ros.core.simulator.closed_loop import run_nodes
 
 NS = 1_000_000_000
 PERIOD_NS = 5_000_000

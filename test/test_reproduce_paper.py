@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from twbmr_ros.apps import reproduce_paper as rp
-from twbmr_ros.core.physics.robot_params import ParameterError
+from twbmr_ros.core.physics.robot import ParameterError
 
 IMPULSE, END = rp.IMPULSE_TIME, rp.FIG4_DURATION
 

@@ -15,7 +15,7 @@
 """
 The simulator's run (`SimulationLoop`) in one process, on its own thread, without DDS.
 
-Its ports here are the controller core itself (`twbmr_ros.core.control.controller`), fed
+Its ports here are the controller core itself (`twbmr_ros.core.controller.supervisor`), fed
 every sample the loop publishes and answering at once, as the controller node does over DDS.
 So the run the node makes (start-up, lockstep waits, publish periods, pause, step, resets)
 is checked against the in-process loop of the two nodes (`run_nodes`), bit for bit; the DDS
@@ -25,11 +25,11 @@ tests keep the wiring, QoS, services and processes.
 import threading
 import time
 
-from twbmr_ros.core.control import controller as core
-from twbmr_ros.core.engine import PAUSED, PLAYING, STOPPED
-from twbmr_ros.core.loops.closed_loop import received, run_nodes
-from twbmr_ros.core.parameter_files import node_configs
-from twbmr_ros.core.simulation_loop import SimulationLoop
+from twbmr_ros.core.config_files import node_configs
+from twbmr_ros.core.controller import supervisor as core
+from twbmr_ros.core.simulator.closed_loop import received, run_nodes
+from twbmr_ros.core.simulator.engine import PAUSED, PLAYING, STOPPED
+from twbmr_ros.core.simulator.run_loop import SimulationLoop
 
 NS = 1_000_000_000
 COMMANDS = [(stamp, 0.3, 0.4) for stamp in range(0, 3 * NS, NS // 10)]

@@ -40,7 +40,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from twbmr_ros.core.physics.model import Dynamics, State
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot import RobotParams
 
 NODE = 'twbmr_simulator'
 LEFT, RIGHT = 'left_wheel_joint', 'right_wheel_joint'

@@ -27,8 +27,8 @@ import numpy as np
 import pytest
 
 from twbmr_ros.apps import sweep as sw
-from twbmr_ros.core.loops.scenario import simulate
-from twbmr_ros.core.physics.robot_params import RobotParams
+from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.simulator.scenario import simulate
 
 MANOEUVRE = sw.spin_impulse(impulse_time=2.0, duration=4.0)
 

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``sweep --params-file`` from any folder (`twbmr_ros.core.parameter_files.parameter_file`)."""
+"""``sweep --params-file`` from any folder (`twbmr_ros.core.config_files.parameter_file`)."""
 
 import os
 import subprocess
@@ -20,7 +20,7 @@ import subprocess
 import pytest
 from ros_harness import executable
 
-from twbmr_ros.core.parameter_files import ConfigFileError, parameter_file
+from twbmr_ros.core.config_files import ConfigFileError, parameter_file
 
 
 def test_a_path_of_the_working_directory_wins_then_the_installed_share(tmp_path, monkeypatch):

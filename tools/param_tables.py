@@ -21,11 +21,11 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from twbmr_ros.core.control.estimation import ESTIMATOR_SETTINGS  # noqa: E402
-from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS  # noqa: E402
+from twbmr_ros.core.controller.estimation import ESTIMATOR_SETTINGS  # noqa: E402
+from twbmr_ros.core.controller.supervisor import CONTROLLER_NODE_SETTINGS  # noqa: E402
 from twbmr_ros.core.physics.actuators import MOTOR_SETTINGS  # noqa: E402
 from twbmr_ros.core.physics.sensor_models import SENSING_SETTINGS  # noqa: E402
-from twbmr_ros.core.physics.simulation import SIMULATOR_SETTINGS  # noqa: E402
+from twbmr_ros.core.simulator.simulation import SIMULATOR_SETTINGS  # noqa: E402
 
 REALISM = {s.name for s in SENSING_SETTINGS + MOTOR_SETTINGS}
 ESTIMATOR = {s.name for s in ESTIMATOR_SETTINGS}

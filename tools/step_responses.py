@@ -17,7 +17,7 @@ Step responses of speed and yaw rate: the controller's defaults against the lega
 
 Each step is commanded from rest at 0 s and dropped to zero at ``--stop`` (what the
 controller sees once teleop stops publishing and the command times out), in the in-process
-closed loop (`twbmr_ros.core.loops.scenario.simulate`: physics at 1 kHz, the controller at
+closed loop (`twbmr_ros.core.simulator.scenario.simulate`: physics at 1 kHz, the controller at
 200 Hz, exactly as the two nodes run in lockstep).  "legacy" is the law without jerk limit
 and acceleration feedforward (``max_jerk = max_yaw_jerk = 0``,
 ``acceleration_feedforward = false``).  Prints a table and writes a PNG; deterministic,
@@ -33,8 +33,8 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
-from twbmr_ros.core.control.config import ControllerConfig  # noqa: E402
-from twbmr_ros.core.loops.scenario import step_response  # noqa: E402
+from twbmr_ros.core.controller.config import ControllerConfig  # noqa: E402
+from twbmr_ros.core.simulator.scenario import step_response  # noqa: E402
 
 LEGACY = {'max_jerk': 0.0, 'max_yaw_jerk': 0.0, 'acceleration_feedforward': False}
 """The settings that give the law before the jerk limit and the acceleration feedforward."""

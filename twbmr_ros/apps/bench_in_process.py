@@ -30,16 +30,15 @@ import time
 
 import numpy as np
 
-from ..core import kernel
-from ..core.control.config import ControllerConfig
-from ..core.control.lqr import design_lqr
-from ..core.control.supervisor import add_command, initial_state, supervise
-from ..core.loops import batch
-from ..core.loops.scenario import run_manoeuvre, simulate, spin_impulse
-from ..core.parameter_files import configs_from_parameters, node_parameters
+from ..core.config_files import configs_from_parameters, node_parameters
+from ..core.controller.config import ControllerConfig
+from ..core.controller.lqr import design_lqr
+from ..core.controller.supervisor import add_command, initial_state, supervise
 from ..core.physics.model import Dynamics, State
-from ..core.physics.robot_params import RobotParams
-from ..core.physics.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
+from ..core.physics.robot import RobotParams
+from ..core.simulator import batch, kernel
+from ..core.simulator.scenario import run_manoeuvre, simulate, spin_impulse
+from ..core.simulator.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
 
 BATCH_ROBOTS = 256
 BACKEND_ROBOTS = 10_000

@@ -38,7 +38,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from .processes import cpu_seconds, executable, RosProcess
-from ..core.physics.simulation import SimulatorConfig
+from ..core.simulator.simulation import SimulatorConfig
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import tf_message_type, wheel_torques_bytes
 from ..ros.fastpath import HotWait, NeverExecute

@@ -15,10 +15,10 @@
 """
 ``reproduce_paper --output DIR``: the two numerical experiments of Kim & Kwon (2015), sec. 5.
 
-Both run in-process on the nodes' core (`twbmr_ros.core.loops.scenario.simulate`: the simulator's
-`physics_step` at 1 kHz, the controller's `supervise` and `law` at 200 Hz with one physics step
-of delay, torques clipped to 20 N m) with the LQR the controller node designs from each robot's
-parameters.  Deterministic; a few seconds.
+Both run in-process on the nodes' core (`twbmr_ros.core.simulator.scenario.simulate`: the
+simulator's `physics_step` at 1 kHz, the controller's `supervise` and `law` at 200 Hz with one
+physics step of delay, torques clipped to 20 N m) with the LQR the controller node designs from
+each robot's parameters.  Deterministic; a few seconds.
 
 * Fig. 4 (sec. 5.1): spinning on the spot at 180 deg/s, an impulse of 10 N m on both wheels
   at 5 s for 10 ms (added to the motor torques, unknown to the controller); Case 1
@@ -43,12 +43,12 @@ from typing import Dict, Optional, Sequence
 import numpy as np
 
 from .cli import stop_on_signals, write_all
-from ..core.control.config import ControllerConfig
-from ..core.loops.scenario import Manoeuvre, simulate, spin_impulse, Trace
-from ..core.parameter_files import config_path, ConfigFileError, load_robot
+from ..core.config_files import config_path, ConfigFileError, load_robot
+from ..core.controller.config import ControllerConfig
 from ..core.physics.model import coefficients
-from ..core.physics.robot_params import ParameterError, RobotParams
-from ..core.physics.simulation import SimulatorConfig
+from ..core.physics.robot import ParameterError, RobotParams
+from ..core.simulator.scenario import Manoeuvre, simulate, spin_impulse, Trace
+from ..core.simulator.simulation import SimulatorConfig
 
 SPIN_RATE = math.pi
 """Fig. 4: yaw rate of the spin on the spot, 180 deg/s (rad/s)."""

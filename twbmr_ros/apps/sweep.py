@@ -17,9 +17,9 @@
 
 Each point of a grid (or of a random sample) is a robot and its controller: the robot
 parameters of the point, the LQR the controller node would design for them, the nodes' loop
-(`twbmr_ros.core.loops.batch.simulate_batch`: 1 kHz physics, 200 Hz controller, one step of
+(`twbmr_ros.core.simulator.batch.simulate_batch`: 1 kHz physics, 200 Hz controller, one step of
 delay, 20 N m limit).  All robots of the sweep run through the same manoeuvre together,
-vectorised (``--backend``: numpy, or the compiled kernel of `twbmr_ros.core.kernel` where
+vectorised (``--backend``: numpy, or the compiled kernel of `twbmr_ros.core.simulator.kernel` where
 numba is installed; the same results either way).  The default manoeuvre is the one of
 Fig. 4 of Kim & Kwon (2015): spin on the spot at 180 deg/s, 10 N m on both wheels for 10 ms
 at 3 s, measured until 6 s.
@@ -35,10 +35,10 @@ Axes are ``I1``, ``I2``, ``I3`` (the body inertia), any other `RobotParams` fiel
 
 With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml``) or a control
 law of your own (``--law package.module:attribute``) every point runs through the two nodes' own
-loop instead (`twbmr_ros.core.loops.scenario.run_manoeuvre`:
+loop instead (`twbmr_ros.core.simulator.scenario.run_manoeuvre`:
 the simulator's engine with its sensor and motor models, the controller core with its
 estimator), point i with the noise stream ``point_seed(--seed, i)``: with the built-in LQR all
-robots of a chunk at once, vectorised (`twbmr_ros.core.loops.batch.nodes_batch`; the physics by
+robots of a chunk at once, vectorised (`twbmr_ros.core.simulator.batch.nodes_batch`; the physics by
 ``--backend``), each robot getting what the loop of that robot alone gives it; with ``--law``
 (any Python object) one robot after another.
 
@@ -67,17 +67,18 @@ import numpy as np
 from . import montecarlo
 from .cli import write_all
 from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
-from ..core.control.config import ControllerConfig
-from ..core.kernel import (array_math, BackendError, BACKENDS, build as kernel_build,
-                           resolve_backend, set_threads as kernel_set_threads, usable_cores)
-from ..core.loops.batch import (build_robots, design_each, nodes_batch, PitchWindow,
-                                ROBOT_COLUMNS, simulate_batch, stack_gains)
-from ..core.loops.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
-                                   simulator_config, spin_impulse)
-from ..core.parameter_files import ConfigFileError, configs_from_parameters, node_parameters
+from ..core.config_files import ConfigFileError, configs_from_parameters, node_parameters
+from ..core.controller.config import ControllerConfig
 from ..core.physics.model import MODEL_VARIANTS
-from ..core.physics.robot_params import ParameterError, RobotParams
+from ..core.physics.robot import ParameterError, RobotParams
 from ..core.settings import values_of
+from ..core.simulator.batch import (build_robots, design_each, nodes_batch, PitchWindow,
+                                    ROBOT_COLUMNS, simulate_batch, stack_gains)
+from ..core.simulator.kernel import (array_math, BackendError, BACKENDS, build as kernel_build,
+                                     resolve_backend, set_threads as kernel_set_threads,
+                                     usable_cores)
+from ..core.simulator.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
+                                       simulator_config, spin_impulse)
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque')
@@ -500,12 +501,12 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         Seed of the sensor noise with ``files``: point i draws from ``point_seed(seed, i)``.
     law : str, optional
         A control law, ``package.module:attribute`` (the controller node's ``law``, see
-        `twbmr_ros.core.control.laws`): every point runs through the nodes' loop with it
+        `twbmr_ros.core.controller.law_protocol`): every point runs through the nodes' loop with it
         instead of the LQR (with ``files``, or on the nodes' own files: exact sensors).  The
         workers must be able to import it.
     backend : str
         The physics' backend of the batch engine and of the nodes' loop without a ``law``
-        (`twbmr_ros.core.kernel.BACKENDS`: ``'auto'``, ``'numpy'`` or ``'numba'``); the
+        (`twbmr_ros.core.simulator.kernel.BACKENDS`: ``'auto'``, ``'numpy'`` or ``'numba'``); the
         results are the same bit for bit.
     client : distributed.Client, optional
         Run the chunks as tasks on this Dask client (see `sweep_cluster.connect`); default:

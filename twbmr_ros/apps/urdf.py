@@ -29,10 +29,10 @@ example, with robot_state_publisher::
 import argparse
 import sys
 
-from ..core.parameter_files import ConfigFileError, read_parameters
+from ..core.config_files import ConfigFileError, read_parameters
 from ..core.physics.description import DescriptionError, robot_description
-from ..core.physics.simulation import robot_configs, simulator_config_from_mapping
 from ..core.settings import ParameterError
+from ..core.simulator.simulation import robot_configs, simulator_config_from_mapping
 
 
 def description_for(values: dict, robot: str = '') -> str:

@@ -12,4 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The pure core: model, integration, sensors, energy and control design (no rclpy)."""
+"""The pure core (no rclpy): settings, the physics, the controller and the simulator."""

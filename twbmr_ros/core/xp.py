@@ -17,9 +17,9 @@ The arithmetic the closed loop is written in, for one robot or for many at once.
 
 The physics step, the control law and the supervisor are written once, against an ``xp``
 namespace in the manner of the Python array API: `SCALAR` runs them on Python floats and
-bools (one robot: the nodes and `twbmr_ros.core.loops.scenario`, fast because nothing is
+bools (one robot: the nodes and `twbmr_ros.core.simulator.scenario`, fast because nothing is
 allocated), `ARRAY` on numpy arrays of shape (N,) with one element per robot
-(`twbmr_ros.core.loops.batch`).  Both perform the same IEEE operations in the same order, so
+(`twbmr_ros.core.simulator.batch`).  Both perform the same IEEE operations in the same order, so
 robot i of a batch computes what the single-robot code computes for it.
 
 Code written against a namespace keeps to a few rules: branches that depend on values go
@@ -38,7 +38,7 @@ class ScalarMath:
 
     physics_kernel = None
     """A compiled integration and fall of the physics step, or None (see
-    `twbmr_ros.core.kernel.CompiledArrayMath`)."""
+    `twbmr_ros.core.simulator.kernel.CompiledArrayMath`)."""
 
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
@@ -99,7 +99,7 @@ class ArrayMath:
 
     physics_kernel = None
     """A compiled integration and fall of the physics step, or None (see
-    `twbmr_ros.core.kernel.CompiledArrayMath`)."""
+    `twbmr_ros.core.simulator.kernel.CompiledArrayMath`)."""
 
     sin = staticmethod(np.sin)
     cos = staticmethod(np.cos)

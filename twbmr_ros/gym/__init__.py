@@ -18,8 +18,8 @@ Gymnasium environments on the simulator's engine (an optional extra: ``gymnasium
 Importing this registers ``twbmr_ros/Balance-v0``: ``gymnasium.make('twbmr_ros/Balance-v0')``
 is one robot (`BalanceEnv`), ``gymnasium.make_vec('twbmr_ros/Balance-v0', num_envs=N,
 vectorization_mode='vector_entry_point')`` N robots on the batch engine (`BalanceVectorEnv`).
-`evaluate` runs a control law (`twbmr_ros.core.control.laws.Law`) on a vector environment.
-The nodes never import this package.
+`evaluate` runs a control law (`twbmr_ros.core.controller.law_protocol.Law`) on a vector
+environment. The nodes never import this package.
 """
 
 import math
@@ -30,7 +30,7 @@ from gymnasium.vector import AutoresetMode
 import numpy as np
 
 from .balance import BalanceEnv, BalanceTask, BalanceVectorEnv, RANDOMISABLE, reward
-from ..core.control.laws import check_law, LawError, vectorised
+from ..core.controller.law_protocol import check_law, LawError, vectorised
 
 ENV_ID = 'twbmr_ros/Balance-v0'
 
@@ -54,7 +54,7 @@ def evaluate(envs, law, steps: int, seed=None):
     envs : BalanceVectorEnv
         From ``gymnasium.make_vec`` (any Gymnasium vector environment of this task).
     law : Law
-        `twbmr_ros.core.control.laws.Law` (made a policy by `vectorised`).
+        `twbmr_ros.core.controller.law_protocol.Law` (made a policy by `vectorised`).
     steps : int
         Steps of every robot.
     seed : int, optional

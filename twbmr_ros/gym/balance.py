@@ -15,14 +15,14 @@
 """
 ``twbmr_ros/Balance-v0``: balance the robot and track a commanded (v, psi'), on the engine.
 
-`BalanceEnv` is one robot on the simulator's engine (`twbmr_ros.core.engine.Engine`, `SCALAR`,
-with its sensor models); `BalanceVectorEnv` is N robots on the batch engine (`ARRAY`: one
+`BalanceEnv` is one robot on the simulator's engine (`twbmr_ros.core.simulator.engine.Engine`,
+`SCALAR`, with its sensor models); `BalanceVectorEnv` is N robots on the batch engine (`ARRAY`: one
 robot whose fields are arrays of shape (N,)), not N copies; where the files turn on sensor
 or motor models, which the batch engine does not have, it runs each robot on its own scalar
 engine instead (`sensor_models`).  Both take the same keyword arguments (`BalanceTask`) and,
 robot for robot with the same seeds, give the same episodes.
 
-Observation (float64, shape (6,); `twbmr_ros.core.control.laws.OBSERVATION`): what the
+Observation (float64, shape (6,); `twbmr_ros.core.controller.law_protocol.OBSERVATION`): what the
 controller node's law receives at a sample: pitch (rad, from the imu's orientation), forward
 speed (m/s, odom), pitch rate (rad/s, the imu's body rates), yaw rate (rad/s, odom), then the
 episode's command v (m/s) and psi' (rad/s).  Exact sensors by default; with ``params_files``
@@ -63,23 +63,23 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 import numpy as np
 
-from ..core.control import controller as node
-from ..core.engine import Engine
-from ..core.kernel import array_math, usable_cores
-from ..core.loops.batch import stack_coefficients
-from ..core.loops.closed_loop import received
-from ..core.parameter_files import node_configs
+from ..core.config_files import node_configs
+from ..core.controller import supervisor as node
 from ..core.physics.model import Dynamics
-from ..core.physics.robot_params import RobotParams
+from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
-from ..core.physics.simulation import SimulationState
+from ..core.simulator.batch import stack_coefficients
+from ..core.simulator.closed_loop import received
+from ..core.simulator.engine import Engine
+from ..core.simulator.kernel import array_math, usable_cores
+from ..core.simulator.simulation import SimulationState
 from ..core.xp import ARRAY
 
 MIN_BLOCK = 512
 """Fewest robots per thread of the vector environment's physics."""
 
 RANDOMISABLE = tuple(f.name for f in fields(RobotParams) if f.name != 'body_inertia')
-"""The robot parameters ``randomise`` may draw (`twbmr_ros.core.physics.robot_params`)."""
+"""The robot parameters ``randomise`` may draw (`twbmr_ros.core.physics.robot`)."""
 
 
 def _range(name: str, value) -> Tuple[float, float]:
@@ -399,7 +399,7 @@ class BalanceVectorEnv(VectorEnv):
     seeds), ``reset()`` goes on with each robot's generator, ``reset(options={'reset_mask':
     mask})`` starts the robots of ``mask`` only; ``info`` holds arrays (N,).
 
-    ``backend`` is the batch engine's (`twbmr_ros.core.kernel`: ``'auto'``, the compiled
+    ``backend`` is the batch engine's (`twbmr_ros.core.simulator.kernel`: ``'auto'``, the compiled
     kernel where numba is installed, else ``'numpy'``); the compiled kernel runs the physics
     on its own threads.  On numpy, ``workers`` (default: the cores this process may use)
     threads take the physics of blocks of at least `MIN_BLOCK` robots each (numpy releases

@@ -16,7 +16,7 @@
 The ``twbmr_controller`` node: balances the robot with an LQR and tracks cmd_vel.
 
 Thin wiring: messages become core values (`twbmr_ros.ros.conversions`), every decision is the
-core controller's (`twbmr_ros.core.control.controller`: pairing, the cmd_vel window, the
+core controller's (`twbmr_ros.core.controller.supervisor`: pairing, the cmd_vel window, the
 estimator, the watchdog, around the supervisor and the law), and the node publishes the
 torques it returns and logs what it says.  The gains come from the core's `design_lqr`
 applied to the ``robot.*`` parameters at start-up.
@@ -47,15 +47,15 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import SetBool
 
-from ..core.control import controller as core
-from ..core.control.supervisor import CONTROLLER_NODE_SETTINGS, ControllerNodeConfig
+from ..core.controller import supervisor as core
+from ..core.controller.supervisor import CONTROLLER_NODE_SETTINGS, ControllerNodeConfig
 from ..core.settings import build
 from ..ros.conversions import (diagnostics_msg, imu_sample, MessageError, odometry_sample,
                                paused_state, reset_event_stamp, twist_command,
                                wheel_rates_sample, wheel_torques_bytes)
+from ..ros.descriptors import ParameterTable
 from ..ros.fastpath import HotWait, NeverExecute
 from ..ros.node_main import LogThrottle, run_node, STOPPING
-from ..ros.parameter_table import ParameterTable
 
 NODE_NAME = 'twbmr_controller'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

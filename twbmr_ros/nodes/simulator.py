@@ -16,10 +16,10 @@
 The ``twbmr_simulator`` node: the core's simulation run, wired to topics and services.
 
 Everything the simulation does is the core's: the robots, sensors, motors, the answer rule
-of lockstep, resets, pause and step are the engine's (`twbmr_ros.core.engine`), and its run
-against the wall clock (the start-up wait, the lockstep waits and resends, the pacing, the
+of lockstep, resets, pause and step are the engine's (`twbmr_ros.core.simulator.engine`), and its
+run against the wall clock (the start-up wait, the lockstep waits and resends, the pacing, the
 simulation control that services call from other threads) is `SimulationLoop`'s
-(`twbmr_ros.core.simulation_loop`).  This node declares the parameters, gives the run its
+(`twbmr_ros.core.simulator.run_loop`).  This node declares the parameters, gives the run its
 ports (`twbmr_ros.nodes.simulator_topics.TopicPorts`: the wait set of the controllers'
 ``wheel_torques``, the publishers through `twbmr_ros.ros.conversions`, ``/clock``, the log),
 runs it on a physics thread, and maps its services to the loop's calls; a multi-threaded
@@ -46,16 +46,16 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
 from .simulator_topics import GraphWatch, NODE_NAME, RELIABLE, RobotTopics, TopicPorts
-from ..core.engine import (Engine, INCORRECT, OK, PAUSED, PLAYING, realism, simulation_status,
-                           unanswered_note)
-from ..core.physics.simulation import (robot_configs, ROBOT_SETTINGS,
-                                       simulator_config_from_mapping, SIMULATOR_SETTINGS)
-from ..core.simulation_loop import SimulationLoop
+from ..core.simulator.engine import (Engine, INCORRECT, OK, PAUSED, PLAYING, realism,
+                                     simulation_status, unanswered_note)
+from ..core.simulator.run_loop import SimulationLoop
+from ..core.simulator.simulation import (robot_configs, ROBOT_SETTINGS,
+                                         simulator_config_from_mapping, SIMULATOR_SETTINGS)
 from ..ros.conversions import (diagnostics_msg, MessageError, SIMULATION_HARDWARE_ID,
                                wheel_torques_sample)
+from ..ros.descriptors import ParameterTable
 from ..ros.fastpath import NeverExecute
 from ..ros.node_main import LogThrottle, run_node, STOPPING
-from ..ros.parameter_table import ParameterTable
 from ..ros.standard import standard_types
 
 QUIT_GRACE = 0.5         # s of wall time between a quit request and the end (its answer goes out)

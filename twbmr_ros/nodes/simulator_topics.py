@@ -20,8 +20,8 @@ node's wait set), its services and message encoders; `ClockOwner` publishes /clo
 other node of the domain does (one simulation time per domain); `GraphWatch` finds another
 publisher of a robot's topics (a second simulator) and of its wheel_torques (a second
 controller, or one gone); `TopicPorts` are all of them as the ports of the simulator's run
-(`twbmr_ros.core.simulation_loop.Ports`).  Wiring only:
-what is published is the engine's (`twbmr_ros.core.engine`).
+(`twbmr_ros.core.simulator.run_loop.Ports`).  Wiring only:
+what is published is the engine's (`twbmr_ros.core.simulator.engine`).
 """
 
 from collections import Counter

@@ -26,7 +26,7 @@ bad request with the standard's result code and a message naming what was wrong.
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
-from ..core.engine import ALREADY, INCORRECT, OK
+from ..core.simulator.engine import ALREADY, INCORRECT, OK
 from ..ros.conversions import MessageError
 from ..ros.standard import (codes, entity_state_msg, features_response, InvalidPose,
                             matching, name_filter, placement_from_state, reset_scope,

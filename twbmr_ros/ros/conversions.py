@@ -37,12 +37,12 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header, String
 
 from .cdr import CdrError, CdrReader, Template
-from ..core.control.samples import ImuSample, OdometrySample, WheelRatesSample
+from ..core.controller.samples import ImuSample, OdometrySample, WheelRatesSample
 from ..core.physics.ideal_sensors import InvalidImuError
 from ..core.physics.sensor_models import (ANGULAR_VELOCITY_VARIANCE,
                                           LINEAR_ACCELERATION_VARIANCE, ORIENTATION_VARIANCE,
                                           POSE_VARIANCE, TWIST_VARIANCE)
-from ..core.physics.simulation import Frames, SensorReading
+from ..core.simulator.simulation import Frames, SensorReading
 
 LEFT_WHEEL_JOINT = 'left_wheel_joint'
 RIGHT_WHEEL_JOINT = 'right_wheel_joint'

@@ -26,7 +26,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-from ..core.parameter_files import check_parameter_file, ConfigFileError, ros_arguments
+from ..core.config_files import check_parameter_file, ConfigFileError, ros_arguments
 from ..core.settings import ParameterError
 
 BAD_START = 2

@@ -26,7 +26,7 @@ import re
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from .conversions import MessageError, stamp_from_nanoseconds
-from ..core.engine import Acceleration, PAUSED, Placement, PLAYING, QUITTING, STOPPED
+from ..core.simulator.engine import Acceleration, PAUSED, Placement, PLAYING, QUITTING, STOPPED
 
 POSE_TOLERANCE = 1e-6
 """How far a requested pose may be from one of the ground (z = 0, a rotation about z only,
@@ -138,7 +138,7 @@ def _states(types: Types):
 
 
 def state_msg(types: Types, state: str):
-    """Return the `SimulationState` message of a core state (`twbmr_ros.core.engine`)."""
+    """Return the `SimulationState` message of a core state (`twbmr_ros.core.simulator.engine`)."""
     return types.msg.SimulationState(state=_states(types)[state])
 
 

@@ -12,4 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The robot: parameters, the exact model, energies, sensors, motors, the physics step."""
+"""The robot: parameters, the exact model, energies, sensors, motors, the URDF description."""

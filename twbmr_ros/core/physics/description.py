@@ -48,7 +48,7 @@ import math
 from typing import Sequence
 import xml.etree.ElementTree as ET
 
-from .robot_params import RobotParams
+from .robot import RobotParams
 
 BODY_LINK = 'body_link'
 """Name (before ``frame_prefix``) of the pendulum body's link, {B} with origin at the axle."""

@@ -22,7 +22,7 @@ the same mechanics, used to check the dynamics (energy balance) and for diagnost
 import math
 
 from .model import State, wheel_angles
-from .robot_params import RobotParams
+from .robot import RobotParams
 
 
 def body_velocities(params: RobotParams, state: State):

@@ -26,7 +26,7 @@ import math
 from typing import NamedTuple, Sequence
 
 from .model import State
-from .robot_params import RobotParams
+from .robot import RobotParams
 from ..xp import SCALAR
 
 
@@ -77,7 +77,7 @@ def specific_force(params: RobotParams, state: State, accelerations, xp=SCALAR):
         ``(x'', theta'', psi'')`` at that instant (from `Dynamics.accelerations`).
     xp : ScalarMath or ArrayMath
         `SCALAR` for floats, `ARRAY` for arrays of shape (N,) (``params`` then has array
-        fields, `twbmr_ros.core.physics.robot_params.RobotArrays`).
+        fields, `twbmr_ros.core.physics.robot.RobotArrays`).
 
     Returns
     -------

@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .robot_params import RobotParams
+from .robot import RobotParams
 
 
 class State(NamedTuple):
@@ -317,7 +317,7 @@ class ArrayDynamics(NamedTuple):
     The model of N robots at once: the `Dynamics` interface the sensors read, on arrays.
 
     ``co`` holds the stacked `Coefficients` (fields of shape (N,)), ``params`` the
-    `twbmr_ros.core.physics.robot_params.RobotArrays` of the same robots.
+    `twbmr_ros.core.physics.robot.RobotArrays` of the same robots.
     """
 
     co: Coefficients

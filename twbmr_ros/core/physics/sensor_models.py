@@ -597,7 +597,7 @@ def wheel_odometry(config: OdometryConfig, robot_params, state: WheelOdometrySta
         Time since the previous sample (s).
     xp : ScalarMath or ArrayMath
         `SCALAR` for floats, `ARRAY` for arrays of shape (N,) (``robot_params`` then a
-        `twbmr_ros.core.physics.robot_params.RobotArrays`).
+        `twbmr_ros.core.physics.robot.RobotArrays`).
 
     Returns
     -------

@@ -120,7 +120,7 @@ class ControllerConfig:
     """
     Jerk limit of the forward-speed reference (m/s^3); 0 turns the limit off.
 
-    With a limit the reference is an S-curve (`twbmr_ros.core.control.commands.s_curve`):
+    With a limit the reference is an S-curve (`twbmr_ros.core.controller.commands.s_curve`):
     its acceleration ramps from 0 to ``max_acceleration`` in ``max_acceleration / max_jerk``
     (0.6 s by default) and back to 0 as it arrives (see `approach_factor`), so the lean the
     acceleration needs is built up and taken back smoothly.  The jerk also sets the
@@ -139,9 +139,9 @@ class ControllerConfig:
     """
     Final approach of the jerk-limited speed reference, in units of ``1 / omega_z``.
 
-    ``omega_z = 1 / twbmr_ros.core.control.lqr.nmp_time`` is the non-minimum-phase zero
+    ``omega_z = 1 / twbmr_ros.core.controller.lqr.nmp_time`` is the non-minimum-phase zero
     from torque to speed (4.1 rad/s for the default robot).  Along the model-consistent
-    reference the speed is ``v_ref - j / omega_z^2`` (`twbmr_ros.core.control.lqr.
+    reference the speed is ``v_ref - j / omega_z^2`` (`twbmr_ros.core.controller.lqr.
     speed_per_jerk`): braking the acceleration at a constant jerk ``-J`` to the end passes
     the target by about ``J / omega_z^2``; an exponential approach with time constant
     ``tau`` does not pass it when ``tau omega_z > 1``.  The default 1.7 (0.41 s for the
@@ -163,12 +163,12 @@ class ControllerConfig:
 
     On: for a reference accelerating at ``a`` and ``alpha`` the pitch reference is the
     equilibrium lean of the linear model, the pitch-rate reference its rate, the torques
-    those of that equilibrium (`twbmr_ros.core.control.lqr.acceleration_feedforward`) and
+    those of that equilibrium (`twbmr_ros.core.controller.lqr.acceleration_feedforward`) and
     the tracked speed the one the model has along the reference, ``v_ref + mu j``
-    (`twbmr_ros.core.control.lqr.speed_per_jerk`), so that along the reference the error
+    (`twbmr_ros.core.controller.lqr.speed_per_jerk`), so that along the reference the error
     states stay near zero and the integrators do not wind up (see
-    `twbmr_ros.core.control.law`).  Off: pitch and torque references only balance the
-    friction at the reference speed (`twbmr_ros.core.control.lqr.steady_state_feedforward`),
+    `twbmr_ros.core.controller.law`).  Off: pitch and torque references only balance the
+    friction at the reference speed (`twbmr_ros.core.controller.lqr.steady_state_feedforward`),
     the law before this setting.
     """
 

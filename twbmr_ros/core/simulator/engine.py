@@ -42,9 +42,9 @@ and counts done the steps, resets and placements in the `EngineState`; a lockste
 on from unanswered (``lockstep_timeout``) is counted there too (`Engine.go_on`).  An entity's
 acceleration (`base_acceleration`) is the exact model's.
 
-The simulator's run (`twbmr_ros.core.simulation_loop.SimulationLoop`) paces this against the
+The simulator's run (`twbmr_ros.core.simulator.run_loop.SimulationLoop`) paces this against the
 wall clock and hands what `sample` returns to the node to publish; the in-process loops
-(`twbmr_ros.core.loops.closed_loop`) call the same methods.  For N robots at
+(`twbmr_ros.core.simulator.closed_loop`) call the same methods.  For N robots at
 once (``xp = ARRAY``) the engine holds one robot whose fields are arrays: its sensor models
 too (``batch``: the N robots' configurations), each robot drawing its own noise stream, the
 one it draws alone (`twbmr_ros.core.physics.sensor_models.RobotStreams`).
@@ -55,14 +55,14 @@ from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
-                            stack_coefficients)
-from .physics.robot_params import stack_robot_params
-from .physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
-                                    sample_imu, sample_wheels)
-from .physics.simulation import (initial_simulation, physics_step, sensor_reading,
-                                 SimulationState, SimulatorConfig, TimedInput)
-from .xp import SCALAR
+from .simulation import (initial_simulation, physics_step, sensor_reading, SimulationState,
+                         SimulatorConfig, TimedInput)
+from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
+                             stack_coefficients)
+from ..physics.robot import stack_robot_params
+from ..physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
+                                     sample_imu, sample_wheels)
+from ..xp import SCALAR
 
 
 def realism(config) -> str:
@@ -193,7 +193,7 @@ def base_acceleration(dynamics: Dynamics, sim: SimulationState) -> Acceleration:
 
     The accelerations of the exact model at that state with the torques (motor plus
     disturbance) of the physics step that ended there, as the accelerometer sees them
-    (`twbmr_ros.core.physics.simulation.sensor_reading`); a body lying on the ground is at
+    (`twbmr_ros.core.simulator.simulation.sensor_reading`); a body lying on the ground is at
     rest (zeros).
     """
     if sim.fallen:

@@ -99,7 +99,7 @@ import numpy as np
 import scipy.linalg
 
 from ..physics.ideal_sensors import measurement_from_imu
-from ..physics.robot_params import RobotParams
+from ..physics.robot import RobotParams
 from ..settings import (at_least, between, build, ErrorFamily, nested, NON_NEGATIVE,
                         NonFiniteParameterError, one_of, OutOfRangeParameterError,
                         ParameterError, POSITIVE, setting, specs, validate_fields)
@@ -697,7 +697,7 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         For the next sample (a new object).
     measurement : tuple of 4 floats
         ``(pitch [rad], velocity [m/s], pitch_rate [rad/s], yaw_rate [rad/s])``, what
-        `twbmr_ros.core.control.supervisor.supervise` takes.
+        `twbmr_ros.core.controller.supervisor.supervise` takes.
 
     Raises
     ------

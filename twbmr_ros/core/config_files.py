@@ -27,7 +27,7 @@ import re
 from typing import Iterable, Optional, Sequence, Tuple
 import warnings
 
-from .physics.robot_params import robot_params_from_mapping, RobotParams
+from .physics.robot import robot_params_from_mapping, RobotParams
 
 
 class ConfigFileError(ValueError):
@@ -207,13 +207,13 @@ def read_parameters(*paths: str) -> dict:
 
 def package_parameters() -> frozenset:
     """Return the name of every parameter of the package's nodes (simulator, controller)."""
-    from .control.supervisor import CONTROLLER_NODE_SETTINGS
-    from .physics.simulation import SIMULATOR_SETTINGS
+    from .controller.supervisor import CONTROLLER_NODE_SETTINGS
+    from .simulator.simulation import SIMULATOR_SETTINGS
     return frozenset(spec.name for spec in SIMULATOR_SETTINGS + CONTROLLER_NODE_SETTINGS)
 
 
 def _robot_settings() -> frozenset:
-    from .physics.simulation import ROBOT_SETTINGS
+    from .simulator.simulation import ROBOT_SETTINGS
     return frozenset(spec.name for spec in ROBOT_SETTINGS)
 
 
@@ -468,10 +468,10 @@ def configs_from_parameters(simulator: dict, controller: dict):
         A value a node would refuse.
 
     """
-    from .control.supervisor import ControllerNodeConfig
-    from .engine import Engine
-    from .physics.simulation import robot_configs, simulator_config_from_mapping
+    from .controller.supervisor import ControllerNodeConfig
     from .settings import build
+    from .simulator.engine import Engine
+    from .simulator.simulation import robot_configs, simulator_config_from_mapping
     config = simulator_config_from_mapping(simulator)
     robots = robot_configs(config, simulator)
     control = build(ControllerNodeConfig, controller)

@@ -41,9 +41,8 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.parameter import Parameter
 
 from .node_main import LogThrottle
-from ..core.parameter_files import (ConfigFileError, fits_kind, given_parameters,
-                                    package_parameters, ROS_PARAMETERS, unknown_parameter_text,
-                                    unknown_parameters)
+from ..core.config_files import (ConfigFileError, fits_kind, given_parameters, package_parameters,
+                                 ROS_PARAMETERS, unknown_parameter_text, unknown_parameters)
 from ..core.settings import ParameterError, Spec
 
 _TYPES = {'bool': ParameterType.PARAMETER_BOOL, 'integer': ParameterType.PARAMETER_INTEGER,

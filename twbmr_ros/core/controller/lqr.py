@@ -28,7 +28,7 @@ and the heading ``psi`` are not controlled, the robot tracks a speed and a yaw-r
    exponential of the block matrix ``[[A, B], [0, 0]] T``).
 3. Augment with the integrals ``xi_v`` of ``v - v_ref`` and ``xi_w`` of ``psi' - psi'_ref``,
    integrated by **forward Euler**, ``xi[k+1] = xi[k] + T (v[k] - v_ref[k])``, which is exactly
-   what `twbmr_ros.core.control.law.law` computes, so the design model and the
+   what `twbmr_ros.core.controller.law.law` computes, so the design model and the
    implementation agree.
 4. Solve the discrete algebraic Riccati equation and take ``K = (R + B'PB)^-1 B'PA``.
 5. The feedforward, from the same linear model: the pitch and torques that hold a constant
@@ -46,7 +46,7 @@ import scipy.linalg
 
 from .config import ControllerConfig
 from ..physics.model import Dynamics, State
-from ..physics.robot_params import RobotParams
+from ..physics.robot import RobotParams
 
 
 class ControlDesignError(ValueError):
@@ -430,7 +430,7 @@ def nmp_time(mu: float) -> float:
     ``omega_z`` is the right-half-plane zero from the wheel torque to the speed of the
     linear model (friction neglected), ``mu`` the `speed_per_jerk`: 0.24 s for the default
     robot.  A reference that brakes its acceleration faster than this makes the speed pass
-    its target; `twbmr_ros.core.control.commands.s_curve` approaches the target with a time
+    its target; `twbmr_ros.core.controller.commands.s_curve` approaches the target with a time
     constant of ``approach_factor`` times this.
 
     Parameters

@@ -12,4 +12,9 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The in-process closed loop of one robot (scenario) and of many at once (batch)."""
+"""
+The simulator: its configuration and physics step, the engine, the node's run loop.
+
+The in-process closed loop of one robot (`closed_loop`, `scenario`) and of many at once
+(`batch`, the compiled `kernel`) run it with the controller core.
+"""

@@ -22,9 +22,9 @@ pitch, yaw, velocity, pitch_rate, yaw_rate``).
 Nothing is written again: `batch_coefficients` stacks the per-robot
 `twbmr_ros.core.physics.model.coefficients` (of any model variant, even mixed) into arrays
 and `stack_gains` the per-robot `Gains`; `simulate_batch` runs the single-robot closed loop
-`twbmr_ros.core.loops.closed_loop.run` (its physics step
-`twbmr_ros.core.physics.simulation.physics_step`, with `rk4_step`, and its supervisor and
-`twbmr_ros.core.control.law.law`) with the array namespace `ARRAY` instead of `SCALAR`.  The
+`twbmr_ros.core.simulator.closed_loop.run` (its physics step
+`twbmr_ros.core.simulator.simulation.physics_step`, with `rk4_step`, and its supervisor and
+`twbmr_ros.core.controller.law.law`) with the array namespace `ARRAY` instead of `SCALAR`.  The
 tests hold each of these functions on arrays to the single-robot code to 1e-12 (in fact they
 agree bit for bit).
 
@@ -33,7 +33,7 @@ robots (for example body inertias that break the triangle inequality) instead of
 `design_each` designs the node's LQR for every robot, sharing identical designs.
 
 `nodes_batch` makes N robots of the nodes' own loop
-(`twbmr_ros.core.loops.closed_loop.run_nodes`, every sensor and motor model, the controller
+(`twbmr_ros.core.simulator.closed_loop.run_nodes`, every sensor and motor model, the controller
 core with its estimator) one: the engine's one robot of arrays with the sensor models of all
 (each robot its own noise stream) and the controllers stacked (`stack_controllers`).
 """
@@ -45,17 +45,17 @@ from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from .closed_loop import lockstep_engine, run
+from .engine import Engine
+from .kernel import array_math
 from .scenario import Manoeuvre, schedule, simulator_config
-from ..control.config import ControllerConfig
-from ..control.estimation import stack_filter_gains
-from ..control.lqr import ControlDesignError, design_lqr, Gains, linearize
-from ..control.supervisor import BatchControllerConfig, ControllerNodeConfig
-from ..engine import Engine
-from ..kernel import array_math
-from ..physics.model import Coefficients, coefficients, State
-from ..physics.model import stack_coefficients as stacked_coefficients
-from ..physics.robot_params import ParameterError, RobotParams, stack_robot_params
-from ..physics.simulation import SimulationState
+from .simulation import SimulationState
+from ..controller.config import ControllerConfig
+from ..controller.estimation import stack_filter_gains
+from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
+from ..controller.supervisor import BatchControllerConfig, ControllerNodeConfig
+from ..physics.model import (Coefficients, coefficients,
+                             stack_coefficients as stacked_coefficients, State)
+from ..physics.robot import ParameterError, RobotParams, stack_robot_params
 from ..xp import ARRAY
 
 STATE_ROWS = State._fields
@@ -250,7 +250,7 @@ class BatchGains(NamedTuple):
 
 def stack_gains(per_robot: Sequence[Gains]) -> BatchGains:
     """
-    Stack the gains of N robots for `twbmr_ros.core.control.law.law` on arrays.
+    Stack the gains of N robots for `twbmr_ros.core.controller.law.law` on arrays.
 
     Raises
     ------
@@ -358,7 +358,8 @@ def stack_controllers(configs: Sequence[ControllerNodeConfig], xp=ARRAY
         Each robot's controller, with the built-in LQR; they may differ in the robot and the
         weights (hence in the gains), the other settings must be the same.
     xp : ArrayMath
-        The array namespace (`ARRAY`, or a backend's, `twbmr_ros.core.kernel.array_math`).
+        The array namespace (`ARRAY`, or a backend's,
+        `twbmr_ros.core.simulator.kernel.array_math`).
 
     Returns
     -------
@@ -407,7 +408,7 @@ def nodes_batch(engines: Sequence[Engine], controllers: Sequence[ControllerNodeC
     controllers : sequence of ControllerNodeConfig
         Each robot's controller (see `stack_controllers`).
     xp : ArrayMath
-        `ARRAY`, or a backend's namespace (`twbmr_ros.core.kernel.array_math`).
+        `ARRAY`, or a backend's namespace (`twbmr_ros.core.simulator.kernel.array_math`).
 
     Returns
     -------
@@ -540,8 +541,8 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
     """
     Run N robots and their controllers through one manoeuvre at once.
 
-    The loop of `twbmr_ros.core.loops.scenario.simulate` (1 kHz physics, 200 Hz controller whose
-    answer to the sample at t_k acts from t_k + 1 ms, clipping, disturbance, falls, the
+    The loop of `twbmr_ros.core.simulator.scenario.simulate` (1 kHz physics, 200 Hz controller
+    whose answer to the sample at t_k acts from t_k + 1 ms, clipping, disturbance, falls, the
     controller's fall latch) with every robot a column.
 
     Parameters
@@ -566,7 +567,7 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
         Default: ``manoeuvre.initial_state`` for every robot.
     backend : str
         ``'numpy'``, ``'numba'`` (the compiled physics kernel) or ``'auto'`` (numba where
-        installed); see `twbmr_ros.core.kernel`.  The results are the same bit for bit.
+        installed); see `twbmr_ros.core.simulator.kernel`.  The results are the same bit for bit.
 
     Returns
     -------

@@ -16,10 +16,10 @@
 The control law run at every sample: ``u = u_ff - K (z_aug - z_ref)``, clipped, anti-windup.
 
 ``z_ref = (theta_ff, v_ff, theta'_ff, psi'_ref, 0, 0)``.  The shaped reference ``(v_ref,
-psi'_ref)`` (`twbmr_ros.core.control.commands.shape_profile`: a ramp, or with a jerk limit
+psi'_ref)`` (`twbmr_ros.core.controller.commands.shape_profile`: a ramp, or with a jerk limit
 an S-curve) comes with its accelerations ``(a_ref, alpha_ref)`` and jerks ``(j, j_w)``;
 ``(theta_ff, u_ff)`` is the equilibrium of the linear model along it
-(`twbmr_ros.core.control.lqr`):
+(`twbmr_ros.core.controller.lqr`):
 
 * ``acceleration_feedforward`` on: the speed the model has along the reference
   ``v_ff = v_ref + mu j`` (``mu`` = `Gains.speed_per_jerk`), ``(theta_ff, u_ff) = F (v_ff,
@@ -37,7 +37,7 @@ the motor limit with conditional-integration anti-windup, and the torque is cut 
 pitch is beyond ``fall_angle``.
 
 `law` is written once for one robot (`SCALAR`) and for N robots (`ARRAY`, gains stacked):
-the supervisor (`twbmr_ros.core.control.supervisor.supervise`) calls it at every sample of the
+the supervisor (`twbmr_ros.core.controller.supervisor.supervise`) calls it at every sample of the
 controller node and of the in-process loops.  Every function is pure.
 """
 

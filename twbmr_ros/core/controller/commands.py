@@ -32,7 +32,7 @@ Two shapings, per axis (forward speed, yaw rate):
   that the reference arrives at the target with zero acceleration and never passes it (for a
   target that does not change faster than the limits allow).  A continuous acceleration
   reference is what lets the model-based feedforward of the law
-  (`twbmr_ros.core.control.lqr.acceleration_feedforward`) ask for a continuous lean.
+  (`twbmr_ros.core.controller.lqr.acceleration_feedforward`) ask for a continuous lean.
 """
 
 import math
@@ -105,7 +105,7 @@ def s_curve(prev, prev_rate, target, dt, max_rate, max_jerk, approach_time=0.0, 
       ``a* = (|e| / dt + J dt n (n + 1) / 2) / (n + 1)`` (piecewise linear, continuous);
     * with an ``approach_time`` ``tau`` > 0, ``|e| / tau``: near the target the reference
       approaches it exponentially with time constant ``tau``, and the jerk fades with the
-      error instead of stopping at ``-J`` (`twbmr_ros.core.control.lqr.nmp_time` says
+      error instead of stopping at ``-J`` (`twbmr_ros.core.controller.lqr.nmp_time` says
       why the forward speed wants that);
 
     with the sign of ``e``.  Along a braking curve the next ``a*`` is exactly ``a* - J dt``

@@ -17,12 +17,12 @@ Scripted manoeuvres and the closed loop of one robot in one process (no rclpy).
 
 `Manoeuvre` describes an experiment: the speed / yaw-rate commands over time and an optional
 disturbance torque pulse on the wheels.  `simulate` runs one robot through it with the one
-closed loop (`twbmr_ros.core.loops.closed_loop.run`), which calls exactly the functions of the
+closed loop (`twbmr_ros.core.simulator.closed_loop.run`), which calls exactly the functions of the
 two nodes, in the order they run them in lockstep.
 
 The controller reads the pitch, speed, pitch rate and yaw rate straight from the state: the
 node gets them from the IMU quaternion and odometry, which reproduces them to rounding
-(about 1e-16 rad).  `twbmr_ros.core.loops.batch.simulate_batch` runs the same loop for N
+(about 1e-16 rad).  `twbmr_ros.core.simulator.batch.simulate_batch` runs the same loop for N
 robots at once.
 """
 
@@ -34,11 +34,11 @@ from typing import Callable, NamedTuple, Optional, Tuple
 import numpy as np
 
 from .closed_loop import exact_measurement, lockstep_engine, Plan, run, run_nodes, target_at
-from ..control.config import ControllerConfig
-from ..control.lqr import design_lqr, Gains
+from .simulation import InitialState, SimulationState, SimulatorConfig
+from ..controller.config import ControllerConfig
+from ..controller.lqr import design_lqr, Gains
 from ..physics.model import State
-from ..physics.robot_params import RobotParams
-from ..physics.simulation import InitialState, SimulationState, SimulatorConfig
+from ..physics.robot import RobotParams
 
 __all__ = ['InvalidCommandError', 'InvalidDisturbanceError', 'InvalidDurationError',
            'command_stream', 'Manoeuvre', 'ManoeuvreError', 'Plan', 'run_manoeuvre', 'schedule',
@@ -238,7 +238,7 @@ def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, obser
     Run a manoeuvre through the two nodes' own loop in one process, on every robot of a fleet.
 
     The engine of the ``simulator`` node with its sensor and motor models, and each robot's
-    controller core (`twbmr_ros.core.loops.closed_loop.run_nodes`), in lockstep: what the two
+    controller core (`twbmr_ros.core.simulator.closed_loop.run_nodes`), in lockstep: what the two
     nodes give for the same parameters over DDS.  Each robot starts from the manoeuvre's
     initial state and takes its disturbance (with the manoeuvre's pulse length); each
     controller gets the commands as stamped cmd_vel sent ahead (`command_stream`), so it must
@@ -246,9 +246,9 @@ def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, obser
 
     Parameters
     ----------
-    engine : twbmr_ros.core.engine.Engine
+    engine : twbmr_ros.core.simulator.engine.Engine
         The simulator (`SCALAR`, or N robots as one of arrays:
-        `twbmr_ros.core.loops.batch.nodes_batch`); run in lockstep whatever its ``lockstep``
+        `twbmr_ros.core.simulator.batch.nodes_batch`); run in lockstep whatever its ``lockstep``
         setting.
     controllers : sequence of ControllerNodeConfig or BatchControllerConfig
         Each robot's controller.

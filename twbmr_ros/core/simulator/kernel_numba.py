@@ -49,8 +49,8 @@ import numba  # noqa: E402, I100 (after OMP_WAIT_POLICY)
 from numba.core import caching  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .physics import model  # noqa: E402
-from .physics.model import Coefficients  # noqa: E402
+from ..physics import model  # noqa: E402
+from ..physics.model import Coefficients  # noqa: E402
 
 HALF_PI = 0.5 * math.pi
 OPTIONS = {'cache': True, 'error_model': 'numpy', 'nogil': True}
@@ -295,7 +295,7 @@ def physics(co, states, fallen, t_left, t_right, dt):
     """
     Integrate every robot over one physics step and let it fall, robot by robot.
 
-    What `twbmr_ros.core.physics.simulation.physics_step` does on arrays after the torques:
+    What `twbmr_ros.core.simulator.simulation.physics_step` does on arrays after the torques:
     a robot that lay on the ground keeps its state; the others take an RK4 step, and one
     whose step is not finite or reaches |pitch| >= pi/2 lands (pitch +-pi/2, rates zero, the
     rest of the new state where finite, else the old).

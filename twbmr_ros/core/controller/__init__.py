@@ -12,4 +12,9 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Control: configuration, LQR design, commands and shaping, the law, the supervisor."""
+"""
+The controller: its configuration, the LQR design, commands, estimation and the law.
+
+The law protocol (`law_protocol`) and the supervisor (`supervisor`: every decision around the
+law) complete it.
+"""

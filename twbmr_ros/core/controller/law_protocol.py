@@ -25,9 +25,9 @@ A `Law` is any object with
 The observation is what the controller receives at a sample, as one vector of `OBSERVATION`
 (the measurement the controller node decodes from imu and odom, and the command in force).
 The supervisor stays around a law everywhere it runs: the fall latch, enable, stale sensors
-and the torque limit (`twbmr_ros.core.control.supervisor.supervise`).
+and the torque limit (`twbmr_ros.core.controller.supervisor.supervise`).
 
-`LqrLaw` is the built-in LQR (`twbmr_ros.core.control.law.law`) behind this protocol: for one
+`LqrLaw` is the built-in LQR (`twbmr_ros.core.controller.law.law`) behind this protocol: for one
 robot it computes, bit for bit, what the supervisor's built-in path computes in lockstep (a
 test runs both).  It also takes arrays of N observations (``batched``); `vectorised` turns any
 law into a policy of N robots (N copies where a law takes one observation only).
@@ -78,12 +78,12 @@ class LawError(ValueError):
 
 class LqrLaw:
     """
-    The built-in LQR law (`twbmr_ros.core.control.law.law`) as a `Law`.
+    The built-in LQR law (`twbmr_ros.core.controller.law.law`) as a `Law`.
 
     Parameters
     ----------
     gains : Gains or BatchGains
-        The designed LQR (`twbmr_ros.core.control.lqr.design_lqr`).
+        The designed LQR (`twbmr_ros.core.controller.lqr.design_lqr`).
     config : ControllerConfig
         The settings the gains were designed with (period, limits).
 

@@ -16,7 +16,7 @@
 What the controller receives, as core values: one imu, odom or joint_states message each.
 
 `twbmr_ros.ros.conversions` decodes the messages into these, and the controller core
-(`twbmr_ros.core.control.controller`) takes them.  A module of its own, so that decoding
+(`twbmr_ros.core.controller.supervisor`) takes them.  A module of its own, so that decoding
 them needs nothing of the control design (the simulator decodes them too, and imports no
 scipy).
 """

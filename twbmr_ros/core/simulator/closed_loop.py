@@ -15,25 +15,25 @@
 """
 The closed loop of simulator and controller in one process: the one implementation.
 
-Both loops drive the simulator's engine (`twbmr_ros.core.engine.Engine`), which steps the
+Both loops drive the simulator's engine (`twbmr_ros.core.simulator.engine.Engine`), which steps the
 physics and applies the lockstep answer rule (the answer to the sample at ``t_k`` acts from
 ``t_k`` + one physics step); neither steps the physics itself.
 
 `run` is the engine in lockstep with the controller's supervisor
-(`twbmr_ros.core.control.supervisor.supervise`) on what the sensors read exactly, at every
+(`twbmr_ros.core.controller.supervisor.supervise`) on what the sensors read exactly, at every
 sample (``physics_rate / publish_rate`` steps).  The scripted commands enter the
 supervisor's command schedule at each sample, as a drive script's stamped cmd_vel would.  For
-one robot (`SCALAR`, `twbmr_ros.core.loops.scenario`) the state is a `State`; for N (`ARRAY`,
-`twbmr_ros.core.loops.batch`, the engine's one robot of arrays) an array of shape (8, N).
+one robot (`SCALAR`, `twbmr_ros.core.simulator.scenario`) the state is a `State`; for N (`ARRAY`,
+`twbmr_ros.core.simulator.batch`, the engine's one robot of arrays) an array of shape (8, N).
 
 `run_nodes` is the loop of the two nodes themselves, message for message: the simulator's
-`twbmr_ros.core.engine.Engine` (every sensor and motor model, the delay, the IMU's own rate,
-the lockstep answer rule) and each robot's controller core
-(`twbmr_ros.core.control.controller`: pairing, estimator, supervisor), fed what the
+`twbmr_ros.core.simulator.engine.Engine` (every sensor and motor model, the delay, the IMU's own
+rate, the lockstep answer rule) and each robot's controller core
+(`twbmr_ros.core.controller.supervisor`: pairing, estimator, supervisor), fed what the
 simulator publishes in the order it publishes it.  With the same parameter files and
 commands it gives what the ``simulator`` and ``controller`` nodes give in lockstep, bit for
 bit (a test compares them over DDS).  The same loop runs N robots at once
-(`twbmr_ros.core.loops.batch.nodes_batch`): the engine's one robot of arrays with every
+(`twbmr_ros.core.simulator.batch.nodes_batch`): the engine's one robot of arrays with every
 sensor model, and the controller core on arrays (the stamps are shared, the values arrays of
 shape (N,)); robot i gets what the loop of that robot alone gives it, to the rounding of
 numpy's sin and cos against the C library's.
@@ -42,18 +42,18 @@ numpy's sin and cos against the C library's.
 from dataclasses import replace
 from typing import Callable, Mapping, NamedTuple, Optional, Sequence, Tuple
 
-from ..control import controller as node
-from ..control.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
-                                  SupervisorState)
-from ..engine import Engine, EngineState, Sample
+from .engine import Engine, EngineState, Sample
+from .simulation import SimulationState, SimulatorConfig
+from ..controller import supervisor as node
+from ..controller.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
+                                     SupervisorState)
 from ..physics.ideal_sensors import body_orientation, body_rates, measurement_from_imu
 from ..physics.model import State
-from ..physics.simulation import SimulationState, SimulatorConfig
 from ..xp import SCALAR
 
 
 class Plan(NamedTuple):
-    """A manoeuvre in whole physics steps (see `twbmr_ros.core.loops.scenario.schedule`)."""
+    """A manoeuvre in whole physics steps (see `twbmr_ros.core.simulator.scenario.schedule`)."""
 
     steps: int
     """Number of physics steps to run."""
@@ -230,7 +230,7 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
 
     At every sample the simulator publishes, per robot, its reset event (when the robot was
     put back), odom and joint_states (at a publish period) and then the imu; the controller
-    answers (`twbmr_ros.core.control.controller`)
+    answers (`twbmr_ros.core.controller.supervisor`)
     and the engine holds the answer (`Engine.take_torques`) until the physics steps to the
     next sample (`Engine.integrate`), where the answer rule puts it in force.
 
@@ -238,7 +238,7 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
     ----------
     engine : Engine
         The simulator (`SCALAR` robots with their sensor models, or N robots as one robot of
-        arrays, `twbmr_ros.core.loops.batch.nodes_batch`), lockstep.
+        arrays, `twbmr_ros.core.simulator.batch.nodes_batch`), lockstep.
     configs : sequence of ControllerNodeConfig or BatchControllerConfig
         Each robot's controller (N robots as one: their `BatchControllerConfig`).
     steps : int

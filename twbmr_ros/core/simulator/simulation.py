@@ -21,18 +21,19 @@ descriptors come from it.  `physics_step` takes one physics step (command timeou
 disturbance, integration, the fall onto the ground) for one robot (`SCALAR`) or for many at
 once (`ARRAY`), and `sensor_reading` is what the sensors read at a sample.  The simulator
 node only paces these against the wall clock, feeds them commands and publishes what they
-return; the in-process loops of `twbmr_ros.core.loops` call the same functions.
+return; the in-process loops of `twbmr_ros.core.simulator` call the same functions.
 """
 
 from dataclasses import dataclass
 import math
 from typing import NamedTuple, Optional, Tuple
 
-from .actuators import check_motor_delay, drive, initial_motor_state, MotorConfig, MotorState
-from .ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
-from .model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
-from .robot_params import RobotParams
-from .sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
+from ..physics.actuators import (check_motor_delay, drive, initial_motor_state, MotorConfig,
+                                 MotorState)
+from ..physics.ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
+from ..physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
+from ..physics.robot import RobotParams
+from ..physics.sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
                         NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,
                         validate_fields)
@@ -446,7 +447,7 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
     old = sim.state
     t_left, t_right = applied[0] + extra[0], applied[1] + extra[1]
     if xp.physics_kernel is not None:
-        # The same integration and fall, compiled (twbmr_ros.core.kernel).
+        # The same integration and fall, compiled (twbmr_ros.core.simulator.kernel).
         new, fallen = xp.physics_kernel(co, old, sim.fallen, t_left, t_right,
                                         limits.physics_period)
         return SimulationState(step=sim.step + 1, state=new, applied=applied,

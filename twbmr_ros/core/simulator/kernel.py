@@ -17,7 +17,7 @@ The batch engine's backends: numpy (the reference) or a compiled kernel (numba).
 
 ``backend`` is one of `BACKENDS`: ``'numpy'`` runs the batch of N robots on numpy arrays
 (`twbmr_ros.core.xp.ARRAY`), ``'numba'`` runs the integration and the fall of each physics
-step in a compiled kernel, parallel over the robots (`twbmr_ros.core.kernel_numba`), and
+step in a compiled kernel, parallel over the robots (`twbmr_ros.core.simulator.kernel_numba`), and
 ``'auto'`` takes numba where it is installed, else numpy.  numba is an optional extra: this
 module imports it only when the kernel is asked for, and the nodes never do.
 
@@ -45,8 +45,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .physics.model import rk4_step
-from .xp import ARRAY, ArrayMath
+from ..physics.model import rk4_step
+from ..xp import ARRAY, ArrayMath
 
 BACKENDS = ('auto', 'numpy', 'numba')
 """The values of ``backend``."""
@@ -61,8 +61,8 @@ def numba_problem() -> str:
     """
     Return why the compiled kernel cannot be used here, or '' where it can.
 
-    Without numba nothing is imported; with it, numba and `twbmr_ros.core.kernel_numba` are
-    (a numba that does not work with this numpy, say, is a problem).
+    Without numba nothing is imported; with it, numba and `twbmr_ros.core.simulator.kernel_numba`
+    are (a numba that does not work with this numpy, say, is a problem).
     """
     if importlib.util.find_spec('numba') is None:
         return 'numba is not installed (pip install numba, or the python3-numba package)'
@@ -213,7 +213,7 @@ def integrate(co, states, t_left, t_right, dt: float, backend: str = 'auto') -> 
     ----------
     co : Coefficients
         Stacked model constants, fields of shape (N,)
-        (`twbmr_ros.core.loops.batch.batch_coefficients`).
+        (`twbmr_ros.core.simulator.batch.batch_coefficients`).
     states : ndarray, shape (8, N)
         Rows ``x_c, y_c, x, pitch, yaw, velocity, pitch_rate, yaw_rate`` (SI units).
     t_left, t_right : ndarray, shape (N,)

@@ -22,7 +22,7 @@ its services call from other threads (`SimulationLoop.set_simulation_state`, `ru
 world around it (the topics, /clock, the log) is the `Ports` it is given, so nothing here
 imports rclpy or knows a message field.
 
-The run, sample by sample (the engine's schedule, `twbmr_ros.core.engine`):
+The run, sample by sample (the engine's schedule, `twbmr_ros.core.simulator.engine`):
 
 * the start-up: the first sample is published and every robot's controller is waited for,
   up to ``startup_timeout``; a controller that is there (a wheel_torques publisher) and has
@@ -157,7 +157,7 @@ class SimulationLoop:
 
     def set_simulation_state(self, target: str) -> Transition:
         """
-        Change the simulation's state (`twbmr_ros.core.engine.change_state`); return the change.
+        Change the simulation's state (`engine.change_state`); return the change.
 
         Stopping pauses and resets everything (the robots and the time) and returns once the
         reset is done (else `FAILED`); quitting stops the run (the caller ends the process).
