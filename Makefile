@@ -7,7 +7,7 @@ BENCH_ARGS ?=
 DEMO_OUTPUT ?= demo_output
 CONFIG ?=
 
-.PHONY: all build test demo bench lint clean
+.PHONY: all build test test-unit demo bench lint clean
 
 all: test
 
@@ -18,6 +18,11 @@ build:
 # the suite needs no reruns: a failure is a failure.
 test:
 	$(WITH_ROS) tools/run_tests.sh test $(PYTEST_ARGS)
+
+# The tests that start no ROS process and use no DDS (test/conftest.py marks the others
+# `ros`: every test of test/nodes/ and each that uses DDS elsewhere), in about 2 minutes.
+test-unit:
+	$(WITH_ROS) tools/run_tests.sh test -m "not ros" $(PYTEST_ARGS)
 
 demo:
 	$(WITH_ROS) python3 -m twbmr_ros.apps.demo --output $(DEMO_OUTPUT) $(if $(CONFIG),--config $(CONFIG))

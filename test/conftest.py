@@ -57,19 +57,31 @@ def ros():
     gc.collect()        # what the test left in reference cycles goes now, not in the next test
 
 
-DDS_MODULES = {'test_benchmark.py', 'test_parameter_table.py'}
+ROS_FOLDERS = {'nodes'}
+"""Folders of test/ whose every test starts the installed nodes over DDS."""
+DDS_MODULES = {'test_benchmark.py', 'test_descriptors.py'}
 """Modules whose tests use DDS without the `ros` fixture (the benchmark, in-process nodes)."""
+
+
+def uses_dds(item) -> bool:
+    """Say whether a test starts a ROS process or uses DDS (its folder, module, fixture, mark)."""
+    folder = item.path.parent.relative_to(os.path.dirname(os.path.abspath(__file__))).parts
+    return (bool(ROS_FOLDERS.intersection(folder)) or item.path.name in DDS_MODULES
+            or 'ros' in getattr(item, 'fixturenames', ()) or item.get_closest_marker('ros'))
 
 
 def pytest_collection_modifyitems(config, items):
     """
-    Put every test that uses DDS in one xdist group: on pytest workers they run one at a time.
+    Mark every test that uses DDS ``ros`` and put all of them in one xdist group.
 
-    So ``make test`` on two workers (``--dist loadgroup``, tools/run_tests.sh) runs the DDS
-    tests one after the other on one of them, as in one process, while the in-process tests
-    (the physics, the goldens, the linters) run beside them on the other: a DDS test has at
-    most one busy core beside it, the load the suite is checked against.
+    The marker is what ``make test-unit`` (``-m "not ros"``) leaves out.  On pytest workers
+    the group runs one at a time: ``make test`` on two workers (``--dist loadgroup``,
+    tools/run_tests.sh) runs the DDS tests one after the other on one of them, as in one
+    process, while the in-process tests (the physics, the goldens, the linters) run beside
+    them on the other: a DDS test has at most one busy core beside it, the load the suite is
+    checked against.
     """
     for item in items:
-        if 'ros' in getattr(item, 'fixturenames', ()) or item.path.name in DDS_MODULES:
+        if uses_dds(item):
+            item.add_marker(pytest.mark.ros)
             item.add_marker(pytest.mark.xdist_group('dds'))

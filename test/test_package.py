@@ -68,7 +68,8 @@ def test_every_test_import_is_a_dependency():
     third_party = {m for m in imported_modules(os.path.join(ROOT, 'test'))
                    if m not in sys.stdlib_module_names}
     local = {'helpers', 'ros_harness', 'conftest', 'twbmr_ros'} | {
-        name[:-3] for name in os.listdir(os.path.join(ROOT, 'test')) if name.endswith('.py')}
+        name[:-3] for _, _, names in os.walk(os.path.join(ROOT, 'test')) for name in names
+        if name.endswith('.py')}
     keys = {'pytest': 'python3-pytest', 'urdf_parser_py': 'urdfdom_py',
             'ament_copyright': 'ament_copyright', 'ament_flake8': 'ament_flake8',
             'ament_pep257': 'ament_pep257'}

@@ -9,7 +9,8 @@
 #   of the services and the action the simulator serves, and the types nested in them.  A type's
 #   hash depends only on its own fields and those of its nested types, so the subset hashes as
 #   the whole package does; the constants and defaults are the standard's too (they are not in
-#   the hash, but a client relies on them).  test/test_simulation_interfaces.py checks the hashes.
+#   the hash, but a client relies on them).  test/nodes/test_simulation_interfaces.py checks the
+#   hashes.
 # Called by tools/with_ros.sh only when no ROS is sourced: on a ROS 2 machine the real packages
 # are used.  The packages' sources are written into the venv, never into the repository, so that
 # a ROS user's `colcon build` of a workspace holding this repository does not build a fake

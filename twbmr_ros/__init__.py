@@ -13,3 +13,5 @@
 # limitations under the License.
 
 """Two-wheeled inverted-pendulum robot (Kim & Kwon 2015): simulator and controller nodes."""
+
+__all__ = ['apps', 'core', 'gym', 'nodes', 'ros']

@@ -13,3 +13,7 @@
 # limitations under the License.
 
 """Command-line applications: drive, record, demo, plot, the paper, sweeps, URDF, benchmark."""
+
+__all__ = ['bench_in_process', 'bench_processes', 'bench_report', 'benchmark', 'cli', 'demo',
+           'drive', 'montecarlo', 'plot', 'processes', 'record', 'reproduce_paper', 'sweep',
+           'sweep_cluster', 'urdf']

@@ -296,17 +296,17 @@ def core_figures(report, durations, backends: bool = True):
                            'timing': timing}, reference, setup=setup)
     vectorised, single, runs, fell = measure_batch(durations.batch_sim)
     report.add('batch_closed_loop', f'closed-loop robot-steps/s, {BATCH_ROBOTS} robots at '
-               'once (core/loops/batch.simulate_batch)', vectorised, 'robot-steps/s',
+               'once (core/simulator/batch.simulate_batch)', vectorised, 'robot-steps/s',
                {'robots': BATCH_ROBOTS, 'manoeuvre': 'spin at 180 deg/s, 10 N m impulse on '
                 'both wheels half-way', 'simulated_seconds': durations.batch_sim,
                 'rates': 'physics 1000 Hz, controller 200 Hz', 'lqr_design': 'not timed',
                 'any_fell': fell},
                ('scenario.simulate', single, 'robot-steps/s',
-                f'one robot through the same manoeuvre, the same closed loop (core/loops/'
+                f'one robot through the same manoeuvre, the same closed loop (core/simulator/'
                 f'closed_loop.run), {runs} runs'), setup=setup)
     nodes, nodes_single, nodes_fell = measure_nodes_loop(durations.batch_sim)
     report.add('batch_nodes_loop', f"the nodes' loop robot-steps/s on {', '.join(NODES_FILES)}, "
-               f'{BATCH_ROBOTS} robots at once (core/loops/batch.nodes_batch)', nodes,
+               f'{BATCH_ROBOTS} robots at once (core/simulator/batch.nodes_batch)', nodes,
                'robot-steps/s',
                {'robots': BATCH_ROBOTS, 'files': list(NODES_FILES), 'noise_seed': 'robot i: i',
                 'manoeuvre': 'spin at 180 deg/s, 10 N m impulse on both wheels half-way',
@@ -314,7 +314,7 @@ def core_figures(report, durations, backends: bool = True):
                 'any_fell': nodes_fell},
                ('run_manoeuvre, one robot', nodes_single, 'robot-steps/s',
                 "one robot (noise_seed 0) through the same manoeuvre, the same nodes' loop "
-                '(core/loops/closed_loop.run_nodes) on floats'), setup=setup)
+                '(core/simulator/closed_loop.run_nodes) on floats'), setup=setup)
     if backends:
         backend_figures(report, durations, setup, {
             'integrator': ('Dynamics.step', rates['ours'], 'one robot, the core_step figure'),
@@ -513,9 +513,9 @@ def backend_figures(report, durations, setup, single):
     loop_rates, loop_identical = measure_closed_loop_backends(durations.batch_sim)
     for kind, figures, same, what in (
             ('integrator', rates, identical,
-             'one RK4 step of every robot (core/kernel.integrate)'),
+             'one RK4 step of every robot (core/simulator/kernel.integrate)'),
             ('closed_loop', loop_rates, loop_identical,
-             'the closed loop (core/loops/batch.simulate_batch: physics 1000 Hz, controller '
+             'the closed loop (core/simulator/batch.simulate_batch: physics 1000 Hz, controller '
              '200 Hz), spin at 180 deg/s, 10 N m impulse half-way')):
         conditions = dict(shared, what=what, bit_identical_to_numpy=same)
         if kind == 'integrator':

@@ -13,3 +13,5 @@
 # limitations under the License.
 
 """The pure core (no rclpy): settings, the physics, the controller and the simulator."""
+
+__all__ = ['config_files', 'controller', 'physics', 'settings', 'simulator', 'xp']

@@ -65,10 +65,9 @@ import numpy as np
 
 from ..core.config_files import node_configs
 from ..core.controller import supervisor as node
-from ..core.physics.model import Dynamics
+from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
-from ..core.simulator.batch import stack_coefficients
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
 from ..core.simulator.kernel import array_math, usable_cores

@@ -13,3 +13,5 @@
 # limitations under the License.
 
 """The package's two nodes: the simulator and the controller, thin wiring to the core."""
+
+__all__ = ['controller', 'simulator', 'simulator_topics', 'standard_services']

@@ -13,3 +13,5 @@
 # limitations under the License.
 
 """The ROS adapters: message conversions, parameters from specs, the node main()."""
+
+__all__ = ['cdr', 'conversions', 'descriptors', 'fastpath', 'node_main', 'standard']

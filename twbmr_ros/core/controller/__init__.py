@@ -18,3 +18,6 @@ The controller: its configuration, the LQR design, commands, estimation and the 
 The law protocol (`law_protocol`) and the supervisor (`supervisor`: every decision around the
 law) complete it.
 """
+
+__all__ = ['commands', 'config', 'estimation', 'law', 'law_protocol', 'lqr', 'samples',
+           'supervisor']

@@ -180,11 +180,11 @@ class ControllerConfig:
                                 'gets zero torque', FALL_RANGE)
     """Pitch magnitude (rad) beyond which the robot counts as fallen and gets zero torque."""
 
-    command_timeout: float = setting(0.5, 's', 'a speed command older than this counts as '
+    cmd_vel_timeout: float = setting(0.5, 's', 'a speed command older than this counts as '
                                      'zero: simulation time from its stamp; a cmd_vel '
                                      'without a stamp goes stale once this passed since it '
                                      'arrived on the node clock and on the wall clock',
-                                     POSITIVE, name='cmd_vel_timeout')
+                                     POSITIVE)
     """Age (s) after which a speed command is stale and the target becomes zero."""
 
     def __post_init__(self):

@@ -491,7 +491,7 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         active, commands = select_command(commands, stamp_ns)
         target = (0.0, 0.0) if active is None else command_target(
             active[1:], 0.0, command_age(state, active, stamp_ns, wall_s),
-            config.command_timeout)
+            config.cmd_vel_timeout)
         if custom is None:
             law_state, torques, info = law(gains, config, law_state, measurement, target, dt,
                                            xp)
@@ -627,7 +627,7 @@ def receive_command(config: ControllerNodeConfig, state: ControllerNodeState,
         stamp_ns, live = now_ns, wall
     elif now_ns > 0:
         offset = (stamp_ns - now_ns) * 1e-9
-        timeout = config.control.command_timeout
+        timeout = config.control.cmd_vel_timeout
         if offset < -timeout or offset > SCHEDULE_HORIZON:
             return state, Output(logs=(('warning', 'cmd_vel_stamp', (
                 f'ignored a cmd_vel: its stamp {stamp_ns * 1e-9:.3f} s is {offset:+.3f} s '

@@ -12,4 +12,6 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The robot: parameters, the exact model, energies, sensors, motors, the URDF description."""
+"""The robot: parameters, the exact model, sensors, motors, the URDF description."""
+
+__all__ = ['actuators', 'description', 'ideal_sensors', 'model', 'robot', 'sensor_models']

@@ -18,3 +18,5 @@ The simulator: its configuration and physics step, the engine, the node's run lo
 The in-process closed loop of one robot (`closed_loop`, `scenario`) and of many at once
 (`batch`, the compiled `kernel`) run it with the controller core.
 """
+
+__all__ = ['batch', 'closed_loop', 'engine', 'kernel', 'run_loop', 'scenario', 'simulation']

@@ -53,8 +53,7 @@ from ..controller.config import ControllerConfig
 from ..controller.estimation import stack_filter_gains
 from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..controller.supervisor import BatchControllerConfig, ControllerNodeConfig
-from ..physics.model import (Coefficients, coefficients,
-                             stack_coefficients as stacked_coefficients, State)
+from ..physics.model import Coefficients, coefficients, stack_coefficients, State
 from ..physics.robot import ParameterError, RobotParams, stack_robot_params
 from ..xp import ARRAY
 
@@ -152,30 +151,10 @@ def build_robots(columns: Mapping[str, Sequence[float]], base: Optional[RobotPar
     return tuple(robots), tuple(reasons)
 
 
-def stack_coefficients(per_robot: Sequence[Coefficients]) -> Coefficients:
-    """
-    Stack the `Coefficients` of N robots into one `Coefficients` of arrays.
-
-    Parameters
-    ----------
-    per_robot : sequence of Coefficients
-        One per robot (floats), from `twbmr_ros.core.physics.model.coefficients`.
-
-    Returns
-    -------
-    Coefficients
-        Every field an ndarray of shape (N,).
-
-    """
-    if len(per_robot) == 0:
-        raise BatchShapeError('a batch needs at least one robot, got none')
-    return stacked_coefficients(per_robot)
-
-
 def batch_coefficients(robots: Sequence[RobotParams],
                        variant: Union[str, Sequence[str]] = 'exact') -> Coefficients:
     """
-    Return the model constants of N robots as arrays (see `stack_coefficients`).
+    Return the model constants of N robots as arrays (`stack_coefficients` of each robot's).
 
     Parameters
     ----------
@@ -190,6 +169,8 @@ def batch_coefficients(robots: Sequence[RobotParams],
         Fields of shape (N,).
 
     """
+    if len(robots) == 0:
+        raise BatchShapeError('a batch needs at least one robot, got none')
     variants = [variant] * len(robots) if isinstance(variant, str) else list(variant)
     if len(variants) != len(robots):
         raise BatchShapeError(

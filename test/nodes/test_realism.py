@@ -16,7 +16,7 @@
 Realistic sensors and motors over real DDS: what the installed nodes publish and do.
 
 The statistics of the models themselves (100k-sample noise, Allan deviation, random walks,
-the envelope) are checked in the core (test_core_sensor_models.py, test_core_actuators.py); here
+the envelope) are checked in the core (test_sensor_models.py, test_actuators.py); here
 the messages: noise and covariances as configured, counted encoder angles, the sensor delay
 in samples, the motor envelope in joint_states' effort, saturation in /diagnostics, an IMU
 faster than the odometry, an IMU without orientation; and the closed loop of

@@ -328,7 +328,7 @@ def test_default_config_is_valid_and_has_the_20_nm_limit():
     ('max_acceleration', -1.0, OutOfRangeConfigError, r'max_acceleration must be > 0'),
     ('max_yaw_acceleration', 0.0, OutOfRangeConfigError, r'max_yaw_acceleration must be > 0'),
     ('max_yaw_rate', 0.0, OutOfRangeConfigError, r'max_yaw_rate must be > 0'),
-    ('command_timeout', 0.0, OutOfRangeConfigError, r'command_timeout must be > 0'),
+    ('cmd_vel_timeout', 0.0, OutOfRangeConfigError, r'cmd_vel_timeout must be > 0'),
     ('fall_angle', 0.0, OutOfRangeConfigError, r'fall_angle must be > 0 and < pi/2'),
     ('fall_angle', math.pi / 2, OutOfRangeConfigError, r'fall_angle must be > 0 and < pi/2'),
     ('q_pitch', 'abc', ControllerConfigError, 'q_pitch must be a number'),
@@ -538,7 +538,7 @@ def test_invalid_imu_samples_are_refused(quaternion, rates):
 
 def test_module_does_not_import_ros():
     code = 'import sys, twbmr_ros.core.controller; sys.exit("rclpy" in sys.modules)'
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..'))
     assert subprocess.run([sys.executable, '-c', code], cwd=root).returncode == 0
 
 

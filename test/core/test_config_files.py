@@ -31,7 +31,7 @@ from twbmr_ros.core.config_files import (check_parameter_file, ConfigFileError, 
                                          ros_arguments, unknown_parameter_text, unknown_parameters,
                                          UnknownParameterWarning)
 
-CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
+CONFIG = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', 'config'))
 
 TYPOS = """\
 # written by hand, for both nodes

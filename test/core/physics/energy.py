@@ -16,13 +16,13 @@
 Energies and powers of the robot, computed from the bodies' velocities (eqs. (7)-(14)).
 
 Nothing here uses the matrices of eq. (28): these functions are an independent account of
-the same mechanics, used to check the dynamics (energy balance) and for diagnostics.
+the same mechanics: the tests' oracle for the dynamics (energy balance, test_model.py).
 """
 
 import math
 
-from .model import State, wheel_angles
-from .robot import RobotParams
+from twbmr_ros.core.physics.model import State, wheel_angles
+from twbmr_ros.core.physics.robot import RobotParams
 
 
 def body_velocities(params: RobotParams, state: State):

@@ -547,7 +547,7 @@ def test_closed_loop_balances_and_tracks_on_the_estimate():
 
 def test_module_does_not_import_ros():
     code = 'import sys, twbmr_ros.core.controller.estimation; sys.exit("rclpy" in sys.modules)'
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..'))
     assert subprocess.run([sys.executable, '-c', code], cwd=root).returncode == 0
 
 

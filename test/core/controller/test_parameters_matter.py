@@ -83,8 +83,8 @@ def test_each_limit_changes_the_response(name, value, measurement, target):
 def test_cmd_vel_timeout_changes_when_a_command_goes_stale():
     short = node_config(cmd_vel_timeout=0.2).control
     long = node_config(cmd_vel_timeout=1.0).control
-    assert command_target((0.5, 0.1), 10.0, 10.5, short.command_timeout) == (0.0, 0.0)
-    assert command_target((0.5, 0.1), 10.0, 10.5, long.command_timeout) == (0.5, 0.1)
+    assert command_target((0.5, 0.1), 10.0, 10.5, short.cmd_vel_timeout) == (0.0, 0.0)
+    assert command_target((0.5, 0.1), 10.0, 10.5, long.cmd_vel_timeout) == (0.5, 0.1)
 
 
 def test_node_options_are_read():

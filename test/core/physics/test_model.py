@@ -26,11 +26,11 @@ equilibria follow.
 import cmath
 import math
 
+from energy import dissipated_power, motor_power, total_energy
 from helpers import random_state
 import numpy as np
 import pytest
 
-from twbmr_ros.core.physics.energy import dissipated_power, motor_power, total_energy
 from twbmr_ros.core.physics.model import (accelerations, Coefficients, coefficients, Dynamics,
                                           matrices, second_derivatives, State, step, wheel_angles)
 from twbmr_ros.core.physics.robot import RobotParams

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Control laws as objects (core/control/laws.py) in the controller core, in-process."""
+"""Control laws as objects (core/controller/law_protocol.py) in the controller core, in-process."""
 
 import math
 import os
@@ -139,7 +139,7 @@ def test_loading_a_law_imports_no_gymnasium():
             "node_configs((), controller={'law': 'twbmr_ros.core.controller.law_protocol:lqr'})\n"
             "assert 'gymnasium' not in sys.modules, 'gymnasium was imported'\n"
             "print('ok')\n")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..'))
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60, env=dict(os.environ, PYTHONPATH=os.pathsep.join(
                              [root] + [p for p in os.environ.get('PYTHONPATH', '').split(

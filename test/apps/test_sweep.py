@@ -232,7 +232,7 @@ def test_main_takes_params_files_and_refuses_bad_ones(tmp_path, capsys):
 
 def test_a_law_is_evaluated_by_the_sweep_in_the_nodes_loop(tmp_path, monkeypatch):
     # A law from a file outside the package, from the command line (the built-in LQR as a
-    # law object is the built-in path bit for bit: test_law.py).
+    # law object is the built-in path bit for bit: test_law_protocol.py).
     monkeypatch.syspath_prepend(write_module(tmp_path, 'sweep_outside_law', STATE_FEEDBACK_LAW))
     out = tmp_path / 'law'
     assert sw.main(['--workers', '0',

@@ -49,7 +49,7 @@ from twbmr_ros.core.simulator.simulation import simulator_config_from_mapping, S
 from twbmr_ros.core.xp import ARRAY
 import yaml
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..'))
 PARAMS = RobotParams()
 RATE = 200.0
 DT = 1.0 / RATE

@@ -29,7 +29,7 @@ from twbmr_ros.core.physics.robot import (InconsistentParametersError, NonFinite
                                           OutOfRangeParameterError, ParameterError,
                                           ROBOT_PARAMETERS, robot_params_from_mapping, RobotParams)
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..'))
 
 # The interface contract, "Robot parameters" table: ROS name -> default (SI units), in table order.
 INTERFACE_DEFAULTS = {

@@ -257,8 +257,8 @@ def test_evaluate_runs_a_law_on_the_vector_environment():
 
 def readme_example(name):
     """Return the code block of README.md marked ``<!-- example:NAME -->``."""
-    with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                           'README.md')) as handle:
+    with open(os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..',
+                                           'README.md'))) as handle:
         text = handle.read()
     after = text.split(f'<!-- example:{name} -->\n```python\n', 1)[1]
     return after.split('\n```\n', 1)[0] + '\n'

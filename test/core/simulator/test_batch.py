@@ -259,7 +259,7 @@ def test_shape_errors_name_the_array():
     with pytest.raises(batch.BatchShapeError, match='variant'):
         batch.batch_coefficients(random_robots(2), ['exact'])
     with pytest.raises(batch.BatchShapeError, match='at least one'):
-        batch.stack_coefficients([])
+        batch.batch_coefficients([])
     config = ControllerConfig()
     with pytest.raises(batch.MixedPeriodError, match='period'):
         batch.stack_gains([design_lqr(RobotParams(), config),

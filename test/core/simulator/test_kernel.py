@@ -35,10 +35,9 @@ import numpy as np
 import pytest
 
 from twbmr_ros.apps import sweep
-from twbmr_ros.core import kernel
 from twbmr_ros.core.physics.actuators import MotorConfig
 from twbmr_ros.core.physics.model import MODEL_VARIANTS
-from twbmr_ros.core.simulator import batch
+from twbmr_ros.core.simulator import batch, kernel
 from twbmr_ros.core.simulator.scenario import Manoeuvre
 from twbmr_ros.core.simulator.simulation import (physics_step, SimulationState, SimulatorConfig,
                                                  TimedInput)
@@ -191,8 +190,8 @@ def test_build_reports_the_compile_and_caches_it(compiled):
 def test_numba_is_imported_only_by_the_kernel_and_only_when_asked_for():
     # Whatever imports the package (the nodes, the loops, the apps) does not import numba:
     # only kernel_numba does, and nothing imports kernel_numba at module level.
-    package = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                           'twbmr_ros')
+    package = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..',
+                                           'twbmr_ros'))
     importers, eager = set(), set()
     for folder, _, files in os.walk(package):
         for name in (n for n in files if n.endswith('.py')):
@@ -209,7 +208,7 @@ def test_numba_is_imported_only_by_the_kernel_and_only_when_asked_for():
                 if any(n.split('.')[-1] == 'kernel_numba' for n in names) \
                         and id(node) in top_level:
                     eager.add(os.path.relpath(path, package))
-    assert importers == {os.path.join('core', 'kernel_numba.py')}
+    assert importers == {os.path.join('core', 'simulator', 'kernel_numba.py')}
     assert not eager
 
 

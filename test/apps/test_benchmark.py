@@ -32,7 +32,7 @@ import time
 import pytest
 from ros_harness import executable, next_domain_id, ros_env
 
-from twbmr_ros.core import kernel
+from twbmr_ros.core.simulator import kernel
 
 FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_loop',
            'pingpong_hotwait', 'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost',

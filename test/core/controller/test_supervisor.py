@@ -72,7 +72,7 @@ def test_a_command_goes_stale_after_the_timeout():
     state = sv.add_command(sv.initial_state(), 0, 1.0, 0.0)
     state, _, _ = answer(state, 0)
     assert state.law.v_ref > 0.0
-    late = int((CONFIG.command_timeout + 0.1) * 1e9)
+    late = int((CONFIG.cmd_vel_timeout + 0.1) * 1e9)
     before = state.law.v_ref
     state, _, decision = answer(state, late)
     assert decision.info['reference'][0] < before     # the target is 0: it ramps down

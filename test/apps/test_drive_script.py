@@ -69,7 +69,7 @@ def test_script_files(tmp_path):
 
 def test_the_shipped_demo_script_is_valid():
     import os
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..'))
     steps = load_script(os.path.join(root, 'config', 'demo_drive.yaml'))
     assert len(steps) >= 3 and sum(step[0] for step in steps) > 10.0
 
