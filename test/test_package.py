@@ -70,7 +70,8 @@ def test_every_test_import_is_a_dependency():
                    if m not in sys.stdlib_module_names}
     # twbmr_tables: the docs' tables (doc/_ext), which test_docs checks
     local = {'helpers', 'ros_harness', 'conftest', 'twbmr_ros', 'twbmr_tables'} | {
-        name[:-3] for name in os.listdir(os.path.join(ROOT, 'test')) if name.endswith('.py')}
+        name[:-3] for _, _, names in os.walk(os.path.join(ROOT, 'test')) for name in names
+        if name.endswith('.py')}
     keys = {'pytest': 'python3-pytest', 'urdf_parser_py': 'urdfdom_py',
             'ament_copyright': 'ament_copyright', 'ament_flake8': 'ament_flake8',
             'ament_pep257': 'ament_pep257'}
@@ -82,7 +83,7 @@ def test_every_test_import_is_a_dependency():
 
 def test_the_rviz_config_shows_the_simulator_s_frames_and_topics():
     import yaml
-    from twbmr_ros.core.physics.simulation import Frames
+    from twbmr_ros.core.simulator.simulation import Frames
     with open(os.path.join(ROOT, 'config', 'twbmr.rviz')) as handle:
         config = yaml.safe_load(handle)['Visualization Manager']
     assert config['Global Options']['Fixed Frame'] == Frames().odom_frame

@@ -22,11 +22,11 @@ the groups cover every parameter of both nodes.
 import json
 
 from twbmr_ros.apps.bench_report import fmt
-from twbmr_ros.core.control.estimation import ESTIMATOR_SETTINGS
-from twbmr_ros.core.control.supervisor import CONTROLLER_NODE_SETTINGS
+from twbmr_ros.core.controller.estimation import ESTIMATOR_SETTINGS
+from twbmr_ros.core.controller.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.physics.actuators import MOTOR_SETTINGS
 from twbmr_ros.core.physics.sensor_models import SENSING_SETTINGS
-from twbmr_ros.core.physics.simulation import SIMULATOR_SETTINGS
+from twbmr_ros.core.simulator.simulation import SIMULATOR_SETTINGS
 
 PARAMETER_HEADER = ('parameter', 'default', 'unit', 'meaning', 'rule', 'change at run time')
 """The columns of a parameter table."""

@@ -12,4 +12,6 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The pure core: model, integration, sensors, energy and control design (no rclpy)."""
+"""The pure core (no rclpy): settings, the physics, the controller and the simulator."""
+
+__all__ = ['config_files', 'controller', 'physics', 'settings', 'simulator', 'xp']
