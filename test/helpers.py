@@ -238,3 +238,47 @@ def throttled_count(lines) -> int:
         else:
             total += 1
     return total
+
+
+BROKEN_LAWS = '''
+"""Laws as a stranger writes them: a class of gains, and three that fail."""
+import math
+
+
+class PD:
+    """A PD on the pitch; its gains are its constructor's (it is not a factory)."""
+
+    period = 0.005
+
+    def __init__(self, kp=60.0, kd=12.0):
+        self.kp, self.kd = kp, kd
+
+    def reset(self):
+        pass
+
+    def __call__(self, observation):
+        torque = self.kp * observation[0] + self.kd * observation[2]
+        return (torque, torque)
+
+
+class Answer:
+    period = 0.005
+
+    def __init__(self, answer):
+        self.answer = answer
+
+    def reset(self):
+        pass
+
+    def __call__(self, observation):
+        if self.answer is None:
+            raise RuntimeError('broken on purpose')
+        return self.answer
+
+
+raising, not_finite, three = Answer(None), Answer((math.nan, 0.0)), Answer((1.0, 2.0, 3.0))
+pushing = Answer((5.0, 5.0))
+'''
+"""The source of ``sweep_broken_laws``: ``PD`` (a class given as the law), ``raising``,
+``not_finite`` and ``three`` (three torques), and ``pushing`` (5 N m on both wheels, a law
+that answers but does not balance)."""

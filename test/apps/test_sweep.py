@@ -22,7 +22,7 @@ impulse at 2 s and an end at 4 s.
 import csv
 import math
 
-from helpers import STATE_FEEDBACK_LAW, write_module
+from helpers import BROKEN_LAWS, STATE_FEEDBACK_LAW, write_module
 import numpy as np
 import pytest
 
@@ -269,48 +269,7 @@ def test_a_realistic_sweep_is_the_same_bytes_in_chunks_of_one_and_of_all(tmp_pat
 
 
 # ---- a stranger's law, files and folders (issue 28) ------------------------------------------
-BROKEN_LAWS = '''
-"""Laws as a stranger writes them: a class of gains, and three that fail."""
-import math
 
-
-class PD:
-    """A PD on the pitch; its gains are its constructor's (it is not a factory)."""
-
-    period = 0.005
-
-    def __init__(self, kp=60.0, kd=12.0):
-        self.kp, self.kd = kp, kd
-
-    def reset(self):
-        pass
-
-    def __call__(self, observation):
-        torque = self.kp * observation[0] + self.kd * observation[2]
-        return (torque, torque)
-
-
-class Answer:
-    period = 0.005
-
-    def __init__(self, answer):
-        self.answer = answer
-
-    def reset(self):
-        pass
-
-    def __call__(self, observation):
-        if self.answer is None:
-            raise RuntimeError('broken on purpose')
-        return self.answer
-
-
-raising, not_finite, three = Answer(None), Answer((math.nan, 0.0)), Answer((1.0, 2.0, 3.0))
-pushing = Answer((5.0, 5.0))
-'''
-"""The source of ``sweep_broken_laws``: ``PD`` (a class given as the law), ``raising``,
-``not_finite`` and ``three`` (three torques), and ``pushing`` (5 N m on both wheels, a law
-that answers but does not balance)."""
 
 LAW_SWEEP = ['--workers', '0', '--axis', 'I1', '0.6', '2.0', '2', '--fixed', 'I2=1.9',
              '--fixed', 'I3=2.0']

@@ -14,12 +14,14 @@
 
 """The Gymnasium environments (twbmr_ros.gym): checker, seeding, vector API, the LQR law."""
 
+import importlib
 import math
 import os
 import runpy
 import sys
 import warnings
 
+from helpers import BROKEN_LAWS, write_module
 import numpy as np
 import pytest
 
@@ -486,27 +488,15 @@ def test_evaluate_starts_the_law_afresh_on_each_episodes_first_observation():
     assert result['falls'] == 0 and result['torques'].shape == (8, 1, 2)
 
 
-def test_evaluate_names_the_law_that_fails():
+def test_evaluate_names_the_law_that_fails(tmp_path, monkeypatch):
     envs = make_vec(2, episode_steps=5)
-
-    class Broken:
-        period = 0.005
-
-        def __init__(self, answer):
-            self.answer = answer
-
-        def reset(self):
-            pass
-
-        def __call__(self, observation):
-            if self.answer is None:
-                raise RuntimeError('broken on purpose')
-            return self.answer
+    monkeypatch.syspath_prepend(write_module(tmp_path, 'gym_broken_laws', BROKEN_LAWS))
+    Broken = importlib.import_module('gym_broken_laws').Answer     # a module it writes
 
     for answer, text in ((None, 'RuntimeError: broken on purpose'),
                          ((math.nan, 0.0), r'non-finite torques \[nan, 0.0\] at step 0'),
                          ((1.0, 2.0, 3.0), r'returned shape \(3,\), not \(2,\)')):
-        with pytest.raises(LawError, match=rf'the law \S*Broken .*{text}'):
+        with pytest.raises(LawError, match=rf'the law \S*Answer .*{text}'):
             tg.evaluate(envs, Broken(answer), 3, seed=0)
 
 
