@@ -36,7 +36,9 @@
   <!-- Optional, for the Gymnasium environments (twbmr_ros.gym) only: gymnasium 1.x.  Not
        declared: we know of no apt rosdep key for it on Ubuntu 24.04 (no python3-gymnasium
        package in noble); install it with pip (setup.py extra 'gym', or the pin in
-       requirements-ros.txt).  The nodes never import it. -->
+       requirements-ros.txt).  The nodes never import it.  Its RecordVideo wrapper needs
+       moviepy 2.x (extra 'gym'; Ubuntu 24.04's python3-moviepy is 1.0, which Gymnasium 1.x
+       does not take), not declared either. -->
   <!-- Optional: the compiled batch kernel of the sweeps (backend numba, twbmr_ros/core/simulator/kernel.py);
        the nodes never import it and the batch engine falls back to numpy without it.
        rosdep key python3-numba (Debian/Ubuntu python3-numba). -->

@@ -18,6 +18,7 @@ import importlib
 import math
 import os
 import runpy
+import subprocess
 import sys
 import warnings
 
@@ -345,24 +346,175 @@ def sb3_make_vec_env(env_id, n_envs, seed):
     return envs, render_modes, np.array(observations)
 
 
-def test_stable_baselines3s_make_vec_env_builds_the_environments_without_rendering():
+def test_stable_baselines3s_make_vec_env_builds_rendering_environments():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('default')
         envs, render_modes, observations = sb3_make_vec_env(tg.ENV_ID, 8, seed=3)
-        vector = make_vec(2, render_mode='rgb_array')
-    told = [str(w.message) for w in caught if 'built without rendering' in str(w.message)]
-    assert len(told) == 1 and "render_mode='rgb_array'" in told[0]     # said once
-    assert render_modes == [None] * 8 and vector.render_mode is None
-    assert envs[0].unwrapped.render() is None and vector.render() is None
+    assert not [w for w in caught if 'render' in str(w.message)]
+    assert render_modes == ['rgb_array'] * 8
     assert observations.shape == (8, 6)
     for env in envs:
         for _ in range(3):
             _, _, terminated, truncated, _ = env.step(env.action_space.sample())
             if terminated or truncated:
                 env.reset()
+    frame = envs[0].render()
+    assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
     # The same robots as without the render_mode (nothing else changed).
     assert np.array_equal(observations[0], make().reset(seed=3)[0])
-    assert vector.reset(seed=0)[0].shape == (2, 6)
+
+
+# ---- rendering (issue 31) ------------------------------------------------------------------
+def blue(frame):
+    """Return the (column, row) of the pixels of the body's colour (as test_render.py)."""
+    rgb = frame.astype(int)
+    rows, columns = np.nonzero((rgb[..., 2] - rgb[..., 0] > 40) & (rgb[..., 2] > 80))
+    return np.stack((columns, rows), axis=1).astype(float)
+
+
+def test_the_checker_passes_with_rgb_array_frames_at_the_step_rate(tmp_path):
+    env = make(render_mode='rgb_array', width=160, height=120)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')    # the advice on unbounded and unnormalised boxes
+        check_env(env)
+    assert env.metadata['render_modes'] == ['rgb_array']
+    # One frame a step: a step is one controller sample, 5 ms by default, 20 ms here.
+    assert env.metadata['render_fps'] == 200 == round(1.0 / env.sample_period)
+    slow = tmp_path / 'slow.yaml'
+    slow.write_text('/**:\n  ros__parameters:\n    publish_rate: 50.0\n'
+                    '    sample_period: 0.02\n')
+    assert make(params_files=[str(slow)]).metadata['render_fps'] == 50
+    assert make_vec(2, params_files=[str(slow)]).metadata['render_fps'] == 50
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+
+
+def top_edge_slope(pixels):
+    """Return the slope (rows down per column right) of the top edge of a blob of pixels."""
+    columns = np.unique(pixels[:, 0])
+    tops = np.array([pixels[pixels[:, 0] == c, 1].min() for c in columns])
+    inner = slice(len(columns) // 5, len(columns) - len(columns) // 5)     # not the corners
+    return np.polyfit(columns[inner], tops[inner], 1)[0]
+
+
+def test_a_frame_shows_the_robot_where_the_state_is_and_leaning_as_it_pitches():
+    still = {'initial_pitch': 0.0, 'v_command_range': (0.0, 0.0),
+             'w_command_range': (0.0, 0.0)}
+    env = make(render_mode='rgb_array', camera='side', width=320, height=240, **still)
+    env.reset(seed=1)
+    pitches = []
+    for _ in range(120):            # the wheels driven forward tip the body back
+        env.step([4.0, 4.0])
+        pitch = env._state.robots[0].sim.state.pitch
+        if len(pitches) < 4 and abs(pitch) > 0.08 * (len(pitches) + 1):
+            pitches.append(pitch)
+            # The body's top edge, at right angles to its axis, slopes by the pitch.
+            slope = top_edge_slope(blue(env.render()))
+            assert math.atan(slope) == pytest.approx(pitch, abs=0.03)
+    assert len(pitches) == 4 and pitches[-1] < -0.3
+    # From the follow camera the robot stays in the middle while the ground moves under it.
+    follow = make(render_mode='rgb_array', width=320, height=240, **still)
+    follow.reset(seed=1)
+    first = follow.render()
+    for _ in range(60):
+        follow.step([3.0, 3.0])
+    assert follow._state.robots[0].sim.state.x_c > 0.02
+    moved = follow.render()
+    assert np.mean(np.any(first != moved, axis=2)) > 0.01
+    assert np.linalg.norm(blue(moved).mean(axis=0) - blue(first).mean(axis=0)) < 30.0
+
+
+def test_rendering_costs_nothing_unless_a_frame_is_asked_for():
+    code = ('import sys, gymnasium, twbmr_ros.gym\n'
+            'for mode in (None, "rgb_array"):\n'
+            '    env = gymnasium.make("twbmr_ros/Balance-v0", render_mode=mode)\n'
+            '    env.reset(seed=0)\n'
+            '    for _ in range(20):\n'
+            '        env.step([0.0, 0.0])\n'
+            '    assert env.unwrapped._frames._renderer is None\n'
+            'print(sorted(m for m in sys.modules if m.split(".")[0] == "matplotlib"))\n'
+            'print(env.render().shape)\n'
+            'print("matplotlib" in sys.modules)\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    assert out == ['[]', '(480, 640, 3)', 'True']
+
+
+def test_the_vector_environment_renders_robot_0_or_a_grid_of_the_first_k():
+    kwargs = {'initial_pitch': 0.3, 'episode_steps': 50}
+    envs = make_vec(4, render_mode='rgb_array', width=160, height=120, **kwargs)
+    grid = make_vec(4, render_mode='rgb_array', width=160, height=120, render_robots=3,
+                    **kwargs)
+    assert envs.render_mode == 'rgb_array' and envs.metadata['render_modes'] == ['rgb_array']
+    envs.reset(seed=5)
+    grid.reset(seed=5)
+    actions = np.random.default_rng(1).uniform(-5.0, 5.0, size=(10, 4, 2))
+    for action in actions:
+        envs.step(action)
+        grid.step(action)
+    frame, tiles = envs.render(), grid.render()
+    assert frame.shape == tiles.shape == (120, 160, 3)
+    # Robot i of the vector is the single environment seeded with 5 + i: the same frames.
+    for i, size in ((0, (160, 120)), (0, (80, 60)), (1, (80, 60)), (2, (80, 60))):
+        env = make(render_mode='rgb_array', width=size[0], height=size[1], **kwargs)
+        env.reset(seed=5 + i)
+        for action in actions[:, i]:
+            env.step(action)
+        if size == (160, 120):
+            assert np.array_equal(frame, env.render())
+            continue
+        row, column = divmod(i, 2)      # 3 robots: 2 columns, 2 rows of 80 x 60
+        tile = tiles[60 * row:60 * row + 60, 80 * column:80 * column + 80]
+        assert np.array_equal(tile, env.render())
+    assert (tiles[60:, 80:] == tiles[0, 0]).all()       # no fourth robot: the sky's colour
+    assert make_vec(2).render() is None
+    with pytest.raises(ValueError, match='render_robots must be an integer from 1 to num_envs'):
+        make_vec(2, render_mode='rgb_array', render_robots=3)
+    realistic = make_vec(2, render_mode='rgb_array', width=64, height=48,
+                         params_files=['realistic.yaml'])
+    with pytest.raises(ValueError, match='call reset'):
+        realistic.render()
+    realistic.reset(seed=0)
+    assert realistic.render().shape == (48, 64, 3)
+
+
+def test_record_video_writes_a_video_of_an_episode(tmp_path):
+    pytest.importorskip('moviepy')
+    env = gymnasium.make(tg.ENV_ID, render_mode='rgb_array', width=160, height=120,
+                         episode_steps=30)
+    env = gymnasium.wrappers.RecordVideo(env, str(tmp_path / 'videos'),
+                                         episode_trigger=lambda k: True,
+                                         name_prefix='balance')
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step([0.0, 0.0])
+        done = terminated or truncated
+    env.close()
+    videos = list((tmp_path / 'videos').glob('balance-episode-0.mp4'))
+    assert videos and videos[0].stat().st_size > 1000
+    imageio = pytest.importorskip('imageio.v3')
+    frames = imageio.imread(videos[0])
+    assert frames.shape[1:] == (120, 160, 3) and len(frames) >= 30
+
+
+def test_other_render_modes_are_refused_naming_the_one_there_is():
+    with pytest.raises(ValueError, match=r"render_mode='ansi' is not a render mode of "
+                                         r"twbmr_ros/Balance-v0: its render_modes are "
+                                         r"\['rgb_array'\]"):
+        tg.BalanceEnv(render_mode='ansi')
+    with pytest.raises(ValueError, match='render_mode'):
+        tg.BalanceVectorEnv(2, render_mode='human')
+    with pytest.raises(ValueError, match="camera must be one of follow, side, got 'top'"):
+        make(render_mode='rgb_array', camera='top')
+    with pytest.raises(ValueError, match=r'unknown argument\(s\) widht .*camera.*width'):
+        make(render_mode='rgb_array', widht=100)
+    # gymnasium.make's own: rgb_array_list collects the frames (RenderCollection).
+    env = gymnasium.make(tg.ENV_ID, render_mode='rgb_array_list', width=32, height=24)
+    env.reset(seed=0)
+    env.step([0.0, 0.0])
+    assert [f.shape for f in env.render()] == [(24, 32, 3)] * 2
 
 
 @pytest.mark.parametrize('files', [(), ('realistic.yaml',)])

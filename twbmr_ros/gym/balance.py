@@ -68,6 +68,7 @@ from ..core.controller import supervisor as node
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
+from ..core.render import frame_config, FrameConfig, tile, tile_grid
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
 from ..core.simulator.kernel import array_math, usable_cores
@@ -76,6 +77,9 @@ from ..core.xp import ARRAY
 
 MIN_BLOCK = 512
 """Fewest robots per thread of the vector environment's physics."""
+
+RENDER_ARGUMENTS = ('render_mode', 'width', 'height', 'camera')
+"""The environments' arguments of their frames (`twbmr_ros.core.render.frame_config`)."""
 
 RANDOMISABLE = tuple(f.name for f in fields(RobotParams) if f.name != 'body_inertia')
 """The robot parameters ``randomise`` may draw (`twbmr_ros.core.physics.robot`)."""
@@ -147,10 +151,15 @@ class BalanceTask:
         object.__setattr__(self, 'randomise', tuple(sorted(ranges.items())))
 
     @classmethod
-    def of(cls, kwargs: Mapping) -> 'BalanceTask':
-        """Return the task of an environment's keyword arguments (ValueError naming others)."""
+    def of(cls, kwargs: Mapping, others: Tuple[str, ...] = ()) -> 'BalanceTask':
+        """
+        Return the task of an environment's keyword arguments (ValueError naming others).
+
+        ``others`` are the environment's own arguments besides the task's, for the message.
+        """
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(kwargs) - known)
+        known |= set(others)
         if unknown:
             hint = ('; the episode length is episode_steps (both environments truncate '
                     'themselves)' if 'max_episode_steps' in unknown else '')
@@ -211,13 +220,42 @@ def _check_actions(action, shape) -> np.ndarray:
     return values
 
 
-def _no_rendering(render_mode) -> None:
-    """Warn of a ``render_mode`` (as ``gymnasium.make`` does); nothing renders."""
-    if render_mode is not None:
-        gymnasium.logger.warn(
-            f'render_mode={render_mode!r}: twbmr_ros/Balance-v0 does not render (render_modes '
-            '[]); the environment is built without rendering (render_mode None; watch the '
-            'robot in rviz through the nodes)')
+RENDER_MODES = ('rgb_array',)
+"""The render modes of both environments (``metadata['render_modes']``)."""
+
+
+def _render_mode(render_mode):
+    """Return ``render_mode`` if it is None or one of `RENDER_MODES`, else raise naming it."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f'render_mode={render_mode!r} is not a render mode of '
+                         f'twbmr_ros/Balance-v0: its render_modes are {list(RENDER_MODES)} '
+                         "(render() returns uint8 frames (height, width, 3); gymnasium.make's "
+                         "render_mode='human' shows them in a window through pygame)")
+    return render_mode
+
+
+def _metadata(metadata: dict, setup: '_Setup') -> dict:
+    """Return a class's metadata with the ``render_fps`` of a setup: one frame a step."""
+    fps = 1.0 / (setup.steps_per_imu * setup.config.physics_period)
+    return dict(metadata, render_fps=int(round(fps)) if abs(fps - round(fps)) < 1e-9 else fps)
+
+
+class _Frames:
+    """The renderer of an environment, made on the first frame asked for (none before)."""
+
+    def __init__(self, config):
+        self.config, self._renderer = config, None
+
+    def draw(self, params, state):
+        if self._renderer is None:
+            from ..core.render import Renderer
+            self._renderer = Renderer(self.config)
+        return self._renderer.render(params, state)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 class _Setup:
@@ -301,37 +339,61 @@ class BalanceEnv(gymnasium.Env):
 
     Parameters
     ----------
-    render_mode : None
-        No rendering: another (``'rgb_array'``, as Stable-Baselines3's ``make_vec_env`` asks
-        for) warns, as ``gymnasium.make`` does, and the environment is built without.
+    render_mode : None or 'rgb_array'
+        ``'rgb_array'``: `render` returns a frame of the robot after the last step
+        (`twbmr_ros.core.render`); any other raises a ValueError.
+    width, height : int
+        The frames' size (pixels), 640 x 480 by default.
+    camera : str
+        ``'follow'`` (a camera that follows the robot from a fixed direction) or ``'side'``
+        (from the robot's right: the pitch as it is).
     **kwargs
         `BalanceTask`.
 
     """
 
-    metadata = {'render_modes': []}
+    metadata = {'render_modes': list(RENDER_MODES), 'render_fps': 200}
 
-    def __init__(self, render_mode=None, **kwargs):
-        _no_rendering(render_mode)
-        task = BalanceTask.of(kwargs)
-        self._configure(task, _Setup(task))
+    def __init__(self, render_mode=None, width: int = 640, height: int = 480,
+                 camera: str = 'follow', **kwargs):
+        self.render_mode = _render_mode(render_mode)
+        frames = frame_config(width, height, camera)
+        task = BalanceTask.of(kwargs, RENDER_ARGUMENTS)
+        self._configure(task, _Setup(task), frames)
 
-    def _configure(self, task: BalanceTask, setup: '_Setup'):
+    def _configure(self, task: BalanceTask, setup: '_Setup', frames: FrameConfig):
         self.task, self._setup = task, setup
         self.sample_period = setup.control.control.period
+        self.metadata = _metadata(type(self).metadata, setup)
         self.observation_space, self.action_space = _spaces(setup.limit)
         self._engine = self._state = self._controller = self._episode = None
         self._steps = 0
+        self._frames = _Frames(frames)
 
     def render(self):
-        """Return None: render_mode is None (nothing renders yet)."""
-        return None
+        """
+        Return a frame of the robot now (uint8, (height, width, 3)), or None without render_mode.
+
+        The frame is drawn only when asked for: stepping draws nothing.
+        """
+        if self.render_mode is None:
+            return None
+        if self._engine is None:
+            raise ValueError('call reset() before render()')
+        robot = self._engine.configs[0].robot
+        return self._frames.draw(robot, self._state.robots[0].sim.state)
+
+    def close(self):
+        """Let the renderer go (if a frame was drawn)."""
+        self._frames.close()
 
     @classmethod
-    def of_setup(cls, task: BalanceTask, setup: '_Setup') -> 'BalanceEnv':
+    def of_setup(cls, task: BalanceTask, setup: '_Setup',
+                 frames: FrameConfig = FrameConfig()) -> 'BalanceEnv':
         """Return an environment of a task whose files are read already (the vector one's)."""
         env = cls.__new__(cls)
-        env._configure(task, setup)
+        env.render_mode = None
+        env._configure(task, setup, frames)
         return env
 
     def _observe(self, sample) -> np.ndarray:
@@ -412,20 +474,36 @@ class BalanceVectorEnv(VectorEnv):
     environment's speed per robot (`sensor_models` says why).
     """
 
-    metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': []}
+    metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': list(RENDER_MODES),
+                'render_fps': 200}
 
     def __init__(self, num_envs: int = 1, render_mode=None, workers: Optional[int] = None,
-                 backend: str = 'auto', **kwargs):
-        _no_rendering(render_mode)
+                 backend: str = 'auto', width: int = 640, height: int = 480,
+                 camera: str = 'follow', render_robots: int = 1, **kwargs):
+        self.render_mode = _render_mode(render_mode)
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f'num_envs must be an integer >= 1, got {num_envs!r}')
         if workers is not None and not (isinstance(workers, (int, np.integer))
                                         and workers >= 1):
             raise ValueError(f'workers must be an integer >= 1 or None, got {workers!r}')
+        if isinstance(render_robots, bool) or not isinstance(render_robots, (int, np.integer)) \
+                or not 1 <= render_robots <= num_envs:
+            raise ValueError(f'render_robots must be an integer from 1 to num_envs '
+                             f'({num_envs}), got {render_robots!r}')
+        frames = frame_config(width, height, camera)
+        self.render_robots = int(render_robots)
+        rows, columns = tile_grid(self.render_robots)
+        if frames.width // columns < 16 or frames.height // rows < 16:
+            raise ValueError(f'render_robots={render_robots} leaves tiles of less than 16 '
+                             f'pixels in a frame of {frames.width} x {frames.height}')
+        self._frames = _Frames(frame_config(frames.width // columns, frames.height // rows,
+                                            camera) if self.render_robots > 1 else frames)
+        self._frame_size = (frames.height, frames.width)
         self._xp = array_math(backend)         # a BackendError (ValueError) names a bad one
-        self.task = BalanceTask.of(kwargs)
+        self.task = BalanceTask.of(kwargs, RENDER_ARGUMENTS + ('render_robots',))
         setup = self._setup = _Setup(self.task)
         self.sample_period = setup.control.control.period
+        self.metadata = _metadata(type(self).metadata, setup)
         self.num_envs = int(num_envs)
         self.sensor_models = sensor_models(setup)
         self._singles = [BalanceEnv.of_setup(self.task, setup) for _ in range(self.num_envs)] \
@@ -542,11 +620,35 @@ class BalanceVectorEnv(VectorEnv):
         return observations.copy(), rewards, terminated, truncated, {'time': times}
 
     def render(self):
-        """Return None: render_mode is None (nothing renders yet)."""
-        return None
+        """
+        Return a frame of robot 0, or of the first ``render_robots`` side by side.
+
+        uint8, shape (height, width, 3); with ``render_robots`` k > 1 a grid of
+        ``ceil(sqrt(k))`` columns, robot i in row ``i // columns``, each tile followed by
+        its own camera.  None without render_mode.
+        """
+        if self.render_mode is None:
+            return None
+        if not self._started:
+            raise ValueError('call reset() before render()')
+        frames = [self._frames.draw(*self._robot_now(i)) for i in range(self.render_robots)]
+        if self.render_robots == 1:
+            return frames[0]
+        return tile(frames, *self._frame_size)
+
+    def _robot_now(self, index: int):
+        """Return robot ``index``'s parameters and state now."""
+        if self._singles is not None:
+            env = self._singles[index]
+            return env._engine.configs[0].robot, env._state.robots[0].sim.state
+        robot = self._setup.robot.robot
+        if self._episodes[index].robot:
+            robot = replace(robot, **self._episodes[index].robot)
+        return robot, self._state.robots[0].sim.state[:, index]
 
     def close_extras(self, **kwargs):
-        """Stop the threads."""
+        """Stop the threads; let the renderer go."""
+        self._frames.close()
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
