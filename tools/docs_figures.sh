@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerate the pictures of the docs (doc/figures/*.png) with the commands that make them:
+# Regenerate the pictures of the docs (doc/figures/*.png, *.gif) with the commands that make them:
 # `make docs-figures`.  Run inside tools/with_ros.sh (demo starts the nodes).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -15,4 +15,6 @@ cp "$work/paper/fig4.png" "$work/paper/fig5.png" "$out/"
 python3 tools/step_responses.py --output "$out/step_responses.png"
 python3 -m twbmr_ros.apps.sweep --output "$work/sweep" --preset inertia --preset length_mass
 cp "$work/sweep/sweep_inertia.png" "$work/sweep/sweep_length_mass.png" "$out/"
-echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png"
+python3 tools/spin_push_animation.py --output "$out/spin_push.gif"
+echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
+  "$out/spin_push.gif"

@@ -12,6 +12,6 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The pure core (no rclpy): settings, the physics, the controller and the simulator."""
+"""The pure core (no rclpy): settings, the physics, the controller, the simulator, frames."""
 
-__all__ = ['config_files', 'controller', 'physics', 'settings', 'simulator', 'xp']
+__all__ = ['config_files', 'controller', 'physics', 'render', 'settings', 'simulator', 'xp']

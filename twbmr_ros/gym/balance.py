@@ -46,6 +46,11 @@ it (`reward`)::
     alive_weight - tracking_weight ((v - v_cmd)^2 + (psi' - psi'_cmd)^2)
                  - pitch_weight pitch^2 - torque_weight (T_L^2 + T_R^2) / max_wheel_torque^2
 
+Frames: with ``render_mode='rgb_array'`` `BalanceEnv.render` returns the robot now as uint8
+(height, width, 3) (`twbmr_ros.core.render`, camera ``'follow'`` or ``'side'``), one frame
+a step (``metadata['render_fps']``); nothing is drawn or imported for it until a frame is
+asked for.  The vector environment renders robot 0, or the first ``render_robots`` in a grid.
+
 ``reset(seed=s)`` makes the episode reproducible bit for bit (noise included: the sensor noise
 seed is drawn from the episode's generator); the vector environment seeds robot i with
 ``s + i``.
@@ -68,7 +73,7 @@ from ..core.controller import supervisor as node
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
-from ..core.render import frame_config, FrameConfig, tile, tile_grid
+from ..core.render import frame_config, FrameConfig, Renderer, tile, tile_grid
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
 from ..core.simulator.kernel import array_math, usable_cores
@@ -247,8 +252,7 @@ class _Frames:
         self.config, self._renderer = config, None
 
     def draw(self, params, state):
-        if self._renderer is None:
-            from ..core.render import Renderer
+        if self._renderer is None:      # matplotlib is imported here, at the first frame
             self._renderer = Renderer(self.config)
         return self._renderer.render(params, state)
 
@@ -472,6 +476,11 @@ class BalanceVectorEnv(VectorEnv):
     scalar engine (`BalanceEnv`'s, robot by robot in this process), with the same API and
     semantics and the single environment's episodes bit for bit, at the single
     environment's speed per robot (`sensor_models` says why).
+
+    Frames (``render_mode='rgb_array'``; ``width``, ``height``, ``camera`` as `BalanceEnv`):
+    `render` returns robot 0's, or with ``render_robots`` k > 1 the first k robots' in one
+    frame of the same size, a grid of ``ceil(sqrt(k))`` columns (`twbmr_ros.core.render.tile`),
+    each tile following its robot.
     """
 
     metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': list(RENDER_MODES),
