@@ -501,7 +501,7 @@ def test_record_video_writes_a_video_of_an_episode(tmp_path):
 
 def test_other_render_modes_are_refused_naming_the_one_there_is():
     with pytest.raises(ValueError, match=r"render_mode='ansi' is not a render mode of "
-                                         r"twbmr_ros/Balance-v0: its render_modes are "
+                                         r'twbmr_ros/Balance-v0: its render_modes are '
                                          r"\['rgb_array'\]"):
         tg.BalanceEnv(render_mode='ansi')
     with pytest.raises(ValueError, match='render_mode'):

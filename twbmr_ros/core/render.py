@@ -132,8 +132,10 @@ class Camera:
     def __init__(self, config: FrameConfig, params: RobotParams, state: State,
                  target: Optional[Tuple[float, float]] = None):
         height = params.wheel_radius + 2.0 * params.pendulum_length
-        x, y = (state.x_c, state.y_c) if target is None else (float(target[0]),
-                                                                float(target[1]))
+        if target is None:
+            x, y = state.x_c, state.y_c
+        else:
+            x, y = float(target[0]), float(target[1])
         if config.camera == 'follow':
             look = np.array([x, y, 0.45 * height])
             azimuth, elevation = FOLLOW_AZIMUTH, FOLLOW_ELEVATION
