@@ -411,7 +411,7 @@ def tile(frames: Sequence[np.ndarray], height: int, width: int) -> np.ndarray:
     ----------
     frames : sequence of numpy.ndarray
         k frames of equal shape (h, w, 3), uint8, ``h <= height // rows``,
-        ``w <= width // columns`` (`tile_shape`).
+        ``w <= width // columns`` (rows and columns of `tile_grid`).
     height, width : int
         The result's size (pixels); the margin the tiles leave is the sky's colour.
 
