@@ -16,8 +16,8 @@
 An animated GIF of a spin with a push, drawn by twbmr_ros.core.render from a run.
 
 The manoeuvre of the paper's Fig. 4 (`twbmr_ros.core.simulator.scenario.spin_impulse`: a
-spin on the spot at 180 deg/s, a push, a torque pulse on both wheels at 40 %, longer than the paper's), run by the two
-nodes' cores in lockstep with the default parameter files
+spin on the spot at 180 deg/s) with a stronger push (30 N m on both wheels for 0.1 s at 40 %
+of the run), run by the two nodes' cores in lockstep with the default parameter files
 (`twbmr_ros.core.simulator.scenario.run_manoeuvre`); each frame shows the robot from the
 camera that follows it (left) and from its right side (right, where the pitch shows), with
 the simulation time.  Prints the peak pitch after the push; deterministic, under a minute.
