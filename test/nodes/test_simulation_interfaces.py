@@ -31,6 +31,7 @@ nothing depends on the load.
 import json
 import math
 import os
+import uuid
 
 from helpers import pitch_of, stamp_ns
 from nav_msgs.msg import Odometry
@@ -165,6 +166,32 @@ class Standard:
         self.probe.subscribe(Imu, robots[0] + ('/' if robots[0] else '') + 'imu',
                              lambda m: self.imu.__setitem__(stamp_ns(m.header.stamp), m), DEEP)
         self.clients = {}
+        self.feedback = None
+
+    def send_steps(self, client, steps: int):
+        """
+        Send a SimulateSteps goal; return its handle and its feedback, a list that grows.
+
+        The feedback is read from the action's feedback topic itself: rclpy's ActionClient
+        drops a goal's feedback that arrives after the goal's result, which comes on another
+        channel (a service) and can overtake the last feedback on a loaded machine.
+        """
+        from unique_identifier_msgs.msg import UUID
+        if self.feedback is None:
+            self.feedback = {}
+            watch = self.probe.subscribe(
+                self.action.SimulateSteps.Impl.FeedbackMessage,
+                '/twbmr_simulator/simulate_steps/_action/feedback',
+                lambda m: self.feedback.setdefault(bytes(m.goal_id.uuid), []).append(
+                    (m.feedback.completed_steps, m.feedback.remaining_steps)))
+            assert self.probe.spin_until(lambda: watch.get_publisher_count() > 0, 30.0), \
+                self.sim.output()
+        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+        feedback = self.feedback.setdefault(bytes(goal_id.uuid), [])
+        sent = client.send_goal_async(self.action.SimulateSteps.Goal(steps=steps),
+                                      goal_uuid=goal_id)
+        assert self.probe.spin_until(sent.done, 30.0), self.sim.output()
+        return sent.result(), feedback
 
     def _keep(self, robot):
         def keep(m):
@@ -316,13 +343,8 @@ def test_steps_are_exact_in_lockstep_and_the_action_reports_and_cancels(ros):
     feedback = []
 
     def run_goal(steps, cancel_after=None):
-        feedback.clear()
-        sent = client.send_goal_async(
-            si.action.SimulateSteps.Goal(steps=steps),
-            feedback_callback=lambda m: feedback.append((m.feedback.completed_steps,
-                                                         m.feedback.remaining_steps)))
-        assert si.probe.spin_until(sent.done, 30.0)
-        handle = sent.result()
+        nonlocal feedback
+        handle, feedback = si.send_steps(client, steps)
         assert handle.accepted
         if cancel_after is not None:
             assert si.probe.spin_until(lambda: len(feedback) >= cancel_after, 60.0)
@@ -417,19 +439,18 @@ def test_lockstep_steps_whose_controller_never_answers_go_on_at_the_timeout(ros)
     client = ActionClient(si.probe.node, si.action.SimulateSteps,
                           '/twbmr_simulator/simulate_steps')
     assert client.wait_for_server(timeout_sec=30.0), sim.output()
-    feedback = []
-    sent = client.send_goal_async(si.action.SimulateSteps.Goal(steps=4), feedback_callback=(
-        lambda m: feedback.append(m.feedback.completed_steps)))
-    assert si.probe.spin_until(sent.done, 30.0) and sent.result().accepted
+    handle, feedback = si.send_steps(client, 4)
+    assert handle.accepted
     assert si.state() == si.msg.SimulationState.STATE_PAUSED
-    result = sent.result().get_result_async()
+    result = handle.get_result_async()
     assert si.probe.spin_until(result.done, 60.0), sim.output()
     from action_msgs.msg import GoalStatus
     assert result.result().status == GoalStatus.STATUS_SUCCEEDED
     done = result.result().result.result
     assert done.result == Result.RESULT_OK and '4 samples were not answered' in \
         done.error_message
-    assert si.probe.spin_until(lambda: feedback == [1, 2, 3, 4], 10.0), feedback
+    assert si.probe.spin_until(lambda: [k for k, _ in feedback] == [1, 2, 3, 4], 10.0), \
+        feedback
     assert si.time_ns('twbmr') == (start + 7) * PERIOD_NS
     # The std_srvs step says it too; the watchdog's count is in /diagnostics.
     alias = si.call('step', Trigger.Request(), Trigger)
