@@ -368,7 +368,7 @@ def _point_configs(study, first, robots, configs, reason):
 
     ``[(i, engine, controller), ...]``: the simulator's `Engine` of point i alone (its
     noise stream ``point_seed(study.seed, first + i)``) and its controller's
-    `ControllerNodeConfig`; where the parameters break a rule, ``reason[i]`` says so.  Also
+    `Controller`; where the parameters break a rule, ``reason[i]`` says so.  Also
     return the time of the designs (s).
     """
     simulator, controller = study.nodes

@@ -432,7 +432,7 @@ def node_parameters(node: str, files=(), overrides=None) -> dict:
 
 def node_configs(files=(), simulator=None, controller=None):
     """
-    Return the engine and the controllers' configurations of the two nodes, in-process.
+    Return the engine and the controllers of the two nodes, in-process.
 
     Parameters
     ----------
@@ -445,8 +445,9 @@ def node_configs(files=(), simulator=None, controller=None):
     -------
     engine : Engine
         The simulator's engine (one robot per name in ``robots``).
-    configs : tuple of ControllerNodeConfig
-        The controller of each robot (the same parameters for every robot).
+    controllers : tuple of Controller
+        The controller of each robot, built (`build_controller`; the same parameters for
+        every robot).
 
     Raises
     ------
@@ -468,11 +469,11 @@ def configs_from_parameters(simulator: dict, controller: dict):
         A value a node would refuse.
 
     """
-    from .controller.supervisor import ControllerNodeConfig
+    from .controller.supervisor import build_controller, ControllerNodeConfig
     from .settings import build
     from .simulator.engine import Engine
     from .simulator.simulation import robot_configs, simulator_config_from_mapping
     config = simulator_config_from_mapping(simulator)
     robots = robot_configs(config, simulator)
-    control = build(ControllerNodeConfig, controller)
+    control = build_controller(build(ControllerNodeConfig, controller))
     return Engine(config, robots), (control,) * len(robots)

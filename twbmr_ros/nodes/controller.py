@@ -81,7 +81,8 @@ class ControllerNode(Node):
         self._torque_pub = self.create_publisher(JointState, 'wheel_torques', RELIABLE)
         self._params = ParameterTable(self, CONTROLLER_NODE_SETTINGS, controller_node_config,
                                       self._on_config)
-        self._config = config = self._params.config
+        # Designed and loaded once: the settings that shape it are read-only.
+        self._controller = config = core.build_controller(self._params.config)
         self._params.report_unknown()
         for line in core.start_up_lines(config):
             self.get_logger().info(line)
@@ -100,7 +101,7 @@ class ControllerNode(Node):
             (Bool, 'sim_paused', self._receiving(paused_state, 'sim_paused', self._on_paused),
              LATCHED),
             (TwistStamped if config.cmd_vel_stamped else Twist, 'cmd_vel', self._receiving(
-                lambda data: twist_command(data, self._config.cmd_vel_stamped), 'cmd_vel',
+                lambda data: twist_command(data, self._controller.cmd_vel_stamped), 'cmd_vel',
                 self._on_cmd_vel), COMMAND_QOS),
             (Odometry, 'odom', self._receiving(odometry_sample, 'odom', core.receive_odometry),
              RELIABLE),
@@ -154,7 +155,7 @@ class ControllerNode(Node):
 
     def _on_config(self, config):
         with self._lock:
-            self._config = config
+            self._controller = core.with_settings(self._controller, config)
 
     def _log(self, level, key, text):
         """Log a line through the throttle: a repeated one at most once per WARN_PERIOD."""
@@ -164,7 +165,7 @@ class ControllerNode(Node):
         """Run a core function on the state (under the lock); publish and log its output."""
         started = time.perf_counter()
         with self._lock:
-            self._state, output = function(self._config, self._state, *args, **kwargs)
+            self._state, output = function(self._controller, self._state, *args, **kwargs)
         computed = time.perf_counter()
         for stamp_ns, torques in output.answers:
             self._torque_pub.publish(wheel_torques_bytes(torques, stamp_ns))
@@ -268,7 +269,7 @@ class ControllerNode(Node):
     def _on_enable(self, request, response):
         with self._lock:
             self._state, response.success, response.message = core.switch(
-                self._config, self._state, request.data)
+                self._controller, self._state, request.data)
         self._log('info' if response.success else 'warning', 'enable', response.message)
         return response
 

@@ -26,7 +26,7 @@ import pytest
 from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.controller import supervisor as node
 from twbmr_ros.core.controller.law_protocol import LawError, load_law, LqrLaw, vectorised
-from twbmr_ros.core.controller.supervisor import ControllerNodeConfig
+from twbmr_ros.core.controller.supervisor import build_controller, ControllerNodeConfig
 from twbmr_ros.core.settings import build, ParameterError
 from twbmr_ros.core.simulator.closed_loop import received
 from twbmr_ros.core.simulator.scenario import run_manoeuvre, spin_impulse
@@ -107,10 +107,42 @@ def test_a_law_that_cannot_be_loaded_is_refused_naming_the_parameter(spec, text,
              '        return (0.0, 0.0)\n'
     monkeypatch.syspath_prepend(write_module(tmp_path, 'outside_law_c', source))
     with pytest.raises(ParameterError, match=text):
-        build(ControllerNodeConfig, {'law': spec})
+        build_controller(build(ControllerNodeConfig, {'law': spec}))
     with pytest.raises(LawError, match=text.replace('law ', '--law ', 1)
                        if text.startswith('law ') else text):
         load_law(spec, build(ControllerNodeConfig, {}), parameter='--law')
+
+
+COUNTING_FACTORY = STATE_FEEDBACK_LAW + """
+
+made = []
+
+
+def make(config):
+    made.append(config)
+    return StateFeedback()
+"""
+
+
+def test_a_configuration_is_plain_data_and_build_controller_designs_and_loads_once(
+        tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(write_module(tmp_path, 'counting_law', COUNTING_FACTORY))
+    # Naming a law, even one that is not there, only validates: nothing is imported.
+    assert build(ControllerNodeConfig, {'law': 'no_such_module_here:law'}).law \
+        == 'no_such_module_here:law'
+    assert 'counting_law' not in sys.modules
+    config = build(ControllerNodeConfig, {'law': 'counting_law:make', 'max_speed': 1.0})
+    assert 'counting_law' not in sys.modules
+    controller = build_controller(config)
+    made = sys.modules['counting_law'].made
+    assert made == [config]             # the factory is given the plain configuration
+    assert controller.custom_law is not None and controller.control == config.control
+    # A run-time change (max_speed may change, the design may not) keeps the design and the
+    # law object: nothing is designed or imported again.
+    changed = build(ControllerNodeConfig, {'law': 'counting_law:make', 'max_speed': 2.0})
+    retuned = node.with_settings(controller, changed)
+    assert retuned.control.max_speed == 2.0 and retuned.custom_law is controller.custom_law
+    assert retuned.gains is controller.gains and len(made) == 1
 
 
 def test_a_law_is_vectorised_as_arrays_or_as_copies(tmp_path, monkeypatch):
@@ -122,7 +154,7 @@ def test_a_law_is_vectorised_as_arrays_or_as_copies(tmp_path, monkeypatch):
     copies = vectorised(one, 5)
     assert len(copies.laws) == 5 and copies.laws[0] is not one
     assert np.array_equal(copies(observations), np.array([one(o) for o in observations]))
-    lqr = LqrLaw(config.gains, config.control)
+    lqr = LqrLaw(build_controller(config).gains, config.control)
     batch = vectorised(lqr, 5)
     expected = []
     for row in observations:

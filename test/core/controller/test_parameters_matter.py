@@ -23,8 +23,9 @@ from twbmr_ros.core.controller.config import CONTROLLER_SETTINGS, ControllerConf
 from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.controller.law_protocol import LqrLaw
 from twbmr_ros.core.controller.lqr import design_lqr
-from twbmr_ros.core.controller.supervisor import (CONTROLLER_NODE_SETTINGS, ControllerNodeConfig,
-                                                  initial_state, supervise)
+from twbmr_ros.core.controller.supervisor import (build_controller, CONTROLLER_NODE_SETTINGS,
+                                                  ControllerNodeConfig, initial_state,
+                                                  supervise)
 from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.settings import build
 
@@ -36,7 +37,7 @@ DEFAULTS = {s.name: s.default for s in CONTROLLER_NODE_SETTINGS}
 def node_config(**changes):
     values = dict(DEFAULTS)
     values.update(changes)
-    return build(ControllerNodeConfig, values)
+    return build_controller(build(ControllerNodeConfig, values))
 
 
 def response(config, measurement=(0.05, 0.2, 0.1, 0.3), target=(1.0, 1.0), steps=40):

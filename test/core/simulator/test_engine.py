@@ -22,7 +22,6 @@ the controller core as the nodes run them); the DDS tests keep the wiring, QoS, 
 processes.
 """
 
-import dataclasses
 import math
 
 from helpers import STATE_FEEDBACK_LAW, write_module
@@ -560,7 +559,7 @@ def test_a_stall_of_the_controller_itself_is_said_as_its_own_not_the_simulator_s
     _, output = watchdog(config, stalled, 15_000_000, 19.05)
     assert 'is the simulator' in output.logs[0][2]
     # With a short sensor_stall_timeout, a gap is its own from 0.25 s on (5 looks).
-    short = dataclasses.replace(config, sensor_stall_timeout=0.1)
+    short = config._replace(sensor_stall_timeout=0.1)
     state, output = looks(state, 15_000_000, 19.1, 19.3)
     assert [key for _, key, _ in output.logs] == ['imu_stall']
     _, output = watchdog(short, state, 15_000_000, 19.54)

@@ -46,6 +46,7 @@ from typing import Optional, Protocol, runtime_checkable
 import numpy as np
 
 from .law import ControllerState, law
+from .lqr import design_lqr
 from ..xp import ARRAY, SCALAR
 
 OBSERVATION = (('pitch', 'rad'), ('velocity', 'm/s'), ('pitch_rate', 'rad/s'),
@@ -139,7 +140,7 @@ def _fresh_arrays(n: int) -> ControllerState:
 
 def lqr(config) -> LqrLaw:
     """Return the built-in LQR of a `ControllerNodeConfig` (a factory for `load_law`)."""
-    return LqrLaw(config.gains, config.control)
+    return LqrLaw(design_lqr(config.robot, config.control), config.control)
 
 
 class VectorLaw:

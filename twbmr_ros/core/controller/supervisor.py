@@ -24,7 +24,8 @@ the law's memory and the fall latch are arrays, the clock, the commands and the 
 are shared.
 
 `ControllerNodeConfig` is the whole configuration of the controller (robot, law settings,
-supervision settings) with the gains designed from it.
+supervision settings), plain data; `build_controller` designs the gains and loads the law from
+it, the `Controller` the functions below run.
 
 Around `supervise`, the node's part decides what the ``controller`` node does with what it
 receives.  The node decodes its messages into the sample types (`ImuSample`,
@@ -44,9 +45,9 @@ the log lines.  This part owns:
 
 The in-process closed loop (`twbmr_ros.core.simulator.closed_loop`) feeds it what the engine
 measured, without a wall clock, so that it decides what the node decides; for N robots at once
-(a `BatchControllerConfig`, ``xp = ARRAY``) the samples' values are arrays of shape (N,), their
-stamps shared.  Every function is pure: it returns a new `SupervisorState` or
-`ControllerNodeState` and never changes its arguments.
+(the `Controller` of `twbmr_ros.core.simulator.batch.stack_controllers`, ``xp = ARRAY``) the
+samples' values are arrays of shape (N,), their stamps shared.  Every function is pure: it
+returns a new `SupervisorState` or `ControllerNodeState` and never changes its arguments.
 """
 
 from dataclasses import dataclass
@@ -72,14 +73,11 @@ from ..xp import SCALAR
 @dataclass(frozen=True)
 class ControllerNodeConfig:
     """
-    The configuration of the controller: robot, law settings, supervision, and the gains.
+    The configuration of the controller: robot, law settings and supervision; plain data.
 
-    The gains are designed on construction (`design_lqr`); a robot or weights without a
-    stabilising LQR raise a `ParameterError`.  So does a ``law`` that cannot be loaded
-    (`twbmr_ros.core.controller.law_protocol.load_law`); the one loaded is ``custom_law`` (None:
-    the built-in LQR).  ``timings`` says how long the LQR's design and the law's import and
-    construction took: ``(('lqr', s), ('law', s))``, wall seconds (the law's 0 for the
-    built-in LQR).
+    Construction only validates the settings.  What is designed and loaded from them (the
+    gains, the estimator's gains, the law) is built by `build_controller`, which gives the
+    `Controller` the controller core runs.
     """
 
     robot: RobotParams = nested(RobotParams, read_only=True)
@@ -108,77 +106,117 @@ class ControllerNodeConfig:
                        'or of a factory called with this configuration that returns one '
                        '(docs: "Learning and your own controller"); empty: the built-in '
                        'LQR', read_only=True)
-    """Where the control law is (empty: the built-in LQR); loaded on construction."""
-
-    xp = SCALAR
-    """The controller runs on floats (see `BatchControllerConfig` for N robots)."""
+    """Where the control law is (empty: the built-in LQR); loaded by `build_controller`."""
 
     def __post_init__(self):
         validate_fields(self)
-        started = time.perf_counter()
-        try:
-            gains = design_lqr(self.robot, self.control)
-        except ControlDesignError as err:
-            raise ParameterError(f'no stabilising LQR for these parameters: {err}') from None
-        object.__setattr__(self, 'gains', gains)
-        designed = time.perf_counter()
-        filter_gains = None
-        if self.estimation.kind != 'direct':
-            noise = self.estimation.noise
-            try:
-                filter_gains = design_filter(noise, 1.0 / noise.rate, self.robot,
-                                             self.estimation)
-            except EstimatorDesignError as err:
-                raise ParameterError(f'no estimator for these noise figures: {err}') from None
-        object.__setattr__(self, 'filter_gains', filter_gains)
-        loading = time.perf_counter()
-        custom = None
-        if self.law:
-            try:
-                custom = load_law(self.law, self)
-            except LawError as err:
-                raise ParameterError(str(err)) from None
-        object.__setattr__(self, 'custom_law', custom)
-        object.__setattr__(self, 'timings', (('lqr', designed - started),
-                                             ('law', time.perf_counter() - loading
-                                              if custom is not None else 0.0)))
 
 
 CONTROLLER_NODE_SETTINGS = specs(ControllerNodeConfig)
 """Every parameter of the controller node."""
 
 
-class BatchControllerConfig(NamedTuple):
+class Controller(NamedTuple):
     """
-    The controllers of N robots as one, for the controller core on arrays (``xp = ARRAY``).
+    A controller ready to run: its settings and what is designed and loaded from them.
 
-    What `twbmr_ros.core.controller.supervisor` reads of a `ControllerNodeConfig`, with the
-    robot, the gains and the estimator's gains stacked (see
-    `twbmr_ros.core.simulator.batch.stack_controllers`); the other settings are shared.
+    `build_controller` makes one of a `ControllerNodeConfig` (on floats, ``xp = SCALAR``);
+    `twbmr_ros.core.simulator.batch.stack_controllers` makes the controllers of N robots one
+    (``xp = ARRAY``: the robot, the gains and the estimator's gains stacked, the other
+    settings shared).  The settings are those of `ControllerNodeConfig` by the same names.
     """
 
     robot: object
-    """The robots' `twbmr_ros.core.physics.robot.RobotArrays`."""
+    """The robot the gains are designed for (`RobotParams`; N robots: `RobotArrays`)."""
     control: ControllerConfig
-    """Limits, period, fall angle and command timeout, the same for all."""
-    gains: object
-    """The stacked LQR (`twbmr_ros.core.simulator.batch.BatchGains`)."""
-    filter_gains: object
-    """The stacked estimator (`BatchFilterGains`), or None (direct)."""
+    """Weights, period and limits of the law."""
     estimation: EstimatorConfig
-    """The estimator's settings, the same for all."""
+    """How pitch, speed and rates are obtained from the sensors."""
     sensor_timeout: float
     """See `ControllerNodeConfig.sensor_timeout`."""
+    sensor_stall_timeout: float
+    """See `ControllerNodeConfig.sensor_stall_timeout`."""
     start_enabled: bool
     """See `ControllerNodeConfig.start_enabled`."""
     cmd_vel_stamped: bool
     """See `ControllerNodeConfig.cmd_vel_stamped`."""
-    xp: object
-    """The array namespace (`ARRAY`)."""
-    law: str = ''
-    """The built-in LQR."""
-    custom_law: None = None
-    """No law object: those run one robot at a time."""
+    law: str
+    """See `ControllerNodeConfig.law` (empty: the built-in LQR)."""
+    gains: object
+    """The LQR (`Gains`; N robots: `twbmr_ros.core.simulator.batch.BatchGains`)."""
+    filter_gains: object
+    """The estimator (`FilterGains`; N robots: `BatchFilterGains`), or None (direct)."""
+    custom_law: object = None
+    """The law object ``law`` names, loaded; None: the built-in LQR (always for N robots)."""
+    timings: Tuple[Tuple[str, float], ...] = (('lqr', 0.0), ('law', 0.0))
+    """How long the LQR's design and the law's import and construction took (wall s)."""
+    xp: object = SCALAR
+    """The math namespace: floats (`SCALAR`) or arrays of N robots (`ARRAY`)."""
+
+
+SETTINGS = ('robot', 'control', 'estimation', 'sensor_timeout', 'sensor_stall_timeout',
+            'start_enabled', 'cmd_vel_stamped', 'law')
+"""The fields of a `Controller` that are the settings of its `ControllerNodeConfig`."""
+
+
+def build_controller(config: ControllerNodeConfig) -> Controller:
+    """
+    Design the gains and the estimator of a configuration, and load its law.
+
+    Parameters
+    ----------
+    config : ControllerNodeConfig
+        The settings; its ``law`` (when not empty) is imported and, if it names a factory,
+        called with ``config``
+        (`twbmr_ros.core.controller.law_protocol.load_law`).
+
+    Returns
+    -------
+    Controller
+        On floats, with the time the design and the law took (``timings``).
+
+    Raises
+    ------
+    ParameterError
+        The robot and weights have no stabilising LQR (`design_lqr`), the noise figures no
+        estimator, or the law cannot be loaded.
+
+    """
+    started = time.perf_counter()
+    try:
+        gains = design_lqr(config.robot, config.control)
+    except ControlDesignError as err:
+        raise ParameterError(f'no stabilising LQR for these parameters: {err}') from None
+    designed = time.perf_counter()
+    filter_gains = None
+    if config.estimation.kind != 'direct':
+        noise = config.estimation.noise
+        try:
+            filter_gains = design_filter(noise, 1.0 / noise.rate, config.robot,
+                                         config.estimation)
+        except EstimatorDesignError as err:
+            raise ParameterError(f'no estimator for these noise figures: {err}') from None
+    loading = time.perf_counter()
+    custom = None
+    if config.law:
+        try:
+            custom = load_law(config.law, config)
+        except LawError as err:
+            raise ParameterError(str(err)) from None
+    timings = (('lqr', designed - started),
+               ('law', time.perf_counter() - loading if custom is not None else 0.0))
+    return Controller(**{name: getattr(config, name) for name in SETTINGS}, gains=gains,
+                      filter_gains=filter_gains, custom_law=custom, timings=timings)
+
+
+def with_settings(controller: Controller, config: ControllerNodeConfig) -> Controller:
+    """
+    Return ``controller`` with the settings of ``config``, keeping what was built.
+
+    For a run-time change of parameters: the settings that shape the gains, the estimator
+    and the law are read-only, so ``config`` has the controller's own.
+    """
+    return controller._replace(**{name: getattr(config, name) for name in SETTINGS})
 
 
 class SupervisorState(NamedTuple):
@@ -583,13 +621,13 @@ class Output(NamedTuple):
 NOTHING = Output()
 
 
-def initial_controller(config: ControllerNodeConfig) -> ControllerNodeState:
+def initial_controller(config: Controller) -> ControllerNodeState:
     """Return the controller at start-up."""
     return ControllerNodeState(supervisor=initial_state(config.start_enabled),
                                wants_wheels=config.estimation.kind == 'filter')
 
 
-def start_up_lines(config: ControllerNodeConfig) -> Tuple[str, ...]:
+def start_up_lines(config: Controller) -> Tuple[str, ...]:
     """
     Return what the node says at start-up: its LQR design and its law.
 
@@ -613,7 +651,7 @@ def _merge(first: Output, second: Output) -> Output:
                   first.infos + second.infos)
 
 
-def receive_command(config: ControllerNodeConfig, state: ControllerNodeState,
+def receive_command(config: Controller, state: ControllerNodeState,
                     stamp_ns: Optional[int], v: float, w: float, now_ns: int,
                     wall: Optional[float] = None) -> Tuple[ControllerNodeState, Output]:
     """
@@ -647,21 +685,21 @@ def _period(previous, sample, period: int) -> int:
     return period
 
 
-def receive_odometry(config: ControllerNodeConfig, state: ControllerNodeState,
+def receive_odometry(config: Controller, state: ControllerNodeState,
                      odom: OdometrySample) -> Tuple[ControllerNodeState, Output]:
     """Take an odom sample; answer the imu sample waiting for it."""
     period = _period(state.odom, odom, state.odom_period)
     return _try_answer(config, state._replace(odom=odom, odom_period=period))
 
 
-def receive_wheels(config: ControllerNodeConfig, state: ControllerNodeState,
+def receive_wheels(config: Controller, state: ControllerNodeState,
                    wheels: WheelRatesSample) -> Tuple[ControllerNodeState, Output]:
     """Take a joint_states sample (the encoders); answer the imu sample waiting for it."""
     period = _period(state.wheels, wheels, state.wheels_period)
     return _try_answer(config, state._replace(wheels=wheels, wheels_period=period))
 
 
-def receive_imu(config: ControllerNodeConfig, state: ControllerNodeState, imu: ImuSample,
+def receive_imu(config: Controller, state: ControllerNodeState, imu: ImuSample,
                 wall: Optional[float] = None) -> Tuple[ControllerNodeState, Output]:
     """
     Take an imu sample: answer it once its companion is here.
@@ -685,7 +723,7 @@ def receive_imu(config: ControllerNodeConfig, state: ControllerNodeState, imu: I
     return state, _merge(output, more)
 
 
-def poll(config: ControllerNodeConfig, state: ControllerNodeState, wall: Optional[float] = None,
+def poll(config: Controller, state: ControllerNodeState, wall: Optional[float] = None,
          waited: bool = False) -> Tuple[ControllerNodeState, Output]:
     """
     Answer a waiting imu sample once no newer companion is due (its wait is over).
@@ -701,7 +739,7 @@ def poll(config: ControllerNodeConfig, state: ControllerNodeState, wall: Optiona
     return state, NOTHING
 
 
-def _filtered(config: ControllerNodeConfig, imu: ImuSample) -> bool:
+def _filtered(config: Controller, imu: ImuSample) -> bool:
     """Whether this imu sample goes through the estimator (else: direct)."""
     kind = config.estimation.kind
     return kind == 'filter' or (kind == 'auto' and not imu.orientation_known)
@@ -735,7 +773,7 @@ def _try_answer(config, state, waited=False, wall=None):
     return state, NOTHING
 
 
-def measure(config: ControllerNodeConfig, state: ControllerNodeState,
+def measure(config: Controller, state: ControllerNodeState,
             imu: ImuSample) -> Tuple[ControllerNodeState, Optional[tuple], bool]:
     """
     Return what the law measures at one imu sample, with the companion received before it.
@@ -887,7 +925,7 @@ def receive_paused(state: ControllerNodeState, paused: bool,
         ('info', 'paused', 'the simulator is paused' if paused else 'the simulator runs again'),))
 
 
-def switch(config: ControllerNodeConfig, state: ControllerNodeState,
+def switch(config: Controller, state: ControllerNodeState,
            on: bool) -> Tuple[ControllerNodeState, bool, str]:
     """Switch the motors on or off (``~/enable``); return the state, accepted, the reason."""
     supervisor, accepted, message = enable(state.supervisor, on, config.control)
@@ -900,7 +938,7 @@ def node_time(state: ControllerNodeState, clock_ns: int) -> int:
     return clock_ns if last is None or clock_ns >= last else last
 
 
-def watchdog(config: ControllerNodeConfig, state: ControllerNodeState, now_ns: int,
+def watchdog(config: Controller, state: ControllerNodeState, now_ns: int,
              wall: float) -> Tuple[ControllerNodeState, Output]:
     """
     Look for stopped sensors, on the node clock (``now_ns``) and on the wall clock (s).

@@ -52,7 +52,7 @@ from .simulation import SimulationState
 from ..controller.config import ControllerConfig
 from ..controller.estimation import stack_filter_gains
 from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
-from ..controller.supervisor import BatchControllerConfig, ControllerNodeConfig
+from ..controller.supervisor import Controller
 from ..physics.model import Coefficients, coefficients, stack_coefficients, State
 from ..physics.robot import ParameterError, RobotParams, stack_robot_params
 from ..xp import ARRAY
@@ -328,15 +328,15 @@ WEIGHTS = tuple(f.name for f in fields(ControllerConfig)
 """The LQR weights of a `ControllerConfig`: what the controllers of a batch may differ in."""
 
 
-def stack_controllers(configs: Sequence[ControllerNodeConfig], xp=ARRAY
-                      ) -> BatchControllerConfig:
+def stack_controllers(configs: Sequence[Controller], xp=ARRAY) -> Controller:
     """
     Return the controllers of N robots as one, for the controller core on arrays.
 
     Parameters
     ----------
-    configs : sequence of ControllerNodeConfig
-        Each robot's controller, with the built-in LQR; they may differ in the robot and the
+    configs : sequence of Controller
+        Each robot's controller (`twbmr_ros.core.controller.supervisor.build_controller`),
+        with the built-in LQR; they may differ in the robot and the
         weights (hence in the gains), the other settings must be the same.
     xp : ArrayMath
         The array namespace (`ARRAY`, or a backend's,
@@ -344,7 +344,8 @@ def stack_controllers(configs: Sequence[ControllerNodeConfig], xp=ARRAY
 
     Returns
     -------
-    BatchControllerConfig
+    Controller
+        On arrays (``xp``): the robots, the gains and the estimators stacked.
 
     Raises
     ------
@@ -360,23 +361,21 @@ def stack_controllers(configs: Sequence[ControllerNodeConfig], xp=ARRAY
         if config.custom_law is not None:
             raise BatchShapeError(f'controller {index} runs the law {config.law}: a batch runs '
                                   'the built-in LQR (a law object runs one robot at a time)')
-        shared = (config.estimation, config.sensor_timeout, config.start_enabled,
-                  config.cmd_vel_stamped, config.control.replace(**{
+        shared = (config.estimation, config.sensor_timeout, config.sensor_stall_timeout,
+                  config.start_enabled, config.cmd_vel_stamped, config.control.replace(**{
                       name: getattr(first.control, name) for name in WEIGHTS}))
-        if shared != (first.estimation, first.sensor_timeout, first.start_enabled,
-                      first.cmd_vel_stamped, first.control):
+        if shared != (first.estimation, first.sensor_timeout, first.sensor_stall_timeout,
+                      first.start_enabled, first.cmd_vel_stamped, first.control):
             raise BatchShapeError(f'controller {index} differs from controller 0 in more than '
                                   'the robot and the weights')
     filters = None if first.filter_gains is None else stack_filter_gains(
         [config.filter_gains for config in configs])
-    return BatchControllerConfig(
-        robot=stack_robot_params([config.robot for config in configs]), control=first.control,
-        gains=stack_gains([config.gains for config in configs]), filter_gains=filters,
-        estimation=first.estimation, sensor_timeout=first.sensor_timeout,
-        start_enabled=first.start_enabled, cmd_vel_stamped=first.cmd_vel_stamped, xp=xp)
+    return first._replace(
+        robot=stack_robot_params([config.robot for config in configs]),
+        gains=stack_gains([config.gains for config in configs]), filter_gains=filters, xp=xp)
 
 
-def nodes_batch(engines: Sequence[Engine], controllers: Sequence[ControllerNodeConfig],
+def nodes_batch(engines: Sequence[Engine], controllers: Sequence[Controller],
                 xp=ARRAY) -> Tuple[Engine, list]:
     """
     Return N robots of the nodes' loop as one batch, for `run_nodes` on arrays.
@@ -386,7 +385,7 @@ def nodes_batch(engines: Sequence[Engine], controllers: Sequence[ControllerNodeC
     engines : sequence of Engine
         The simulator of each robot alone (`SCALAR`, one robot; from the same parameter
         files but for the robot parameters and the ``noise_seed``).
-    controllers : sequence of ControllerNodeConfig
+    controllers : sequence of Controller
         Each robot's controller (see `stack_controllers`).
     xp : ArrayMath
         `ARRAY`, or a backend's namespace (`twbmr_ros.core.simulator.kernel.array_math`).
@@ -397,7 +396,7 @@ def nodes_batch(engines: Sequence[Engine], controllers: Sequence[ControllerNodeC
         One robot of arrays (``xp``) with the sensor models of all: robot i draws the noise
         stream of ``engines[i]``.
     controllers : list
-        One `BatchControllerConfig`, for ``run_nodes(engine, controllers, ...)``.
+        One `Controller` on arrays, for ``run_nodes(engine, controllers, ...)``.
 
     Raises
     ------

@@ -45,7 +45,7 @@ from typing import Callable, Mapping, NamedTuple, Optional, Sequence, Tuple
 from .engine import Engine, EngineState, Sample
 from .simulation import SimulationState, SimulatorConfig
 from ..controller import supervisor as node
-from ..controller.supervisor import (add_command, ControllerNodeConfig, initial_state, supervise,
+from ..controller.supervisor import (add_command, Controller, initial_state, supervise,
                                      SupervisorState)
 from ..physics.ideal_sensors import body_orientation, body_rates, measurement_from_imu
 from ..physics.model import State
@@ -218,7 +218,7 @@ class NodesStep(NamedTuple):
     """Per robot what its controller logged at this sample (`controller.Output.logs`)."""
 
 
-def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: int,
+def run_nodes(engine: Engine, configs: Sequence[Controller], steps: int,
               commands=(),
               observe: Optional[Callable[[NodesStep], None]] = None,
               state: Optional[EngineState] = None,
@@ -239,8 +239,8 @@ def run_nodes(engine: Engine, configs: Sequence[ControllerNodeConfig], steps: in
     engine : Engine
         The simulator (`SCALAR` robots with their sensor models, or N robots as one robot of
         arrays, `twbmr_ros.core.simulator.batch.nodes_batch`), lockstep.
-    configs : sequence of ControllerNodeConfig or BatchControllerConfig
-        Each robot's controller (N robots as one: their `BatchControllerConfig`).
+    configs : sequence of Controller
+        Each robot's controller (N robots as one: their `Controller` on arrays).
     steps : int
         Physics steps to run (a whole number of IMU samples is run).
     commands : sequence of (int, float, float), or mapping of int to such a sequence

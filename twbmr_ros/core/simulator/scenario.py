@@ -250,7 +250,7 @@ def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, obser
         The simulator (`SCALAR`, or N robots as one of arrays:
         `twbmr_ros.core.simulator.batch.nodes_batch`); run in lockstep whatever its ``lockstep``
         setting.
-    controllers : sequence of ControllerNodeConfig or BatchControllerConfig
+    controllers : sequence of Controller
         Each robot's controller.
     manoeuvre : Manoeuvre
         What to run; its end is rounded up to a whole controller sample.
