@@ -291,7 +291,7 @@ def script_commands(script=DETERMINISTIC_SCRIPT):
     """
     Return the stamped cmd_vel ``(stamp [ns], v, w)`` that ``drive`` sends for ``script``.
 
-    For the in-process loop (`run_nodes`): the arguments ``--start-at`` and ``--step`` of a
+    For the in-process loop (`_run_nodes`): the arguments ``--start-at`` and ``--step`` of a
     ``--stamped --lookahead`` script, on drive's default grid of 20 Hz.
     """
     from twbmr_ros.apps.drive import stamped_script
@@ -305,7 +305,7 @@ def script_commands(script=DETERMINISTIC_SCRIPT):
 def in_process_run(until_ns, controller_params=None, simulator_params=None,
                    script=DETERMINISTIC_SCRIPT, robots=('',), extra_files=()):
     """
-    Run what `deterministic_run` runs, in one process (`run_nodes`); return odom by stamp.
+    Run what `deterministic_run` runs, in one process (`_run_nodes`); return odom by stamp.
 
     Returns
     -------
@@ -315,7 +315,7 @@ def in_process_run(until_ns, controller_params=None, simulator_params=None,
 
     """
     from twbmr_ros.core.config_files import node_configs
-    from twbmr_ros.core.simulator.closed_loop import run_nodes
+    from twbmr_ros.core.simulator.closed_loop import _run_nodes
     simulator = dict({'lockstep': True}, **(simulator_params or {}))
     if robots != ('',):
         simulator['robots'] = list(robots)
@@ -334,7 +334,7 @@ def in_process_run(until_ns, controller_params=None, simulator_params=None,
 
     # (a second more: odom comes sensor_delay publish periods after its stamp)
     steps = int((until_ns + 1_000_000_000) * engine.config.physics_rate) // 1_000_000_000
-    run_nodes(engine, controllers, steps, {0: script_commands(script)}, observe)
+    _run_nodes(engine, controllers, steps, {0: script_commands(script)}, observe)
     return odom[''] if robots == ('',) else odom
 
 

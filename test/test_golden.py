@@ -282,7 +282,7 @@ def lockstep_odom(ros):
 
 
 def in_process_odom():
-    """Return the odom rows and their stamps of the same run in one process (`run_nodes`)."""
+    """Return the odom rows and their stamps of the same run in one process (`_run_nodes`)."""
     from ros_harness import in_process_run
     odom = in_process_run(LOCKSTEP_END_NS, LEGACY_CONTROLLER)
     stamps = sorted(odom)

@@ -28,8 +28,8 @@ import pytest
 from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.controller.law_protocol import LawError, lqr, vectorised
 from twbmr_ros.core.physics.model import State
-from twbmr_ros.core.simulator.closed_loop import run_nodes
-from twbmr_ros.core.simulator.scenario import Manoeuvre, run_manoeuvre
+from twbmr_ros.core.simulator.closed_loop import _run_nodes
+from twbmr_ros.core.simulator.scenario import _run_manoeuvre, Manoeuvre
 
 gymnasium = pytest.importorskip('gymnasium')
 check_env = pytest.importorskip('gymnasium.utils.env_checker').check_env
@@ -218,8 +218,8 @@ def test_the_lqr_law_gives_the_controller_nodes_torques_in_lockstep():
         'initial_state.pitch': episode.pitch}))
     commands = [(k * 100_000_000, v, w) for k in range(0, 25)]
     answers = []
-    run_nodes(engine, configs, steps * engine.steps_per_imu, commands,
-              observe=lambda s: answers.append(s.answers[0][-1][1]))
+    _run_nodes(engine, configs, steps * engine.steps_per_imu, commands,
+               observe=lambda s: answers.append(s.answers[0][-1][1]))
     assert np.array_equal(np.array(torques), np.array(answers))
     assert np.abs(np.array(answers)).max() > 1.0       # the robot was driven, and turned
     assert abs(observation[1] - v) < 0.05 and abs(observation[3] - w) < 0.05
@@ -284,9 +284,9 @@ def test_the_readme_example_tunes_a_law_that_the_controller_runs(tmp_path, monke
                                                    'cmd_vel_stamped': True})
     assert np.array_equal(configs[0].custom_law.gains, gains)
     states = []
-    run_manoeuvre(engine, configs, Manoeuvre(duration=6.0, commands=((0.0, 0.3, 0.0),),
-                                             initial_state=State(pitch=0.1)),
-                  observe=lambda s: states.append(s.engine.robots[0].sim.state))
+    _run_manoeuvre(engine, configs, Manoeuvre(duration=6.0, commands=((0.0, 0.3, 0.0),),
+                                              initial_state=State(pitch=0.1)),
+                   observe=lambda s: states.append(s.engine.robots[0].sim.state))
     pitch = [abs(state.pitch) for state in states]
     # Caught from 0.1 rad, it drives at the commanded speed, the oscillation dying out.
     assert pitch[0] == 0.1 and max(pitch) < 0.3 and max(pitch[-200:]) < 0.3 * max(pitch)

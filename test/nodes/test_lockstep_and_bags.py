@@ -57,7 +57,7 @@ def wait_sim_time(probe, odom, seconds, timeout):
 
 def test_lockstep_runs_are_bit_identical(ros):
     # The processes over DDS, and the same in one process (the engine and the controller
-    # core, `run_nodes`): bit for bit, so every lockstep run of the processes is the same.
+    # core, `_run_nodes`): bit for bit, so every lockstep run of the processes is the same.
     started = time.monotonic()
     received = deterministic_run(ros, ros.probe(), 5_500_000_000)
     wall = time.monotonic() - started

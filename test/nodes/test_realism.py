@@ -40,7 +40,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.physics.actuators import envelope, MotorConfig
-from twbmr_ros.core.simulator.closed_loop import run_nodes
+from twbmr_ros.core.simulator.closed_loop import _run_nodes
 
 NS = 1_000_000_000
 PERIOD_NS = 5_000_000
@@ -237,7 +237,7 @@ def realistic_run(ros, seed=None, files=('realistic.yaml',)):
 
 def in_process_run(seed=None, files=('realistic.yaml',)):
     """
-    Run the same in one process: the engine and the controller core (`run_nodes`).
+    Run the same in one process: the engine and the controller core (`_run_nodes`).
 
     Returns ``{stamp: (x, y, v, w)}`` of odom, ``{stamp: pitch}`` of joint_states and
     ``{stamp: (T_L, T_R)}`` of wheel_torques, up to `END_NS`.
@@ -259,7 +259,7 @@ def in_process_run(seed=None, files=('realistic.yaml',)):
 
     # (0.1 s more: odom comes sensor_delay publish periods after its stamp)
     end_step = (END_NS + NS // 10) * int(engine.config.physics_rate) // NS
-    run_nodes(engine, controllers, end_step, commands, observe)
+    _run_nodes(engine, controllers, end_step, commands, observe)
     return ({s: v for s, v in odom.items() if s <= END_NS},
             {s: v for s, v in pitch.items() if s <= END_NS},
             {s: v for s, v in torques.items() if s <= END_NS})

@@ -37,7 +37,7 @@ from ..core.controller.supervisor import add_command, initial_state, supervise
 from ..core.physics.model import Dynamics, State
 from ..core.physics.robot import RobotParams
 from ..core.simulator import batch, kernel
-from ..core.simulator.scenario import run_manoeuvre, simulate, spin_impulse
+from ..core.simulator.scenario import _run_manoeuvre, simulate, spin_impulse
 from ..core.simulator.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
 
 BATCH_ROBOTS = 256
@@ -247,9 +247,9 @@ def measure_nodes_loop(sim_seconds, robots=BATCH_ROBOTS, files=NODES_FILES):
     """
     Return robot-steps/s of the nodes' loop on ``files``: ``robots`` at once, and one alone.
 
-    Robot i has ``noise_seed`` i.  Both run `run_manoeuvre` (the simulator's engine with its
+    Robot i has ``noise_seed`` i.  Both run `_run_manoeuvre` (the simulator's engine with its
     sensor and motor models, the controller core with its estimator): the batch on arrays
-    (`batch.nodes_batch`), the one robot on floats (its second run: the designs and the
+    (`batch._nodes_batch`), the one robot on floats (its second run: the designs and the
     estimator's start-up memo are warm for both).  Also return whether any robot fell.
     """
     simulator = node_parameters('simulator', files, {'lockstep': True})
@@ -259,12 +259,12 @@ def measure_nodes_loop(sim_seconds, robots=BATCH_ROBOTS, files=NODES_FILES):
     manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)
     for _ in range(2):
         began = time.perf_counter()
-        state, _ = run_manoeuvre(*fleet[0], manoeuvre)
+        state, _ = _run_manoeuvre(*fleet[0], manoeuvre)
         single = state.step / (time.perf_counter() - began)
-    engine, controllers = batch.nodes_batch([engine for engine, _ in fleet],
-                                            [configs[0] for _, configs in fleet])
+    engine, controllers = batch._nodes_batch([engine for engine, _ in fleet],
+                                             [configs[0] for _, configs in fleet])
     began = time.perf_counter()
-    state, _ = run_manoeuvre(engine, controllers, manoeuvre)
+    state, _ = _run_manoeuvre(engine, controllers, manoeuvre)
     vectorised = robots * state.step / (time.perf_counter() - began)
     return vectorised, single, bool(np.any(state.robots[0].sim.fallen))
 
@@ -306,15 +306,15 @@ def core_figures(report, durations, backends: bool = True):
                 f'closed_loop.run), {runs} runs'), setup=setup)
     nodes, nodes_single, nodes_fell = measure_nodes_loop(durations.batch_sim)
     report.add('batch_nodes_loop', f"the nodes' loop robot-steps/s on {', '.join(NODES_FILES)}, "
-               f'{BATCH_ROBOTS} robots at once (core/simulator/batch.nodes_batch)', nodes,
+               f'{BATCH_ROBOTS} robots at once (core/simulator/batch._nodes_batch)', nodes,
                'robot-steps/s',
                {'robots': BATCH_ROBOTS, 'files': list(NODES_FILES), 'noise_seed': 'robot i: i',
                 'manoeuvre': 'spin at 180 deg/s, 10 N m impulse on both wheels half-way',
                 'simulated_seconds': durations.batch_sim, 'designs': 'not timed',
                 'any_fell': nodes_fell},
-               ('run_manoeuvre, one robot', nodes_single, 'robot-steps/s',
+               ("the nodes' loop, one robot", nodes_single, 'robot-steps/s',
                 "one robot (noise_seed 0) through the same manoeuvre, the same nodes' loop "
-                '(core/simulator/closed_loop.run_nodes) on floats'), setup=setup)
+                '(core/simulator/closed_loop._run_nodes) on floats'), setup=setup)
     if backends:
         backend_figures(report, durations, setup, {
             'integrator': ('Dynamics.step', rates['ours'], 'one robot, the core_step figure'),

@@ -35,12 +35,12 @@ Axes are ``I1``, ``I2``, ``I3`` (the body inertia), any other `RobotParams` fiel
 
 With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml``) or a control
 law of your own (``--law package.module:attribute``) every point runs through the two nodes' own
-loop instead (`twbmr_ros.core.simulator.scenario.run_manoeuvre`:
+loop instead (`twbmr_ros.core.simulator.scenario._run_manoeuvre`:
 the simulator's engine with its sensor and motor models, the controller core with its
 estimator), point i with the noise stream ``point_seed(--seed, i)``: with the built-in LQR all
-robots of a chunk at once, vectorised (`twbmr_ros.core.simulator.batch.nodes_batch`; the physics by
-``--backend``), each robot getting what the loop of that robot alone gives it; with ``--law``
-(any Python object) one robot after another.
+robots of a chunk at once, vectorised (`twbmr_ros.core.simulator.batch._nodes_batch`; the
+physics by ``--backend``), each robot getting what the loop of that robot alone gives it;
+with ``--law`` (any Python object) one robot after another.
 
 ``--samples N --vary NAME=normal:MEAN:STD|uniform:LOW:HIGH`` is a Monte Carlo study
 (`twbmr_ros.apps.montecarlo`: the fall probability with its Wilson interval, the metrics'
@@ -72,12 +72,12 @@ from ..core.controller.config import ControllerConfig
 from ..core.physics.model import MODEL_VARIANTS
 from ..core.physics.robot import ParameterError, RobotParams
 from ..core.settings import values_of
-from ..core.simulator.batch import (build_robots, design_each, nodes_batch, PitchWindow,
+from ..core.simulator.batch import (_nodes_batch, build_robots, design_each, PitchWindow,
                                     ROBOT_COLUMNS, simulate_batch, stack_gains)
 from ..core.simulator.kernel import (array_math, BackendError, BACKENDS, build as kernel_build,
                                      resolve_backend, set_threads as kernel_set_threads,
                                      usable_cores)
-from ..core.simulator.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
+from ..core.simulator.scenario import (_run_manoeuvre, Manoeuvre, ManoeuvreError, schedule,
                                        simulator_config, spin_impulse)
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
@@ -406,7 +406,7 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
     if study.nodes[1].get('law'):
         runs = [([i], engine, [controller]) for i, engine, controller in points]
     else:
-        runs = [([i for i, _, _ in points], *nodes_batch(
+        runs = [([i for i, _, _ in points], *_nodes_batch(
             [engine for _, engine, _ in points], [controller for _, _, controller in points],
             array_math(study.backend)))] if points else []
     robot_steps = 0
@@ -428,7 +428,7 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
             window_metrics.observe(state.step, np.broadcast_to(sim.state[3], (n,)),
                                    np.broadcast_to(sim.fallen | latched[0], (n,)))
 
-        state, _ = run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
+        state, _ = _run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
         robot_steps += state.step * len(index)
         result = window_metrics.result()
         fell[index], fall_time[index] = result['fallen'], result['fall_time']
@@ -465,10 +465,10 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
 
     Without ``files`` all robots of a chunk run at once, vectorised, on exact sensors
     (`simulate_batch`).  With ``files`` (the nodes' parameter files) each point runs through
-    the two nodes' own loop (`run_manoeuvre`: the simulator's engine with every sensor and
+    the two nodes' own loop (`_run_manoeuvre`: the simulator's engine with every sensor and
     motor model the files turn on, and the controller node's core with its estimator), each
     with its own noise stream (`point_seed`): all robots of a chunk at once
-    (`nodes_batch`), or with a ``law`` one robot after another.  The points are split
+    (`_nodes_batch`), or with a ``law`` one robot after another.  The points are split
     into chunks of ``chunk`` robots, each one task (`run_chunk`), in this process or on a Dask
     ``client``; the results are the same bit for bit whatever the chunks and the workers.
 

@@ -29,7 +29,7 @@ from twbmr_ros.core.controller.law_protocol import LawError, load_law, LqrLaw, v
 from twbmr_ros.core.controller.supervisor import build_controller, ControllerNodeConfig
 from twbmr_ros.core.settings import build, ParameterError
 from twbmr_ros.core.simulator.closed_loop import received
-from twbmr_ros.core.simulator.scenario import run_manoeuvre, spin_impulse
+from twbmr_ros.core.simulator.scenario import _run_manoeuvre, spin_impulse
 
 STAMPED = {'cmd_vel_stamped': True}
 
@@ -38,9 +38,9 @@ def manoeuvre_torques(law, duration=2.0):
     """Return the torques and the largest |pitch| of a spin with an impulse, in lockstep."""
     engine, configs = node_configs((), controller=dict(STAMPED, law=law))
     answers, pitch = [], []
-    run_manoeuvre(engine, configs, spin_impulse(impulse_time=1.0).replace(duration=duration),
-                  observe=lambda s: (answers.append(s.answers[0]),
-                                     pitch.append(s.engine.robots[0].sim.state.pitch)))
+    _run_manoeuvre(engine, configs, spin_impulse(impulse_time=1.0).replace(duration=duration),
+                   observe=lambda s: (answers.append(s.answers[0]),
+                                      pitch.append(s.engine.robots[0].sim.state.pitch)))
     return answers, max(abs(p) for p in pitch)
 
 

@@ -38,9 +38,9 @@ from twbmr_ros.core.controller.lqr import design_lqr
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, second_derivatives
 from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.simulator import batch
-from twbmr_ros.core.simulator.scenario import (InvalidCommandError, InvalidDisturbanceError,
-                                               InvalidDurationError, Manoeuvre, run_manoeuvre,
-                                               simulate)
+from twbmr_ros.core.simulator.scenario import (_run_manoeuvre, InvalidCommandError,
+                                               InvalidDisturbanceError, InvalidDurationError,
+                                               Manoeuvre, simulate)
 from twbmr_ros.core.simulator.simulation import (physics_step, SimulationState, SimulatorConfig,
                                                  TimedInput)
 from twbmr_ros.core.xp import ARRAY
@@ -299,9 +299,9 @@ def _realistic_points(points, overrides=None):
 def _pitch_and_latch(engine, controllers, manoeuvre, count):
     """Return the pitch after every physics step and the fall latch at every sample."""
     pitch, latch = [], []
-    run_manoeuvre(engine, controllers, manoeuvre,
-                  lambda record: latch.append(record.controllers[0].supervisor.fallen),
-                  lambda state: pitch.append(np.array(state.robots[0].sim.state[3])))
+    _run_manoeuvre(engine, controllers, manoeuvre,
+                   lambda record: latch.append(record.controllers[0].supervisor.fallen),
+                   lambda state: pitch.append(np.array(state.robots[0].sim.state[3])))
     return np.array(pitch), np.array([np.broadcast_to(f, (count,)) for f in latch])
 
 
@@ -316,7 +316,7 @@ def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(
     # Every sensor and motor model on (noise, biases, lever arm, encoder counts, a delay,
     # the estimator, DC motors), robots of different parameters and noise seeds, and a push
     # that one robot does not survive: each robot of the batch goes through what the nodes'
-    # loop of that robot alone gives it (run_nodes, message for message).
+    # loop of that robot alone gives it (_run_nodes, message for message).
     engines, controllers = _realistic_points([
         (3, {'robot.body_mass': 41.0}),
         (7, {'robot.body_mass': 30.0, 'robot.pendulum_length': 0.2}),
@@ -324,7 +324,7 @@ def test_the_nodes_loop_of_n_robots_on_realistic_sensors_is_each_robot_s_loop(
               'robot.body_inertia': [1.0, 1.9, 1.5]})], overrides)
     manoeuvre = Manoeuvre(duration=1.5 if torque else 0.8, commands=((0.0, 0.3, math.pi),),
                           disturbance_time=0.5, disturbance_torques=(torque, torque))
-    engine, batch_controllers = batch.nodes_batch(engines, controllers)
+    engine, batch_controllers = batch._nodes_batch(engines, controllers)
     ours, our_latch = _pitch_and_latch(engine, batch_controllers, manoeuvre, 3)
     fell = []
     for i, (alone, control) in enumerate(zip(engines, controllers)):
@@ -343,7 +343,7 @@ def test_a_batch_of_the_nodes_loop_refuses_robots_that_differ_in_their_settings(
     engines, controllers = _realistic_points([(1, {}), (2, {'robot.body_mass': 30.0})])
     other, _ = _realistic_points([(3, {})], {'sensor_delay': 2})
     with pytest.raises(batch.BatchShapeError, match='simulator 1'):
-        batch.nodes_batch([engines[0], other[0]], controllers)
+        batch._nodes_batch([engines[0], other[0]], controllers)
     _, slower = _realistic_points([(3, {})], {'sensor_timeout': 0.2})
     with pytest.raises(batch.BatchShapeError, match='controller 1'):
-        batch.nodes_batch(engines, [controllers[0], slower[0]])
+        batch._nodes_batch(engines, [controllers[0], slower[0]])

@@ -17,7 +17,7 @@ The simulator's engine and the nodes' loop in one process, without DDS.
 
 What the simulator node does is the engine's (`twbmr_ros.core.simulator.engine`): the answer rule,
 resets, pause and step, the start-up wait, the sensor delay, the IMU's own rate, several
-robots.  Here each is checked on the engine itself and through `run_nodes` (the engine and
+robots.  Here each is checked on the engine itself and through `_run_nodes` (the engine and
 the controller core as the nodes run them); the DDS tests keep the wiring, QoS, services and
 processes.
 """
@@ -34,10 +34,11 @@ from twbmr_ros.core.controller.supervisor import (initial_controller, NOTHING, P
                                                   receive_imu, receive_odometry, receive_wheels,
                                                   start_up_lines, status_values, watchdog)
 from twbmr_ros.core.physics.model import State
-from twbmr_ros.core.simulator.batch import nodes_batch
-from twbmr_ros.core.simulator.closed_loop import received, run_nodes
+from twbmr_ros.core.simulator.batch import _nodes_batch
+from twbmr_ros.core.simulator.closed_loop import _run_nodes, received
 from twbmr_ros.core.simulator.engine import simulation_status
-from twbmr_ros.core.simulator.scenario import ManoeuvreError, run_manoeuvre, simulate, spin_impulse
+from twbmr_ros.core.simulator.scenario import (_run_manoeuvre, ManoeuvreError, simulate,
+                                               spin_impulse)
 from twbmr_ros.core.simulator.simulation import TimedInput
 
 NS = 1_000_000_000
@@ -88,15 +89,15 @@ def test_free_running_a_command_acts_whatever_its_stamp_in_lockstep_one_ahead_is
 def test_the_nodes_loop_balances_tracks_and_a_reset_is_a_fresh_start():
     engine, controllers = lockstep()
     fresh = []
-    state, ctl = run_nodes(engine, controllers, 3000, drive(0.5, 0.5, 10.0),
-                           observe=fresh.append)
+    state, ctl = _run_nodes(engine, controllers, 3000, drive(0.5, 0.5, 10.0),
+                            observe=fresh.append)
     robot = state.robots[0].sim.state
     assert robot.velocity == pytest.approx(0.5, abs=0.02)
     assert robot.yaw_rate == pytest.approx(0.5, abs=0.02)
     samples = []
     state = engine.request_reset(state)
-    state, ctl = run_nodes(engine, controllers, 2000, state=state, controllers=ctl,
-                           observe=samples.append)
+    state, ctl = _run_nodes(engine, controllers, 2000, state=state, controllers=ctl,
+                            observe=samples.append)
     first = samples[0]
     assert first.sample.reset == (True,) and first.sample.step == 3000
     truth = first.sample.wheels[0].truth
@@ -156,8 +157,8 @@ def test_two_robots_run_each_as_it_runs_alone_noise_included():
     alone_engine, alone_ctl = lockstep(('realistic.yaml',))
     pair_engine, pair_ctl = lockstep(('realistic.yaml',), robots=['r1', 'r2'])
     commands = drive(0.3, 0.0, 2.0)
-    alone, _ = run_nodes(alone_engine, alone_ctl, 1500, commands)
-    pair, _ = run_nodes(pair_engine, pair_ctl, 1500, commands)
+    alone, _ = _run_nodes(alone_engine, alone_ctl, 1500, commands)
+    pair, _ = _run_nodes(pair_engine, pair_ctl, 1500, commands)
     assert pair.robots[0].sim == alone.robots[0].sim          # bit for bit
     assert pair.robots[1].sim != pair.robots[0].sim           # a noise stream of its own
     assert abs(pair.robots[1].sim.state.pitch) < 0.1 and \
@@ -171,8 +172,8 @@ def test_a_sample_published_again_gets_the_same_answer_and_changes_nothing():
     engine, configs = lockstep(('realistic.yaml',))
     config = configs[0]
     seen = []
-    state, controllers = run_nodes(engine, configs, 600, drive(0.3, 0.0, 2.0),
-                                   observe=seen.append)
+    state, controllers = _run_nodes(engine, configs, 600, drive(0.3, 0.0, 2.0),
+                                    observe=seen.append)
     odometry, wheels, imu = received(engine, seen[-1].sample, 0)
     again = controllers[0]
     for receive, message in ((receive_wheels, wheels), (receive_imu, imu)):
@@ -183,10 +184,10 @@ def test_a_sample_published_again_gets_the_same_answer_and_changes_nothing():
     # And the run goes on bit for bit as without the repeat (from a run of its own: the
     # state holds the sensors' random streams, which a run draws from).
     after, plain = [], []
-    run_nodes(engine, configs, 600, state=state, controllers=(again,), observe=after.append)
-    state, controllers = run_nodes(engine, configs, 600, drive(0.3, 0.0, 2.0))
-    run_nodes(engine, configs, 600, state=state, controllers=controllers,
-              observe=plain.append)
+    _run_nodes(engine, configs, 600, state=state, controllers=(again,), observe=after.append)
+    state, controllers = _run_nodes(engine, configs, 600, drive(0.3, 0.0, 2.0))
+    _run_nodes(engine, configs, 600, state=state, controllers=controllers,
+               observe=plain.append)
     assert [r.answers for r in after] == [r.answers for r in plain]
 
 
@@ -225,7 +226,7 @@ def test_the_first_sample_waits_for_every_robot():
 
 def test_a_fallen_robot_stays_down_and_time_runs_on():
     engine, controllers = lockstep(**{'initial_state.pitch': 1.0})
-    state, ctl = run_nodes(engine, controllers, 2000)
+    state, ctl = _run_nodes(engine, controllers, 2000)
     sim = state.robots[0].sim
     assert sim.fallen and abs(sim.state.pitch) > 1.0 and state.step == 2000
     assert ctl[0].supervisor.fallen
@@ -243,14 +244,14 @@ def test_a_disturbance_taken_ahead_acts_from_its_step_for_its_duration():
 
 
 def test_a_manoeuvre_through_the_nodes_loop_is_the_single_robot_scenario():
-    # run_manoeuvre (engine, controller core, stamped cmd_vel sent ahead, the pitch inverted
+    # _run_manoeuvre (engine, controller core, stamped cmd_vel sent ahead, the pitch inverted
     # from the IMU quaternion) against scenario.simulate (the state read directly): one robot,
     # the same to the rounding of the inversion, step by step through a spin and an impulse.
     manoeuvre = spin_impulse(impulse_time=1.0, duration=2.0)
     engine, controllers = node_configs((), {'lockstep': True}, {'cmd_vel_stamped': True})
     states = []
-    state, _ = run_manoeuvre(engine, controllers, manoeuvre,
-                             observe_step=lambda s: states.append(s.robots[0].sim.state))
+    state, _ = _run_manoeuvre(engine, controllers, manoeuvre,
+                              observe_step=lambda s: states.append(s.robots[0].sim.state))
     assert state.step == len(states) == 2000
     trace = simulate(engine.configs[0].robot, manoeuvre).states[1:]
     pitch, yaw_rate = State._fields.index('pitch'), State._fields.index('yaw_rate')
@@ -261,7 +262,7 @@ def test_a_manoeuvre_through_the_nodes_loop_is_the_single_robot_scenario():
         worst = max(abs(s[column] - row[column]) for s, row in zip(states, trace))
         assert worst < 1e-12, (name, worst)
     with pytest.raises(ManoeuvreError, match='cmd_vel_stamped'):
-        run_manoeuvre(engine, node_configs()[1], manoeuvre)
+        _run_manoeuvre(engine, node_configs()[1], manoeuvre)
 
 
 def test_the_simulation_states_and_their_transitions():
@@ -569,7 +570,7 @@ def test_a_stall_of_the_controller_itself_is_said_as_its_own_not_the_simulator_s
 
 
 def test_the_sensors_of_n_robots_are_each_robot_s_through_a_reset():
-    # The engine of N robots as one robot of arrays (nodes_batch) against each robot's own
+    # The engine of N robots as one robot of arrays (_nodes_batch) against each robot's own
     # engine, sample for sample, on realistic.yaml (noise, biases, lever arm, counts, the
     # delay, DC motors): the same readings (the rates and forces to the rounding of numpy's
     # sin and cos, the counted wheel rates exactly).  A reset puts every robot back and the
@@ -582,7 +583,7 @@ def test_the_sensors_of_n_robots_are_each_robot_s_through_a_reset():
             dict(simulator, noise_seed=seed, **{'robot.body_mass': mass}), controller)
         alone.append(engine)
         controllers.append(control[0])
-    batch, _ = nodes_batch(alone, controllers)
+    batch, _ = _nodes_batch(alone, controllers)
     ours, theirs = batch.start(), [engine.start() for engine in alone]
     every = batch.steps_per_imu
     for n in range(0, 60 * every, every):
@@ -625,7 +626,7 @@ def test_a_start_up_estimate_is_not_a_fall():
         ['realistic.yaml'], simulator=dict(robot, noise_seed=point_seed(3, 185)),
         controller=dict(robot, cmd_vel_stamped=True))
     latched, pitch = [], []
-    state, final = run_manoeuvre(
+    state, final = _run_manoeuvre(
         engine, controllers, spin_impulse(),
         observe=lambda step: latched.append(bool(step.controllers[0].supervisor.fallen)),
         observe_step=lambda s: pitch.append(abs(s.robots[0].sim.state.pitch)))
@@ -657,7 +658,7 @@ def test_a_time_reset_a_placement_and_a_state_reset_while_driving_on_the_estimat
             controller = run['controllers'][0]
             controller, _ = receive_command(config, controller, None, 1.0, 0.0,
                                             node_time(controller, 0), run['wall'])
-            run['state'], run['controllers'] = run_nodes(
+            run['state'], run['controllers'] = _run_nodes(
                 engine, configs, 20 * engine.steps_per_imu, state=run['state'],
                 controllers=(controller,), observe_step=observe_step)
         return run['peak'], engine.placement(run['state'], 0).velocity

@@ -18,7 +18,7 @@ The simulator's run (`SimulationLoop`) in one process, on its own thread, withou
 Its ports here are the controller core itself (`twbmr_ros.core.controller.supervisor`), fed
 every sample the loop publishes and answering at once, as the controller node does over DDS.
 So the run the node makes (start-up, lockstep waits, publish periods, pause, step, resets)
-is checked against the in-process loop of the two nodes (`run_nodes`), bit for bit; the DDS
+is checked against the in-process loop of the two nodes (`_run_nodes`), bit for bit; the DDS
 tests keep the wiring, QoS, services and processes.
 """
 
@@ -27,7 +27,7 @@ import time
 
 from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.controller import supervisor as core
-from twbmr_ros.core.simulator.closed_loop import received, run_nodes
+from twbmr_ros.core.simulator.closed_loop import _run_nodes, received
 from twbmr_ros.core.simulator.engine import PAUSED, PLAYING, STOPPED
 from twbmr_ros.core.simulator.run_loop import SimulationLoop
 
@@ -132,7 +132,7 @@ def test_the_run_is_the_nodes_loop_bit_for_bit_on_realistic_robots():
     engine, configs = node_configs(['realistic.yaml'], simulator={
         'lockstep': True, 'robots': ['left_robot', 'right_robot'],
         'right_robot.initial_state.pitch': 0.05})
-    state, _ = run_nodes(engine, configs, steps, COMMANDS)
+    state, _ = _run_nodes(engine, configs, steps, COMMANDS)
     state, _ = engine.sample(state)     # the loop measured the sample it stopped at
     assert loop.state.step == state.step == steps
     for ran, reference in zip(loop.state.robots, state.robots):

@@ -22,7 +22,7 @@ pitch, yaw, velocity, pitch_rate, yaw_rate``).
 Nothing is written again: `batch_coefficients` stacks the per-robot
 `twbmr_ros.core.physics.model.coefficients` (of any model variant, even mixed) into arrays
 and `stack_gains` the per-robot `Gains`; `simulate_batch` runs the single-robot closed loop
-`twbmr_ros.core.simulator.closed_loop.run` (its physics step
+`twbmr_ros.core.simulator.closed_loop._run` (its physics step
 `twbmr_ros.core.simulator.simulation.physics_step`, with `rk4_step`, and its supervisor and
 `twbmr_ros.core.controller.law.law`) with the array namespace `ARRAY` instead of `SCALAR`.  The
 tests hold each of these functions on arrays to the single-robot code to 1e-12 (in fact they
@@ -32,8 +32,8 @@ agree bit for bit).
 robots (for example body inertias that break the triangle inequality) instead of raising;
 `design_each` designs the node's LQR for every robot, sharing identical designs.
 
-`nodes_batch` makes N robots of the nodes' own loop
-(`twbmr_ros.core.simulator.closed_loop.run_nodes`, every sensor and motor model, the controller
+`_nodes_batch` makes N robots of the nodes' own loop
+(`twbmr_ros.core.simulator.closed_loop._run_nodes`, every sensor and motor model, the controller
 core with its estimator) one: the engine's one robot of arrays with the sensor models of all
 (each robot its own noise stream) and the controllers stacked (`stack_controllers`).
 """
@@ -44,7 +44,7 @@ from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from .closed_loop import lockstep_engine, run
+from .closed_loop import _run, lockstep_engine
 from .engine import Engine
 from .kernel import array_math
 from .scenario import Manoeuvre, schedule, simulator_config
@@ -375,10 +375,10 @@ def stack_controllers(configs: Sequence[Controller], xp=ARRAY) -> Controller:
         gains=stack_gains([config.gains for config in configs]), filter_gains=filters, xp=xp)
 
 
-def nodes_batch(engines: Sequence[Engine], controllers: Sequence[Controller],
-                xp=ARRAY) -> Tuple[Engine, list]:
+def _nodes_batch(engines: Sequence[Engine], controllers: Sequence[Controller],
+                 xp=ARRAY) -> Tuple[Engine, list]:
     """
-    Return N robots of the nodes' loop as one batch, for `run_nodes` on arrays.
+    Return N robots of the nodes' loop as one batch, for `_run_nodes` on arrays.
 
     Parameters
     ----------
@@ -396,7 +396,7 @@ def nodes_batch(engines: Sequence[Engine], controllers: Sequence[Controller],
         One robot of arrays (``xp``) with the sensor models of all: robot i draws the noise
         stream of ``engines[i]``.
     controllers : list
-        One `Controller` on arrays, for ``run_nodes(engine, controllers, ...)``.
+        One `Controller` on arrays, for ``_run_nodes(engine, controllers, ...)``.
 
     Raises
     ------
@@ -585,9 +585,9 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
             times.append(step_index * dt)
             recorded.append(states[rows].copy())
 
-    sim, _ = run(lockstep_engine(sim_config, xp, co), gains, config, plan,
-                 SimulationState(step=0, state=states, fallen=np.zeros(n, dtype=bool)),
-                 manoeuvre.disturbance_torques, observe)
+    sim, _ = _run(lockstep_engine(sim_config, xp, co), gains, config, plan,
+                  SimulationState(step=0, state=states, fallen=np.zeros(n, dtype=bool)),
+                  manoeuvre.disturbance_torques, observe)
     return BatchResult(
         t=np.array(times), records={name: np.array([r[i] for r in recorded])
                                     for i, name in enumerate(record)},

@@ -19,21 +19,21 @@ Both loops drive the simulator's engine (`twbmr_ros.core.simulator.engine.Engine
 physics and applies the lockstep answer rule (the answer to the sample at ``t_k`` acts from
 ``t_k`` + one physics step); neither steps the physics itself.
 
-`run` is the engine in lockstep with the controller's supervisor
+`_run` is the engine in lockstep with the controller's supervisor
 (`twbmr_ros.core.controller.supervisor.supervise`) on what the sensors read exactly, at every
 sample (``physics_rate / publish_rate`` steps).  The scripted commands enter the
 supervisor's command schedule at each sample, as a drive script's stamped cmd_vel would.  For
 one robot (`SCALAR`, `twbmr_ros.core.simulator.scenario`) the state is a `State`; for N (`ARRAY`,
 `twbmr_ros.core.simulator.batch`, the engine's one robot of arrays) an array of shape (8, N).
 
-`run_nodes` is the loop of the two nodes themselves, message for message: the simulator's
+`_run_nodes` is the loop of the two nodes themselves, message for message: the simulator's
 `twbmr_ros.core.simulator.engine.Engine` (every sensor and motor model, the delay, the IMU's own
 rate, the lockstep answer rule) and each robot's controller core
 (`twbmr_ros.core.controller.supervisor`: pairing, estimator, supervisor), fed what the
 simulator publishes in the order it publishes it.  With the same parameter files and
 commands it gives what the ``simulator`` and ``controller`` nodes give in lockstep, bit for
 bit (a test compares them over DDS).  The same loop runs N robots at once
-(`twbmr_ros.core.simulator.batch.nodes_batch`): the engine's one robot of arrays with every
+(`twbmr_ros.core.simulator.batch._nodes_batch`): the engine's one robot of arrays with every
 sensor model, and the controller core on arrays (the stamps are shared, the values arrays of
 shape (N,)); robot i gets what the loop of that robot alone gives it, to the rounding of
 numpy's sin and cos against the C library's.
@@ -93,9 +93,9 @@ def imu_measurement(state: State) -> tuple:
     return (imu.pitch, state.velocity, imu.pitch_rate, state.yaw_rate)
 
 
-def run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, disturbance_torques,
-        observe: Callable[[int, SimulationState, SupervisorState], None],
-        measure: Callable = exact_measurement) -> Tuple[SimulationState, SupervisorState]:
+def _run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, disturbance_torques,
+         observe: Callable[[int, SimulationState, SupervisorState], None],
+         measure: Callable = exact_measurement) -> Tuple[SimulationState, SupervisorState]:
     """
     Run the closed loop for ``plan.steps`` physics steps: the engine and the supervisor.
 
@@ -156,7 +156,7 @@ def run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, disturb
 
 
 def lockstep_engine(sim_config: SimulatorConfig, xp=SCALAR, coefficients=None) -> Engine:
-    """Return the engine of `run`: ``sim_config`` in lockstep, one robot (or N, `ARRAY`)."""
+    """Return the engine of `_run`: ``sim_config`` in lockstep, one robot (or N, `ARRAY`)."""
     config = replace(sim_config, lockstep=True)
     return Engine(config, [('', config)], xp=xp,
                   coefficients=None if coefficients is None else [coefficients])
@@ -204,7 +204,7 @@ def received(engine: Engine, sample: Sample, index: int) -> tuple:
 
 
 class NodesStep(NamedTuple):
-    """One sample of `run_nodes`, as the two nodes see it."""
+    """One sample of `_run_nodes`, as the two nodes see it."""
 
     sample: Sample
     """What the simulator published."""
@@ -218,13 +218,13 @@ class NodesStep(NamedTuple):
     """Per robot what its controller logged at this sample (`controller.Output.logs`)."""
 
 
-def run_nodes(engine: Engine, configs: Sequence[Controller], steps: int,
-              commands=(),
-              observe: Optional[Callable[[NodesStep], None]] = None,
-              state: Optional[EngineState] = None,
-              controllers: Optional[Sequence] = None,
-              observe_step: Optional[Callable[[EngineState], None]] = None,
-              ) -> Tuple[EngineState, tuple]:
+def _run_nodes(engine: Engine, configs: Sequence[Controller], steps: int,
+               commands=(),
+               observe: Optional[Callable[[NodesStep], None]] = None,
+               state: Optional[EngineState] = None,
+               controllers: Optional[Sequence] = None,
+               observe_step: Optional[Callable[[EngineState], None]] = None,
+               ) -> Tuple[EngineState, tuple]:
     """
     Run the simulator's engine and one controller per robot, as the nodes run in lockstep.
 
@@ -238,7 +238,7 @@ def run_nodes(engine: Engine, configs: Sequence[Controller], steps: int,
     ----------
     engine : Engine
         The simulator (`SCALAR` robots with their sensor models, or N robots as one robot of
-        arrays, `twbmr_ros.core.simulator.batch.nodes_batch`), lockstep.
+        arrays, `twbmr_ros.core.simulator.batch._nodes_batch`), lockstep.
     configs : sequence of Controller
         Each robot's controller (N robots as one: their `Controller` on arrays).
     steps : int

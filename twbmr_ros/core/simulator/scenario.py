@@ -17,7 +17,7 @@ Scripted manoeuvres and the closed loop of one robot in one process (no rclpy).
 
 `Manoeuvre` describes an experiment: the speed / yaw-rate commands over time and an optional
 disturbance torque pulse on the wheels.  `simulate` runs one robot through it with the one
-closed loop (`twbmr_ros.core.simulator.closed_loop.run`), which calls exactly the functions of the
+closed loop (`twbmr_ros.core.simulator.closed_loop._run`), which calls exactly the functions of the
 two nodes, in the order they run them in lockstep.
 
 The controller reads the pitch, speed, pitch rate and yaw rate straight from the state: the
@@ -33,7 +33,7 @@ from typing import Callable, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from .closed_loop import exact_measurement, lockstep_engine, Plan, run, run_nodes, target_at
+from .closed_loop import _run, _run_nodes, exact_measurement, lockstep_engine, Plan, target_at
 from .simulation import InitialState, SimulationState, SimulatorConfig
 from ..controller.config import ControllerConfig
 from ..controller.lqr import design_lqr, Gains
@@ -41,8 +41,8 @@ from ..physics.model import State
 from ..physics.robot import RobotParams
 
 __all__ = ['InvalidCommandError', 'InvalidDisturbanceError', 'InvalidDurationError',
-           'command_stream', 'Manoeuvre', 'ManoeuvreError', 'Plan', 'run_manoeuvre', 'schedule',
-           'simulate', 'simulator_config', 'spin_impulse', 'target_at', 'Trace']
+           'command_stream', 'Manoeuvre', 'ManoeuvreError', 'Plan', 'schedule', 'simulate',
+           'simulator_config', 'spin_impulse', 'target_at', 'Trace']
 
 
 class ManoeuvreError(ValueError):
@@ -233,12 +233,12 @@ def command_stream(manoeuvre: Manoeuvre, period_ns: int = 50_000_000) -> Tuple[t
     return tuple(stream)
 
 
-def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, observe_step=None):
+def _run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, observe_step=None):
     """
     Run a manoeuvre through the two nodes' own loop in one process, on every robot of a fleet.
 
     The engine of the ``simulator`` node with its sensor and motor models, and each robot's
-    controller core (`twbmr_ros.core.simulator.closed_loop.run_nodes`), in lockstep: what the two
+    controller core (`twbmr_ros.core.simulator.closed_loop._run_nodes`), in lockstep: what the two
     nodes give for the same parameters over DDS.  Each robot starts from the manoeuvre's
     initial state and takes its disturbance (with the manoeuvre's pulse length); each
     controller gets the commands as stamped cmd_vel sent ahead (`command_stream`), so it must
@@ -248,14 +248,14 @@ def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, obser
     ----------
     engine : twbmr_ros.core.simulator.engine.Engine
         The simulator (`SCALAR`, or N robots as one of arrays:
-        `twbmr_ros.core.simulator.batch.nodes_batch`); run in lockstep whatever its ``lockstep``
+        `twbmr_ros.core.simulator.batch._nodes_batch`); run in lockstep whatever its ``lockstep``
         setting.
     controllers : sequence of Controller
         Each robot's controller.
     manoeuvre : Manoeuvre
         What to run; its end is rounded up to a whole controller sample.
     observe, observe_step : callable, optional
-        As `run_nodes`: at every sample, after every physics step.
+        As `_run_nodes`: at every sample, after every physics step.
 
     Returns
     -------
@@ -285,8 +285,8 @@ def run_manoeuvre(engine, controllers, manoeuvre: Manoeuvre, observe=None, obser
         for index in range(len(robots)):
             state = engine.take_disturbance(state, index, manoeuvre.disturbance_torques,
                                             plan.disturbance_step)
-    return run_nodes(engine, controllers, plan.steps, command_stream(manoeuvre), observe,
-                     state=state, observe_step=observe_step)
+    return _run_nodes(engine, controllers, plan.steps, command_stream(manoeuvre), observe,
+                      state=state, observe_step=observe_step)
 
 
 class Trace(NamedTuple):
@@ -366,9 +366,9 @@ def simulate(params: RobotParams, manoeuvre: Manoeuvre, variant: str = 'exact',
         reference.append((supervisor.law.v_ref, supervisor.law.w_ref))
         fell[0] = fell[0] or sim.fallen or supervisor.fallen
 
-    run(lockstep_engine(sim_config), gains, config, plan,
-        SimulationState(step=0, state=manoeuvre.initial_state),
-        manoeuvre.disturbance_torques, observe, measure)
+    _run(lockstep_engine(sim_config), gains, config, plan,
+         SimulationState(step=0, state=manoeuvre.initial_state),
+         manoeuvre.disturbance_torques, observe, measure)
     states, motor = _stack(states), _stack(motor)
     extra, reference = _stack(extra), _stack(reference)
     t = np.arange(plan.steps + 1) * sim_config.physics_period
