@@ -34,7 +34,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 # The one process harness of the tests and the benchmark (re-exported for the tests).
-from twbmr_ros.apps.processes import config_file, executable, ros_env, RosProcess  # noqa: F401
+from twbmr_ros.bench.harness import config_file, executable, ros_env, RosProcess  # noqa: F401
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

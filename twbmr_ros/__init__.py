@@ -14,4 +14,4 @@
 
 """Two-wheeled inverted-pendulum robot (Kim & Kwon 2015): simulator and controller nodes."""
 
-__all__ = ['apps', 'core', 'gym', 'nodes', 'ros']
+__all__ = ['apps', 'bench', 'core', 'gym', 'nodes', 'ros', 'studies']

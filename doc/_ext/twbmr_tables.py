@@ -21,7 +21,7 @@ the groups cover every parameter of both nodes.
 
 import json
 
-from twbmr_ros.apps.bench_report import fmt
+from twbmr_ros.bench.report import fmt
 from twbmr_ros.core.controller.estimation import ESTIMATOR_SETTINGS
 from twbmr_ros.core.controller.supervisor import CONTROLLER_NODE_SETTINGS
 from twbmr_ros.core.physics.actuators import MOTOR_SETTINGS

@@ -220,8 +220,8 @@ def test_the_cpu_times_are_those_of_proc():
     # times, of the process and of each thread, lie between two readings of /proc (to the
     # rounding of user / ticks + system / ticks against (user + system) / ticks).
     pytest.importorskip('psutil')
-    from twbmr_ros.apps.bench_processes import thread_seconds
-    from twbmr_ros.apps.processes import cpu_seconds
+    from twbmr_ros.bench.harness import cpu_seconds
+    from twbmr_ros.bench.processes import thread_seconds
     code = ('import sys, threading, time\n'
             'burnt = threading.Barrier(3)\n'
             'def burn():\n'

@@ -14,6 +14,4 @@
 
 """Command-line applications: drive, record, demo, plot, the paper, sweeps, URDF, benchmark."""
 
-__all__ = ['bench_in_process', 'bench_processes', 'bench_report', 'benchmark', 'cli', 'demo',
-           'drive', 'montecarlo', 'plot', 'processes', 'record', 'reproduce_paper', 'sweep',
-           'sweep_cluster', 'urdf']
+__all__ = ['benchmark', 'demo', 'drive', 'plot', 'record', 'reproduce_paper', 'sweep', 'urdf']

@@ -50,18 +50,18 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
 
-from .bench_in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
-from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
-                              clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
-                              ping_executor, ping_hotwait, POLL, PUBLISH_RATE, qos,
-                              STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
-from .bench_report import (clean, compare, fmt, machine_info, percentile, print_comparison,
-                           print_table, Report, TARGETS)
-from .cli import interrupt_once
-from .processes import config_file, executable
+from ..bench.harness import config_file, executable
+from ..bench.in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
+from ..bench.processes import (around_recorder, benchmark_command, BenchmarkError,
+                               clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
+                               ping_executor, ping_hotwait, POLL, PUBLISH_RATE, qos,
+                               STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
+from ..bench.report import (clean, compare, fmt, machine_info, percentile, print_comparison,
+                            print_table, Report, TARGETS)
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import diagnostic_statuses, SIMULATION_HARDWARE_ID
 from ..ros.node_main import run_node
+from ..studies.runs import interrupt_once
 
 GROUPS = ('pingpong', 'free', 'lockstep', 'realtime', 'fleet')
 """The groups of processes; group i runs in ROS domain base + i."""

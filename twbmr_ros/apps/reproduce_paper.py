@@ -42,13 +42,13 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
-from .cli import stop_on_signals, write_all
 from ..core.config_files import config_path, ConfigFileError, load_robot
 from ..core.controller.config import ControllerConfig
 from ..core.physics.model import coefficients
 from ..core.physics.robot import ParameterError, RobotParams
 from ..core.simulator.scenario import Manoeuvre, simulate, spin_impulse, Trace
 from ..core.simulator.simulation import SimulatorConfig
+from ..studies.runs import stop_on_signals, write_all
 
 SPIN_RATE = math.pi
 """Fig. 4: yaw rate of the spin on the spot, 180 deg/s (rad/s)."""

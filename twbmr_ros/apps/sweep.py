@@ -43,11 +43,11 @@ physics by ``--backend``), each robot getting what the loop of that robot alone 
 with ``--law`` (any Python object) one robot after another.
 
 ``--samples N --vary NAME=normal:MEAN:STD|uniform:LOW:HIGH`` is a Monte Carlo study
-(`twbmr_ros.apps.montecarlo`: the fall probability with its Wilson interval, the metrics'
+(`twbmr_ros.studies.montecarlo`: the fall probability with its Wilson interval, the metrics'
 percentiles, the parameter that matters most).  Every sweep is split into chunks of
 ``--chunk-size`` robots, each a task run in this process (``--workers 0``) or on Dask (an
 embedded LocalCluster of ``--workers N`` processes, or ``--scheduler tcp://HOST:PORT``;
-`twbmr_ros.apps.sweep_cluster`); the CSV bytes are the same whatever the split.
+`twbmr_ros.studies.cluster`); the CSV bytes are the same whatever the split.
 """
 
 import argparse
@@ -64,9 +64,6 @@ from typing import Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tupl
 
 import numpy as np
 
-from . import montecarlo
-from .cli import write_all
-from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
 from ..core.config_files import ConfigFileError, configs_from_parameters, node_parameters
 from ..core.controller.config import ControllerConfig
 from ..core.physics.model import MODEL_VARIANTS
@@ -79,6 +76,10 @@ from ..core.simulator.kernel import (array_math, BackendError, BACKENDS, build a
                                      usable_cores)
 from ..core.simulator.scenario import (_run_manoeuvre, Manoeuvre, ManoeuvreError, schedule,
                                        simulator_config, spin_impulse)
+from ..studies import montecarlo
+from ..studies.cluster import (ClusterError, connect, dask_available, Interrupted, Progress,
+                               run_chunks)
+from ..studies.runs import write_all
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque')
@@ -509,11 +510,12 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         (`twbmr_ros.core.simulator.kernel.BACKENDS`: ``'auto'``, ``'numpy'`` or ``'numba'``); the
         results are the same bit for bit.
     client : distributed.Client, optional
-        Run the chunks as tasks on this Dask client (see `sweep_cluster.connect`); default:
-        one after another in this process.  On a client the compiled kernel runs one thread
-        per task (the workers are the parallelism).
+        Run the chunks as tasks on this Dask client (see
+        `twbmr_ros.studies.cluster.connect`); default: one after another in this process.
+        On a client the compiled kernel runs one thread per task (the workers are the
+        parallelism).
     progress : callable, optional
-        ``progress(chunks, points)`` returns a `sweep_cluster.Progress` for the run.
+        ``progress(chunks, points)`` returns a `twbmr_ros.studies.cluster.Progress` for the run.
     law_errors : callable, optional
         With ``law``: ``law_errors(point, text)`` for each point where the law failed (raised,
         or answered anything but two finite torques), with its first error, as soon as the
@@ -528,7 +530,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     UnknownAxisError, AxisValuesError
         For a bad specification (not for impossible robots: those are marked invalid), or a
         ``seed`` < 0.
-    sweep_cluster.Interrupted
+    twbmr_ros.studies.cluster.Interrupted
         On SIGINT: the tasks not done are cancelled.
 
     """

@@ -555,7 +555,7 @@ DASK_GOAL_RATIO = 1.7
 
 def _warm_worker():
     """Import the sweep and load the compiled kernel in a worker (before the timing)."""
-    from . import sweep
+    from ..apps import sweep
     if kernel.numba_available():
         kernel.build()
     return sweep.__name__
@@ -575,8 +575,8 @@ def measure_sweep_workers(sim_seconds: float, chunk_robots: int = 1000, rounds: 
         import distributed
     except ImportError:
         return None
-    from . import sweep
-    from .sweep_cluster import connect
+    from ..apps import sweep
+    from ..studies.cluster import connect
     count = DASK_CHUNKS * chunk_robots
     points = {'I1': np.linspace(0.5, 1.5, count)}
     manoeuvre = spin_impulse(duration=sim_seconds, impulse_time=0.5 * sim_seconds)

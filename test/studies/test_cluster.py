@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Sweeps in chunks, in-process or on Dask (`twbmr_ros.apps.sweep_cluster`).
+Sweeps in chunks, in-process or on Dask (`twbmr_ros.studies.cluster`).
 
 The same CSV bytes whatever the chunks and the workers, a worker killed mid-run, SIGINT, and bad
 input refused with exit 2 and no file written.  One real 2-process LocalCluster for the module.
@@ -35,8 +35,8 @@ import pytest
 from ros_harness import executable
 
 from twbmr_ros.apps import sweep as sw
-from twbmr_ros.apps import sweep_cluster
-from twbmr_ros.apps.cli import write_all
+from twbmr_ros.studies import cluster as sweep_cluster
+from twbmr_ros.studies.runs import write_all
 
 MANOEUVRE = sw.spin_impulse(impulse_time=0.2, duration=0.4)
 POINTS = sw.random_points({'I1': (0.3, 2.8), 'I3': (0.3, 2.8)}, 24, seed=4)

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Monte Carlo sweeps (`twbmr_ros.apps.montecarlo`, ``sweep --samples N --vary ...``).
+Monte Carlo sweeps (`twbmr_ros.studies.montecarlo`, ``sweep --samples N --vary ...``).
 
 The draws, the Wilson interval against its closed forms, and a study in which short, light
 bodies fall in the spin (the gyroscopic term beats gravity): the report's probability,
@@ -27,8 +27,8 @@ import math
 import numpy as np
 import pytest
 
-from twbmr_ros.apps import montecarlo as mc
 from twbmr_ros.apps import sweep as sw
+from twbmr_ros.studies import montecarlo as mc
 
 
 Z_95 = 1.959963984540054               # the two-sided 95 % quantile of the standard normal

@@ -18,7 +18,7 @@ import json
 import subprocess
 
 from ros_harness import executable
-from twbmr_ros.apps.bench_report import compare
+from twbmr_ros.bench.report import compare
 
 
 def document(**values):

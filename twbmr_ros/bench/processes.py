@@ -37,7 +37,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .processes import executable, RosProcess
+from .harness import executable, RosProcess
 from ..core.simulator.simulation import SimulatorConfig
 from ..ros.cdr import first_stamp_ns
 from ..ros.conversions import tf_message_type, wheel_torques_bytes
