@@ -186,12 +186,12 @@ def measure_supervise(samples=2000):
     params, config = RobotParams(), ControllerConfig()
     gains = design_lqr(params, config)
     dynamics = Dynamics(params)
-    steps = int(round(config.period * 1000.0))
+    steps = int(round(config.sample_period * 1000.0))
     state, supervisor = State(pitch=0.05), initial_state()
     supervisor = add_command(supervisor, 0, 1.0, 0.5)
     elapsed = 0.0
     for n in range(samples):
-        stamp = n * int(config.period * 1e9)
+        stamp = n * int(config.sample_period * 1e9)
         measurement = (state.pitch, state.velocity, state.pitch_rate, state.yaw_rate)
         began = time.perf_counter()
         supervisor, torques, _ = supervise(gains, config, supervisor, stamp, measurement)

@@ -274,7 +274,7 @@ def sensor_models(setup: '_Setup') -> Tuple[str, ...]:
         reasons.append('sensor models (noise, bias, quantisation, latency)')
     if setup.robot.motor.enabled:
         reasons.append('a motor model')
-    if setup.control.estimation.kind == 'filter':
+    if setup.control.estimation.estimator == 'filter':
         reasons.append('the estimator (estimator: filter)')
     if setup.config.steps_per_imu != setup.config.steps_per_publish:
         reasons.append('an IMU faster than odom')
@@ -318,7 +318,7 @@ class BalanceEnv(gymnasium.Env):
 
     def _configure(self, task: BalanceTask, setup: '_Setup'):
         self.task, self._setup = task, setup
-        self.sample_period = setup.control.control.period
+        self.sample_period = setup.control.control.sample_period
         self.observation_space, self.action_space = _spaces(setup.limit)
         self._engine = self._state = self._controller = self._episode = None
         self._steps = 0
@@ -425,7 +425,7 @@ class BalanceVectorEnv(VectorEnv):
         self._xp = array_math(backend)         # a BackendError (ValueError) names a bad one
         self.task = BalanceTask.of(kwargs)
         setup = self._setup = _Setup(self.task)
-        self.sample_period = setup.control.control.period
+        self.sample_period = setup.control.control.sample_period
         self.num_envs = int(num_envs)
         self.sensor_models = sensor_models(setup)
         self._singles = [BalanceEnv.of_setup(self.task, setup) for _ in range(self.num_envs)] \

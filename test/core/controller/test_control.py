@@ -230,7 +230,7 @@ def test_dlqr_scalar_closed_form(a, b, q, r):
 
 
 def test_design_uses_zoh_forward_euler_integrals_and_dlqr(gains):
-    period = CONFIG.period
+    period = CONFIG.sample_period
     ad, bd = discretize_zoh(gains.continuous_a, gains.continuous_b, period)
     block = scipy.linalg.expm(np.block([[gains.continuous_a, gains.continuous_b],
                                         [np.zeros((2, 6))]]) * period)
@@ -248,7 +248,7 @@ def test_design_uses_zoh_forward_euler_integrals_and_dlqr(gains):
                       CONFIG.r_torque * np.eye(2))
     np.testing.assert_allclose(gains.gain, gain, rtol=1e-12)
     assert gains.gain.shape == (2, 6)
-    assert gains.period == CONFIG.period
+    assert gains.period == CONFIG.sample_period
 
 
 def test_linearised_discrete_closed_loop_is_stable(gains):
@@ -261,7 +261,7 @@ def test_linearised_discrete_closed_loop_is_stable(gains):
 
 def test_linearised_closed_loop_with_one_millisecond_delay_is_stable(gains):
     # The command of sample k acts from t_k + delay; before that the previous one holds.
-    period, delay = CONFIG.period, PHYSICS_STEP
+    period, delay = CONFIG.sample_period, PHYSICS_STEP
     early_a, early_b = discretize_zoh(gains.continuous_a, gains.continuous_b, delay)
     late_a, late_b = discretize_zoh(gains.continuous_a, gains.continuous_b, period - delay)
     # State (z, xi, u[k-1]); u[k] = -K (z, xi).
@@ -303,7 +303,7 @@ def test_unweighted_integral_is_refused():
 
 def test_design_of_another_robot_and_period_is_stable():
     params = PARAMS.replace(body_mass=20.0, pendulum_length=0.4, wheel_radius=0.1)
-    designed = design_lqr(params, CONFIG.replace(period=0.01))
+    designed = design_lqr(params, CONFIG.replace(sample_period=0.01))
     assert np.max(np.abs(designed.closed_loop_eigenvalues)) < 1.0
 
 
@@ -313,7 +313,7 @@ def test_design_of_another_robot_and_period_is_stable():
 
 def test_default_config_is_valid_and_has_the_20_nm_limit():
     assert CONFIG.max_wheel_torque == 20.0
-    assert CONFIG.period == 0.005
+    assert CONFIG.sample_period == 0.005
     assert isinstance(CONFIG.q_pitch, float)
 
 
@@ -323,7 +323,7 @@ def test_default_config_is_valid_and_has_the_20_nm_limit():
     ('q_velocity', -1.0, OutOfRangeConfigError, r'q_velocity must be >= 0'),
     ('q_yaw_rate_integral', -0.1, OutOfRangeConfigError, r'q_yaw_rate_integral must be >= 0'),
     ('r_torque', 0.0, OutOfRangeConfigError, r'r_torque must be > 0'),
-    ('period', -0.005, OutOfRangeConfigError, r'period must be > 0'),
+    ('sample_period', -0.005, OutOfRangeConfigError, r'sample_period must be > 0'),
     ('max_wheel_torque', 0.0, OutOfRangeConfigError, r'max_wheel_torque must be > 0'),
     ('max_acceleration', -1.0, OutOfRangeConfigError, r'max_acceleration must be > 0'),
     ('max_yaw_acceleration', 0.0, OutOfRangeConfigError, r'max_yaw_acceleration must be > 0'),
@@ -403,7 +403,7 @@ UPRIGHT = (0.0, 0.0, 0.0, 0.0)
 
 def test_the_law_at_rest_gives_zero_torque(gains):
     state, torques, info = law(gains, CONFIG, ControllerState(), UPRIGHT, (0.0, 0.0),
-                               CONFIG.period)
+                               CONFIG.sample_period)
     assert torques == (0.0, 0.0)
     assert state == ControllerState()
     assert not info['fallen'] and not info['invalid_measurement']
@@ -414,13 +414,13 @@ def test_the_law_matches_the_gain_formula(gains):
     measurement = [0.05, 0.2, -0.1, 0.25]
     target = (0.3, 0.2)
     new_state, torques, info = law(gains, CONFIG, ctrl_state, measurement, target,
-                                   CONFIG.period)
+                                   CONFIG.sample_period)
     feedforward = gains.feedforward @ np.array(target)
     error = np.array([0.05 - feedforward[0], 0.2 - 0.3, -0.1, 0.25 - 0.2, 0.01, -0.02])
     expected = feedforward[1:] - gains.gain @ error
     np.testing.assert_allclose(torques, expected, rtol=1e-12)
-    assert new_state.integral_v == pytest.approx(0.01 + CONFIG.period * (0.2 - 0.3))
-    assert new_state.integral_w == pytest.approx(-0.02 + CONFIG.period * (0.25 - 0.2))
+    assert new_state.integral_v == pytest.approx(0.01 + CONFIG.sample_period * (0.2 - 0.3))
+    assert new_state.integral_w == pytest.approx(-0.02 + CONFIG.sample_period * (0.25 - 0.2))
     assert measurement == [0.05, 0.2, -0.1, 0.25]                  # inputs untouched
     assert ctrl_state.integral_v == 0.01
     assert info['reference'] == (0.3, 0.2)
@@ -428,16 +428,16 @@ def test_the_law_matches_the_gain_formula(gains):
 
 def test_leaning_forward_drives_forward_and_turning_left_is_right_wheel_forward(gains):
     _, torques, _ = law(gains, CONFIG, ControllerState(), (0.05, 0.0, 0.0, 0.0),
-                        (0.0, 0.0), CONFIG.period)
+                        (0.0, 0.0), CONFIG.sample_period)
     assert torques[0] > 0.0 and torques[1] > 0.0
     state = ControllerState(w_ref=1.0)
-    _, torques, _ = law(gains, CONFIG, state, UPRIGHT, (0.0, 1.0), CONFIG.period)
+    _, torques, _ = law(gains, CONFIG, state, UPRIGHT, (0.0, 1.0), CONFIG.sample_period)
     assert torques[1] > 0.0 > torques[0]
 
 
 def test_torques_are_clipped(gains):
     _, torques, info = law(gains, CONFIG, ControllerState(), (0.6, 0.0, 2.0, 0.0),
-                           (0.0, 0.0), CONFIG.period)
+                           (0.0, 0.0), CONFIG.sample_period)
     assert torques == (CONFIG.max_wheel_torque, CONFIG.max_wheel_torque)
     assert info['saturated'] == (True, True)
     assert info['unclipped_torques'][0] > CONFIG.max_wheel_torque
@@ -448,16 +448,16 @@ def test_anti_windup_stops_the_integral_while_saturated(gains):
     state = ControllerState(v_ref=0.5)
     for _ in range(200):
         state, torques, info = law(gains, config, state, UPRIGHT, (0.5, 0.0),
-                                   config.period)
+                                   config.sample_period)
         assert info['saturated'] == (True, True)
         assert abs(torques[0]) == 0.5
     assert state.integral_v == 0.0
     # The same without saturation integrates: 10 samples of -0.5 m/s.
     free = ControllerState(v_ref=0.5)
     for _ in range(10):
-        free, _, info = law(gains, CONFIG, free, UPRIGHT, (0.5, 0.0), CONFIG.period)
+        free, _, info = law(gains, CONFIG, free, UPRIGHT, (0.5, 0.0), CONFIG.sample_period)
         assert info['saturated'] == (False, False)
-    assert free.integral_v == pytest.approx(-0.5 * 10 * CONFIG.period)
+    assert free.integral_v == pytest.approx(-0.5 * 10 * CONFIG.sample_period)
 
 
 def test_anti_windup_lets_the_integral_unwind(gains):
@@ -466,22 +466,22 @@ def test_anti_windup_lets_the_integral_unwind(gains):
     config = CONFIG.replace(max_wheel_torque=1.0)
     state = ControllerState(integral_v=-1.0)
     new_state, _, info = law(gains, config, state, (0.0, 0.3, 0.0, 0.0), (0.0, 0.0),
-                             config.period)
+                             config.sample_period)
     assert info['unclipped_torques'][0] < -config.max_wheel_torque
-    assert new_state.integral_v == pytest.approx(-1.0 + config.period * 0.3)
+    assert new_state.integral_v == pytest.approx(-1.0 + config.sample_period * 0.3)
 
 
 @pytest.mark.parametrize('pitch', [0.71, -0.71, 3.0])
 def test_fallen_robot_gets_zero_torque_and_a_reset(gains, pitch):
     state = ControllerState(v_ref=1.0, w_ref=0.5, integral_v=0.3, integral_w=0.1)
     new_state, torques, info = law(gains, CONFIG, state, (pitch, 1.0, 0.0, 0.0),
-                                   (1.0, 0.5), CONFIG.period)
+                                   (1.0, 0.5), CONFIG.sample_period)
     assert torques == (0.0, 0.0)
     assert info['fallen']
     assert new_state == ControllerState(fallen=True)
     # Just inside the fall angle the controller acts.
     _, torques, info = law(gains, CONFIG, new_state, (0.69, 0.0, 0.0, 0.0),
-                           (0.0, 0.0), CONFIG.period)
+                           (0.0, 0.0), CONFIG.sample_period)
     assert not info['fallen'] and torques[0] > 0.0
 
 
@@ -491,7 +491,7 @@ def test_non_finite_measurement_gives_zero_torque_and_keeps_the_state(gains, ind
     measurement[index] = float('nan')
     state = ControllerState(v_ref=0.2, integral_v=0.1)
     new_state, torques, info = law(gains, CONFIG, state, measurement, (0.2, 0.0),
-                                   CONFIG.period)
+                                   CONFIG.sample_period)
     assert torques == (0.0, 0.0)
     assert info['invalid_measurement']
     assert new_state is state

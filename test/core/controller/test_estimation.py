@@ -62,11 +62,11 @@ SPEED_QUANTUM = PARAMS.wheel_radius * COUNT_ANGLE / PERIOD   # one count in one 
 OFFSET = (0.03, 0.02, 0.05)             # IMU from the centre of mass, in {B} (m)
 FIGURES = NoiseFigures(gyro_noise_density=GYRO_DENSITY, accel_noise_density=ACCEL_DENSITY,
                        gyro_bias_random_walk=BIAS_WALK, rate=RATE,
-                       counts_per_revolution=COUNTS)
+                       encoder_counts_per_revolution=COUNTS)
 
 
 def filter_config(**changes):
-    return EstimatorConfig(kind='filter', noise=FIGURES, **changes)
+    return EstimatorConfig(estimator='filter', noise=FIGURES, **changes)
 
 
 def imu_reading(state, accelerations, offset=(0.0, 0.0, 0.0)):
@@ -147,18 +147,18 @@ def test_settings_have_units_rules_descriptions_and_mems_defaults():
                for spec in ESTIMATOR_SETTINGS)
     assert all(spec.unit for spec in ESTIMATOR_SETTINGS
                if isinstance(spec.default, float) and spec.default)
-    assert EstimatorConfig().kind == 'auto'  # direct while the imu has an orientation
+    assert EstimatorConfig().estimator == 'auto'  # direct while the imu has an orientation
     figures = NoiseFigures()
     assert figures.gyro_noise_density == pytest.approx(GYRO_DENSITY)
     assert figures.accel_noise_density == pytest.approx(ACCEL_DENSITY)
-    assert figures.counts_per_revolution == COUNTS and figures.rate == RATE
+    assert figures.encoder_counts_per_revolution == COUNTS and figures.rate == RATE
     config = estimator_config_from_mapping({'estimator': 'filter', 'imu_rate': 400.0,
                                             'imu_position': [0.0, 0.0, 0.05]})
-    assert config == EstimatorConfig(kind='filter', imu_offset=(0.0, 0.0, 0.05),
+    assert config == EstimatorConfig(estimator='filter', imu_position=(0.0, 0.0, 0.05),
                                      noise=NoiseFigures(rate=400.0))
     assert [f.name for f in fields(NoiseFigures)] == [
         'gyro_noise_density', 'accel_noise_density', 'gyro_bias_random_walk', 'rate',
-        'counts_per_revolution']
+        'encoder_counts_per_revolution']
 
 
 @pytest.mark.parametrize('name, value', [
@@ -186,8 +186,9 @@ def test_bad_settings_are_refused_naming_the_setting(name, value):
 def test_bad_settings_are_refused_when_built_in_python():
     with pytest.raises(EstimatorConfigError, match='imu_rate must be > 0'):
         NoiseFigures(rate=-200.0)
-    with pytest.raises(EstimatorConfigError, match='kind must be one of auto, direct, filter'):
-        EstimatorConfig(kind='ekf')
+    with pytest.raises(EstimatorConfigError,
+                       match='estimator must be one of auto, direct, filter'):
+        EstimatorConfig(estimator='ekf')
 
 
 @pytest.mark.parametrize('period', [0.0, -0.005, float('nan'), float('inf'), None, 'x', True])
@@ -247,7 +248,7 @@ def test_the_design_follows_the_noise_figures():
     # either noise; coarser encoders make the speed less certain.
     assert base.pitch.std[0] < noisy_gyro.pitch.std[0]
     assert base.pitch.std[0] < noisy_accel.pitch.std[0]
-    coarse = design_filter(FIGURES.replace(counts_per_revolution=256), PERIOD, PARAMS)
+    coarse = design_filter(FIGURES.replace(encoder_counts_per_revolution=256), PERIOD, PARAMS)
     assert coarse.pitch.std[3] > base.pitch.std[3]
     assert coarse.yaw.measurement_noise == pytest.approx((COUNTS / 256) ** 2
                                                          * base.yaw.measurement_noise)
@@ -279,7 +280,7 @@ def kinematic_state(t):
     ((0.0, 0.0, 0.0), 'chassis'), (OFFSET, 'chassis'), ((-0.04, -0.03, 0.1), 'body')])
 def test_with_exact_sensors_the_estimate_converges_to_the_truth(offset, reference):
     gains = design_filter(FIGURES, PERIOD, PARAMS,
-                          filter_config(imu_offset=offset, encoder_reference=reference))
+                          filter_config(imu_position=offset, encoder_reference=reference))
     samples, truth = [], []
     previous = None
     for k in range(int(30.0 * RATE)):
@@ -392,7 +393,7 @@ def recording():
 
 @pytest.fixture(scope='module')
 def noisy_run(recording):
-    gains = design_filter(FIGURES, PERIOD, PARAMS, filter_config(imu_offset=OFFSET))
+    gains = design_filter(FIGURES, PERIOD, PARAMS, filter_config(imu_position=OFFSET))
     outputs, states = run_estimator(gains, recording['samples'])
     return {'gains': gains, 'error': outputs - recording['truth'], 'states': states}
 
@@ -417,7 +418,7 @@ def test_noisy_pitch_error_is_small_and_unbiased(recording, noisy_run):
 def test_the_start_up_gains_are_remembered_and_the_same(recording):
     """The start-up updates of a design are computed once; a run with them is the same."""
     from twbmr_ros.core.controller import estimation
-    gains = design_filter(FIGURES, PERIOD, PARAMS, filter_config(imu_offset=OFFSET))
+    gains = design_filter(FIGURES, PERIOD, PARAMS, filter_config(imu_position=OFFSET))
     estimation._START_UP_MEMO.clear()
     first, first_states = run_estimator(gains, recording['samples'])
     remembered = len(estimation._START_UP_MEMO[id(gains.pitch)][1])
@@ -557,7 +558,7 @@ def test_the_estimator_of_n_robots_is_each_robot_s_estimator():
     # start-up and into the pitch filter's steady state, with samples read again (dt = 0)
     # and a yaw rate (the roll filter's data-dependent noise): robot i gets what it gets
     # alone.
-    config = EstimatorConfig(imu_offset=(0.03, -0.02, 0.05))
+    config = EstimatorConfig(imu_position=(0.03, -0.02, 0.05))
     robots = [RobotParams(wheel_radius=r, pendulum_length=l)
               for r, l in ((0.2, 0.14), (0.15, 0.3), (0.2, 0.14), (0.15, 0.3))]
     figures = FIGURES.replace(gyro_bias_random_walk=2e-3)       # a start-up of a second

@@ -45,7 +45,7 @@ def response(config, measurement=(0.05, 0.2, 0.1, 0.3), target=(1.0, 1.0), steps
     gains = design_lqr(RobotParams(), config)
     state, torques = ControllerState(), None
     for _ in range(steps):
-        state, torques, _ = law(gains, config, state, measurement, target, config.period)
+        state, torques, _ = law(gains, config, state, measurement, target, config.sample_period)
     return torques, (state.v_ref, state.w_ref)
 
 
@@ -128,7 +128,7 @@ def test_the_law_parameter_selects_the_law_the_supervisor_runs():
     assert node_config().custom_law is None          # the built-in LQR
     config = node_config(law='twbmr_ros.core.controller.law_protocol:lqr', max_wheel_torque=3.0)
     law_ = config.custom_law
-    assert isinstance(law_, LqrLaw) and law_.period == config.control.period
+    assert isinstance(law_, LqrLaw) and law_.period == config.control.sample_period
     # Run by the supervisor in place of the built-in law, and clipped by it.
     state = initial_state()
     state, torques, _ = supervise(config.gains, config.control, state, 0, (0.3, 0.0, 0.0, 0.0),
@@ -150,4 +150,4 @@ def test_every_ros_parameter_is_covered_here():
                'law'}
     own = {s.name for s in CONTROLLER_NODE_SETTINGS if not s.name.startswith('robot.')}
     assert own == covered
-    assert ControllerConfig().period == DEFAULTS['sample_period']
+    assert ControllerConfig().sample_period == DEFAULTS['sample_period']

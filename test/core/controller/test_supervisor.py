@@ -47,7 +47,7 @@ def test_the_law_runs_with_the_sample_time_step_and_the_command_in_force():
     memory = ControllerState()
     for k in range(4):
         state, torques, decision = answer(state, k * PERIOD_NS)
-        dt = CONFIG.period      # the first sample uses the design period, then 5 ms stamps
+        dt = CONFIG.sample_period      # the first sample uses the design period, then 5 ms stamps
         memory, expected, _ = law(GAINS, CONFIG, memory, LEAN, (1.0, 0.5), dt)
         assert torques == expected and state.law == memory
         assert decision.events == () and decision.info is not None
@@ -171,7 +171,7 @@ def test_a_restart_starts_the_law_from_the_measured_speed_and_yaw_rate():
         stamp = 401 * PERIOD_NS if restarted is not state else 0
         after, _, decision = answer(restarted, stamp, DRIVING)
         assert decision.events[-1] in ('reset', 'time_backwards'), decision
-        start = sv.sample_dt(CONFIG.period, None, stamp)
+        start = sv.sample_dt(CONFIG.sample_period, None, stamp)
         expected, _, _ = law(GAINS, CONFIG, ControllerState(v_ref=1.0, w_ref=0.3), DRIVING,
                              (0.0, 0.0), start)
         assert after.law == expected

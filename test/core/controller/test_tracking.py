@@ -101,7 +101,7 @@ def test_other_robots_meet_the_overshoot_goal(index):
 
 
 def test_the_closed_loop_reference_keeps_the_acceleration_and_jerk_limits(runs):
-    period = CONFIG.period
+    period = CONFIG.sample_period
     for (axis, _), (new, _) in runs.items():
         column = 0 if axis == 'speed' else 1
         limit, jerk = ((CONFIG.max_acceleration, CONFIG.max_jerk) if axis == 'speed' else
@@ -135,7 +135,7 @@ def test_the_shaped_reference_never_exceeds_the_limits(config, approach_time):
     for _ in range(40):                        # random steps, reversals and holds
         target = (rng.uniform(-3.0, 3.0), rng.uniform(-5.0, 5.0))
         targets += [target] * int(rng.integers(1, 300))
-    dt = config.period
+    dt = config.sample_period
     rows = profile_run(config, targets, dt, approach_time)
     v, w, a, alpha, jerk, yaw_jerk = rows.T
     assert np.max(np.abs(v)) <= config.max_speed and np.max(np.abs(w)) <= config.max_yaw_rate
@@ -151,7 +151,7 @@ def test_the_shaped_reference_never_exceeds_the_limits(config, approach_time):
 @pytest.mark.parametrize('target', [0.01, 0.3, 1.0, -2.5])
 @pytest.mark.parametrize('approach_time', [0.0, 0.41])
 def test_the_s_curve_reaches_a_constant_target_without_passing_it(target, approach_time):
-    rows = profile_run(CONFIG, [(target, -target)] * 3000, CONFIG.period, approach_time)
+    rows = profile_run(CONFIG, [(target, -target)] * 3000, CONFIG.sample_period, approach_time)
     v, w = rows[:, 0], rows[:, 1]
     assert np.all(np.sign(target) * v <= abs(target))
     assert np.all(np.sign(target) * w <= abs(target))
@@ -231,25 +231,26 @@ def test_the_law_applies_the_feedforward_along_a_constant_acceleration():
     gains = design_lqr(PARAMS, CONFIG)
     ctrl = ControllerState(v_ref=0.5, a_ref=CONFIG.max_acceleration)
     a = CONFIG.max_acceleration
-    v_ref = 0.5 + a * CONFIG.period                 # still accelerating: no jerk
+    v_ref = 0.5 + a * CONFIG.sample_period                 # still accelerating: no jerk
     feedforward = (np.array(gains.feedforward) @ [v_ref, 0.0]
                    + np.array(gains.acceleration_feedforward) @ [a, 0.0])
     on_reference = (feedforward[0], v_ref, 0.0, 0.0)
-    new, torques, info = law(gains, CONFIG, ctrl, on_reference, (2.0, 0.0), CONFIG.period)
+    new, torques, info = law(gains, CONFIG, ctrl, on_reference, (2.0, 0.0), CONFIG.sample_period)
     assert new.a_ref == a and new.v_ref == pytest.approx(v_ref)
     assert info['pitch_reference'] == pytest.approx(feedforward[0])
     assert info['pitch_reference'] == pytest.approx(0.27 * a, rel=0.01)
     np.testing.assert_allclose(torques, feedforward[1:], rtol=1e-9)
     assert new.integral_v == pytest.approx(0.0, abs=1e-15)
     # The legacy law only balances the friction: no lean, and it would wind up.
-    _, legacy, info = law(gains, LEGACY, ctrl, on_reference, (2.0, 0.0), LEGACY.period)
+    _, legacy, info = law(gains, LEGACY, ctrl, on_reference, (2.0, 0.0), LEGACY.sample_period)
     assert info['pitch_reference'] == pytest.approx(0.0, abs=1e-12)
     assert not np.allclose(legacy, feedforward[1:], rtol=0.1)
 
 
 def test_while_the_acceleration_ramps_the_law_leads_the_pitch_rate_and_backs_the_speed():
     gains = design_lqr(PARAMS, CONFIG)
-    _, _, info = law(gains, CONFIG, ControllerState(), (0.0,) * 4, (1.0, 0.0), CONFIG.period)
+    _, _, info = law(gains, CONFIG, ControllerState(), (0.0,) * 4, (1.0, 0.0),
+                     CONFIG.sample_period)
     lean = gains.acceleration_feedforward[0][0]
     assert info['pitch_rate_reference'] == pytest.approx(lean * CONFIG.max_jerk)
     assert info['speed_reference'] == pytest.approx(
@@ -272,10 +273,11 @@ def test_the_batch_law_equals_the_single_robot_law_with_accelerating_references(
     measurements = [tuple(rng.uniform(-0.2, 0.2, 4)) for _ in robots]
     measurements[2] = (0.9, 0.0, 0.0, 0.0)                      # fallen
     targets = [(rng.uniform(-3, 3), rng.uniform(-5, 5)) for _ in robots]
-    new, torques, info = batch_law(gains, CONFIG, states, measurements, targets, CONFIG.period)
+    new, torques, info = batch_law(gains, CONFIG, states, measurements, targets,
+                                   CONFIG.sample_period)
     for i, (g, state) in enumerate(zip(gains, states)):
         expected, expected_torques, expected_info = law(g, CONFIG, state, measurements[i],
-                                                        targets[i], CONFIG.period)
+                                                        targets[i], CONFIG.sample_period)
         assert tuple(getattr(new, name)[i] for name in ControllerState._fields) == expected
         assert tuple(torques[:, i]) == expected_torques
         for key in ('pitch_reference', 'pitch_rate_reference', 'speed_reference'):
@@ -286,7 +288,7 @@ def test_a_fall_resets_the_reference_accelerations():
     gains = design_lqr(PARAMS, CONFIG)
     state = ControllerState(v_ref=1.0, a_ref=0.5, alpha_ref=-2.0)
     new, torques, _ = law(gains, CONFIG, state, (0.9, 0.0, 0.0, 0.0), (1.0, 0.0),
-                          CONFIG.period)
+                          CONFIG.sample_period)
     assert new == ControllerState(fallen=True) and torques == (0.0, 0.0)
 
 

@@ -263,7 +263,7 @@ def test_shape_errors_name_the_array():
     config = ControllerConfig()
     with pytest.raises(batch.MixedPeriodError, match='period'):
         batch.stack_gains([design_lqr(RobotParams(), config),
-                           design_lqr(RobotParams(), config.replace(period=0.01))])
+                           design_lqr(RobotParams(), config.replace(sample_period=0.01))])
 
 
 def test_manoeuvre_validation_names_the_setting():

@@ -468,7 +468,7 @@ def test_the_controllers_start_up_line_names_its_design_and_a_stable_loop():
     _, controllers = lockstep()
     config = controllers[0]
     lines = start_up_lines(config)
-    period_ms = config.control.period * 1e3
+    period_ms = config.control.sample_period * 1e3
     took = dict(config.timings)
     assert lines[0].startswith(f'LQR designed in {1e3 * took["lqr"]:.1f} ms for a '
                                f'{period_ms:g} ms sample period')

@@ -87,8 +87,8 @@ class ControllerConfig:
                               read_only=True)
     """Weight on each wheel torque (1/(N m)^2); must be > 0."""
 
-    period: float = setting(0.005, 's', 'control period the gains are designed for',
-                            POSITIVE, read_only=True, name='sample_period')
+    sample_period: float = setting(0.005, 's', 'control period the gains are designed for',
+                                   POSITIVE, read_only=True)
     """Control period T (s) the gains are designed for."""
 
     max_speed: float = setting(2.5, 'm/s', 'forward-speed targets are clipped to +- this',

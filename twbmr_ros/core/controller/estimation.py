@@ -180,9 +180,8 @@ class NoiseFigures:
                           'times sqrt(rate))', POSITIVE, read_only=True, name='imu_rate')
     """IMU sample rate (Hz); the estimator runs once per IMU sample."""
 
-    counts_per_revolution: int = setting(4096, '', 'wheel encoder counts per wheel '
-                                         'revolution', at_least(1), read_only=True,
-                                         name='encoder_counts_per_revolution')
+    encoder_counts_per_revolution: int = setting(4096, '', 'wheel encoder counts per wheel '
+                                                 'revolution', at_least(1), read_only=True)
     """Encoder resolution (counts per wheel revolution)."""
 
     def __post_init__(self):
@@ -208,18 +207,18 @@ class EstimatorConfig:
 
     errors = _ERRORS
 
-    kind: str = setting('auto', '', "'direct': pitch from the imu orientation, speed and "
-                        "yaw rate from odom; 'filter': estimated from the gyro, the "
-                        "accelerometer and the wheel encoders (joint_states); 'auto': direct "
-                        'while the imu carries an orientation, filter for an imu without '
-                        '(orientation_covariance[0] = -1)', one_of(ESTIMATOR_KINDS),
-                        read_only=True, name='estimator')
+    estimator: str = setting('auto', '', "'direct': pitch from the imu orientation, speed "
+                             "and yaw rate from odom; 'filter': estimated from the gyro, the "
+                             "accelerometer and the wheel encoders (joint_states); 'auto': "
+                             'direct while the imu carries an orientation, filter for an imu '
+                             'without (orientation_covariance[0] = -1)',
+                             one_of(ESTIMATOR_KINDS), read_only=True)
     """Which estimator the controller uses, one of `ESTIMATOR_KINDS`."""
 
-    imu_offset: Tuple[float, float, float] = setting(
+    imu_position: Tuple[float, float, float] = setting(
         (0.0, 0.0, 0.0), 'm', "position of the IMU relative to the body's centre of mass, "
         'in the body frame {B} (x forward, y left, z up the pendulum)', OFFSET_RANGE,
-        read_only=True, name='imu_position', length=3, element_names=('x', 'y', 'z'))
+        read_only=True, length=3, element_names=('x', 'y', 'z'))
     """IMU position relative to the body's centre of mass in {B} (m)."""
 
     encoder_reference: str = setting(
@@ -319,7 +318,7 @@ class FilterGains(NamedTuple):
     """Filter on ``(psi [rad], b_z [rad/s])``."""
     roll: LinearFilter
     """Filter on ``b_x`` (rad/s), measured by the no-roll constraint."""
-    imu_offset: Tuple[float, float, float]
+    imu_position: Tuple[float, float, float]
     """IMU position relative to the body's centre of mass in {B} (m)."""
     body_encoders: bool
     """Whether the encoders measure the wheels against the body (else the chassis)."""
@@ -411,10 +410,11 @@ def _designed(noise_figures: NoiseFigures, period: float, config: EstimatorConfi
     n_g = noise_figures.gyro_noise_density
     n_a = noise_figures.accel_noise_density
     n_b = noise_figures.gyro_bias_random_walk
-    quantum = r * 2.0 * math.pi / noise_figures.counts_per_revolution   # travel per count (m)
+    # Travel per count (m).
+    quantum = r * 2.0 * math.pi / noise_figures.encoder_counts_per_revolution
     wheel_variance = quantum * quantum / 12.0 + config.wheel_travel_noise ** 2
     body = config.encoder_reference == 'body'
-    lever = pendulum_length + config.imu_offset[2] + (r if body else 0.0)
+    lever = pendulum_length + config.imu_position[2] + (r if body else 0.0)
 
     f = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0],
                   [gravity, 0.0, 0.0, 0.0]])
@@ -440,7 +440,7 @@ def _designed(noise_figures: NoiseFigures, period: float, config: EstimatorConfi
                    n_g * n_g * noise_figures.rate, period,
                    np.array([[config.initial_bias_std ** 2]]), 'roll-rate bias')
     return FilterGains(period=period, pitch=pitch, yaw=yaw, roll=roll,
-                       imu_offset=tuple(config.imu_offset), body_encoders=body)
+                       imu_position=tuple(config.imu_position), body_encoders=body)
 
 
 class EstimatorState(NamedTuple):
@@ -575,7 +575,7 @@ class BatchFilterGains(NamedTuple):
     """Each robot's design, an index into ``designs``, shape (N,)."""
     period: float
     """Sample period the gains are designed for (s), the same for all."""
-    imu_offset: Tuple[float, float, float]
+    imu_position: Tuple[float, float, float]
     """IMU position relative to the body's centre of mass in {B} (m), the same for all."""
     body_encoders: bool
     """Whether the encoders measure the wheels against the body, the same for all."""
@@ -596,7 +596,7 @@ def stack_filter_gains(per_robot: Sequence[FilterGains]) -> BatchFilterGains:
 
     """
     per_robot = list(per_robot)
-    shared = {(g.period, tuple(g.imu_offset), g.body_encoders) for g in per_robot}
+    shared = {(g.period, tuple(g.imu_position), g.body_encoders) for g in per_robot}
     if len(shared) != 1:
         raise EstimatorDesignError('the estimators of a batch must share the sample period, '
                                    f'the IMU position and the encoder reference; got {shared}')
@@ -616,7 +616,7 @@ def stack_filter_gains(per_robot: Sequence[FilterGains]) -> BatchFilterGains:
                                lambda f: f.initial_covariance))
     period, offset, body = shared.pop()
     return BatchFilterGains(designs=tuple(designs), which=np.array(which), period=period,
-                            imu_offset=offset, body_encoders=body, roll=roll)
+                            imu_position=offset, body_encoders=body, roll=roll)
 
 
 def _shared_gain(gains: BatchFilterGains, which: str, covariances):
@@ -720,7 +720,7 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         raise InvalidSensorSampleError(f'dt must be a finite number >= 0 s, got {dt!r}')
     dt = step
     r, d = robot_params.wheel_radius, robot_params.wheel_distance
-    px, py, oz = gains.imu_offset
+    px, py, oz = gains.imu_position
     pz = robot_params.pendulum_length + oz
     body = r if gains.body_encoders else 0.0
     travel_rate = 0.5 * r * (w_left + w_right)            # x_enc' (m/s)

@@ -101,7 +101,7 @@ class LqrLaw:
 
     def __init__(self, gains, config):
         self.gains, self.config = gains, config
-        self.period = config.period
+        self.period = config.sample_period
         self._memory = None
 
     def reset(self, mask=None) -> None:
@@ -237,7 +237,7 @@ def load_law(spec: str, config=None, parameter: str = 'law'):
         The module (importable, e.g. from PYTHONPATH) and the attribute in it: a `Law`, or
         a factory ``attribute(config)`` returning one.
     config : ControllerNodeConfig, optional
-        Given to a factory; its ``control.period`` must be the law's period.
+        Given to a factory; its ``control.sample_period`` must be the law's period.
     parameter : str
         What to name in the errors (the node's parameter, or a command-line option).
 
@@ -271,5 +271,5 @@ def load_law(spec: str, config=None, parameter: str = 'law'):
             target = target(config)
         except Exception as err:     # noqa: B902 - any error of foreign code is a refusal
             raise LawError(f'{name}: the factory failed: {type(err).__name__}: {err}') from None
-    period = None if config is None else config.control.period
+    period = None if config is None else config.control.sample_period
     return check_law(target, name, period)

@@ -494,15 +494,15 @@ model at rest) share one design, computed once."""
 
 def _design(state_matrix, input_matrix, config: ControllerConfig) -> Gains:
     """Return `design_lqr`'s gains for the linearisation ``(A, B)``."""
-    ad, bd = discretize_zoh(state_matrix, input_matrix, config.period)
-    a_aug, b_aug = augment_with_integrals(ad, bd, config.period)
+    ad, bd = discretize_zoh(state_matrix, input_matrix, config.sample_period)
+    a_aug, b_aug = augment_with_integrals(ad, bd, config.sample_period)
     q = np.diag([config.q_pitch, config.q_velocity, config.q_pitch_rate, config.q_yaw_rate,
                  config.q_velocity_integral, config.q_yaw_rate_integral])
     r = config.r_torque * np.eye(2)
     gain, _, eigenvalues = dlqr(a_aug, b_aug, q, r)
     acceleration_gains = acceleration_feedforward(state_matrix, input_matrix)
     mu = speed_per_jerk(acceleration_gains, input_matrix)
-    return Gains(gain=gain, closed_loop_eigenvalues=eigenvalues, period=config.period,
+    return Gains(gain=gain, closed_loop_eigenvalues=eigenvalues, period=config.sample_period,
                  feedforward=steady_state_feedforward(state_matrix, input_matrix),
                  acceleration_feedforward=acceleration_gains, speed_per_jerk=mu,
                  nmp_time=nmp_time(mu),

@@ -189,7 +189,7 @@ def build_controller(config: ControllerNodeConfig) -> Controller:
         raise ParameterError(f'no stabilising LQR for these parameters: {err}') from None
     designed = time.perf_counter()
     filter_gains = None
-    if config.estimation.kind != 'direct':
+    if config.estimation.estimator != 'direct':
         noise = config.estimation.noise
         try:
             filter_gains = design_filter(noise, 1.0 / noise.rate, config.robot,
@@ -516,7 +516,7 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
     if state.stale:
         law_state = _fresh(xp, pitch)
         events += ('sensors_back',)
-    dt = sample_dt(config.period, state.last_stamp_ns, stamp_ns)
+    dt = sample_dt(config.sample_period, state.last_stamp_ns, stamp_ns)
     newly = xp.absolute(pitch) > config.fall_angle
     if fall_check is not None:
         newly = newly & (xp.absolute(fall_check) > config.fall_angle)
@@ -624,7 +624,7 @@ NOTHING = Output()
 def initial_controller(config: Controller) -> ControllerNodeState:
     """Return the controller at start-up."""
     return ControllerNodeState(supervisor=initial_state(config.start_enabled),
-                               wants_wheels=config.estimation.kind == 'filter')
+                               wants_wheels=config.estimation.estimator == 'filter')
 
 
 def start_up_lines(config: Controller) -> Tuple[str, ...]:
@@ -636,7 +636,7 @@ def start_up_lines(config: Controller) -> Tuple[str, ...]:
     """
     took = {part: f'{1e3 * seconds:.1f} ms' for part, seconds in config.timings}
     lines = (f'LQR designed in {took["lqr"]} for a '
-             f'{config.control.period * 1e3:g} ms sample period; largest closed-loop '
+             f'{config.control.sample_period * 1e3:g} ms sample period; largest closed-loop '
              f'|eigenvalue| {max(abs(config.gains.closed_loop_eigenvalues)):.4f}',)
     if config.custom_law is not None:
         lines += (f'law {config.law!r} loaded (imported and constructed) in {took["law"]}: '
@@ -741,7 +741,7 @@ def poll(config: Controller, state: ControllerNodeState, wall: Optional[float] =
 
 def _filtered(config: Controller, imu: ImuSample) -> bool:
     """Whether this imu sample goes through the estimator (else: direct)."""
-    kind = config.estimation.kind
+    kind = config.estimation.estimator
     return kind == 'filter' or (kind == 'auto' and not imu.orientation_known)
 
 
