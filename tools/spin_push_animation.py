@@ -17,8 +17,8 @@ An animated GIF of a spin with a push, drawn by twbmr_ros.core.render from a run
 
 The manoeuvre of the paper's Fig. 4 (`twbmr_ros.core.simulator.scenario.spin_impulse`: a
 spin on the spot at 180 deg/s) with a stronger push (30 N m on both wheels for 0.1 s at 40 %
-of the run), run by the two nodes' cores in lockstep with the default parameter files
-(`twbmr_ros.core.simulator.scenario.run_manoeuvre`); each frame shows the robot from the
+of the run), the reference closed loop of one robot with the default parameters
+(`twbmr_ros.core.simulator.scenario.simulate`); each frame shows the robot from the
 camera that follows it (left) and from its right side (right, where the pitch shows), with
 the simulation time.  Prints the peak pitch after the push; deterministic, under a minute.
 """
@@ -33,9 +33,10 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 from PIL import Image, ImageDraw  # noqa: E402
 
-from twbmr_ros.core.config_files import node_configs  # noqa: E402
+from twbmr_ros.core.physics.model import State  # noqa: E402
+from twbmr_ros.core.physics.robot import RobotParams  # noqa: E402
 from twbmr_ros.core.render import frame_config, Renderer, tile  # noqa: E402
-from twbmr_ros.core.simulator.scenario import run_manoeuvre, spin_impulse  # noqa: E402
+from twbmr_ros.core.simulator.scenario import simulate, spin_impulse  # noqa: E402
 
 
 PUSH_DURATION = 0.1
@@ -44,22 +45,13 @@ PUSH_DURATION = 0.1
 
 def run(duration: float, fps: float, push: float):
     """Return the robot, the times (s) and states of the frames of the manoeuvre."""
-    engine, controllers = node_configs((), controller={'cmd_vel_stamped': True})
+    robot = RobotParams()
     manoeuvre = spin_impulse(duration=duration, impulse_time=0.4 * duration, torque=push,
                              impulse_duration=PUSH_DURATION)
-    period = 1.0 / engine.config.publish_rate
-    every = max(1, int(round(1.0 / (fps * period))))
-    samples = []
-
-    def observe(step):
-        if len(samples) % every == 0:
-            sim = step.engine.robots[0].sim
-            samples.append((sim.step * engine.config.physics_period, sim.state))
-        else:
-            samples.append(None)
-    run_manoeuvre(engine, controllers, manoeuvre, observe=observe)
-    frames = [s for s in samples if s is not None]
-    return engine.configs[0].robot, frames, every * period, manoeuvre
+    trace = simulate(robot, manoeuvre)
+    every = max(1, int(round(1.0 / (fps * (trace.t[1] - trace.t[0])))))
+    frames = [(t, State(*row)) for t, row in zip(trace.t[::every], trace.states[::every])]
+    return robot, frames, every * float(trace.t[1] - trace.t[0]), manoeuvre
 
 
 def main(argv=None) -> int:

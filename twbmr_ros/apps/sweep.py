@@ -35,19 +35,19 @@ Axes are ``I1``, ``I2``, ``I3`` (the body inertia), any other `RobotParams` fiel
 
 With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml``) or a control
 law of your own (``--law package.module:attribute``) every point runs through the two nodes' own
-loop instead (`twbmr_ros.core.simulator.scenario.run_manoeuvre`:
+loop instead (`twbmr_ros.core.simulator.scenario._run_manoeuvre`:
 the simulator's engine with its sensor and motor models, the controller core with its
 estimator), point i with the noise stream ``point_seed(--seed, i)``: with the built-in LQR all
-robots of a chunk at once, vectorised (`twbmr_ros.core.simulator.batch.nodes_batch`; the physics by
-``--backend``), each robot getting what the loop of that robot alone gives it; with ``--law``
-(any Python object) one robot after another.
+robots of a chunk at once, vectorised (`twbmr_ros.core.simulator.batch._nodes_batch`; the
+physics by ``--backend``), each robot getting what the loop of that robot alone gives it;
+with ``--law`` (any Python object) one robot after another.
 
 ``--samples N --vary NAME=normal:MEAN:STD|uniform:LOW:HIGH`` is a Monte Carlo study
-(`twbmr_ros.apps.montecarlo`: the fall probability with its Wilson interval, the metrics'
+(`twbmr_ros.studies.montecarlo`: the fall probability with its Wilson interval, the metrics'
 percentiles, the parameter that matters most).  Every sweep is split into chunks of
 ``--chunk-size`` robots, each a task run in this process (``--workers 0``) or on Dask (an
 embedded LocalCluster of ``--workers N`` processes, or ``--scheduler tcp://HOST:PORT``;
-`twbmr_ros.apps.sweep_cluster`); the CSV bytes are the same whatever the split.
+`twbmr_ros.studies.cluster`); the CSV bytes are the same whatever the split.
 """
 
 import argparse
@@ -64,21 +64,22 @@ from typing import Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tupl
 
 import numpy as np
 
-from . import montecarlo
-from .cli import write_all
-from .sweep_cluster import ClusterError, connect, dask_available, Interrupted, Progress, run_chunks
 from ..core.config_files import ConfigFileError, configs_from_parameters, node_parameters
 from ..core.controller.config import ControllerConfig
 from ..core.physics.model import MODEL_VARIANTS
 from ..core.physics.robot import ParameterError, RobotParams
 from ..core.settings import values_of
-from ..core.simulator.batch import (build_robots, design_each, nodes_batch, PitchWindow,
+from ..core.simulator.batch import (_nodes_batch, build_robots, design_each, PitchWindow,
                                     ROBOT_COLUMNS, simulate_batch, stack_gains)
 from ..core.simulator.kernel import (array_math, BackendError, BACKENDS, build as kernel_build,
                                      resolve_backend, set_threads as kernel_set_threads,
                                      usable_cores)
-from ..core.simulator.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre, schedule,
+from ..core.simulator.scenario import (_run_manoeuvre, Manoeuvre, ManoeuvreError, schedule,
                                        simulator_config, spin_impulse)
+from ..studies import montecarlo
+from ..studies.cluster import (ClusterError, connect, dask_available, Interrupted, Progress,
+                               run_chunks)
+from ..studies.runs import write_all
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque')
@@ -368,7 +369,7 @@ def _point_configs(study, first, robots, configs, reason):
 
     ``[(i, engine, controller), ...]``: the simulator's `Engine` of point i alone (its
     noise stream ``point_seed(study.seed, first + i)``) and its controller's
-    `ControllerNodeConfig`; where the parameters break a rule, ``reason[i]`` says so.  Also
+    `Controller`; where the parameters break a rule, ``reason[i]`` says so.  Also
     return the time of the designs (s).
     """
     simulator, controller = study.nodes
@@ -406,7 +407,7 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
     if study.nodes[1].get('law'):
         runs = [([i], engine, [controller]) for i, engine, controller in points]
     else:
-        runs = [([i for i, _, _ in points], *nodes_batch(
+        runs = [([i for i, _, _ in points], *_nodes_batch(
             [engine for _, engine, _ in points], [controller for _, _, controller in points],
             array_math(study.backend)))] if points else []
     robot_steps = 0
@@ -428,7 +429,7 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
             window_metrics.observe(state.step, np.broadcast_to(sim.state[3], (n,)),
                                    np.broadcast_to(sim.fallen | latched[0], (n,)))
 
-        state, _ = run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
+        state, _ = _run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
         robot_steps += state.step * len(index)
         result = window_metrics.result()
         fell[index], fall_time[index] = result['fallen'], result['fall_time']
@@ -465,10 +466,10 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
 
     Without ``files`` all robots of a chunk run at once, vectorised, on exact sensors
     (`simulate_batch`).  With ``files`` (the nodes' parameter files) each point runs through
-    the two nodes' own loop (`run_manoeuvre`: the simulator's engine with every sensor and
+    the two nodes' own loop (`_run_manoeuvre`: the simulator's engine with every sensor and
     motor model the files turn on, and the controller node's core with its estimator), each
     with its own noise stream (`point_seed`): all robots of a chunk at once
-    (`nodes_batch`), or with a ``law`` one robot after another.  The points are split
+    (`_nodes_batch`), or with a ``law`` one robot after another.  The points are split
     into chunks of ``chunk`` robots, each one task (`run_chunk`), in this process or on a Dask
     ``client``; the results are the same bit for bit whatever the chunks and the workers.
 
@@ -509,11 +510,12 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         (`twbmr_ros.core.simulator.kernel.BACKENDS`: ``'auto'``, ``'numpy'`` or ``'numba'``); the
         results are the same bit for bit.
     client : distributed.Client, optional
-        Run the chunks as tasks on this Dask client (see `sweep_cluster.connect`); default:
-        one after another in this process.  On a client the compiled kernel runs one thread
-        per task (the workers are the parallelism).
+        Run the chunks as tasks on this Dask client (see
+        `twbmr_ros.studies.cluster.connect`); default: one after another in this process.
+        On a client the compiled kernel runs one thread per task (the workers are the
+        parallelism).
     progress : callable, optional
-        ``progress(chunks, points)`` returns a `sweep_cluster.Progress` for the run.
+        ``progress(chunks, points)`` returns a `twbmr_ros.studies.cluster.Progress` for the run.
     law_errors : callable, optional
         With ``law``: ``law_errors(point, text)`` for each point where the law failed (raised,
         or answered anything but two finite torques), with its first error, as soon as the
@@ -528,7 +530,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
     UnknownAxisError, AxisValuesError
         For a bad specification (not for impossible robots: those are marked invalid), or a
         ``seed`` < 0.
-    sweep_cluster.Interrupted
+    twbmr_ros.studies.cluster.Interrupted
         On SIGINT: the tasks not done are cancelled.
 
     """

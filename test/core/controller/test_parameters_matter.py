@@ -23,8 +23,9 @@ from twbmr_ros.core.controller.config import CONTROLLER_SETTINGS, ControllerConf
 from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.controller.law_protocol import LqrLaw
 from twbmr_ros.core.controller.lqr import design_lqr
-from twbmr_ros.core.controller.supervisor import (CONTROLLER_NODE_SETTINGS, ControllerNodeConfig,
-                                                  initial_state, supervise)
+from twbmr_ros.core.controller.supervisor import (build_controller, CONTROLLER_NODE_SETTINGS,
+                                                  ControllerNodeConfig, initial_state,
+                                                  supervise)
 from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.settings import build
 
@@ -36,7 +37,7 @@ DEFAULTS = {s.name: s.default for s in CONTROLLER_NODE_SETTINGS}
 def node_config(**changes):
     values = dict(DEFAULTS)
     values.update(changes)
-    return build(ControllerNodeConfig, values)
+    return build_controller(build(ControllerNodeConfig, values))
 
 
 def response(config, measurement=(0.05, 0.2, 0.1, 0.3), target=(1.0, 1.0), steps=40):
@@ -44,7 +45,7 @@ def response(config, measurement=(0.05, 0.2, 0.1, 0.3), target=(1.0, 1.0), steps
     gains = design_lqr(RobotParams(), config)
     state, torques = ControllerState(), None
     for _ in range(steps):
-        state, torques, _ = law(gains, config, state, measurement, target, config.period)
+        state, torques, _ = law(gains, config, state, measurement, target, config.sample_period)
     return torques, (state.v_ref, state.w_ref)
 
 
@@ -127,7 +128,7 @@ def test_the_law_parameter_selects_the_law_the_supervisor_runs():
     assert node_config().custom_law is None          # the built-in LQR
     config = node_config(law='twbmr_ros.core.controller.law_protocol:lqr', max_wheel_torque=3.0)
     law_ = config.custom_law
-    assert isinstance(law_, LqrLaw) and law_.period == config.control.period
+    assert isinstance(law_, LqrLaw) and law_.period == config.control.sample_period
     # Run by the supervisor in place of the built-in law, and clipped by it.
     state = initial_state()
     state, torques, _ = supervise(config.gains, config.control, state, 0, (0.3, 0.0, 0.0, 0.0),
@@ -149,4 +150,4 @@ def test_every_ros_parameter_is_covered_here():
                'law'}
     own = {s.name for s in CONTROLLER_NODE_SETTINGS if not s.name.startswith('robot.')}
     assert own == covered
-    assert ControllerConfig().period == DEFAULTS['sample_period']
+    assert ControllerConfig().sample_period == DEFAULTS['sample_period']
