@@ -69,6 +69,7 @@ def test_each_design_parameter_changes_the_gains(name):
     ('approach_factor', 5.0, (0.0, 0.0, 0.0, 0.0), (0.3, 0.0)),
     ('approach_factor', 0.0, (0.0, 0.0, 0.0, 0.0), (0.3, 0.0)),
     ('acceleration_feedforward', False, (0.0, 0.0, 0.0, 0.0), (1.0, 1.0)),
+    ('odom_frame_integral', True, (0.0, 0.2, 0.0, 1.0), (0.0, 1.0)),
     ('max_wheel_torque', 2.0, (0.3, 0.0, 0.0, 0.0), (0.0, 0.0)),
     ('fall_angle', 0.25, (0.3, 0.0, 0.0, 0.0), (0.0, 0.0)),
 ])
@@ -140,7 +141,7 @@ def test_every_ros_parameter_is_covered_here():
                'q_yaw_rate_integral', 'r_torque', 'sample_period', 'max_speed',
                'max_yaw_rate', 'max_acceleration', 'max_yaw_acceleration', 'max_jerk',
                'approach_factor', 'max_yaw_jerk', 'acceleration_feedforward',
-               'max_wheel_torque', 'fall_angle', 'cmd_vel_timeout', 'sensor_timeout',
+               'odom_frame_integral', 'max_wheel_torque', 'fall_angle', 'cmd_vel_timeout', 'sensor_timeout',
                'sensor_stall_timeout', 'start_enabled', 'cmd_vel_stamped',
                'imu_gyro_noise_density', 'imu_accel_noise_density', 'imu_gyro_bias_random_walk',
                'imu_rate', 'encoder_counts_per_revolution', 'imu_position',

@@ -172,6 +172,27 @@ class ControllerConfig:
     the law before this setting.
     """
 
+    odom_frame_integral: bool = setting(False, 'bool', 'integrate the travel error as a vector '
+                                        'on the ground (along and across the heading, turned '
+                                        'with the measured yaw rate), so that what the '
+                                        'integral learned of a grade follows the heading '
+                                        'when the robot turns on a slope (false: along the '
+                                        'heading only)', SWITCH)
+    """
+    Whether the travel-error integral is a vector on the ground instead of a scalar.
+
+    The integral ``xi_v`` of ``v - v_ff`` is what holds the robot on a slope it is not told
+    of: at rest on a grade its steady value sets the torque that balances the weight's
+    component along the heading.  That component is ``g_w . h(psi)`` for a grade vector
+    ``g_w`` fixed on the ground, so when the robot turns the compensation must turn with
+    it.  On: the law keeps ``(xi_v, xi_c)``, the integral of the travel error as a vector on
+    the ground in the heading's frame (``xi_c`` across it, to the left), turns it by
+    ``-T psi'`` every sample (``psi'`` the measured yaw rate) and integrates ``v - v_ff``
+    into ``xi_v``: the integral of the position error on the ground.  Turning on the spot
+    on a slope then keeps the robot in place.  Off: ``xi_v`` alone, the law before this
+    setting (bit for bit, also with it on as long as the yaw rate is exactly zero).
+    """
+
     max_wheel_torque: float = setting(20.0, 'N m', 'wheel torque commands are clipped to +- '
                                       'this', POSITIVE)
     """Limit of each wheel torque command (N m); commands are clipped to +- this."""

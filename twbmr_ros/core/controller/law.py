@@ -32,7 +32,9 @@ an S-curve) comes with its accelerations ``(a_ref, alpha_ref)`` and jerks ``(j, 
   steady state at the reference speed, which only balances the axle friction (the law
   before the option).
 
-The integrals are those of ``v - v_ff`` and ``psi' - psi'_ref``.  Each torque is clipped to
+The integrals are those of ``v - v_ff`` and ``psi' - psi'_ref`` (with ``odom_frame_integral``
+the first is the along-heading component of a vector on the ground that turns with the
+measured yaw rate, see `ControllerConfig`).  Each torque is clipped to
 the motor limit with conditional-integration anti-windup, and the torque is cut when the
 pitch is beyond ``fall_angle``.
 
@@ -65,6 +67,9 @@ class ControllerState(NamedTuple):
     """Acceleration of the forward-speed reference over the last sample (m/s^2)."""
     alpha_ref: float = 0.0
     """Acceleration of the yaw-rate reference over the last sample (rad/s^2)."""
+    integral_across: float = 0.0
+    """With ``odom_frame_integral``: xi_c, the integral of the travel error across the heading
+    (m, to the left); 0 otherwise."""
 
 
 ZERO_TORQUES = (0.0, 0.0)
@@ -129,7 +134,7 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
     fallen = valid & (absolute(pitch) > config.fall_angle)
     active = valid & xp.not_(fallen)
     if xp.all_of(fallen):
-        return (ControllerState(zero, zero, zero, zero, xp.full(True, pitch), zero, zero),
+        return (ControllerState(zero, zero, zero, zero, xp.full(True, pitch), zero, zero, zero),
                 (zero, zero), _info(fallen, xp.not_(valid), (no, no), (zero, zero),
                                     (zero, zero), zero, zero, zero))
 
@@ -177,9 +182,18 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
                 change = -k[wheel][column] * increments[i]
                 stop = stop | (saturated[wheel] & (change * unclipped[wheel] > 0.0))
             increments[i] = xp.where(stop, 0.0, increments[i])
-    # (v_ref, w_ref, integral_v, integral_w, fallen, a_ref, alpha_ref)
-    new = ControllerState(v_ref, w_ref, ctrl.integral_v + increments[0],
-                          ctrl.integral_w + increments[1], False, profile.a, profile.alpha)
+    integral_v, integral_across = ctrl.integral_v, ctrl.integral_across
+    if config.odom_frame_integral:
+        # The vector (xi_v, xi_c) is fixed on the ground: in the heading's frame it turns by
+        # -T psi' when the robot turns by T psi'.
+        turn = dt * yaw_rate
+        cos_turn, sin_turn = xp.cos(turn), xp.sin(turn)
+        integral_v, integral_across = (cos_turn * integral_v + sin_turn * integral_across,
+                                       cos_turn * integral_across - sin_turn * integral_v)
+    # (v_ref, w_ref, integral_v, integral_w, fallen, a_ref, alpha_ref, integral_across)
+    new = ControllerState(v_ref, w_ref, integral_v + increments[0],
+                          ctrl.integral_w + increments[1], False, profile.a, profile.alpha,
+                          integral_across)
     if not xp.all_of(active):
         # Some robots of a batch: fallen ones start afresh, invalid ones keep their memory.
         def keep(computed, old):
@@ -190,7 +204,9 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
                               fallen=xp.where(active, False, xp.where(fallen, True,
                                                                       ctrl.fallen)),
                               a_ref=keep(new.a_ref, ctrl.a_ref),
-                              alpha_ref=keep(new.alpha_ref, ctrl.alpha_ref))
+                              alpha_ref=keep(new.alpha_ref, ctrl.alpha_ref),
+                              integral_across=keep(new.integral_across,
+                                                   ctrl.integral_across))
         torques = (xp.where(active, torques[0], 0.0), xp.where(active, torques[1], 0.0))
         saturated = (saturated[0] & active, saturated[1] & active)
         unclipped = [xp.where(active, value, 0.0) for value in unclipped]

@@ -134,7 +134,7 @@ class LqrLaw:
 
 def _fresh_arrays(n: int) -> ControllerState:
     zero = np.zeros(n)
-    return ControllerState(zero, zero, zero, zero, np.zeros(n, dtype=bool), zero, zero)
+    return ControllerState(zero, zero, zero, zero, np.zeros(n, dtype=bool), zero, zero, zero)
 
 
 def lqr(config) -> LqrLaw:

@@ -380,7 +380,7 @@ def _run_custom(custom, config: ControllerConfig, law_state, measurement, target
 
 def _fresh(xp, like) -> ControllerState:
     zero = xp.full(0.0, like)
-    return ControllerState(zero, zero, zero, zero, xp.full(False, like), zero, zero)
+    return ControllerState(zero, zero, zero, zero, xp.full(False, like), zero, zero, zero)
 
 
 def _measured_start(xp, config: ControllerConfig, measurement) -> ControllerState:
@@ -398,7 +398,7 @@ def _measured_start(xp, config: ControllerConfig, measurement) -> ControllerStat
     v_ref = xp.where(finite, xp.clip(velocity, config.max_speed), zero)
     w_ref = xp.where(finite, xp.clip(yaw_rate, config.max_yaw_rate), zero)
     return ControllerState(v_ref + zero, w_ref + zero, zero, zero, xp.full(False, pitch), zero,
-                           zero)
+                           zero, zero)
 
 
 def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, stamp_ns: int,

@@ -1,0 +1,216 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The controller on a slope it is not told of (issue 32, section 3).
+
+The law sees what a robot measures (pitch from gravity, wheel speed, gyro rates), never the
+grade.  The plant is the paper's model on an inclined plane, derived here on its own: the
+kinetic energy of Kim & Kwon (2015) is unchanged on a plane at rest (its frame is inertial),
+only the potential changes.  With the plane inclined by ``a`` and rising along the azimuth
+``beta``, ``delta = psi - beta`` the heading against the ascent and ``theta`` the pitch from
+the plane's normal, the heights are ``(x_c cos beta + y_c sin beta) sin a`` for the axle and
+that plus ``l (sin theta cos delta sin a + cos theta cos a)`` for the body, so
+
+    V = m g sin(a) (x_c cos beta + y_c sin beta) + m_B g l (sin theta cos delta sin a
+        + cos theta cos a),
+
+``m = m_B + 2 m_W``, and the generalized forces ``G = dV/dq`` of ``q = (x, theta, psi)``
+(``dx_c = cos psi dx``, ``dy_c = sin psi dx``) replace the paper's ``G`` in
+``M q'' + C q' + D q' + G = B tau``, with ``M, C, D, B`` of `twbmr_ros.core.physics.model.
+matrices`.  At ``a = 0`` it is the paper's ``G = (0, -m_B l g sin theta, 0)``.  The motors
+are realistic.yaml's (the maxon envelope at the wheel speed, then the 20 N m clip of the
+law); the answer acts one physics step after its sample, as in lockstep.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from twbmr_ros.core.controller.config import ControllerConfig
+from twbmr_ros.core.controller.law import ControllerState, law
+from twbmr_ros.core.controller.lqr import design_lqr
+from twbmr_ros.core.physics import actuators
+from twbmr_ros.core.physics.model import matrices
+from twbmr_ros.core.physics.robot import RobotParams
+
+PARAMS = RobotParams()
+MOTOR = actuators.MotorConfig(enabled=True)
+"""realistic.yaml's motors (motor_enabled: true with the default data-sheet figures)."""
+CONFIG = ControllerConfig(odom_frame_integral=True)
+SLOPE = 0.15
+"""The issue's grade (rad)."""
+PHYSICS_DT, SAMPLE_STEPS = 0.001, 5
+PUSH = (10.0, 0.01)
+"""The demo's (and the paper's Fig. 4) push: 10 N m on each wheel for 0.01 s."""
+
+
+def slope_forces(state, slope, direction):
+    """Return G = dV/dq (N, N m, N m) of the plane, see the module docstring."""
+    m_b, g, l_ = PARAMS.body_mass, PARAMS.gravity, PARAMS.pendulum_length
+    total = m_b + 2.0 * PARAMS.wheel_mass
+    theta, delta = state[3], state[4] - direction
+    sa, ca = math.sin(slope), math.cos(slope)
+    return np.array([
+        total * g * sa * math.cos(delta),
+        m_b * g * l_ * (math.cos(theta) * math.cos(delta) * sa - math.sin(theta) * ca),
+        -m_b * g * l_ * math.sin(theta) * math.sin(delta) * sa])
+
+
+def derivative(state, torques, slope, direction):
+    """Rates of ``(x_c, y_c, x, theta, psi, v, theta', psi')`` on the plane."""
+    rates = state[5:]
+    mass, coriolis, damping, _, inputs = matrices(PARAMS, state[2:5], rates)
+    rhs = inputs @ torques - (coriolis + damping) @ rates - slope_forces(state, slope,
+                                                                          direction)
+    v, psi = state[5], state[4]
+    return np.concatenate([[v * math.cos(psi), v * math.sin(psi)], rates,
+                           np.linalg.solve(mass, rhs)])
+
+
+def rk4(state, torques, slope, direction):
+    """One RK4 step of `derivative`."""
+    h = PHYSICS_DT
+    k1 = derivative(state, torques, slope, direction)
+    k2 = derivative(state + 0.5 * h * k1, torques, slope, direction)
+    k3 = derivative(state + 0.5 * h * k2, torques, slope, direction)
+    k4 = derivative(state + h * k3, torques, slope, direction)
+    return state + h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+
+
+def gravity_pitch(state, slope, direction):
+    """The body's pitch from the vertical (rad), what the IMU's orientation gives."""
+    theta, delta = state[3], state[4] - direction
+    return math.asin(math.sin(theta) * math.cos(slope)
+                     - math.cos(theta) * math.cos(delta) * math.sin(slope))
+
+
+def upright(slope, heading=0.0, direction=0.0):
+    """Return the state at rest with the body vertical (zero pitch from gravity)."""
+    state = np.zeros(8)
+    state[4] = heading
+    state[3] = math.atan(math.tan(slope) * math.cos(heading - direction))
+    assert abs(gravity_pitch(state, slope, direction)) < 1e-12
+    return state
+
+
+def run(slope, duration, commands=(), heading=0.0, direction=0.0, push_at=None,
+        config=CONFIG):
+    """
+    Run the law against the plant; return rows (t, state..., T_L, T_R) at every sample.
+
+    ``commands`` rows ``(t_from, v, w)``: from ``t_from`` the target is ``(v, w)``.
+    """
+    gains = design_lqr(PARAMS, config)
+    state, ctrl = upright(slope, heading, direction), ControllerState()
+    command, held, rows = (0.0, 0.0), (0.0, 0.0), []
+    for n in range(int(round(duration / PHYSICS_DT))):
+        t = n * PHYSICS_DT
+        applied = held
+        if n % SAMPLE_STEPS == 0:
+            target = (0.0, 0.0)
+            for t_from, v, w in commands:
+                if t >= t_from - 1e-12:
+                    target = (v, w)
+            measurement = (gravity_pitch(state, slope, direction), state[5], state[6],
+                           state[7])
+            ctrl, command, _ = law(gains, config, ctrl, measurement, target,
+                                   SAMPLE_STEPS * PHYSICS_DT)
+            rows.append((t, *state, *command))
+        held = command                      # in force from the next physics step
+        rates = actuators.relative_wheel_rates(PARAMS, state)
+        torques = np.array([actuators.limit(MOTOR, applied[i], rates[i])[0] for i in (0, 1)])
+        if push_at is not None and push_at <= t < push_at + PUSH[1]:
+            torques = torques + PUSH[0]
+        state = rk4(state, torques, slope, direction)
+    return np.array(rows)
+
+
+def after(rows, t0):
+    """Return the rows from ``t0`` (s) on."""
+    return rows[rows[:, 0] >= t0 - 1e-9]
+
+
+def test_the_plane_is_the_papers_floor_at_slope_zero():
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        state = np.concatenate([rng.uniform(-1, 1, 5), rng.uniform(-1, 1, 3)])
+        _, _, _, gravity, _ = matrices(PARAMS, state[2:5], state[5:])
+        np.testing.assert_allclose(slope_forces(state, 0.0, rng.uniform(-3, 3)), gravity,
+                                   rtol=0, atol=1e-12)
+
+
+def test_the_static_balance_of_the_plant_is_the_free_body_one():
+    # Free body at rest on the fall line: the ground holds the whole weight's component,
+    # sum T = m g r sin(a), and the body's weight balances that torque about the axle,
+    # m_B g l sin(phi) = sum T, phi the lean from the vertical.
+    total = PARAMS.body_mass + 2.0 * PARAMS.wheel_mass
+    torque_sum = total * PARAMS.gravity * PARAMS.wheel_radius * math.sin(SLOPE)
+    lean = math.asin(torque_sum / (PARAMS.body_mass * PARAMS.gravity * PARAMS.pendulum_length))
+    state = np.zeros(8)
+    state[3] = SLOPE + lean
+    rates = derivative(state, np.array([0.5 * torque_sum] * 2), SLOPE, 0.0)
+    np.testing.assert_allclose(rates, 0.0, atol=1e-12)
+
+
+@pytest.fixture(scope='module')
+def standing():
+    return run(SLOPE, 23.0)
+
+
+def test_stands_on_the_slope_settles_within_3_s_and_drifts_less_than_2_cm(standing):
+    rows = after(standing, 3.0)
+    travel = rows[:, 3]
+    assert np.all(np.abs(rows[:, 6]) < 0.02 * 0.5)      # at rest (within 2 % of 0.5 m/s)
+    assert np.ptp(travel) < 0.02
+    assert np.ptp(rows[:, 1]) < 0.02 and np.ptp(rows[:, 2]) < 0.02
+    # It holds the grade it was not told of: at the end the static balance of the free body.
+    total = PARAMS.body_mass + 2.0 * PARAMS.wheel_mass
+    torque_sum = total * PARAMS.gravity * PARAMS.wheel_radius * math.sin(SLOPE)
+    assert sum(standing[-1, 9:11]) == pytest.approx(torque_sum, rel=1e-3)
+
+
+@pytest.mark.parametrize('speed', [0.5, -0.5])
+def test_drives_up_and_down_the_fall_line_within_5_percent(speed):
+    rows = after(run(SLOPE, 11.0, commands=((2.0, speed, 0.0),)), 8.0)
+    np.testing.assert_allclose(rows[:, 6], speed, rtol=0.05)
+    assert np.all(np.abs(rows[:, 5] - rows[0, 5]) < 1e-6)   # straight up or down
+
+
+def excursion(config, yaw_rate=1.0):
+    """Turn on the spot from 3 s to 9 s; return the farthest (m) from where it stood at 3 s."""
+    rows = run(SLOPE, 10.0, commands=((3.0, 0.0, yaw_rate), (9.0, 0.0, 0.0)), config=config)
+    turning = after(rows, 3.0)
+    assert turning[-1, 5] - turning[0, 5] > 0.8 * 6.0 * yaw_rate       # it turned
+    assert np.max(np.abs(rows[:, 9:11])) < config.max_wheel_torque
+    return np.max(np.hypot(*(turning[:, 1:3] - turning[0, 1:3]).T))
+
+
+def test_turns_on_the_spot_on_the_slope():
+    # At 1 rad/s the grade along the heading swings through +-0.15 rad every 6.3 s; the
+    # integral on the ground turns with the heading, so the robot stays near its place, where
+    # the integral along the heading alone learns the grade of one heading and rolls away.
+    held, scalar = excursion(CONFIG), excursion(CONFIG.replace(odom_frame_integral=False))
+    assert held < 0.2
+    assert scalar > 3.0 * held
+
+
+def test_recovers_from_the_push_on_the_slope(standing):
+    rows = run(SLOPE, 9.0, push_at=4.0)
+    end = after(rows, 7.0)
+    before = after(standing, 3.9)[0]
+    assert np.max(np.abs(rows[:, 4] - SLOPE)) < CONFIG.fall_angle
+    assert np.all(np.abs(end[:, 6]) < 0.01)
+    assert abs(end[-1, 3] - before[3]) < 0.02                # back where it stood
