@@ -70,11 +70,11 @@ def slope_forces(state, slope, direction):
 
 
 def derivative(state, torques, slope, direction):
-    """Rates of ``(x_c, y_c, x, theta, psi, v, theta', psi')`` on the plane."""
+    """Return the rates of ``(x_c, y_c, x, theta, psi, v, theta', psi')`` on the plane."""
     rates = state[5:]
     mass, coriolis, damping, _, inputs = matrices(PARAMS, state[2:5], rates)
-    rhs = inputs @ torques - (coriolis + damping) @ rates - slope_forces(state, slope,
-                                                                          direction)
+    forces = slope_forces(state, slope, direction)
+    rhs = inputs @ torques - (coriolis + damping) @ rates - forces
     v, psi = state[5], state[4]
     return np.concatenate([[v * math.cos(psi), v * math.sin(psi)], rates,
                            np.linalg.solve(mass, rhs)])
@@ -91,7 +91,7 @@ def rk4(state, torques, slope, direction):
 
 
 def gravity_pitch(state, slope, direction):
-    """The body's pitch from the vertical (rad), what the IMU's orientation gives."""
+    """Return the body's pitch from the vertical (rad), what the IMU's orientation gives."""
     theta, delta = state[3], state[4] - direction
     return math.asin(math.sin(theta) * math.cos(slope)
                      - math.cos(theta) * math.cos(delta) * math.sin(slope))

@@ -154,7 +154,7 @@ def _compare_controller(gains_list, config, states, measurements, targets, dt):
     for i, (gains, state) in enumerate(zip(gains_list, states)):
         expected_state, expected_torques, expected_info = law(
             gains, config, state, measurements[i], targets[i], dt)
-        for name in ControllerState._fields[:4]:
+        for name in ControllerState._fields[:4] + ('integral_across',):
             assert abs(getattr(new, name)[i] - getattr(expected_state, name)) <= TOLERANCE, name
         assert new.fallen[i] == expected_state.fallen
         assert np.max(np.abs(torques[:, i] - expected_torques)) <= TOLERANCE
@@ -167,14 +167,16 @@ def _compare_controller(gains_list, config, states, measurements, targets, dt):
                                                            abs=TOLERANCE)
 
 
-def test_law_on_arrays_equals_one_robot_including_saturation_fall_and_nan():
-    config = ControllerConfig()
+@pytest.mark.parametrize('config', [ControllerConfig(),
+                                    ControllerConfig(odom_frame_integral=True)])
+def test_law_on_arrays_equals_one_robot_including_saturation_fall_and_nan(config):
     robots = random_robots(8)
     gains = [design_lqr(r, config) for r in robots]
     rng = np.random.default_rng(5)
     states = [ControllerState(v_ref=rng.uniform(-1, 1), w_ref=rng.uniform(-1, 1),
                               integral_v=rng.uniform(-0.2, 0.2),
-                              integral_w=rng.uniform(-0.2, 0.2)) for _ in robots]
+                              integral_w=rng.uniform(-0.2, 0.2),
+                              integral_across=rng.uniform(-0.2, 0.2)) for _ in robots]
     measurements = [(rng.uniform(-0.3, 0.3), rng.uniform(-2, 2), rng.uniform(-1, 1),
                      rng.uniform(-2, 2)) for _ in robots]
     measurements[1] = (0.6, 2.0, 3.0, -4.0)          # saturates both wheels
