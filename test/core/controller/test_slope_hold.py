@@ -180,6 +180,24 @@ def test_stands_on_the_slope_settles_within_3_s_and_drifts_less_than_2_cm(standi
     total = PARAMS.body_mass + 2.0 * PARAMS.wheel_mass
     torque_sum = total * PARAMS.gravity * PARAMS.wheel_radius * math.sin(SLOPE)
     assert sum(standing[-1, 9:11]) == pytest.approx(torque_sum, rel=1e-3)
+    lean = math.asin(torque_sum / (PARAMS.body_mass * PARAMS.gravity * PARAMS.pendulum_length))
+    assert gravity_pitch(standing[-1, 1:9], SLOPE, 0.0) == pytest.approx(lean, rel=1e-3)
+
+
+def test_the_grade_lean_is_the_lean_per_travel_integral_standing_on_a_grade():
+    # At rest on a grade the law's memory and the lean are in the ratio grade_lean: run the
+    # law to its steady state against the static balance of the free body, for any grade.
+    gains = design_lqr(PARAMS, CONFIG)
+    stiffness = PARAMS.body_mass * PARAMS.gravity * PARAMS.pendulum_length
+    for integral in (-0.3, 0.1):
+        # Lean at which the torques the law gives at rest are held by the body's weight.
+        k = gains.gain
+        lean = -(k[0, 4] + k[1, 4]) * integral / (stiffness + k[0, 0] + k[1, 0])
+        ctrl = ControllerState(integral_v=integral)
+        _, torques, _ = law(gains, CONFIG, ctrl, (lean, 0.0, 0.0, 0.0), (0.0, 0.0),
+                            CONFIG.period)
+        assert sum(torques) == pytest.approx(stiffness * lean, rel=1e-9)
+        assert lean == pytest.approx(gains.grade_lean * integral, rel=1e-12)
 
 
 @pytest.mark.parametrize('speed', [0.5, -0.5])
@@ -198,13 +216,18 @@ def excursion(config, yaw_rate=1.0):
     return np.max(np.hypot(*(turning[:, 1:3] - turning[0, 1:3]).T))
 
 
-def test_turns_on_the_spot_on_the_slope():
-    # At 1 rad/s the grade along the heading swings through +-0.15 rad every 6.3 s; the
-    # integral on the ground turns with the heading, so the robot stays near its place, where
-    # the integral along the heading alone learns the grade of one heading and rolls away.
+@pytest.mark.parametrize('yaw_rate', [1.0, math.pi])
+def test_turns_on_the_spot_on_the_slope(yaw_rate):
+    # The grade along the heading swings through +-0.15 rad once a turn; the integral on the
+    # ground turns with the heading and the lean it stands for with it, so the robot stays
+    # near its place (the demo's spin is pi rad/s).
+    assert excursion(CONFIG, yaw_rate) < 0.25
+
+
+def test_the_integral_along_the_heading_alone_rolls_away_when_turning():
+    # What odom_frame_integral fixes: the scalar integral learns the grade of one heading.
     held, scalar = excursion(CONFIG), excursion(CONFIG.replace(odom_frame_integral=False))
-    assert held < 0.2
-    assert scalar > 3.0 * held
+    assert scalar > 5.0 * held
 
 
 def test_recovers_from_the_push_on_the_slope(standing):

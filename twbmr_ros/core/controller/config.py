@@ -188,9 +188,12 @@ class ControllerConfig:
     it.  On: the law keeps ``(xi_v, xi_c)``, the integral of the travel error as a vector on
     the ground in the heading's frame (``xi_c`` across it, to the left), turns it by
     ``-T psi'`` every sample (``psi'`` the measured yaw rate) and integrates ``v - v_ff``
-    into ``xi_v``: the integral of the position error on the ground.  Turning on the spot
-    on a slope then keeps the robot in place.  Off: ``xi_v`` alone, the law before this
-    setting (bit for bit, also with it on as long as the yaw rate is exactly zero).
+    into ``xi_v``: the integral of the position error on the ground.  The lean the integral
+    stands for on a grade, ``c xi_v`` (``c`` = `twbmr_ros.core.controller.lqr.grade_lean`),
+    turns with it, and its rate ``c psi' xi_c`` is added to the pitch-rate reference.
+    Turning on the spot on a slope then keeps the robot near its place.  Off: ``xi_v``
+    alone, the law before this setting (bit for bit, also with it on as long as the yaw rate
+    is exactly zero).
     """
 
     max_wheel_torque: float = setting(20.0, 'N m', 'wheel torque commands are clipped to +- '

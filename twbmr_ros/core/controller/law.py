@@ -34,7 +34,8 @@ an S-curve) comes with its accelerations ``(a_ref, alpha_ref)`` and jerks ``(j, 
 
 The integrals are those of ``v - v_ff`` and ``psi' - psi'_ref`` (with ``odom_frame_integral``
 the first is the along-heading component of a vector on the ground that turns with the
-measured yaw rate, see `ControllerConfig`).  Each torque is clipped to
+measured yaw rate, and the pitch-rate reference gets the rate ``c psi' xi_c`` at which the
+lean it stands for turns, see `ControllerConfig`).  Each torque is clipped to
 the motor limit with conditional-integration anti-windup, and the torque is cut when the
 pitch is beyond ``fall_angle``.
 
@@ -158,6 +159,11 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
         reference = [0.0 + f[row][0] * v_ref + f[row][1] * w_ref for row in range(3)]
         pitch_rate_ref, pitch_rate_error = zero, pitch_rate
     pitch_ref = reference[0]
+    if config.odom_frame_integral:
+        # The lean c xi_v the integral stands for turns with the heading at c psi' xi_c.
+        grade_lean_rate = gains.grade_lean * yaw_rate * ctrl.integral_across
+        pitch_rate_ref = pitch_rate_ref + grade_lean_rate
+        pitch_rate_error = pitch_rate_error - grade_lean_rate
     error = (pitch - pitch_ref, velocity - v_ff, pitch_rate_error, yaw_rate - w_ref,
              ctrl.integral_v, ctrl.integral_w)
     limit = config.max_wheel_torque

@@ -301,6 +301,10 @@ class Gains:
     nmp_time: float
     """``1 / omega_z`` (s) of `nmp_time`, the time scale of the non-minimum-phase zero."""
 
+    grade_lean: float
+    """``c`` (rad/m) of `grade_lean`: the lean from the vertical per unit of travel integral
+    with which the robot stands on a grade."""
+
     continuous_a: np.ndarray
     """Continuous A of `linearize`, shape (4, 4)."""
 
@@ -318,7 +322,7 @@ class Gains:
             value = getattr(self, f.name)
             if isinstance(value, np.ndarray):
                 object.__setattr__(self, f.name, _frozen(value))
-        for name in ('period', 'speed_per_jerk', 'nmp_time'):
+        for name in ('period', 'speed_per_jerk', 'nmp_time', 'grade_lean'):
             object.__setattr__(self, name, float(getattr(self, name)))
         # Plain-float copies for the per-sample arithmetic of the law.
         object.__setattr__(self, 'k_rows', tuple(tuple(float(v) for v in row)
@@ -447,6 +451,38 @@ def nmp_time(mu: float) -> float:
     return math.sqrt(max(-mu, 0.0))
 
 
+def grade_lean(gain: np.ndarray, pitch_stiffness: float) -> float:
+    """
+    Return the lean per unit of travel integral of the closed loop standing on a grade.
+
+    On a grade the ground adds a pull along the heading and nothing to the pitch equation
+    about the vertical, so at rest the body's weight holds the wheel torques about the
+    axle, ``m_B g l theta = T_L + T_R`` (linearised), while the law gives
+    ``T_L + T_R = -(K[0, 0] + K[1, 0]) theta - (K[0, 4] + K[1, 4]) xi_v`` (the yaw columns
+    cancel in the sum).  The steady state therefore has ``theta = c xi_v`` with
+
+    ``c = -(K[0, 4] + K[1, 4]) / (m_B g l + K[0, 0] + K[1, 0])``,
+
+    whatever the grade: the lean the integral stands for.  With ``odom_frame_integral`` the
+    law uses it for the rate at which that lean turns with the heading
+    (`twbmr_ros.core.controller.law`).
+
+    Parameters
+    ----------
+    gain : ndarray, shape (2, 6)
+        K, columns `AUGMENTED_STATE`.
+    pitch_stiffness : float
+        ``m_B g l`` (N m/rad), the gravity torque on the body per radian of lean.
+
+    Returns
+    -------
+    float
+        ``c`` (rad/m).
+
+    """
+    return float(-(gain[0, 4] + gain[1, 4]) / (pitch_stiffness + gain[0, 0] + gain[1, 0]))
+
+
 def design_lqr(params: RobotParams, config: Optional[ControllerConfig] = None,
                variant: str = 'exact') -> Gains:
     """
@@ -474,10 +510,11 @@ def design_lqr(params: RobotParams, config: Optional[ControllerConfig] = None,
     """
     config = ControllerConfig() if config is None else config
     state_matrix, input_matrix = linearize(params, variant)
-    key = (state_matrix.tobytes(), input_matrix.tobytes(), config)
+    stiffness = params.body_mass * params.gravity * params.pendulum_length
+    key = (state_matrix.tobytes(), input_matrix.tobytes(), stiffness, config)
     known = _DESIGNS.get(key)
     if known is None:
-        known = _design(state_matrix, input_matrix, config)
+        known = _design(state_matrix, input_matrix, stiffness, config)
         if len(_DESIGNS) >= DESIGNS_REMEMBERED:
             _DESIGNS.pop(next(iter(_DESIGNS)))
         _DESIGNS[key] = known
@@ -487,12 +524,12 @@ def design_lqr(params: RobotParams, config: Optional[ControllerConfig] = None,
 DESIGNS_REMEMBERED = 256
 """The most designs `design_lqr` remembers (the oldest is forgotten first)."""
 _DESIGNS = {}
-"""``(A bytes, B bytes, config) -> Gains``: a design depends on the linearisation and the
-configuration alone, so robots that share them (a sweep over I1, which does not enter the
-model at rest) share one design, computed once."""
+"""``(A bytes, B bytes, m_B g l, config) -> Gains``: a design depends on the linearisation,
+the body's gravity torque and the configuration alone, so robots that share them (a sweep
+over I1, which does not enter the model at rest) share one design, computed once."""
 
 
-def _design(state_matrix, input_matrix, config: ControllerConfig) -> Gains:
+def _design(state_matrix, input_matrix, stiffness, config: ControllerConfig) -> Gains:
     """Return `design_lqr`'s gains for the linearisation ``(A, B)``."""
     ad, bd = discretize_zoh(state_matrix, input_matrix, config.period)
     a_aug, b_aug = augment_with_integrals(ad, bd, config.period)
@@ -505,6 +542,6 @@ def _design(state_matrix, input_matrix, config: ControllerConfig) -> Gains:
     return Gains(gain=gain, closed_loop_eigenvalues=eigenvalues, period=config.period,
                  feedforward=steady_state_feedforward(state_matrix, input_matrix),
                  acceleration_feedforward=acceleration_gains, speed_per_jerk=mu,
-                 nmp_time=nmp_time(mu),
+                 nmp_time=nmp_time(mu), grade_lean=grade_lean(gain, stiffness),
                  continuous_a=state_matrix, continuous_b=input_matrix,
                  discrete_a=a_aug, discrete_b=b_aug)

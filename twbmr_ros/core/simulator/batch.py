@@ -227,6 +227,8 @@ class BatchGains(NamedTuple):
     """``mu`` of every robot (s^2), shape (N,), see `Gains.speed_per_jerk`."""
     nmp_time: Optional[np.ndarray] = None
     """``1 / omega_z`` of every robot (s), shape (N,), see `Gains.nmp_time`."""
+    grade_lean: Optional[np.ndarray] = None
+    """``c`` of every robot (rad/m), shape (N,), see `Gains.grade_lean`."""
 
 
 def stack_gains(per_robot: Sequence[Gains]) -> BatchGains:
@@ -257,7 +259,8 @@ def stack_gains(per_robot: Sequence[Gains]) -> BatchGains:
                       a_rows=tuple(tuple(acceleration[:, r, c].copy() for c in range(2))
                                    for r in range(3)),
                       speed_per_jerk=np.array([g.speed_per_jerk for g in per_robot]),
-                      nmp_time=np.array([g.nmp_time for g in per_robot]))
+                      nmp_time=np.array([g.nmp_time for g in per_robot]),
+                      grade_lean=np.array([g.grade_lean for g in per_robot]))
 
 
 def design_each(robots: Sequence[RobotParams],
