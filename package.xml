@@ -61,6 +61,7 @@
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-sympy</test_depend>
   <test_depend>urdfdom_py</test_depend>
 
   <export>

@@ -37,7 +37,7 @@ setup(
     license='Apache-2.0',
     # gym: the Gymnasium environments (twbmr_ros.gym); kernel: the compiled batch kernel
     # (backend numba).  The nodes never import either.
-    extras_require={'test': ['pytest', 'mcap'], 'gym': ['gymnasium>=1.0,<2'],
+    extras_require={'test': ['pytest', 'mcap', 'sympy'], 'gym': ['gymnasium>=1.0,<2'],
                     'kernel': ['numba>=0.58'],
                     # sweep --workers/--scheduler; 2023.12 is Ubuntu 24.04's python3-dask
                     'dask': ['dask[distributed]>=2023.12'],

@@ -443,7 +443,8 @@ class BalanceVectorEnv(VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._commands = np.zeros((2, self.num_envs))
-        self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model).co
+        self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model,
+                                           setup.robot.terrain).co
         if self._xp is not ARRAY:   # the compiled kernel takes every robot's constants
             self._base_coefficients = stack_coefficients([self._base_coefficients] * num_envs)
         # The physics of blocks of robots in threads (numpy releases the GIL in its loops);
@@ -465,7 +466,7 @@ class BalanceVectorEnv(VectorEnv):
             self._commands[:, i] = episode.command
             if episode.robot:
                 robot = replace(setup.robot.robot, **episode.robot)
-                self._coefficients[i] = Dynamics(robot, setup.robot.model).co
+                self._coefficients[i] = Dynamics(robot, setup.robot.model, setup.robot.terrain).co
         self._steps[indices] = 0
 
     def _engine(self):

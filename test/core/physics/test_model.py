@@ -77,13 +77,16 @@ def test_array_path_equals_float_path():
     v, p, w = rng.uniform(-2, 2, n), rng.uniform(-3, 3, n), rng.uniform(-4, 4, n)
     tl, tr = rng.uniform(-20, 20, n), rng.uniform(-20, 20, n)
     s, c = np.sin(th), np.cos(th)
+    yaw = rng.uniform(-4, 4, n)
+    sy, cy = np.sin(yaw), np.cos(yaw)
     for params in PARAM_SETS:
         co = coefficients(params)
-        batch = second_derivatives(co, s, c, v, p, w, tl, tr)
+        batch = second_derivatives(co, s, c, v, p, w, tl, tr, sy, cy)
         assert all(np.shape(a) == (n,) for a in batch)
         for i in range(n):
             single = second_derivatives(co, float(s[i]), float(c[i]), float(v[i]),
-                                        float(p[i]), float(w[i]), float(tl[i]), float(tr[i]))
+                                        float(p[i]), float(w[i]), float(tl[i]), float(tr[i]),
+                                        float(sy[i]), float(cy[i]))
             for k in range(3):
                 assert batch[k][i] == pytest.approx(single[k], rel=1e-15, abs=1e-15)
 
@@ -97,10 +100,12 @@ def test_array_path_with_one_robot_per_element():
     states = [random_state(rng) for _ in robots]
     torques = [tuple(rng.uniform(-10, 10, 2)) for _ in robots]
     th = np.array([st.pitch for st in states])
+    yaw = np.array([st.yaw for st in states])
     batch = second_derivatives(
         co_batch, np.sin(th), np.cos(th), np.array([st.velocity for st in states]),
         np.array([st.pitch_rate for st in states]), np.array([st.yaw_rate for st in states]),
-        np.array([t[0] for t in torques]), np.array([t[1] for t in torques]))
+        np.array([t[0] for t in torques]), np.array([t[1] for t in torques]),
+        np.sin(yaw), np.cos(yaw))
     for i, robot in enumerate(robots):
         expected = _solve_matrices(robot, states[i], torques[i])
         assert _rel_err([batch[k][i] for k in range(3)], expected) < 1e-12
@@ -612,9 +617,10 @@ def test_dynamics_is_pure():
 
 def test_array_inputs_not_modified():
     co = coefficients(DEFAULT)
-    arrays = [np.linspace(-1, 1, 7) + k for k in range(6)]
+    arrays = [np.linspace(-1, 1, 7) + k for k in range(7)]
     copies = [a.copy() for a in arrays]
-    second_derivatives(co, np.sin(arrays[0]), np.cos(arrays[0]), *arrays[1:])
+    second_derivatives(co, np.sin(arrays[0]), np.cos(arrays[0]), *arrays[1:6],
+                       np.sin(arrays[6]), np.cos(arrays[6]))
     for a, b in zip(arrays, copies):
         assert np.array_equal(a, b)
 

@@ -37,6 +37,7 @@ from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.controller.lqr import design_lqr
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, second_derivatives
 from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.physics.terrain import Terrain
 from twbmr_ros.core.simulator import batch
 from twbmr_ros.core.simulator.scenario import (InvalidCommandError, InvalidDisturbanceError,
                                                InvalidDurationError, Manoeuvre, run_manoeuvre,
@@ -50,8 +51,8 @@ DT = 1e-3
 
 
 VARIANTS = [MODEL_VARIANTS[i % len(MODEL_VARIANTS)] for i in range(24)]
-PITCH, VELOCITY, PITCH_RATE, YAW_RATE = (batch.STATE_ROWS.index(name) for name in (
-    'pitch', 'velocity', 'pitch_rate', 'yaw_rate'))
+PITCH, YAW, VELOCITY, PITCH_RATE, YAW_RATE = (batch.STATE_ROWS.index(name) for name in (
+    'pitch', 'yaw', 'velocity', 'pitch_rate', 'yaw_rate'))
 
 
 def batch_rk4(co, states, torques, dt):
@@ -83,7 +84,8 @@ def test_accelerations_equal_the_single_robot_model():
     stacked = batch.stack_states(states)
     got = second_derivatives(co, ARRAY.sin(stacked[PITCH]), ARRAY.cos(stacked[PITCH]),
                              stacked[VELOCITY], stacked[PITCH_RATE], stacked[YAW_RATE],
-                             torques[0], torques[1])
+                             torques[0], torques[1], ARRAY.sin(stacked[YAW]),
+                             ARRAY.cos(stacked[YAW]))
     for i, (robot, variant, state) in enumerate(zip(robots, VARIANTS, states)):
         expected = Dynamics(robot, variant).accelerations(state, tuple(torques[:, i]))
         for axis in range(3):
@@ -99,6 +101,31 @@ def test_rk4_equals_dynamics_step_for_every_variant_over_1000_steps():
     worst = 0.0
     for _ in range(1000):
         stacked = batch_rk4(co, stacked, torques, DT)
+        states = [d.step(s, tuple(torques[:, i]), DT)
+                  for i, (d, s) in enumerate(zip(singles, states))]
+        worst = max(worst, float(np.max(np.abs(stacked - batch.stack_states(states)))))
+    assert worst <= TOLERANCE
+
+
+def test_rk4_on_slopes_equals_dynamics_step_for_every_variant():
+    # Each robot on its own inclined plane (one flat): the batch takes the ground per robot.
+    robots, states = random_robots(len(VARIANTS)), random_states(len(VARIANTS), pitch_max=0.4)
+    rng = np.random.default_rng(32)
+    terrains = [Terrain(slope=0.0 if i == 0 else rng.uniform(0.0, 0.5),
+                        slope_direction=rng.uniform(-4.0, 4.0)) for i in range(len(robots))]
+    torques = rng.uniform(-5, 5, (2, len(robots)))
+    co = batch.batch_coefficients(robots, VARIANTS, terrains)
+    singles = [Dynamics(r, v, t) for r, v, t in zip(robots, VARIANTS, terrains)]
+    flat = batch_rk4(batch.batch_coefficients(robots, VARIANTS), batch.stack_states(states),
+                     torques, DT)
+    stacked = batch.stack_states(states)
+    worst = 0.0
+    for step in range(500):
+        stacked = batch_rk4(co, stacked, torques, DT)
+        if step == 0:
+            assert np.array_equal(stacked[:, 0], flat[:, 0])        # slope 0: the flat model
+            assert all(not np.array_equal(stacked[:, i], flat[:, i])
+                       for i in range(1, len(robots)))
         states = [d.step(s, tuple(torques[:, i]), DT)
                   for i, (d, s) in enumerate(zip(singles, states))]
         worst = max(worst, float(np.max(np.abs(stacked - batch.stack_states(states)))))

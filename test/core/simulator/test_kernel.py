@@ -37,6 +37,7 @@ import pytest
 from twbmr_ros.apps import sweep
 from twbmr_ros.core.physics.actuators import MotorConfig
 from twbmr_ros.core.physics.model import MODEL_VARIANTS
+from twbmr_ros.core.physics.terrain import Terrain
 from twbmr_ros.core.simulator import batch, kernel
 from twbmr_ros.core.simulator.scenario import Manoeuvre
 from twbmr_ros.core.simulator.simulation import (physics_step, SimulationState, SimulatorConfig,
@@ -66,11 +67,15 @@ def compiled():
     return kernel.array_math('numba')
 
 
-def test_integrator_is_bit_identical_for_every_variant(compiled):
+@pytest.mark.parametrize('sloped', [False, True], ids=['flat', 'on slopes'])
+def test_integrator_is_bit_identical_for_every_variant(compiled, sloped):
     count = kernel_numba.PARALLEL_ROBOTS + 76                  # on all threads
     robots = random_robots(count)
+    rng = np.random.default_rng(32)
+    terrains = [Terrain(slope=rng.uniform(0.0, 0.6) if sloped else 0.0,
+                        slope_direction=rng.uniform(-4.0, 4.0)) for _ in range(count)]
     co = batch.batch_coefficients(robots, [MODEL_VARIANTS[i % len(MODEL_VARIANTS)]
-                                           for i in range(count)])
+                                           for i in range(count)], terrains)
     states = batch.stack_states(random_states(count, pitch_max=1.0))
     torques = np.random.default_rng(4).uniform(-10.0, 10.0, (2, count))
     ours = theirs = states

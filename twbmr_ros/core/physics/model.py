@@ -18,6 +18,16 @@ The exact 3-DOF dynamics of Kim & Kwon (IJCAS 2015), eqs. (25)-(29) and Appendix
 ``M(q) q'' + C(q, q') q' + D q' + G(q) = B tau`` with ``q = (x, theta, psi)`` and
 ``tau = (T_L, T_R)``, plus the planar kinematics ``x_C' = v cos psi``, ``y_C' = v sin psi``.
 
+On an inclined ground (`twbmr_ros.core.physics.terrain`, slope alpha, ascent azimuth beta)
+the same Lagrangian gives the same M, C, D and B, and the gravity vector
+
+``G = ((m_B + 2 m_W) g sin(alpha) cos(psi - beta),
+       -m_B l g (cos(alpha) sin(theta) - sin(alpha) cos(psi - beta) cos(theta)),
+       -m_B l g sin(alpha) sin(psi - beta) sin(theta))``
+
+(the last the side slope's yaw moment through the pitched body's centre of mass), with
+``x_C, y_C`` and psi measured in the plane.  At slope 0 it is eq. (29), bit for bit.
+
 The mass matrix is block diagonal, so the accelerations are solved in closed form: a 2x2
 system for ``(x'', theta'')`` and a scalar equation for ``psi''``.  The same arithmetic runs on
 Python floats (one robot, fast) and on numpy arrays (many robots at once), because the caller
@@ -32,6 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .robot import RobotParams
+from .terrain import FLAT, plane as terrain_plane, Terrain
 
 
 class State(NamedTuple):
@@ -87,11 +98,21 @@ class Coefficients(NamedTuple):
     inv_r: object
     half_d_over_r: object
     mblg: object
+    """m_B l g cos(alpha) (m_B l g on the flat floor)."""
+    mblg_sin: object
+    """m_B l g sin(alpha): the slope's pitch and yaw moments."""
+    mg_sin: object
+    """(m_B + 2 m_W) g sin(alpha): the slope's pull along the heading."""
+    cos_direction: object
+    """cos(beta) of the ascent's azimuth."""
+    sin_direction: object
+    """sin(beta)."""
 
 
-def coefficients(params: RobotParams, variant: str = 'exact') -> Coefficients:
+def coefficients(params: RobotParams, variant: str = 'exact',
+                 terrain: Terrain = Terrain()) -> Coefficients:
     """
-    Precompute the constant parts of Appendix A for a model variant.
+    Precompute the constant parts of Appendix A for a model variant, on a ground.
 
     Parameters
     ----------
@@ -103,7 +124,10 @@ def coefficients(params: RobotParams, variant: str = 'exact') -> Coefficients:
         ``'inertia_neglected'`` sets I1 = I3 = 0 in the centrifugal/Coriolis coupling
         (Case 3, eq. (45)); ``'fixed_frame_pitch_rate'`` removes c31, c33 and the inertia
         terms of c23, c32 (sec. 4.3); ``'no_yaw_coriolis'`` drops the x' psi' term of the yaw
-        equation (Case 6, sec. 5.2).
+        equation (Case 6, sec. 5.2).  Every variant has the same gravity vector, so the
+        slope's terms are in each.
+    terrain : Terrain
+        The ground (default the paper's flat floor).
 
     Returns
     -------
@@ -119,6 +143,7 @@ def coefficients(params: RobotParams, variant: str = 'exact') -> Coefficients:
     l_, r, d = params.pendulum_length, params.wheel_radius, params.wheel_distance
     j, kw, c_a = params.wheel_inertia_axle, params.wheel_inertia_vertical, params.axle_damping
     mbl = m_b * l_
+    ground = terrain_plane(terrain)
     k = params.inertia_difference           # (I3 - I1 - m_B l^2), Appendix A
     k_no_moi = -m_b * l_ * l_               # the same with I1 = I3 = 0
     k23, k32, k33, c31 = k, k, k, mbl       # exact: c23, c32, c33, c31 of Appendix A
@@ -137,13 +162,16 @@ def coefficients(params: RobotParams, variant: str = 'exact') -> Coefficients:
         d11=2.0 * c_a / (r * r), d12=-2.0 * c_a / r, d22=2.0 * c_a,
         d33=d * d / (2.0 * r * r) * c_a,
         inv_r=1.0 / r, half_d_over_r=d / (2.0 * r),
-        mblg=mbl * params.gravity,
+        mblg=mbl * params.gravity * ground.cos_slope,
+        mblg_sin=mbl * params.gravity * ground.sin_slope,
+        mg_sin=(m_b + 2.0 * m_w) * params.gravity * ground.sin_slope,
+        cos_direction=ground.cos_direction, sin_direction=ground.sin_direction,
     )
 
 
-def second_derivatives(co, s, c, v, p, w, t_left, t_right):
+def second_derivatives(co, s, c, v, p, w, t_left, t_right, sin_yaw, cos_yaw):
     """
-    Accelerations ``(x'', theta'', psi'')`` from eqs. (25)-(27) in closed form.
+    Accelerations ``(x'', theta'', psi'')`` from eqs. (25)-(27) in closed form, on the slope.
 
     Works elementwise on floats or numpy arrays (all arguments broadcast together).
 
@@ -157,6 +185,8 @@ def second_derivatives(co, s, c, v, p, w, t_left, t_right):
         x' (m/s), theta' (rad/s), psi' (rad/s).
     t_left, t_right : float or ndarray
         Wheel torques T_L, T_R (N m).
+    sin_yaw, cos_yaw : float or ndarray
+        sin(psi), cos(psi) (the slope's terms depend on the heading).
 
     Returns
     -------
@@ -165,19 +195,25 @@ def second_derivatives(co, s, c, v, p, w, t_left, t_right):
 
     """
     t_sum = t_left + t_right
+    # cos, sin of (psi - beta), as terrain.heading_terms (written out: the kernel compiles it)
+    along = cos_yaw * co.cos_direction + sin_yaw * co.sin_direction
+    across = sin_yaw * co.cos_direction - cos_yaw * co.sin_direction
     a12 = co.mbl * c                                         # a12 = a21 = m_B l cos(theta)
     # Right-hand sides: B tau - C q' - D q' - G, with C q' written out (Appendix A).
     rhs1 = (t_sum * co.inv_r - co.d11 * v - co.d12 * p
-            + co.mbl * s * (p * p + w * w))                  # -(c12 theta' + c13 psi')
+            + co.mbl * s * (p * p + w * w)                   # -(c12 theta' + c13 psi')
+            - co.mg_sin * along)                             # -G1 (slope)
     rhs2 = (-t_sum - co.d12 * v - co.d22 * p + co.mblg * s   # d21 = d12, -G2 = m_B l g s
-            - co.k23 * w * w * s * c)                        # -c23 psi'
+            - co.k23 * w * w * s * c                         # -c23 psi'
+            - co.mblg_sin * along * c)                       # -G2 (slope)
     det = co.a11 * co.a22 - a12 * a12                        # > 0 (M positive definite)
     x_dd = (co.a22 * rhs1 - a12 * rhs2) / det
     th_dd = (co.a11 * rhs2 - a12 * rhs1) / det
     a33 = co.a33_0 - co.k * s * s
     rhs3 = ((t_right - t_left) * co.half_d_over_r - co.d33 * w
             - co.c31 * w * s * v                             # -c31 x'
-            + co.k32_33 * p * w * s * c)                     # -(c32 theta' + c33 psi')
+            + co.k32_33 * p * w * s * c                      # -(c32 theta' + c33 psi')
+            + co.mblg_sin * across * s)                      # -G3 (the side slope)
     return x_dd, th_dd, rhs3 / a33
 
 
@@ -210,24 +246,31 @@ def rk4_step(co, state, t_left, t_right, dt, sin, cos):
     x_c, y_c, x, th, psi, v, p, w = state
     h2 = 0.5 * dt
 
-    a1, b1, g1 = second_derivatives(co, sin(th), cos(th), v, p, w, t_left, t_right)
+    sy1, cy1 = sin(psi), cos(psi)
+    a1, b1, g1 = second_derivatives(co, sin(th), cos(th), v, p, w, t_left, t_right, sy1, cy1)
     v1, p1, w1 = v, p, w
-    xc1, yc1 = v * cos(psi), v * sin(psi)
+    xc1, yc1 = v * cy1, v * sy1
 
     th2, psi2 = th + h2 * p1, psi + h2 * w1
     v2, p2, w2 = v + h2 * a1, p + h2 * b1, w + h2 * g1
-    a2, b2, g2 = second_derivatives(co, sin(th2), cos(th2), v2, p2, w2, t_left, t_right)
-    xc2, yc2 = v2 * cos(psi2), v2 * sin(psi2)
+    sy2, cy2 = sin(psi2), cos(psi2)
+    a2, b2, g2 = second_derivatives(co, sin(th2), cos(th2), v2, p2, w2, t_left, t_right,
+                                    sy2, cy2)
+    xc2, yc2 = v2 * cy2, v2 * sy2
 
     th3, psi3 = th + h2 * p2, psi + h2 * w2
     v3, p3, w3 = v + h2 * a2, p + h2 * b2, w + h2 * g2
-    a3, b3, g3 = second_derivatives(co, sin(th3), cos(th3), v3, p3, w3, t_left, t_right)
-    xc3, yc3 = v3 * cos(psi3), v3 * sin(psi3)
+    sy3, cy3 = sin(psi3), cos(psi3)
+    a3, b3, g3 = second_derivatives(co, sin(th3), cos(th3), v3, p3, w3, t_left, t_right,
+                                    sy3, cy3)
+    xc3, yc3 = v3 * cy3, v3 * sy3
 
     th4, psi4 = th + dt * p3, psi + dt * w3
     v4, p4, w4 = v + dt * a3, p + dt * b3, w + dt * g3
-    a4, b4, g4 = second_derivatives(co, sin(th4), cos(th4), v4, p4, w4, t_left, t_right)
-    xc4, yc4 = v4 * cos(psi4), v4 * sin(psi4)
+    sy4, cy4 = sin(psi4), cos(psi4)
+    a4, b4, g4 = second_derivatives(co, sin(th4), cos(th4), v4, p4, w4, t_left, t_right,
+                                    sy4, cy4)
+    xc4, yc4 = v4 * cy4, v4 * sy4
 
     h6 = dt / 6.0
     return (x_c + h6 * (xc1 + 2.0 * (xc2 + xc3) + xc4),
@@ -250,25 +293,31 @@ class Dynamics:
         The robot.
     variant : str
         One of `MODEL_VARIANTS`, default ``'exact'``.
+    terrain : Terrain
+        The ground, default the paper's flat floor.
 
     Notes
     -----
     Immutable after construction; every method is a pure function of its arguments.
+    ``plane`` is the ground's `twbmr_ros.core.physics.terrain.Plane` (what the sensors read).
 
     """
 
-    __slots__ = ('params', 'variant', 'co')
+    __slots__ = ('params', 'variant', 'co', 'plane')
 
-    def __init__(self, params: RobotParams, variant: str = 'exact'):
+    def __init__(self, params: RobotParams, variant: str = 'exact',
+                 terrain: Terrain = Terrain()):
         self.params = params
         self.variant = variant
-        self.co = coefficients(params, variant)
+        self.co = coefficients(params, variant, terrain)
+        self.plane = terrain_plane(terrain)
 
     def accelerations(self, state: State, torques) -> tuple:
         """Return ``(x'', theta'', psi'')`` (m/s^2, rad/s^2, rad/s^2) for ``(T_L, T_R)``."""
-        th = state.pitch
+        th, psi = state.pitch, state.yaw
         return second_derivatives(self.co, math.sin(th), math.cos(th), state.velocity,
-                                  state.pitch_rate, state.yaw_rate, torques[0], torques[1])
+                                  state.pitch_rate, state.yaw_rate, torques[0], torques[1],
+                                  math.sin(psi), math.cos(psi))
 
     def derivative(self, state: State, torques) -> State:
         """Return the time derivative of ``state`` as a `State` of rates."""
@@ -317,24 +366,27 @@ class ArrayDynamics(NamedTuple):
     The model of N robots at once: the `Dynamics` interface the sensors read, on arrays.
 
     ``co`` holds the stacked `Coefficients` (fields of shape (N,)), ``params`` the
-    `twbmr_ros.core.physics.robot.RobotArrays` of the same robots.
+    `twbmr_ros.core.physics.robot.RobotArrays` of the same robots, ``plane`` their ground.
     """
 
     co: Coefficients
     """The model's constants, arrays of shape (N,)."""
     params: object
     """The parameters the sensors read, arrays of shape (N,)."""
+    plane: object = FLAT
+    """The ground (`twbmr_ros.core.physics.terrain.Plane`, floats or arrays (N,))."""
 
     def accelerations(self, state, torques) -> tuple:
         """Return ``(x'', theta'', psi'')`` of every robot, arrays of shape (N,)."""
-        th = state[3]
+        th, psi = state[3], state[4]
         return second_derivatives(self.co, np.sin(th), np.cos(th), state[5], state[6],
-                                  state[7], torques[0], torques[1])
+                                  state[7], torques[0], torques[1], np.sin(psi), np.cos(psi))
 
 
-def accelerations(params: RobotParams, state: State, torques, variant: str = 'exact') -> tuple:
+def accelerations(params: RobotParams, state: State, torques, variant: str = 'exact',
+                  terrain: Terrain = Terrain()) -> tuple:
     """
-    Accelerations of the model, eqs. (25)-(27).
+    Accelerations of the model, eqs. (25)-(27), on ``terrain`` (default flat).
 
     Parameters
     ----------
@@ -346,6 +398,8 @@ def accelerations(params: RobotParams, state: State, torques, variant: str = 'ex
         ``(T_L, T_R)`` (N m).
     variant : str
         Model variant, default ``'exact'``.
+    terrain : Terrain
+        The ground.
 
     Returns
     -------
@@ -353,18 +407,20 @@ def accelerations(params: RobotParams, state: State, torques, variant: str = 'ex
         ``(x'' [m/s^2], theta'' [rad/s^2], psi'' [rad/s^2])``.
 
     """
-    return Dynamics(params, variant).accelerations(state, torques)
+    return Dynamics(params, variant, terrain).accelerations(state, torques)
 
 
 def step(params: RobotParams, state: State, torques, dt: float,
-         variant: str = 'exact') -> State:
+         variant: str = 'exact', terrain: Terrain = Terrain()) -> State:
     """One RK4 step of the model (see `Dynamics.step`); for loops, build `Dynamics` once."""
-    return Dynamics(params, variant).step(state, torques, dt)
+    return Dynamics(params, variant, terrain).step(state, torques, dt)
 
 
-def matrices(params: RobotParams, q, q_dot):
+def matrices(params: RobotParams, q, q_dot, terrain: Terrain = Terrain()):
     """
     Return the matrices of eq. (28)/(29) with the elements of Appendix A, literally.
+
+    On a slope G is the inclined plane's (the module docstring); M, C, D, B are unchanged.
 
     Parameters
     ----------
@@ -374,6 +430,8 @@ def matrices(params: RobotParams, q, q_dot):
         ``(x, theta, psi)``.
     q_dot : array_like, shape (3,)
         ``(x', theta', psi')``.
+    terrain : Terrain
+        The ground (default flat: eq. (29)).
 
     Returns
     -------
@@ -404,7 +462,12 @@ def matrices(params: RobotParams, q, q_dot):
     damping = np.array([[2 * c_a / r ** 2, -2 * c_a / r, 0.0],
                         [-2 * c_a / r, 2 * c_a, 0.0],
                         [0.0, 0.0, d ** 2 / (2 * r ** 2) * c_a]])
-    gravity = np.array([0.0, -m_b * l_ * g * s, 0.0])
+    alpha, beta = terrain.slope, terrain.slope_direction
+    heading = q[2] - beta
+    gravity = np.array([
+        (m_b + 2 * m_w) * g * math.sin(alpha) * math.cos(heading),
+        -m_b * l_ * g * (math.cos(alpha) * s - math.sin(alpha) * math.cos(heading) * c),
+        -m_b * l_ * g * math.sin(alpha) * math.sin(heading) * s])
     inputs = np.array([[1 / r, 1 / r], [-1.0, -1.0], [-d / (2 * r), d / (2 * r)]])
     return mass, coriolis, damping, gravity, inputs
 

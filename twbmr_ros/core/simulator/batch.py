@@ -55,6 +55,7 @@ from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..controller.supervisor import BatchControllerConfig, ControllerNodeConfig
 from ..physics.model import Coefficients, coefficients, stack_coefficients, State
 from ..physics.robot import ParameterError, RobotParams, stack_robot_params
+from ..physics.terrain import Terrain
 from ..xp import ARRAY
 
 STATE_ROWS = State._fields
@@ -152,7 +153,8 @@ def build_robots(columns: Mapping[str, Sequence[float]], base: Optional[RobotPar
 
 
 def batch_coefficients(robots: Sequence[RobotParams],
-                       variant: Union[str, Sequence[str]] = 'exact') -> Coefficients:
+                       variant: Union[str, Sequence[str]] = 'exact',
+                       terrain: Union[Terrain, Sequence[Terrain]] = Terrain()) -> Coefficients:
     """
     Return the model constants of N robots as arrays (`stack_coefficients` of each robot's).
 
@@ -162,6 +164,8 @@ def batch_coefficients(robots: Sequence[RobotParams],
         The robots, length N (each validated by `RobotParams`).
     variant : str or sequence of str
         One model variant for all robots or one per robot (see `MODEL_VARIANTS`).
+    terrain : Terrain or sequence of Terrain
+        One ground for all robots or one per robot (default the flat floor).
 
     Returns
     -------
@@ -176,7 +180,12 @@ def batch_coefficients(robots: Sequence[RobotParams],
         raise BatchShapeError(
             f'variant must be one name or one per robot: {len(variants)} names for '
             f'{len(robots)} robots')
-    keys = list(zip(robots, variants))
+    terrains = [terrain] * len(robots) if isinstance(terrain, Terrain) else list(terrain)
+    if len(terrains) != len(robots):
+        raise BatchShapeError(
+            f'terrain must be one Terrain or one per robot: {len(terrains)} for '
+            f'{len(robots)} robots')
+    keys = list(zip(robots, variants, terrains))
     known = {key: coefficients(*key) for key in set(keys)}   # a fleet repeats its robots
     return stack_coefficients([known[key] for key in keys])
 
@@ -518,7 +527,8 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
                    record_every: Optional[int] = None,
                    window: Optional[Tuple[float, float]] = None,
                    initial_states: Optional[np.ndarray] = None,
-                   backend: str = 'auto') -> BatchResult:
+                   backend: str = 'auto',
+                   terrain: Union[Terrain, Sequence[Terrain]] = Terrain()) -> BatchResult:
     """
     Run N robots and their controllers through one manoeuvre at once.
 
@@ -549,6 +559,9 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
     backend : str
         ``'numpy'``, ``'numba'`` (the compiled physics kernel) or ``'auto'`` (numba where
         installed); see `twbmr_ros.core.simulator.kernel`.  The results are the same bit for bit.
+    terrain : Terrain or sequence of Terrain
+        The ground, one or one per robot (default the flat floor).  The controllers are
+        not told it.
 
     Returns
     -------
@@ -559,7 +572,7 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
     xp = array_math(backend)
     robots = list(robots)
     n = len(robots)
-    co = batch_coefficients(robots, variant)
+    co = batch_coefficients(robots, variant, terrain)
     if gains is None:
         gains = design_gains(robots, config)
     if gains.gain.shape != (n, 2, 6):

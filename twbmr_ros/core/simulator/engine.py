@@ -62,6 +62,7 @@ from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, 
 from ..physics.robot import stack_robot_params
 from ..physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
                                      sample_imu, sample_wheels)
+from ..physics.terrain import plane, stack_planes
 from ..xp import SCALAR
 
 
@@ -474,13 +475,14 @@ class Engine:
         self.batch = None if batch is None else tuple(batch)
         if coefficients is None and self.batch is not None:
             coefficients = [stack_coefficients(
-                [model_coefficients(c.robot, c.model) for c in self.batch])]
+                [model_coefficients(c.robot, c.model, c.terrain) for c in self.batch])]
         self.coefficients = None if coefficients is None else tuple(coefficients)
         if xp is SCALAR:
-            self.dynamics = tuple(Dynamics(c.robot, c.model) for c in self.configs)
+            self.dynamics = tuple(Dynamics(c.robot, c.model, c.terrain) for c in self.configs)
         elif self.batch is not None:
-            self.dynamics = (ArrayDynamics(self.coefficients[0],
-                                           stack_robot_params([c.robot for c in self.batch])),)
+            self.dynamics = (ArrayDynamics(
+                self.coefficients[0], stack_robot_params([c.robot for c in self.batch]),
+                stack_planes([plane(c.terrain) for c in self.batch])),)
         else:
             self.dynamics = ()
         if self.coefficients is None:

@@ -176,7 +176,8 @@ def _robot(co, i):
     """Return robot ``i``'s `Coefficients` (floats) from stacked ones (arrays)."""
     return Coefficients(co.a11[i], co.mbl[i], co.a22[i], co.a33_0[i], co.k[i], co.k23[i],
                         co.k32_33[i], co.c31[i], co.d11[i], co.d12[i], co.d22[i], co.d33[i],
-                        co.inv_r[i], co.half_d_over_r[i], co.mblg[i])
+                        co.inv_r[i], co.half_d_over_r[i], co.mblg[i], co.mblg_sin[i],
+                        co.mg_sin[i], co.cos_direction[i], co.sin_direction[i])
 
 
 @numba.njit(inline='always', **OPTIONS)

@@ -34,6 +34,7 @@ from ..physics.ideal_sensors import body_orientation, body_rates, specific_force
 from ..physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
 from ..physics.robot import RobotParams
 from ..physics.sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
+from ..physics.terrain import Terrain
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
                         NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,
                         validate_fields)
@@ -192,6 +193,8 @@ class SimulatorConfig:
     """Model variant, one of MODEL_VARIANTS."""
     start: InitialState = nested(InitialState, per_robot=True)
     """State at t = 0 and after a reset."""
+    terrain: Terrain = nested(Terrain, per_robot=True)
+    """The ground: an inclined plane (flat by default)."""
     max_wheel_torque: float = setting(20.0, 'N m', 'commands are clipped to +- this',
                                       POSITIVE, per_robot=True)
     """Torque limit of each motor (N m)."""
