@@ -91,6 +91,8 @@ def test_the_vary_syntax():
         ('body_mass', mc.Distribution('normal', 41.0, 2.0))
     assert mc.parse_vary('I1=uniform:0.5:1.5', sw.AXES, sw.VARY_ALIASES) == \
         ('I1', mc.Distribution('uniform', 0.5, 1.5))
+    assert mc.parse_vary('terrain.slope=uniform:0:0.2', sw.AXES, sw.VARY_ALIASES) == \
+        ('slope', mc.Distribution('uniform', 0.0, 0.2))
     for bad, message in (('body_mass', 'expected NAME='), ('x=normal:1:2', 'unknown parameter'),
                          ('I1=uniform:1:nan', 'finite'), ('I1=normal:1:2:3', 'two numbers')):
         with pytest.raises(mc.DistributionError, match=message):

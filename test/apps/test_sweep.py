@@ -117,6 +117,23 @@ def test_weight_axes_and_invalid_weights():
     assert 'r_torque' in result.reason[1]
 
 
+def test_slope_axis_holds_where_the_torque_can_and_refuses_a_slope_out_of_range():
+    # Standing still on the fall line the wheels must give m g r sin(a) in all: beyond
+    # 2 max_wheel_torque no law holds it; the flat floor and a gentle grade it holds.
+    robot = RobotParams()
+    total = robot.body_mass + 2.0 * robot.wheel_mass
+    too_steep = math.asin(2.0 * 20.0 / (total * robot.gravity * robot.wheel_radius)) + 0.05
+    hold = sw.spin_impulse(spin_rate=0.0, torque=0.0, duration=4.0)
+    result = sw.sweep({'slope': [0.0, 0.1, too_steep, -0.1]}, manoeuvre=hold)
+    assert result.valid.tolist() == [True, True, True, False]
+    assert 'terrain.slope' in result.reason[3]
+    assert result.fell[:3].tolist() == [False, False, True]
+    # The nodes' loop takes the same ground.
+    nodes = sw.sweep({'slope': [0.1, too_steep]}, manoeuvre=hold, files=['robot.yaml'])
+    assert nodes.fell.tolist() == [False, True]
+    assert sw.PRESETS['slope_mass'][0].keys() == {'slope', 'body_mass'}
+
+
 def test_main_writes_csv_and_png_for_a_custom_grid_and_a_random_sample(tmp_path, capsys):
     out = tmp_path / 'grid'
     assert sw.main(['--workers', '0',

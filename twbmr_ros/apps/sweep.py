@@ -71,6 +71,7 @@ from ..core.config_files import ConfigFileError, configs_from_parameters, node_p
 from ..core.controller.config import ControllerConfig
 from ..core.physics.model import MODEL_VARIANTS
 from ..core.physics.robot import ParameterError, RobotParams
+from ..core.physics.terrain import Terrain
 from ..core.settings import values_of
 from ..core.simulator.batch import (build_robots, design_each, nodes_batch, PitchWindow,
                                     ROBOT_COLUMNS, simulate_batch, stack_gains)
@@ -82,7 +83,9 @@ from ..core.simulator.scenario import (Manoeuvre, ManoeuvreError, run_manoeuvre,
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque')
-AXES = ROBOT_COLUMNS + WEIGHT_AXES
+TERRAIN_AXES = ('slope', 'slope_direction')
+"""The ground's axes: ``terrain.slope`` and ``terrain.slope_direction`` (rad) of each point."""
+AXES = ROBOT_COLUMNS + WEIGHT_AXES + TERRAIN_AXES
 """Every name a sweep axis may have."""
 
 METRICS = ('rms_deviation', 'peak_deviation', 'peak_pitch')
@@ -100,11 +103,14 @@ PRESETS = {
                      'body_mass': np.round(np.linspace(10.0, 100.0, 46), 10)}, {}),
     'weights': ({'q_pitch': np.round(np.logspace(0, 4, 21), 10),
                  'r_torque': np.round(np.logspace(-2, 2, 21), 10)}, {}),
+    'slope_mass': ({'slope': np.round(np.linspace(0.0, 0.6, 25), 10),
+                    'body_mass': np.round(np.linspace(20.0, 80.0, 13), 10)}, {}),
 }
 """``name: (axes, fixed values)`` of the ready-made sweeps.  ``inertia`` is I1 x I3 with the
 I2 of config/paper_case*.yaml, so the paper's Case 1 (0.6, 2.0) and Case 2 (2.0, 0.4) are
 grid points; ``length_mass`` is l x m_B of the default robot; ``weights`` is q_pitch x
-r_torque."""
+r_torque; ``slope_mass`` is the ground's slope (rad, up the fall line at the start) x m_B
+of the default robot."""
 
 
 class SweepError(ValueError):
@@ -285,27 +291,31 @@ def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chu
     """
     count = next(iter(points.values())).size
     robot_columns = {name: values for name, values in list(study.constant.items())
-                     + list(points.items()) if name not in WEIGHT_AXES}
+                     + list(points.items())
+                     if name not in WEIGHT_AXES and name not in TERRAIN_AXES}
     built, reason = build_robots(robot_columns, study.base)
     if len(built) != count:                     # only held values: one robot for all points
         built, reason = built * count, reason * count
     reason = list(reason)
     k = np.full(count, math.nan)
-    robots, configs = [], []
+    robots, configs, terrains = [], [], []
     for i, robot in enumerate(built):
         if robot is None:
             continue
-        weights = {name: float(v[0] if v.size == 1 else v[i])
-                   for name, v in list(study.constant.items()) + list(points.items())
-                   if name in WEIGHT_AXES}
+        values = {name: float(v[0] if v.size == 1 else v[i])
+                  for name, v in list(study.constant.items()) + list(points.items())}
+        weights = {name: value for name, value in values.items() if name in WEIGHT_AXES}
         try:
             robot_config = study.config.replace(**weights) if weights else study.config
+            terrain = Terrain(**{name: value for name, value in values.items()
+                                 if name in TERRAIN_AXES})
         except ParameterError as error:
             reason[i] = str(error)
             continue
         k[i] = robot.inertia_difference
         robots.append((i, robot))
         configs.append(robot_config)
+        terrains.append(terrain)
     threads, compile_seconds = None, 0.0
     batched = study.nodes is None or not study.nodes[1].get('law')
     if study.backend == 'numba' and robots and batched:
@@ -316,7 +326,7 @@ def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chu
             threads = kernel_set_threads(study.threads)
     try:
         run = _chunk_nodes if study.nodes is not None else _chunk_batch
-        return run(study, first, count, robots, configs, reason, k)._replace(
+        return run(study, first, count, robots, configs, terrains, reason, k)._replace(
             compile_seconds=compile_seconds)
     finally:
         if threads is not None:
@@ -328,7 +338,7 @@ def _window(manoeuvre: Manoeuvre) -> Tuple[float, float]:
             manoeuvre.duration)
 
 
-def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
+def _chunk_batch(study, first, count, robots, configs, terrains, reason, k) -> Chunk:
     """Run the points of a chunk on the batch engine, all at once."""
     manoeuvre = study.manoeuvre
     started = time.perf_counter()
@@ -336,23 +346,23 @@ def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
     design_seconds = time.perf_counter() - started
     valid = np.zeros(count, dtype=bool)
     runs = []
-    for (i, robot), gains, error in zip(robots, designs, errors):
+    for (i, robot), terrain, gains, error in zip(robots, terrains, designs, errors):
         if error is not None:
             reason[i] = f'no stabilising LQR: {error}'
         else:
             valid[i] = True
-            runs.append((i, robot, gains))
+            runs.append((i, robot, gains, terrain))
     nan = np.full(count, math.nan)
     fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
     metrics = {name: nan.copy() for name in METRICS}
     steps = schedule(manoeuvre, simulator_config(study.base, manoeuvre)).steps
     if runs:
-        index = np.array([i for i, _, _ in runs])
-        result = simulate_batch([robot for _, robot, _ in runs], manoeuvre,
+        index = np.array([run[0] for run in runs])
+        result = simulate_batch([run[1] for run in runs], manoeuvre,
                                 'exact' if study.variant is None else study.variant,
-                                study.config, stack_gains([gains for _, _, gains in runs]),
+                                study.config, stack_gains([run[2] for run in runs]),
                                 record=(), record_every=steps + 1, window=_window(manoeuvre),
-                                backend=study.backend)
+                                backend=study.backend, terrain=[run[3] for run in runs])
         fell[index] = result.fallen
         fall_time[index] = result.fall_time
         for name in METRICS:
@@ -362,7 +372,7 @@ def _chunk_batch(study, first, count, robots, configs, reason, k) -> Chunk:
                  compile_seconds=0.0, error=('',) * count)
 
 
-def _point_configs(study, first, robots, configs, reason):
+def _point_configs(study, first, robots, configs, terrains, reason):
     """
     Return the nodes' configuration of each point of a chunk that has one.
 
@@ -373,13 +383,15 @@ def _point_configs(study, first, robots, configs, reason):
     """
     simulator, controller = study.nodes
     points, design_seconds = [], 0.0
-    for (i, robot), control in zip(robots, configs):
+    for (i, robot), control, terrain in zip(robots, configs, terrains):
         robot_values = values_of(robot)
+        ground = values_of(terrain)
         weights = {name: getattr(control, name) for name in WEIGHT_AXES}
         designed = time.perf_counter()
         try:
             engine, controllers = configs_from_parameters(
-                dict(simulator, noise_seed=point_seed(study.seed, first + i), **robot_values),
+                dict(simulator, noise_seed=point_seed(study.seed, first + i), **robot_values,
+                     **ground),
                 dict(controller, **robot_values, **weights))
         except ParameterError as error:
             reason[i] = str(error)
@@ -390,7 +402,7 @@ def _point_configs(study, first, robots, configs, reason):
     return points, design_seconds
 
 
-def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
+def _chunk_nodes(study, first, count, robots, configs, terrains, reason, k) -> Chunk:
     """
     Run the points of a chunk through the nodes' loop.
 
@@ -398,7 +410,8 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
     a law object (``--law``) one robot after another.
     """
     manoeuvre = study.manoeuvre
-    points, design_seconds = _point_configs(study, first, robots, configs, reason)
+    points, design_seconds = _point_configs(study, first, robots, configs, terrains,
+                                            reason)
     valid = np.zeros(count, dtype=bool)
     nan = np.full(count, math.nan)
     fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
@@ -406,9 +419,14 @@ def _chunk_nodes(study, first, count, robots, configs, reason, k) -> Chunk:
     if study.nodes[1].get('law'):
         runs = [([i], engine, [controller]) for i, engine, controller in points]
     else:
-        runs = [([i for i, _, _ in points], *nodes_batch(
-            [engine for _, engine, _ in points], [controller for _, _, controller in points],
-            array_math(study.backend)))] if points else []
+        # One batch per ground: the batch engine's robots share the simulator's settings.
+        ground = {i: terrain for (i, _), terrain in zip(robots, terrains)}
+        groups = {}
+        for point in points:
+            groups.setdefault(ground[point[0]], []).append(point)
+        runs = [([i for i, _, _ in group], *nodes_batch(
+            [engine for _, engine, _ in group], [controller for _, _, controller in group],
+            array_math(study.backend))) for group in groups.values()]
     robot_steps = 0
     errors = [''] * count
     for index, engine, controllers in runs:
@@ -738,8 +756,10 @@ def describe(name: str, result: SweepResult) -> str:
     return '\n'.join(lines)
 
 
-VARY_ALIASES = {f'robot.{name}': name for name in ROBOT_COLUMNS}
-"""The nodes' names of the robot parameters, accepted by ``--vary`` (``robot.body_mass``)."""
+VARY_ALIASES = dict({f'robot.{name}': name for name in ROBOT_COLUMNS},
+                    **{f'terrain.{name}': name for name in TERRAIN_AXES})
+"""The nodes' names of the robot and ground parameters, accepted by ``--vary``
+(``robot.body_mass``, ``terrain.slope``)."""
 
 
 class _Parser(argparse.ArgumentParser):
