@@ -15,4 +15,9 @@ cp "$work/paper/fig4.png" "$work/paper/fig5.png" "$out/"
 python3 tools/step_responses.py --output "$out/step_responses.png"
 python3 -m twbmr_ros.apps.sweep --output "$work/sweep" --preset inertia --preset length_mass
 cp "$work/sweep/sweep_inertia.png" "$work/sweep/sweep_length_mass.png" "$out/"
+# Standing on a slope (no spin, no push): where it holds, over slope x body mass.
+python3 -m twbmr_ros.apps.sweep --output "$work/slope" --preset slope_mass --spin-rate 0 \
+    --impulse 0
+cp "$work/slope/sweep_slope_mass.png" "$out/"
 echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png"
+echo "wrote $out/sweep_slope_mass.png"

@@ -97,6 +97,18 @@ def test_domain_randomisation_draws_the_robot_from_the_seed():
         make(randomise={'wheel_massx': (1.0, 2.0)})
 
 
+def test_domain_randomisation_draws_the_slope_and_refuses_one_out_of_range():
+    env = make(randomise={'terrain.slope': (0.0, 0.15), 'body_mass': (30.0, 50.0)})
+    slopes = []
+    for seed in (1, 1, 2):
+        env.reset(seed=seed)
+        slopes.append(env._engine.configs[0].terrain.slope)
+    assert slopes[0] == slopes[1] != slopes[2] and all(0.0 <= a <= 0.15 for a in slopes)
+    for bad in ((-0.1, 0.1), (0.1, 2.0)):
+        with pytest.raises(ValueError, match='terrain.slope'):
+            make(randomise={'terrain.slope': bad})
+
+
 def test_bad_actions_and_arguments_raise_naming_them_and_change_nothing():
     with pytest.raises(ValueError, match='unknown argument.*max_steps'):
         make(max_steps=10)
@@ -163,7 +175,7 @@ def test_the_vector_environment_says_why_realistic_sensors_run_robot_by_robot():
 
 @pytest.mark.parametrize('randomise, files', [
     (None, ()), ({'body_mass': (20.0, 60.0)}, ()), (None, ('realistic.yaml',)),
-    ({'body_mass': (20.0, 60.0)}, ('realistic.yaml',))])
+    ({'body_mass': (20.0, 60.0)}, ('realistic.yaml',)), ({'terrain.slope': (0.0, 0.2)}, ())])
 def test_each_robot_of_the_vector_environment_runs_the_single_environment(randomise, files):
     n, seed, steps = 3, 7, 200
     kwargs = {'episode_steps': 80, 'initial_pitch': 0.5, 'randomise': randomise,

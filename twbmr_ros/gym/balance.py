@@ -38,10 +38,10 @@ answer rule: it acts from the physics step after that sample's (`answer_in_force
 here (`twbmr_ros.gym.evaluate` refuses a law of another).
 
 Episode: the initial pitch and the command are drawn from ``initial_pitch`` and the command
-ranges; with ``randomise`` the robot's parameters too.  ``terminated`` when ``|pitch|`` (the
-true one) exceeds the controller's ``fall_angle`` (0.7 rad) or the body lies on the ground;
-``truncated`` after ``episode_steps`` steps.  Reward per step, from the true state after
-it (`reward`)::
+ranges; with ``randomise`` the robot's parameters and the ground's slope too.
+``terminated`` when ``|pitch|`` (the true one) exceeds the controller's ``fall_angle``
+(0.7 rad) or the body lies on the ground; ``truncated`` after ``episode_steps`` steps.
+Reward per step, from the true state after it (`reward`)::
 
     alive_weight - tracking_weight ((v - v_cmd)^2 + (psi' - psi'_cmd)^2)
                  - pitch_weight pitch^2 - torque_weight (T_L^2 + T_R^2) / max_wheel_torque^2
@@ -68,6 +68,7 @@ from ..core.controller import supervisor as node
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
+from ..core.physics.terrain import Terrain
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
 from ..core.simulator.kernel import array_math, usable_cores
@@ -77,8 +78,12 @@ from ..core.xp import ARRAY
 MIN_BLOCK = 512
 """Fewest robots per thread of the vector environment's physics."""
 
-RANDOMISABLE = tuple(f.name for f in fields(RobotParams) if f.name != 'body_inertia')
-"""The robot parameters ``randomise`` may draw (`twbmr_ros.core.physics.robot`)."""
+TERRAIN_RANDOMISABLE = ('terrain.slope', 'terrain.slope_direction')
+"""The ground's settings ``randomise`` may draw (`twbmr_ros.core.physics.terrain`)."""
+RANDOMISABLE = tuple(f.name for f in fields(RobotParams)
+                     if f.name != 'body_inertia') + TERRAIN_RANDOMISABLE
+"""The robot parameters and the ground's settings ``randomise`` may draw
+(`twbmr_ros.core.physics.robot`, `twbmr_ros.core.physics.terrain`)."""
 
 
 def _range(name: str, value) -> Tuple[float, float]:
@@ -118,8 +123,9 @@ class BalanceTask:
     torque_weight: float = 0.01
     """Weight of the squared torques, as fractions of max_wheel_torque."""
     randomise: Mapping[str, Tuple[float, float]] = None
-    """Robot parameters drawn uniformly per episode, by name (`RANDOMISABLE`): ``{'body_mass':
-    (35.0, 45.0)}``; None: the files' robot."""
+    """Robot parameters and the ground drawn uniformly per episode, by name (`RANDOMISABLE`):
+    ``{'body_mass': (35.0, 45.0), 'terrain.slope': (0.0, 0.15)}``; None: the files' robot
+    and ground."""
 
     def __post_init__(self):
         if isinstance(self.params_files, str):
@@ -144,6 +150,12 @@ class BalanceTask:
                 raise ValueError(f'randomise: unknown robot parameter {key!r}; one of '
                                  f'{", ".join(RANDOMISABLE)}')
             ranges[key] = _range(f'randomise[{key!r}]', value)
+            if key in TERRAIN_RANDOMISABLE:
+                for bound in ranges[key]:
+                    try:
+                        Terrain(**{key[len('terrain.'):]: bound})
+                    except ValueError as error:
+                        raise ValueError(f'randomise[{key!r}]: {error}') from None
         object.__setattr__(self, 'randomise', tuple(sorted(ranges.items())))
 
     @classmethod
@@ -167,8 +179,11 @@ class Episode:
         self.command = (float(rng.uniform(*task.v_command_range)),
                         float(rng.uniform(*task.w_command_range)))
         self.noise_seed = int(rng.integers(2 ** 31))
-        self.robot = {name: float(rng.uniform(low, high)) for name, (low, high)
-                      in task.randomise}
+        drawn = {name: float(rng.uniform(low, high)) for name, (low, high) in task.randomise}
+        self.robot = {name: value for name, value in drawn.items()
+                      if name not in TERRAIN_RANDOMISABLE}
+        self.terrain = {name[len('terrain.'):]: value for name, value in drawn.items()
+                        if name in TERRAIN_RANDOMISABLE}
 
 
 def reward(task: BalanceTask, state, command, torques, limit: float):
@@ -236,6 +251,8 @@ class _Setup:
         robot = self.robot
         if episode.robot:
             robot = replace(robot, robot=replace(robot.robot, **episode.robot))
+        if episode.terrain:
+            robot = replace(robot, terrain=replace(robot.terrain, **episode.terrain))
         start = replace(robot.start, pitch=episode.pitch)
         return replace(robot, start=start)
 
@@ -464,9 +481,10 @@ class BalanceVectorEnv(VectorEnv):
                 self._rngs[i], _ = seeding.np_random(None if seeds is None else seeds[k])
             episode = self._episodes[i] = Episode(self.task, self._rngs[i])
             self._commands[:, i] = episode.command
-            if episode.robot:
+            if episode.robot or episode.terrain:
                 robot = replace(setup.robot.robot, **episode.robot)
-                self._coefficients[i] = Dynamics(robot, setup.robot.model, setup.robot.terrain).co
+                terrain = replace(setup.robot.terrain, **episode.terrain)
+                self._coefficients[i] = Dynamics(robot, setup.robot.model, terrain).co
         self._steps[indices] = 0
 
     def _engine(self):
