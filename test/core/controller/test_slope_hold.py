@@ -39,12 +39,14 @@ import math
 import numpy as np
 import pytest
 
+from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.controller.config import ControllerConfig
 from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.controller.lqr import design_lqr
 from twbmr_ros.core.physics import actuators
 from twbmr_ros.core.physics.model import matrices
 from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.simulator.closed_loop import run_nodes
 
 PARAMS = RobotParams()
 MOTOR = actuators.MotorConfig(enabled=True)
@@ -237,3 +239,37 @@ def test_recovers_from_the_push_on_the_slope(standing):
     assert np.max(np.abs(rows[:, 4] - SLOPE)) < CONFIG.fall_angle
     assert np.all(np.abs(end[:, 6]) < 0.01)
     assert abs(end[-1, 3] - before[3]) < 0.02                # back where it stood
+
+
+def nodes_run(seconds, commands=()):
+    """Run the two nodes' loop on the simulator's slope; return rows (t, x_c, y_c, x, v)."""
+    engine, configs = node_configs(
+        simulator={'lockstep': True, 'terrain.slope': SLOPE, 'initial_state.pitch': SLOPE},
+        controller={'odom_frame_integral': True})
+    rows = []
+
+    def observe_step(state):
+        s = state.robots[0].sim.state
+        rows.append((state.step * engine.config.physics_period, s.x_c, s.y_c, s.x,
+                     s.velocity))
+        assert not state.robots[0].sim.fallen
+
+    run_nodes(engine, configs, int(round(seconds / engine.config.physics_period)), commands,
+              observe_step=observe_step)
+    return np.array(rows)
+
+
+def test_the_nodes_loop_stands_and_turns_on_the_simulators_slope():
+    # The simulator's own slope (terrain.slope), the controller node's core, started upright
+    # at rest facing up the fall line; then a spin on the spot at the demo's pi rad/s.
+    ns = 1_000_000_000
+    rows = nodes_run(16.0, [(0, 0.0, 0.0)] + [(int(t * ns), 0.0, math.pi)
+                                              for t in np.arange(10.0, 14.0, 0.1)])
+    standing = rows[(rows[:, 0] >= 3.0) & (rows[:, 0] < 10.0)]
+    assert np.all(np.abs(standing[:, 4]) < 0.01)
+    assert np.ptp(standing[:, 3]) < 0.02
+    # The plant above reads the pitch from the vertical and stays within 0.25 m; the
+    # simulator's IMU still reads it from the plane's normal, whose part of the lean does
+    # not turn with the integral: a wider bound until the IMU reads the grade.
+    place = standing[-1, 1:3]
+    assert np.max(np.hypot(*(rows[rows[:, 0] >= 10.0, 1:3] - place).T)) < 0.4
