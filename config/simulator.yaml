@@ -15,4 +15,6 @@
     disturbance_duration: 0.01  # s (simulation time): a disturbance_torques message lasts this long; 0 = until the next one
     initial_state.pitch: 0.0    # rad: body pitch theta, positive leaning forward; |pitch| < pi/2
     # (likewise initial_state.x, .y, .yaw, .velocity, .pitch_rate, .yaw_rate, all 0.0)
+    terrain.slope: 0.0          # rad: the ground's inclination, 0 <= slope < pi/2 (config/slope.yaml: a ramp)
+    terrain.slope_direction: 0.0  # rad: azimuth in odom of the steepest ascent (0: uphill along +x)
     # robots: [robot1, robot2]  # several robots, each in its namespace /<name>/ (default: one robot)

@@ -21,6 +21,8 @@ once, with the closest known name, and counted in ``/diagnostics``; ``use_sim_ti
 run time (``ros2 param set``, here a plain rclpy client) is refused with the reason.
 """
 
+import math
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -133,3 +135,23 @@ def test_use_sim_time_is_refused_at_run_time_with_the_reason(ros):
     for process in (sim, ctl):
         assert process.output().count('refused a set_parameters call: use_sim_time') == 1
         assert 'no imu for' not in process.output()
+
+
+def test_a_slope_out_of_range_is_refused_at_start_and_at_run_time(ros):
+    # ``--ros-args -p terrain.slope:=2.0`` ends the simulator in one line; on a running one
+    # ``ros2 param set ... terrain.slope -0.1`` (and NaN, and pi/2) is refused with the reason,
+    # nothing applied, and a slope in range is taken.
+    one_line_exit_2(ros.start('simulator', params={'terrain.slope': 2.0}), 'terrain.slope',
+                    '2.0', '< pi/2')
+    sim = ros.start('simulator')
+    probe = ros.probe()
+    for value in (-0.1, float('nan'), 0.5 * math.pi):
+        (result,) = probe.set_parameters(SIMULATOR, {'terrain.slope': value})
+        assert not result.successful, value
+        # (rclpy's range check of the descriptor answers -0.1, the setting's rule the others)
+        assert 'terrain.slope' in result.reason, result.reason
+        assert probe.get_parameters(SIMULATOR, ['terrain.slope']) == {'terrain.slope': 0.0}
+    (result,) = probe.set_parameters(SIMULATOR, {'terrain.slope': 0.1})
+    assert result.successful, result.reason
+    assert probe.get_parameters(SIMULATOR, ['terrain.slope']) == {'terrain.slope': 0.1}
+    assert not sim.ended(), sim.output()

@@ -26,12 +26,13 @@ bad request with the standard's result code and a message naming what was wrong.
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
+from ..core.physics.terrain import plane
 from ..core.simulator.engine import ALREADY, INCORRECT, OK
 from ..ros.conversions import MessageError
-from ..ros.standard import (codes, entity_state_msg, features_response, InvalidPose,
-                            matching, name_filter, placement_from_state, reset_scope,
-                            result_msg, set_result, state_msg, state_name, step_count,
-                            target_state, Unsupported)
+from ..ros.standard import (codes, entity_state_msg, features_response, height_mismatch,
+                            InvalidPose, matching, name_filter, placement_from_state,
+                            reset_scope, result_msg, set_result, state_msg, state_name,
+                            step_count, target_state, Unsupported)
 
 
 class StandardServices:
@@ -192,10 +193,11 @@ class StandardServices:
 
     def _state_of(self, state, index):
         node = self.node
+        config = node.robots[index].config
         return entity_state_msg(self.types, node.loop.engine.placement(state, index),
                                 node.loop.engine.acceleration(state, index),
-                                node.robots[index].config.frames.odom,
-                                node.stamp(state.step))
+                                config.frames.odom, node.stamp(state.step),
+                                plane(config.terrain))
 
     def _entities(self, request, response):
         response.entities = matching(self._names(), name_filter(request.filters))
@@ -221,12 +223,17 @@ class StandardServices:
             index = self._index(request.entity)
         except KeyError as err:
             return set_result(response, self.codes.not_found, err.args[0])
+        config = self.node.robots[index].config
+        ground = plane(config.terrain)
         try:
-            placement = placement_from_state(request.state,
-                                             self.node.robots[index].config.frames.odom)
+            placement = placement_from_state(request.state, config.frames.odom, ground)
         except InvalidPose as err:
             return set_result(response, self.codes.invalid_pose, str(err))
         if not self.node.loop.place(index, placement):
             return set_result(response, self.codes.failed,
                               'the state was not set: the simulation did not take it in time')
-        return set_result(response, self.codes.ok)
+        mismatch = height_mismatch(request.state, ground)
+        if mismatch:
+            self.node.warn_throttled('placement_z', f'set_entity_state {request.entity!r}: '
+                                     f'{mismatch}')
+        return set_result(response, self.codes.ok, mismatch)

@@ -111,7 +111,8 @@ class SensorEncoder:
     """
     Serialized odom, imu and joint_states messages of one robot (frames fixed at creation).
 
-    odom: pose (x_C, y_C, yaw) in the odom frame, twist (v, psi') in the base frame;
+    odom: pose (x_C, y_C, yaw; on a slope the point and orientation on the plane, z its
+    height) in the odom frame, twist (v, psi') in the base frame;
     imu: the body frame {B} (REP 145); joint_states: `JOINTS`, wheel angles of eq. (6), the
     body pitch, their rates, and the torques applied (the body joint's is their reaction).
     """
@@ -123,7 +124,8 @@ class SensorEncoder:
         odom.pose.covariance = _diagonal(6, POSE_VARIANCE)
         odom.twist.covariance = _diagonal(6, TWIST_VARIANCE)
         self._odom = Template(odom, _STAMP + (
-            'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.x',
+            'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.position.z',
+            'pose.pose.orientation.x',
             'pose.pose.orientation.y', 'pose.pose.orientation.z', 'pose.pose.orientation.w',
             'twist.twist.linear.x', 'twist.twist.angular.z'))
         wheel = Odometry()
@@ -158,7 +160,8 @@ class SensorEncoder:
 
     def odom(self, reading: SensorReading, stamp_ns: int) -> bytes:
         """Return the serialized nav_msgs/Odometry of a reading."""
-        return self._odom.fill(_stamped(stamp_ns, reading.position + reading.yaw_orientation
+        return self._odom.fill(_stamped(stamp_ns, reading.position + (reading.height,)
+                                        + reading.yaw_orientation
                                         + (reading.velocity, reading.yaw_rate)))
 
     def imu(self, reading: SensorReading, stamp_ns: int) -> bytes:
@@ -229,7 +232,7 @@ class TransformEncoder:
             fields += [f'transforms[{i}].header.stamp.sec',
                        f'transforms[{i}].header.stamp.nanosec'] + [
                 f'transforms[{i}].transform.{part}.{axis}' for part, axes in (
-                    ('translation', 'xy'), ('rotation', 'xyzw')) for axis in axes]
+                    ('translation', 'xyz'), ('rotation', 'xyzw')) for axis in axes]
         self._template = Template(msg, fields)
 
     def transforms(self, readings: Sequence[SensorReading], stamp_ns: int) -> bytes:
@@ -237,7 +240,8 @@ class TransformEncoder:
         sec, nanosec = stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
         values = []
         for reading in readings:
-            values += (sec, nanosec) + reading.position + reading.yaw_orientation
+            values += ((sec, nanosec) + reading.position + (reading.height,)
+                       + reading.yaw_orientation)
         return self._template.fill(values)
 
 

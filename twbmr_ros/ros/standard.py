@@ -26,7 +26,10 @@ import re
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from .conversions import MessageError, stamp_from_nanoseconds
+from ..core.physics.ideal_sensors import yaw_orientation
+from ..core.physics.terrain import FLAT, from_odom, off_plane, Plane
 from ..core.simulator.engine import Acceleration, PAUSED, Placement, PLAYING, QUITTING, STOPPED
+from ..core.xp import SCALAR
 
 POSE_TOLERANCE = 1e-6
 """How far a requested pose may be from one of the ground (z = 0, a rotation about z only,
@@ -240,21 +243,23 @@ def matching(names: Sequence[str], pattern: str):
 
 
 def entity_state_msg(types: Types, placement: Placement, acceleration: Acceleration,
-                     frame_id: str, stamp_ns: int):
+                     frame_id: str, stamp_ns: int, ground: Plane = FLAT):
     """
     Return the `EntityState` of a robot: its base_link in its odom frame, ground truth.
 
-    The pose is the axle centre on the ground (z = 0) turned by the yaw; the twist and the
-    acceleration are base_link's relative to odom, in base_link's own axes as the standard
-    defines them (forward speed and yaw rate, as in odom; `Acceleration`).
+    The pose is the axle centre on the ground (z = 0; on a slope the plane's height there
+    and its tilt, ``ground``) turned by the yaw; the twist and the acceleration are
+    base_link's relative to odom, in base_link's own axes as the standard defines them
+    (forward speed and yaw rate, as in odom; `Acceleration`).
     """
     state = types.msg.EntityState()
     state.header.frame_id = frame_id
     state.header.stamp = stamp_from_nanoseconds(stamp_ns)
     state.pose.position.x = float(placement.x)
     state.pose.position.y = float(placement.y)
-    state.pose.orientation.z = math.sin(0.5 * placement.yaw)
-    state.pose.orientation.w = math.cos(0.5 * placement.yaw)
+    state.pose.position.z = float(from_odom(ground, placement.x, placement.y)[2])
+    q = state.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_orientation(placement.yaw, SCALAR, ground)
     state.twist.linear.x = float(placement.velocity)
     state.twist.angular.z = float(placement.yaw_rate)
     state.acceleration.linear.x = float(acceleration.forward)
@@ -263,14 +268,17 @@ def entity_state_msg(types: Types, placement: Placement, acceleration: Accelerat
     return state
 
 
-def placement_from_state(state, frame_id: str) -> Placement:
+def placement_from_state(state, frame_id: str, ground: Plane = FLAT) -> Placement:
     """
     Return the `Placement` an `EntityState` asks for (in ``frame_id``, the robot's odom).
 
-    Raises `InvalidPose` for a pose the robot cannot take (not finite, off the ground, turned
-    other than about z, not a unit quaternion) and `MessageError` for a twist it cannot have
-    (not finite, sideways, vertical, rolling or pitching) or another frame.  The header's
-    stamp and the acceleration are ignored.
+    Raises `InvalidPose` for a pose the robot cannot take (not finite, off the flat ground,
+    turned other than about z, not a unit quaternion) and `MessageError` for a twist it
+    cannot have (not finite, sideways, vertical, rolling or pitching) or another frame.  On
+    a slope (``ground``) the robot goes onto the plane: any z is taken (the plane's height
+    is used, see `height_mismatch`), and the orientation is a turn about odom's z or about
+    the plane's normal (the pose `entity_state_msg` gives).  The header's stamp and the
+    acceleration are ignored.
     """
     frame = state.header.frame_id
     if frame not in ('', frame_id):
@@ -281,14 +289,19 @@ def placement_from_state(state, frame_id: str) -> Placement:
     if not all(math.isfinite(v) for v in pose):
         raise InvalidPose(f'the pose has a value that is not finite: position ({p.x}, '
                           f'{p.y}, {p.z}), orientation ({q.x}, {q.y}, {q.z}, {q.w})')
-    if abs(p.z) > POSE_TOLERANCE:
+    flat = not ground.sin_slope
+    if flat and abs(p.z) > POSE_TOLERANCE:
         raise InvalidPose(f'position.z must be 0 (base_link is on the ground), got {p.z}')
     norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
     if abs(norm - 1.0) > POSE_TOLERANCE:
         raise InvalidPose(f'the orientation is not a unit quaternion (norm {norm})')
-    if abs(q.x) > POSE_TOLERANCE or abs(q.y) > POSE_TOLERANCE:
+    turn = (q.x, q.y, q.z, q.w)
+    if not flat and (abs(q.x) > POSE_TOLERANCE or abs(q.y) > POSE_TOLERANCE):
+        turn = off_plane(ground, turn)               # R_P Rz(yaw): about the plane's normal
+    if abs(turn[0]) > POSE_TOLERANCE or abs(turn[1]) > POSE_TOLERANCE:
         raise InvalidPose(f'the orientation must be a rotation about z only (base_link '
-                          f'turns about z; the body pitches on its own), got x {q.x}, y {q.y}')
+                          f'turns about z{"" if flat else " or the slope normal"}; the body '
+                          f'pitches on its own), got x {q.x}, y {q.y}')
     t = state.twist
     twist = (t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z)
     if not all(math.isfinite(v) for v in twist):
@@ -297,5 +310,23 @@ def placement_from_state(state, frame_id: str) -> Placement:
         raise MessageError(f'the twist can only be a forward speed (linear.x) and a yaw rate '
                            f'(angular.z): the robot cannot move sideways or vertically, nor '
                            f'roll or pitch its base; got {twist}')
-    return Placement(x=float(p.x), y=float(p.y), yaw=2.0 * math.atan2(q.z, q.w),
+    return Placement(x=float(p.x), y=float(p.y), yaw=2.0 * math.atan2(turn[2], turn[3]),
                      velocity=float(t.linear.x), yaw_rate=float(t.angular.z))
+
+
+def height_mismatch(state, ground: Plane) -> str:
+    """
+    Return why an `EntityState`'s position.z is not the one taken on a slope, or ''.
+
+    The robot stands on the plane, so its z is the plane's height at its x, y: a request
+    whose z differs by more than `POSE_TOLERANCE` gets this warning (and is placed).
+    """
+    p = state.pose.position
+    if not ground.sin_slope:
+        return ''
+    z = from_odom(ground, p.x, p.y)[2]
+    if abs(p.z - z) <= POSE_TOLERANCE:
+        return ''
+    return (f"position.z {p.z:g} is not the slope's height {z:g} m at ({p.x:g}, {p.y:g}): "
+            f'the robot is placed on the plane, at z {z:g} (give that z to place it without '
+            'this warning)')

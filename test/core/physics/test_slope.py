@@ -34,9 +34,11 @@ import sympy as sp
 
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, State
 from twbmr_ros.core.physics.robot import RobotParams
-from twbmr_ros.core.physics.terrain import Terrain
+from twbmr_ros.core.physics.terrain import from_odom, normal, plane, Terrain
 from twbmr_ros.core.settings import ParameterError
-from twbmr_ros.core.simulator.simulation import robot_configs, simulator_config_from_mapping
+from twbmr_ros.core.simulator.simulation import (robot_configs, sensor_reading,
+                                                 SimulationState,
+                                                 simulator_config_from_mapping)
 
 ROBOTS = (RobotParams(), RobotParams(body_mass=60.0, pendulum_length=0.5, wheel_mass=3.0,
                                      body_inertia=(3.0, 2.5, 1.5), axle_damping=0.7))
@@ -281,3 +283,69 @@ def test_a_slope_in_range_is_taken():
     config = simulator_config_from_mapping({'terrain.slope': 0.15,
                                             'terrain.slope_direction': -1.0})
     assert config.terrain == Terrain(slope=0.15, slope_direction=-1.0)
+
+
+def rotate(quaternion, vector):
+    """Return ``vector`` turned by the unit ``quaternion`` (x, y, z, w)."""
+    x, y, z, w = quaternion
+    matrix = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return matrix @ np.asarray(vector, dtype=float)
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_the_imu_at_rest_on_a_slope_reads_the_grade(params):
+    # Held still at the free-body balance, the accelerometer reads -g: in odom, straight up;
+    # in base_link (on the plane) tilted from its z by the slope, towards the ascent.
+    rng = np.random.default_rng(21)
+    g = params.gravity
+    for _ in range(20):
+        terrain = Terrain(slope=rng.uniform(0.02, 0.5), slope_direction=rng.uniform(-4, 4))
+        ground = plane(terrain)
+        yaw = rng.uniform(-4, 4)
+        pitch, torques = static_balance(params, terrain, yaw)
+        state = State(pitch=pitch, yaw=yaw)
+        dynamics = Dynamics(params, 'exact', terrain)
+        reading = sensor_reading(dynamics, SimulationState(step=0, state=state,
+                                                           applied=torques))
+        force = reading.linear_acceleration
+        np.testing.assert_allclose(rotate(reading.orientation, force), (0.0, 0.0, g),
+                                   atol=1e-12 * g)
+        in_base = rotate(reading.orientation, force)        # odom
+        in_base = np.linalg.solve(                            # odom -> base_link
+            np.column_stack([rotate(reading.yaw_orientation, e) for e in np.eye(3)]), in_base)
+        assert math.acos(in_base[2] / g) == pytest.approx(terrain.slope, abs=1e-12)
+        heading = yaw - terrain.slope_direction
+        assert in_base[0] == pytest.approx(g * math.sin(terrain.slope) * math.cos(heading),
+                                           abs=1e-12)
+        # base_link's z is the plane's normal; the axle centre's height is on the plane
+        np.testing.assert_allclose(rotate(reading.yaw_orientation, (0, 0, 1)), normal(ground),
+                                   atol=1e-15)
+        assert reading.height == 0.0                         # at the origin
+
+
+def test_the_pose_in_odom_is_on_the_plane():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        terrain = Terrain(slope=rng.uniform(0.0, 1.2), slope_direction=rng.uniform(-4, 4))
+        ground = plane(terrain)
+        state = random_state(rng)
+        reading = sensor_reading(Dynamics(ROBOTS[0], 'exact', terrain),
+                                 SimulationState(step=0, state=state))
+        point = np.array(reading.position + (reading.height,))
+        # on the plane through the origin: normal . p = 0; the distance kept
+        assert abs(np.dot(normal(ground), point)) < 1e-12
+        assert np.linalg.norm(point) == pytest.approx(math.hypot(state.x_c, state.y_c),
+                                                      rel=1e-12)
+        # the height rises along the ascent: z = sin(alpha) * (distance along the fall line)
+        along = point[0] * math.cos(terrain.slope_direction) + point[1] * math.sin(
+            terrain.slope_direction)
+        assert point[2] == pytest.approx(along * math.tan(terrain.slope), abs=1e-12)
+        # and from odom's x, y back onto the plane
+        np.testing.assert_allclose(from_odom(ground, point[0], point[1]),
+                                   (state.x_c, state.y_c, point[2]), atol=1e-12)
+        # base_link's forward axis lies in the plane, along the chassis heading
+        forward = rotate(reading.yaw_orientation, (1, 0, 0))
+        assert abs(np.dot(forward, normal(ground))) < 1e-12

@@ -310,6 +310,30 @@ def test_a_time_reset_and_a_placement():
     assert sample.wheels[0].truth.position == (1.0, -2.0)
 
 
+def test_on_a_slope_a_placement_goes_onto_the_plane_and_odom_sees_its_height():
+    from twbmr_ros.core.physics.terrain import from_odom, normal, plane, Terrain
+    from twbmr_ros.core.simulator.engine import Placement
+    terrain = Terrain(slope=0.2, slope_direction=0.6)
+    ground = plane(terrain)
+    engine, _ = lockstep(**{'terrain.slope': terrain.slope,
+                            'terrain.slope_direction': terrain.slope_direction})
+    state, _ = engine.sample(engine.start())
+    state, sample = engine.sample(engine.request_placement(
+        state, 0, Placement(1.0, -2.0, 0.5, 0.0, 0.0)))
+    placed = state.robots[0].sim.state
+    # x, y are odom's: the plane's point there, whose coordinates in {P} are further out
+    assert (placed.x_c, placed.y_c) == pytest.approx(from_odom(ground, 1.0, -2.0)[:2])
+    assert math.hypot(placed.x_c, placed.y_c) > math.hypot(1.0, -2.0)
+    assert engine.placement(state, 0) == Placement(pytest.approx(1.0), pytest.approx(-2.0),
+                                                   0.5, 0.0, 0.0)
+    truth = sample.wheels[0].truth
+    assert truth.position == pytest.approx((1.0, -2.0))
+    point = np.array(truth.position + (truth.height,))
+    assert abs(np.dot(point, normal(ground))) < 1e-12 and truth.height != 0.0
+    assert truth.height == pytest.approx(math.sin(0.2) * math.hypot(placed.x_c, placed.y_c)
+                                         * math.cos(math.atan2(placed.y_c, placed.x_c) - 0.6))
+
+
 def test_an_entity_s_acceleration_is_the_rate_of_change_of_its_twist():
     # The model's accelerations (eqs. 25-27) against a central difference of the integrated
     # velocity in odom over two physics steps of the same torques, turned into base_link's

@@ -12,6 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The robot: parameters, the exact model, sensors, motors, the URDF description."""
+"""The robot: parameters, the exact model, the ground, sensors, motors, the URDF description."""
 
-__all__ = ['actuators', 'description', 'ideal_sensors', 'model', 'robot', 'sensor_models']
+__all__ = ['actuators', 'description', 'ideal_sensors', 'model', 'robot', 'sensor_models',
+           'terrain']

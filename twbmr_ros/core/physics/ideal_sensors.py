@@ -25,8 +25,11 @@ Pure functions of plain values.
 import math
 from typing import NamedTuple, Sequence
 
+import numpy as np
+
 from .model import State
 from .robot import RobotParams
+from .terrain import FLAT, gravity_in_chassis, on_plane, Plane
 from ..xp import SCALAR
 
 
@@ -34,11 +37,12 @@ class InvalidImuError(ValueError):
     """An IMU sample that cannot be turned into a measurement (wrong length, non-finite, zero)."""
 
 
-def body_orientation(state: State, xp=SCALAR):
+def body_orientation(state: State, xp=SCALAR, ground: Plane = FLAT):
     """
-    Orientation of {B} in the world, Rz(psi) Ry(theta), as a unit quaternion.
+    Orientation of {B} in the world, ``R_P Rz(psi) Ry(theta)``, as a unit quaternion.
 
-    ``xp`` is the namespace of the state's values (`SCALAR` floats, `ARRAY` arrays (N,)).
+    ``xp`` is the namespace of the state's values (`SCALAR` floats, `ARRAY` arrays (N,));
+    ``ground`` the plane the robot stands on (its tilt ``R_P``, the identity when flat).
 
     Returns
     -------
@@ -49,12 +53,16 @@ def body_orientation(state: State, xp=SCALAR):
     ch, sh = xp.cos(0.5 * state.pitch), xp.sin(0.5 * state.pitch)
     cy, sy = xp.cos(0.5 * state.yaw), xp.sin(0.5 * state.yaw)
     # q_z(psi) * q_y(theta)
-    return (-sy * sh, cy * sh, sy * ch, cy * ch)
+    return on_plane(ground, (-sy * sh, cy * sh, sy * ch, cy * ch), xp)
 
 
-def yaw_orientation(yaw: float, xp=SCALAR):
-    """Quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` (rad) about z."""
-    return (0.0, 0.0, xp.sin(0.5 * yaw), xp.cos(0.5 * yaw))
+def yaw_orientation(yaw: float, xp=SCALAR, ground: Plane = FLAT):
+    """
+    Quaternion ``(x, y, z, w)`` of the chassis {C}: ``R_P Rz(yaw)``, by ``yaw`` (rad) about z.
+
+    On a slope the rotation about the plane's normal, in odom (the pose of base_link).
+    """
+    return on_plane(ground, (0.0, 0.0, xp.sin(0.5 * yaw), xp.cos(0.5 * yaw)), xp)
 
 
 def body_rates(state: State, xp=SCALAR):
@@ -63,7 +71,8 @@ def body_rates(state: State, xp=SCALAR):
     return (-state.yaw_rate * s, state.pitch_rate, state.yaw_rate * c)
 
 
-def specific_force(params: RobotParams, state: State, accelerations, xp=SCALAR):
+def specific_force(params: RobotParams, state: State, accelerations, xp=SCALAR,
+                   ground: Plane = FLAT):
     """
     Specific force at the body's centre of mass in {B} (m/s^2): what an accelerometer reads.
 
@@ -78,11 +87,14 @@ def specific_force(params: RobotParams, state: State, accelerations, xp=SCALAR):
     xp : ScalarMath or ArrayMath
         `SCALAR` for floats, `ARRAY` for arrays of shape (N,) (``params`` then has array
         fields, `twbmr_ros.core.physics.robot.RobotArrays`).
+    ground : Plane
+        The plane: gravity in {C} is `twbmr_ros.core.physics.terrain.gravity_in_chassis`.
 
     Returns
     -------
     tuple
-        ``(f_x, f_y, f_z)`` in {B}; ``(0, 0, g)`` upright at rest.
+        ``(f_x, f_y, f_z)`` in {B}; ``(0, 0, g)`` upright at rest on the flat floor; at rest
+        on a slope ``-g`` in {B}, which reads the grade.
 
     """
     x_dd, th_dd, psi_dd = accelerations
@@ -94,6 +106,9 @@ def specific_force(params: RobotParams, state: State, accelerations, xp=SCALAR):
     a2 = l_ * psi_dd * s + 2.0 * l_ * p * w * c + w * v
     a3 = -l_ * th_dd * s - l_ * p * p * c
     f3 = a3 + params.gravity                    # specific force = a - g, g = (0, 0, -g)
+    if np.any(ground.sin_slope):                # the plane's g_C (flat: exactly the above)
+        g1, g2, g3 = gravity_in_chassis(ground, state.yaw, params.gravity, xp)
+        a1, a2, f3 = a1 - g1, a2 - g2, a3 - g3
     return (c * a1 - s * f3, a2, s * a1 + c * f3)   # R_y(theta)^T applied
 
 

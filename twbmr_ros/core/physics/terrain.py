@@ -41,7 +41,7 @@ import numpy as np
 from ..settings import ANY_FINITE, Rule, setting, validate_fields
 from ..xp import SCALAR
 
-SLOPE_RANGE = Rule('>= 0 and < pi/2 (a plane the robot can stand on; NaN refused)',
+SLOPE_RANGE = Rule('>= 0 and < pi/2 (a plane the robot can stand on)',
                    lambda value: 0.0 <= value < 0.5 * math.pi, low=0.0, high=0.5 * math.pi)
 """The values of ``terrain.slope``: 0 (flat) up to, not including, a vertical wall."""
 
@@ -165,6 +165,8 @@ def to_odom(ground: Plane, x_p, y_p):
         ``(x, y, z)``; ``z`` is its height, ``sin(alpha) (x_p cos beta + y_p sin beta)``.
 
     """
+    if not np.any(ground.sin_slope):                                   # {P} is odom
+        return (x_p, y_p, 0.0 * x_p + 0.0)
     up = x_p * ground.cos_direction + y_p * ground.sin_direction       # along the ascent
     side = y_p * ground.cos_direction - x_p * ground.sin_direction     # across it
     level = up * ground.cos_slope
@@ -177,7 +179,8 @@ def from_odom(ground: Plane, x, y):
     """
     Return the point of the plane above or below ``odom``'s ``(x, y)``, in {P} and its height.
 
-    The inverse of `to_odom` for the horizontal position.
+    The inverse of `to_odom` for the horizontal position.  (A plane's point at odom's
+    ``(x, y)``: every point has one, the slope being below pi/2.)
 
     Returns
     -------
@@ -185,12 +188,32 @@ def from_odom(ground: Plane, x, y):
         ``(x_p, y_p, z)`` (m): the plane's coordinates and the height of the plane there.
 
     """
+    if not np.any(ground.sin_slope):                                   # {P} is odom
+        return (x, y, 0.0 * x + 0.0)
     level = x * ground.cos_direction + y * ground.sin_direction
     side = y * ground.cos_direction - x * ground.sin_direction
     up = level / ground.cos_slope
     return (up * ground.cos_direction - side * ground.sin_direction,
             up * ground.sin_direction + side * ground.cos_direction,
             up * ground.sin_slope)
+
+
+def off_plane(ground: Plane, quaternion):
+    """Return ``R_P^T q``: a quaternion ``(x, y, z, w)`` given in ``odom``, in {P} (floats)."""
+    if not np.any(ground.sin_slope):
+        return tuple(quaternion)
+    return _product(tuple(-v for v in orientation(ground)[:3]) + (orientation(ground)[3],),
+                    quaternion)
+
+
+def _product(a, b):
+    """Return the quaternion product ``a b`` (both ``(x, y, z, w)``)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
 
 
 def on_plane(ground: Plane, quaternion, xp=SCALAR):
@@ -201,12 +224,7 @@ def on_plane(ground: Plane, quaternion, xp=SCALAR):
     """
     if not np.any(ground.sin_slope):
         return tuple(quaternion)
-    ax, ay, az, aw = orientation(ground, xp)
-    bx, by, bz, bw = quaternion
-    return (aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz)
+    return _product(orientation(ground, xp), quaternion)
 
 
 def height(ground: Plane, x_p, y_p):

@@ -62,7 +62,7 @@ from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, 
 from ..physics.robot import stack_robot_params
 from ..physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
                                      sample_imu, sample_wheels)
-from ..physics.terrain import plane, stack_planes
+from ..physics.terrain import from_odom, plane, stack_planes, to_odom
 from ..xp import SCALAR
 
 
@@ -156,14 +156,19 @@ def transition(current: str, target: str) -> Transition:
 
 
 class Placement(NamedTuple):
-    """A robot's pose and velocities in its odom frame, set at once (`request_placement`)."""
+    """
+    A robot's pose and velocities in its odom frame, set at once (`request_placement`).
+
+    On a slope ``x, y`` are odom's (the robot goes onto the plane's point there, its height
+    from the plane) and ``yaw`` the chassis yaw about the plane's normal.
+    """
 
     x: float
     """Axle centre position along the odom frame's x (m)."""
     y: float
     """Axle centre position along the odom frame's y (m)."""
     yaw: float
-    """Yaw (rad)."""
+    """Yaw (rad), about the plane's normal (odom's z when flat)."""
     velocity: float
     """Forward speed (m/s)."""
     yaw_rate: float
@@ -614,8 +619,10 @@ class Engine:
         sim = robot.sim
         # The yaw nearest the present one that is the same heading: the wheels turn least.
         yaw = sim.state.yaw + math.remainder(placement.yaw - sim.state.yaw, 2.0 * math.pi)
+        # odom's (x, y) is the plane's point above or below it (the same point when flat)
+        x_p, y_p, _ = from_odom(plane(config.terrain), placement.x, placement.y)
         sim = sim._replace(state=sim.state._replace(
-            x_c=placement.x, y_c=placement.y, yaw=yaw, velocity=placement.velocity,
+            x_c=x_p, y_c=y_p, yaw=yaw, velocity=placement.velocity,
             yaw_rate=placement.yaw_rate))
         return robot._replace(sim=sim, sensing=self._sensing_afresh(config, robot, sim),
                               reading=None)
@@ -807,7 +814,8 @@ class Engine:
     def placement(self, state: EngineState, index: int) -> Placement:
         """Return robot ``index``'s pose and velocities now (ground truth, odom frame)."""
         sim = state.robots[index].sim.state
-        return Placement(sim.x_c, sim.y_c, sim.yaw, sim.velocity, sim.yaw_rate)
+        x, y, _ = to_odom(plane(self.configs[index].terrain), sim.x_c, sim.y_c)
+        return Placement(x, y, sim.yaw, sim.velocity, sim.yaw_rate)
 
     def acceleration(self, state: EngineState, index: int) -> Acceleration:
         """Return robot ``index``'s base_link acceleration now (`base_acceleration`)."""

@@ -34,7 +34,7 @@ from ..physics.ideal_sensors import body_orientation, body_rates, specific_force
 from ..physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
 from ..physics.robot import RobotParams
 from ..physics.sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
-from ..physics.terrain import Terrain
+from ..physics.terrain import Terrain, to_odom
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
                         NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,
                         validate_fields)
@@ -478,15 +478,16 @@ class SensorReading(NamedTuple):
     """What the simulated sensors read at one instant (SI units, REP 103/145 axes)."""
 
     position: Tuple[float, float]
-    """Axle centre (x_C, y_C) in odom (m)."""
+    """Axle centre's x, y in odom (m): (x_C, y_C) on the flat floor, ``R_P (x_C, y_C, 0)``
+    on a slope (`twbmr_ros.core.physics.terrain.to_odom`)."""
     yaw_orientation: Tuple[float, float, float, float]
-    """Chassis orientation Rz(psi) as a quaternion (x, y, z, w)."""
+    """Chassis orientation ``R_P Rz(psi)`` as a quaternion (x, y, z, w)."""
     velocity: float
     """Forward speed v (m/s), in base_link."""
     yaw_rate: float
     """Yaw rate psi' (rad/s)."""
     orientation: Tuple[float, float, float, float]
-    """Body orientation Rz(psi) Ry(theta) as a quaternion (x, y, z, w)."""
+    """Body orientation ``R_P Rz(psi) Ry(theta)`` as a quaternion (x, y, z, w)."""
     angular_velocity: Tuple[float, float, float]
     """Body rates in {B}, eq. (8) (rad/s)."""
     linear_acceleration: Tuple[float, float, float]
@@ -503,6 +504,8 @@ class SensorReading(NamedTuple):
     """Pitch rate theta' (rad/s)."""
     angular_acceleration: Tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Body angular acceleration in {B} (rad/s^2), for an IMU away from the centre of mass."""
+    height: float = 0.0
+    """The axle centre's ground point's z in odom (m): the height on the plane (0 when flat)."""
 
 
 def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR) -> SensorReading:
@@ -525,11 +528,13 @@ def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR) -> Senso
         acc = tuple(xp.where(sim.fallen, 0.0, a) for a in dynamics.accelerations(state, total))
         efforts = (xp.full(sim.applied[0], state.pitch), xp.full(sim.applied[1], state.pitch))
     positions, rates = wheel_angles(params, state)
+    ground = dynamics.plane
+    x, y, z = to_odom(ground, state.x_c, state.y_c)
     return SensorReading(
-        position=(state.x_c, state.y_c), yaw_orientation=yaw_orientation(state.yaw, xp),
+        position=(x, y), yaw_orientation=yaw_orientation(state.yaw, xp, ground),
         velocity=state.velocity, yaw_rate=state.yaw_rate,
-        orientation=body_orientation(state, xp), angular_velocity=body_rates(state, xp),
-        linear_acceleration=specific_force(params, state, acc, xp), wheel_positions=positions,
-        wheel_velocities=rates, wheel_efforts=efforts, pitch=state.pitch,
-        pitch_rate=state.pitch_rate,
-        angular_acceleration=body_angular_acceleration(state, acc, xp))
+        orientation=body_orientation(state, xp, ground), angular_velocity=body_rates(state, xp),
+        linear_acceleration=specific_force(params, state, acc, xp, ground),
+        wheel_positions=positions, wheel_velocities=rates, wheel_efforts=efforts,
+        pitch=state.pitch, pitch_rate=state.pitch_rate,
+        angular_acceleration=body_angular_acceleration(state, acc, xp), height=z)
