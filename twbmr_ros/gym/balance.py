@@ -68,7 +68,7 @@ from ..core.controller import supervisor as node
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
-from ..core.physics.terrain import Terrain
+from ..core.physics.terrain import on_plane, plane, stack_planes, Terrain
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
 from ..core.simulator.kernel import array_math, usable_cores
@@ -462,6 +462,9 @@ class BalanceVectorEnv(VectorEnv):
         self._commands = np.zeros((2, self.num_envs))
         self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model,
                                            setup.robot.terrain).co
+        # Each robot's ground, for the IMU's orientation (R_P Rz(psi) Ry(theta)).
+        self._planes = [plane(setup.robot.terrain)] * self.num_envs
+        self._ground = stack_planes(self._planes)
         if self._xp is not ARRAY:   # the compiled kernel takes every robot's constants
             self._base_coefficients = stack_coefficients([self._base_coefficients] * num_envs)
         # The physics of blocks of robots in threads (numpy releases the GIL in its loops);
@@ -485,6 +488,9 @@ class BalanceVectorEnv(VectorEnv):
                 robot = replace(setup.robot.robot, **episode.robot)
                 terrain = replace(setup.robot.terrain, **episode.terrain)
                 self._coefficients[i] = Dynamics(robot, setup.robot.model, terrain).co
+                self._planes[i] = plane(terrain)
+        if any(key in TERRAIN_RANDOMISABLE for key, _ in self.task.randomise):
+            self._ground = stack_planes(self._planes)
         self._steps[indices] = 0
 
     def _engine(self):
@@ -515,7 +521,7 @@ class BalanceVectorEnv(VectorEnv):
         # body_orientation, then measurement_from_imu, as the single robot computes them.
         ch, sh = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
         cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-        qx, qy, qz, qw = -sy * sh, cy * sh, sy * ch, cy * ch
+        qx, qy, qz, qw = on_plane(self._ground, (-sy * sh, cy * sh, sy * ch, cy * ch), ARRAY)
         norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
         sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
         cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared
