@@ -36,6 +36,7 @@ from ..core.controller.lqr import design_lqr
 from ..core.controller.supervisor import add_command, initial_state, supervise
 from ..core.physics.model import Dynamics, State
 from ..core.physics.robot import RobotParams
+from ..core.physics.terrain import Terrain
 from ..core.simulator import batch, kernel
 from ..core.simulator.scenario import run_manoeuvre, simulate, spin_impulse
 from ..core.simulator.simulation import physics_step, SimulationState, SimulatorConfig, TimedInput
@@ -315,6 +316,7 @@ def core_figures(report, durations, backends: bool = True):
                ('run_manoeuvre, one robot', nodes_single, 'robot-steps/s',
                 "one robot (noise_seed 0) through the same manoeuvre, the same nodes' loop "
                 '(core/simulator/closed_loop.run_nodes) on floats'), setup=setup)
+    slope_figure(report, durations, setup)
     if backends:
         backend_figures(report, durations, setup, {
             'integrator': ('Dynamics.step', rates['ours'], 'one robot, the core_step figure'),
@@ -322,6 +324,23 @@ def core_figures(report, durations, backends: bool = True):
                             'batch_closed_loop')})
         dask_figures(report, durations, setup)
     return rates
+
+
+def slope_figure(report, durations, setup):
+    """Measure and record the batch integrator's speed on a slope beside the flat floor."""
+    rates, chunks = measure_slope(durations.core)
+    ratio = rates['slope'] / rates['flat']
+    report.add('batch_slope', f'batch RK4 robot-steps/s on a {SLOPE.slope:g} rad slope, '
+               f'{BACKEND_ROBOTS} robots (kernel.integrate, numpy)', rates['slope'],
+               'robot-steps/s',
+               {'robots': BACKEND_ROBOTS, 'slope_rad': SLOPE.slope,
+                'slope_direction_rad': SLOPE.slope_direction, 'chunks': chunks,
+                'timing': f'the two grounds interleaved in ~50 ms chunks for {durations.core:g}'
+                          ' s each; the median chunk rate',
+                'goal_ratio': SLOPE_GOAL_RATIO, 'goal_met': bool(ratio >= SLOPE_GOAL_RATIO)},
+               ('the flat floor', rates['flat'], 'robot-steps/s',
+                'the same robots, states and torques on terrain.slope 0, in the same run'),
+               setup=setup)
 
 
 # --------------------------------------------------------------------------------------------
@@ -438,22 +457,60 @@ def measure_integrator_backends(seconds, robots=BACKEND_ROBOTS, backends=None):
         for _ in range(steps):
             states[backend] = kernel.integrate(co, states[backend], left, right, 1e-3, backend)
 
+    rates, chunks = _interleaved(run, backends, robots, seconds)
+    return rates, identical, chunks
+
+
+def _interleaved(run, keys, robots: int, seconds: float):
+    """
+    Run ``run(key, steps)`` for each key in turns of about 50 ms, ``seconds`` each.
+
+    Return the median robot-steps/s of each key (a load change hits them alike) and the
+    number of chunks measured.
+    """
     chunk = {}
-    for backend in backends:
+    for key in keys:
         began = time.perf_counter()
-        run(backend, 2)
-        chunk[backend] = max(1, int(0.05 / max(time.perf_counter() - began, 1e-6) * 2))
-    rates = {backend: [] for backend in backends}
-    spent = dict.fromkeys(backends, 0.0)
+        run(key, 2)
+        chunk[key] = max(1, int(0.05 / max(time.perf_counter() - began, 1e-6) * 2))
+    rates = {key: [] for key in keys}
+    spent = dict.fromkeys(keys, 0.0)
     while min(spent.values()) < seconds:
-        for backend in backends:
+        for key in keys:
             began = time.perf_counter()
-            run(backend, chunk[backend])
+            run(key, chunk[key])
             elapsed = time.perf_counter() - began
-            spent[backend] += elapsed
-            rates[backend].append(chunk[backend] * robots / elapsed)
-    return ({backend: statistics.median(values) for backend, values in rates.items()},
-            identical, {backend: len(values) for backend, values in rates.items()})
+            spent[key] += elapsed
+            rates[key].append(chunk[key] * robots / elapsed)
+    return ({key: statistics.median(values) for key, values in rates.items()},
+            {key: len(values) for key, values in rates.items()})
+
+
+SLOPE = Terrain(slope=0.15, slope_direction=0.7)
+"""The ground of the ``batch_slope`` figure."""
+SLOPE_GOAL_RATIO = 0.9
+"""The batch engine's speed on a slope, at least this fraction of its speed on the flat."""
+
+
+def measure_slope(seconds, robots=BACKEND_ROBOTS, backend: str = 'numpy'):
+    """
+    Return robot-steps/s of `kernel.integrate` on the flat floor and on `SLOPE`, interleaved.
+
+    The same robots, states and torques on both grounds (`_interleaved`); a dict keyed
+    ``'flat'``, ``'slope'``, and the chunks measured.
+    """
+    fleet = [RobotParams()] * robots
+    grounds = {'flat': batch.batch_coefficients(fleet),
+               'slope': batch.batch_coefficients(fleet, 'exact', SLOPE)}
+    states = dict.fromkeys(grounds, np.tile(np.array(START, dtype=float)[:, None], robots))
+    left, right = np.full(robots, TORQUES[0]), np.full(robots, TORQUES[1])
+
+    def run(ground, steps):
+        co = grounds[ground]
+        for _ in range(steps):
+            states[ground] = kernel.integrate(co, states[ground], left, right, 1e-3, backend)
+
+    return _interleaved(run, tuple(grounds), robots, seconds)
 
 
 def measure_closed_loop_backends(sim_seconds, robots=BACKEND_ROBOTS, rounds=3):

@@ -29,7 +29,8 @@ def read_bag(path):
     Returns
     -------
     dict
-        Lists keyed by series: ``t_imu``; ``t_odom, v, w, x, y``; ``t_joint, pitch,
+        Lists keyed by series: ``t_imu``; ``t_odom, v, w, x, y, z`` (z: the height on a
+        sloped ground, 0 on the flat floor); ``t_joint, pitch,
         torque_left, torque_right``; ``t_cmd, cmd_v, cmd_w`` (times in s, from header stamps
         where the message has one, else the bag's receive time).  The pitch is the
         body_pitch_joint of joint_states, the true pitch whatever the IMU reports (an IMU
@@ -38,7 +39,7 @@ def read_bag(path):
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
-    keys = ('t_imu', 't_odom', 'v', 'w', 'x', 'y', 't_joint', 'torque_left',
+    keys = ('t_imu', 't_odom', 'v', 'w', 'x', 'y', 'z', 't_joint', 'torque_left',
             'torque_right', 'pitch', 't_cmd', 'cmd_v', 'cmd_w', 't_clock')
     series = {key: [] for key in keys}
     with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
@@ -53,6 +54,7 @@ def read_bag(path):
                 series['w'].append(odom.yaw_rate)
                 series['x'].append(odom.position[0])
                 series['y'].append(odom.position[1])
+                series['z'].append(odom_height(raw))
             elif topic == '/joint_states':
                 joints = joint_state_sample(raw)
                 series['t_joint'].append(joints.stamp_ns * 1e-9)
@@ -68,6 +70,14 @@ def read_bag(path):
             elif topic == '/clock':
                 series['t_clock'].append(CdrReader(raw).stamp_ns() * 1e-9)
     return series
+
+
+def odom_height(raw) -> float:
+    """Return pose.pose.position.z (m) of a serialized nav_msgs/Odometry."""
+    reader = CdrReader(raw)
+    reader.header()
+    reader.string()
+    return reader.doubles(7)[2]
 
 
 def plot_series(series, png_path, title='twbmr_ros'):
@@ -101,6 +111,10 @@ def plot_series(series, png_path, title='twbmr_ros'):
         axis.grid(True, alpha=0.3)
     path = figure.add_subplot(grid[:, 1])
     path.plot(series['x'], series['y'])
+    heights = series.get('z', ())
+    if any(heights):       # on a slope: the path coloured by the height on the plane
+        shown = path.scatter(series['x'], series['y'], c=heights, s=4, cmap='viridis')
+        figure.colorbar(shown, ax=path, label='height z on the slope (m)')
     if series['x']:
         path.plot(series['x'][0], series['y'][0], 'go', label='start')
         path.plot(series['x'][-1], series['y'][-1], 'rs', label='end')

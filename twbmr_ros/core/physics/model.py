@@ -19,11 +19,11 @@ The exact 3-DOF dynamics of Kim & Kwon (IJCAS 2015), eqs. (25)-(29) and Appendix
 ``tau = (T_L, T_R)``, plus the planar kinematics ``x_C' = v cos psi``, ``y_C' = v sin psi``.
 
 On an inclined ground (`twbmr_ros.core.physics.terrain`, slope alpha, ascent azimuth beta)
-the same Lagrangian gives the same M, C, D and B, and the gravity vector
+the same Lagrangian gives the same M, C, D and B, and the gravity vector::
 
-``G = ((m_B + 2 m_W) g sin(alpha) cos(psi - beta),
-       -m_B l g (cos(alpha) sin(theta) - sin(alpha) cos(psi - beta) cos(theta)),
-       -m_B l g sin(alpha) sin(psi - beta) sin(theta))``
+    G = ((m_B + 2 m_W) g sin(alpha) cos(psi - beta),
+         -m_B l g (cos(alpha) sin(theta) - sin(alpha) cos(psi - beta) cos(theta)),
+         -m_B l g sin(alpha) sin(psi - beta) sin(theta))
 
 (the last the side slope's yaw moment through the pitched body's centre of mass), with
 ``x_C, y_C`` and psi measured in the plane.  At slope 0 it is eq. (29), bit for bit.
