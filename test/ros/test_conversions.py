@@ -34,6 +34,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from twbmr_ros.core.physics.model import Dynamics, State
 from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.physics.terrain import normal, plane, Terrain, to_odom
 from twbmr_ros.core.simulator.simulation import Frames, sensor_reading, SimulationState
 from twbmr_ros.ros import conversions as cv
 
@@ -69,6 +70,26 @@ def test_odometry_message_and_back():
     assert msg.twist.twist.linear.x == 0.7 and msg.twist.twist.angular.z == 1.1
     assert all(msg.pose.covariance[7 * k] > 0 for k in range(6))
     assert cv.odometry_sample(data) == cv.OdometrySample(5_000_000, (1.5, -0.25), 0.7, 1.1)
+
+
+def test_on_a_slope_odom_and_tf_carry_the_height_and_the_plane_s_tilt():
+    terrain = Terrain(slope=0.2, slope_direction=-0.4)
+    sim = SimulationState(step=10, state=STATE)
+    sloped = sensor_reading(Dynamics(RobotParams(), 'exact', terrain), sim)
+    ground = plane(terrain)
+    odom = deserialize_message(ENCODER.odom(sloped, 0), Odometry)
+    p, q = odom.pose.pose.position, odom.pose.pose.orientation
+    np.testing.assert_allclose((p.x, p.y, p.z), to_odom(ground, STATE.x_c, STATE.y_c),
+                               atol=1e-15)
+    assert p.z == sloped.height != 0.0
+    np.testing.assert_allclose(quaternion_matrix(q)[:, 2], normal(ground), atol=1e-15)
+    tf_message = pytest.importorskip('tf2_msgs.msg').TFMessage
+    tf = deserialize_message(cv.TransformEncoder(tf_message, [Frames()]).transforms(
+        [sloped], 0), tf_message)
+    moved = tf.transforms[0].transform
+    assert (moved.translation.x, moved.translation.y, moved.translation.z) == (p.x, p.y, p.z)
+    assert (moved.rotation.x, moved.rotation.y, moved.rotation.z, moved.rotation.w) == (
+        q.x, q.y, q.z, q.w)
 
 
 def test_frames_carry_the_prefix():
