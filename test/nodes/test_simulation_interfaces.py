@@ -697,3 +697,34 @@ def test_a_signal_ends_the_simulator_cleanly_while_a_goal_and_a_call_wait_for_st
     client.destroy()
     assert 'Traceback' not in sim.output() and '[ERROR]' not in sim.output(), sim.output()
     assert 'never retrieved' not in sim.output(), sim.output()
+
+
+def test_on_a_slope_set_entity_state_places_the_robot_on_the_plane(ros):
+    # A stranger's request as on a flat floor (z = 0, a yaw about odom's z) on a ramp: the
+    # robot goes onto the plane at that x, y, with a warning about the z; its state then
+    # reports the plane's height and tilt, and is taken back as it is, without a warning.
+    _share()
+    slope, direction = 0.2, 0.5
+    sim = ros.start('simulator', params={'start_paused': True, 'startup_timeout': 0.0,
+                                         'terrain.slope': slope,
+                                         'terrain.slope_direction': direction})
+    si = Standard(ros, sim)
+    assert si.probe.spin_until(lambda: 0 in si.odom.get('', {}), 30.0), sim.output()
+    Result = si.msg.Result
+    answer = si.call('set_entity_state', place(si, 'twbmr', 2.0, 1.0, 0.4, 0.0, 0.0)).result
+    assert answer.result == Result.RESULT_OK and 'placed on the plane' in \
+        answer.error_message, answer
+    state = si.entity('twbmr')
+    p, q = state.pose.position, state.pose.orientation
+    height = math.tan(slope) * (2.0 * math.cos(direction) + 1.0 * math.sin(direction))
+    assert (p.x, p.y) == pytest.approx((2.0, 1.0), abs=1e-12)
+    assert p.z == pytest.approx(height, abs=1e-12) and abs(p.z) > 0.1
+    # base_link's z is the plane's normal, tilted by the slope from odom's z
+    assert 1.0 - 2.0 * (q.x * q.x + q.y * q.y) == pytest.approx(math.cos(slope), abs=1e-12)
+    again = si.srv.SetEntityState.Request(entity='twbmr', state=state)
+    answer = si.call('set_entity_state', again).result
+    assert answer.result == Result.RESULT_OK and answer.error_message == '', answer
+    assert si.probe.spin_until(lambda: any(
+        abs(m.pose.pose.position.z - height) < 1e-12 for m in si.odom[''].values()), 30.0)
+    assert sim.output().count("set_entity_state 'twbmr': position.z 0 is not") == 1, \
+        sim.output()
