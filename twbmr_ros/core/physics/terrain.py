@@ -225,8 +225,3 @@ def on_plane(ground: Plane, quaternion, xp=SCALAR):
     if not np.any(ground.sin_slope):
         return tuple(quaternion)
     return _product(orientation(ground, xp), quaternion)
-
-
-def height(ground: Plane, x_p, y_p):
-    """Return the height in ``odom`` (m) of the plane's point ``(x_p, y_p)`` (in {P})."""
-    return (x_p * ground.cos_direction + y_p * ground.sin_direction) * ground.sin_slope
