@@ -268,8 +268,6 @@ def test_the_nodes_loop_stands_and_turns_on_the_simulators_slope():
     standing = rows[(rows[:, 0] >= 3.0) & (rows[:, 0] < 10.0)]
     assert np.all(np.abs(standing[:, 4]) < 0.01)
     assert np.ptp(standing[:, 3]) < 0.02
-    # The plant above reads the pitch from the vertical and stays within 0.25 m; the
-    # simulator's IMU still reads it from the plane's normal, whose part of the lean does
-    # not turn with the integral: a wider bound until the IMU reads the grade.
+    # The simulator's IMU gives the pitch from the vertical, as the plant above: the same bound.
     place = standing[-1, 1:3]
-    assert np.max(np.hypot(*(rows[rows[:, 0] >= 10.0, 1:3] - place).T)) < 0.4
+    assert np.max(np.hypot(*(rows[rows[:, 0] >= 10.0, 1:3] - place).T)) < 0.25
