@@ -38,10 +38,10 @@ answer rule: it acts from the physics step after that sample's (`answer_in_force
 here (`twbmr_ros.gym.evaluate` refuses a law of another).
 
 Episode: the initial pitch and the command are drawn from ``initial_pitch`` and the command
-ranges; with ``randomise`` the robot's parameters too.  ``terminated`` when ``|pitch|`` (the
-true one) exceeds the controller's ``fall_angle`` (0.7 rad) or the body lies on the ground;
-``truncated`` after ``episode_steps`` steps.  Reward per step, from the true state after
-it (`reward`)::
+ranges; with ``randomise`` the robot's parameters and the ground's slope too.
+``terminated`` when ``|pitch|`` (the true one) exceeds the controller's ``fall_angle``
+(0.7 rad) or the body lies on the ground; ``truncated`` after ``episode_steps`` steps.
+Reward per step, from the true state after it (`reward`)::
 
     alive_weight - tracking_weight ((v - v_cmd)^2 + (psi' - psi'_cmd)^2)
                  - pitch_weight pitch^2 - torque_weight (T_L^2 + T_R^2) / max_wheel_torque^2
@@ -73,6 +73,7 @@ from ..core.controller import supervisor as node
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
+from ..core.physics.terrain import on_plane, plane, stack_planes, Terrain
 from ..core.render import frame_config, FrameConfig, Renderer, tile, tile_grid
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
@@ -86,8 +87,12 @@ MIN_BLOCK = 512
 RENDER_ARGUMENTS = ('render_mode', 'width', 'height', 'camera')
 """The environments' arguments of their frames (`twbmr_ros.core.render.frame_config`)."""
 
-RANDOMISABLE = tuple(f.name for f in fields(RobotParams) if f.name != 'body_inertia')
-"""The robot parameters ``randomise`` may draw (`twbmr_ros.core.physics.robot`)."""
+TERRAIN_RANDOMISABLE = ('terrain.slope', 'terrain.slope_direction')
+"""The ground's settings ``randomise`` may draw (`twbmr_ros.core.physics.terrain`)."""
+RANDOMISABLE = tuple(f.name for f in fields(RobotParams)
+                     if f.name != 'body_inertia') + TERRAIN_RANDOMISABLE
+"""The robot parameters and the ground's settings ``randomise`` may draw
+(`twbmr_ros.core.physics.robot`, `twbmr_ros.core.physics.terrain`)."""
 
 
 def _range(name: str, value) -> Tuple[float, float]:
@@ -127,8 +132,9 @@ class BalanceTask:
     torque_weight: float = 0.01
     """Weight of the squared torques, as fractions of max_wheel_torque."""
     randomise: Mapping[str, Tuple[float, float]] = None
-    """Robot parameters drawn uniformly per episode, by name (`RANDOMISABLE`): ``{'body_mass':
-    (35.0, 45.0)}``; None: the files' robot."""
+    """Robot parameters and the ground drawn uniformly per episode, by name (`RANDOMISABLE`):
+    ``{'body_mass': (35.0, 45.0), 'terrain.slope': (0.0, 0.15)}``; None: the files' robot
+    and ground."""
 
     def __post_init__(self):
         if isinstance(self.params_files, str):
@@ -153,6 +159,12 @@ class BalanceTask:
                 raise ValueError(f'randomise: unknown robot parameter {key!r}; one of '
                                  f'{", ".join(RANDOMISABLE)}')
             ranges[key] = _range(f'randomise[{key!r}]', value)
+            if key in TERRAIN_RANDOMISABLE:
+                for bound in ranges[key]:
+                    try:
+                        Terrain(**{key[len('terrain.'):]: bound})
+                    except ValueError as error:
+                        raise ValueError(f'randomise[{key!r}]: {error}') from None
         object.__setattr__(self, 'randomise', tuple(sorted(ranges.items())))
 
     @classmethod
@@ -181,8 +193,11 @@ class Episode:
         self.command = (float(rng.uniform(*task.v_command_range)),
                         float(rng.uniform(*task.w_command_range)))
         self.noise_seed = int(rng.integers(2 ** 31))
-        self.robot = {name: float(rng.uniform(low, high)) for name, (low, high)
-                      in task.randomise}
+        drawn = {name: float(rng.uniform(low, high)) for name, (low, high) in task.randomise}
+        self.robot = {name: value for name, value in drawn.items()
+                      if name not in TERRAIN_RANDOMISABLE}
+        self.terrain = {name[len('terrain.'):]: value for name, value in drawn.items()
+                        if name in TERRAIN_RANDOMISABLE}
 
 
 def reward(task: BalanceTask, state, command, torques, limit: float):
@@ -278,6 +293,8 @@ class _Setup:
         robot = self.robot
         if episode.robot:
             robot = replace(robot, robot=replace(robot.robot, **episode.robot))
+        if episode.terrain:
+            robot = replace(robot, terrain=replace(robot.terrain, **episode.terrain))
         start = replace(robot.start, pitch=episode.pitch)
         return replace(robot, start=start)
 
@@ -530,7 +547,11 @@ class BalanceVectorEnv(VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._commands = np.zeros((2, self.num_envs))
-        self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model).co
+        self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model,
+                                           setup.robot.terrain).co
+        # Each robot's ground, for the IMU's orientation (R_P Rz(psi) Ry(theta)).
+        self._planes = [plane(setup.robot.terrain)] * self.num_envs
+        self._ground = stack_planes(self._planes)
         if self._xp is not ARRAY:   # the compiled kernel takes every robot's constants
             self._base_coefficients = stack_coefficients([self._base_coefficients] * num_envs)
         # The physics of blocks of robots in threads (numpy releases the GIL in its loops);
@@ -550,9 +571,13 @@ class BalanceVectorEnv(VectorEnv):
                 self._rngs[i], _ = seeding.np_random(None if seeds is None else seeds[k])
             episode = self._episodes[i] = Episode(self.task, self._rngs[i])
             self._commands[:, i] = episode.command
-            if episode.robot:
+            if episode.robot or episode.terrain:
                 robot = replace(setup.robot.robot, **episode.robot)
-                self._coefficients[i] = Dynamics(robot, setup.robot.model).co
+                terrain = replace(setup.robot.terrain, **episode.terrain)
+                self._coefficients[i] = Dynamics(robot, setup.robot.model, terrain).co
+                self._planes[i] = plane(terrain)
+        if any(key in TERRAIN_RANDOMISABLE for key, _ in self.task.randomise):
+            self._ground = stack_planes(self._planes)
         self._steps[indices] = 0
 
     def _engine(self):
@@ -583,7 +608,7 @@ class BalanceVectorEnv(VectorEnv):
         # body_orientation, then measurement_from_imu, as the single robot computes them.
         ch, sh = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
         cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-        qx, qy, qz, qw = -sy * sh, cy * sh, sy * ch, cy * ch
+        qx, qy, qz, qw = on_plane(self._ground, (-sy * sh, cy * sh, sy * ch, cy * ch), ARRAY)
         norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
         sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
         cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared

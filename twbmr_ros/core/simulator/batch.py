@@ -55,6 +55,7 @@ from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..controller.supervisor import Controller
 from ..physics.model import Coefficients, coefficients, stack_coefficients, State
 from ..physics.robot import ParameterError, RobotParams, stack_robot_params
+from ..physics.terrain import Terrain
 from ..xp import ARRAY
 
 STATE_ROWS = State._fields
@@ -152,7 +153,8 @@ def build_robots(columns: Mapping[str, Sequence[float]], base: Optional[RobotPar
 
 
 def batch_coefficients(robots: Sequence[RobotParams],
-                       variant: Union[str, Sequence[str]] = 'exact') -> Coefficients:
+                       variant: Union[str, Sequence[str]] = 'exact',
+                       terrain: Union[Terrain, Sequence[Terrain]] = Terrain()) -> Coefficients:
     """
     Return the model constants of N robots as arrays (`stack_coefficients` of each robot's).
 
@@ -162,6 +164,8 @@ def batch_coefficients(robots: Sequence[RobotParams],
         The robots, length N (each validated by `RobotParams`).
     variant : str or sequence of str
         One model variant for all robots or one per robot (see `MODEL_VARIANTS`).
+    terrain : Terrain or sequence of Terrain
+        One ground for all robots or one per robot (default the flat floor).
 
     Returns
     -------
@@ -176,7 +180,12 @@ def batch_coefficients(robots: Sequence[RobotParams],
         raise BatchShapeError(
             f'variant must be one name or one per robot: {len(variants)} names for '
             f'{len(robots)} robots')
-    keys = list(zip(robots, variants))
+    terrains = [terrain] * len(robots) if isinstance(terrain, Terrain) else list(terrain)
+    if len(terrains) != len(robots):
+        raise BatchShapeError(
+            f'terrain must be one Terrain or one per robot: {len(terrains)} for '
+            f'{len(robots)} robots')
+    keys = list(zip(robots, variants, terrains))
     known = {key: coefficients(*key) for key in set(keys)}   # a fleet repeats its robots
     return stack_coefficients([known[key] for key in keys])
 
@@ -227,6 +236,8 @@ class BatchGains(NamedTuple):
     """``mu`` of every robot (s^2), shape (N,), see `Gains.speed_per_jerk`."""
     nmp_time: Optional[np.ndarray] = None
     """``1 / omega_z`` of every robot (s), shape (N,), see `Gains.nmp_time`."""
+    grade_lean: Optional[np.ndarray] = None
+    """``c`` of every robot (rad/m), shape (N,), see `Gains.grade_lean`."""
 
 
 def stack_gains(per_robot: Sequence[Gains]) -> BatchGains:
@@ -257,7 +268,8 @@ def stack_gains(per_robot: Sequence[Gains]) -> BatchGains:
                       a_rows=tuple(tuple(acceleration[:, r, c].copy() for c in range(2))
                                    for r in range(3)),
                       speed_per_jerk=np.array([g.speed_per_jerk for g in per_robot]),
-                      nmp_time=np.array([g.nmp_time for g in per_robot]))
+                      nmp_time=np.array([g.nmp_time for g in per_robot]),
+                      grade_lean=np.array([g.grade_lean for g in per_robot]))
 
 
 def design_each(robots: Sequence[RobotParams],
@@ -517,7 +529,8 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
                    record_every: Optional[int] = None,
                    window: Optional[Tuple[float, float]] = None,
                    initial_states: Optional[np.ndarray] = None,
-                   backend: str = 'auto') -> BatchResult:
+                   backend: str = 'auto',
+                   terrain: Union[Terrain, Sequence[Terrain]] = Terrain()) -> BatchResult:
     """
     Run N robots and their controllers through one manoeuvre at once.
 
@@ -548,6 +561,9 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
     backend : str
         ``'numpy'``, ``'numba'`` (the compiled physics kernel) or ``'auto'`` (numba where
         installed); see `twbmr_ros.core.simulator.kernel`.  The results are the same bit for bit.
+    terrain : Terrain or sequence of Terrain
+        The ground, one or one per robot (default the flat floor).  The controllers are
+        not told it.
 
     Returns
     -------
@@ -558,7 +574,7 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
     xp = array_math(backend)
     robots = list(robots)
     n = len(robots)
-    co = batch_coefficients(robots, variant)
+    co = batch_coefficients(robots, variant, terrain)
     if gains is None:
         gains = design_gains(robots, config)
     if gains.gain.shape != (n, 2, 6):
