@@ -46,7 +46,9 @@ setup(
                     # sweep's progress bar on a terminal (4.66 is Ubuntu 24.04's python3-tqdm)
                     'progress': ['tqdm>=4.66'],
                     # benchmark: the processes' CPU times (5.9 is Ubuntu 24.04's python3-psutil)
-                    'bench': ['psutil>=5.9']},
+                    'bench': ['psutil>=5.9'],
+                    # view: the page in the browser (twbmr_ros.view; the nodes never import it)
+                    'view': ['viser>=1.1', 'yourdfpy>=0.0.60']},
     entry_points={
         'console_scripts': [
             'simulator = twbmr_ros.nodes.simulator:main',
@@ -57,6 +59,7 @@ setup(
             'record = twbmr_ros.apps.record:main',
             'urdf = twbmr_ros.apps.urdf:main',
             'benchmark = twbmr_ros.apps.benchmark:main',
+            'view = twbmr_ros.apps.view:main',
         ],
     },
 )

@@ -16,4 +16,4 @@
 
 __all__ = ['bench_in_process', 'bench_processes', 'bench_report', 'benchmark', 'cli', 'demo',
            'drive', 'montecarlo', 'plot', 'processes', 'record', 'reproduce_paper', 'sweep',
-           'sweep_cluster', 'urdf']
+           'sweep_cluster', 'urdf', 'view']

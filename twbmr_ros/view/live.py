@@ -1,0 +1,237 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The live page's node: every robot of the running simulation, found by its topics.
+
+A robot is a namespace with an ``odom`` of type nav_msgs/msg/Odometry (``/odom`` the one
+unnamed robot, ``/r1/odom`` robot ``r1``), as ``record`` and the simulator name them.  Its
+odom, joint_states, cmd_vel and robot_description are subscribed to serialized, best
+effort with a short history, in a callback group no executor takes from: a wall-clock timer
+of `FRAME_RATE` takes what arrived and draws the page, so that a free-running simulation
+publishing thousands of messages per second costs the view no more than a paced one (it
+keeps the newest of each burst).  /clock gives the simulation time and the measured
+real-time factor.  The controls publish cmd_vel (at `COMMAND_RATE` while a slider is off
+zero, then zero) and disturbance_torques, and call the simulator's ``~/pause``,
+``~/step`` and ``reset`` services: the ones a user calls with ``ros2 service call``.
+"""
+
+import time
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+
+from .feed import feed, FEEDS, robot_of, STAMPED_CMD_VEL
+from .page import Page, robot_label
+from ..core.view_state import ViewState
+from ..ros.conversions import cmd_vel_msg, MessageError
+from ..ros.fastpath import NeverExecute
+from ..ros.node_main import LogThrottle
+
+__all__ = ['COMMAND_RATE', 'FRAME_RATE', 'PUSH_DURATION', 'ViewNode']
+
+FRAME_RATE = 25.0
+"""Frames per second of wall time the page is drawn at."""
+COMMAND_RATE = 20.0
+"""cmd_vel messages per second while a drive slider is held off zero."""
+PUSH_DURATION = 0.2
+"""s (on the node's clock: simulation time with use_sim_time) of a push's torque pulse."""
+DISCOVERY_PERIOD = 0.5
+"""s of wall time between two looks for new robots."""
+STOPS = 3
+"""Zero commands sent when a drive is released (one lost does not leave the robot driving)."""
+TYPES = {'nav_msgs/msg/Odometry': Odometry, 'sensor_msgs/msg/JointState': JointState,
+         'std_msgs/msg/String': String, 'geometry_msgs/msg/Twist': Twist,
+         STAMPED_CMD_VEL: TwistStamped}
+LATEST = QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ViewNode(Node):
+    """The ``view`` node: feeds a `ViewState` from the graph and draws it on a `Page`."""
+
+    def __init__(self, host: str, port: int):
+        super().__init__('twbmr_view')
+        self.state = ViewState()
+        self.log = LogThrottle(self.get_logger())
+        self._group = NeverExecute()
+        self._subscriptions = []            # (topic, type name, subscription)
+        self._seen = set()
+        self._commands = {}                 # robot -> [v, w, zeros left to send]
+        self._publishers = {}               # (robot, leaf) -> publisher
+        self._clients = {}                  # service name -> client
+        self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', ClockMsg,
+                        QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.page = Page(host, port, actions=self)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / FRAME_RATE, self._frame, clock=wall)
+        self.create_timer(1.0 / COMMAND_RATE, self._send_commands, clock=wall)
+        self.create_timer(DISCOVERY_PERIOD, self._discover, clock=wall)
+        self._discover()
+
+    # ---- the graph and the messages --------------------------------------------------------
+    def _subscribe(self, topic, type_name, msg_type, qos):
+        subscription = self.create_subscription(msg_type, topic, lambda data: None, qos,
+                                                raw=True, callback_group=self._group)
+        self._subscriptions.append((topic, type_name, subscription))
+        self._seen.add(topic)
+
+    def _discover(self):
+        """Subscribe to the topics of robots that appeared (a timer)."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._seen or robot_of(topic) is None:
+                continue
+            leaf = robot_of(topic)[1]
+            wanted = FEEDS[leaf]
+            type_name = next((t for t in types if t == wanted or (
+                leaf == 'cmd_vel' and t == STAMPED_CMD_VEL)), None)
+            if type_name is None:
+                continue
+            if leaf == 'robot_description':
+                qos = LATCHED
+            else:
+                qos = LATEST
+            self._subscribe(topic, type_name, TYPES[type_name], qos)
+            if leaf == 'odom':
+                self.get_logger().info(f'found robot {robot_label(robot_of(topic)[0])} '
+                                       f'({topic})')
+
+    def _take(self):
+        """Feed the state with everything that arrived."""
+        wall = time.monotonic()
+        for topic, type_name, subscription in self._subscriptions:
+            handle = subscription.handle
+            while True:
+                with handle:
+                    taken = handle.take_message(subscription.msg_type, True)
+                if taken is None:
+                    break
+                try:
+                    feed(self.state, topic, type_name, taken[0], wall)
+                except MessageError as err:
+                    self.log.log('warning', topic, f'cannot draw a message of {topic}: {err}',
+                                 wall)
+
+    def _frame(self):
+        """Take the new messages and draw the page (a wall-clock timer)."""
+        self._take()
+        now = time.monotonic()
+        self.log.flush(now)
+        self.page.draw(self.state, now)
+
+    # ---- the controls (called from viser's threads) ----------------------------------------
+    def _publisher(self, robot, leaf):
+        key = (robot, leaf)
+        if key not in self._publishers:
+            topic = f'/{robot}/{leaf}' if robot else f'/{leaf}'
+            if leaf == 'cmd_vel':
+                stamped = any(info.topic_type == STAMPED_CMD_VEL for info
+                              in self.get_subscriptions_info_by_topic(topic))
+                msg_type = TwistStamped if stamped else Twist
+            else:
+                msg_type = JointState
+            self._publishers[key] = (self.create_publisher(msg_type, topic, RELIABLE),
+                                     msg_type is TwistStamped)
+        return self._publishers[key]
+
+    def drive(self, robot, v, w):
+        """Hold (v, w) for the robot; (0, 0) sends `STOPS` zeros and releases it."""
+        self._commands[robot] = [v, w, STOPS if v == 0.0 and w == 0.0 else -1]
+
+    def _send_commands(self):
+        """Publish the held commands (a wall-clock timer at `COMMAND_RATE`)."""
+        stamp = self.get_clock().now().nanoseconds
+        for robot, command in list(self._commands.items()):
+            v, w, zeros = command
+            publisher, stamped = self._publisher(robot, 'cmd_vel')
+            publisher.publish(cmd_vel_msg(v, w, stamp if stamped else None))
+            if zeros > 0:
+                command[2] -= 1
+                if command[2] == 0:
+                    del self._commands[robot]
+
+    def push(self, robot, torque):
+        """Put ``torque`` (N m) on both wheels for `PUSH_DURATION` on the node's clock."""
+        publisher, _ = self._publisher(robot, 'disturbance_torques')
+        publisher.publish(JointState(effort=[torque, torque]))
+        self.page.say(f'push: {torque:g} N m on {robot_label(robot)} for {PUSH_DURATION:g} s')
+        timer = None
+
+        def end():
+            publisher.publish(JointState(effort=[0.0, 0.0]))
+            timer.cancel()
+            self.destroy_timer(timer)
+
+        timer = self.create_timer(PUSH_DURATION, end)
+
+    def _simulator(self):
+        """Return the simulator's node name (its ``~/pause`` service's prefix), or None."""
+        names = dict(self.get_service_names_and_types())
+        for name, types in sorted(names.items()):
+            if name.endswith('/pause') and 'std_srvs/srv/SetBool' in types \
+                    and 'std_srvs/srv/Trigger' in names.get(name[:-len('pause')] + 'step', ()):
+                return name[:-len('/pause')]
+        return None
+
+    def _call(self, what, service, kind, request):
+        simulator = self._simulator()
+        if service is None:
+            if simulator is None:
+                self.page.say(f'{what}: no simulator found (no ~/pause and ~/step services)')
+                return
+            service = f'{simulator}/{what}'
+        if service not in self._clients:
+            self._clients[service] = self.create_client(kind, service)
+        future = self._clients[service].call_async(request)
+
+        def done(future):
+            try:
+                answer = future.result()
+            except Exception as err:    # noqa: B902 - the call failed: say it
+                self.page.say(f'{what}: {service} failed: {err}')
+                return
+            text = f'{what}: {"ok" if answer.success else "refused"}' + (
+                f' ({answer.message})' if answer.message else '')
+            self.page.say(text)
+            if what == 'pause' and answer.success:
+                self.state.paused = request.data
+            if not answer.success:
+                self.get_logger().warning(f'{service}: {text}')
+
+        future.add_done_callback(done)
+
+    def pause(self, paused):
+        """Call the simulator's ``~/pause`` (true pauses, false resumes)."""
+        self._call('pause', None, SetBool, SetBool.Request(data=paused))
+
+    def step(self):
+        """Call the simulator's ``~/step``."""
+        self._call('step', None, Trigger, Trigger.Request())
+
+    def reset(self, robot):
+        """Call ``/<robot>/reset`` (a named robot) or the simulator's ``~/reset``."""
+        self._call('reset', f'/{robot}/reset' if robot else None, Trigger, Trigger.Request())
+
+    def stop(self):
+        """Stop serving the page (at the node's stop)."""
+        self.page.stop()

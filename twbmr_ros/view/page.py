@@ -1,0 +1,270 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The page: a viser server that draws a `ViewState` (the only module that imports viser).
+
+The 3D scene: a ground grid, each robot from its URDF (``robot_description``, drawn by
+viser's URDF loader through yourdfpy, with the joints of joint_states) at its odom pose,
+and its trail.  The panel: the simulation time, the real-time factor, and per robot its
+status line (upright or fallen, pose, speed and yaw rate against the command, pitch,
+torques), its four plots of the last 10 s, and its controls when the page drives a live
+run (`Actions`).  viser serves its own client from its wheel: nothing is fetched from
+elsewhere.
+"""
+
+import io
+import math
+import threading
+from typing import Optional, Protocol
+
+import numpy as np
+import viser
+from viser.extras import ViserUrdf
+import yourdfpy
+
+from .replay import speed_of, SPEEDS
+from ..core.view_state import PLOTS, ViewState
+
+__all__ = ['Actions', 'Page', 'PLOT_EVERY', 'robot_label']
+
+PLOT_EVERY = 5
+"""Frames between two updates of the plots (the scene and the numbers: every frame)."""
+SPEED_RANGE = 1.0      # m/s, the drive slider's range (+-)
+YAW_RATE_RANGE = 2.0   # rad/s, the turn slider's range (+-)
+DEFAULT_PUSH = 10.0    # N m on each wheel, the push button's torque to start with
+TRAIL_COLOUR = (230, 120, 30)
+SERIES_COLOURS = ('#1f77b4', '#d62728')
+
+
+def robot_label(name: str) -> str:
+    """Return how the page names a robot: its namespace, or 'robot' for the unnamed one."""
+    return name or 'robot'
+
+
+class Actions(Protocol):
+    """What the controls of a live page do (called from viser's threads)."""
+
+    def drive(self, robot: str, v: float, w: float) -> None:
+        """Hold the command (v m/s, w rad/s) for the robot; (0, 0) releases it."""
+
+    def push(self, robot: str, torque: float) -> None:
+        """Put a short disturbance torque pulse (N m on each wheel) on the robot."""
+
+    def pause(self, paused: bool) -> None:
+        """Pause (True) or resume (False) the simulation."""
+
+    def step(self) -> None:
+        """Step the paused simulation by one publish period."""
+
+    def reset(self, robot: str) -> None:
+        """Reset the robot."""
+
+
+class RobotPanel:
+    """One robot's scene nodes and panel widgets."""
+
+    def __init__(self, server, name: str, actions: Optional[Actions]):
+        self.name = name
+        key = name or '_'
+        self.root = server.scene.add_frame(f'/robots/{key}', show_axes=False)
+        self.urdf = None
+        self.description = None
+        self.trail = None
+        self.trail_key = f'/trails/{key}'
+        gui = server.gui
+        with gui.add_folder(robot_label(name)):
+            self.status = gui.add_markdown(f'{robot_label(name)}: waiting for odom')
+            if actions is not None:
+                self._controls(gui, actions)
+            self.plots = {}
+            for plot, (title, series) in PLOTS.items():
+                self.plots[plot] = gui.add_uplot(
+                    data=(np.zeros(0),) * (len(series) + 1),
+                    series=({'label': 't (s)'},) + tuple(
+                        {'label': label, 'stroke': colour, 'width': 1.5}
+                        for label, colour in zip(series, SERIES_COLOURS)),
+                    title=title, scales={'x': {'time': False}}, aspect=2.0)
+
+    def _controls(self, gui, actions):
+        name = self.name
+        self.v = gui.add_slider('v (m/s)', -SPEED_RANGE, SPEED_RANGE, 0.05, 0.0,
+                                hint='cmd_vel linear.x, sent at 20 Hz while not 0')
+        self.w = gui.add_slider('yaw rate (rad/s)', -YAW_RATE_RANGE, YAW_RATE_RANGE, 0.1, 0.0,
+                                hint='cmd_vel angular.z, sent at 20 Hz while not 0')
+        stop = gui.add_button('stop', hint='both sliders to 0: a zero cmd_vel')
+        push_torque = gui.add_number('push torque (N m)', DEFAULT_PUSH, step=1.0)
+        push = gui.add_button('push', hint='a short disturbance_torques pulse on both wheels')
+        reset = gui.add_button('reset', hint='the simulator\'s reset service of this robot')
+
+        def drive(_):
+            actions.drive(name, float(self.v.value), float(self.w.value))
+
+        def release(_):
+            self.v.value = 0.0
+            self.w.value = 0.0
+            actions.drive(name, 0.0, 0.0)
+
+        self.v.on_update(drive)
+        self.w.on_update(drive)
+        stop.on_click(release)
+        push.on_click(lambda _: actions.push(name, float(push_torque.value)))
+        reset.on_click(lambda _: actions.reset(name))
+
+    def draw(self, server, robot, plots: bool) -> None:
+        """Show the robot's newest pose, joints, trail and numbers (and plots)."""
+        if robot.description is not None and robot.description != self.description:
+            self.description = robot.description
+            if self.urdf is not None:
+                self.urdf.remove()
+            model = yourdfpy.URDF.load(io.StringIO(robot.description), load_meshes=False,
+                                       build_collision_scene_graph=False)
+            self.urdf = ViserUrdf(server, model, root_node_name=self.root.name)
+        x, y, yaw = robot.pose
+        self.root.position = (x, y, 0.0)
+        self.root.wxyz = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        if self.urdf is not None:
+            self.urdf.update_cfg(np.array([robot.joints.get(joint, 0.0) for joint
+                                           in self.urdf.get_actuated_joint_names()]))
+        points = robot.trail_points()
+        if len(points) >= 2:
+            segments = np.stack((points[:-1], points[1:]), axis=1)
+            if self.trail is None:
+                self.trail = server.scene.add_line_segments(
+                    self.trail_key, points=segments, colors=TRAIL_COLOUR, thickness=0.01)
+            else:
+                self.trail.points = segments
+        self.status.content = status_text(robot)
+        if plots:
+            for plot, handle in self.plots.items():
+                handle.data = robot.plot(plot)
+
+    def remove(self) -> None:
+        """Take the robot off the page."""
+        if self.urdf is not None:
+            self.urdf.remove()
+        self.root.remove()
+        if self.trail is not None:
+            self.trail.remove()
+        self.status.remove()
+        for handle in self.plots.values():
+            handle.remove()
+
+
+def status_text(robot) -> str:
+    """Return a robot's status line (markdown): upright or fallen and its newest values."""
+    x, y, yaw = robot.pose
+    v, w = robot.twist
+    cv, cw = robot.command
+    left, right = robot.torques
+    state = '**FALLEN**' if robot.fallen else 'upright'
+    return (f'{robot_label(robot.name)}: {state}  \nt = {robot.time:.3f} s, '
+            f'x = {x:.3f} m, y = {y:.3f} m, yaw = {math.degrees(yaw):.1f} deg  \n'
+            f'v = {v:.3f} m/s (command {cv:.3f}), yaw rate = {w:.3f} rad/s '
+            f'(command {cw:.3f})  \npitch = {math.degrees(robot.pitch):.2f} deg, '
+            f'torques = {left:.2f}, {right:.2f} N m')
+
+
+class Page:
+    """
+    The viser server and what it shows of a `ViewState`.
+
+    Parameters
+    ----------
+    host, port : str, int
+        Where to serve (the port must be free: see `twbmr_ros.apps.view`).
+    actions : Actions, optional
+        The controls' effects (a live run); None: no controls (a replay).
+
+    """
+
+    def __init__(self, host: str, port: int, actions: Optional[Actions] = None):
+        self.server = server = viser.ViserServer(host=host, port=port, label='twbmr_ros view',
+                                                 verbose=False)
+        self.port = server.get_port()
+        server.scene.set_up_direction('+z')
+        server.scene.add_grid('/ground', width=20.0, height=20.0, cell_size=0.5,
+                              section_size=1.0, plane='xy')
+        server.initial_camera.position = (1.6, -1.6, 0.9)
+        server.initial_camera.look_at = (0.0, 0.0, 0.3)
+        self.actions = actions
+        self._lock = threading.Lock()
+        self.clock = server.gui.add_markdown('waiting for the simulation')
+        if actions is not None:
+            with server.gui.add_folder('simulation'):
+                pause = server.gui.add_button('pause', hint='the simulator\'s ~/pause service')
+                resume = server.gui.add_button('resume')
+                step = server.gui.add_button('step', hint='one publish period while paused '
+                                             '(the simulator\'s ~/step service)')
+            pause.on_click(lambda _: actions.pause(True))
+            resume.on_click(lambda _: actions.pause(False))
+            step.on_click(lambda _: actions.step())
+        self.notice = server.gui.add_markdown('')
+        self.panels = {}
+        self._frames = 0
+
+    def say(self, text: str) -> None:
+        """Show a line under the simulation's controls (a service's answer)."""
+        self.notice.content = text
+
+    def draw(self, state: ViewState, wall: float) -> None:
+        """Show the state; ``wall`` is now (s, the clock the state's /clock times are on)."""
+        with self._lock:
+            plots = self._frames % PLOT_EVERY == 0
+            self._frames += 1
+            rtf = state.real_time_factor(wall)
+            self.clock.content = (f'simulation time {state.sim_time:.3f} s, real-time factor '
+                                  f'{"-" if math.isnan(rtf) else f"{rtf:.2f}"}'
+                                  f'{", paused" if state.paused else ""}')
+            for name in sorted(state.robots):
+                if name not in self.panels:
+                    self.panels[name] = RobotPanel(self.server, name, self.actions)
+                self.panels[name].draw(self.server, state.robots[name], plots)
+
+    def add_player(self, player) -> None:
+        """Add a replay's controls: a time slider, play, pause and the speed."""
+        gui, duration = self.server.gui, player.recording.duration
+        with gui.add_folder('replay'):
+            slider = gui.add_slider('bag time (s)', 0.0, max(duration, 0.01), 0.01, 0.0)
+            play = gui.add_button('play')
+            pause = gui.add_button('pause')
+            speed = gui.add_dropdown('speed', SPEEDS, initial_value='x1')
+        self.time_slider, self._shown = slider, 0.0
+
+        def seek(_):
+            if abs(slider.value - self._shown) > 1e-6:
+                with self._lock:
+                    player.seek(float(slider.value))
+                    self._shown = player.position
+
+        def start(_):
+            if player.position >= duration:
+                player.seek(0.0)
+            player.playing = True
+
+        slider.on_update(seek)
+        play.on_click(start)
+        pause.on_click(lambda _: setattr(player, 'playing', False))
+        speed.on_update(lambda _: setattr(player, 'speed', speed_of(speed.value)))
+
+    def show_position(self, position: float) -> None:
+        """Move the replay's time slider to where the player is."""
+        with self._lock:
+            if abs(position - self._shown) > 1e-6:
+                self._shown = position
+                self.time_slider.value = position
+
+    def stop(self) -> None:
+        """Stop serving."""
+        self.server.stop()
