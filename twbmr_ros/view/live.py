@@ -75,11 +75,11 @@ class ViewNode(Node):
         self.state = ViewState()
         self.log = LogThrottle(self.get_logger())
         self._group = NeverExecute()
-        self._subscriptions = []            # (topic, type name, subscription)
+        self._feeds = []            # (topic, type name, subscription)
         self._seen = set()
         self._commands = {}                 # robot -> [v, w, zeros left to send]
-        self._publishers = {}               # (robot, leaf) -> publisher
-        self._clients = {}                  # service name -> client
+        self._outputs = {}               # (robot, leaf) -> publisher
+        self._callers = {}                  # service name -> client
         self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', ClockMsg,
                         QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.page = Page(host, port, actions=self)
@@ -93,7 +93,7 @@ class ViewNode(Node):
     def _subscribe(self, topic, type_name, msg_type, qos):
         subscription = self.create_subscription(msg_type, topic, lambda data: None, qos,
                                                 raw=True, callback_group=self._group)
-        self._subscriptions.append((topic, type_name, subscription))
+        self._feeds.append((topic, type_name, subscription))
         self._seen.add(topic)
 
     def _discover(self):
@@ -119,7 +119,7 @@ class ViewNode(Node):
     def _take(self):
         """Feed the state with everything that arrived."""
         wall = time.monotonic()
-        for topic, type_name, subscription in self._subscriptions:
+        for topic, type_name, subscription in self._feeds:
             handle = subscription.handle
             while True:
                 with handle:
@@ -142,7 +142,7 @@ class ViewNode(Node):
     # ---- the controls (called from viser's threads) ----------------------------------------
     def _publisher(self, robot, leaf):
         key = (robot, leaf)
-        if key not in self._publishers:
+        if key not in self._outputs:
             topic = f'/{robot}/{leaf}' if robot else f'/{leaf}'
             if leaf == 'cmd_vel':
                 stamped = any(info.topic_type == STAMPED_CMD_VEL for info
@@ -150,9 +150,9 @@ class ViewNode(Node):
                 msg_type = TwistStamped if stamped else Twist
             else:
                 msg_type = JointState
-            self._publishers[key] = (self.create_publisher(msg_type, topic, RELIABLE),
+            self._outputs[key] = (self.create_publisher(msg_type, topic, RELIABLE),
                                      msg_type is TwistStamped)
-        return self._publishers[key]
+        return self._outputs[key]
 
     def drive(self, robot, v, w):
         """Hold (v, w) for the robot; (0, 0) sends `STOPS` zeros and releases it."""
@@ -200,9 +200,9 @@ class ViewNode(Node):
                 self.page.say(f'{what}: no simulator found (no ~/pause and ~/step services)')
                 return
             service = f'{simulator}/{what}'
-        if service not in self._clients:
-            self._clients[service] = self.create_client(kind, service)
-        future = self._clients[service].call_async(request)
+        if service not in self._callers:
+            self._callers[service] = self.create_client(kind, service)
+        future = self._callers[service].call_async(request)
 
         def done(future):
             try:

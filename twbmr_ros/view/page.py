@@ -40,7 +40,8 @@ from ..core.view_state import PLOTS, ViewState
 __all__ = ['Actions', 'Page', 'PLOT_EVERY', 'robot_label']
 
 PLOT_EVERY = 5
-"""Frames between two updates of the plots (the scene and the numbers: every frame)."""
+"""Frames between two updates of the plots, the trail and the numbers (the robots' poses and
+joints: every frame)."""
 SPEED_RANGE = 1.0      # m/s, the drive slider's range (+-)
 YAW_RATE_RANGE = 2.0   # rad/s, the turn slider's range (+-)
 DEFAULT_PUSH = 10.0    # N m on each wheel, the push button's torque to start with
@@ -83,6 +84,7 @@ class RobotPanel:
         self.description = None
         self.trail = None
         self.trail_key = f'/trails/{key}'
+        self._pose = None
         gui = server.gui
         with gui.add_folder(robot_label(name)):
             self.status = gui.add_markdown(f'{robot_label(name)}: waiting for odom')
@@ -131,12 +133,18 @@ class RobotPanel:
             model = yourdfpy.URDF.load(io.StringIO(robot.description), load_meshes=False,
                                        build_collision_scene_graph=False)
             self.urdf = ViserUrdf(server, model, root_node_name=self.root.name)
-        x, y, yaw = robot.pose
-        self.root.position = (x, y, 0.0)
-        self.root.wxyz = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
-        if self.urdf is not None:
-            self.urdf.update_cfg(np.array([robot.joints.get(joint, 0.0) for joint
-                                           in self.urdf.get_actuated_joint_names()]))
+            self._pose = None
+        pose = (robot.pose, tuple(robot.joints.items()))
+        if pose != self._pose:
+            self._pose = pose
+            x, y, yaw = robot.pose
+            self.root.position = (x, y, 0.0)
+            self.root.wxyz = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+            if self.urdf is not None:
+                self.urdf.update_cfg(np.array([robot.joints.get(joint, 0.0) for joint
+                                               in self.urdf.get_actuated_joint_names()]))
+        if not plots:
+            return
         points = robot.trail_points()
         if len(points) >= 2:
             segments = np.stack((points[:-1], points[1:]), axis=1)
@@ -146,9 +154,8 @@ class RobotPanel:
             else:
                 self.trail.points = segments
         self.status.content = status_text(robot)
-        if plots:
-            for plot, handle in self.plots.items():
-                handle.data = robot.plot(plot)
+        for plot, handle in self.plots.items():
+            handle.data = robot.plot(plot)
 
     def remove(self) -> None:
         """Take the robot off the page."""
@@ -194,6 +201,8 @@ class Page:
                                                  verbose=False)
         self.port = server.get_port()
         server.scene.set_up_direction('+z')
+        # shadow maps are most of a frame in a software renderer (a headless browser)
+        server.scene.configure_default_lights(cast_shadow=False)
         server.scene.add_grid('/ground', width=20.0, height=20.0, cell_size=0.5,
                               section_size=1.0, plane='xy')
         server.initial_camera.position = (1.6, -1.6, 0.9)
@@ -223,10 +232,12 @@ class Page:
         with self._lock:
             plots = self._frames % PLOT_EVERY == 0
             self._frames += 1
-            rtf = state.real_time_factor(wall)
-            self.clock.content = (f'simulation time {state.sim_time:.3f} s, real-time factor '
-                                  f'{"-" if math.isnan(rtf) else f"{rtf:.2f}"}'
-                                  f'{", paused" if state.paused else ""}')
+            if plots:
+                rtf = state.real_time_factor(wall)
+                self.clock.content = (
+                    f'simulation time {state.sim_time:.3f} s, real-time factor '
+                    f'{"-" if math.isnan(rtf) else f"{rtf:.2f}"}'
+                    f'{", paused" if state.paused else ""}')
             for name in sorted(state.robots):
                 if name not in self.panels:
                     self.panels[name] = RobotPanel(self.server, name, self.actions)

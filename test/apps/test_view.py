@@ -1,0 +1,154 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+``view`` in a real browser: the live page of a simulator and a controller, over real DDS.
+
+The simulator runs in paced lockstep, so what the closed loop does (the robot drives off
+under the page's command) holds whatever the load; every wait is on a condition.
+"""
+
+import os
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+from browser import Browser, colour_mask, LOCAL, need_browser
+from geometry_msgs.msg import Twist
+from helpers import stamp_ns
+import matplotlib.image
+from nav_msgs.msg import Odometry
+import pytest
+from ros_harness import BEST_EFFORT, DEEP, LOCKSTEP_PACE
+from rosgraph_msgs.msg import Clock
+
+NS = 1_000_000_000
+LOCKSTEP = {'lockstep': True, 'real_time_factor': LOCKSTEP_PACE}
+BODY_BLUE = (64, 115, 191)      # the URDF's twbmr_body material, lit
+WHEEL_BLACK = (26, 26, 26)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def start_view(ros, *args):
+    port = free_port()
+    view = ros.start('view', param_files=[], extra_args=['--port', str(port), *args])
+    probe = ros.probe('view_probe')
+    assert probe.spin_until(lambda: f'http://127.0.0.1:{port}' in view.output() or
+                            view.ended(), 60.0), view.output()
+    assert not view.ended(), view.output()
+    return view, f'http://127.0.0.1:{port}', probe
+
+
+def status(text, robot='robot'):
+    """Return the numbers of a robot's status line on the page."""
+    match = re.search(rf'{robot}: (upright|FALLEN)\s+t = (\S+) s, x = (\S+) m, y = (\S+) m.*?'
+                      r'v = (\S+) m/s \(command (\S+)\).*?pitch = (\S+) deg', text, re.S)
+    assert match, text
+    return {'state': match[1], 't': float(match[2]), 'x': float(match[3]),
+            'y': float(match[4]), 'v': float(match[5]), 'command': float(match[6]),
+            'pitch': float(match[7])}
+
+
+def robot_pixels(browser, timeout=120.0):
+    """Wait until the robot is drawn; return its body's and its wheels' pixels."""
+    end = time.monotonic() + timeout
+    while True:
+        pixels = browser.screenshot()
+        height, width = pixels.shape[:2]
+        scene = pixels[:, :int(0.6 * width)]
+        blue, black = colour_mask(scene, BODY_BLUE, 60), colour_mask(scene, WHEEL_BLACK, 20)
+        if blue.sum() > 200 and black.sum() > 200:
+            return blue, black, height, width
+        if time.monotonic() > end:
+            path = os.path.join(tempfile.gettempdir(), 'twbmr_view_test.png')
+            matplotlib.image.imsave(path, pixels)
+            raise AssertionError(f'no robot drawn ({blue.sum()} blue, {black.sum()} black '
+                                 f'pixels): see {path}')
+        time.sleep(0.5)
+
+
+def test_the_live_page_draws_the_robot_pauses_drives_and_plots_odom(ros):
+    need_browser()
+    ros.start('controller', params={'cmd_vel_timeout': 5.0})
+    sim = ros.start('simulator', params=LOCKSTEP)
+    view, url, probe = start_view(ros)
+    odom, clock, commands = {}, [], []
+    probe.subscribe(Odometry, 'odom', lambda m: odom.__setitem__(stamp_ns(m.header.stamp), m),
+                    DEEP)
+    probe.subscribe(Clock, '/clock', lambda m: clock.append(stamp_ns(m.clock)), BEST_EFFORT)
+    probe.subscribe(Twist, 'cmd_vel', lambda m: commands.append(m.linear.x), DEEP)
+    assert probe.spin_until(lambda: len(odom) > 10, 60.0), sim.output()
+    browser = Browser()
+    try:
+        browser.open(url)
+        text = browser.wait_text(lambda t: 'robot: upright' in t)
+        # the robot is drawn: its body's blue and its wheels' black where it stands, in the
+        # middle of the 3D view (the camera looks at the robot; the panel is on the right)
+        blue, black, height, width = robot_pixels(browser)
+        rows, cols = blue.nonzero()
+        assert abs(rows.mean() - 0.5 * height) < 0.25 * height, rows.mean()
+        assert abs(cols.mean() - 0.5 * width) < 0.2 * width, cols.mean()
+        rows, cols = black.nonzero()
+        assert abs(cols.mean() - 0.5 * width) < 0.2 * width, cols.mean()
+        # pause: /clock stops; resume: it runs again
+        browser.button('pause').click()
+        browser.wait_text(lambda t: 'pause: ok' in t)
+        probe.spin_for(0.5)
+        stopped = clock[-1]
+        probe.spin_for(1.0)
+        assert clock[-1] == stopped
+        browser.button('resume').click()
+        assert probe.spin_until(lambda: clock[-1] > stopped, 30.0)
+        # drive: the v slider moved up by the keyboard sends cmd_vel, the robot moves off
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.common.keys import Keys
+        thumb = browser.driver.find_elements(By.CSS_SELECTOR, '[role="slider"]')[0]
+        thumb.send_keys(*[Keys.ARROW_RIGHT] * 6)
+        assert probe.spin_until(lambda: commands and commands[-1] == pytest.approx(0.3), 30.0)
+        assert probe.spin_until(lambda: odom[max(odom)].pose.pose.position.x > 0.2, 60.0)
+        # a plot's value is the odom of its stamp
+        shown = status(browser.wait_text(lambda t: status(t)['x'] > 0.1))
+        assert shown['command'] == pytest.approx(0.3)
+        stamp = round(shown['t'] * 1000) * 1_000_000
+        assert probe.spin_until(lambda: stamp in odom, 30.0), (stamp, max(odom))
+        sample = odom[stamp]
+        assert shown['x'] == pytest.approx(sample.pose.pose.position.x, abs=1e-3)
+        assert shown['v'] == pytest.approx(sample.twist.twist.linear.x, abs=1e-3)
+        browser.button('stop').click()
+        assert probe.spin_until(lambda: commands[-1] == 0.0, 30.0)
+        # nothing the page loaded came from elsewhere than this machine
+        assert browser.requested_hosts() <= LOCAL, browser.requested_hosts()
+    finally:
+        browser.close()
+    assert view.stop() == 0, view.output()
+
+
+def test_view_refuses_a_port_in_use_with_one_line():
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = subprocess.run([sys.executable, '-m', 'twbmr_ros.apps.view', '--port',
+                               str(port)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().count('\n') == 0 and f'port {port}' in done.stderr
