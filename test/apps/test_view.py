@@ -20,6 +20,7 @@ The simulator runs in paced lockstep, so what the closed loop does (the robot dr
 under the page's command) holds whatever the load; every wait is on a condition.
 """
 
+import math
 import os
 import re
 import socket
@@ -152,3 +153,106 @@ def test_view_refuses_a_port_in_use_with_one_line():
                                str(port)], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().count('\n') == 0 and f'port {port}' in done.stderr
+
+
+def pitch_at(t):
+    """The pitch (rad) of the test bag's robot at time t (s): a known swing."""
+    return 0.3 * math.sin(1.3 * t)
+
+
+def write_bag(path, robots=('',), seconds=6.0, rate=100.0, with_odom=True,
+              description=True):
+    """Write an mcap bag as ``record`` writes one: /clock and each robot's topics."""
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from twbmr_ros.core.physics.description import robot_description
+    from twbmr_ros.core.physics.robot import RobotParams
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        clock = writer.add_connection('/clock', 'rosgraph_msgs/msg/Clock', typestore=store)
+        topics = {}
+        for robot in robots:
+            ns = f'/{robot}' if robot else ''
+            topics[robot] = {leaf: writer.add_connection(f'{ns}/{leaf}', kind, typestore=store)
+                             for leaf, kind in (('odom', 'nav_msgs/msg/Odometry'),
+                                                ('joint_states', 'sensor_msgs/msg/JointState'),
+                                                ('robot_description', 'std_msgs/msg/String'))
+                             if (leaf != 'odom' or with_odom)
+                             and (leaf != 'robot_description' or description)}
+            if description:
+                writer.write(topics[robot]['robot_description'], 0, serialize_message(
+                    String(data=robot_description(RobotParams(), frame_prefix=ns[1:] + '/'
+                                                  if robot else ''))))
+        for k in range(int(seconds * rate)):
+            stamp = k * NS // int(rate)
+            t = stamp / NS
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(stamp, NS)
+            writer.write(clock, stamp, serialize_message(msg))
+            for index, robot in enumerate(robots):
+                joints = JointState(name=['left_wheel_joint', 'right_wheel_joint',
+                                          'body_pitch_joint'],
+                                    position=[t, t, pitch_at(t)], effort=[1.0, -1.0, 0.0])
+                joints.header.stamp = msg.clock
+                writer.write(topics[robot]['joint_states'], stamp, serialize_message(joints))
+                if with_odom:
+                    odom = Odometry()
+                    odom.header.stamp = msg.clock
+                    odom.pose.pose.position.x = 0.2 * t + index
+                    odom.pose.pose.orientation.w = 1.0
+                    odom.twist.twist.linear.x = 0.2
+                    writer.write(topics[robot]['odom'], stamp, serialize_message(odom))
+
+
+def run_view(*args):
+    return subprocess.run([sys.executable, '-m', 'twbmr_ros.apps.view', '--port',
+                           str(free_port()), *args], capture_output=True, text=True,
+                          timeout=120, stdin=subprocess.DEVNULL)
+
+
+def test_a_bag_that_cannot_be_played_exits_2_with_one_line(tmp_path):
+    pytest.importorskip('viser')
+    missing = run_view('--bag', str(tmp_path / 'nowhere'))
+    no_odom = tmp_path / 'no_odom'
+    write_bag(str(no_odom), seconds=0.5, with_odom=False)
+    without = run_view('--bag', str(no_odom))
+    corrupt = tmp_path / 'corrupt'
+    corrupt.mkdir()
+    (corrupt / 'metadata.yaml').write_text('rosbag2_bagfile_information: [not, a, bag')
+    broken = run_view('--bag', str(corrupt))
+    for done, words in ((missing, 'no bag at'), (without, 'has no odom'),
+                        (broken, 'cannot read the bag')):
+        assert done.returncode == 2, done.stderr
+        assert words in done.stderr and done.stderr.strip().count('\n') == 0, done.stderr
+        assert 'Traceback' not in done.stderr
+
+
+def test_the_replay_scrubs_to_a_time_and_draws_the_bags_pitch(ros, tmp_path):
+    need_browser()
+    bag = str(tmp_path / 'bag')
+    write_bag(bag, robots=('r1', 'r2'), description=False)
+    view, url, probe = start_view(ros, '--bag', bag)
+    browser = Browser()
+    try:
+        browser.open(url)
+        browser.wait_text(lambda t: 'r1: upright' in t and 'r2: upright' in t)
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.common.keys import Keys
+        scrub = [field for field in browser.driver.find_elements(By.CSS_SELECTOR, 'input')
+                 if field.is_displayed() and field.is_enabled()][0]
+        scrub.send_keys(Keys.CONTROL, 'a')
+        scrub.send_keys('4.23', Keys.ENTER)
+        text = browser.wait_text(lambda t: status(t, 'r1')['t'] == pytest.approx(4.23))
+        for robot, index in (('r1', 0), ('r2', 1)):
+            shown = status(text, robot)
+            assert shown['pitch'] == pytest.approx(math.degrees(pitch_at(4.23)), abs=0.01)
+            assert shown['x'] == pytest.approx(0.2 * 4.23 + index, abs=1e-3)
+        # the robots are drawn from the URDF of the default parameters (no robot_description)
+        robot_pixels(browser)
+        assert browser.requested_hosts() <= LOCAL, browser.requested_hosts()
+    finally:
+        browser.close()
+    assert view.stop() == 0, view.output()

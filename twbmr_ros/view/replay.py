@@ -81,7 +81,8 @@ def read_recording(path: str) -> Recording:
                 rows.append(((stamp_ns - start) * 1e-9, connection.topic, connection.msgtype,
                              bytes(raw)))
     except Exception as err:  # noqa: B902 - rosbags' errors have no common base
-        raise BagError(f'cannot read the bag {path}: {err}') from None
+        gist = ' '.join(str(err).split(':\n')[0].split()) or type(err).__name__
+        raise BagError(f'cannot read the bag {path}: {gist}') from None
     rows.sort(key=lambda row: row[0])
     descriptions = {}
     for _, topic, type_name, data in rows:
