@@ -79,7 +79,7 @@ class Browser:
         self.driver.set_script_timeout(120)
         self.hosts = set()
 
-    def open(self, url):
+    def load(self, url):
         self.driver.get(url)
 
     def requested_hosts(self) -> set:

@@ -101,8 +101,8 @@ def test_the_live_page_draws_the_robot_pauses_drives_and_plots_odom(ros):
     assert probe.spin_until(lambda: len(odom) > 10, 60.0), sim.output()
     browser = Browser()
     try:
-        browser.open(url)
-        text = browser.wait_text(lambda t: 'robot: upright' in t)
+        browser.load(url)
+        browser.wait_text(lambda t: 'robot: upright' in t)
         # the robot is drawn: its body's blue and its wheels' black where it stands, in the
         # middle of the 3D view (the camera looks at the robot; the panel is on the right)
         blue, black, height, width = robot_pixels(browser)
@@ -156,7 +156,7 @@ def test_view_refuses_a_port_in_use_with_one_line():
 
 
 def pitch_at(t):
-    """The pitch (rad) of the test bag's robot at time t (s): a known swing."""
+    """Return the pitch (rad) of the test bag's robots at time t (s): a known swing."""
     return 0.3 * math.sin(1.3 * t)
 
 
@@ -237,7 +237,7 @@ def test_the_replay_scrubs_to_a_time_and_draws_the_bags_pitch(ros, tmp_path):
     view, url, probe = start_view(ros, '--bag', bag)
     browser = Browser()
     try:
-        browser.open(url)
+        browser.load(url)
         browser.wait_text(lambda t: 'r1: upright' in t and 'r2: upright' in t)
         from selenium.webdriver.common.by import By
         from selenium.webdriver.common.keys import Keys

@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from twbmr_ros.core.physics.description import (BODY_PITCH_JOINT, LEFT_WHEEL_JOINT,
                                                 RIGHT_WHEEL_JOINT)
-from twbmr_ros.core.view_state import (PLOT_PERIOD, PLOTS, RobotView, robot_name, RTF_SPAN,
+from twbmr_ros.core.view_state import (PLOT_PERIOD, PLOTS, robot_name, RobotView, RTF_SPAN,
                                        TRAIL, ViewState, WINDOW, yaw_of)
 
 JOINTS = (BODY_PITCH_JOINT, LEFT_WHEEL_JOINT, RIGHT_WHEEL_JOINT)

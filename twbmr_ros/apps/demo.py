@@ -379,6 +379,7 @@ def main(args=None):
     print(f'demo: worst |pitch| {facts["worst_pitch"]:.3f} rad, distance travelled '
           f'{facts["distance"]:.2f} m')
     print(f'demo: plot written to {png}')
+    print(f'demo: replay it in the browser: ros2 run twbmr_ros view --bag {bag}')
     if failed:
         print('demo: FAILED: ' + '; '.join(failed), file=sys.stderr)
         return 1

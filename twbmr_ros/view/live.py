@@ -151,7 +151,7 @@ class ViewNode(Node):
             else:
                 msg_type = JointState
             self._outputs[key] = (self.create_publisher(msg_type, topic, RELIABLE),
-                                     msg_type is TwistStamped)
+                                  msg_type is TwistStamped)
         return self._outputs[key]
 
     def drive(self, robot, v, w):

@@ -108,7 +108,7 @@ class RobotPanel:
         stop = gui.add_button('stop', hint='both sliders to 0: a zero cmd_vel')
         push_torque = gui.add_number('push torque (N m)', DEFAULT_PUSH, step=1.0)
         push = gui.add_button('push', hint='a short disturbance_torques pulse on both wheels')
-        reset = gui.add_button('reset', hint='the simulator\'s reset service of this robot')
+        reset = gui.add_button('reset', hint="the simulator's reset service of this robot")
 
         def drive(_):
             actions.drive(name, float(self.v.value), float(self.w.value))
@@ -212,10 +212,10 @@ class Page:
         self.clock = server.gui.add_markdown('waiting for the simulation')
         if actions is not None:
             with server.gui.add_folder('simulation'):
-                pause = server.gui.add_button('pause', hint='the simulator\'s ~/pause service')
+                pause = server.gui.add_button('pause', hint="the simulator's ~/pause service")
                 resume = server.gui.add_button('resume')
                 step = server.gui.add_button('step', hint='one publish period while paused '
-                                             '(the simulator\'s ~/step service)')
+                                             "(the simulator's ~/step service)")
             pause.on_click(lambda _: actions.pause(True))
             resume.on_click(lambda _: actions.pause(False))
             step.on_click(lambda _: actions.step())
