@@ -24,24 +24,19 @@ import io
 import json
 import os
 import shutil
-import tempfile
 import time
 from urllib.parse import urlparse
 
 import numpy as np
 import pytest
 
-FLAGS = ('--headless=new', '--no-sandbox', '--use-angle=swiftshader',
-         '--enable-unsafe-swiftshader', '--disable-background-networking',
-         '--disable-component-update', '--disable-sync', '--no-first-run',
-         '--window-size=960,640')
 LOCAL = {'127.0.0.1', 'localhost', '[::1]', '::1'}
 
 
 def need_browser():
     """Return (chromium, chromedriver) paths; skip (fail under CI=true) where missing."""
-    chromium = shutil.which('chromium') or shutil.which('chromium-browser')
-    driver = shutil.which('chromedriver')
+    from twbmr_ros.view.browser import find_browser
+    chromium, driver = find_browser()
     missing = [name for name, path in (('chromium', chromium), ('chromedriver', driver),
                                        ) if path is None]
     try:
@@ -65,18 +60,9 @@ class Browser:
     """One headless Chromium page, with its network log."""
 
     def __init__(self):
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-        chromium, driver = need_browser()
-        self.profile = tempfile.mkdtemp(prefix='twbmr-chromium-')
-        options = webdriver.ChromeOptions()
-        for flag in FLAGS + (f'--user-data-dir={self.profile}',):
-            options.add_argument(flag)
-        options.binary_location = chromium
-        options.set_capability('goog:loggingPrefs', {'performance': 'ALL'})
-        self.driver = webdriver.Chrome(options=options, service=Service(driver))
-        self.driver.set_page_load_timeout(120)
-        self.driver.set_script_timeout(120)
+        from twbmr_ros.view.browser import headless_chromium
+        need_browser()
+        self.driver, self.profile = headless_chromium(network_log=True)
         self.hosts = set()
 
     def load(self, url):

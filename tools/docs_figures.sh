@@ -10,9 +10,11 @@ trap 'rm -rf "$work"' EXIT
 mkdir -p "$out"
 python3 -m twbmr_ros.apps.demo --output "$work/demo"
 cp "$work/demo/demo.png" "$out/demo.png"
+# the README's screenshot of the view page: the demo's bag replayed in headless Chromium
+python3 tools/view_screenshot.py --bag "$work/demo/demo_bag" --output "$out/view.png"
 python3 -m twbmr_ros.apps.reproduce_paper --output "$work/paper"
 cp "$work/paper/fig4.png" "$work/paper/fig5.png" "$out/"
 python3 tools/step_responses.py --output "$out/step_responses.png"
 python3 -m twbmr_ros.apps.sweep --output "$work/sweep" --preset inertia --preset length_mass
 cp "$work/sweep/sweep_inertia.png" "$work/sweep/sweep_length_mass.png" "$out/"
-echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png"
+echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png"

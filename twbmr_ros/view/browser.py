@@ -1,0 +1,65 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+A headless Chromium driven by selenium: the docs' screenshot of the page, and its tests.
+
+Debian's ``chromium`` and ``chromium-driver`` (apt); it renders WebGL in software
+(SwiftShader), with a fresh profile and no background network traffic of its own.
+"""
+
+import shutil
+import tempfile
+
+__all__ = ['FLAGS', 'find_browser', 'headless_chromium']
+
+FLAGS = ('--headless=new', '--no-sandbox', '--use-angle=swiftshader',
+         '--enable-unsafe-swiftshader', '--disable-background-networking',
+         '--disable-component-update', '--disable-sync', '--no-first-run')
+"""The flags that make a headless Chromium draw WebGL here and ask nothing of the network."""
+
+
+def find_browser():
+    """Return the paths of chromium and chromedriver (None where missing)."""
+    return (shutil.which('chromium') or shutil.which('chromium-browser'),
+            shutil.which('chromedriver'))
+
+
+def headless_chromium(size=(960, 640), network_log=False):
+    """
+    Start a headless Chromium; return ``(driver, profile directory)`` (remove it after).
+
+    Parameters
+    ----------
+    size : tuple of int
+        Window width and height (pixels).
+    network_log : bool
+        Keep the performance log (every request the page sends).
+
+    """
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    chromium, driver = find_browser()
+    profile = tempfile.mkdtemp(prefix='twbmr-chromium-')
+    options = webdriver.ChromeOptions()
+    for flag in FLAGS + (f'--window-size={size[0]},{size[1]}', f'--user-data-dir={profile}'):
+        options.add_argument(flag)
+    options.binary_location = chromium
+    if network_log:
+        options.set_capability('goog:loggingPrefs', {'performance': 'ALL'})
+    browser = webdriver.Chrome(options=options, service=Service(driver))
+    browser.set_page_load_timeout(120)
+    browser.set_script_timeout(120)
+    return browser, profile
