@@ -56,7 +56,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--bag', required=True)
     parser.add_argument('--output', required=True)
-    parser.add_argument('--time', type=float, default=9.0, help='bag time shown (s)')
+    parser.add_argument('--time', type=float, default=1.9,
+                        help="bag time shown (s; default: in the demo's first step forward)")
     options = parser.parse_args()
     port = free_port()
     view = subprocess.Popen([sys.executable, '-m', 'twbmr_ros.apps.view', '--port', str(port),
@@ -64,18 +65,23 @@ def main():
     browser, profile = None, None
     try:
         line = view.stdout.readline()
-        if 'http://' not in line:
-            raise SystemExit(f'view_screenshot: view did not start: {line!r}')
+        while line and not line.startswith('view: http://'):
+            line = view.stdout.readline()           # viser's own banner
+        if not line:
+            raise SystemExit('view_screenshot: view did not start')
         browser, profile = headless_chromium(size=(1280, 800))
         browser.get(f'http://127.0.0.1:{port}')
         text = browser.find_element(By.TAG_NAME, 'body')
         wait_for(lambda: 'upright' in text.text or 'FALLEN' in text.text, 120, 'the robot')
-        scrub = [field for field in browser.find_elements(By.CSS_SELECTOR, 'input')
+        scrub = [field for field in browser.find_elements(By.CSS_SELECTOR, 'input:not([type="checkbox"])')
                  if field.is_displayed() and field.is_enabled()][0]
         scrub.send_keys(Keys.CONTROL, 'a')
         scrub.send_keys(f'{options.time:.2f}', Keys.ENTER)
         wait_for(lambda: any(abs(float(t) - options.time) < 0.05
                              for t in re.findall(r't = ([-\d.]+) s', text.text)), 60, 'the scrub')
+        # the browser's own note on software WebGL is not part of the page: close it
+        browser.execute_script("document.querySelectorAll('.mantine-Notification-root button')"
+                               '.forEach(button => button.click())')
         time.sleep(2.0)             # the plots and the scene of that time drawn
         browser.save_screenshot(options.output)
         print(f'view_screenshot: wrote {options.output} ({options.bag} at {options.time} s)')

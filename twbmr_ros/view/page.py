@@ -222,6 +222,7 @@ class Page:
         self.notice = server.gui.add_markdown('')
         self.panels = {}
         self._frames = 0
+        self._aimed = False
 
     def say(self, text: str) -> None:
         """Show a line under the simulation's controls (a service's answer)."""
@@ -242,6 +243,17 @@ class Page:
                 if name not in self.panels:
                     self.panels[name] = RobotPanel(self.server, name, self.actions)
                 self.panels[name].draw(self.server, state.robots[name], plots)
+            if state.robots:
+                self._aim(state.robots[min(state.robots)].pose)
+
+    def _aim(self, pose) -> None:
+        """Aim the camera of the clients that connect from now on at a robot's first pose."""
+        if self._aimed:
+            return
+        self._aimed = True
+        x, y = pose[0], pose[1]
+        self.server.initial_camera.look_at = (x, y, 0.3)
+        self.server.initial_camera.position = (x + 1.6, y - 1.6, 0.9)
 
     def add_player(self, player) -> None:
         """Add a replay's controls: a time slider, play, pause and the speed."""
