@@ -37,6 +37,10 @@
        declared: we know of no apt rosdep key for it on Ubuntu 24.04 (no python3-gymnasium
        package in noble); install it with pip (setup.py extra 'gym', or the pin in
        requirements-ros.txt).  The nodes never import it. -->
+  <!-- Optional, for the view page (twbmr_ros/view, ros2 run twbmr_ros view) only: viser and
+       yourdfpy, and selenium for its browser tests.  Not declared: no rosdep key for them
+       (pip install twbmr_ros[view], or the pins in requirements-ros.txt); the nodes never
+       import them, and without them view exits 2 with the install line. -->
   <!-- Optional: the compiled batch kernel of the sweeps (backend numba, twbmr_ros/core/simulator/kernel.py);
        the nodes never import it and the batch engine falls back to numpy without it.
        rosdep key python3-numba (Debian/Ubuntu python3-numba). -->

@@ -29,8 +29,10 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
 # never import) has no apt one on Ubuntu 24.04 (pip install gymnasium; see package.xml);
 # distributed (sweep --workers/--scheduler only) has apt packages but no rosdep key we could
 # confirm (see package.xml); mcap (a test's independent bag reader, which falls back to
-# rosbags without it) has no rosdep key (pip install mcap; setup.py extra 'test').
-OPTIONAL = {'rosbags', 'gymnasium', 'distributed', 'mcap'}
+# rosbags without it) has no rosdep key (pip install mcap; setup.py extra 'test'); viser and
+# yourdfpy (the view page, twbmr_ros.view, which the nodes never import) and selenium (its
+# browser tests) have no rosdep key (pip install twbmr_ros[view]; see package.xml).
+OPTIONAL = {'rosbags', 'gymnasium', 'distributed', 'mcap', 'viser', 'yourdfpy', 'selenium'}
 
 
 def imported_modules(directory):

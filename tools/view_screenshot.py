@@ -73,8 +73,8 @@ def main():
         browser.get(f'http://127.0.0.1:{port}')
         text = browser.find_element(By.TAG_NAME, 'body')
         wait_for(lambda: 'upright' in text.text or 'FALLEN' in text.text, 120, 'the robot')
-        scrub = [field for field in browser.find_elements(By.CSS_SELECTOR, 'input:not([type="checkbox"])')
-                 if field.is_displayed() and field.is_enabled()][0]
+        fields = browser.find_elements(By.CSS_SELECTOR, 'input:not([type="checkbox"])')
+        scrub = [field for field in fields if field.is_displayed() and field.is_enabled()][0]
         scrub.send_keys(Keys.CONTROL, 'a')
         scrub.send_keys(f'{options.time:.2f}', Keys.ENTER)
         wait_for(lambda: any(abs(float(t) - options.time) < 0.05

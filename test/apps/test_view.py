@@ -241,8 +241,8 @@ def test_the_replay_scrubs_to_a_time_and_draws_the_bags_pitch(ros, tmp_path):
         browser.wait_text(lambda t: 'r1: upright' in t and 'r2: upright' in t)
         from selenium.webdriver.common.by import By
         from selenium.webdriver.common.keys import Keys
-        scrub = [field for field in browser.driver.find_elements(By.CSS_SELECTOR, 'input:not([type="checkbox"])')
-                 if field.is_displayed() and field.is_enabled()][0]
+        fields = browser.driver.find_elements(By.CSS_SELECTOR, 'input:not([type="checkbox"])')
+        scrub = [field for field in fields if field.is_displayed() and field.is_enabled()][0]
         scrub.send_keys(Keys.CONTROL, 'a')
         scrub.send_keys('4.23', Keys.ENTER)
         text = browser.wait_text(lambda t: status(t, 'r1')['t'] == pytest.approx(4.23))
