@@ -77,7 +77,7 @@ class ViewNode(Node):
         self._group = NeverExecute()
         self._feeds = []            # (topic, type name, subscription)
         self._seen = set()
-        self._commands = {}                 # robot -> [v, w, zeros left to send]
+        self._commands = {}                 # robot -> zero commands left to send
         self._outputs = {}               # (robot, leaf) -> publisher
         self._callers = {}                  # service name -> client
         self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', ClockMsg,
@@ -154,21 +154,24 @@ class ViewNode(Node):
                                   msg_type is TwistStamped)
         return self._outputs[key]
 
-    def drive(self, robot, v, w):
-        """Hold (v, w) for the robot; (0, 0) sends `STOPS` zeros and releases it."""
-        self._commands[robot] = [v, w, STOPS if v == 0.0 and w == 0.0 else -1]
-
     def _send_commands(self):
-        """Publish the held commands (a wall-clock timer at `COMMAND_RATE`)."""
+        """
+        Publish the drive sliders' commands (a wall-clock timer at `COMMAND_RATE`).
+
+        A robot's command is sent while a slider is off zero, then `STOPS` zeros.  The
+        sliders are read here, not in their callbacks, which viser runs in a pool of threads,
+        in any order.
+        """
         stamp = self.get_clock().now().nanoseconds
-        for robot, command in list(self._commands.items()):
-            v, w, zeros = command
+        for robot, (v, w) in self.page.commands().items():
+            if v != 0.0 or w != 0.0:
+                self._commands[robot] = STOPS
+            elif self._commands.get(robot, 0) > 0:
+                self._commands[robot] -= 1
+            else:
+                continue
             publisher, stamped = self._publisher(robot, 'cmd_vel')
             publisher.publish(cmd_vel_msg(v, w, stamp if stamped else None))
-            if zeros > 0:
-                command[2] -= 1
-                if command[2] == 0:
-                    del self._commands[robot]
 
     def push(self, robot, torque):
         """Put ``torque`` (N m) on both wheels for `PUSH_DURATION` on the node's clock."""

@@ -57,9 +57,6 @@ def robot_label(name: str) -> str:
 class Actions(Protocol):
     """What the controls of a live page do (called from viser's threads)."""
 
-    def drive(self, robot: str, v: float, w: float) -> None:
-        """Hold the command (v m/s, w rad/s) for the robot; (0, 0) releases it."""
-
     def push(self, robot: str, torque: float) -> None:
         """Put a short disturbance torque pulse (N m on each wheel) on the robot."""
 
@@ -110,16 +107,10 @@ class RobotPanel:
         push = gui.add_button('push', hint='a short disturbance_torques pulse on both wheels')
         reset = gui.add_button('reset', hint="the simulator's reset service of this robot")
 
-        def drive(_):
-            actions.drive(name, float(self.v.value), float(self.w.value))
-
         def release(_):
             self.v.value = 0.0
             self.w.value = 0.0
-            actions.drive(name, 0.0, 0.0)
 
-        self.v.on_update(drive)
-        self.w.on_update(drive)
         stop.on_click(release)
         push.on_click(lambda _: actions.push(name, float(push_torque.value)))
         reset.on_click(lambda _: actions.reset(name))
@@ -223,6 +214,11 @@ class Page:
         self.panels = {}
         self._frames = 0
         self._aimed = False
+
+    def commands(self) -> dict:
+        """Return the drive sliders' command of each robot: (v m/s, w rad/s)."""
+        return {name: (float(panel.v.value), float(panel.w.value))
+                for name, panel in list(self.panels.items()) if hasattr(panel, 'v')}
 
     def say(self, text: str) -> None:
         """Show a line under the simulation's controls (a service's answer)."""
