@@ -39,6 +39,10 @@
        requirements-ros.txt).  The nodes never import it.  Its RecordVideo wrapper needs
        moviepy 2.x (extra 'gym'; Ubuntu 24.04's python3-moviepy is 1.0, which Gymnasium 1.x
        does not take), not declared either. -->
+  <!-- Optional, for the view page (twbmr_ros/view, ros2 run twbmr_ros view) only: viser and
+       yourdfpy, and selenium for its browser tests.  Not declared: no rosdep key for them
+       (pip install twbmr_ros[view], or the pins in requirements-ros.txt); the nodes never
+       import them, and without them view exits 2 with the install line. -->
   <!-- Optional: the compiled batch kernel of the sweeps (backend numba, twbmr_ros/core/simulator/kernel.py);
        the nodes never import it and the batch engine falls back to numpy without it.
        rosdep key python3-numba (Debian/Ubuntu python3-numba). -->

@@ -10,6 +10,8 @@ trap 'rm -rf "$work"' EXIT
 mkdir -p "$out"
 python3 -m twbmr_ros.apps.demo --output "$work/demo"
 cp "$work/demo/demo.png" "$out/demo.png"
+# the README's screenshot of the view page: the demo's bag replayed in headless Chromium
+python3 tools/view_screenshot.py --bag "$work/demo/demo_bag" --output "$out/view.png"
 python3 -m twbmr_ros.apps.reproduce_paper --output "$work/paper"
 cp "$work/paper/fig4.png" "$work/paper/fig5.png" "$out/"
 python3 tools/step_responses.py --output "$out/step_responses.png"
@@ -20,5 +22,5 @@ python3 tools/spin_push_animation.py --output "$out/spin_push.gif"
 python3 -m twbmr_ros.apps.sweep --output "$work/slope" --preset slope_mass --spin-rate 0 \
     --impulse 0
 cp "$work/slope/sweep_slope_mass.png" "$out/"
-echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
+echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
   "$out/sweep_slope_mass.png, $out/spin_push.gif"

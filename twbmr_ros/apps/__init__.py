@@ -14,4 +14,5 @@
 
 """Command-line applications: drive, record, demo, plot, the paper, sweeps, URDF, benchmark."""
 
-__all__ = ['benchmark', 'demo', 'drive', 'plot', 'record', 'reproduce_paper', 'sweep', 'urdf']
+__all__ = ['benchmark', 'demo', 'drive', 'plot', 'record', 'reproduce_paper', 'sweep', 'urdf',
+           'view']
