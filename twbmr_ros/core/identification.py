@@ -44,7 +44,8 @@ from .physics.model import Coefficients, coefficients, MODEL_VARIANTS, rk4_step
 from .physics.robot import RobotParams
 
 __all__ = ['BASE', 'Combination', 'combinations', 'DEFAULT_FREE', 'Estimate', 'ESTIMABLE',
-           'excitation_steps', 'Fit', 'fit', 'fitted_params', 'IdentificationError',
+           'excitation_steps', 'Fit', 'fit', 'fitted_params', 'identify', 'Identified',
+           'IdentificationError', 'LAG',
            'midpoints', 'parameter_value', 'predict_pitch', 'Record', 'record_from_wheels',
            'regressor', 'Regressor', 'RELATIVE_ERROR_LIMIT', 'split']
 
@@ -58,7 +59,7 @@ DEFAULT_FREE = ESTIMABLE[:6]
 """The default free parameters: with the wheels' mass and inertias known (a wheel is easy to
 weigh and swing), these six map one to one onto the six combinations of `BASE`."""
 
-RELATIVE_ERROR_LIMIT = 0.05
+RELATIVE_ERROR_LIMIT = 0.025
 """A value is determined by the data when its standard error is below this fraction of it
 (and its direction of the regressor is not numerically null)."""
 
@@ -386,6 +387,9 @@ class Fit(NamedTuple):
     """The prior with the estimates (None when a parameter is not determined)."""
     samples: int
     """Equation samples (midpoints) fitted."""
+    relative_errors: Tuple[float, ...] = ()
+    """Per free parameter (and the `LAG`): its standard error over its value (inf where the
+    data do not see it): why an estimate is not determined."""
 
 
 def _newey_west(scores: np.ndarray, lags: int) -> np.ndarray:
@@ -549,8 +553,11 @@ def fit(record: Record, prior: RobotParams, free: Sequence[str] = DEFAULT_FREE,
     params = None
     if determined:
         params = fitted_params(prior, free, x[:-1])
+    with np.errstate(divide='ignore', invalid='ignore'):
+        relative = np.where(null | (x == 0.0), math.inf, se / np.abs(x))
     return Fit(tuple(estimates), covariance, correlation, tuple(float(v) for v in rms),
-               tuple(float(v) for v in singular), params, samples)
+               tuple(float(v) for v in singular), params, samples,
+               tuple(float(v) for v in relative))
 
 
 class Combination(NamedTuple):
@@ -737,3 +744,68 @@ def excitation_steps(duration: float = 60.0, max_speed: float = 1.0,
                       'angular': round(yaw, 4)})
     steps.append({'label': 'stop', 'duration': 2.0, 'linear': 0.0, 'angular': 0.0})
     return steps
+
+
+class Identified(NamedTuple):
+    """What `identify` found."""
+
+    fit: Fit
+    """The fit of the parameters the data determine."""
+    dropped: Tuple[Estimate, ...]
+    """The default free parameters the data do not determine (kept at the prior's value)."""
+
+
+def identify(record: Record, prior: RobotParams, free: Optional[Sequence[str]] = None,
+             variant: str = 'exact', cutoff: float = CUTOFF) -> Identified:
+    """
+    Fit the free parameters; by default every one of `DEFAULT_FREE` that the data determine.
+
+    Parameters
+    ----------
+    record, prior, variant, cutoff
+        As `fit`.
+    free : sequence of str, optional
+        The parameters to estimate.  Each must be determined by the data; None: start from
+        `DEFAULT_FREE` and leave out, one at a time, the one of the largest relative
+        standard error until the rest are all determined.
+
+    Returns
+    -------
+    Identified
+        ``fit.params`` the prior with the estimates.
+
+    Raises
+    ------
+    IdentificationError
+        A parameter named in ``free`` that the data do not determine (the text names it and
+        its relative standard error), none of the default ones determined, or as `fit`.
+
+    """
+    names = list(DEFAULT_FREE if free is None else free)
+    dropped = []
+    while True:
+        result = fit(record, prior, names, variant, cutoff)
+        blind = [(estimate, result.relative_errors[index])
+                 for index, estimate in enumerate(result.estimates[:len(names)])
+                 if not estimate.identifiable]
+        if not blind:
+            return Identified(result, tuple(dropped))
+        if free is not None:
+            raise IdentificationError('the data do not determine ' + '; '.join(
+                f'{estimate.name} ({_blind_reason(error)})' for estimate, error in blind)
+                + ': drive the excitation script (identify --excitation), record longer, '
+                'or leave it out of --free')
+        worst = max(blind, key=lambda item: item[1])[0]
+        dropped.append(Estimate(worst.name, None, None, False, worst.prior))
+        names.remove(worst.name)
+        if not names:
+            raise IdentificationError(
+                'the data determine none of the parameters ' + ', '.join(DEFAULT_FREE)
+                + ': drive the excitation script (identify --excitation) and record again')
+
+
+def _blind_reason(error: float) -> str:
+    if not math.isfinite(error):
+        return 'no excitation: the data do not see it'
+    return (f'standard error {100.0 * error:.3g} % of its value, more than '
+            f'{100.0 * RELATIVE_ERROR_LIMIT:g} %')
