@@ -56,6 +56,7 @@ setup(
             'sweep = twbmr_ros.apps.sweep:main',
             'record = twbmr_ros.apps.record:main',
             'urdf = twbmr_ros.apps.urdf:main',
+            'identify = twbmr_ros.apps.identify:main',
             'benchmark = twbmr_ros.apps.benchmark:main',
         ],
     },

@@ -392,6 +392,18 @@ class Fit(NamedTuple):
     data do not see it): why an estimate is not determined."""
 
 
+def _parts(records) -> Tuple[Record, ...]:
+    """Return one `Record` or a sequence of them as a tuple."""
+    return (records,) if isinstance(records, Record) else tuple(records)
+
+
+def _stacked(records, params: RobotParams, cutoff: float, stride: int) -> Regressor:
+    """Return the regressors of several records side by side (each filtered on its own)."""
+    parts = [regressor(part, params, cutoff, stride) for part in _parts(records)]
+    return Regressor(np.concatenate([part.columns for part in parts], axis=-1),
+                     float(np.mean([part.dt for part in parts])))
+
+
 def _newey_west(scores: np.ndarray, lags: int) -> np.ndarray:
     """Return the long-run covariance of scores of shape (M, F) (Bartlett weights)."""
     meat = scores.T @ scores
@@ -468,13 +480,12 @@ def _estimate(record, prior, model, model_jacobian, x0, scale, cutoff):
     samples : int
 
     """
-    x, jac, errors, weights, reg = _solve(regressor(record, prior, cutoff), model,
+    x, jac, errors, weights, reg = _solve(_stacked(record, prior, cutoff, 1), model,
                                           model_jacobian, x0, scale)
     # The discretisation error: the fit of intervals of two samples differs from this one by
     # at least this one's error (first order or better in the interval: Richardson's estimate
     # without claiming the order), added to the noise's covariance.
-    coarse = _solve(regressor(record, prior, cutoff, stride=2), model, model_jacobian, x,
-                    scale)[0]
+    coarse = _solve(_stacked(record, prior, cutoff, 2), model, model_jacobian, x, scale)[0]
     systematic = coarse - x
     scores = np.einsum('emp,em->mp', jac, weights[:, None] * errors)   # (M, P)
     lags = int(math.ceil(2.0 / (cutoff * reg.dt)))                      # 2 filter periods
@@ -494,8 +505,9 @@ def fit(record: Record, prior: RobotParams, free: Sequence[str] = DEFAULT_FREE,
 
     Parameters
     ----------
-    record : Record
-        The measured signals (at least `MIN_SECONDS`).
+    record : Record or sequence of Record
+        The measured signals (at least `MIN_SECONDS` in all; several records, of several
+        bags, are fitted together, each filtered on its own).
     prior : RobotParams
         The known values and the starting guesses of the free ones.
     free : sequence of str
@@ -523,7 +535,8 @@ def fit(record: Record, prior: RobotParams, free: Sequence[str] = DEFAULT_FREE,
         raise IdentificationError(f'model must be one of {", ".join(MODEL_VARIANTS)}')
     if len(set(free)) != len(free) or not free:
         raise IdentificationError('name each free parameter once (and at least one)')
-    duration = float(record.t[-1] - record.t[0]) if len(record.t) > 1 else 0.0
+    duration = sum(float(part.t[-1] - part.t[0]) for part in _parts(record)
+                   if len(part.t) > 1)
     if duration < MIN_SECONDS:
         raise IdentificationError(
             f'the data to fit last {duration:.2f} s; at least {MIN_SECONDS:g} s are needed')

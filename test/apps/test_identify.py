@@ -1,0 +1,167 @@
+# Copyright 2026 The twbmr_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``identify`` end to end: the installed executable on bags written as ``record`` writes them.
+
+The bags hold what the simulator publishes (its own message encoder, on its sample times:
+joint_states, imu, odom, wheel_odom), from the in-process loop of the two nodes with
+realistic.yaml, for a robot that differs from robot.yaml; the tool is given robot.yaml.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ros_harness import executable
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), 'core'))
+
+from test_identification import drawn_robot, true_combinations  # noqa: E402
+
+from twbmr_ros.apps.drive import load_script, parse_steps, stamped_script  # noqa: E402
+from twbmr_ros.core import identification as ident  # noqa: E402
+from twbmr_ros.core.config_files import config_path, load_robot, node_configs  # noqa: E402
+from twbmr_ros.core.physics.sensor_models import imu_covariances  # noqa: E402
+from twbmr_ros.core.simulator.closed_loop import run_nodes  # noqa: E402
+from twbmr_ros.ros.conversions import SensorEncoder  # noqa: E402
+
+TYPES = {'/joint_states': 'sensor_msgs/msg/JointState', '/imu': 'sensor_msgs/msg/Imu',
+         '/odom': 'nav_msgs/msg/Odometry', '/wheel_odom': 'nav_msgs/msg/Odometry'}
+
+
+def write_bag(path, truth, seconds, topics=tuple(TYPES), files=('realistic.yaml',)):
+    """Simulate ``truth`` driving the excitation and write the topics to an mcap bag."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    overrides = {'lockstep': True, 'robot.body_mass': truth.body_mass,
+                 'robot.pendulum_length': truth.pendulum_length,
+                 'robot.body_inertia': list(truth.body_inertia),
+                 'robot.axle_damping': truth.axle_damping}
+    engine, controllers = node_configs(list(files), simulator=overrides,
+                                       controller={'cmd_vel_stamped': True})
+    config = engine.configs[0]
+    encoder = SensorEncoder(config.frames, imu_covariances(
+        config.sensors.imu, config.physics_rate / config.steps_per_imu))
+    steps = parse_steps(ident.excitation_steps(seconds))
+    commands = [(stamp, v, w) for stamp, _, v, w in stamped_script(steps, 0, 50_000_000)]
+    writer = Writer(str(path), version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    store = get_typestore(Stores.ROS2_JAZZY)
+    connections = {topic: writer.add_connection(topic, TYPES[topic], typestore=store)
+                   for topic in topics}
+    stamp = engine.config.step_nanoseconds
+
+    def observe(step):
+        now = stamp(step.sample.step)
+        messages = []
+        if step.sample.full:
+            wheels = step.sample.wheels[0]
+            messages += [('/odom', encoder.odom(wheels.truth, stamp(wheels.step))),
+                         ('/joint_states', encoder.joint_states_measured(
+                             wheels, stamp(wheels.step))),
+                         ('/wheel_odom', encoder.wheel_odom(wheels, stamp(wheels.step)))]
+        imu = step.sample.imu[0]
+        messages.append(('/imu', encoder.imu_measured(imu, stamp(imu.step))))
+        for topic, data in messages:
+            if topic in connections:
+                writer.write(connections[topic], now, data)
+
+    run_nodes(engine, controllers, int(seconds * 1000), commands=commands, observe=observe)
+    writer.close()
+    return path
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    truth = drawn_robot(3402)
+    return truth, write_bag(tmp_path_factory.mktemp('identify') / 'bag', truth, 40.0)
+
+
+def identify(*args, cwd):
+    return subprocess.run([executable('identify'), *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_identify_writes_a_loadable_fit_a_report_and_a_plot_from_a_bag(bag, tmp_path):
+    truth, path = bag
+    done = identify('--bag', str(path), '--params-file', config_path('robot.yaml'),
+                    '--output', 'fitted.yaml', '--report', 'report.json', '--plot',
+                    'held_out.png', cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / 'report.json').read_text())
+    combos = {entry['name']: entry for entry in report['combinations']}
+    expected = true_combinations(truth)
+    determined = [name for name in expected if combos[name]['identifiable']]
+    assert {'a11', 'mbl', 'a22', 'a33'} <= set(determined)
+    for name in determined:
+        error = abs(combos[name]['estimate'] - expected[name])
+        assert error <= 0.03 * expected[name] and error <= 3 * combos[name]['standard_error']
+    for name, entry in combos.items():
+        if not entry['identifiable']:
+            assert entry['estimate'] is None and entry['standard_error'] is None
+    fitted = load_robot(str(tmp_path / 'fitted.yaml'))      # as the nodes read it
+    parameters = {entry['name']: entry for entry in report['parameters']}
+    assert parameters['robot.body_mass']['identifiable']
+    assert np.isclose(fitted.body_mass, parameters['robot.body_mass']['estimate'])
+    assert abs(fitted.body_mass - truth.body_mass) <= 0.03 * truth.body_mass
+    assert fitted.wheel_radius == truth.wheel_radius
+    validation = report['validation']
+    assert validation['pitch_rms_fitted_rad'] < validation['pitch_rms_prior_rad']
+    assert (tmp_path / 'held_out.png').read_bytes()[:4] == b'\x89PNG'
+    assert 'robot.body_mass' in done.stdout and '+-' in done.stdout
+    assert 'correlations' in done.stdout
+
+
+def test_a_bag_without_the_topics_or_too_short_exits_2_and_writes_nothing(tmp_path):
+    truth = drawn_robot(1)
+    no_joints = write_bag(tmp_path / 'imu_only', truth, 5.0, topics=('/imu', '/odom'),
+                          files=())
+    done = identify('--bag', str(no_joints), '--output', 'fitted.yaml', cwd=tmp_path)
+    assert done.returncode == 2
+    assert 'joint_states' in done.stderr and 'Traceback' not in done.stderr
+    short = write_bag(tmp_path / 'short', truth, 5.0, files=())
+    done = identify('--bag', str(short), '--output', 'fitted.yaml', cwd=tmp_path)
+    assert done.returncode == 2 and 'at least' in done.stderr, done.stderr
+    assert not (tmp_path / 'fitted.yaml').exists()
+
+
+def test_a_parameter_the_bag_cannot_see_is_named_and_a_typo_in_the_params_file(bag, tmp_path):
+    _, path = bag
+    done = identify('--bag', str(path), '--free', 'robot.body_mass', 'robot.wheel_mass',
+                    '--output', 'fitted.yaml', cwd=tmp_path)
+    assert done.returncode == 2 and 'robot.wheel_mass' in done.stderr, done.stderr
+    assert not (tmp_path / 'fitted.yaml').exists()
+    typo = tmp_path / 'robot.yaml'
+    typo.write_text('/**:\n  ros__parameters:\n    robot.body_mas: 40.0\n')
+    done = identify('--bag', str(path), '--params-file', str(typo), '--output',
+                    'fitted.yaml', cwd=tmp_path)
+    assert done.returncode == 2 and 'robot.body_mass' in done.stderr, done.stderr
+    assert 'Traceback' not in done.stderr and not (tmp_path / 'fitted.yaml').exists()
+
+
+def test_the_excitation_script_is_a_drive_script(tmp_path):
+    done = identify('--excitation', 'excite.yaml', '--duration', '20', '--max-speed', '0.5',
+                    cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    steps = load_script(str(tmp_path / 'excite.yaml'))
+    assert abs(sum(step[0] for step in steps) - 20.0) < 0.2
+    assert max(abs(step[1]) for step in steps) <= 0.5
+    done = identify('--excitation', 'bad.yaml', '--max-speed', '-1', cwd=tmp_path)
+    assert done.returncode == 2 and 'max_speed' in done.stderr
+    assert not (tmp_path / 'bad.yaml').exists()
