@@ -51,7 +51,7 @@ def drawn_robot(seed: int) -> RobotParams:
 
 
 def true_combinations(robot: RobotParams) -> dict:
-    """The base parameters of eqs. (25)-(27), written out from Appendix A."""
+    """Return the base parameters of eqs. (25)-(27), written out from Appendix A."""
     i1, i2, i3 = robot.body_inertia
     m_b, m_w, j, k_w = (robot.body_mass, robot.wheel_mass, robot.wheel_inertia_axle,
                         robot.wheel_inertia_vertical)
@@ -155,8 +155,8 @@ def test_realistic_sensors_recover_the_determined_combinations_within_3_percent(
 
 
 @pytest.mark.parametrize('variant', [v for v in MODEL_VARIANTS if v != 'exact'])
-def test_the_papers_erroneous_models_fitted_to_the_exact_data_show_their_bias(exact_run,
-                                                                           variant):
+def test_the_papers_erroneous_models_fitted_to_the_exact_data_show_their_bias(
+        exact_run, variant):
     truth, record = exact_run
     fitted, held = ident.split(record, 0.25)
     exact = ident.fit(fitted, NOMINAL)

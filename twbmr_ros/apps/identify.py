@@ -31,18 +31,18 @@ import argparse
 import json
 import math
 import os
-import sys
 from pathlib import Path
+import sys
 
 import numpy as np
 
+from .cli import stop_on_signals, write_all
 from ..core import identification as ident
 from ..core.config_files import (config_path, ConfigFileError, read_parameters,
                                  unknown_parameters)
 from ..core.physics.model import MODEL_VARIANTS
-from ..core.physics.robot import robot_params_from_mapping, ROBOT_PARAMETERS, RobotParams
+from ..core.physics.robot import ROBOT_PARAMETERS, robot_params_from_mapping, RobotParams
 from ..core.settings import ParameterError
-from .cli import stop_on_signals, write_all
 
 HORIZON = 0.25
 """s: each held-out prediction's length (the robot is unstable open loop)."""
@@ -202,6 +202,9 @@ def readable(report) -> str:
         if entry['identifiable']:
             lines.append(f"  {entry['name']:<28} {entry['estimate']:.6g} +- "
                          f"{entry['standard_error']:.2g}  (prior {entry['prior']:.6g})")
+        elif entry['name'] == ident.LAG:
+            lines.append(f"  {entry['name']:<28} fitted (a nuisance), not determined by the "
+                         'data')
         else:
             lines.append(f"  {entry['name']:<28} not determined by the data: kept at "
                          f"{entry['prior']:.6g}")
@@ -401,7 +404,7 @@ def build_parser():
     parser.add_argument('--plot', metavar='PNG',
                         help='measured against predicted pitch on the held-out data')
     parser.add_argument('--model', default='exact', choices=MODEL_VARIANTS,
-                        help='the model to fit (the paper\'s erroneous ones show their bias)')
+                        help="the model to fit (the paper's erroneous ones show their bias)")
     parser.add_argument('--holdout', type=float, default=0.25,
                         help='the fraction at the end of each bag kept out of the fit and '
                         'used to check it (default 0.25)')
@@ -412,11 +415,11 @@ def build_parser():
     parser.add_argument('--excitation', metavar='FILE',
                         help='write an excitation drive script instead of identifying')
     parser.add_argument('--duration', type=float, default=60.0,
-                        help='s: the excitation script\'s length (default 60)')
+                        help="s: the excitation script's length (default 60)")
     parser.add_argument('--max-speed', type=float, default=1.0,
-                        help='m/s: the excitation\'s speed amplitude (default 1.0)')
+                        help="m/s: the excitation's speed amplitude (default 1.0)")
     parser.add_argument('--max-yaw-rate', type=float, default=1.5,
-                        help='rad/s: the excitation\'s yaw steps (default 1.5)')
+                        help="rad/s: the excitation's yaw steps (default 1.5)")
     return parser
 
 

@@ -585,7 +585,8 @@ class Combination(NamedTuple):
 
 
 def _base_map(params: RobotParams) -> np.ndarray:
-    """Return d co / d beta, shape (len(FIELDS), 7): the exact model's co, linear in beta.
+    """
+    Return d co / d beta, shape (len(FIELDS), 7): the exact model's co, linear in beta.
 
     beta: the `BASE` combinations, then the `LAG`.
     """
@@ -618,11 +619,10 @@ def base_values(params: RobotParams) -> np.ndarray:
 
 def combinations(record: Record, prior: RobotParams, cutoff: float = CUTOFF) -> Combination:
     """
-    Fit the exact model's base parameters (`BASE`), linear least squares, and say which the
-    data determine.
+    Fit the exact model's base parameters (`BASE`); say which of them the data determine.
 
-    The same equation error as `fit`, weighted the same way; ``r``, ``d`` and ``g`` of
-    ``prior`` are used, nothing else of it but the scale of the columns.
+    Linear least squares, the same equation error as `fit`, weighted the same way; ``r``,
+    ``d`` and ``g`` of ``prior`` are used, nothing else of it but the scale of the columns.
     """
     known = np.zeros(len(FIELDS))
     known[FIELDS.index('inv_r')] = 1.0 / prior.wheel_radius
