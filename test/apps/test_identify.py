@@ -15,9 +15,8 @@
 """
 ``identify`` end to end: the installed executable on bags written as ``record`` writes them.
 
-The bags hold what the simulator publishes (its own message encoder, on its sample times:
-joint_states, imu, odom, wheel_odom), from the in-process loop of the two nodes with
-realistic.yaml, for a robot that differs from robot.yaml; the tool is given robot.yaml.
+The bags hold what the simulator publishes (`twbmr_ros.apps.simulated_bag`: joint_states,
+imu, odom, wheel_odom), from the in-process loop of the two nodes with realistic.yaml, for a robot that differs from robot.yaml; the tool is given robot.yaml.
 """
 
 import json
@@ -34,56 +33,17 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), 'cor
 
 from test_identification import drawn_robot, true_combinations  # noqa: E402
 
-from twbmr_ros.apps.drive import load_script, parse_steps, stamped_script  # noqa: E402
+from twbmr_ros.apps.drive import load_script  # noqa: E402
+from twbmr_ros.apps.simulated_bag import (robot_overrides, TOPICS,  # noqa: E402
+                                          write_simulated_bag)
 from twbmr_ros.core import identification as ident  # noqa: E402
-from twbmr_ros.core.config_files import config_path, load_robot, node_configs  # noqa: E402
-from twbmr_ros.core.physics.sensor_models import imu_covariances  # noqa: E402
-from twbmr_ros.core.simulator.closed_loop import run_nodes  # noqa: E402
-from twbmr_ros.ros.conversions import SensorEncoder  # noqa: E402
+from twbmr_ros.core.config_files import config_path, load_robot  # noqa: E402
 
-TYPES = {'/joint_states': 'sensor_msgs/msg/JointState', '/imu': 'sensor_msgs/msg/Imu',
-         '/odom': 'nav_msgs/msg/Odometry', '/wheel_odom': 'nav_msgs/msg/Odometry'}
-
-
-def write_bag(path, truth, seconds, topics=tuple(TYPES), files=('realistic.yaml',)):
+def write_bag(path, truth, seconds, topics=tuple(TOPICS), files=('realistic.yaml',)):
     """Simulate ``truth`` driving the excitation and write the topics to an mcap bag."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import get_typestore, Stores
-    overrides = {'lockstep': True, 'robot.body_mass': truth.body_mass,
-                 'robot.pendulum_length': truth.pendulum_length,
-                 'robot.body_inertia': list(truth.body_inertia),
-                 'robot.axle_damping': truth.axle_damping}
-    engine, controllers = node_configs(list(files), simulator=overrides,
-                                       controller={'cmd_vel_stamped': True})
-    config = engine.configs[0]
-    encoder = SensorEncoder(config.frames, imu_covariances(
-        config.sensors.imu, config.physics_rate / config.steps_per_imu))
-    steps = parse_steps(ident.excitation_steps(seconds))
-    commands = [(stamp, v, w) for stamp, _, v, w in stamped_script(steps, 0, 50_000_000)]
-    writer = Writer(str(path), version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.open()
-    store = get_typestore(Stores.ROS2_JAZZY)
-    connections = {topic: writer.add_connection(topic, TYPES[topic], typestore=store)
-                   for topic in topics}
-    stamp = engine.config.step_nanoseconds
-
-    def observe(step):
-        now = stamp(step.sample.step)
-        messages = []
-        if step.sample.full:
-            wheels = step.sample.wheels[0]
-            messages += [('/odom', encoder.odom(wheels.truth, stamp(wheels.step))),
-                         ('/joint_states', encoder.joint_states_measured(
-                             wheels, stamp(wheels.step))),
-                         ('/wheel_odom', encoder.wheel_odom(wheels, stamp(wheels.step)))]
-        imu = step.sample.imu[0]
-        messages.append(('/imu', encoder.imu_measured(imu, stamp(imu.step))))
-        for topic, data in messages:
-            if topic in connections:
-                writer.write(connections[topic], now, data)
-
-    run_nodes(engine, controllers, int(seconds * 1000), commands=commands, observe=observe)
-    writer.close()
+    fell = write_simulated_bag(path, ident.excitation_steps(seconds), seconds, files,
+                               robot_overrides(truth), topics)
+    assert not fell
     return path
 
 
