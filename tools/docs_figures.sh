@@ -15,4 +15,5 @@ cp "$work/paper/fig4.png" "$work/paper/fig5.png" "$out/"
 python3 tools/step_responses.py --output "$out/step_responses.png"
 python3 -m twbmr_ros.apps.sweep --output "$work/sweep" --preset inertia --preset length_mass
 cp "$work/sweep/sweep_inertia.png" "$work/sweep/sweep_length_mass.png" "$out/"
-echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png"
+python3 tools/identification_run.py --output "$out"
+echo "wrote $out/{demo,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass,identification}.png"

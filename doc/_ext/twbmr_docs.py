@@ -90,8 +90,29 @@ class BenchmarkTable(SphinxDirective):
         return result + [_table(twbmr_tables.BENCHMARK_HEADER, rows)]
 
 
+class IdentificationTable(SphinxDirective):
+    """``identification-table FILE``: true values, estimates and errors of one run."""
+
+    required_arguments = 1
+
+    def run(self):
+        """Return the run's conditions and its table."""
+        relative, path = self.env.relfn2path(self.arguments[0], self.env.docname)
+        self.env.note_dependency(relative)
+        if not os.path.exists(path):
+            raise self.error(f'no such identification run: {relative} (make docs-figures)')
+        try:
+            rows = twbmr_tables.identification_rows(path)
+            conditions = twbmr_tables.identification_conditions(path)
+        except (ValueError, KeyError) as err:
+            raise self.error(str(err))
+        return [nodes.paragraph(text=conditions),
+                _table(twbmr_tables.IDENTIFICATION_HEADER, rows)]
+
+
 def setup(app):
     """Register the directives."""
     app.add_directive('parameter-table', ParameterTable)
     app.add_directive('benchmark-table', BenchmarkTable)
+    app.add_directive('identification-table', IdentificationTable)
     return {'parallel_read_safe': True, 'parallel_write_safe': True}

@@ -178,3 +178,53 @@ def benchmark_rows(document: dict, prefixes=()) -> list:
             '' if target is None else
             f'{target["op"]} {fmt(target["value"])}: {figure.get("verdict", "")}'))
     return rows
+
+
+IDENTIFICATION_HEADER = ('value', 'true', 'estimate', 'error', 'standard error',
+                         'error / s.e.')
+
+
+def identification_rows(path: str) -> list:
+    """
+    Return the rows of the identification table of ``tools/identification_run.py``'s JSON.
+
+    One row per parameter and per combination: its true value, the estimate, the relative
+    error, the standard error and the error in standard errors; "not determined" where the
+    data do not determine it.
+
+    Raises
+    ------
+    ValueError
+        When the file is not such a document.
+
+    """
+    with open(path) as handle:
+        document = json.load(handle)
+    if not isinstance(document, dict) or 'truth' not in document:
+        raise ValueError(f'{path} is not an identification run (no truth)')
+    rows = []
+    for entry in document['parameters'] + document['combinations']:
+        true = document['truth'].get(entry['name'])
+        if true is None:
+            continue
+        if not entry['identifiable']:
+            rows.append((entry['name'], f'{true:.6g}', 'not determined', '', '', ''))
+            continue
+        error = entry['estimate'] - true
+        rows.append((entry['name'], f'{true:.6g}', f'{entry["estimate"]:.6g}',
+                     f'{100.0 * error / true:+.2f} %', f'{entry["standard_error"]:.2g}',
+                     f'{error / entry["standard_error"]:+.2f}'))
+    return rows
+
+
+def identification_conditions(path: str) -> str:
+    """Return one sentence: the run's bag, the held-out check and identify's wall time."""
+    with open(path) as handle:
+        document = json.load(handle)
+    validation = document['validation']
+    return (f'{document["bag_seconds"]:g} s bag, realistic.yaml; identify took '
+            f'{document["identify_seconds"]:.1f} s of wall time on it (on the machine that '
+            'ran make docs-figures); held-out pitch, '
+            f'{validation["horizon_s"]:g} s predictions from the measured states: RMS error '
+            f'{validation["pitch_rms_fitted_rad"]:.3g} rad with the fitted model, '
+            f'{validation["pitch_rms_prior_rad"]:.3g} rad with robot.yaml.')

@@ -12,8 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Command-line applications: drive, record, demo, plot, the paper, sweeps, URDF, benchmark."""
+"""Command-line applications: drive, record, demo, plot, paper, sweeps, URDF, identify, bench."""
 
 __all__ = ['bench_in_process', 'bench_processes', 'bench_report', 'benchmark', 'cli', 'demo',
-           'drive', 'montecarlo', 'plot', 'processes', 'record', 'reproduce_paper', 'sweep',
-           'sweep_cluster', 'urdf']
+           'drive', 'identify', 'montecarlo', 'plot', 'processes', 'record', 'reproduce_paper',
+           'simulated_bag', 'sweep', 'sweep_cluster', 'urdf']

@@ -14,4 +14,5 @@
 
 """The pure core (no rclpy): settings, the physics, the controller and the simulator."""
 
-__all__ = ['config_files', 'controller', 'physics', 'settings', 'simulator', 'xp']
+__all__ = ['config_files', 'controller', 'identification', 'physics', 'settings',
+           'simulator', 'xp']

@@ -43,11 +43,11 @@ import numpy as np
 from .physics.model import Coefficients, coefficients, MODEL_VARIANTS, rk4_step
 from .physics.robot import RobotParams
 
-__all__ = ['BASE', 'Combination', 'combinations', 'DEFAULT_FREE', 'Estimate', 'ESTIMABLE',
-           'excitation_steps', 'Fit', 'fit', 'fitted_params', 'identify', 'Identified',
-           'IdentificationError', 'LAG',
-           'midpoints', 'parameter_value', 'predict_pitch', 'Record', 'record_from_wheels',
-           'regressor', 'Regressor', 'RELATIVE_ERROR_LIMIT', 'split']
+__all__ = ['BASE', 'base_values', 'Combination', 'combinations', 'DEFAULT_FREE', 'Estimate',
+           'ESTIMABLE', 'excitation_steps', 'Fit', 'fit', 'fitted_params', 'identify',
+           'Identified', 'IdentificationError', 'LAG', 'midpoints', 'parameter_value',
+           'predict_pitch', 'Record', 'record_from_wheels', 'regressor', 'Regressor',
+           'RELATIVE_ERROR_LIMIT', 'split']
 
 ESTIMABLE = ('robot.body_mass', 'robot.pendulum_length', 'robot.body_inertia[0]',
              'robot.body_inertia[1]', 'robot.body_inertia[2]', 'robot.axle_damping',
