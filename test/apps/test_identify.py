@@ -125,3 +125,41 @@ def test_the_excitation_script_is_a_drive_script(tmp_path):
     done = identify('--excitation', 'bad.yaml', '--max-speed', '-1', cwd=tmp_path)
     assert done.returncode == 2 and 'max_speed' in done.stderr
     assert not (tmp_path / 'bad.yaml').exists()
+
+
+def copy_bag(source, target, prefix=''):
+    """Copy a bag as ``ros2 bag record -s sqlite3`` writes one, each topic under ``prefix``."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    writer = Writer(str(target), version=8, storage_plugin=StoragePlugin.SQLITE3)
+    writer.open()
+    with AnyReader([source], default_typestore=store) as reader:
+        connections = {c.topic: writer.add_connection(prefix + c.topic, c.msgtype,
+                                                      typestore=store)
+                       for c in reader.connections}
+        for connection, stamp_ns, raw in reader.messages():
+            writer.write(connections[connection.topic], stamp_ns, raw)
+    writer.close()
+    return target
+
+
+def test_sqlite3_bags_a_namespace_and_two_bags_fitted_together(bag, tmp_path):
+    truth, path = bag
+    spaced = copy_bag(path, tmp_path / 'robot1', '/robot1')
+    done = identify('--bag', str(spaced), '--output', 'fitted.yaml', cwd=tmp_path)
+    assert done.returncode == 2 and 'joint_states' in done.stderr and '/robot1/' in done.stderr
+    done = identify('--bag', str(spaced), '--joint-states', '/robot1/joint_states', '--output',
+                    'fitted.yaml', '--report', 'one.json', cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    plain = copy_bag(path, tmp_path / 'plain')
+    done = identify('--bag', str(path), '--bag', str(plain), '--output', 'fitted.yaml',
+                    '--report', 'two.json', cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    one = json.loads((tmp_path / 'one.json').read_text())
+    two = json.loads((tmp_path / 'two.json').read_text())
+    assert two['samples'] == 2 * one['samples']
+    for report in (one, two):
+        mass = {e['name']: e for e in report['parameters']}['robot.body_mass']
+        assert abs(mass['estimate'] - truth.body_mass) <= 3 * mass['standard_error']
