@@ -20,8 +20,10 @@ inertia +30 %, damping x3) drives the 60 s excitation script (``identify --excit
 with realistic.yaml (noise, bias, encoders, delay, motors) in the in-process loop of the two
 nodes; the bag (`twbmr_ros.apps.simulated_bag`) is given to ``identify`` with robot.yaml.
 Writes ``--output``/identification.json (the truth, the report, the wall time of identify
-on the 60 s bag) and identification.png (identify's held-out plot).  Deterministic but for
-the time; about half a minute.
+on the 60 s bag) and identification.png (identify's held-out plot).  Then the same robot
+with exact sensors, fitted with the exact model and with each of the paper's erroneous ones
+(``variants`` in the JSON: each one's equation error and estimates).  Deterministic but for
+the time; about a minute.
 """
 
 import argparse
@@ -40,6 +42,7 @@ from twbmr_ros.apps import identify  # noqa: E402
 from twbmr_ros.apps.simulated_bag import robot_overrides, write_simulated_bag  # noqa: E402
 from twbmr_ros.core import identification as ident  # noqa: E402
 from twbmr_ros.core.config_files import config_path  # noqa: E402
+from twbmr_ros.core.physics.model import MODEL_VARIANTS  # noqa: E402
 from twbmr_ros.core.physics.robot import RobotParams  # noqa: E402
 
 SECONDS = 60.0
@@ -80,10 +83,25 @@ def main():
             raise SystemExit(f'identify exited {code}')
         with open(report) as stream:
             document = json.load(stream)
+        exact_bag = os.path.join(work, 'exact')
+        if write_simulated_bag(exact_bag, ident.excitation_steps(SECONDS), SECONDS, (),
+                               robot_overrides(truth)):
+            raise SystemExit('the robot fell: no figures')
+        fitted, _ = ident.split(identify.read_record(exact_bag, RobotParams()), 0.25)
+        variants = {}
+        for variant in MODEL_VARIANTS:
+            result = ident.fit(fitted, RobotParams(), ident.DEFAULT_FREE, variant)
+            variants[variant] = {
+                'residual_rms': list(result.residual_rms),
+                'parameters': [{'name': e.name, 'estimate': e.estimate,
+                                'standard_error': e.standard_error,
+                                'identifiable': e.identifiable}
+                               for e in result.estimates if e.name != ident.LAG]}
     truth_values = {name: ident.parameter_value(truth, name) for name in ident.ESTIMABLE}
     truth_values.update(dict(zip((name for name, _, _ in ident.BASE),
                                  (float(v) for v in ident.base_values(truth)))))
     document.update(truth=truth_values, bag_seconds=SECONDS, identify_seconds=seconds,
+                    variants=variants,
                     files=['robot.yaml (given)', 'realistic.yaml (simulated)'],
                     bags=['60 s excitation, realistic.yaml'])
     with open(os.path.join(options.output, 'identification.json'), 'w') as stream:

@@ -91,17 +91,20 @@ class BenchmarkTable(SphinxDirective):
 
 
 class IdentificationTable(SphinxDirective):
-    """``identification-table FILE``: true values, estimates and errors of one run."""
+    """``identification-table FILE`` (``:variants:``): one run's truth, estimates, errors."""
 
     required_arguments = 1
+    option_spec = {'variants': directives.flag}
 
     def run(self):
-        """Return the run's conditions and its table."""
+        """Return the run's conditions and its table, or the model variants' table."""
         relative, path = self.env.relfn2path(self.arguments[0], self.env.docname)
         self.env.note_dependency(relative)
         if not os.path.exists(path):
             raise self.error(f'no such identification run: {relative} (make docs-figures)')
         try:
+            if 'variants' in self.options:
+                return [_table(*twbmr_tables.variant_rows(path))]
             rows = twbmr_tables.identification_rows(path)
             conditions = twbmr_tables.identification_conditions(path)
         except (ValueError, KeyError) as err:

@@ -228,3 +228,34 @@ def identification_conditions(path: str) -> str:
             f'{validation["horizon_s"]:g} s predictions from the measured states: RMS error '
             f'{validation["pitch_rms_fitted_rad"]:.3g} rad with the fitted model, '
             f'{validation["pitch_rms_prior_rad"]:.3g} rad with robot.yaml.')
+
+
+def variant_rows(path: str) -> tuple:
+    """
+    Return the header and rows of the erroneous models' table of an identification run.
+
+    One row per model: its equation errors (pitch and yaw) over the exact model's, and each
+    parameter's error (%) and error in standard errors, or "not determined".
+    """
+    with open(path) as handle:
+        document = json.load(handle)
+    variants = document.get('variants')
+    if not variants or 'exact' not in variants:
+        raise ValueError(f'{path} has no fits of the model variants')
+    names = [entry['name'] for entry in variants['exact']['parameters']]
+    exact = variants['exact']['residual_rms']
+    header = ('model', 'pitch eq. error', 'yaw eq. error') + tuple(names)
+    rows = []
+    for variant, fitted in variants.items():
+        cells = [variant, f'{fitted["residual_rms"][1] / exact[1]:.3g} x',
+                 f'{fitted["residual_rms"][2] / exact[2]:.3g} x']
+        for entry in fitted['parameters']:
+            true = document['truth'][entry['name']]
+            if not entry['identifiable']:
+                cells.append('not determined')
+                continue
+            error = entry['estimate'] - true
+            cells.append(f'{100.0 * error / true:+.3g} % ({error / entry["standard_error"]:+.3g}'
+                         ' s.e.)')
+        rows.append(tuple(cells))
+    return header, rows

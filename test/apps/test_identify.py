@@ -16,7 +16,8 @@
 ``identify`` end to end: the installed executable on bags written as ``record`` writes them.
 
 The bags hold what the simulator publishes (`twbmr_ros.apps.simulated_bag`: joint_states,
-imu, odom, wheel_odom), from the in-process loop of the two nodes with realistic.yaml, for a robot that differs from robot.yaml; the tool is given robot.yaml.
+imu, odom, wheel_odom), from the in-process loop of the two nodes with realistic.yaml, for a
+robot that differs from robot.yaml; the tool is given robot.yaml.
 """
 
 import json
@@ -38,6 +39,7 @@ from twbmr_ros.apps.simulated_bag import (robot_overrides, TOPICS,  # noqa: E402
                                           write_simulated_bag)
 from twbmr_ros.core import identification as ident  # noqa: E402
 from twbmr_ros.core.config_files import config_path, load_robot  # noqa: E402
+
 
 def write_bag(path, truth, seconds, topics=tuple(TOPICS), files=('realistic.yaml',)):
     """Simulate ``truth`` driving the excitation and write the topics to an mcap bag."""

@@ -21,11 +21,11 @@ wheel_odom) are written to an mcap bag, stamped with the simulation time as ``re
 stamps them.  A bag of a known robot, for ``identify`` and its checks.
 """
 
+from .drive import parse_steps, stamped_script
 from ..core.config_files import node_configs
 from ..core.physics.sensor_models import imu_covariances
 from ..core.simulator.closed_loop import run_nodes
 from ..ros.conversions import SensorEncoder
-from .drive import parse_steps, stamped_script
 
 TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState', '/imu': 'sensor_msgs/msg/Imu',
           '/odom': 'nav_msgs/msg/Odometry', '/wheel_odom': 'nav_msgs/msg/Odometry'}
