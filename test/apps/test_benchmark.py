@@ -40,7 +40,7 @@ FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_l
            'lockstep_rtf', 'lockstep_rtf_recorder', 'realtime_drift', 'latency_p50', 'latency_p99',
            'cpu_simulator', 'cpu_controller', 'cpu_total', 'overruns_per_minute',
            'fleet2_lockstep_rtf', 'fleet2_cpu', 'batch_integrator_numpy',
-           'batch_closed_loop_numpy') + (
+           'batch_closed_loop_numpy', 'identify_bag') + (
                ('gym_vector_env',) if importlib.util.find_spec('gymnasium') else ()) + (
                ('batch_integrator_numba', 'batch_closed_loop_numba')
                if importlib.util.find_spec('numba') else ()) + (
@@ -58,7 +58,8 @@ def finite(value):
 
 IN_PROCESS_ONLY = tuple(key for key in FIGURES if key.startswith(('batch_integrator_',
                                                                   'batch_closed_loop_',
-                                                                  'batch_sweep_', 'gym_')))
+                                                                  'batch_sweep_', 'gym_',
+                                                                  'identify_')))
 """The figures of `--in-process` that `--ros` leaves out (it keeps the references of its own)."""
 
 
@@ -124,7 +125,8 @@ def test_in_process_measures_the_core_figures_and_starts_no_process(tmp_path):
     document, stdout = measured(tmp_path, '--in-process')
     figures = document['figures']
     assert sorted(figures) == sorted(key for key in FIGURES if key.startswith(
-        ('core_', 'batch_', 'gym_'))), sorted(figures)
+        ('core_', 'batch_', 'gym_', 'identify_'))), sorted(figures)
+    assert figures['identify_bag']['conditions']['exit_code'] == 0
     assert 'ping-pong' not in stdout and '[free running]' not in stdout
     # Each backend of the batch engine: the compiled kernel is the numpy path, bit for bit
     # (where numpy's sin and cos are the C library's), and says how it was compiled.

@@ -14,6 +14,6 @@
 
 """Command-line applications: drive, record, demo, plot, paper, sweeps, URDF, identify, bench."""
 
-__all__ = ['bench_in_process', 'bench_processes', 'bench_report', 'benchmark', 'cli', 'demo',
-           'drive', 'identify', 'montecarlo', 'plot', 'processes', 'record', 'reproduce_paper',
-           'simulated_bag', 'sweep', 'sweep_cluster', 'urdf']
+__all__ = ['bench_identify', 'bench_in_process', 'bench_processes', 'bench_report', 'benchmark',
+           'cli', 'demo', 'drive', 'identify', 'montecarlo', 'plot', 'processes', 'record',
+           'reproduce_paper', 'simulated_bag', 'sweep', 'sweep_cluster', 'urdf']

@@ -50,6 +50,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
 
+from .bench_identify import identify_figures
 from .bench_in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
 from .bench_processes import (around_recorder, benchmark_command, BenchmarkError,
                               clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
@@ -664,6 +665,7 @@ def run(options) -> int:
         core_rates = core_figures(report, durations, backends=not options.ros)
         if not options.ros:
             gym_figures(report, durations)
+            identify_figures(report, options.quick)
         supervise_time = measure_supervise(400 if options.quick else 2000)
         bag_write = measure_bag_write(5000 if options.quick else 20000)
         steps = [('pingpong', lambda: pingpong_figures(report, durations,
