@@ -213,3 +213,26 @@ def test_the_excitation_script_stays_within_the_limits_it_is_given():
         ident.excitation_steps(30.0, max_speed=-1.0)
     with pytest.raises(ValueError, match='duration'):
         ident.excitation_steps(3.0)
+
+
+def test_a_fall_is_cut_off_and_lost_messages_split_the_record(exact_run):
+    truth, record = exact_run
+    n = len(record.t)
+    keep = np.r_[0:n // 3, n // 3 + 40:n]              # 0.2 s of messages lost
+    gapped = ident.Record(*(column[keep] for column in record))
+    pitch = gapped.pitch.copy()
+    pitch[-200:] = 1.5                                  # the last second: on the ground
+    gapped = gapped._replace(pitch=pitch)
+    parts, notes = ident.segments(gapped)
+    assert len(parts) == 2 and len(notes) == 2
+    assert 'a fall' in notes[0] and 'gap' in notes[1]
+    assert np.all(np.abs(parts[-1].pitch) <= ident.FALLEN_PITCH)
+    assert parts[0].t[-1] < gapped.t[n // 3] <= parts[1].t[0]
+    found = ident.identify(parts, NOMINAL)
+    expected = true_combinations(truth)
+    combos = {e.name: e for e in ident.combinations(parts, NOMINAL).estimates}
+    for name in ('a11', 'mbl', 'a22', 'a33'):
+        assert abs(combos[name].estimate - expected[name]) <= 1e-3 * expected[name]
+    assert found.dropped == ()
+    whole, notes = ident.segments(record)
+    assert len(whole) == 1 and notes == () and len(whole[0].t) == n

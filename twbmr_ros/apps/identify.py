@@ -148,7 +148,13 @@ def _split_all(records, holdout):
 def pitch_rms(params, records, variant='exact'):
     """Return the held-out pitch RMS error (rad) of a model, and its predictions."""
     errors, runs = [], []
-    for record in records:
+    dt = [float(np.median(np.diff(record.t))) for record in records]
+    usable = [record for record, step in zip(records, dt) if len(record.t) * step > 2 * HORIZON]
+    if not usable:
+        raise ident.IdentificationError(
+            f'the held-out data are shorter than {2 * HORIZON:g} s: give a longer bag or a '
+            'larger --holdout')
+    for record in usable:
         starts, predicted = ident.predict_pitch(params, record, HORIZON, EVERY, variant)
         measured = np.array([record.pitch[starts + k] for k in range(predicted.shape[1])]).T
         errors.append((predicted - measured).ravel())
@@ -297,8 +303,16 @@ def run(options) -> int:
         print(f'identify: {error}', file=sys.stderr)
         return 2
     try:
-        records = [read_record(bag, prior, options.joint_states, options.imu, options.odom)
-                   for bag in options.bag]
+        records, notes = [], []
+        for bag in options.bag:
+            parts, said = ident.segments(read_record(bag, prior, options.joint_states,
+                                                     options.imu, options.odom))
+            records += parts
+            notes += [f'{bag}: {line}' for line in said]
+        for line in notes:
+            print(f'identify: {line}', file=sys.stderr)
+        if not records:
+            raise BagError('no piece of the bags is long enough to fit (see above)')
         fitted, held = _split_all(records, options.holdout)
         found = ident.identify(fitted, prior, _free_names(options.free), options.model)
         combos = ident.combinations(fitted, prior)

@@ -44,10 +44,10 @@ from .physics.model import Coefficients, coefficients, MODEL_VARIANTS, rk4_step
 from .physics.robot import RobotParams
 
 __all__ = ['BASE', 'base_values', 'Combination', 'combinations', 'DEFAULT_FREE', 'Estimate',
-           'ESTIMABLE', 'excitation_steps', 'Fit', 'fit', 'fitted_params', 'identify',
-           'Identified', 'IdentificationError', 'LAG', 'midpoints', 'parameter_value',
+           'ESTIMABLE', 'excitation_steps', 'FALLEN_PITCH', 'Fit', 'fit', 'fitted_params',
+           'identify', 'Identified', 'IdentificationError', 'LAG', 'midpoints', 'parameter_value',
            'predict_pitch', 'Record', 'record_from_wheels', 'regressor', 'Regressor',
-           'RELATIVE_ERROR_LIMIT', 'split']
+           'RELATIVE_ERROR_LIMIT', 'segments', 'split']
 
 ESTIMABLE = ('robot.body_mass', 'robot.pendulum_length', 'robot.body_inertia[0]',
              'robot.body_inertia[1]', 'robot.body_inertia[2]', 'robot.axle_damping',
@@ -162,6 +162,56 @@ def split(record: Record, holdout: float) -> Tuple[Record, Record]:
     cut = int(round(len(record.t) * (1.0 - holdout)))
     return (Record(*(column[:cut] for column in record)),
             Record(*(column[cut:] for column in record)))
+
+
+FALLEN_PITCH = 1.2
+"""rad: beyond this lean the robot is falling or lies on the ground (`segments` cuts there)."""
+
+GAP = 1.5
+"""A sample interval longer than this many times the median one is a gap (lost messages)."""
+
+MIN_SEGMENT = 1.0
+"""s: a piece between gaps shorter than this is left out (too short to filter)."""
+
+
+def segments(record: Record) -> Tuple[Tuple[Record, ...], Tuple[str, ...]]:
+    """
+    Return the pieces of a record the model holds on, and what was left out and why.
+
+    The record is cut at the first sample leaning beyond `FALLEN_PITCH` (a fall: the body
+    on the ground is not the model) and split at gaps (`GAP`: lost messages, a paused
+    recording); pieces shorter than `MIN_SEGMENT` are left out.
+
+    Returns
+    -------
+    parts : tuple of Record
+    notes : tuple of str
+        One line per cut, gap or piece left out (empty when the record is whole).
+
+    """
+    notes = []
+    fallen = np.flatnonzero(np.abs(record.pitch) > FALLEN_PITCH)
+    if len(fallen):
+        cut = int(fallen[0])
+        notes.append(f'the robot leans beyond {FALLEN_PITCH:g} rad at t = '
+                     f'{record.t[cut]:.2f} s (a fall): the data from there on are left out')
+        record = Record(*(column[:cut] for column in record))
+    if len(record.t) < 3:
+        return (), tuple(notes)
+    dt = np.diff(record.t)
+    breaks = np.flatnonzero(dt > GAP * float(np.median(dt))) + 1
+    if len(breaks):
+        notes.append(f'{len(breaks)} gap(s) in the samples (the longest '
+                     f'{float(np.max(dt)):.3g} s): fitted as separate pieces')
+    parts = []
+    for piece in np.split(np.arange(len(record.t)), breaks):
+        part = Record(*(column[piece] for column in record))
+        if len(part.t) > 1 and part.t[-1] - part.t[0] >= MIN_SEGMENT:
+            parts.append(part)
+        elif len(part.t):
+            notes.append(f'{part.t[-1] - part.t[0]:.2f} s from t = {part.t[0]:.2f} s between '
+                         f'gaps left out (shorter than {MIN_SEGMENT:g} s)')
+    return tuple(parts), tuple(notes)
 
 
 class Midpoints(NamedTuple):
