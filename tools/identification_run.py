@@ -87,7 +87,8 @@ def main():
         if write_simulated_bag(exact_bag, ident.excitation_steps(SECONDS), SECONDS, (),
                                robot_overrides(truth)):
             raise SystemExit('the robot fell: no figures')
-        fitted, _ = ident.split(identify.read_record(exact_bag, RobotParams()), 0.25)
+        fitted, _ = ident.split(identify.read_record(exact_bag, RobotParams()).record,
+                               0.25)
         variants = {}
         for variant in MODEL_VARIANTS:
             result = ident.fit(fitted, RobotParams(), ident.DEFAULT_FREE, variant)

@@ -165,3 +165,22 @@ def test_sqlite3_bags_a_namespace_and_two_bags_fitted_together(bag, tmp_path):
     for report in (one, two):
         mass = {e['name']: e for e in report['parameters']}['robot.body_mass']
         assert abs(mass['estimate'] - truth.body_mass) <= 3 * mass['standard_error']
+
+
+def test_sigterm_while_it_fits_ends_it_cleanly_and_writes_nothing(bag, tmp_path):
+    import signal
+    _, path = bag
+    process = subprocess.Popen([executable('identify'), '--bag', str(path), '--output',
+                                'fitted.yaml'], cwd=tmp_path, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout.readline().startswith('identify: reading')
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 0, err
+    assert 'Traceback' not in err and 'interrupted' in err
+    assert not (tmp_path / 'fitted.yaml').exists()

@@ -33,6 +33,7 @@ import math
 import os
 from pathlib import Path
 import sys
+from typing import NamedTuple
 
 import numpy as np
 
@@ -59,8 +60,17 @@ def _topic_names(name: str):
     return {name, '/' + name}
 
 
+class BagRecord(NamedTuple):
+    """One bag's signals and where they came from."""
+
+    record: ident.Record
+    """At the joint_states stamps."""
+    sources: str
+    """Which topic and field gave the pitch and the wheel rates, in words."""
+
+
 def read_record(path: str, params: RobotParams, joint_states='joint_states', imu='imu',
-                odom='odom') -> ident.Record:
+                odom='odom') -> BagRecord:
     """
     Read one bag into an identification `Record` (at the joint_states stamps).
 
@@ -114,7 +124,9 @@ def read_record(path: str, params: RobotParams, joint_states='joint_states', imu
     has_rates = len(first.velocities) == len(first.names)
     if has_rates:
         rates = np.array([[sample.velocities[i] for i in index] for sample in joints])
+        sources = [f'wheel rates and efforts from {joint_states}']
     elif odoms:
+        sources = [f'efforts from {joint_states}, wheel rates from the twist of {odom}']
         t_odom = np.array([sample.stamp_ns * 1e-9 for sample in odoms])
         v = np.interp(t, t_odom, [sample.velocity for sample in odoms])
         w = np.interp(t, t_odom, [sample.yaw_rate for sample in odoms])
@@ -127,6 +139,7 @@ def read_record(path: str, params: RobotParams, joint_states='joint_states', imu
         k = first.names.index(BODY_PITCH_JOINT)
         pitch = np.array([sample.positions[k] for sample in joints])
         pitch_rate = np.array([sample.velocities[k] for sample in joints])
+        sources.append(f'pitch from its {BODY_PITCH_JOINT}')
     else:
         oriented = [sample for sample in imus if sample.orientation_known]
         if not oriented:
@@ -137,7 +150,9 @@ def read_record(path: str, params: RobotParams, joint_states='joint_states', imu
         t_imu = np.array([sample.stamp_ns * 1e-9 for sample in oriented])
         pitch = np.interp(t, t_imu, [sample.measurement[0] for sample in oriented])
         pitch_rate = np.interp(t, t_imu, [sample.angular_velocity[1] for sample in oriented])
-    return ident.record_from_wheels(params, t, rates, pitch, pitch_rate, efforts)
+        sources.append(f'pitch from the orientation of {imu}, its rate from its y gyro')
+    return BagRecord(ident.record_from_wheels(params, t, rates, pitch, pitch_rate, efforts),
+                     '; '.join(sources))
 
 
 def _split_all(records, holdout):
@@ -305,8 +320,10 @@ def run(options) -> int:
     try:
         records, notes = [], []
         for bag in options.bag:
-            parts, said = ident.segments(read_record(bag, prior, options.joint_states,
-                                                     options.imu, options.odom))
+            print(f'identify: reading {bag}', flush=True)
+            read = read_record(bag, prior, options.joint_states, options.imu, options.odom)
+            print(f'identify: {bag}: {read.sources}', flush=True)
+            parts, said = ident.segments(read.record)
             records += parts
             notes += [f'{bag}: {line}' for line in said]
         for line in notes:
