@@ -126,6 +126,10 @@ def test_the_excitation_script_is_a_drive_script(tmp_path):
     assert max(abs(step[1]) for step in steps) <= 0.5
     done = identify('--excitation', 'bad.yaml', '--max-speed', '-1', cwd=tmp_path)
     assert done.returncode == 2 and 'max_speed' in done.stderr
+    slow = tmp_path / 'slow.yaml'
+    slow.write_text('/**:\n  ros__parameters:\n    max_yaw_rate: 1.0\n')
+    done = identify('--excitation', 'bad.yaml', '--params-file', str(slow), cwd=tmp_path)
+    assert done.returncode == 2 and 'max_yaw_rate 1' in done.stderr, done.stderr
     assert not (tmp_path / 'bad.yaml').exists()
 
 

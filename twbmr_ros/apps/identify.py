@@ -400,10 +400,20 @@ def _write_outputs(outputs):
 def write_excitation(options) -> int:
     """Write the excitation drive script; return the exit code."""
     import yaml
+    from ..core.controller.config import ControllerConfig
     try:
+        files = options.params_file or [config_path('controller.yaml')]
+        given = read_parameters(*files)
+        for name, value in (('max_speed', options.max_speed),
+                            ('max_yaw_rate', options.max_yaw_rate)):
+            limit = float(given.get(name, getattr(ControllerConfig(), name)))
+            if abs(value) > limit:
+                raise ValueError(f'--{name.replace("_", "-")} {value:g} is beyond the '
+                                 f"controller's {name} {limit:g} ({', '.join(files)}): the "
+                                 'controller would clip it')
         steps = ident.excitation_steps(options.duration, options.max_speed,
                                        options.max_yaw_rate)
-    except ValueError as error:
+    except (ValueError, ConfigFileError) as error:
         print(f'identify: {error}', file=sys.stderr)
         return 2
     header = (f'# Excitation for identify: {options.duration:g} s, speed chirp 0.1-1 Hz of '
@@ -425,8 +435,10 @@ def build_parser():
                         '(mcap or sqlite3; repeatable)')
     parser.add_argument('--params-file', action='append', metavar='FILE',
                         help='the known values and the starting guesses (robot.* of a ROS '
-                        'parameter file; repeatable, later files win; default: robot.yaml '
-                        "values, the package's defaults)")
+                        "parameter file; repeatable, later files win; default: the package's "
+                        "robot.yaml); with --excitation the controller's files, whose "
+                        "max_speed and max_yaw_rate bound the script (default: the package's "
+                        'controller.yaml)')
     parser.add_argument('--free', nargs='+', metavar='NAME',
                         help='the parameters to estimate (' + ', '.join(ident.ESTIMABLE)
                         + '; default: every one of the first six that the data determine)')
