@@ -188,3 +188,43 @@ def test_sigterm_while_it_fits_ends_it_cleanly_and_writes_nothing(bag, tmp_path)
     assert process.returncode == 0, err
     assert 'Traceback' not in err and 'interrupted' in err
     assert not (tmp_path / 'fitted.yaml').exists()
+
+
+def test_a_robot_without_a_pitch_joint_or_wheel_rates_uses_the_imu_and_odom(tmp_path):
+    """joint_states as a plain wheel driver publishes it: two wheels, positions and efforts."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    truth = drawn_robot(77)
+    simulated = write_bag(tmp_path / 'simulated', truth, 20.0, files=())   # exact sensors
+    store = get_typestore(Stores.ROS2_JAZZY)
+    plain = tmp_path / 'plain'
+    writer = Writer(str(plain), version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    with AnyReader([simulated], default_typestore=store) as reader:
+        connections = {c.topic: writer.add_connection(c.topic, c.msgtype, typestore=store)
+                       for c in reader.connections}
+        for connection, stamp_ns, raw in reader.messages():
+            if connection.topic == '/joint_states':
+                msg = store.deserialize_cdr(raw, connection.msgtype)
+                msg.name = msg.name[:2]
+                msg.position = msg.position[:2]
+                msg.velocity = msg.velocity[:0]
+                msg.effort = msg.effort[:2]
+                raw = store.serialize_cdr(msg, connection.msgtype)
+            writer.write(connections[connection.topic], stamp_ns, raw)
+    writer.close()
+    done = identify('--bag', str(plain), '--output', 'fitted.yaml', '--report', 'report.json',
+                    cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert 'pitch from the orientation of imu' in done.stdout
+    assert 'wheel rates from the twist of odom' in done.stdout
+    report = json.loads((tmp_path / 'report.json').read_text())
+    combos = {entry['name']: entry for entry in report['combinations']}
+    expected = true_combinations(truth)
+    for name in ('a11', 'mbl', 'a22'):
+        assert combos[name]['identifiable']
+        assert abs(combos[name]['estimate'] - expected[name]) <= 0.01 * expected[name]
+    done = identify('--bag', str(plain), '--imu', 'no_imu', '--output', 'fitted.yaml',
+                    cwd=tmp_path)
+    assert done.returncode == 2 and 'the pitch is needed' in done.stderr
