@@ -273,24 +273,32 @@ def parameter_file_text(params: RobotParams, found, bags) -> str:
 
 
 def plot_validation(runs, png_path, labels):
-    """Write a PNG: the measured held-out pitch and the predictions of each model."""
+    """Write a PNG: the held-out pitch, measured and predicted, and the prediction errors."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     record = runs[0][0][0]
-    figure, axis = plt.subplots(figsize=(11, 4))
-    axis.plot(record.t, record.pitch, color='black', lw=1.0, label='measured')
-    for (run, color), label in zip(zip(runs, ('tab:green', 'tab:red')), labels):
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(11, 6), sharex=True,
+                                         gridspec_kw={'height_ratios': (2, 1)})
+    for (run, color), label in reversed(list(zip(zip(runs, ('tab:green', 'tab:red')),
+                                                 labels))):
         _, starts, predicted = run[0]
         span = predicted.shape[1]
         for n, start in enumerate(starts):
-            axis.plot(record.t[start:start + span], predicted[n], color=color, lw=0.8,
-                      label=label if n == 0 else None)
-    axis.set_xlabel('time (s)')
-    axis.set_ylabel('pitch (rad)')
-    axis.set_title(f'held-out data: {HORIZON:g} s predictions from the measured states')
-    axis.legend(loc='upper right', fontsize=8)
-    axis.grid(True, alpha=0.3)
+            times = record.t[start:start + span]
+            top.plot(times, predicted[n], color=color, lw=0.8,
+                     label=label if n == 0 else None)
+            bottom.plot(times, predicted[n] - record.pitch[start:start + span], color=color,
+                        lw=0.8, label=label if n == 0 else None)
+    top.plot(record.t, record.pitch, color='black', lw=0.8, ls='--', label='measured')
+    top.set_ylabel('pitch (rad)')
+    top.set_title(f'held-out data: {HORIZON:g} s predictions from the measured states, with '
+                  'the measured torques')
+    bottom.set_ylabel('predicted - measured (rad)')
+    bottom.set_xlabel('time (s)')
+    for axis in (top, bottom):
+        axis.legend(loc='upper right', fontsize=8)
+        axis.grid(True, alpha=0.3)
     figure.tight_layout()
     figure.savefig(png_path, dpi=100)
     plt.close(figure)
