@@ -428,7 +428,7 @@ class Fit(NamedTuple):
     covariance: np.ndarray
     """Shape (F + 1, F + 1): the covariance of the free parameters and the `LAG`."""
     correlation: np.ndarray
-    """Shape (F, F): their correlations."""
+    """Shape (F + 1, F + 1): their correlations (the `LAG` last)."""
     residual_rms: Tuple[float, float, float]
     """RMS of the (filtered) equation errors of eqs. (25), (26), (27) (N, N m, N m)."""
     singular_values: Tuple[float, ...]
