@@ -22,5 +22,6 @@ python3 tools/spin_push_animation.py --output "$out/spin_push.gif"
 python3 -m twbmr_ros.apps.sweep --output "$work/slope" --preset slope_mass --spin-rate 0 \
     --impulse 0
 cp "$work/slope/sweep_slope_mass.png" "$out/"
+python3 tools/identification_run.py --output "$out"
 echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
-  "$out/sweep_slope_mass.png, $out/spin_push.gif"
+  "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif"

@@ -90,8 +90,32 @@ class BenchmarkTable(SphinxDirective):
         return result + [_table(twbmr_tables.BENCHMARK_HEADER, rows)]
 
 
+class IdentificationTable(SphinxDirective):
+    """``identification-table FILE`` (``:variants:``): one run's truth, estimates, errors."""
+
+    required_arguments = 1
+    option_spec = {'variants': directives.flag}
+
+    def run(self):
+        """Return the run's conditions and its table, or the model variants' table."""
+        relative, path = self.env.relfn2path(self.arguments[0], self.env.docname)
+        self.env.note_dependency(relative)
+        if not os.path.exists(path):
+            raise self.error(f'no such identification run: {relative} (make docs-figures)')
+        try:
+            if 'variants' in self.options:
+                return [_table(*twbmr_tables.variant_rows(path))]
+            rows = twbmr_tables.identification_rows(path)
+            conditions = twbmr_tables.identification_conditions(path)
+        except (ValueError, KeyError) as err:
+            raise self.error(str(err))
+        return [nodes.paragraph(text=conditions),
+                _table(twbmr_tables.IDENTIFICATION_HEADER, rows)]
+
+
 def setup(app):
     """Register the directives."""
     app.add_directive('parameter-table', ParameterTable)
     app.add_directive('benchmark-table', BenchmarkTable)
+    app.add_directive('identification-table', IdentificationTable)
     return {'parallel_read_safe': True, 'parallel_write_safe': True}

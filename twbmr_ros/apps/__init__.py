@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Command-line applications: drive, record, demo, plot, the paper, sweeps, URDF, benchmark."""
+"""Command-line applications: drive, record, demo, plot, paper, sweeps, URDF, identify, bench."""
 
-__all__ = ['benchmark', 'demo', 'drive', 'plot', 'record', 'reproduce_paper', 'sweep', 'urdf',
-           'view']
+__all__ = ['benchmark', 'demo', 'drive', 'identify', 'plot', 'record', 'reproduce_paper', 'sweep',
+           'urdf', 'view']

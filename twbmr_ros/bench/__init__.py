@@ -22,4 +22,4 @@ executables as ``ros2 run`` does and stops them by process id (the benchmark's a
 tests').
 """
 
-__all__ = ['harness', 'in_process', 'processes', 'report']
+__all__ = ['harness', 'identify', 'in_process', 'processes', 'report']
