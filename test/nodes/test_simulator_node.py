@@ -659,6 +659,10 @@ INVALID_AT_START = [
     ({'torque_timeout': -0.5}, ['torque_timeout']),
     ({'real_time_factor': -1.0}, ['real_time_factor']),
     ({'publish_clock': 1}, ['publish_clock']),
+    ({'terrain.friction': 0.0}, ['terrain.friction', '> 0']),
+    ({'terrain.friction': '.nan'}, ['terrain.friction', 'NaN']),
+    ({'terrain.friction': 0.3, 'terrain.kinetic_friction': 0.5},
+     ['terrain.kinetic_friction', 'must not exceed terrain.friction']),
 ]
 
 
@@ -697,6 +701,16 @@ def test_parameters_at_run_time(ros):
     assert not result.successful and 'physics_rate' in result.reason, result.reason
     result = set_one('max_wheel_torque', 3)        # an int where a double is expected
     assert not result.successful
+    result = set_one('terrain.friction', -0.5)
+    assert not result.successful and 'terrain.friction' in result.reason, result.reason
+    assert set_one('terrain.kinetic_friction', 0.4).successful     # mu = .inf: no slip
+    result = set_one('terrain.friction', 0.3)                       # below the mu_k in force
+    assert not result.successful and 'must not exceed' in result.reason, result.reason
+    result = set_one('terrain.friction', 0.8)                       # slip is not simulated
+    assert not result.successful and 'does not simulate wheel slip' in result.reason, \
+        result.reason
+    assert probe.get_parameters(NODE, ['terrain.friction', 'terrain.kinetic_friction']) == {
+        'terrain.friction': math.inf, 'terrain.kinetic_friction': 0.4}
     values = probe.get_parameters(NODE, ['robot.wheel_radius', 'physics_rate',
                                          'max_wheel_torque'])
     assert values == {'robot.wheel_radius': 0.2, 'physics_rate': 1000.0,

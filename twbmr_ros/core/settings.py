@@ -89,12 +89,15 @@ class Rule:
     ``low``/``high`` are the inclusive numeric bounds published in the ROS parameter
     descriptor (``FloatingPointRange``/``IntegerRange``) where the rule has them; an open
     bound such as ``> 0`` is published as its closed neighbour, and the predicate decides.
+    ``infinite`` lets ``+inf`` through (a value meaning "unbounded", such as no slip); NaN
+    and ``-inf`` are refused always.
     """
 
     text: str
     accepts: Callable[[object], bool]
     low: Optional[float] = None
     high: Optional[float] = None
+    infinite: bool = False
 
 
 ANY_FINITE = Rule('finite', lambda value: True)
@@ -269,8 +272,9 @@ class Spec:
                 value = float(value)
             except (TypeError, ValueError):
                 raise errors.invalid(f'{label} must be a number, got {value!r}') from None
-            if not math.isfinite(value):
-                raise errors.non_finite(f'{label} must be finite, got {value}')
+            if not math.isfinite(value) and not (self.rule.infinite and value == math.inf):
+                must = rule_text if self.rule.infinite else 'finite'
+                raise errors.non_finite(f'{label} must be {must}, got {value}')
         if not self.rule.accepts(value):
             raise errors.out_of_range(f'{label} must be {rule_text}, got {value}')
         return value

@@ -14,4 +14,4 @@
 
 """The robot: parameters, the exact model, sensors, motors, the URDF description."""
 
-__all__ = ['actuators', 'description', 'ideal_sensors', 'model', 'robot', 'sensor_models']
+__all__ = ['actuators', 'contact', 'description', 'ideal_sensors', 'model', 'robot', 'sensor_models']

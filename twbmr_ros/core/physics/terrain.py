@@ -38,12 +38,18 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..settings import ANY_FINITE, Rule, setting, validate_fields
+from ..settings import (ANY_FINITE, InconsistentParametersError, Rule, setting,
+                        validate_fields)
 from ..xp import SCALAR
 
 SLOPE_RANGE = Rule('>= 0 and < pi/2 (a plane the robot can stand on; NaN refused)',
                    lambda value: 0.0 <= value < 0.5 * math.pi, low=0.0, high=0.5 * math.pi)
 """The values of ``terrain.slope``: 0 (flat) up to, not including, a vertical wall."""
+
+FRICTION_RANGE = Rule('> 0, or .inf (no slip); NaN refused', lambda value: value > 0.0,
+                      infinite=True)
+"""The values of ``terrain.friction`` and ``terrain.kinetic_friction``: no descriptor range
+(a ROS range cannot hold ``inf``); the predicate decides."""
 
 
 @dataclass(frozen=True)
@@ -60,9 +66,37 @@ class Terrain:
                                      'terrain.slope does', ANY_FINITE,
                                      name='terrain.slope_direction')
     """Azimuth beta of the fall line's upward direction in odom (rad)."""
+    friction: float = setting(math.inf, '', 'static friction coefficient mu between each '
+                              'wheel and the ground: a wheel slips when it needs more than mu '
+                              'times its normal force; .inf (the default, written .inf in a '
+                              'YAML file and on a command line): no slip, the paper\'s model '
+                              'exactly; applies as terrain.slope does', FRICTION_RANGE,
+                              name='terrain.friction')
+    """Static friction coefficient mu (1), > 0; ``inf``: the wheels never slip."""
+    kinetic_friction: float = setting(math.inf, '', 'kinetic friction coefficient mu_k of a '
+                                      'slipping wheel, <= terrain.friction; .inf (the '
+                                      'default): equal to terrain.friction',
+                                      FRICTION_RANGE, name='terrain.kinetic_friction')
+    """Kinetic friction coefficient mu_k (1); ``inf``: equal to ``friction`` (see `kinetic`)."""
 
     def __post_init__(self):
         validate_fields(self)
+        if math.isfinite(self.kinetic_friction) and self.kinetic_friction > self.friction:
+            raise InconsistentParametersError(
+                f'terrain.kinetic_friction ({self.kinetic_friction:g}) must not exceed '
+                f'terrain.friction ({self.friction:g}): a slipping wheel cannot grip more than '
+                'a rolling one; lower terrain.kinetic_friction or leave it .inf (= '
+                'terrain.friction)')
+
+    @property
+    def kinetic(self) -> float:
+        """Return mu_k in force: ``kinetic_friction``, or ``friction`` where it is ``inf``."""
+        return min(self.kinetic_friction, self.friction)
+
+    @property
+    def slips(self) -> bool:
+        """Return True if a wheel can slip on this ground (a finite ``friction``)."""
+        return math.isfinite(self.friction)
 
 
 class Plane(NamedTuple):

@@ -30,6 +30,7 @@ from typing import NamedTuple, Optional, Tuple
 
 from ..physics.actuators import (check_motor_delay, drive, initial_motor_state, MotorConfig,
                                  MotorState)
+from ..physics.contact import require_rolling
 from ..physics.ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
 from ..physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
 from ..physics.robot import RobotParams
@@ -260,6 +261,7 @@ class SimulatorConfig:
                 f'({self.publish_rate} Hz): the IMU is the fastest sensor, the controller '
                 f'answers each of its samples; imu_rate / publish_rate = {ratio:g}')
         check_motor_delay(self.motor, self.physics_rate)
+        require_rolling(self.terrain)
         delay = self.sensors.latency.sensor_delay / self.publish_rate
         if delay > 1.0:
             raise InconsistentParametersError(
