@@ -37,6 +37,7 @@ from twbmr_ros.core.physics.contact import contact_forces, traction_demand
 from twbmr_ros.core.physics.model import Dynamics, State
 from twbmr_ros.core.physics.terrain import FLAT, plane, stack_planes, Terrain
 from twbmr_ros.core.settings import ParameterError
+from twbmr_ros.core.simulator.batch import batch_coefficients
 from twbmr_ros.core.simulator.simulation import robot_configs, simulator_config_from_mapping
 from twbmr_ros.core.xp import ARRAY
 
@@ -255,3 +256,15 @@ def test_a_finite_friction_is_refused_while_slip_is_not_simulated():
     values = {'robots': ['r1', 'r2'], 'r2.terrain.friction': 0.8}
     with pytest.raises(ParameterError, match=r'r2.*terrain\.friction'):
         robot_configs(simulator_config_from_mapping(values), values)
+
+
+def test_the_model_and_the_batch_refuse_a_ground_that_could_slip():
+    # the paths that take a Terrain directly, not through the simulator's settings
+    icy = Terrain(slope=0.1, friction=0.15)
+    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.15.*slip'):
+        Dynamics(ROBOTS[0], 'exact', icy)
+    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.15.*slip'):
+        batch_coefficients([ROBOTS[0], ROBOTS[1]], 'exact', [Terrain(), icy])
+    # mu = inf with any mu_k is the rolling model, bit for bit
+    assert Dynamics(ROBOTS[1], 'exact', Terrain(slope=0.1, kinetic_friction=0.2)).co == \
+        Dynamics(ROBOTS[1], 'exact', Terrain(slope=0.1)).co

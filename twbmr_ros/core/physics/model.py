@@ -41,6 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .contact import require_rolling
 from .robot import RobotParams
 from .terrain import FLAT, plane as terrain_plane, Terrain
 
@@ -134,10 +135,17 @@ def coefficients(params: RobotParams, variant: str = 'exact',
     Coefficients
         Constants used by `second_derivatives`.
 
+    Raises
+    ------
+    InconsistentParametersError
+        For a ground with a finite ``terrain.friction``: the model is the rolling one
+        (`twbmr_ros.core.physics.contact.require_rolling`).
+
     """
     if variant not in MODEL_VARIANTS:
         raise UnknownModelError(
             f'model must be one of {", ".join(MODEL_VARIANTS)}; got {variant!r}')
+    require_rolling(terrain)
     i1, i2, i3 = params.body_inertia
     m_b, m_w = params.body_mass, params.wheel_mass
     l_, r, d = params.pendulum_length, params.wheel_radius, params.wheel_distance
