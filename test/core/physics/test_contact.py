@@ -142,13 +142,12 @@ def newton_euler_residuals(params, terrain, state, accelerations, forces):
     Written here from the bodies' accelerations in the turning chassis frame and their
     angular momenta, independently of the Lagrangian model.
     """
-    m_b, m_w, r = params.body_mass, params.wheel_mass, params.wheel_radius
+    m_b, m_w = params.body_mass, params.wheel_mass
     l_, d = params.pendulum_length, params.wheel_distance
     i1, _, i3 = params.body_inertia
-    j, kw, g = params.wheel_inertia_axle, params.wheel_inertia_vertical, params.gravity
+    kw, g = params.wheel_inertia_vertical, params.gravity
     th, psi, v, p, w = state.pitch, state.yaw, state.velocity, state.pitch_rate, state.yaw_rate
-    x_dd, _, psi_dd = accelerations
-    th_dd = accelerations[1]
+    x_dd, th_dd, psi_dd = accelerations
     s, c = math.sin(th), math.cos(th)
     a, phi = terrain.slope, psi - terrain.slope_direction
     g1 = -g * math.sin(a) * math.cos(phi)

@@ -148,5 +148,5 @@ def require_rolling(terrain: Terrain, label: str = 'terrain.friction') -> None:
         raise InconsistentParametersError(
             f'{label} = {terrain.friction:g}: this simulator does not simulate wheel slip yet '
             '(its engines integrate the rolling model, exact while the wheels grip); leave '
-            f'{label} at .inf, and check a run\'s friction demand with '
+            f"{label} at .inf, and check a run's friction demand with "
             'twbmr_ros.core.physics.contact.traction_demand')

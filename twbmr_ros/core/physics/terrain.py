@@ -69,7 +69,7 @@ class Terrain:
     friction: float = setting(math.inf, '', 'static friction coefficient mu between each '
                               'wheel and the ground: a wheel slips when it needs more than mu '
                               'times its normal force; .inf (the default, written .inf in a '
-                              'YAML file and on a command line): no slip, the paper\'s model '
+                              "YAML file and on a command line): no slip, the paper's model "
                               'exactly; applies as terrain.slope does', FRICTION_RANGE,
                               name='terrain.friction')
     """Static friction coefficient mu (1), > 0; ``inf``: the wheels never slip."""
