@@ -28,6 +28,7 @@ The wheels' contact forces and the friction settings, checked against free-body 
 
 import math
 
+from helpers import random_state
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -170,10 +171,7 @@ def test_the_forces_in_newton_euler_give_the_lagrangian_accelerations(params):
     rng = np.random.default_rng(5)
     for _ in range(200):
         terrain = Terrain(slope=rng.uniform(0.0, 0.6), slope_direction=rng.uniform(-4, 4))
-        state = State(pitch=rng.uniform(-1, 1), yaw=rng.uniform(-4, 4),
-                      velocity=rng.uniform(-3, 3), pitch_rate=rng.uniform(-3, 3),
-                      yaw_rate=rng.uniform(-3, 3))
-        torques = tuple(rng.uniform(-15, 15, 2))
+        state, torques = random_state(rng), tuple(rng.uniform(-15, 15, 2))
         accelerations = Dynamics(params, 'exact', terrain).accelerations(state, torques)
         forces = contact_forces(params, plane(terrain), state, accelerations, torques)
         scale = total_mass(params) * params.gravity
@@ -188,9 +186,7 @@ def test_arrays_give_each_robot_its_own_forces():
     params = ROBOTS[0]
     terrains = [Terrain(slope=rng.uniform(0, 0.5), slope_direction=rng.uniform(-3, 3))
                 for _ in range(5)]
-    states = [State(pitch=rng.uniform(-1, 1), yaw=rng.uniform(-3, 3),
-                    velocity=rng.uniform(-2, 2), pitch_rate=rng.uniform(-2, 2),
-                    yaw_rate=rng.uniform(-2, 2)) for _ in terrains]
+    states = [random_state(rng) for _ in terrains]
     torques = rng.uniform(-10, 10, (5, 2))
     accelerations = [Dynamics(params, 'exact', t).accelerations(s, tau)
                      for t, s, tau in zip(terrains, states, torques)]

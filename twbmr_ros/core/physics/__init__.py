@@ -15,4 +15,4 @@
 """The robot: parameters, the exact model, the ground, sensors, motors, the URDF description."""
 
 __all__ = ['actuators', 'contact', 'description', 'ideal_sensors', 'model', 'robot',
-           'sensor_models', 'terrain']
+           'sensor_models', 'slip', 'terrain']
