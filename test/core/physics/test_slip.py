@@ -25,6 +25,10 @@ The slipping equations, checked against the rolling model and free-body closed f
 * Power: with either wheel slipping, the rate of change of the mechanical energy (from the
   bodies' velocities, test/core/physics/energy.py) is the motors' power minus the axle
   damping minus the friction's work rate mu_k N |slip velocity|, to 1e-7 relative.
+* `slip_step` over runs: mu large is the rolling model bit for bit; the braking run stops at
+  v^2 / (2 mu_k g) (the stick event located by bisection) and the spun-up wheel follows the
+  exponential of its closed form, both to 1e-9; the energy lost on ice is the friction work
+  plus the damping to RK4's order.
 """
 
 import math
@@ -37,7 +41,8 @@ from test_slope import ROBOTS
 
 from twbmr_ros.core.physics.contact import contact_forces
 from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, State
-from twbmr_ros.core.physics.slip import ROLLING, slip_accelerations
+from twbmr_ros.core.physics.slip import (Friction, ROLLING, slip_accelerations, slip_step,
+                                         slip_velocities, SlipModel, spin_rates, Wheels)
 from twbmr_ros.core.physics.terrain import plane, Terrain
 
 
@@ -170,3 +175,95 @@ def test_the_energy_lost_is_the_friction_work_plus_the_damping(params, modes):
         assert friction <= 0.0
         scale = abs(motors) + damping + abs(friction) + 1.0
         assert rate == pytest.approx(motors - damping + friction, abs=1e-7 * scale)
+
+
+@pytest.mark.parametrize('friction', [math.inf, 1e6])
+def test_a_large_mu_steps_as_the_rolling_model_bit_for_bit(friction):
+    params = ROBOTS[1]
+    dyn = Dynamics(params, 'exact', Terrain(slope=0.1, slope_direction=1.0))
+    model = SlipModel(params, dyn.co, dyn.plane, Friction(friction, friction))
+    rng = np.random.default_rng(2)
+    state = rolling = State(pitch=0.05, velocity=1.0, yaw_rate=0.5)
+    wheels = Wheels()
+    for _ in range(200):
+        torques = tuple(rng.uniform(-5, 5, 2))
+        out = slip_step(model, state, wheels, torques, 1e-3)
+        rolling = dyn.step(rolling, torques, 1e-3)
+        state, wheels = out.state, out.wheels
+        assert out.events == 0 and tuple(state) == tuple(rolling)
+    assert wheels == Wheels()
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_braking_with_locked_wheels_stops_after_v2_over_2_mu_k_g(params):
+    mu, mu_k, speed = 0.2, 0.15, 2.0
+    dyn = Dynamics(params)
+    model = SlipModel(params, dyn.co, dyn.plane, Friction(mu, mu_k, ('pitch', 'yaw', 'wheels')))
+    state = State(pitch=0.1, velocity=speed)
+    # the wheels locked to the body: spin 0, the rolling one v / r
+    wheels = Wheels(offset_rates=(-speed / params.wheel_radius,) * 2, modes=(-1, -1))
+    stop = speed / (mu_k * params.gravity)
+    events = 0
+    for _ in range(int(stop / 1e-3) + 20):
+        out = slip_step(model, state, wheels, (0.0, 0.0), 1e-3)
+        state, wheels, events = out.state, out.wheels, events + out.events
+    assert wheels.modes == (ROLLING, ROLLING) and events == 2   # both stuck at the stop
+    assert abs(state.velocity) < 1e-9
+    assert state.x == pytest.approx(speed ** 2 / (2.0 * mu_k * params.gravity), rel=1e-9)
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_a_wheel_spun_up_on_ice_follows_its_closed_form(params):
+    # body held: J phi'' = T - c phi' - r mu_k N, an exponential approach to its final rate
+    mu_k, torque, dt = 0.03, 3.0, 1e-3
+    dyn = Dynamics(params)
+    model = SlipModel(params, dyn.co, dyn.plane, Friction(mu_k, mu_k, ('x', 'pitch', 'yaw')))
+    j, c_a, r = params.wheel_inertia_axle, params.axle_damping, params.wheel_radius
+    normal = 0.5 * (params.body_mass + 2.0 * params.wheel_mass) * params.gravity
+    final = (torque - r * mu_k * normal) / c_a
+    start = 0.5
+    state, wheels = State(), Wheels(offset_rates=(start, 0.0), modes=(1, ROLLING))
+    for _ in range(1000):
+        out = slip_step(model, state, wheels, (torque, 0.0), dt)
+        state, wheels = out.state, out.wheels
+        assert out.events == 0
+    expected = final + (start - final) * math.exp(-c_a * 1.0 / j)
+    assert spin_rates(model, state, wheels)[0] == pytest.approx(expected, rel=1e-9)
+
+
+def energy_error_on_ice(params, dt, duration=0.2):
+    """Return E(end) - E(0) - the work of the motors, dampers and friction (J) on ice."""
+    dyn = Dynamics(params)
+    model = SlipModel(params, dyn.co, dyn.plane, Friction(0.02, 0.02))
+    torques = (6.0, 5.0)
+    state, wheels = State(), Wheels(modes=(1, 1))      # slipping from the start
+
+    def power(state, wheels):
+        rates = spin_rates(model, state, wheels)
+        got = slip_accelerations(params, dyn.co, dyn.plane, state, rates, wheels.modes,
+                                 torques, 0.02)
+        relative = np.subtract(rates, state.pitch_rate)
+        return (float(np.dot(torques, relative))
+                - params.axle_damping * float(np.dot(relative, relative))
+                + float(np.dot(got.traction, slip_velocities(model, state, wheels))))
+
+    steps = int(round(duration / dt))
+    powers = [power(state, wheels)]
+    energy0 = slip_energy(params, state, spin_rates(model, state, wheels))
+    for _ in range(steps):
+        out = slip_step(model, state, wheels, torques, dt)
+        assert out.events == 0
+        state, wheels = out.state, out.wheels
+        powers.append(power(state, wheels))
+    work = dt / 3.0 * (powers[0] + powers[-1] + 4.0 * sum(powers[1:-1:2])
+                       + 2.0 * sum(powers[2:-1:2]))                     # Simpson
+    assert wheels.modes == (1, 1)
+    change = slip_energy(params, state, spin_rates(model, state, wheels)) - energy0
+    return change - work, work
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_on_ice_the_energy_lost_is_the_friction_work_and_damping_to_rk4_order(params):
+    coarse, _ = energy_error_on_ice(params, 0.005)
+    fine, work = energy_error_on_ice(params, 0.0025)
+    assert abs(fine) < 1e-5 * abs(work) and abs(coarse / fine) > 12.0, (coarse, fine, work)

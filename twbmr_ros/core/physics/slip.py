@@ -36,14 +36,18 @@ is zero and its equation gives the holding force instead.  Derived in the docs (
 "Slipping").
 """
 
+import math
 from typing import NamedTuple, Tuple
 
 import numpy as np
 
+from .model import rk4_step
 from .robot import RobotParams
 from .terrain import gravity_in_chassis, Plane
 
-__all__ = ['HOLDS', 'ROLLING', 'SlipAccelerations', 'slip_accelerations']
+__all__ = ['BISECTIONS', 'Friction', 'HOLDS', 'MAX_EVENTS', 'ROLLING', 'SlipAccelerations',
+           'slip_accelerations', 'slip_step', 'slip_velocities', 'SlipModel', 'SlipStep',
+           'spin_rates', 'Wheels']
 
 ROLLING = 0
 """A wheel's mode: rolling (the other modes, +1 and -1, are the friction's sign along c1)."""
@@ -153,6 +157,197 @@ def slip_accelerations(params: RobotParams, co, ground: Plane, state, spin_rates
                 a[row, row] = 1.0
                 if name == 'wheels':
                     a[row, 1] = -1.0
-    z = np.linalg.solve(a, b)
+    try:
+        z = np.linalg.solve(a, b)
+    except np.linalg.LinAlgError:
+        # over-held (both wheels gripping a stand that holds the yaw and the wheels): the
+        # split of the tractions is indeterminate; the least-norm one shares them evenly
+        z = np.linalg.lstsq(a, b, rcond=None)[0]
     normal = tuple(normal0[i] + normal_th * z[1] + normal_psi[i] * z[2] for i in (0, 1))
     return SlipAccelerations(z[0], z[1], z[2], (z[3], z[4]), (z[5], z[6]), normal)
+
+
+class Wheels(NamedTuple):
+    """
+    The wheels' own state beside the chassis `State` (SI units).
+
+    ``offsets`` are the spin angles past the rolling ones, ``phi_i - (x -+ (d/2) psi) / r``
+    (rad), ``offset_rates`` their rates (rad/s): both stay constant while a wheel rolls.
+    ``modes`` per wheel `ROLLING` or the friction's sign (+1, -1).
+    """
+
+    offsets: Tuple[float, float] = (0.0, 0.0)
+    """(rad)."""
+    offset_rates: Tuple[float, float] = (0.0, 0.0)
+    """(rad/s)."""
+    modes: Tuple[int, int] = (ROLLING, ROLLING)
+    """Per wheel 0 (rolling), +1 or -1 (slipping, the friction's sign along c1)."""
+
+
+class Friction(NamedTuple):
+    """The ground's grip: mu and mu_k (1), and what a test stand holds (`HOLDS`)."""
+
+    static: float
+    """mu."""
+    kinetic: float
+    """mu_k <= mu."""
+    held: tuple = ()
+    """Any of `HOLDS`."""
+
+
+class SlipModel(NamedTuple):
+    """What the slipping equations need of a robot: `slip_accelerations`' fixed arguments."""
+
+    params: RobotParams
+    co: object
+    ground: Plane
+    friction: Friction
+
+
+def spin_rates(model: SlipModel, state, wheels: Wheels):
+    """Return (phi_L', phi_R') (rad/s): the rolling rates plus the offsets' rates."""
+    r, half_d = model.params.wheel_radius, 0.5 * model.params.wheel_distance
+    return ((state.velocity - half_d * state.yaw_rate) / r + wheels.offset_rates[0],
+            (state.velocity + half_d * state.yaw_rate) / r + wheels.offset_rates[1])
+
+
+def slip_velocities(model: SlipModel, state, wheels: Wheels):
+    """Return each contact point's velocity along c1, ``x' -+ (d/2) psi' - r phi_i'`` (m/s)."""
+    return tuple(-model.params.wheel_radius * rate for rate in wheels.offset_rates)
+
+
+def _accelerations(model: SlipModel, state, wheels: Wheels, torques) -> SlipAccelerations:
+    return slip_accelerations(model.params, model.co, model.ground, state,
+                              spin_rates(model, state, wheels), wheels.modes, torques,
+                              model.friction.kinetic, model.friction.held)
+
+
+def _derivative(model, state, wheels, torques):
+    got = _accelerations(model, state, wheels, torques)
+    r, half_d = model.params.wheel_radius, 0.5 * model.params.wheel_distance
+    psi_dd = got.yaw_dd
+    offsets_dd = tuple(0.0 if wheels.modes[i] == ROLLING else
+                       got.spin_dd[i] - (got.x_dd + side * half_d * psi_dd) / r
+                       for i, side in ((0, -1.0), (1, 1.0)))
+    v, yaw = state.velocity, state.yaw
+    return ((v * np.cos(yaw), v * np.sin(yaw), v, state.pitch_rate, state.yaw_rate,
+             got.x_dd, got.pitch_dd, psi_dd) + tuple(wheels.offset_rates) + offsets_dd)
+
+
+def _rk4(model, state, wheels, torques, dt):
+    """One RK4 step of the chassis and the offsets with the modes held (floats)."""
+    if wheels.modes == (ROLLING, ROLLING) and not model.friction.held:
+        # rolling: the paper's model, its own closed-form step, bit for bit
+        return (type(state)(*rk4_step(model.co, state, float(torques[0]), float(torques[1]),
+                                      dt, math.sin, math.cos)), wheels)
+    y0 = np.array(tuple(state) + tuple(wheels.offsets) + tuple(wheels.offset_rates))
+
+    def at(y):
+        return (type(state)(*y[:8]), wheels._replace(offsets=tuple(y[8:10]),
+                                                     offset_rates=tuple(y[10:12])))
+
+    k1 = np.array(_derivative(model, *at(y0), torques))
+    k2 = np.array(_derivative(model, *at(y0 + 0.5 * dt * k1), torques))
+    k3 = np.array(_derivative(model, *at(y0 + 0.5 * dt * k2), torques))
+    k4 = np.array(_derivative(model, *at(y0 + dt * k3), torques))
+    return at(y0 + dt / 6.0 * (k1 + 2.0 * (k2 + k3) + k4))
+
+
+def _margins(model, state, wheels, torques):
+    """Return per wheel a value that changes sign at its event: < 0 once it has happened."""
+    if wheels.modes == (ROLLING, ROLLING) and math.isinf(model.friction.static):
+        return (math.inf, math.inf)                    # no slip, whatever the load
+    got = _accelerations(model, state, wheels, torques)
+    slips = slip_velocities(model, state, wheels)
+    return tuple(model.friction.static * got.normal[i] - abs(got.traction[i])
+                 if wheels.modes[i] == ROLLING else -wheels.modes[i] * slips[i]
+                 for i in (0, 1))
+
+
+def _switched(model, state, wheels, torques, index):
+    """Return the wheels after wheel ``index``'s event: stick, or slip in its force's sense."""
+    modes = list(wheels.modes)
+    if modes[index] == ROLLING:
+        got = _accelerations(model, state, wheels, torques)
+        modes[index] = 1 if got.traction[index] > 0.0 else -1
+        return wheels._replace(modes=tuple(modes))
+    rates = list(wheels.offset_rates)
+    rates[index], modes[index] = 0.0, ROLLING          # the spin matches the ground's
+    stuck = wheels._replace(offset_rates=tuple(rates), modes=tuple(modes))
+    got = _accelerations(model, state, stuck, torques)
+    if abs(got.traction[index]) > model.friction.static * got.normal[index]:
+        modes[index] = 1 if got.traction[index] > 0.0 else -1   # cannot hold: slips on
+        return stuck._replace(modes=tuple(modes))
+    return stuck
+
+
+MAX_EVENTS = 8
+"""The most stick-slip events one step locates; more are a chatter the step cannot resolve."""
+
+BISECTIONS = 60
+"""Bisection steps per event (the step's length / 2^60: below a double's resolution)."""
+
+
+class SlipStep(NamedTuple):
+    """The outcome of `slip_step`."""
+
+    state: object
+    """The chassis `State` at t + dt."""
+    wheels: Wheels
+    """The wheels at t + dt."""
+    events: int
+    """How many stick-slip events the step located."""
+    unresolved: bool
+    """True if more than `MAX_EVENTS` events fell in the step (the rest not located)."""
+
+
+def slip_step(model: SlipModel, state, wheels: Wheels, torques, dt: float) -> SlipStep:
+    """
+    Advance the chassis and the wheels by ``dt`` through the stick-slip events.
+
+    RK4 with the wheels' modes held between events; each event (a rolling wheel needing
+    more than mu N, a slipping wheel's slip velocity back to zero) is located by bisection
+    on the step's length and the step goes on from it with the new modes.  Deterministic:
+    the same arguments give the same bits.
+
+    Parameters
+    ----------
+    model : SlipModel
+        The robot, its constants, the ground and the friction.
+    state : State
+        The chassis at t.
+    wheels : Wheels
+        The wheels at t (`Wheels()` for rolling wheels at the rolling angles).
+    torques : tuple of float
+        (T_L, T_R) (N m), held over the step.
+    dt : float
+        Step (s).
+
+    Returns
+    -------
+    SlipStep
+        The state, the wheels, the events located.
+
+    """
+    events, left = 0, dt
+    while True:
+        new_state, new_wheels = _rk4(model, state, wheels, torques, left)
+        after = _margins(model, new_state, new_wheels, torques)
+        crossing = [i for i in (0, 1) if after[i] < 0.0]
+        if not crossing or events == MAX_EVENTS:
+            return SlipStep(new_state, new_wheels, events, bool(crossing))
+        low, high = 0.0, left
+        for _ in range(BISECTIONS):
+            middle = 0.5 * (low + high)
+            if middle in (low, high):
+                break
+            margins = _margins(model, *_rk4(model, state, wheels, torques, middle), torques)
+            if min(margins[i] for i in crossing) < 0.0:
+                high = middle
+            else:
+                low = middle
+        state, wheels = _rk4(model, state, wheels, torques, high)
+        margins = _margins(model, state, wheels, torques)
+        first = min(crossing, key=lambda i: margins[i])
+        wheels = _switched(model, state, wheels, torques, first)
+        events, left = events + 1, left - high
