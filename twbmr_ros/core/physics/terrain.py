@@ -46,7 +46,7 @@ SLOPE_RANGE = Rule('>= 0 and < pi/2 (a plane the robot can stand on)',
                    lambda value: 0.0 <= value < 0.5 * math.pi, low=0.0, high=0.5 * math.pi)
 """The values of ``terrain.slope``: 0 (flat) up to, not including, a vertical wall."""
 
-FRICTION_RANGE = Rule('> 0, or .inf (no slip); NaN refused', lambda value: value > 0.0,
+FRICTION_RANGE = Rule('> 0, or .inf; NaN refused', lambda value: value > 0.0,
                       infinite=True)
 """The values of ``terrain.friction`` and ``terrain.kinetic_friction``: no descriptor range
 (a ROS range cannot hold ``inf``); the predicate decides."""
@@ -70,7 +70,8 @@ class Terrain:
                               'wheel and the ground: a wheel slips when it needs more than mu '
                               'times its normal force; .inf (the default, written .inf in a '
                               "YAML file and on a command line): no slip, the paper's model "
-                              'exactly; applies as terrain.slope does', FRICTION_RANGE,
+                              'exactly (a finite mu is refused until the engines simulate '
+                              'slip); applies as terrain.slope does', FRICTION_RANGE,
                               name='terrain.friction')
     """Static friction coefficient mu (1), > 0; ``inf``: the wheels never slip."""
     kinetic_friction: float = setting(math.inf, '', 'kinetic friction coefficient mu_k of a '
