@@ -14,5 +14,5 @@
 
 """The robot: parameters, the exact model, the ground, sensors, motors, the URDF description."""
 
-__all__ = ['actuators', 'description', 'ideal_sensors', 'model', 'robot', 'sensor_models',
-           'terrain']
+__all__ = ['actuators', 'contact', 'description', 'ideal_sensors', 'model', 'robot',
+           'sensor_models', 'slip', 'terrain']
