@@ -82,7 +82,7 @@ def simulated_record(truth: RobotParams, files=(), seconds=60.0, yaw=1.5, speed=
                          *wheels.efforts))
 
     state, _ = _run_nodes(engine, controllers, int(seconds * 1000), commands=commands,
-                         observe=observe)
+                          observe=observe)
     assert not state.robots[0].sim.fallen
     data = np.array(rows)
     return ident.record_from_wheels(NOMINAL, data[:, 0], data[:, 1:3], data[:, 3],

@@ -37,13 +37,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..studies.runs import stop_on_signals, write_all
 from ..core import identification as ident
 from ..core.config_files import (config_path, ConfigFileError, read_parameters,
                                  unknown_parameters)
 from ..core.physics.model import MODEL_VARIANTS
 from ..core.physics.robot import ROBOT_PARAMETERS, robot_params_from_mapping, RobotParams
 from ..core.settings import ParameterError
+from ..studies.runs import stop_on_signals, write_all
 
 HORIZON = 0.25
 """s: each held-out prediction's length (the robot is unstable open loop)."""

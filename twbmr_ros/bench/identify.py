@@ -20,8 +20,8 @@ import os
 import tempfile
 import time
 
-from ..studies.simulated_bag import write_simulated_bag
 from ..core.identification import excitation_steps
+from ..studies.simulated_bag import write_simulated_bag
 
 GOAL_SECONDS = 30.0
 """Goal for a 60 s bag on 2 cores (issue 34)."""
@@ -29,7 +29,7 @@ GOAL_SECONDS = 30.0
 
 def measure_identify(bag_seconds: float):
     """Return the wall time (s) of ``identify`` on a bag of ``bag_seconds`` (realistic.yaml)."""
-    from . import identify
+    from ..apps import identify
     with tempfile.TemporaryDirectory(prefix='twbmr-bench-identify-') as work:
         bag = os.path.join(work, 'bag')
         write_simulated_bag(bag, excitation_steps(bag_seconds), bag_seconds,

@@ -326,6 +326,10 @@ def regressor(record: Record, params: RobotParams, cutoff: float = CUTOFF,
         'inv_r': (-m.t_sum, zero, zero),
         'half_d_over_r': (zero, zero, -m.t_diff),
         'mblg': (zero, -m.s, zero),
+        # The flat floor (the bag's robot drove on it): the slope's coefficients are zero
+        # (mblg_sin, mg_sin) or carry no term (the ascent's azimuth).
+        'mblg_sin': (zero, zero, zero), 'mg_sin': (zero, zero, zero),
+        'cos_direction': (zero, zero, zero), 'sin_direction': (zero, zero, zero),
         'one': (zero, m.t_sum, zero),
         'lag': (-m.lag_sum / params.wheel_radius, m.lag_sum,
                 -m.lag_diff * params.wheel_distance / (2.0 * params.wheel_radius)),
