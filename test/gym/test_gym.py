@@ -110,6 +110,34 @@ def test_domain_randomisation_draws_the_slope_and_refuses_one_out_of_range():
             make(randomise={'terrain.slope': bad})
 
 
+def pitch_from_vertical(state, slope, direction):
+    """Return the pitch from the vertical (rad) on a plane: the IMU's, the controller's."""
+    return state[3] - np.arctan2(np.sin(slope) * np.cos(state[4] - direction), np.cos(slope))
+
+
+def test_on_a_slope_both_environments_observe_the_pitch_from_the_vertical():
+    # The controller node reads the pitch of the IMU's orientation in odom; the plane's
+    # normal leans back by atan(tan(a) cos(psi - beta)) facing psi (test_closed_loop.py).
+    kwargs = {'randomise': {'terrain.slope': (0.05, 0.3),
+                            'terrain.slope_direction': (-3.0, 3.0)}, 'initial_pitch': 0.1}
+    actions = np.random.default_rng(2).uniform(-5.0, 5.0, size=(20, 3, 2))
+    actions[:, :, 1] *= -1.0                                    # turning on the plane
+    env, envs = make(**kwargs), make_vec(3, **kwargs)
+    observation, _ = env.reset(seed=3)
+    observations, _ = envs.reset(seed=3)
+    for action in actions:
+        terrain = env._engine.configs[0].terrain
+        assert terrain.slope > 0.0
+        assert observation[0] == pytest.approx(pitch_from_vertical(
+            env._state.robots[0].sim.state, terrain.slope, terrain.slope_direction), abs=1e-12)
+        ground, state = envs.unwrapped._ground, envs.unwrapped._state.robots[0].sim.state
+        np.testing.assert_allclose(observations[:, 0], pitch_from_vertical(
+            state, np.arctan2(ground.sin_slope, ground.cos_slope),
+            np.arctan2(ground.sin_direction, ground.cos_direction)), rtol=0, atol=1e-12)
+        observation, *_ = env.step(action[0])
+        observations, *_ = envs.step(action)
+
+
 def test_bad_actions_and_arguments_raise_naming_them_and_change_nothing():
     with pytest.raises(ValueError, match='unknown argument.*max_steps'):
         make(max_steps=10)

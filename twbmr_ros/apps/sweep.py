@@ -755,7 +755,27 @@ def describe(name: str, result: SweepResult) -> str:
         for label, j in (('smallest', best), ('largest', worst)):
             point = ', '.join(f'{n} = {result.points[n][where[j]]:.4g}' for n in result.points)
             lines.append(f'  {label} RMS pitch deviation {np.degrees(rms[j]):.4f} deg at {point}')
+    if 'slope' in result.points:
+        lines.extend(_steepest(result, ok))
     return '\n'.join(lines)
+
+
+def _steepest(result: SweepResult, held: np.ndarray) -> list:
+    """Return the lines of the steepest slope held, for each value of the other axes."""
+    slopes = np.asarray(result.points['slope'], dtype=float)
+    others = [name for name in result.points if name != 'slope']
+    keys = list(zip(*(np.asarray(result.points[n]) for n in others))) if others else \
+        [()] * slopes.size
+    lines = []
+    for key in sorted(set(keys)):
+        mine = np.array([k == key for k in keys])
+        kept, lost = slopes[mine & held], slopes[mine & result.fell]
+        where = ', '.join(f'{n} = {v:.4g}' for n, v in zip(others, key))
+        steepest = f'{kept.max():.4g} rad' if kept.size else 'none'
+        first = f'; falls from {lost.min():.4g} rad' if lost.size else ''
+        lines.append(f'  steepest slope held{" at " + where if where else ""}: '
+                     f'{steepest}{first}')
+    return lines
 
 
 VARY_ALIASES = dict({f'robot.{name}': name for name in ROBOT_COLUMNS},

@@ -73,7 +73,8 @@ from ..core.controller import supervisor as node
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
-from ..core.physics.terrain import on_plane, plane, stack_planes, Terrain
+from ..core.physics.ideal_sensors import measured_pitch
+from ..core.physics.terrain import plane, stack_planes, Terrain
 from ..core.render import frame_config, FrameConfig, Renderer, tile, tile_grid
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
@@ -604,15 +605,7 @@ class BalanceVectorEnv(VectorEnv):
     def _observe(self) -> np.ndarray:
         """Return what each controller measures (as the node decodes imu and odom)."""
         state = self._state.robots[0].sim.state
-        pitch, yaw = state[3], state[4]
-        # body_orientation, then measurement_from_imu, as the single robot computes them.
-        ch, sh = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
-        cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-        qx, qy, qz, qw = on_plane(self._ground, (-sy * sh, cy * sh, sy * ch, cy * ch), ARRAY)
-        norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
-        sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
-        cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared
-        measured = np.arctan2(sin_pitch, cos_pitch)
+        measured = measured_pitch(state[3], state[4], ARRAY, self._ground)
         return np.stack((measured, state[5], state[6], state[7], self._commands[0],
                          self._commands[1]), axis=1)
 

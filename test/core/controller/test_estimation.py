@@ -522,7 +522,7 @@ def test_closed_loop_balances_and_tracks_on_the_estimate():
     sensors = NoisySensors(seed=11, offset=(0.0, 0.0, 0.0))
     memory = {'previous': None, 'estimator': initial_estimator_state(), 'log': []}
 
-    def measure(state):
+    def measure(state, ground, xp):
         state = State(*state)
         omega, force = averaging_imu(state, memory['previous'])
         memory['previous'] = state

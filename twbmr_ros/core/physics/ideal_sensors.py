@@ -50,10 +50,53 @@ def body_orientation(state: State, xp=SCALAR, ground: Plane = FLAT):
         ``(x, y, z, w)`` (the ROS order).
 
     """
-    ch, sh = xp.cos(0.5 * state.pitch), xp.sin(0.5 * state.pitch)
-    cy, sy = xp.cos(0.5 * state.yaw), xp.sin(0.5 * state.yaw)
+    return _orientation(state.pitch, state.yaw, xp, ground)
+
+
+def _orientation(pitch, yaw, xp, ground: Plane):
+    """Return ``R_P Rz(yaw) Ry(pitch)`` as a quaternion ``(x, y, z, w)``."""
+    ch, sh = xp.cos(0.5 * pitch), xp.sin(0.5 * pitch)
+    cy, sy = xp.cos(0.5 * yaw), xp.sin(0.5 * yaw)
     # q_z(psi) * q_y(theta)
     return on_plane(ground, (-sy * sh, cy * sh, sy * ch, cy * ch), xp)
+
+
+def _pitch_of(qx, qy, qz, qw, norm_squared, xp):
+    """Return the pitch ``atan2(-R[2, 0], R[2, 2])`` of a quaternion (see `measurement_from_imu`)."""
+    sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
+    cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared
+    return xp.atan2(sin_pitch, cos_pitch)
+
+
+def measured_pitch(pitch, yaw, xp=SCALAR, ground: Plane = FLAT):
+    """
+    Return the pitch the controller reads of the IMU's orientation: from the vertical (rad).
+
+    `measurement_from_imu` of `body_orientation`, the same operations as the controller
+    node's on the simulator's imu message, on the values of the state.  On a slope the body
+    pitch ``theta`` is measured from the plane's normal and the IMU's from gravity: facing
+    the azimuth ``psi`` on a plane inclined by ``alpha`` rising along ``beta`` it reads
+    ``theta - atan(tan(alpha) cos(psi - beta))`` (to rounding, wrapped into (-pi, pi]); on
+    the flat floor ``atan2(sin theta, cos theta)``, theta to rounding.
+
+    Parameters
+    ----------
+    pitch, yaw : float or ndarray
+        The state's pitch theta (from the plane's normal) and yaw psi (in {P}) (rad);
+        arrays of shape (N,) with ``xp`` `ARRAY`.
+    xp : ScalarMath or ArrayMath
+        The namespace of the values.
+    ground : Plane
+        The plane (floats, or arrays (N,) for N robots).
+
+    Returns
+    -------
+    float or ndarray
+        The pitch from the vertical (rad), in (-pi, pi].
+
+    """
+    qx, qy, qz, qw = _orientation(pitch, yaw, xp, ground)
+    return _pitch_of(qx, qy, qz, qw, qx * qx + qy * qy + qz * qz + qw * qw, xp)
 
 
 def yaw_orientation(yaw: float, xp=SCALAR, ground: Plane = FLAT):
@@ -174,8 +217,6 @@ def measurement_from_imu(quaternion_xyzw: Sequence[float],
         norm_squared = qx * qx + qy * qy + qz * qz + qw * qw
         if not norm_squared > 1e-12:
             raise InvalidImuError('IMU orientation quaternion has zero length')
-    sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
-    cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared
-    pitch = xp.atan2(sin_pitch, cos_pitch)
+    pitch = _pitch_of(qx, qy, qz, qw, norm_squared, xp)
     s, c = xp.sin(pitch), xp.cos(pitch)
     return ImuMeasurement(pitch=pitch, pitch_rate=wy, yaw_rate=wz * c - wx * s)

@@ -55,7 +55,7 @@ from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..controller.supervisor import Controller
 from ..physics.model import Coefficients, coefficients, stack_coefficients, State
 from ..physics.robot import ParameterError, RobotParams, stack_robot_params
-from ..physics.terrain import Terrain
+from ..physics.terrain import plane, stack_planes, Terrain
 from ..xp import ARRAY
 
 STATE_ROWS = State._fields
@@ -180,14 +180,18 @@ def batch_coefficients(robots: Sequence[RobotParams],
         raise BatchShapeError(
             f'variant must be one name or one per robot: {len(variants)} names for '
             f'{len(robots)} robots')
-    terrains = [terrain] * len(robots) if isinstance(terrain, Terrain) else list(terrain)
-    if len(terrains) != len(robots):
-        raise BatchShapeError(
-            f'terrain must be one Terrain or one per robot: {len(terrains)} for '
-            f'{len(robots)} robots')
-    keys = list(zip(robots, variants, terrains))
+    keys = list(zip(robots, variants, _terrains(terrain, len(robots))))
     known = {key: coefficients(*key) for key in set(keys)}   # a fleet repeats its robots
     return stack_coefficients([known[key] for key in keys])
+
+
+def _terrains(terrain: Union[Terrain, Sequence[Terrain]], n: int) -> list:
+    """Return the ground of each of ``n`` robots: one `Terrain` for all, or one per robot."""
+    terrains = [terrain] * n if isinstance(terrain, Terrain) else list(terrain)
+    if len(terrains) != n:
+        raise BatchShapeError(
+            f'terrain must be one Terrain or one per robot: {len(terrains)} for {n} robots')
+    return terrains
 
 
 def stack_states(states: Sequence[State]) -> np.ndarray:
@@ -563,7 +567,8 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
         installed); see `twbmr_ros.core.simulator.kernel`.  The results are the same bit for bit.
     terrain : Terrain or sequence of Terrain
         The ground, one or one per robot (default the flat floor).  The controllers are
-        not told it.
+        not told it: they measure the pitch from the vertical, as the IMU gives it
+        (`twbmr_ros.core.simulator.closed_loop.exact_measurement`).
 
     Returns
     -------
@@ -603,7 +608,8 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
 
     sim, _ = _run(lockstep_engine(sim_config, xp, co), gains, config, plan,
                   SimulationState(step=0, state=states, fallen=np.zeros(n, dtype=bool)),
-                  manoeuvre.disturbance_torques, observe)
+                  manoeuvre.disturbance_torques, observe,
+                  ground=stack_planes([plane(t) for t in _terrains(terrain, n)]))
     return BatchResult(
         t=np.array(times), records={name: np.array([r[i] for r in recorded])
                                     for i, name in enumerate(record)},

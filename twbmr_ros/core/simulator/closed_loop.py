@@ -22,8 +22,9 @@ physics and applies the lockstep answer rule (the answer to the sample at ``t_k`
 `_run` is the engine in lockstep with the controller's supervisor
 (`twbmr_ros.core.controller.supervisor.supervise`) on what the sensors read exactly, at every
 sample (``physics_rate / publish_rate`` steps).  The scripted commands enter the
-supervisor's command schedule at each sample, as a drive script's stamped cmd_vel would.  For
-one robot (`SCALAR`, `twbmr_ros.core.simulator.scenario`) the state is a `State`; for N (`ARRAY`,
+supervisor's command schedule at each sample, as a drive script's stamped cmd_vel would; the
+pitch is the IMU's, from the vertical, on a slope as on the flat floor (`exact_measurement`).
+For one robot (`SCALAR`, `twbmr_ros.core.simulator.scenario`) the state is a `State`; for N (`ARRAY`,
 `twbmr_ros.core.simulator.batch`, the engine's one robot of arrays) an array of shape (8, N).
 
 `_run_nodes` is the loop of the two nodes themselves, message for message: the simulator's
@@ -40,15 +41,18 @@ numpy's sin and cos against the C library's.
 """
 
 from dataclasses import replace
-from typing import Callable, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+
+import numpy as np
 
 from .engine import Engine, EngineState, Sample
 from .simulation import SimulationState, SimulatorConfig
 from ..controller import supervisor as node
 from ..controller.supervisor import (add_command, Controller, initial_state, supervise,
                                      SupervisorState)
-from ..physics.ideal_sensors import body_orientation, body_rates, measurement_from_imu
+from ..physics.ideal_sensors import measured_pitch
 from ..physics.model import State
+from ..physics.terrain import FLAT, Plane
 from ..xp import SCALAR
 
 
@@ -76,26 +80,52 @@ def target_at(plan: Plan, step: int) -> Tuple[float, float]:
     return target
 
 
-def exact_measurement(state) -> tuple:
-    """Return what the controller measures, straight from the state (pitch, v, rates)."""
-    return (state[3], state[5], state[6], state[7])
-
-
-def imu_measurement(state: State) -> tuple:
+def exact_measurement(state: Union[State, np.ndarray], ground: Plane = FLAT, xp=SCALAR) -> tuple:
     """
-    Return what the controller node measures from the simulator's messages, for one robot.
+    Return what the controller measures with ideal sensors (pitch, v, rates).
 
-    Pitch and pitch rate come from the IMU's orientation and body rates inverted
-    (`measurement_from_imu`), speed and yaw rate from odom; equal to `exact_measurement` to
-    rounding (about 1e-16).
+    The pitch is the IMU's, from the vertical (`measured_pitch`, what the controller node
+    reads of the simulator's imu); on a flat ground the state's own (bit for bit), as is the
+    pitch of a flat robot among N on slopes.  Speed and yaw rate are odom's, the state's.
+
+    Parameters
+    ----------
+    state : State or ndarray
+        One robot's state, or N robots' as an array of shape (8, N).
+    ground : Plane
+        The plane of the robot (floats) or of each robot (arrays (N,)).
+    xp : ScalarMath or ArrayMath
+        The namespace of the values.
+
+    Returns
+    -------
+    tuple
+        ``(pitch [rad], velocity [m/s], pitch_rate [rad/s], yaw_rate [rad/s])``.
+
     """
-    imu = measurement_from_imu(body_orientation(state), body_rates(state))
-    return (imu.pitch, state.velocity, imu.pitch_rate, state.yaw_rate)
+    pitch = state[3]
+    if np.any(ground.sin_slope):
+        pitch = xp.where(ground.sin_slope == 0.0, pitch,
+                         measured_pitch(pitch, state[4], xp, ground))
+    return (pitch, state[5], state[6], state[7])
+
+
+def imu_measurement(state: Union[State, np.ndarray], ground: Plane = FLAT, xp=SCALAR) -> tuple:
+    """
+    Return what the controller node measures from the simulator's messages.
+
+    The pitch from the IMU's orientation inverted (`measured_pitch`, also on the flat floor:
+    equal to `exact_measurement` there to rounding, about 1e-16), the pitch rate its body
+    rate about y (the state's), speed and yaw rate from odom.  Arguments as
+    `exact_measurement`'s.
+    """
+    return (measured_pitch(state[3], state[4], xp, ground), state[5], state[6], state[7])
 
 
 def _run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, disturbance_torques,
          observe: Callable[[int, SimulationState, SupervisorState], None],
-         measure: Callable = exact_measurement) -> Tuple[SimulationState, SupervisorState]:
+         measure: Callable = exact_measurement,
+         ground: Optional[Plane] = None) -> Tuple[SimulationState, SupervisorState]:
     """
     Run the closed loop for ``plan.steps`` physics steps: the engine and the supervisor.
 
@@ -120,7 +150,12 @@ def _run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, distur
     observe : callable
         ``observe(step, sim, supervisor)`` after every physics step.
     measure : callable
-        ``measure(state)`` -> ``(pitch, velocity, pitch_rate, yaw_rate)``.
+        ``measure(state, ground, xp)`` -> ``(pitch, velocity, pitch_rate, yaw_rate)``
+        (`exact_measurement` or `imu_measurement`).
+    ground : Plane, optional
+        The ground the robots stand on (arrays (N,) for N): what ``measure`` reads the
+        pitch on.  Default the one robot's, ``engine.dynamics[0].plane`` (an `ARRAY` engine
+        of stacked constants has none: give it).
 
     Returns
     -------
@@ -135,6 +170,10 @@ def _run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, distur
                          f'{plan.sample_every} physics steps (it samples every '
                          f'{engine.steps_per_imu}, lockstep {engine.lockstep})')
     xp, stamp_of = engine.xp, engine.config.step_nanoseconds
+    if ground is None:
+        if not engine.dynamics:
+            raise ValueError('an engine of stacked constants needs the ground of its robots')
+        ground = engine.dynamics[0].plane
     state = engine.start([sim], sensors=False)
     supervisor = initial_state()
 
@@ -149,7 +188,8 @@ def _run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, distur
         stamp = stamp_of(n)
         supervisor = add_command(supervisor, stamp, *target_at(plan, n))
         supervisor, pending, _ = supervise(gains, config, supervisor, stamp,
-                                           measure(state.robots[0].sim.state), xp=xp)
+                                           measure(state.robots[0].sim.state, ground, xp),
+                                           xp=xp)
         state = engine.take_torques(state, 0, pending, stamp, n + 1)
         state = engine.integrate(state, count, after_step)
     return state.robots[0].sim, supervisor
