@@ -20,8 +20,11 @@ cp "$work/sweep/sweep_inertia.png" "$work/sweep/sweep_length_mass.png" "$out/"
 python3 tools/spin_push_animation.py --output "$out/spin_push.gif"
 # Standing on a slope (no spin, no push): where it holds, over slope x body mass.
 python3 -m twbmr_ros.apps.sweep --output "$work/slope" --preset slope_mass --spin-rate 0 \
-    --impulse 0
+    --impulse 0 > "$work/slope.txt"
+cat "$work/slope.txt"
 cp "$work/slope/sweep_slope_mass.png" "$out/"
+grep 'steepest slope held' "$work/slope.txt" > "$out/sweep_slope_mass.txt"
 python3 tools/identification_run.py --output "$out"
 echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
-  "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif"
+  "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif," \
+  "$out/sweep_slope_mass.txt"

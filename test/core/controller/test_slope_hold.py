@@ -34,6 +34,7 @@ are realistic.yaml's (the maxon envelope at the wheel speed, then the 20 N m cli
 law); the answer acts one physics step after its sample, as in lockstep.
 """
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -44,9 +45,11 @@ from twbmr_ros.core.controller.config import ControllerConfig
 from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.controller.lqr import design_lqr
 from twbmr_ros.core.physics import actuators
-from twbmr_ros.core.physics.model import matrices
+from twbmr_ros.core.physics.model import matrices, State
 from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.physics.terrain import Terrain
 from twbmr_ros.core.simulator.closed_loop import _run_nodes
+from twbmr_ros.core.simulator.scenario import Manoeuvre, simulate, simulator_config
 
 PARAMS = RobotParams()
 MOTOR = actuators.MotorConfig(enabled=True)
@@ -184,6 +187,22 @@ def test_stands_on_the_slope_settles_within_3_s_and_drifts_less_than_2_cm(standi
     assert sum(standing[-1, 9:11]) == pytest.approx(torque_sum, rel=1e-3)
     lean = math.asin(torque_sum / (PARAMS.body_mass * PARAMS.gravity * PARAMS.pendulum_length))
     assert gravity_pitch(standing[-1, 1:9], SLOPE, 0.0) == pytest.approx(lean, rel=1e-3)
+
+
+def test_the_in_process_loop_on_the_simulator_s_slope_is_the_plant_s_and_stands(standing):
+    # The package's own loop (scenario.simulate: the simulator's model on terrain.slope, its
+    # motor model, the controller measuring the pitch from the vertical as the node's IMU
+    # gives it) runs as the plant above: the same law on the same physics, written twice.
+    # Measuring the pitch from the plane's normal instead would start it 0.15 rad apart.
+    manoeuvre = Manoeuvre(duration=23.0, initial_state=State(*upright(SLOPE)))
+    sim_config = replace(simulator_config(PARAMS, manoeuvre), terrain=Terrain(slope=SLOPE),
+                         motor=MOTOR)
+    trace = simulate(PARAMS, manoeuvre, config=CONFIG, sim_config=sim_config)
+    assert not trace.fallen
+    at_samples = trace.states[np.round(standing[:, 0] / PHYSICS_DT).astype(int)]
+    np.testing.assert_allclose(at_samples, standing[:, 1:9], rtol=0, atol=1e-3)
+    rows = trace.states[trace.t >= 3.0]
+    assert np.ptp(rows[:, 2]) < 0.02 and np.all(np.abs(rows[:, 5]) < 0.01)
 
 
 def test_the_grade_lean_is_the_lean_per_travel_integral_standing_on_a_grade():

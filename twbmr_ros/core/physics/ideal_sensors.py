@@ -62,7 +62,7 @@ def _orientation(pitch, yaw, xp, ground: Plane):
 
 
 def _pitch_of(qx, qy, qz, qw, norm_squared, xp):
-    """Return the pitch ``atan2(-R[2, 0], R[2, 2])`` of a quaternion (see `measurement_from_imu`)."""
+    """Return the pitch ``atan2(-R[2, 0], R[2, 2])`` of a quaternion (`measurement_from_imu`)."""
     sin_pitch = 2.0 * (qw * qy - qx * qz) / norm_squared
     cos_pitch = 1.0 - 2.0 * (qx * qx + qy * qy) / norm_squared
     return xp.atan2(sin_pitch, cos_pitch)

@@ -24,8 +24,9 @@ physics and applies the lockstep answer rule (the answer to the sample at ``t_k`
 sample (``physics_rate / publish_rate`` steps).  The scripted commands enter the
 supervisor's command schedule at each sample, as a drive script's stamped cmd_vel would; the
 pitch is the IMU's, from the vertical, on a slope as on the flat floor (`exact_measurement`).
-For one robot (`SCALAR`, `twbmr_ros.core.simulator.scenario`) the state is a `State`; for N (`ARRAY`,
-`twbmr_ros.core.simulator.batch`, the engine's one robot of arrays) an array of shape (8, N).
+For one robot (`SCALAR`, `twbmr_ros.core.simulator.scenario`) the state is a `State`; for N
+(`ARRAY`, `twbmr_ros.core.simulator.batch`, the engine's one robot of arrays) an array of
+shape (8, N).
 
 `_run_nodes` is the loop of the two nodes themselves, message for message: the simulator's
 `twbmr_ros.core.simulator.engine.Engine` (every sensor and motor model, the delay, the IMU's own
