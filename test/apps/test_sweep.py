@@ -128,6 +128,8 @@ def test_slope_axis_holds_where_the_torque_can_and_refuses_a_slope_out_of_range(
     assert result.valid.tolist() == [True, True, True, False]
     assert 'terrain.slope' in result.reason[3]
     assert result.fell[:3].tolist() == [False, False, True]
+    assert sw.describe('slope', result).splitlines()[-1] == (
+        f'  steepest slope held: 0.1 rad; falls from {too_steep:.4g} rad')
     # The nodes' loop takes the same ground.
     nodes = sw.sweep({'slope': [0.1, too_steep]}, manoeuvre=hold, files=['robot.yaml'])
     assert nodes.fell.tolist() == [False, True]

@@ -70,10 +70,10 @@ import numpy as np
 
 from ..core.config_files import node_configs
 from ..core.controller import supervisor as node
+from ..core.physics.ideal_sensors import measured_pitch
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
-from ..core.physics.ideal_sensors import measured_pitch
 from ..core.physics.terrain import plane, stack_planes, Terrain
 from ..core.render import frame_config, FrameConfig, Renderer, tile, tile_grid
 from ..core.simulator.closed_loop import received

@@ -274,7 +274,7 @@ def nodes_run(seconds, commands=()):
         assert not state.robots[0].sim.fallen
 
     _run_nodes(engine, configs, int(round(seconds / engine.config.physics_period)), commands,
-              observe_step=observe_step)
+               observe_step=observe_step)
     return np.array(rows)
 
 
