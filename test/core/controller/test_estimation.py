@@ -32,6 +32,7 @@ import sys
 import numpy as np
 import pytest
 
+from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.controller.config import ControllerConfig
 from twbmr_ros.core.controller.estimation import (design_filter, direct_measurement, estimate,
                                                   estimator_config_from_mapping,
@@ -44,7 +45,7 @@ from twbmr_ros.core.physics.ideal_sensors import body_orientation, body_rates, s
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
 from twbmr_ros.core.physics.robot import RobotParams, stack_robot_params
 from twbmr_ros.core.simulator import scenario
-from twbmr_ros.core.simulator.closed_loop import imu_measurement
+from twbmr_ros.core.simulator.closed_loop import _run_nodes, imu_measurement
 from twbmr_ros.core.simulator.scenario import Manoeuvre
 from twbmr_ros.core.xp import ARRAY
 
@@ -479,9 +480,111 @@ def test_the_imu_lever_arm_is_compensated(recording, noisy_run):
     assert untold > 3.0 * told
 
 
+@pytest.mark.parametrize('tilt, offset, reference', [
+    (0.3, (0.1, 0.0, 0.05), 'chassis'), (-0.3, (-0.1, 0.05, 0.05), 'chassis'),
+    (0.2, (0.03, -0.02, 0.05), 'body')])
+def test_a_tilted_start_follows_the_linear_error_model(tilt, offset, reference):
+    # A robot held still at a tilt, exact sensors, the first accelerometer sample off by
+    # delta: the pitch error must decay as the designed (linear, upright) Kalman filter's
+    # error, e_k+1 = (I - K_k H) A e_k with the Riccati recursion's start-up gains K_k,
+    # whatever the tilt and the IMU's offset from the axis: the encoder travel's lever arm
+    # at the tilt is p_z cos(theta) - p_x sin(theta), not the design's l + p_z, and the
+    # start-up gain (2e3 rad/m) must not see the difference.  Before the fix: 1e15 rad.
+    gains = design_filter(FIGURES, PERIOD, PARAMS,
+                          filter_config(imu_position=offset, encoder_reference=reference))
+    delta, steps, g = 1e-3, 60, PARAMS.gravity
+
+    def accel(pitch):
+        return (-g * math.sin(pitch), 0.0, g * math.cos(pitch))
+
+    state, _ = estimate(gains, PARAMS, initial_estimator_state(), (0.0, 0.0, 0.0),
+                        accel(tilt + delta), (0.0, 0.0), PERIOD)
+    errors = [state.pitch - tilt]
+    for _ in range(steps):
+        state, _ = estimate(gains, PARAMS, state, (0.0, 0.0, 0.0), accel(tilt), (0.0, 0.0),
+                            PERIOD)
+        errors.append(state.pitch - tilt)
+    design = gains.pitch
+    a, h = design.transition, design.observation
+    lever = PARAMS.pendulum_length + offset[2] + (
+        PARAMS.wheel_radius if reference == 'body' else 0.0)
+    error, covariance = np.array([delta, 0.0, lever * delta, 0.0]), design.initial_covariance
+    linear = [delta]
+    for _ in range(steps):
+        prior = a @ covariance @ a.T + design.process_noise
+        gain = prior @ h / (h @ prior @ h + design.measurement_noise)
+        covariance = prior - np.outer(gain, h @ prior)
+        error = a @ error
+        error = error - gain * (h @ error)
+        linear.append(error[0])
+    errors, linear = np.array(errors), np.array(linear)
+    assert errors[0] == pytest.approx(delta, rel=1e-9)
+    assert abs(errors[-1]) < 0.01 * delta                      # converged
+    # (the estimator integrates by the trapezoidal rule, the design by expm: 5 %)
+    assert np.max(np.abs(errors - linear)) < 0.05 * delta
+
+
 # --------------------------------------------------------------------------------------------
 # Closed loop on the estimate
 # --------------------------------------------------------------------------------------------
+
+def lockstep_start(initial_pitch, imu_position, seconds):
+    """
+    Run realistic.yaml in lockstep from a tilt at rest (`_run_nodes`).
+
+    Return the engine, the controller, ``{stamp: true pitch}`` at every physics step and
+    ``[(stamp, estimated pitch)]`` at every sample the filter took.
+    """
+    overrides = {} if imu_position is None else {'imu_position': list(imu_position)}
+    engine, controllers = node_configs(
+        ['realistic.yaml'], simulator=dict(overrides, **{'lockstep': True,
+                                                         'initial_state.pitch': initial_pitch}),
+        controller=overrides)
+    step_ns = engine.config.step_nanoseconds(1)
+    truth = {0: engine.start().robots[0].sim.state.pitch}
+    estimates = []
+
+    def observe(record):
+        controller = record.controllers[0]
+        estimator = controller.estimator
+        if estimator is not None:
+            estimates.append((controller.estimated_ns, estimator.pitch))
+
+    def observe_step(state):
+        truth[state.step * step_ns] = state.robots[0].sim.state.pitch
+
+    _run_nodes(engine, controllers, int(seconds * engine.config.physics_rate),
+               observe=observe, observe_step=observe_step)
+    return engine, controllers[0], truth, estimates
+
+
+@pytest.mark.parametrize('initial_pitch, imu_position', [
+    (0.15, None), (0.15, (0.0, 0.0, 0.0)), (0.3, (0.1, 0.05, -0.1)),
+    (-0.3, (-0.1, 0.0, 0.2))])
+def test_realistic_yaml_recovers_from_a_tilted_start(initial_pitch, imu_position):
+    # The issue's run (None: realistic.yaml's own imu_position, 3 cm ahead): the filter
+    # diverged within 40 ms (-5.9e8 rad) and the robot fell.  Now it stands up, and after
+    # the start-up transient the estimate is the truth plus the pitch the accelerometer's
+    # bias reads as a tilt, atan2(-(f_x + b_x), f_z + b_z) upright at rest, within the
+    # sensor's noise: that of the pitch of one accelerometer sample, N_a sqrt(rate) / g.
+    engine, controller, truth, estimates = lockstep_start(initial_pitch, imu_position, 3.0)
+    assert truth[0] == initial_pitch
+    final = [pitch for stamp, pitch in truth.items() if stamp >= 2.5e9]
+    assert np.max(np.abs(final)) < 0.01                      # upright again
+    assert np.max(np.abs(list(truth.values()))) < abs(initial_pitch) + 0.05   # never fell
+    bias = engine.configs[0].sensors.imu.accel_bias
+    gravity, noise = controller.robot.gravity, controller.estimation.noise
+    bias_pitch = -math.atan2(bias[0], gravity + bias[2])
+    sample_noise = noise.accel_noise_density * math.sqrt(noise.rate) / gravity
+    late = np.array([pitch - truth[stamp] - bias_pitch for stamp, pitch in estimates
+                     if stamp >= 2.0e9])
+    assert len(late) >= 0.9 * noise.rate
+    assert np.max(np.abs(late)) < sample_noise
+    # Nor did it run off during the start-up (it was at 1e8 rad): its error stays within the
+    # first accelerometer pitch's, which reads less than the tilt of a robot starting to fall.
+    errors = [pitch - truth[stamp] for stamp, pitch in estimates]
+    assert np.max(np.abs(errors)) < abs(initial_pitch) + 0.05
+
 
 def com_velocity(state):
     """Return the velocity of the body's centre of mass in the world frame (m/s)."""

@@ -64,6 +64,22 @@ wheels averaged), is discretised for the sample period (Van Loan), and the stead
 Kalman gain follows from `scipy.linalg.solve_discrete_are`.  The more the gyro noise, the
 larger the gain from the accelerometer/encoder innovation to the pitch.
 
+Away from upright
+-----------------
+The gains are those of the upright linearisation, whose measurement row takes the travel
+offset's slope in the pitch as the lever arm ``p_z (+ r)``; at ``theta`` it is
+``rho_x' (+ r) = p_z cos(theta) - p_x sin(theta) (+ r)``.  So a correction that turns the
+pitch by ``dtheta`` moves the offset by its gain and by the exact change of the remainder
+``rho_x - p_z theta = p_x cos(theta) + p_z (sin(theta) - theta)`` as well: the filter is
+then the designed linear one on the offset less that remainder, whose measurement
+``p_z theta (+ r theta) - (X_P - x_enc - remainder)`` is exactly linear, and the
+prediction holds the rest of the nonlinearity (the remainder's slope, of order
+``p_x theta + p_z theta^2 / 2``, times the bias error).  Without it, at the start-up
+gains (about 2e3 rad per metre of travel for realistic.yaml's figures: the pitch is read
+off the travel of one 5 ms sample) the slope error times the pitch error of the first
+sample (0.05 rad for a robot released at 0.15 rad: falling, its accelerometer reads less
+than its tilt) became a larger pitch error at every sample, and the estimate diverged.
+
 The yaw channel
 ---------------
 Rotated into the chassis frame {C}, the body rates are ``(0, theta', psi')``: the body does
@@ -761,10 +777,14 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         else:
             k, pitch_covariance, pitch_variance = _shared_gain(gains, 'pitch', covariances[0])
         innovation = rho_x + body * theta - offset
-        theta += k[0] * innovation
+        turn = k[0] * innovation
+        theta = theta + turn
         by += k[1] * innovation
-        offset += k[2] * innovation
         velocity += k[3] * innovation
+        # The gains move the offset by the upright lever arm p_z (+ r) times the turn; the
+        # remainder rho_x - p_z theta moves by its exact change ("Away from upright").
+        s, c = xp.sin(theta), xp.cos(theta)
+        offset += k[2] * innovation + px * c + pz * s - rho_x - pz * turn
         # ... the encoder heading ...
         if xp is SCALAR:
             k, yaw_covariance = _gain(gains.yaw, covariances[1])
@@ -775,7 +795,6 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         bz += k[1] * innovation
         # ... and no roll: cos(theta) (omega_x - b_x) + sin(theta) (omega_z - b_z) = 0, less
         # certain by psi' dtheta while the pitch is uncertain (at start-up).
-        s, c = xp.sin(theta), xp.cos(theta)
         if xp is SCALAR:
             pitch_variance = (gains.pitch.covariance if pitch_covariance is None
                               else pitch_covariance)[0, 0]
