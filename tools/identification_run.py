@@ -97,7 +97,7 @@ def main():
                 'parameters': [{'name': e.name, 'estimate': e.estimate,
                                 'standard_error': e.standard_error,
                                 'identifiable': e.identifiable}
-                               for e in result.estimates if e.name != ident.LAG]}
+                               for e in result.estimates if e.name not in ident.NUISANCES]}
     truth_values = {name: ident.parameter_value(truth, name) for name in ident.ESTIMABLE}
     truth_values.update(dict(zip((name for name, _, _ in ident.BASE),
                                  (float(v) for v in ident.base_values(truth)))))

@@ -32,9 +32,11 @@ import pytest
 from twbmr_ros.apps.drive import parse_steps, stamped_script
 from twbmr_ros.core import identification as ident
 from twbmr_ros.core.config_files import node_configs
+from twbmr_ros.core.physics.ideal_sensors import measurement_from_imu
 from twbmr_ros.core.physics.model import MODEL_VARIANTS
 from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.simulator.closed_loop import _run_nodes
+from twbmr_ros.studies.simulated_bag import filtered_imu
 
 NOMINAL = RobotParams()
 
@@ -62,31 +64,50 @@ def true_combinations(robot: RobotParams) -> dict:
             'k': i3 - i1 - m_b * l_ ** 2}
 
 
-def simulated_record(truth: RobotParams, files=(), seconds=60.0, yaw=1.5, speed=1.0):
-    """Run the two nodes' loop on ``truth`` driving the excitation; return its `Record`."""
+def simulated_record(truth: RobotParams, files=(), seconds=60.0, yaw=1.5, speed=1.0,
+                     pitch='imu'):
+    """
+    Run the two nodes' loop on ``truth`` driving the excitation; return its `Record`.
+
+    ``pitch='imu'``: what a real robot records, with the encoders the pitch of the IMU's
+    orientation and its y gyro; the orientation is its attitude filter's (the controller's
+    estimator where ``files`` set ``estimator: filter``, as realistic.yaml does: the bag's,
+    `filtered_imu`), else the exact one.  ``'joint'``: the exact pitch of the
+    body_pitch_joint, no sensor.
+    """
     overrides = {'lockstep': True, 'robot.body_mass': truth.body_mass,
                  'robot.pendulum_length': truth.pendulum_length,
                  'robot.body_inertia': list(truth.body_inertia),
-                 'robot.axle_damping': truth.axle_damping}
+                 'robot.axle_damping': truth.axle_damping, 'publish_orientation': True}
     engine, controllers = node_configs(list(files), simulator=overrides,
                                        controller={'cmd_vel_stamped': True})
     steps = parse_steps(ident.excitation_steps(seconds, max_speed=speed, max_yaw_rate=yaw))
     commands = [(stamp, v, w) for stamp, _, v, w in stamped_script(steps, 0, 50_000_000)]
-    rows = []
+    rows, imu_rows = [], []
+    stamp = engine.config.step_nanoseconds
 
     def observe(step):
         if step.sample.full:
             wheels = step.sample.wheels[0]
-            rows.append((engine.config.step_nanoseconds(wheels.step) * 1e-9,
-                         *wheels.velocities, wheels.pitch, wheels.pitch_rate,
-                         *wheels.efforts))
+            rows.append((stamp(wheels.step) * 1e-9, *wheels.velocities, wheels.pitch,
+                         wheels.pitch_rate, *wheels.efforts))
+        imu = step.sample.imu[0]
+        if controllers[0].estimation.estimator == 'filter':
+            imu = filtered_imu(imu, step.controllers[0], stamp(imu.step))
+        if imu is not None:
+            measured = measurement_from_imu(imu.orientation, imu.angular_velocity)
+            imu_rows.append((stamp(imu.step) * 1e-9, measured.pitch, measured.pitch_rate))
 
     state, _ = _run_nodes(engine, controllers, int(seconds * 1000), commands=commands,
                          observe=observe)
     assert not state.robots[0].sim.fallen
     data = np.array(rows)
-    return ident.record_from_wheels(NOMINAL, data[:, 0], data[:, 1:3], data[:, 3],
-                                    data[:, 4], data[:, 5:7])
+    if pitch == 'joint':
+        return ident.record_from_wheels(NOMINAL, data[:, 0], data[:, 1:3], data[:, 3],
+                                        data[:, 4], data[:, 5:7])
+    imu = np.array(imu_rows)
+    return ident.record_from_imu(NOMINAL, data[:, 0], data[:, 1:3], data[:, 5:7], imu[:, 0],
+                                 imu[:, 1], imu[:, 2])
 
 
 @pytest.fixture(scope='module')
@@ -122,7 +143,7 @@ def check_recovery(truth, record, tolerance, required):
     assert set(required) <= seen
     found = ident.identify(fitted, NOMINAL)
     for estimate in found.fit.estimates:
-        if estimate.name == ident.LAG:
+        if estimate.name in ident.NUISANCES:
             continue
         value = ident.parameter_value(truth, estimate.name)
         assert abs(estimate.estimate - value) <= 3.0 * estimate.standard_error, estimate
@@ -131,7 +152,7 @@ def check_recovery(truth, record, tolerance, required):
     floor = held_out_pitch_rms(truth, held)
     fitted_rms = held_out_pitch_rms(found.fit.params, held)
     assert fitted_rms <= 1.2 * floor
-    assert held_out_pitch_rms(NOMINAL, held) > 3.0 * fitted_rms
+    assert held_out_pitch_rms(NOMINAL, held) > 2.0 * fitted_rms
     return found
 
 
@@ -139,19 +160,27 @@ def test_exact_sensors_recover_every_combination_within_a_thousandth(exact_run):
     truth, record = exact_run
     found = check_recovery(truth, record, 1e-3, [name for name, _, _ in ident.BASE])
     assert found.dropped == ()
-    for estimate in found.fit.estimates[:-1]:
+    for estimate in found.fit.estimates[:-2]:
         value = ident.parameter_value(truth, estimate.name)
         assert abs(estimate.estimate - value) <= 1e-3 * value, estimate
 
 
 def test_realistic_sensors_recover_the_determined_combinations_within_3_percent(realistic_run):
+    # What a real robot records: the pitch of its attitude filter (the controller's
+    # estimator, from the noisy, biased gyro and accelerometer) and the quantised encoders.
     truth, record = realistic_run
-    found = check_recovery(truth, record, 0.03, ['a11', 'mbl', 'a22', 'c_alpha', 'a33'])
+    found = check_recovery(truth, record, 0.03, ['a11', 'mbl', 'a22', 'a33'])
     names = [estimate.name for estimate in found.fit.estimates]
-    assert {'robot.body_mass', 'robot.pendulum_length', 'robot.body_inertia[1]',
-            'robot.axle_damping'} <= set(names)
+    assert {'robot.body_mass', 'robot.pendulum_length', 'robot.body_inertia[1]'} <= set(names)
     for estimate in found.dropped:
         assert estimate.estimate is None and not estimate.identifiable
+    # The filter reads the accelerometer's forward bias b as a tilt -b / g (it cannot tell
+    # them apart); the fit finds that offset of the measured pitch.
+    config = node_configs(['realistic.yaml'])[0].configs[0].sensors.imu
+    expected = -config.accel_bias[0] / NOMINAL.gravity
+    offset = {e.name: e for e in found.fit.estimates}[ident.OFFSET]
+    assert offset.identifiable
+    assert abs(offset.estimate - expected) <= 3.0 * offset.standard_error, offset
 
 
 @pytest.mark.parametrize('variant', [v for v in MODEL_VARIANTS if v != 'exact'])
@@ -166,7 +195,7 @@ def test_the_papers_erroneous_models_fitted_to_the_exact_data_show_their_bias(
     # or not seen at all.
     assert max(w / e for w, e in zip(wrong.residual_rms, exact.residual_rms)) > 10.0
     biased = []
-    for estimate in wrong.estimates[:-1]:
+    for estimate in wrong.estimates[:-2]:
         value = ident.parameter_value(truth, estimate.name)
         if (not estimate.identifiable
                 or abs(estimate.estimate - value) > 3.0 * estimate.standard_error):

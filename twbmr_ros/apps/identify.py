@@ -17,10 +17,10 @@
 
 ``identify --bag DIR [--bag DIR ...] [--params-file robot.yaml] [--free NAME ...] --output
 fitted.yaml [--report report.json] [--plot validation.png]`` reads joint_states (the wheel
-rates, the applied efforts; the body_pitch_joint where the robot has one) and imu (the
-pitch and its rate otherwise, from a published orientation), fits the parameters
-(`twbmr_ros.core.identification`) on the first part of each bag and checks the fit on the
-rest (``--holdout``), prints a readable report and writes the parameter file in the nodes'
+rates, the applied efforts) and imu (the pitch of its orientation, an attitude filter's, and
+its rate of the y gyro; ``--pitch joint``: the simulator's exact body_pitch_joint), fits the
+parameters (`twbmr_ros.core.identification`) on the first part of each bag and checks the
+fit on the rest (``--holdout``), prints a readable report and writes the parameter file in the nodes'
 own format.  ``--joint-states``, ``--imu`` and ``--odom`` name other topics (a robot's
 namespace: ``--joint-states /robot1/joint_states``).  ``identify --excitation FILE`` writes
 a `drive` script that excites every parameter.  Bad input (a topic missing, a bag too
@@ -51,6 +51,11 @@ EVERY = 0.1
 """s: a held-out prediction starts every this."""
 
 
+NUISANCE_DESCRIPTIONS = {ident.LAG: ('effort lag (fraction of a sample)', '1'),
+                         ident.OFFSET: ('measured pitch - model pitch', 'rad')}
+"""The nuisance parameters fitted with the rest, in words and units."""
+
+
 class BagError(ValueError):
     """A bag that cannot be used; the text names the topic or the field."""
 
@@ -70,14 +75,16 @@ class BagRecord(NamedTuple):
 
 
 def read_record(path: str, params: RobotParams, joint_states='joint_states', imu='imu',
-                odom='odom') -> BagRecord:
+                odom='odom', pitch='imu') -> BagRecord:
     """
     Read one bag into an identification `Record` (at the joint_states stamps).
 
     The wheel rates and efforts come from joint_states (``left_wheel_joint``,
-    ``right_wheel_joint``); the pitch and its rate from its ``body_pitch_joint`` where it
-    has one, else from the imu's orientation and its y rate (interpolated); the wheel rates
-    from odom's twist where joint_states has no velocities.
+    ``right_wheel_joint``), the wheel rates from odom's twist where joint_states has no
+    velocities.  The pitch and its rate (``pitch``): ``'imu'``, what a real robot records,
+    the imu's orientation (an attitude filter's) and its y gyro, interpolated at the
+    joint_states stamps; ``'joint'``, the ``body_pitch_joint`` of joint_states that this
+    simulator publishes for RViz (the exact pitch: a check of the method without the IMU).
 
     Raises
     ------
@@ -135,24 +142,38 @@ def read_record(path: str, params: RobotParams, joint_states='joint_states', imu
     else:
         raise BagError(f'{path}: {joint_states} has no wheel velocities and there is no '
                        f'{odom} (name it with --odom: odom or wheel_odom)')
-    if BODY_PITCH_JOINT in first.names and has_rates:
+    if pitch == 'joint':
+        if BODY_PITCH_JOINT not in first.names or not has_rates:
+            raise BagError(f'{path}: --pitch joint needs the {BODY_PITCH_JOINT} of '
+                           f'{joint_states} with its velocity (names {list(first.names)}): '
+                           'this simulator publishes it, a real robot has none; use --pitch '
+                           'imu')
         k = first.names.index(BODY_PITCH_JOINT)
-        pitch = np.array([sample.positions[k] for sample in joints])
+        pitch_values = np.array([sample.positions[k] for sample in joints])
         pitch_rate = np.array([sample.velocities[k] for sample in joints])
-        sources.append(f'pitch from its {BODY_PITCH_JOINT}')
-    else:
-        oriented = [sample for sample in imus if sample.orientation_known]
-        if not oriented:
-            raise BagError(
-                f'{path}: the pitch is needed: {joint_states} has no {BODY_PITCH_JOINT} and '
-                + (f'{imu} publishes no orientation (orientation_covariance[0] is -1)'
-                   if imus else f'there is no {imu} (name it with --imu)'))
-        t_imu = np.array([sample.stamp_ns * 1e-9 for sample in oriented])
-        pitch = np.interp(t, t_imu, [sample.measurement[0] for sample in oriented])
-        pitch_rate = np.interp(t, t_imu, [sample.angular_velocity[1] for sample in oriented])
-        sources.append(f'pitch from the orientation of {imu}, its rate from its y gyro')
-    return BagRecord(ident.record_from_wheels(params, t, rates, pitch, pitch_rate, efforts),
-                     '; '.join(sources))
+        sources.append(f'pitch from its {BODY_PITCH_JOINT} (the simulator\'s exact pitch, '
+                       'no sensor)')
+        record = ident.record_from_wheels(params, t, rates, pitch_values, pitch_rate, efforts)
+        return BagRecord(record, '; '.join(sources))
+    oriented = [sample for sample in imus if sample.orientation_known]
+    if not oriented:
+        raise BagError(
+            f'{path}: the pitch is needed: '
+            + (f'{imu} publishes no orientation (orientation_covariance[0] is -1): record the '
+               'output of an attitude filter (e.g. imu_filter_madgwick) as imu, or on this '
+               'simulator set publish_orientation: true'
+               if imus else f'there is no {imu} (name it with --imu)'))
+    t_imu = np.array([sample.stamp_ns * 1e-9 for sample in oriented])
+    order = np.argsort(t_imu, kind='stable')
+    sources.append(f'pitch from the orientation of {imu}, its rate from its y gyro')
+    try:
+        record = ident.record_from_imu(
+            params, t, rates, efforts, t_imu[order],
+            np.array([sample.measurement[0] for sample in oriented])[order],
+            np.array([sample.angular_velocity[1] for sample in oriented])[order])
+    except ident.IdentificationError as error:
+        raise BagError(f'{path}: {error}') from None
+    return BagRecord(record, '; '.join(sources))
 
 
 def _split_all(records, holdout):
@@ -194,8 +215,7 @@ def build_report(found, combos, prior_rms, fitted_rms, bags, variant, samples_he
     descriptions = {name: (what, unit) for name, what, unit in ident.BASE}
     combinations = _estimates_json(combos.estimates)
     for entry in combinations:
-        what, unit = descriptions.get(entry['name'], ('effort lag (fraction of a sample)',
-                                                      '1'))
+        what, unit = descriptions.get(entry['name'], NUISANCE_DESCRIPTIONS[entry['name']])
         entry['combination'], entry['unit'] = what, unit
     return {
         'bags': list(bags), 'model': variant,
@@ -223,7 +243,7 @@ def readable(report) -> str:
         if entry['identifiable']:
             lines.append(f"  {entry['name']:<28} {entry['estimate']:.6g} +- "
                          f"{entry['standard_error']:.2g}  (prior {entry['prior']:.6g})")
-        elif entry['name'] == ident.LAG:
+        elif entry['name'] in ident.NUISANCES:
             lines.append(f"  {entry['name']:<28} fitted (a nuisance), not determined by the "
                          'data')
         else:
@@ -329,7 +349,8 @@ def run(options) -> int:
         records, notes = [], []
         for bag in options.bag:
             print(f'identify: reading {bag}', flush=True)
-            read = read_record(bag, prior, options.joint_states, options.imu, options.odom)
+            read = read_record(bag, prior, options.joint_states, options.imu, options.odom,
+                               options.pitch)
             print(f'identify: {bag}: {read.sources}', flush=True)
             parts, said = ident.segments(read.record)
             records += parts
@@ -461,6 +482,10 @@ def build_parser():
                         'used to check it (default 0.25)')
     parser.add_argument('--joint-states', default='joint_states', metavar='TOPIC')
     parser.add_argument('--imu', default='imu', metavar='TOPIC')
+    parser.add_argument('--pitch', default='imu', choices=('imu', 'joint'),
+                        help="the pitch and its rate: imu, the imu's orientation (an attitude "
+                        "filter's) and y gyro (default); joint, the simulator's exact "
+                        'body_pitch_joint of joint_states (no sensor: a check of the method)')
     parser.add_argument('--odom', default='odom', metavar='TOPIC',
                         help='odom or wheel_odom: the wheel rates where joint_states has none')
     parser.add_argument('--excitation', metavar='FILE',

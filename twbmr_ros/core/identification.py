@@ -45,8 +45,10 @@ from .physics.robot import RobotParams
 
 __all__ = ['BASE', 'base_values', 'Combination', 'combinations', 'DEFAULT_FREE', 'Estimate',
            'ESTIMABLE', 'excitation_steps', 'FALLEN_PITCH', 'Fit', 'fit', 'fitted_params',
-           'identify', 'Identified', 'IdentificationError', 'LAG', 'midpoints', 'parameter_value',
-           'predict_pitch', 'Record', 'record_from_wheels', 'regressor', 'Regressor',
+           'identify', 'Identified', 'IdentificationError', 'LAG', 'midpoints', 'NUISANCES',
+           'OFFSET', 'parameter_value',
+           'predict_pitch', 'Record', 'record_from_imu', 'record_from_wheels', 'regressor',
+           'Regressor',
            'RELATIVE_ERROR_LIMIT', 'segments', 'split']
 
 ESTIMABLE = ('robot.body_mass', 'robot.pendulum_length', 'robot.body_inertia[0]',
@@ -83,14 +85,24 @@ BASE = (
 """The exact model's base parameters: (name, what it is, unit).  Eqs. (25)-(27) are linear in
 them; the individual inertial parameters are seen only through them."""
 
-FIELDS = Coefficients._fields + ('one', 'lag')
-"""The columns of the regressor: a `Coefficients` field each, the unit torque term, and the
-torque's lag (`LAG`)."""
+FIELDS = Coefficients._fields + ('one', 'lag', 'offset')
+"""The columns of the regressor: a `Coefficients` field each, the unit torque term, the
+torque's lag (`LAG`) and the measured pitch's offset (`OFFSET`, times m_B l)."""
 
 LAG = 'effort_lag'
 """The nuisance parameter always fitted: the fraction of each sample interval over which the
 effort reported at its start was still applied (0: the effort reported at its end was applied
 over all of it; a drive that applies a command one physics step late has 0.2 at 5 ms)."""
+
+OFFSET = 'pitch_offset'
+"""The nuisance parameter always fitted with the `LAG`: the measured pitch minus the model's
+(rad), constant.  An attitude filter reads an accelerometer's forward bias ``b`` as a tilt
+``-b / g``; an IMU mounted askew, or a centre of mass off the body's z axis, the same.  The
+equations are linearised in it (first order: its terms in ``m_B l``), so that its column
+enters linearly, with the coefficient ``m_B l`` times the offset."""
+
+NUISANCES = (LAG, OFFSET)
+"""The nuisance parameters, in the order they follow the free ones in every fit."""
 
 
 class IdentificationError(ValueError):
@@ -155,6 +167,53 @@ def record_from_wheels(params: RobotParams, t, wheel_rates, pitch, pitch_rate,
                   np.asarray(pitch, dtype=float)[keep],
                   np.asarray(pitch_rate, dtype=float)[keep],
                   r / d * (rates[:, 1] - rates[:, 0]), efforts[:, 0], efforts[:, 1])
+
+
+def record_from_imu(params: RobotParams, t, wheel_rates, efforts, imu_t, imu_pitch,
+                    imu_pitch_rate) -> Record:
+    """
+    Return the `Record` of the wheels' samples with the pitch and its rate of an IMU.
+
+    What a real robot records: the encoders and the drive's efforts at the wheels' stamps,
+    the pitch of the IMU's orientation (its attitude filter's) and the pitch rate of its y
+    gyro (the body rate about {B}'s y axis is theta', eq. (8)) at the IMU's own stamps,
+    interpolated linearly at the wheels' (`record_from_wheels` does the rest).
+
+    Parameters
+    ----------
+    params : RobotParams
+        The wheel radius r and the track d are read.
+    t : array_like, shape (N,)
+        The wheels' sample times (s).
+    wheel_rates, efforts : array_like, shape (N, 2)
+        As `record_from_wheels`.
+    imu_t : array_like, shape (M,)
+        The IMU's sample times (s), increasing.
+    imu_pitch, imu_pitch_rate : array_like, shape (M,)
+        theta (rad) of its orientation, omega_y (rad/s) of its gyro.
+
+    Returns
+    -------
+    Record
+        The wheel samples within the IMU's time span only (no extrapolation).
+
+    Raises
+    ------
+    IdentificationError
+        No wheel sample within the IMU's samples' span.
+
+    """
+    t = np.asarray(t, dtype=float)
+    imu_t = np.asarray(imu_t, dtype=float)
+    inside = (t >= imu_t[0]) & (t <= imu_t[-1]) if len(imu_t) else np.zeros(len(t), bool)
+    if not np.any(inside):
+        raise IdentificationError('the IMU samples and the wheel samples do not overlap in '
+                                  'time: are both stamped with the same clock?')
+    t = t[inside]
+    pitch = np.interp(t, imu_t, np.asarray(imu_pitch, dtype=float))
+    pitch_rate = np.interp(t, imu_t, np.asarray(imu_pitch_rate, dtype=float))
+    return record_from_wheels(params, t, np.asarray(wheel_rates, dtype=float)[inside],
+                              pitch, pitch_rate, np.asarray(efforts, dtype=float)[inside])
 
 
 def split(record: Record, holdout: float) -> Tuple[Record, Record]:
@@ -326,9 +385,17 @@ def regressor(record: Record, params: RobotParams, cutoff: float = CUTOFF,
         'inv_r': (-m.t_sum, zero, zero),
         'half_d_over_r': (zero, zero, -m.t_diff),
         'mblg': (zero, -m.s, zero),
+        # The slope's terms: the ground is flat here (the record has no heading to the slope).
+        'mblg_sin': (zero, zero, zero),
+        'mg_sin': (zero, zero, zero),
+        'cos_direction': (zero, zero, zero),
+        'sin_direction': (zero, zero, zero),
         'one': (zero, m.t_sum, zero),
         'lag': (-m.lag_sum / params.wheel_radius, m.lag_sum,
                 -m.lag_diff * params.wheel_distance / (2.0 * params.wheel_radius)),
+        # d/d(offset) of the m_B l terms at theta = measured - offset, over m_B l.
+        'offset': (m.s * m.p_dot + m.c * (m.p * m.p + m.w * m.w),
+                   m.s * m.v_dot + params.gravity * m.c, -m.w * m.c * m.v),
     }
     dt = stride * float(np.mean(np.diff(record.t)))
     columns = np.array([rows[name] for name in FIELDS])
@@ -379,9 +446,9 @@ def _values(prior: RobotParams, free: Sequence[str], x) -> _Values:
 
 
 def _coefficient_vector(prior, free, x, variant) -> np.ndarray:
-    """Return the co of `FIELDS` for ``x`` (the free parameters, then the `LAG`)."""
-    co = np.array(coefficients(_values(prior, free, x[:-1]), variant), dtype=float)
-    return np.append(co, (1.0, x[-1]))
+    """Return the co of `FIELDS` for ``x`` (the free parameters, then the `NUISANCES`)."""
+    co = np.array(coefficients(_values(prior, free, x[:-2]), variant), dtype=float)
+    return np.append(co, (1.0, x[-2], x[-1]))
 
 
 def _coefficient_jacobian(prior, free, x, variant) -> np.ndarray:
@@ -424,11 +491,12 @@ class Fit(NamedTuple):
     """What `fit` found."""
 
     estimates: Tuple[Estimate, ...]
-    """One per free parameter, in the order given, then the `LAG`."""
+    """One per free parameter, in the order given, then the `NUISANCES`."""
     covariance: np.ndarray
-    """Shape (F + 1, F + 1): the covariance of the free parameters and the `LAG`."""
+    """Shape (F + 2, F + 2): the covariance of the free parameters, the `LAG` and the
+    `OFFSET` times m_B l."""
     correlation: np.ndarray
-    """Shape (F + 1, F + 1): their correlations (the `LAG` last)."""
+    """Shape (F + 2, F + 2): their correlations (the `NUISANCES` last)."""
     residual_rms: Tuple[float, float, float]
     """RMS of the (filtered) equation errors of eqs. (25), (26), (27) (N, N m, N m)."""
     singular_values: Tuple[float, ...]
@@ -438,7 +506,7 @@ class Fit(NamedTuple):
     samples: int
     """Equation samples (midpoints) fitted."""
     relative_errors: Tuple[float, ...] = ()
-    """Per free parameter (and the `LAG`): its standard error over its value (inf where the
+    """Per free parameter (and the `NUISANCES`): its standard error over its value (inf where the
     data do not see it): why an estimate is not determined."""
 
 
@@ -590,8 +658,8 @@ def fit(record: Record, prior: RobotParams, free: Sequence[str] = DEFAULT_FREE,
     if duration < MIN_SECONDS:
         raise IdentificationError(
             f'the data to fit last {duration:.2f} s; at least {MIN_SECONDS:g} s are needed')
-    x0 = np.array([parameter_value(prior, name) for name in free] + [0.0])
-    scale = np.append(np.abs(x0[:-1]), 1.0)
+    x0 = np.array([parameter_value(prior, name) for name in free] + [0.0, 0.0])
+    scale = np.append(np.abs(x0[:-2]), (1.0, prior.body_mass * prior.pendulum_length))
     x, covariance, singular, directions, rms, samples = _estimate(
         record, prior, lambda x: _coefficient_vector(prior, free, x, variant),
         lambda x: _coefficient_jacobian(prior, free, x, variant), x0, scale, cutoff)
@@ -607,15 +675,15 @@ def fit(record: Record, prior: RobotParams, free: Sequence[str] = DEFAULT_FREE,
         estimates.append(Estimate(name, float(x[index]) if ok else None,
                                   float(se[index]) if ok else None, bool(ok),
                                   parameter_value(prior, name)))
-    lag_ok = bool(not null[-1] and se[-1] < RELATIVE_ERROR_LIMIT)
-    estimates.append(Estimate(LAG, float(x[-1]) if lag_ok else None,
-                              float(se[-1]) if lag_ok else None, lag_ok, 0.0))
+    values = _values(prior, free, x[:-2])
+    estimates += _nuisances(x[-2:], se[-2:], null[-2:], values.body_mass
+                            * values.pendulum_length)
     denominator = np.outer(se, se)
     correlation = np.divide(covariance, denominator, out=np.zeros_like(covariance),
                             where=denominator > 0.0)
     params = None
     if determined:
-        params = fitted_params(prior, free, x[:-1])
+        params = fitted_params(prior, free, x[:-2])
     with np.errstate(divide='ignore', invalid='ignore'):
         relative = np.where(null | (x == 0.0), math.inf, se / np.abs(x))
     return Fit(tuple(estimates), covariance, correlation, tuple(float(v) for v in rms),
@@ -623,11 +691,21 @@ def fit(record: Record, prior: RobotParams, free: Sequence[str] = DEFAULT_FREE,
                tuple(float(v) for v in relative))
 
 
+def _nuisances(x, se, null, mbl) -> list:
+    """Return the `Estimate` of the `LAG` and the `OFFSET` (its column's coefficient over mbl)."""
+    out = []
+    for name, value, error, blind, unit in zip(NUISANCES, x, se, null, (1.0, mbl)):
+        value, error = float(value) / unit, float(error) / abs(unit)
+        ok = bool(not blind and math.isfinite(error) and error < RELATIVE_ERROR_LIMIT)
+        out.append(Estimate(name, value if ok else None, error if ok else None, ok, 0.0))
+    return out
+
+
 class Combination(NamedTuple):
     """The base parameters of the exact model as the data determine them."""
 
     estimates: Tuple[Estimate, ...]
-    """One per `BASE` combination, then the `LAG`."""
+    """One per `BASE` combination, then the `NUISANCES`."""
     singular_values: Tuple[float, ...]
     """Of the regressor in the base parameters (each column scaled by the prior's value)."""
     null_directions: Tuple[Tuple[Tuple[str, float], ...], ...]
@@ -636,9 +714,9 @@ class Combination(NamedTuple):
 
 def _base_map(params: RobotParams) -> np.ndarray:
     """
-    Return d co / d beta, shape (len(FIELDS), 7): the exact model's co, linear in beta.
+    Return d co / d beta, shape (len(FIELDS), 8): the exact model's co, linear in beta.
 
-    beta: the `BASE` combinations, then the `LAG`.
+    beta: the `BASE` combinations, then the `LAG` and m_B l times the `OFFSET`.
     """
     r, d, g = params.wheel_radius, params.wheel_distance, params.gravity
     rows = {'a11': {'a11': 1.0}, 'mbl': {'mbl': 1.0}, 'a22': {'a22': 1.0},
@@ -646,8 +724,8 @@ def _base_map(params: RobotParams) -> np.ndarray:
             'c31': {'mbl': 1.0}, 'd11': {'c_alpha': 2.0 / (r * r)},
             'd12': {'c_alpha': -2.0 / r}, 'd22': {'c_alpha': 2.0},
             'd33': {'c_alpha': d * d / (2.0 * r * r)}, 'mblg': {'mbl': g},
-            'lag': {LAG: 1.0}}
-    names = [name for name, _, _ in BASE] + [LAG]
+            'lag': {LAG: 1.0}, 'offset': {OFFSET: 1.0}}
+    names = [name for name, _, _ in BASE] + list(NUISANCES)
     out = np.zeros((len(FIELDS), len(names)))
     for field, entries in rows.items():
         for base, value in entries.items():
@@ -679,26 +757,27 @@ def combinations(record: Record, prior: RobotParams, cutoff: float = CUTOFF) -> 
     known[FIELDS.index('half_d_over_r')] = prior.wheel_distance / (2.0 * prior.wheel_radius)
     known[FIELDS.index('one')] = 1.0
     base_map = _base_map(prior)
-    prior_values = np.append(base_values(prior), 0.0)
-    scale = np.append(np.abs(prior_values[:-1]), 1.0)
+    prior_values = np.append(base_values(prior), (0.0, 0.0))
+    scale = np.append(np.abs(prior_values[:-2]), (1.0, prior_values[1]))
     beta, covariance, singular, null, _, _ = _estimate(
         record, prior, lambda beta: known + base_map @ beta, lambda beta: base_map,
         prior_values, scale, cutoff)
     se = np.sqrt(np.maximum(np.diag(covariance), 0.0))
-    names = [name for name, _, _ in BASE] + [LAG]
+    names = [name for name, _, _ in BASE] + list(NUISANCES)
     blind = np.zeros(len(names), dtype=bool)
     directions = []
     for row in null:
         blind |= np.abs(row) > 0.1
         directions.append(tuple((names[i], float(row[i])) for i in range(len(names))
                                 if abs(row[i]) > 0.1))
-    limit = np.append(RELATIVE_ERROR_LIMIT * np.abs(beta[:-1]), RELATIVE_ERROR_LIMIT)
+    limit = RELATIVE_ERROR_LIMIT * np.abs(beta[:-2])
     estimates = []
-    for index, name in enumerate(names):
+    for index, (name, _, _) in enumerate(BASE):
         ok = bool(not blind[index] and se[index] < limit[index])
         estimates.append(Estimate(name, float(beta[index]) if ok else None,
                                   float(se[index]) if ok else None, ok,
                                   float(prior_values[index])))
+    estimates += _nuisances(beta[-2:], se[-2:], blind[-2:], beta[1])
     return Combination(tuple(estimates), tuple(float(v) for v in singular), tuple(directions))
 
 

@@ -19,7 +19,13 @@ The simulator's engine and the controller core run in lockstep (`_run_nodes`); a
 the messages the simulator publishes (its own `SensorEncoder`: joint_states, imu, odom,
 wheel_odom) are written to an mcap bag, stamped with the simulation time as ``record``
 stamps them.  A bag of a known robot, for ``identify`` and its checks.
+
+The imu's orientation is what a real robot's attitude filter publishes (`filtered_imu`): the
+controller's own estimate of the pitch (``estimator: filter``, from the gyro, the
+accelerometer and the encoders, as realistic.yaml has it), not the simulator's exact one.
 """
+
+import math
 
 from ..apps.drive import parse_steps, stamped_script
 from ..core.config_files import node_configs
@@ -30,6 +36,45 @@ from ..ros.conversions import SensorEncoder
 TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState', '/imu': 'sensor_msgs/msg/Imu',
           '/odom': 'nav_msgs/msg/Odometry', '/wheel_odom': 'nav_msgs/msg/Odometry'}
 """The topics written, with their types."""
+
+
+def _product(a, b):
+    """Return the quaternion product ``a b`` (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def filtered_imu(imu, controller, stamp_ns: int):
+    """
+    Return an IMU sample with the orientation of the robot's attitude filter, or None.
+
+    Parameters
+    ----------
+    imu : ImuMeasured
+        The simulator's sample (its exact orientation ``Rz(psi) Ry(theta)``).
+    controller : ControllerNodeState
+        The controller after it took that sample: its estimator's pitch replaces theta
+        (the heading kept).
+    stamp_ns : int
+        The sample's stamp.
+
+    Returns
+    -------
+    ImuMeasured or None
+        None while the estimator has not taken this sample (it starts at the first).
+
+    """
+    from ..core.physics.ideal_sensors import measurement_from_imu
+    estimator = controller.estimator
+    if estimator is None or controller.estimated_ns != stamp_ns or imu.orientation is None:
+        return None
+    half = 0.5 * measurement_from_imu(imu.orientation, imu.angular_velocity).pitch
+    heading = _product(imu.orientation, (0.0, -math.sin(half), 0.0, math.cos(half)))
+    half = 0.5 * estimator.pitch
+    return imu._replace(orientation=_product(heading, (0.0, math.sin(half), 0.0,
+                                                       math.cos(half))))
 
 
 def robot_overrides(robot) -> dict:
@@ -60,7 +105,8 @@ def write_simulated_bag(path, steps, seconds: float, files=(), simulator=None,
         Parameter files given to both nodes after their own (e.g. ``['realistic.yaml']``).
     simulator : dict, optional
         The simulator's ``-p`` overrides (``robot.*`` of the simulated robot: the
-        controller keeps its own files' robot); lockstep is always on.
+        controller keeps its own files' robot); lockstep is always on, and so is
+        ``publish_orientation``.
     topics : sequence of str
         The topics to write (of `TOPICS`).
 
@@ -69,11 +115,17 @@ def write_simulated_bag(path, steps, seconds: float, files=(), simulator=None,
     bool
         Whether the robot fell.
 
+    Notes
+    -----
+    With the controller's ``estimator: filter`` the imu's orientation is its estimate
+    (`filtered_imu`; the first samples, before it starts, are not written); with
+    ``direct`` the exact one.
+
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
-    engine, controllers = node_configs(list(files), simulator=dict(simulator or {},
-                                                                   lockstep=True),
+    engine, controllers = node_configs(list(files), simulator=dict(
+        simulator or {}, lockstep=True, publish_orientation=True),
                                        controller={'cmd_vel_stamped': True})
     config = engine.configs[0]
     encoder = SensorEncoder(config.frames, imu_covariances(
@@ -97,7 +149,11 @@ def write_simulated_bag(path, steps, seconds: float, files=(), simulator=None,
                          ('/joint_states', encoder.joint_states_measured(wheels, at)),
                          ('/wheel_odom', encoder.wheel_odom(wheels, at))]
         imu = step.sample.imu[0]
-        messages.append(('/imu', encoder.imu_measured(imu, stamp(imu.step))))
+        at = stamp(imu.step)
+        if controllers[0].estimation.estimator == 'filter':
+            imu = filtered_imu(imu, step.controllers[0], at)
+        if imu is not None:
+            messages.append(('/imu', encoder.imu_measured(imu, at)))
         for topic, data in messages:
             if topic in connections:
                 writer.write(connections[topic], now, data)
