@@ -17,7 +17,8 @@
 
 The bags hold what the simulator publishes (`twbmr_ros.studies.simulated_bag`: joint_states,
 imu, odom, wheel_odom), from the in-process loop of the two nodes with realistic.yaml, for a
-robot that differs from robot.yaml; the tool is given robot.yaml.
+robot that differs from robot.yaml; the tool is given robot.yaml.  The imu's orientation is
+the robot's attitude filter's (the controller's estimator), as a real robot records it.
 """
 
 import json
@@ -86,6 +87,7 @@ def test_identify_writes_a_loadable_fit_a_report_and_a_plot_from_a_bag(bag, tmp_
     validation = report['validation']
     assert validation['pitch_rms_fitted_rad'] < validation['pitch_rms_prior_rad']
     assert (tmp_path / 'held_out.png').read_bytes()[:4] == b'\x89PNG'
+    assert 'pitch from the orientation of imu' in done.stdout        # not the URDF's joint
     assert 'robot.body_mass' in done.stdout and '+-' in done.stdout
     assert 'correlations' in done.stdout
 
@@ -157,7 +159,11 @@ def test_sqlite3_bags_a_namespace_and_two_bags_fitted_together(bag, tmp_path):
     done = identify('--bag', str(spaced), '--output', 'fitted.yaml', cwd=tmp_path)
     assert done.returncode == 2 and 'joint_states' in done.stderr and '/robot1/' in done.stderr
     done = identify('--bag', str(spaced), '--joint-states', '/robot1/joint_states', '--output',
-                    'fitted.yaml', '--report', 'one.json', cwd=tmp_path)
+                    'fitted.yaml', cwd=tmp_path)
+    assert done.returncode == 2 and 'there is no imu' in done.stderr, done.stderr
+    done = identify('--bag', str(spaced), '--joint-states', '/robot1/joint_states', '--imu',
+                    '/robot1/imu', '--output', 'fitted.yaml', '--report', 'one.json',
+                    cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     plain = copy_bag(path, tmp_path / 'plain')
     done = identify('--bag', str(path), '--bag', str(plain), '--output', 'fitted.yaml',
@@ -228,3 +234,7 @@ def test_a_robot_without_a_pitch_joint_or_wheel_rates_uses_the_imu_and_odom(tmp_
     done = identify('--bag', str(plain), '--imu', 'no_imu', '--output', 'fitted.yaml',
                     cwd=tmp_path)
     assert done.returncode == 2 and 'the pitch is needed' in done.stderr
+    done = identify('--bag', str(plain), '--pitch', 'joint', '--output', 'joint.yaml',
+                    cwd=tmp_path)
+    assert done.returncode == 2 and 'body_pitch_joint' in done.stderr, done.stderr
+    assert 'Traceback' not in done.stderr and not (tmp_path / 'joint.yaml').exists()

@@ -212,10 +212,11 @@ def _estimates_json(estimates):
 def build_report(found, combos, prior_rms, fitted_rms, bags, variant, samples_held):
     """Return the report as a JSON-ready dict."""
     names = [e.name for e in found.fit.estimates]
-    descriptions = {name: (what, unit) for name, what, unit in ident.BASE}
+    descriptions = dict(NUISANCE_DESCRIPTIONS, **{name: (what, unit)
+                                                  for name, what, unit in ident.BASE})
     combinations = _estimates_json(combos.estimates)
     for entry in combinations:
-        what, unit = descriptions.get(entry['name'], NUISANCE_DESCRIPTIONS[entry['name']])
+        what, unit = descriptions[entry['name']]
         entry['combination'], entry['unit'] = what, unit
     return {
         'bags': list(bags), 'model': variant,
