@@ -18,7 +18,8 @@ One identification of a robot whose truth is known: the figures of doc/identific
 A robot that differs from robot.yaml (body mass +20 %, centre-of-mass distance -15 %, pitch
 inertia +30 %, damping x3) drives the 60 s excitation script (``identify --excitation``)
 with realistic.yaml (noise, bias, encoders, delay, motors) in the in-process loop of the two
-nodes; the bag (`twbmr_ros.studies.simulated_bag`) is given to ``identify`` with robot.yaml.
+nodes; the bag (`twbmr_ros.studies.simulated_bag`: the imu's orientation is the robot's
+attitude filter's) is given to ``identify`` with robot.yaml, which reads the pitch from the imu.
 Writes ``--output``/identification.json (the truth, the report, the wall time of identify
 on the 60 s bag) and identification.png (identify's held-out plot).  Then the same robot
 with exact sensors, fitted with the exact model and with each of the paper's erroneous ones
@@ -39,11 +40,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from twbmr_ros.apps import identify  # noqa: E402
-from twbmr_ros.studies.simulated_bag import robot_overrides, write_simulated_bag  # noqa: E402
 from twbmr_ros.core import identification as ident  # noqa: E402
-from twbmr_ros.core.config_files import config_path  # noqa: E402
+from twbmr_ros.core.config_files import config_path, node_configs  # noqa: E402
 from twbmr_ros.core.physics.model import MODEL_VARIANTS  # noqa: E402
 from twbmr_ros.core.physics.robot import RobotParams  # noqa: E402
+from twbmr_ros.studies.simulated_bag import robot_overrides, write_simulated_bag  # noqa: E402
 
 SECONDS = 60.0
 
@@ -101,6 +102,9 @@ def main():
     truth_values = {name: ident.parameter_value(truth, name) for name in ident.ESTIMABLE}
     truth_values.update(dict(zip((name for name, _, _ in ident.BASE),
                                  (float(v) for v in ident.base_values(truth)))))
+    # The attitude filter reads the accelerometer's forward bias b as a tilt -b / g.
+    imu = node_configs(['realistic.yaml'])[0].configs[0].sensors.imu
+    truth_values[ident.OFFSET] = -imu.accel_bias[0] / truth.gravity
     document.update(truth=truth_values, bag_seconds=SECONDS, identify_seconds=seconds,
                     variants=variants,
                     files=['robot.yaml (given)', 'realistic.yaml (simulated)'],

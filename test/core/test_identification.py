@@ -99,7 +99,7 @@ def simulated_record(truth: RobotParams, files=(), seconds=60.0, yaw=1.5, speed=
             imu_rows.append((stamp(imu.step) * 1e-9, measured.pitch, measured.pitch_rate))
 
     state, _ = _run_nodes(engine, controllers, int(seconds * 1000), commands=commands,
-                         observe=observe)
+                          observe=observe)
     assert not state.robots[0].sim.fallen
     data = np.array(rows)
     if pitch == 'joint':

@@ -20,8 +20,8 @@ fitted.yaml [--report report.json] [--plot validation.png]`` reads joint_states 
 rates, the applied efforts) and imu (the pitch of its orientation, an attitude filter's, and
 its rate of the y gyro; ``--pitch joint``: the simulator's exact body_pitch_joint), fits the
 parameters (`twbmr_ros.core.identification`) on the first part of each bag and checks the
-fit on the rest (``--holdout``), prints a readable report and writes the parameter file in the nodes'
-own format.  ``--joint-states``, ``--imu`` and ``--odom`` name other topics (a robot's
+fit on the rest (``--holdout``), prints a readable report and writes the parameter file in
+the nodes' own format.  ``--joint-states``, ``--imu`` and ``--odom`` name other topics (a robot's
 namespace: ``--joint-states /robot1/joint_states``).  ``identify --excitation FILE`` writes
 a `drive` script that excites every parameter.  Bad input (a topic missing, a bag too
 short, a parameter the data do not see) exits 2 with the reason and writes nothing.
@@ -37,13 +37,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..studies.runs import stop_on_signals, write_all
 from ..core import identification as ident
 from ..core.config_files import (config_path, ConfigFileError, read_parameters,
                                  unknown_parameters)
 from ..core.physics.model import MODEL_VARIANTS
 from ..core.physics.robot import ROBOT_PARAMETERS, robot_params_from_mapping, RobotParams
 from ..core.settings import ParameterError
+from ..studies.runs import stop_on_signals, write_all
 
 HORIZON = 0.25
 """s: each held-out prediction's length (the robot is unstable open loop)."""
@@ -151,8 +151,8 @@ def read_record(path: str, params: RobotParams, joint_states='joint_states', imu
         k = first.names.index(BODY_PITCH_JOINT)
         pitch_values = np.array([sample.positions[k] for sample in joints])
         pitch_rate = np.array([sample.velocities[k] for sample in joints])
-        sources.append(f'pitch from its {BODY_PITCH_JOINT} (the simulator\'s exact pitch, '
-                       'no sensor)')
+        sources.append(f'pitch from its {BODY_PITCH_JOINT} (the exact pitch of the '
+                       'simulator, no sensor)')
         record = ident.record_from_wheels(params, t, rates, pitch_values, pitch_rate, efforts)
         return BagRecord(record, '; '.join(sources))
     oriented = [sample for sample in imus if sample.orientation_known]
@@ -254,7 +254,7 @@ def readable(report) -> str:
     for entry in report['combinations']:
         text = (f"{entry['estimate']:.6g} +- {entry['standard_error']:.2g} {entry['unit']}"
                 if entry['identifiable'] else 'not determined')
-        lines.append(f"  {entry['name']:<10} = {entry['combination']:<36} {text}")
+        lines.append(f"  {entry['name']:<12} = {entry['combination']:<36} {text}")
     for direction in report['not_determined_directions']:
         lines.append('  not seen: ' + ' '.join(f'{w:+.2f} {n}' for n, w in direction.items()))
     names = report['correlations']['names']

@@ -20,8 +20,8 @@ import os
 import tempfile
 import time
 
-from ..studies.simulated_bag import write_simulated_bag
 from ..core.identification import excitation_steps
+from ..studies.simulated_bag import write_simulated_bag
 
 GOAL_SECONDS = 30.0
 """Goal for a 60 s bag on 2 cores (issue 34)."""

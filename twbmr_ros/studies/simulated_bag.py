@@ -159,8 +159,9 @@ def write_simulated_bag(path, steps, seconds: float, files=(), simulator=None,
                 writer.write(connections[topic], now, data)
 
     try:
-        state, _ = _run_nodes(engine, controllers, int(round(seconds * engine.config.physics_rate)),
-                             commands=commands, observe=observe)
+        state, _ = _run_nodes(engine, controllers,
+                              int(round(seconds * engine.config.physics_rate)),
+                              commands=commands, observe=observe)
     finally:
         writer.close()
     return bool(state.robots[0].sim.fallen)
