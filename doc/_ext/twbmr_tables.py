@@ -141,6 +141,9 @@ def benchmark_conditions(document: dict) -> str:
     if load and machine['load_average'][0] > (machine.get('cores_usable') or 1):
         text += (' The machine was shared with other work (its load above its usable cores),'
                  ' so the rates are lower and the times longer than on an idle one.')
+    if document.get('skipped'):
+        text += ' Not measured on that machine: ' + '; '.join(
+            f'{key} ({why})' for key, why in document['skipped'].items()) + '.'
     if document.get('errors'):
         text += ' Groups that failed (their figures are missing): ' \
             + '; '.join(document['errors']) + '.'

@@ -34,6 +34,9 @@ import pytest
 from ros_harness import executable, next_domain_id, ros_env
 
 from twbmr_ros.core.simulator import kernel
+from twbmr_ros.view.browser import missing
+
+VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps')
 
 FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_loop',
            'pingpong_hotwait', 'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost',
@@ -45,11 +48,12 @@ FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_l
                ('batch_integrator_numba', 'batch_closed_loop_numba')
                if importlib.util.find_spec('numba') else ()) + (
                ('batch_sweep_dask',) if importlib.util.find_spec('distributed') else ()) + (
-               ('paused_steps',) if importlib.util.find_spec('simulation_interfaces') else ())
+               ('paused_steps',) if importlib.util.find_spec('simulation_interfaces') else ()) + (
+               () if missing() else VIEW_FIGURES)
 ZERO_IS_IDEAL = ('overruns_per_minute',)
 """Counts whose ideal value is 0: measured, but possibly 0."""
 TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total') + tuple(
-    key for key in FIGURES if key == 'gym_vector_env')
+    key for key in FIGURES if key == 'gym_vector_env' or key in VIEW_FIGURES)
 
 
 def finite(value):
@@ -104,9 +108,21 @@ def measured(tmp_path, *args):
 def test_quick_benchmark_measures_every_ros_figure_with_its_conditions(tmp_path):
     # (--ros: the processes' figures and the in-process ones they are compared with; the
     # in-process test below measures the rest: together every figure of a plain run)
-    document, _ = measured(tmp_path, '--ros')
+    document, stdout = measured(tmp_path, '--ros')
     figures = document['figures']
     assert sorted(figures) == sorted(set(FIGURES) - set(IN_PROCESS_ONLY))
+    # The view's figures, or why they were not measured: never a silent hole.
+    if missing():
+        assert set(document['skipped']) == set(VIEW_FIGURES), document['skipped']
+        assert all(name in document['skipped']['view_cpu'] for name in missing())
+        assert 'SKIPPED view_cpu' in stdout
+    else:
+        assert document['skipped'] == {}, document['skipped']
+        # the page's frames counted in the browser; the view's CPU is that of its process
+        assert figures['view_page_fps']['conditions']['frames'] >= 1, figures['view_page_fps']
+        assert figures['view_rtf_ratio']['reference']['label'] == 'without view'
+        for key in ('view_rtf_ratio', 'view_cpu'):
+            assert figures[key]['extra']['browser_cpu_percent'] > 0.0, figures[key]
     # The processes ran in the domains the conditions name.
     assert figures['lockstep_rtf']['conditions']['ros_domain_id'] == \
         document['ros_domains']['lockstep']

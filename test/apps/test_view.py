@@ -23,6 +23,7 @@ under the page's command) holds whatever the load; every wait is on a condition.
 import math
 import os
 import re
+import signal
 import socket
 import subprocess
 import sys
@@ -30,12 +31,13 @@ import tempfile
 import time
 
 from browser import Browser, colour_mask, LOCAL, need_browser
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from helpers import stamp_ns
 import matplotlib.image
 from nav_msgs.msg import Odometry
 import pytest
-from ros_harness import BEST_EFFORT, DEEP, LOCKSTEP_PACE
+from ros_harness import BEST_EFFORT, DEEP, LOCKSTEP_PACE, RELIABLE
 from rosgraph_msgs.msg import Clock
 
 NS = 1_000_000_000
@@ -142,6 +144,58 @@ def test_the_live_page_draws_the_robot_pauses_drives_and_plots_odom(ros):
     finally:
         browser.close()
     assert view.stop() == 0, view.output()
+
+
+def test_view_counts_what_it_cannot_draw_on_diagnostics_and_ends_at_sigterm(ros):
+    """
+    A stranger's node publishes a truncated odom and one with a NaN pose, then a good one.
+
+    No browser: the view logs each problem (throttled, with a count), counts the messages
+    it could not draw in its /diagnostics status, and SIGTERM ends it with 0.
+    """
+    pytest.importorskip('viser')
+    view, _, probe = start_view(ros)
+    statuses = []
+    probe.subscribe(DiagnosticArray, '/diagnostics', lambda msg: statuses.extend(
+        s for s in msg.status if s.hardware_id == 'twbmr_view'), DEEP)
+    odom = probe.node.create_publisher(Odometry, 'odom', RELIABLE)
+    # the view subscribes to /odom once it sees a publisher of it
+    assert probe.wait_for_subscriber(odom, 30.0), view.output()
+
+    def newest(key):
+        """Return a value of the view's newest status (-1 before the first)."""
+        values = {kv.key: kv.value for kv in statuses[-1].values} if statuses else {}
+        return int(values.get(key, -1))
+
+    truncated = 5
+    for _ in range(truncated):
+        odom.publish(b'\x00\x01\x00\x00\x01\x00')      # a CDR header, then too short
+    assert probe.spin_until(lambda: newest('not_drawn /odom') >= 1, 30.0), (
+        statuses[-1:], view.output())
+    bad = Odometry()
+    bad.pose.pose.position.x = math.nan
+    bad.pose.pose.orientation.w = 1.0
+    odom.publish(bad)
+    assert probe.spin_until(lambda: 'not finite' in statuses[-1].message if statuses else
+                            False, 30.0), (statuses[-1:], view.output())
+    good = Odometry()
+    good.pose.pose.orientation.w = 1.0
+    odom.publish(good)
+    assert probe.spin_until(lambda: newest('messages_drawn') >= 1, 30.0), statuses[-1]
+    status = statuses[-1]
+    values = {kv.key: int(kv.value) for kv in status.values}
+    assert ord(status.level) == 1 and values['robots'] == 1, status       # WARN, one robot
+    not_drawn = values['not_drawn /odom']
+    assert 2 <= not_drawn <= truncated + 1 and values['messages_not_drawn'] == not_drawn
+    # each problem logged at once, its repeats within the period suppressed and counted
+    lines = [line for line in view.output().splitlines()
+             if 'cannot draw a message of /odom' in line]
+    assert any('not finite' in line for line in lines), view.output()
+    assert 2 <= len(lines) <= not_drawn, lines
+    if not_drawn > 2:
+        assert probe.spin_until(lambda: newest('log_lines_suppressed') >= 1, 10.0), statuses[-1]
+    assert view.stop(signal.SIGTERM) == 0, view.output()
+    assert 'Traceback' not in view.output(), view.output()
 
 
 def test_view_refuses_a_port_in_use_with_one_line():

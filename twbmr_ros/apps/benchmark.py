@@ -40,6 +40,7 @@ import os
 import random
 import shutil
 import signal
+import socket
 import statistics
 import sys
 import tempfile
@@ -64,7 +65,7 @@ from ..ros.conversions import diagnostic_statuses, SIMULATION_HARDWARE_ID
 from ..ros.node_main import run_node
 from ..studies.runs import interrupt_once
 
-GROUPS = ('pingpong', 'free', 'lockstep', 'realtime', 'fleet')
+GROUPS = ('pingpong', 'free', 'lockstep', 'realtime', 'fleet', 'view')
 """The groups of processes; group i runs in ROS domain base + i."""
 MAX_DOMAIN = 232
 """The largest ROS domain id Fast DDS maps to ports."""
@@ -92,12 +93,15 @@ class Durations:
     """Numbers of robots in one simulator, each with its controller (besides one robot)."""
     paused_steps: int
     """Steps of the SimulateSteps goal that steps the paused real-time simulator (a count)."""
+    view: float
+    """Each window of the view group (free running without and with the page, real time)."""
 
 
 FULL = Durations(core=2.0, batch_sim=2.0, pingpong=4.0, free=6.0, lockstep=6.0,
-                 realtime=60.0, fleet=4.0, fleet_sizes=(2, 4, 8), paused_steps=1000)
+                 realtime=60.0, fleet=4.0, fleet_sizes=(2, 4, 8), paused_steps=1000,
+                 view=6.0)
 QUICK = Durations(core=0.3, batch_sim=0.4, pingpong=0.5, free=0.5, lockstep=0.5, realtime=2.0,
-                  fleet=0.5, fleet_sizes=(2,), paused_steps=100)
+                  fleet=0.5, fleet_sizes=(2,), paused_steps=100, view=1.0)
 
 
 def pingpong_figures(report, durations, domain, logdir):
@@ -564,6 +568,163 @@ def fleet_figures(report, durations, domain, logdir, single):
 
 
 # --------------------------------------------------------------------------------------------
+# The view page: its cost to the simulation it watches
+# --------------------------------------------------------------------------------------------
+
+VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps')
+PAGE_TIMEOUT = 120.0
+"""s: the longest wait for the page to show the robot (a software-rendered first frame)."""
+
+
+def free_port() -> int:
+    """Return a TCP port free on 127.0.0.1 now (for the view's page)."""
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def tree_cpu(pid: int) -> float:
+    """Return the CPU time so far of a process and all its descendants (s, psutil)."""
+    import psutil
+    total = 0.0
+    try:
+        root = psutil.Process(pid)
+        processes = [root] + root.children(recursive=True)
+    except psutil.Error:
+        return total
+    for process in processes:
+        try:
+            times = process.cpu_times()
+        except psutil.Error:
+            continue                # ended meanwhile
+        total += times.user + times.system + times.children_user + times.children_system
+    return total
+
+
+def page_window(group, clock, seconds, watched, browser):
+    """
+    `measure_rtf` with the page open; add the page's frames/s and the browser's CPU.
+
+    ``page_fps`` is the websocket frames the page received over the window per second
+    (`frames_received`), ``browser_cpu`` the % of one core of chromedriver and its Chromium.
+    """
+    from ..view.browser import frames_received
+    frames_received(browser)                    # drop what came before the window
+    pid = browser.service.process.pid
+    cpu0, wall0 = tree_cpu(pid), time.time()
+    measured = measure_rtf(group, clock, seconds, watched)
+    wall1 = time.time()
+    measured['browser_cpu'] = 100.0 * (tree_cpu(pid) - cpu0) / (wall1 - wall0)
+    frames = [t for t in frames_received(browser) if wall0 <= t <= wall1]
+    measured['page_fps'] = len(frames) / (wall1 - wall0)
+    measured['page_frames'] = len(frames)
+    return measured
+
+
+def view_run(durations, domain, logdir) -> dict:
+    """
+    One free-running simulator, watched by ``view`` with its page open in headless Chromium.
+
+    Windows of ``durations.view`` s: free running without the view; with the view and the
+    page open; at real_time_factor 1.0 with both (set_parameters); free running again after
+    the view and the browser stopped.  Returns the four `measure_rtf` windows.
+    """
+    from selenium.common.exceptions import WebDriverException
+    from ..view.browser import headless_chromium
+    group = Group(domain, logdir, 'twbmr_bench_view')
+    browser = profile = None
+    try:
+        sim = group.start('simulator', params={'real_time_factor': 0.0, 'lockstep': False,
+                                               'startup_timeout': 0.0})
+        clock = clock_subscription(group)
+        wait_clock(group, clock)
+        time.sleep(0.5)
+        before = measure_rtf(group, clock, durations.view, [sim])
+        port = free_port()
+        url = f'http://127.0.0.1:{port}'
+        view = group.start('view', param_files=[], extra_args=['--port', str(port)])
+        group.wait_for(lambda: url in view.output(), 'the view serving its page')
+        try:
+            browser, profile = headless_chromium(network_log=True)
+            browser.get(url)
+        except WebDriverException as err:
+            raise BenchmarkError(f'headless Chromium could not open {url}: {err.msg}') from None
+        group.wait_for(lambda: 'robot: upright' in browser.execute_script(
+            'return document.body.innerText'), 'the robot on the page', PAGE_TIMEOUT)
+        time.sleep(0.5)
+        watched = page_window(group, clock, durations.view, [sim, view], browser)
+        set_parameters(group, 'twbmr_simulator', {'real_time_factor': 1.0})
+        time.sleep(1.0)
+        paced = page_window(group, clock, durations.view, [sim, view], browser)
+        browser.quit()
+        browser = None
+        group.stop(view)
+        set_parameters(group, 'twbmr_simulator', {'real_time_factor': 0.0})
+        time.sleep(0.5)
+        after = measure_rtf(group, clock, durations.view, [sim])
+        group.stop(sim)
+    finally:
+        if browser is not None:
+            browser.quit()
+        if profile is not None:
+            shutil.rmtree(profile, ignore_errors=True)
+        group.close()
+    return {'without': combine(before, after), 'with': watched, 'paced': paced}
+
+
+def view_figures(report, durations, domain, logdir):
+    """The view's cost: the real-time factor with its page open, its CPU, the page's rate."""
+    from ..view.browser import missing
+    absent = missing()
+    if absent:
+        report.skip(VIEW_FIGURES, f'needs {", ".join(absent)} (apt-get install chromium '
+                    'chromium-driver; pip install "twbmr_ros[view]" selenium)')
+        return
+    from ..view.live import FRAME_RATE
+    run = view_run(durations, domain, logdir)
+    without, watched, paced = run['without'], run['with'], run['paced']
+    setup = report.setup('view', {
+        'simulator': 'real_time_factor 0.0 (then 1.0), lockstep false, startup_timeout 0, '
+                     'physics 1000 Hz, odom/imu/joint_states//tf and /clock at 200 Hz of '
+                     'simulated time; no controller (zero torque: the robot stays upright)',
+        'view': 'view --port <free>, default parameters (draws at '
+                f'{FRAME_RATE:g} frames/s of wall time)',
+        'page': 'headless Chromium (view/browser.py: SwiftShader WebGL, 960 x 640) on the '
+                "page, waited for until it shows the robot's status",
+        'windows': f'{durations.view:g} s of wall time each: free running without view; with '
+                   'view and the page; real_time_factor 1.0 with both; free running again '
+                   'after view and the browser stopped (the figure without is the first and '
+                   'the last together)',
+        'ros_domain_id': domain})
+    report.add('view_rtf_ratio', 'free-running real-time factor with view and its page '
+               'open (the ratio to the same without is the target)', watched['rtf'],
+               'x real time', {'sim_seconds': watched['sim_seconds']},
+               ('without view', without['rtf'], 'x real time', 'the same simulator without '
+                'view, before and after it in the same run'),
+               extra={'cpu_percent': watched['cpu'], 'browser_cpu_percent':
+                      watched['browser_cpu'], 'page_fps': watched['page_fps'],
+                      'windows_rtf_without': without['windows']}, setup=setup)
+    report.add('view_cpu', 'CPU of view at real time with its page open, % of one core',
+               paced['cpu']['view'], '%',
+               {'how': 'user + system CPU time (psutil) of the view process over the '
+                       'real_time_factor 1.0 window / its wall time',
+                'real_time_factor': paced['rtf']},
+               ('simulator', paced['cpu']['simulator'], '%', 'the simulator it watches, '
+                'same window'),
+               extra={'browser_cpu_percent': paced['browser_cpu'],
+                      'free_running_cpu_percent': watched['cpu']['view']}, setup=setup)
+    report.add('view_page_fps', 'updates the page receives per second at real time',
+               paced['page_fps'], 'frames/s',
+               {'how': 'websocket frames the page received over the real_time_factor 1.0 '
+                       "window (Chromium's performance log: Network.webSocketFrameReceived; "
+                       'view sends one frame of messages per frame it draws) / its wall time',
+                'frames': paced['page_frames']},
+               ('frames drawn', FRAME_RATE, 'frames/s', "view's frame rate: the ratio is the "
+                'share of its frames the page received'),
+               extra={'free_running_page_fps': watched['page_fps']}, setup=setup)
+
+
+# --------------------------------------------------------------------------------------------
 # Main
 # --------------------------------------------------------------------------------------------
 
@@ -678,7 +839,8 @@ def run(options) -> int:
                                                        domains['realtime'], logdir,
                                                        core_rates, supervise_time)),
                  ('fleet', lambda: fleet_figures(report, durations, domains['fleet'], logdir,
-                                                 single_robot(report)))]
+                                                 single_robot(report))),
+                 ('view', lambda: view_figures(report, durations, domains['view'], logdir))]
         for name, step in steps:
             if options.in_process or (options.only and name not in options.only):
                 continue
@@ -703,7 +865,8 @@ def run(options) -> int:
                     'ros_domains': domains, 'machine': machine,
                     'durations_s': durations.__dict__, 'targets': {
                         k: {'op': op, 'value': v} for k, (op, v) in TARGETS.items()},
-                    'figures': report.figures, 'errors': report.errors}
+                    'figures': report.figures, 'skipped': report.skipped,
+                    'errors': report.errors}
         with open(options.json, 'w') as out:
             json.dump(clean(document), out, indent=2, allow_nan=False)
             out.write('\n')

@@ -28,7 +28,9 @@ import time
 import numpy as np
 
 TARGETS = {'free_rtf_recorder': ('>=', 30.0), 'lockstep_rtf_recorder': ('>=', 5.0),
-           'cpu_total': ('<=', 25.0), 'gym_vector_env': ('ratio >=', 100.0)}
+           'cpu_total': ('<=', 25.0), 'gym_vector_env': ('ratio >=', 100.0),
+           'view_rtf_ratio': ('ratio >=', 0.8), 'view_cpu': ('<=', 15.0),
+           'view_page_fps': ('>=', 20.0)}
 """The targets the benchmark checks, by figure (a miss is reported, not an error): on its
 value, or with ``ratio`` on its ratio to its reference."""
 
@@ -53,6 +55,8 @@ class Report:
         self.figures = {}
         self.setups = {}
         self.errors = []
+        self.skipped = {}
+        """Figure -> why it was not measured here (a missing optional part)."""
 
     def setup(self, name, conditions):
         """Record the conditions several figures share (a run of processes, say)."""
@@ -112,6 +116,13 @@ class Report:
             text += f'; target {op} {fmt(bound)}: {figure["verdict"]}'
         print(f'[{time.monotonic() - self.started:5.1f} s] {key}: {text}', flush=True)
         return figure
+
+    def skip(self, keys, reason):
+        """Record and print that figures were not measured here, and why."""
+        for key in keys:
+            self.skipped[key] = reason
+        print(f'[{time.monotonic() - self.started:5.1f} s] {", ".join(keys)}: skipped: '
+              f'{reason}', flush=True)
 
     def fail(self, group, err):
         """Record that a group broke (its figures are missing)."""
@@ -220,6 +231,8 @@ def print_table(report, machine, total):
             print(f'      {item}: {round_all(value)}')
         for item, value in figure['extra'].items():
             print(f'      measured {item}: {round_all(value)}')
+    for key, reason in report.skipped.items():
+        print(f'SKIPPED {key}: {reason}')
     for error in report.errors:
         print(f'ERROR {error}')
 

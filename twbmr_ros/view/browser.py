@@ -20,10 +20,12 @@ Debian's ``chromium`` and ``chromium-driver`` (apt); it renders WebGL in softwar
 (SwiftShader), with a fresh profile and no background network traffic of its own.
 """
 
+import importlib.util
+import json
 import shutil
 import tempfile
 
-__all__ = ['FLAGS', 'find_browser', 'headless_chromium']
+__all__ = ['FLAGS', 'find_browser', 'frames_received', 'headless_chromium', 'missing']
 
 FLAGS = ('--headless=new', '--no-sandbox', '--use-angle=swiftshader',
          '--enable-unsafe-swiftshader', '--disable-background-networking',
@@ -35,6 +37,15 @@ def find_browser():
     """Return the paths of chromium and chromedriver (None where missing)."""
     return (shutil.which('chromium') or shutil.which('chromium-browser'),
             shutil.which('chromedriver'))
+
+
+def missing() -> list:
+    """Return what a headless page of ``view`` needs and is not installed here (names)."""
+    chromium, driver = find_browser()
+    absent = [name for name, path in (('chromium', chromium), ('chromedriver', driver))
+              if path is None]
+    return absent + [module for module in ('selenium', 'viser', 'yourdfpy')
+                     if importlib.util.find_spec(module) is None]
 
 
 def headless_chromium(size=(960, 640), network_log=False):
@@ -63,3 +74,17 @@ def headless_chromium(size=(960, 640), network_log=False):
     browser.set_page_load_timeout(120)
     browser.set_script_timeout(120)
     return browser, profile
+
+
+def frames_received(browser) -> list:
+    """
+    Return when the page received each websocket frame since the last call (s since the epoch).
+
+    Read from the browser's performance log (`headless_chromium` with ``network_log``), which
+    this drains; the view sends one frame of messages per frame it draws.
+    """
+    times = []
+    for entry in browser.get_log('performance'):
+        if json.loads(entry['message'])['message']['method'] == 'Network.webSocketFrameReceived':
+            times.append(entry['timestamp'] * 1e-3)
+    return times

@@ -14,6 +14,7 @@
 
 """Serialized messages (as received raw, or as a bag stores them) into the view's state."""
 
+import math
 from typing import Optional
 
 from ..core.view_state import robot_name, ViewState, yaw_of
@@ -108,6 +109,9 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
     name, leaf = found
     if leaf == 'odom':
         stamp_ns, x, y, yaw, v, w = odometry_pose(data)
+        if not all(map(math.isfinite, (x, y, yaw, v, w))):
+            raise MessageError(f'odom: a pose or twist that is not finite (x {x}, y {y}, '
+                               f'yaw {yaw}, v {v}, w {w})')
         state.robot(name).on_odom(stamp_ns * 1e-9, x, y, yaw, v, w)
     elif leaf == 'joint_states':
         sample = joint_state_sample(data)

@@ -22,13 +22,16 @@ effort with a short history, in a callback group no executor takes from: a wall-
 of `FRAME_RATE` takes what arrived and draws the page, so that a free-running simulation
 publishing thousands of messages per second costs the view no more than a paced one (it
 keeps the newest of each burst).  /clock gives the simulation time and the measured
-real-time factor.  The controls publish cmd_vel (at `COMMAND_RATE` while a slider is off
+real-time factor.  A message it cannot draw (malformed, or with a pose that is not finite)
+is logged (throttled, with a count) and counted, per topic, in its status on /diagnostics
+(`DIAGNOSTIC_PERIOD`).  The controls publish cmd_vel (at `COMMAND_RATE` while a slider is off
 zero, then zero) and disturbance_torques, and call the simulator's ``~/pause``,
 ``~/step`` and ``reset`` services: the ones a user calls with ``ros2 service call``.
 """
 
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -42,11 +45,12 @@ from std_srvs.srv import SetBool, Trigger
 from .feed import feed, FEEDS, robot_of, STAMPED_CMD_VEL
 from .page import Page, robot_label
 from ..core.view_state import ViewState
-from ..ros.conversions import cmd_vel_msg, MessageError
+from ..ros.conversions import cmd_vel_msg, diagnostics_msg, MessageError
 from ..ros.fastpath import NeverExecute
 from ..ros.node_main import LogThrottle
 
-__all__ = ['COMMAND_RATE', 'FRAME_RATE', 'PUSH_DURATION', 'ViewNode']
+__all__ = ['COMMAND_RATE', 'DIAGNOSTIC_PERIOD', 'FRAME_RATE', 'HARDWARE_ID', 'PUSH_DURATION',
+           'ViewNode']
 
 FRAME_RATE = 25.0
 """Frames per second of wall time the page is drawn at."""
@@ -54,6 +58,10 @@ COMMAND_RATE = 20.0
 """cmd_vel messages per second while a drive slider is held off zero."""
 PUSH_DURATION = 0.2
 """s (on the node's clock: simulation time with use_sim_time) of a push's torque pulse."""
+DIAGNOSTIC_PERIOD = 1.0
+"""s of wall time between two statuses of the view on /diagnostics."""
+HARDWARE_ID = 'twbmr_view'
+"""The ``hardware_id`` of the view's status on /diagnostics."""
 DISCOVERY_PERIOD = 0.5
 """s of wall time between two looks for new robots."""
 STOPS = 3
@@ -80,6 +88,9 @@ class ViewNode(Node):
         self._commands = {}                 # robot -> zero commands left to send
         self._outputs = {}               # (robot, leaf) -> publisher
         self._callers = {}                  # service name -> client
+        self._drawn = 0                     # messages given to the state
+        self._rejected = {}                 # topic -> messages it could not draw
+        self._last_rejected = ''
         self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', ClockMsg,
                         QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.page = Page(host, port, actions=self)
@@ -87,6 +98,8 @@ class ViewNode(Node):
         self.create_timer(1.0 / FRAME_RATE, self._frame, clock=wall)
         self.create_timer(1.0 / COMMAND_RATE, self._send_commands, clock=wall)
         self.create_timer(DISCOVERY_PERIOD, self._discover, clock=wall)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self.create_timer(DIAGNOSTIC_PERIOD, self._publish_diagnostics, clock=wall)
         self._discover()
 
     # ---- the graph and the messages --------------------------------------------------------
@@ -129,8 +142,12 @@ class ViewNode(Node):
                 try:
                     feed(self.state, topic, type_name, taken[0], wall)
                 except MessageError as err:
-                    self.log.log('warning', topic, f'cannot draw a message of {topic}: {err}',
-                                 wall)
+                    self._rejected[topic] = self._rejected.get(topic, 0) + 1
+                    self._last_rejected = f'cannot draw a message of {topic}: {err}'
+                    self.log.log('warning', topic, self._last_rejected + ' (it is skipped; '
+                                 'fix its publisher)', wall)
+                else:
+                    self._drawn += 1
 
     def _frame(self):
         """Take the new messages and draw the page (a wall-clock timer)."""
@@ -138,6 +155,20 @@ class ViewNode(Node):
         now = time.monotonic()
         self.log.flush(now)
         self.page.draw(self.state, now)
+
+    def _publish_diagnostics(self):
+        """Publish the view's status: the messages drawn and those it could not draw."""
+        rejected = sum(self._rejected.values())
+        values = {'messages_drawn': str(self._drawn), 'messages_not_drawn': str(rejected),
+                  'robots': str(len(self.state.robots)),
+                  'log_lines_suppressed': str(self.log.suppressed)}
+        values.update((f'not_drawn {topic}', str(count))
+                      for topic, count in sorted(self._rejected.items()))
+        message = (f'{rejected} messages not drawn; the newest: {self._last_rejected}'
+                   if rejected else f'drawing {len(self.state.robots)} robots')
+        self._diagnostics.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
+            f'{self.get_fully_qualified_name()[1:]}: page', HARDWARE_ID,
+            'warn' if rejected else 'ok', message, values)]))
 
     # ---- the controls (called from viser's threads) ----------------------------------------
     def _publisher(self, robot, leaf):

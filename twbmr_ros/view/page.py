@@ -226,7 +226,9 @@ class Page:
 
     def draw(self, state: ViewState, wall: float) -> None:
         """Show the state; ``wall`` is now (s, the clock the state's /clock times are on)."""
-        with self._lock:
+        # one frame is one window of messages to the page (viser's atomic block): the page
+        # applies a frame's poses and plots together, and receives one update per frame
+        with self._lock, self.server.atomic():
             plots = self._frames % PLOT_EVERY == 0
             self._frames += 1
             if plots:
