@@ -29,7 +29,7 @@ GOAL_SECONDS = 30.0
 
 def measure_identify(bag_seconds: float):
     """Return the wall time (s) of ``identify`` on a bag of ``bag_seconds`` (realistic.yaml)."""
-    from . import identify
+    from ..apps import identify
     with tempfile.TemporaryDirectory(prefix='twbmr-bench-identify-') as work:
         bag = os.path.join(work, 'bag')
         write_simulated_bag(bag, excitation_steps(bag_seconds), bag_seconds,
