@@ -47,6 +47,7 @@ import tempfile
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
@@ -54,7 +55,7 @@ from sensor_msgs.msg import Imu, JointState
 from ..bench.harness import config_file, executable
 from ..bench.identify import identify_figures
 from ..bench.in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
-from ..bench.processes import (around_recorder, benchmark_command, BenchmarkError,
+from ..bench.processes import (around_recorder, benchmark_command, BenchmarkError, combine,
                                clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
                                ping_executor, ping_hotwait, POLL, PUBLISH_RATE, qos,
                                STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
@@ -574,6 +575,9 @@ def fleet_figures(report, durations, domain, logdir, single):
 VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps')
 PAGE_TIMEOUT = 120.0
 """s: the longest wait for the page to show the robot (a software-rendered first frame)."""
+SPIN_RATE = 1.0
+"""rad/s: the yaw rate the robot spins at in the real-time window (everything on the page
+moves: the pose, the wheels, the plots)."""
 
 
 def free_port() -> int:
@@ -605,8 +609,9 @@ def page_window(group, clock, seconds, watched, browser):
     """
     `measure_rtf` with the page open; add the page's frames/s and the browser's CPU.
 
-    ``page_fps`` is the websocket frames the page received over the window per second
-    (`frames_received`), ``browser_cpu`` the % of one core of chromedriver and its Chromium.
+    ``page_fps`` is the frames the page received over the window per second and
+    ``page_draws_per_s`` its animation frames (`frames_received`), ``browser_cpu`` the % of
+    one core of chromedriver and its Chromium.
     """
     from ..view.browser import frames_received
     frames_received(browser)                    # drop what came before the window
@@ -615,9 +620,12 @@ def page_window(group, clock, seconds, watched, browser):
     measured = measure_rtf(group, clock, seconds, watched)
     wall1 = time.time()
     measured['browser_cpu'] = 100.0 * (tree_cpu(pid) - cpu0) / (wall1 - wall0)
-    frames = [t for t in frames_received(browser) if wall0 <= t <= wall1]
+    received, drawn = frames_received(browser)
+    frames = [t for t in received if wall0 <= t <= wall1]
     measured['page_fps'] = len(frames) / (wall1 - wall0)
     measured['page_frames'] = len(frames)
+    measured['page_draws_per_s'] = sum(1 for t in drawn if wall0 <= t <= wall1) / (
+        wall1 - wall0)
     return measured
 
 
@@ -626,11 +634,12 @@ def view_run(durations, domain, logdir) -> dict:
     One free-running simulator, watched by ``view`` with its page open in headless Chromium.
 
     Windows of ``durations.view`` s: free running without the view; with the view and the
-    page open; at real_time_factor 1.0 with both (set_parameters); free running again after
-    the view and the browser stopped.  Returns the four `measure_rtf` windows.
+    page open; at real_time_factor 1.0 with both (set_parameters) and the controller, the
+    robot spinning at `SPIN_RATE`; free running again after the view, the browser and the
+    controller stopped.  Returns the four `measure_rtf` windows.
     """
     from selenium.common.exceptions import WebDriverException
-    from ..view.browser import headless_chromium
+    from ..view.browser import count_frames, headless_chromium
     group = Group(domain, logdir, 'twbmr_bench_view')
     browser = profile = None
     try:
@@ -645,7 +654,8 @@ def view_run(durations, domain, logdir) -> dict:
         view = group.start('view', param_files=[], extra_args=['--port', str(port)])
         group.wait_for(lambda: url in view.output(), 'the view serving its page')
         try:
-            browser, profile = headless_chromium(network_log=True)
+            browser, profile = headless_chromium()
+            count_frames(browser)
             browser.get(url)
         except WebDriverException as err:
             raise BenchmarkError(f'headless Chromium could not open {url}: {err.msg}') from None
@@ -654,11 +664,20 @@ def view_run(durations, domain, logdir) -> dict:
         time.sleep(0.5)
         watched = page_window(group, clock, durations.view, [sim, view], browser)
         set_parameters(group, 'twbmr_simulator', {'real_time_factor': 1.0})
+        ctl = group.start('controller', params={'cmd_vel_timeout': 3600.0})
+        spin = group.node.create_publisher(Twist, 'cmd_vel', qos(10))
+        group.wait_for(lambda: spin.get_subscription_count() > 0, 'the controller on cmd_vel')
+        command = Twist()
+        command.angular.z = SPIN_RATE
+        spin.publish(command)
+        torques = group.subscribe(JointState, 'wheel_torques', qos(10))
+        group.wait_for(lambda: bool(group.take(torques)), 'wheel_torques from the controller')
         time.sleep(1.0)
-        paced = page_window(group, clock, durations.view, [sim, view], browser)
+        paced = page_window(group, clock, durations.view, [sim, view, ctl], browser)
         browser.quit()
         browser = None
         group.stop(view)
+        group.stop(ctl)
         set_parameters(group, 'twbmr_simulator', {'real_time_factor': 0.0})
         time.sleep(0.5)
         after = measure_rtf(group, clock, durations.view, [sim])
@@ -686,15 +705,19 @@ def view_figures(report, durations, domain, logdir):
     setup = report.setup('view', {
         'simulator': 'real_time_factor 0.0 (then 1.0), lockstep false, startup_timeout 0, '
                      'physics 1000 Hz, odom/imu/joint_states//tf and /clock at 200 Hz of '
-                     'simulated time; no controller (zero torque: the robot stays upright)',
+                     'simulated time; free running: no controller (zero torque: the robot '
+                     'stays upright)',
+        'real_time': 'real_time_factor 1.0 (set_parameters), the controller '
+                     '(config/controller.yaml, cmd_vel_timeout 3600) spinning the robot in '
+                     f'place at {SPIN_RATE:g} rad/s (one cmd_vel)',
         'view': 'view --port <free>, default parameters (draws at '
                 f'{FRAME_RATE:g} frames/s of wall time)',
         'page': 'headless Chromium (view/browser.py: SwiftShader WebGL, 960 x 640) on the '
                 "page, waited for until it shows the robot's status",
         'windows': f'{durations.view:g} s of wall time each: free running without view; with '
-                   'view and the page; real_time_factor 1.0 with both; free running again '
-                   'after view and the browser stopped (the figure without is the first and '
-                   'the last together)',
+                   'view and the page; real time with both and the controller; free running '
+                   'again after view, the browser and the controller stopped (the figure '
+                   'without is the first and the last together)',
         'ros_domain_id': domain})
     report.add('view_rtf_ratio', 'free-running real-time factor with view and its page '
                'open (the ratio to the same without is the target)', watched['rtf'],
@@ -712,16 +735,20 @@ def view_figures(report, durations, domain, logdir):
                ('simulator', paced['cpu']['simulator'], '%', 'the simulator it watches, '
                 'same window'),
                extra={'browser_cpu_percent': paced['browser_cpu'],
+                      'controller_cpu_percent': paced['cpu']['controller'],
                       'free_running_cpu_percent': watched['cpu']['view']}, setup=setup)
     report.add('view_page_fps', 'updates the page receives per second at real time',
                paced['page_fps'], 'frames/s',
-               {'how': 'websocket frames the page received over the real_time_factor 1.0 '
-                       "window (Chromium's performance log: Network.webSocketFrameReceived; "
-                       'view sends one frame of messages per frame it draws) / its wall time',
+               {'how': 'frames the page received over the real_time_factor 1.0 window (the '
+                       "message_batch messages viser's websocket worker hands the page, "
+                       'counted by a script in the page: view/browser.py count_frames; view '
+                       'sends one frame of messages per frame it draws) / its wall time',
                 'frames': paced['page_frames']},
                ('frames drawn', FRAME_RATE, 'frames/s', "view's frame rate: the ratio is the "
                 'share of its frames the page received'),
-               extra={'free_running_page_fps': watched['page_fps']}, setup=setup)
+               extra={'free_running_page_fps': watched['page_fps'],
+                      'page_animation_frames_per_s': paced['page_draws_per_s'],
+                      'browser_cpu_percent': paced['browser_cpu']}, setup=setup)
 
 
 # --------------------------------------------------------------------------------------------

@@ -21,11 +21,11 @@ Debian's ``chromium`` and ``chromium-driver`` (apt); it renders WebGL in softwar
 """
 
 import importlib.util
-import json
 import shutil
 import tempfile
 
-__all__ = ['FLAGS', 'find_browser', 'frames_received', 'headless_chromium', 'missing']
+__all__ = ['count_frames', 'FLAGS', 'find_browser', 'frames_received', 'headless_chromium',
+           'missing']
 
 FLAGS = ('--headless=new', '--no-sandbox', '--use-angle=swiftshader',
          '--enable-unsafe-swiftshader', '--disable-background-networking',
@@ -76,15 +76,41 @@ def headless_chromium(size=(960, 640), network_log=False):
     return browser, profile
 
 
-def frames_received(browser) -> list:
-    """
-    Return when the page received each websocket frame since the last call (s since the epoch).
+COUNT_FRAMES = """(() => {
+  const frames = window.__twbmrFrames = [];
+  const draws = window.__twbmrDraws = [];
+  const drawn = () => { draws.push(Date.now()); requestAnimationFrame(drawn); };
+  requestAnimationFrame(drawn);
+  const Native = window.Worker;
+  window.Worker = class extends Native {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener('message', (event) => {
+        if (event.data && event.data.type === 'message_batch') frames.push(Date.now());
+      });
+    }
+  };
+})();"""
+"""Run in each page before its own scripts: viser's client takes the websocket in a worker,
+which hands each frame it received to the page as one ``message_batch`` message; this
+notes when each came, and when the browser gave the page an animation frame (the rate it
+can draw at), in ms since the epoch."""
 
-    Read from the browser's performance log (`headless_chromium` with ``network_log``), which
-    this drains; the view sends one frame of messages per frame it draws.
+
+def count_frames(browser) -> None:
+    """Make the pages the browser opens from now on note each frame they receive."""
+    browser.execute_cdp_cmd('Page.addScriptToEvaluateOnNewDocument', {'source': COUNT_FRAMES})
+
+
+def frames_received(browser) -> tuple:
     """
-    times = []
-    for entry in browser.get_log('performance'):
-        if json.loads(entry['message'])['message']['method'] == 'Network.webSocketFrameReceived':
-            times.append(entry['timestamp'] * 1e-3)
-    return times
+    Return when the page received each frame, and drew, since the last call.
+
+    ``(received, drawn)``: lists of times (s since the epoch) of the frames of messages the
+    page received (the view sends one per frame it draws) and of its animation frames.  The
+    page must have been opened after `count_frames`.
+    """
+    received, drawn = browser.execute_script(
+        'const f = window.__twbmrFrames || [], d = window.__twbmrDraws || [];'
+        'return [f.splice(0, f.length), d.splice(0, d.length)];')
+    return [t * 1e-3 for t in received], [t * 1e-3 for t in drawn]
