@@ -55,10 +55,10 @@ from sensor_msgs.msg import Imu, JointState
 from ..bench.harness import config_file, executable
 from ..bench.identify import identify_figures
 from ..bench.in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
-from ..bench.processes import (around_recorder, benchmark_command, BenchmarkError, combine,
-                               clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
-                               ping_executor, ping_hotwait, POLL, PUBLISH_RATE, qos,
-                               STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
+from ..bench.processes import (around_recorder, benchmark_command, BenchmarkError,
+                               clock_subscription, combine, EchoNode, Group, measure_rtf,
+                               newest_clock, ping_executor, ping_hotwait, POLL, PUBLISH_RATE,
+                               qos, STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
 from ..bench.report import (clean, compare, fmt, machine_info, percentile, print_comparison,
                             print_table, Report, TARGETS)
 from ..ros.cdr import first_stamp_ns
@@ -692,7 +692,7 @@ def view_run(durations, domain, logdir) -> dict:
 
 
 def view_figures(report, durations, domain, logdir):
-    """The view's cost: the real-time factor with its page open, its CPU, the page's rate."""
+    """Measure the view's cost: the real-time factor with its page open, its CPU, its rate."""
     from ..view.browser import missing
     absent = missing()
     if absent:
