@@ -40,12 +40,14 @@ import os
 import random
 import shutil
 import signal
+import socket
 import statistics
 import sys
 import tempfile
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
@@ -54,9 +56,9 @@ from ..bench.harness import config_file, executable
 from ..bench.identify import identify_figures
 from ..bench.in_process import core_figures, gym_figures, measure_bag_write, measure_supervise
 from ..bench.processes import (around_recorder, benchmark_command, BenchmarkError,
-                               clock_subscription, EchoNode, Group, measure_rtf, newest_clock,
-                               ping_executor, ping_hotwait, POLL, PUBLISH_RATE, qos,
-                               STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
+                               clock_subscription, combine, EchoNode, Group, measure_rtf,
+                               newest_clock, ping_executor, ping_hotwait, POLL, PUBLISH_RATE,
+                               qos, STARTUP_TIMEOUT, step_paused, thread_seconds, wait_clock)
 from ..bench.report import (clean, compare, fmt, machine_info, percentile, print_comparison,
                             print_table, Report, TARGETS)
 from ..ros.cdr import first_stamp_ns
@@ -64,7 +66,7 @@ from ..ros.conversions import diagnostic_statuses, SIMULATION_HARDWARE_ID
 from ..ros.node_main import run_node
 from ..studies.runs import interrupt_once
 
-GROUPS = ('pingpong', 'free', 'lockstep', 'realtime', 'fleet')
+GROUPS = ('pingpong', 'free', 'lockstep', 'realtime', 'fleet', 'view')
 """The groups of processes; group i runs in ROS domain base + i."""
 MAX_DOMAIN = 232
 """The largest ROS domain id Fast DDS maps to ports."""
@@ -92,12 +94,15 @@ class Durations:
     """Numbers of robots in one simulator, each with its controller (besides one robot)."""
     paused_steps: int
     """Steps of the SimulateSteps goal that steps the paused real-time simulator (a count)."""
+    view: float
+    """Each window of the view group (free running without and with the page, real time)."""
 
 
 FULL = Durations(core=2.0, batch_sim=2.0, pingpong=4.0, free=6.0, lockstep=6.0,
-                 realtime=60.0, fleet=4.0, fleet_sizes=(2, 4, 8), paused_steps=1000)
+                 realtime=60.0, fleet=4.0, fleet_sizes=(2, 4, 8), paused_steps=1000,
+                 view=6.0)
 QUICK = Durations(core=0.3, batch_sim=0.4, pingpong=0.5, free=0.5, lockstep=0.5, realtime=2.0,
-                  fleet=0.5, fleet_sizes=(2,), paused_steps=100)
+                  fleet=0.5, fleet_sizes=(2,), paused_steps=100, view=1.0)
 
 
 def pingpong_figures(report, durations, domain, logdir):
@@ -564,6 +569,189 @@ def fleet_figures(report, durations, domain, logdir, single):
 
 
 # --------------------------------------------------------------------------------------------
+# The view page: its cost to the simulation it watches
+# --------------------------------------------------------------------------------------------
+
+VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps')
+PAGE_TIMEOUT = 120.0
+"""s: the longest wait for the page to show the robot (a software-rendered first frame)."""
+SPIN_RATE = 1.0
+"""rad/s: the yaw rate the robot spins at in the real-time window (everything on the page
+moves: the pose, the wheels, the plots)."""
+
+
+def free_port() -> int:
+    """Return a TCP port free on 127.0.0.1 now (for the view's page)."""
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def tree_cpu(pid: int) -> float:
+    """Return the CPU time so far of a process and all its descendants (s, psutil)."""
+    import psutil
+    total = 0.0
+    try:
+        root = psutil.Process(pid)
+        processes = [root] + root.children(recursive=True)
+    except psutil.Error:
+        return total
+    for process in processes:
+        try:
+            times = process.cpu_times()
+        except psutil.Error:
+            continue                # ended meanwhile
+        total += times.user + times.system + times.children_user + times.children_system
+    return total
+
+
+def page_window(group, clock, seconds, watched, browser):
+    """
+    `measure_rtf` with the page open; add the page's frames/s and the browser's CPU.
+
+    ``page_fps`` is the frames the page received over the window per second and
+    ``page_draws_per_s`` its animation frames (`frames_received`), ``browser_cpu`` the % of
+    one core of chromedriver and its Chromium.
+    """
+    from ..view.browser import frames_received
+    frames_received(browser)                    # drop what came before the window
+    pid = browser.service.process.pid
+    cpu0, wall0 = tree_cpu(pid), time.time()
+    measured = measure_rtf(group, clock, seconds, watched)
+    wall1 = time.time()
+    measured['browser_cpu'] = 100.0 * (tree_cpu(pid) - cpu0) / (wall1 - wall0)
+    received, drawn = frames_received(browser)
+    frames = [t for t in received if wall0 <= t <= wall1]
+    measured['page_fps'] = len(frames) / (wall1 - wall0)
+    measured['page_frames'] = len(frames)
+    measured['page_draws_per_s'] = sum(1 for t in drawn if wall0 <= t <= wall1) / (
+        wall1 - wall0)
+    return measured
+
+
+def view_run(durations, domain, logdir) -> dict:
+    """
+    One free-running simulator, watched by ``view`` with its page open in headless Chromium.
+
+    Windows of ``durations.view`` s: free running without the view; with the view and the
+    page open; at real_time_factor 1.0 with both (set_parameters) and the controller, the
+    robot spinning at `SPIN_RATE`; free running again after the view, the browser and the
+    controller stopped.  Returns the four `measure_rtf` windows.
+    """
+    from selenium.common.exceptions import WebDriverException
+    from ..view.browser import count_frames, headless_chromium
+    group = Group(domain, logdir, 'twbmr_bench_view')
+    browser = profile = None
+    try:
+        sim = group.start('simulator', params={'real_time_factor': 0.0, 'lockstep': False,
+                                               'startup_timeout': 0.0})
+        clock = clock_subscription(group)
+        wait_clock(group, clock)
+        time.sleep(0.5)
+        before = measure_rtf(group, clock, durations.view, [sim])
+        port = free_port()
+        url = f'http://127.0.0.1:{port}'
+        view = group.start('view', param_files=[], extra_args=['--port', str(port)])
+        group.wait_for(lambda: url in view.output(), 'the view serving its page')
+        try:
+            browser, profile = headless_chromium()
+            count_frames(browser)
+            browser.get(url)
+        except WebDriverException as err:
+            raise BenchmarkError(f'headless Chromium could not open {url}: {err.msg}') from None
+        group.wait_for(lambda: 'robot: upright' in browser.execute_script(
+            'return document.body.innerText'), 'the robot on the page', PAGE_TIMEOUT)
+        time.sleep(0.5)
+        watched = page_window(group, clock, durations.view, [sim, view], browser)
+        set_parameters(group, 'twbmr_simulator', {'real_time_factor': 1.0})
+        ctl = group.start('controller', params={'cmd_vel_timeout': 3600.0})
+        spin = group.node.create_publisher(Twist, 'cmd_vel', qos(10))
+        group.wait_for(lambda: spin.get_subscription_count() > 0, 'the controller on cmd_vel')
+        command = Twist()
+        command.angular.z = SPIN_RATE
+        spin.publish(command)
+        torques = group.subscribe(JointState, 'wheel_torques', qos(10))
+        group.wait_for(lambda: bool(group.take(torques)), 'wheel_torques from the controller')
+        time.sleep(1.0)
+        paced = page_window(group, clock, durations.view, [sim, view, ctl], browser)
+        browser.quit()
+        browser = None
+        group.stop(view)
+        group.stop(ctl)
+        set_parameters(group, 'twbmr_simulator', {'real_time_factor': 0.0})
+        time.sleep(0.5)
+        after = measure_rtf(group, clock, durations.view, [sim])
+        group.stop(sim)
+    finally:
+        if browser is not None:
+            browser.quit()
+        if profile is not None:
+            shutil.rmtree(profile, ignore_errors=True)
+        group.close()
+    return {'without': combine(before, after), 'with': watched, 'paced': paced}
+
+
+def view_figures(report, durations, domain, logdir):
+    """Measure the view's cost: the real-time factor with its page open, its CPU, its rate."""
+    from ..view.browser import missing
+    absent = missing()
+    if absent:
+        report.skip(VIEW_FIGURES, f'needs {", ".join(absent)} (apt-get install chromium '
+                    'chromium-driver; pip install "twbmr_ros[view]" selenium)')
+        return
+    from ..view.live import FRAME_RATE
+    run = view_run(durations, domain, logdir)
+    without, watched, paced = run['without'], run['with'], run['paced']
+    setup = report.setup('view', {
+        'simulator': 'real_time_factor 0.0 (then 1.0), lockstep false, startup_timeout 0, '
+                     'physics 1000 Hz, odom/imu/joint_states//tf and /clock at 200 Hz of '
+                     'simulated time; free running: no controller (zero torque: the robot '
+                     'stays upright)',
+        'real_time': 'real_time_factor 1.0 (set_parameters), the controller '
+                     '(config/controller.yaml, cmd_vel_timeout 3600) spinning the robot in '
+                     f'place at {SPIN_RATE:g} rad/s (one cmd_vel)',
+        'view': 'view --port <free>, default parameters (draws at '
+                f'{FRAME_RATE:g} frames/s of wall time)',
+        'page': 'headless Chromium (view/browser.py: SwiftShader WebGL, 960 x 640) on the '
+                "page, waited for until it shows the robot's status",
+        'windows': f'{durations.view:g} s of wall time each: free running without view; with '
+                   'view and the page; real time with both and the controller; free running '
+                   'again after view, the browser and the controller stopped (the figure '
+                   'without is the first and the last together)',
+        'ros_domain_id': domain})
+    report.add('view_rtf_ratio', 'free-running real-time factor with view and its page '
+               'open (the ratio to the same without is the target)', watched['rtf'],
+               'x real time', {'sim_seconds': watched['sim_seconds']},
+               ('without view', without['rtf'], 'x real time', 'the same simulator without '
+                'view, before and after it in the same run'),
+               extra={'cpu_percent': watched['cpu'], 'browser_cpu_percent':
+                      watched['browser_cpu'], 'page_fps': watched['page_fps'],
+                      'windows_rtf_without': without['windows']}, setup=setup)
+    report.add('view_cpu', 'CPU of view at real time with its page open, % of one core',
+               paced['cpu']['view'], '%',
+               {'how': 'user + system CPU time (psutil) of the view process over the '
+                       'real_time_factor 1.0 window / its wall time',
+                'real_time_factor': paced['rtf']},
+               ('simulator', paced['cpu']['simulator'], '%', 'the simulator it watches, '
+                'same window'),
+               extra={'browser_cpu_percent': paced['browser_cpu'],
+                      'controller_cpu_percent': paced['cpu']['controller'],
+                      'free_running_cpu_percent': watched['cpu']['view']}, setup=setup)
+    report.add('view_page_fps', 'updates the page receives per second at real time',
+               paced['page_fps'], 'frames/s',
+               {'how': 'frames the page received over the real_time_factor 1.0 window (the '
+                       "message_batch messages viser's websocket worker hands the page, "
+                       'counted by a script in the page: view/browser.py count_frames; view '
+                       'sends one frame of messages per frame it draws) / its wall time',
+                'frames': paced['page_frames']},
+               ('frames drawn', FRAME_RATE, 'frames/s', "view's frame rate: the ratio is the "
+                'share of its frames the page received'),
+               extra={'free_running_page_fps': watched['page_fps'],
+                      'page_animation_frames_per_s': paced['page_draws_per_s'],
+                      'browser_cpu_percent': paced['browser_cpu']}, setup=setup)
+
+
+# --------------------------------------------------------------------------------------------
 # Main
 # --------------------------------------------------------------------------------------------
 
@@ -678,7 +866,8 @@ def run(options) -> int:
                                                        domains['realtime'], logdir,
                                                        core_rates, supervise_time)),
                  ('fleet', lambda: fleet_figures(report, durations, domains['fleet'], logdir,
-                                                 single_robot(report)))]
+                                                 single_robot(report))),
+                 ('view', lambda: view_figures(report, durations, domains['view'], logdir))]
         for name, step in steps:
             if options.in_process or (options.only and name not in options.only):
                 continue
@@ -703,7 +892,8 @@ def run(options) -> int:
                     'ros_domains': domains, 'machine': machine,
                     'durations_s': durations.__dict__, 'targets': {
                         k: {'op': op, 'value': v} for k, (op, v) in TARGETS.items()},
-                    'figures': report.figures, 'errors': report.errors}
+                    'figures': report.figures, 'skipped': report.skipped,
+                    'errors': report.errors}
         with open(options.json, 'w') as out:
             json.dump(clean(document), out, indent=2, allow_nan=False)
             out.write('\n')

@@ -20,10 +20,12 @@ Debian's ``chromium`` and ``chromium-driver`` (apt); it renders WebGL in softwar
 (SwiftShader), with a fresh profile and no background network traffic of its own.
 """
 
+import importlib.util
 import shutil
 import tempfile
 
-__all__ = ['FLAGS', 'find_browser', 'headless_chromium']
+__all__ = ['count_frames', 'FLAGS', 'find_browser', 'frames_received', 'headless_chromium',
+           'missing']
 
 FLAGS = ('--headless=new', '--no-sandbox', '--use-angle=swiftshader',
          '--enable-unsafe-swiftshader', '--disable-background-networking',
@@ -35,6 +37,15 @@ def find_browser():
     """Return the paths of chromium and chromedriver (None where missing)."""
     return (shutil.which('chromium') or shutil.which('chromium-browser'),
             shutil.which('chromedriver'))
+
+
+def missing() -> list:
+    """Return what a headless page of ``view`` needs and is not installed here (names)."""
+    chromium, driver = find_browser()
+    absent = [name for name, path in (('chromium', chromium), ('chromedriver', driver))
+              if path is None]
+    return absent + [module for module in ('selenium', 'viser', 'yourdfpy')
+                     if importlib.util.find_spec(module) is None]
 
 
 def headless_chromium(size=(960, 640), network_log=False):
@@ -63,3 +74,43 @@ def headless_chromium(size=(960, 640), network_log=False):
     browser.set_page_load_timeout(120)
     browser.set_script_timeout(120)
     return browser, profile
+
+
+COUNT_FRAMES = """(() => {
+  const frames = window.__twbmrFrames = [];
+  const draws = window.__twbmrDraws = [];
+  const drawn = () => { draws.push(Date.now()); requestAnimationFrame(drawn); };
+  requestAnimationFrame(drawn);
+  const Native = window.Worker;
+  window.Worker = class extends Native {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener('message', (event) => {
+        if (event.data && event.data.type === 'message_batch') frames.push(Date.now());
+      });
+    }
+  };
+})();"""
+"""Run in each page before its own scripts: viser's client takes the websocket in a worker,
+which hands each frame it received to the page as one ``message_batch`` message; this
+notes when each came, and when the browser gave the page an animation frame (the rate it
+can draw at), in ms since the epoch."""
+
+
+def count_frames(browser) -> None:
+    """Make the pages the browser opens from now on note each frame they receive."""
+    browser.execute_cdp_cmd('Page.addScriptToEvaluateOnNewDocument', {'source': COUNT_FRAMES})
+
+
+def frames_received(browser) -> tuple:
+    """
+    Return when the page received each frame, and drew, since the last call.
+
+    ``(received, drawn)``: lists of times (s since the epoch) of the frames of messages the
+    page received (the view sends one per frame it draws) and of its animation frames.  The
+    page must have been opened after `count_frames`.
+    """
+    received, drawn = browser.execute_script(
+        'const f = window.__twbmrFrames || [], d = window.__twbmrDraws || [];'
+        'return [f.splice(0, f.length), d.splice(0, d.length)];')
+    return [t * 1e-3 for t in received], [t * 1e-3 for t in drawn]
