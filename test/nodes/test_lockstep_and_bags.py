@@ -235,7 +235,10 @@ def test_impulse_while_spinning_reset_and_controller_restart(ros):
     recent = [pitch_of(m) for m in imu if end_ns - 2 * NS <= stamp_ns(m.header.stamp) <= end_ns]
     seen = {stamp_ns(m.header.stamp) for m in imu}
     missing = [t for t in range(end_ns - 2 * NS, end_ns + 1, NS // 200) if t not in seen]
-    assert len(recent) > 0.95 * 400 and max(abs(p) for p in recent) < 0.3, (
+    # imu is sensor data (best effort): on a loaded machine the probe may miss a run of
+    # samples (33 of 400 seen at a load of 10 on 2 cores); half of the last 2 s is plenty to
+    # see that the robot balances.
+    assert len(recent) > 0.5 * 400 and max(abs(p) for p in recent) < 0.3, (
         len(recent), missing[:3], missing[-3:], len(missing), sim.output()[-3000:])
     assert abs(by_stamp[end_ns].twist.twist.angular.z - math.pi) < 0.05 * math.pi, \
         (by_stamp[end_ns].twist.twist.angular.z, ctl.output())
