@@ -706,9 +706,9 @@ def test_parameters_at_run_time(ros):
     assert set_one('terrain.kinetic_friction', 0.4).successful     # mu = .inf: no slip
     result = set_one('terrain.friction', 0.3)                       # below the mu_k in force
     assert not result.successful and 'must not exceed' in result.reason, result.reason
-    result = set_one('terrain.friction', 0.8)                       # slip is not simulated
-    assert not result.successful and 'does not simulate wheel slip' in result.reason, \
-        result.reason
+    assert set_one('terrain.friction', 0.8).successful              # its wheels may slip
+    assert probe.get_parameters(NODE, ['terrain.friction']) == {'terrain.friction': 0.8}
+    assert set_one('terrain.friction', math.inf).successful         # and never again
     assert probe.get_parameters(NODE, ['terrain.friction', 'terrain.kinetic_friction']) == {
         'terrain.friction': math.inf, 'terrain.kinetic_friction': 0.4}
     values = probe.get_parameters(NODE, ['robot.wheel_radius', 'physics_rate',

@@ -243,22 +243,18 @@ def test_kinetic_friction_above_static_is_refused():
         Terrain(friction=0.3, kinetic_friction=0.5)
 
 
-def test_a_finite_friction_is_refused_while_slip_is_not_simulated():
-    # No silent wrong answer: the engines integrate rolling only, so they refuse a ground
-    # that could make a wheel slip, naming the setting and the fix.
-    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.8.*slip.*\.inf'):
-        simulator_config_from_mapping({'terrain.friction': 0.8})
+def test_the_one_robot_engine_takes_a_finite_friction_the_batch_paths_refuse_it():
+    # No silent wrong answer: the engines of N robots integrate rolling only, so they refuse
+    # a ground that could make a wheel slip, naming the setting and the fix; the simulator's
+    # own settings (one robot, its slipping equations) take it.
+    assert simulator_config_from_mapping({'terrain.friction': 0.8}).terrain.slips
     values = {'robots': ['r1', 'r2'], 'r2.terrain.friction': 0.8}
-    with pytest.raises(ParameterError, match=r'r2.*terrain\.friction'):
-        robot_configs(simulator_config_from_mapping(values), values)
-
-
-def test_the_model_and_the_batch_refuse_a_ground_that_could_slip():
-    # the paths that take a Terrain directly, not through the simulator's settings
+    configs = robot_configs(simulator_config_from_mapping(values), values)
+    assert [c.terrain.slips for _, c in configs] == [False, True]
     icy = Terrain(slope=0.1, friction=0.15)
-    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.15.*slip'):
-        Dynamics(ROBOTS[0], 'exact', icy)
-    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.15.*slip'):
+    assert Dynamics(ROBOTS[0], 'exact', icy).co == Dynamics(ROBOTS[0], 'exact',
+                                                            Terrain(slope=0.1)).co
+    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.15.*slip.*\.inf'):
         batch_coefficients([ROBOTS[0], ROBOTS[1]], 'exact', [Terrain(), icy])
     # mu = inf with any mu_k is the rolling model, bit for bit
     assert Dynamics(ROBOTS[1], 'exact', Terrain(slope=0.1, kinetic_friction=0.2)).co == \

@@ -136,7 +136,12 @@ def traction_demand(forces: ContactForces, xp=SCALAR):
 
 def require_rolling(terrain: Terrain, label: str = 'terrain.friction') -> None:
     """
-    Refuse a ground where the wheels may slip: the engines simulate rolling only.
+    Refuse a ground where the wheels may slip, for the engines of many robots at once.
+
+    The batch engine (`twbmr_ros.core.simulator.batch`), its compiled kernel and the
+    Gymnasium vector environment integrate the rolling model only; the one-robot engine
+    (the simulator node, ``simulate``) runs the slipping equations
+    (`twbmr_ros.core.physics.slip`).
 
     Raises
     ------
@@ -146,7 +151,9 @@ def require_rolling(terrain: Terrain, label: str = 'terrain.friction') -> None:
     """
     if terrain.slips:
         raise InconsistentParametersError(
-            f'{label} = {terrain.friction:g}: this simulator does not simulate wheel slip yet '
-            '(its engines integrate the rolling model, exact while the wheels grip); leave '
-            f"{label} at .inf, and check a run's friction demand with "
+            f'{label} = {terrain.friction:g}: the engines of many robots at once (the batch, '
+            'its compiled kernel, the vector environment) do not simulate wheel slip (they '
+            'integrate the rolling model, exact while the wheels grip); simulate the robot '
+            f'alone (the simulator node, simulate) to let it slip, or leave {label} at .inf '
+            "and check a run's friction demand with "
             'twbmr_ros.core.physics.contact.traction_demand')

@@ -41,7 +41,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .contact import require_rolling
 from .robot import RobotParams
 from .terrain import FLAT, plane as terrain_plane, Terrain
 
@@ -128,24 +127,18 @@ def coefficients(params: RobotParams, variant: str = 'exact',
         equation (Case 6, sec. 5.2).  Every variant has the same gravity vector, so the
         slope's terms are in each.
     terrain : Terrain
-        The ground (default the paper's flat floor).
+        The ground (default the paper's flat floor); its friction is not the rolling model's
+        (the slipping equations, `twbmr_ros.core.physics.slip`, take it).
 
     Returns
     -------
     Coefficients
         Constants used by `second_derivatives`.
 
-    Raises
-    ------
-    InconsistentParametersError
-        For a ground with a finite ``terrain.friction``: the model is the rolling one
-        (`twbmr_ros.core.physics.contact.require_rolling`).
-
     """
     if variant not in MODEL_VARIANTS:
         raise UnknownModelError(
             f'model must be one of {", ".join(MODEL_VARIANTS)}; got {variant!r}')
-    require_rolling(terrain)
     i1, i2, i3 = params.body_inertia
     m_b, m_w = params.body_mass, params.wheel_mass
     l_, r, d = params.pendulum_length, params.wheel_radius, params.wheel_distance

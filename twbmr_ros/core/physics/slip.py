@@ -41,13 +41,14 @@ from typing import NamedTuple, Tuple
 
 import numpy as np
 
+from .contact import contact_forces
 from .model import rk4_step
 from .robot import RobotParams
 from .terrain import gravity_in_chassis, Plane
 
-__all__ = ['BISECTIONS', 'Friction', 'HOLDS', 'MAX_EVENTS', 'ROLLING', 'SlipAccelerations',
-           'slip_accelerations', 'slip_step', 'slip_velocities', 'SlipModel', 'SlipStep',
-           'spin_rates', 'Wheels']
+__all__ = ['BISECTIONS', 'Friction', 'HOLDS', 'lateral_skid', 'MAX_EVENTS', 'ROLLING',
+           'SlipAccelerations', 'slip_accelerations', 'slip_step', 'slip_velocities',
+           'SlipModel', 'SlipStep', 'spin_rates', 'wheel_accelerations', 'Wheels']
 
 ROLLING = 0
 """A wheel's mode: rolling (the other modes, +1 and -1, are the friction's sign along c1)."""
@@ -220,6 +221,61 @@ def _accelerations(model: SlipModel, state, wheels: Wheels, torques) -> SlipAcce
     return slip_accelerations(model.params, model.co, model.ground, state,
                               spin_rates(model, state, wheels), wheels.modes, torques,
                               model.friction.kinetic, model.friction.held)
+
+
+def wheel_accelerations(model: SlipModel, state, wheels: Wheels, torques) -> SlipAccelerations:
+    """
+    Return the accelerations, tractions and normal forces at one instant, in the wheels' modes.
+
+    Parameters
+    ----------
+    model : SlipModel
+        The robot, its constants, the ground and the friction.
+    state : State
+        The chassis (SI units).
+    wheels : Wheels
+        The wheels' offsets, their rates and modes.
+    torques : tuple of float
+        (T_L, T_R) (N m).
+
+    Returns
+    -------
+    SlipAccelerations
+        What `slip_accelerations` solves (the paper's accelerations while both roll).
+
+    """
+    return _accelerations(model, state, wheels, torques)
+
+
+def lateral_skid(model: SlipModel, state, got: SlipAccelerations, torques) -> bool:
+    """
+    Return whether the wheels would skid sideways (unmodelled: the model keeps them on track).
+
+    The lateral force the chassis needs (`twbmr_ros.core.physics.contact.contact_forces`:
+    the turn's centripetal force and the side slope's pull), ``|F_y|``, is more than the
+    grip of both wheels together with no traction left, ``mu (N_L + N_R)``: outside every
+    wheel's friction circle, whatever its traction.
+
+    Parameters
+    ----------
+    model : SlipModel
+        The robot, the ground and the friction.
+    state : State
+        The chassis (SI units).
+    got : SlipAccelerations
+        The accelerations and normal forces at ``state`` (`wheel_accelerations`).
+    torques : tuple of float
+        (T_L, T_R) (N m).
+
+    Returns
+    -------
+    bool
+        True for a skid (also when the wheels carry no load at all).
+
+    """
+    lateral = contact_forces(model.params, model.ground, state,
+                             (got.x_dd, got.pitch_dd, got.yaw_dd), torques).lateral
+    return bool(abs(lateral) > model.friction.static * (got.normal[0] + got.normal[1]))
 
 
 def _derivative(model, state, wheels, torques):

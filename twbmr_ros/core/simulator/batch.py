@@ -53,6 +53,7 @@ from ..controller.config import ControllerConfig
 from ..controller.estimation import stack_filter_gains
 from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..controller.supervisor import Controller
+from ..physics.contact import require_rolling
 from ..physics.model import Coefficients, coefficients, stack_coefficients, State
 from ..physics.robot import ParameterError, RobotParams, stack_robot_params
 from ..physics.terrain import Terrain
@@ -172,6 +173,12 @@ def batch_coefficients(robots: Sequence[RobotParams],
     Coefficients
         Fields of shape (N,).
 
+    Raises
+    ------
+    InconsistentParametersError
+        For a finite ``terrain.friction``: the batch integrates the rolling model only
+        (`twbmr_ros.core.physics.contact.require_rolling`).
+
     """
     if len(robots) == 0:
         raise BatchShapeError('a batch needs at least one robot, got none')
@@ -185,6 +192,8 @@ def batch_coefficients(robots: Sequence[RobotParams],
         raise BatchShapeError(
             f'terrain must be one Terrain or one per robot: {len(terrains)} for '
             f'{len(robots)} robots')
+    for ground in terrains:
+        require_rolling(ground)
     keys = list(zip(robots, variants, terrains))
     known = {key: coefficients(*key) for key in set(keys)}   # a fleet repeats its robots
     return stack_coefficients([known[key] for key in keys])

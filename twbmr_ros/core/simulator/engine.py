@@ -55,13 +55,15 @@ from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .simulation import (initial_simulation, physics_step, sensor_reading, SimulationState,
-                         SimulatorConfig, TimedInput)
+from .simulation import (accelerations_now, initial_simulation, physics_step, sensor_reading,
+                         SimulationState, SimulatorConfig, slip_model, TimedInput)
+from ..physics.contact import require_rolling
 from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
                              stack_coefficients)
 from ..physics.robot import stack_robot_params
 from ..physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
                                      sample_imu, sample_wheels)
+from ..physics.slip import ROLLING
 from ..physics.terrain import from_odom, plane, stack_planes, to_odom
 from ..xp import SCALAR
 
@@ -193,20 +195,19 @@ class Acceleration(NamedTuple):
     """About z: psi'' (rad/s^2)."""
 
 
-def base_acceleration(dynamics: Dynamics, sim: SimulationState) -> Acceleration:
+def base_acceleration(dynamics: Dynamics, sim: SimulationState, slip=None) -> Acceleration:
     """
     Return base_link's acceleration at ``sim``'s instant, from the model, eqs. (25)-(27).
 
     The accelerations of the exact model at that state with the torques (motor plus
     disturbance) of the physics step that ended there, as the accelerometer sees them
-    (`twbmr_ros.core.simulator.simulation.sensor_reading`); a body lying on the ground is at
-    rest (zeros).
+    (`twbmr_ros.core.simulator.simulation.sensor_reading`; the slipping equations' where
+    ``slip`` is given); a body lying on the ground is at rest (zeros).
     """
     if sim.fallen:
         return Acceleration(0.0, 0.0, 0.0)
     state = sim.state
-    total = (sim.applied[0] + sim.disturbance[0], sim.applied[1] + sim.disturbance[1])
-    x_dd, _, psi_dd = dynamics.accelerations(state, total)
+    x_dd, _, psi_dd = accelerations_now(dynamics, sim, slip)
     return Acceleration(float(x_dd), float(state.velocity * state.yaw_rate), float(psi_dd))
 
 
@@ -230,6 +231,10 @@ class RobotState(NamedTuple):
     """``(step, ImuMeasured, WheelMeasured)`` of the last sample measured."""
     saturation: Tuple[int, int] = (0, 0)
     """Physics steps with a saturated motor, and all physics steps (motor model on)."""
+    slip: Tuple[int, int, int] = (0, 0, 0)
+    """On a ground where the wheels may slip: the wheels' slips begun (a wheel rolling at one
+    step, slipping at the next), the lateral skids begun (`SimulationState.skidding`), and
+    the steps with stick-slip events left unlocated (`SimulationState.unresolved`)."""
 
 
 class EngineState(NamedTuple):
@@ -444,6 +449,23 @@ def unanswered_note(unanswered: int, lockstep_timeout: float) -> str:
             'lockstep timeout rule), so this run is no longer reproducible')
 
 
+def slip_counts(counts: Tuple[int, int, int], before: SimulationState,
+                after: SimulationState) -> Tuple[int, int, int]:
+    """
+    Return `RobotState.slip` counted on by one physics step from ``before`` to ``after``.
+
+    A slip begins where a wheel that rolled at ``before`` slips at ``after``; a skid where
+    ``after`` skids and ``before`` did not.
+    """
+    started = 0
+    if after.wheels is not None:
+        modes = (ROLLING, ROLLING) if before.wheels is None else before.wheels.modes
+        started = sum(1 for was, now in zip(modes, after.wheels.modes)
+                      if was == ROLLING and now != ROLLING)
+    return (counts[0] + started, counts[1] + (after.skidding and not before.skidding),
+            counts[2] + after.unresolved)
+
+
 class Engine:
     """
     The fixed part of a simulation: the global configuration and each robot's.
@@ -478,6 +500,9 @@ class Engine:
         self.configs = tuple(robot for _, robot in robots)
         self.xp = xp
         self.batch = None if batch is None else tuple(batch)
+        if xp is not SCALAR:        # the engine of N robots integrates the rolling model
+            for c in self.configs + (self.batch or ()):
+                require_rolling(c.terrain)
         if coefficients is None and self.batch is not None:
             coefficients = [stack_coefficients(
                 [model_coefficients(c.robot, c.model, c.terrain) for c in self.batch])]
@@ -492,6 +517,9 @@ class Engine:
             self.dynamics = ()
         if self.coefficients is None:
             self.coefficients = tuple(d.co for d in self.dynamics)
+        self.slip_models = (tuple(slip_model(c, d) for c, d in zip(self.configs, self.dynamics))
+                            if xp is SCALAR else (None,) * len(self.configs))
+        """Each robot's `twbmr_ros.core.physics.slip.SlipModel`, None where it never slips."""
         self.limits = tuple(c.step_limits for c in self.configs)
         self.steps_per_imu = config.steps_per_imu
         self.steps_per_publish = config.steps_per_publish
@@ -590,11 +618,11 @@ class Engine:
                 robot = RobotState(sim=self._initial_simulation(config, step),
                                    sensing=self._sensing_afresh(config, robot),
                                    answered_ns=-1 if state.time_reset else robot.answered_ns,
-                                   saturation=robot.saturation)
+                                   saturation=robot.saturation, slip=robot.slip)
             elif state.time_reset:
                 robot = RobotState(sim=robot.sim._replace(step=0),
                                    sensing=self._sensing_afresh(config, robot, robot.sim),
-                                   saturation=robot.saturation)
+                                   saturation=robot.saturation, slip=robot.slip)
             if i in placed:
                 robot = self._placed(config, robot, placed[i])
             robots.append(robot)
@@ -624,6 +652,9 @@ class Engine:
         sim = sim._replace(state=sim.state._replace(
             x_c=x_p, y_c=y_p, yaw=yaw, velocity=placement.velocity,
             yaw_rate=placement.yaw_rate))
+        if sim.wheels is not None:      # placed on its wheels: they roll at its speed
+            sim = sim._replace(wheels=sim.wheels._replace(offset_rates=(0.0, 0.0),
+                                                          modes=(ROLLING, ROLLING)))
         return robot._replace(sim=sim, sensing=self._sensing_afresh(config, robot, sim),
                               reading=None)
 
@@ -693,7 +724,7 @@ class Engine:
             if self.lockstep:
                 return state
             stamp_ns = now_ns
-        sim, sensing, command, answer, answered, disturbance, reading, saturation = \
+        sim, sensing, command, answer, answered, disturbance, reading, saturation, slip = \
             state.robots[index]
         answered = answered if answered > stamp_ns else stamp_ns
         if not self.lockstep:
@@ -701,7 +732,7 @@ class Engine:
         elif answer is None or stamp_ns >= answer[1]:
             answer = (torques, stamp_ns)
         robot = RobotState(sim, sensing, command, answer, answered, disturbance, reading,
-                           saturation)
+                           saturation, slip)
         return self._with_robot(state, index, robot)
 
     def stamped_ahead(self, state: EngineState, index: int, stamp_ns: int) -> bool:
@@ -750,12 +781,16 @@ class Engine:
         step, end = state.step, state.step + count
         xp, every = self.xp, self.steps_per_imu
         robots = []
-        for index, (robot, co, limits) in enumerate(zip(state.robots, self.coefficients,
-                                                        self.limits)):
-            sim, sensing, command, answer, answered, disturbance, reading, saturation = robot
+        for index, (robot, co, limits, model) in enumerate(zip(
+                state.robots, self.coefficients, self.limits, self.slip_models)):
+            sim, sensing, command, answer, answered, disturbance, reading, saturation, slip = \
+                robot
             motor = limits.motor.enabled
             for k in range(step, end):
-                sim = physics_step(co, limits, sim, command, disturbance, xp)
+                before = sim
+                sim = physics_step(co, limits, sim, command, disturbance, xp, model)
+                if model is not None:
+                    slip = slip_counts(slip, before, sim)
                 if observe is not None:
                     observe(index, sim)
                 if motor:
@@ -767,7 +802,7 @@ class Engine:
                     command, answer = answer_in_force(answer[0], k), None
             # (built field by field: `_replace` cost a sixth of a sample's five steps)
             robots.append(RobotState(sim, sensing, command, answer, answered, disturbance,
-                                     reading, saturation))
+                                     reading, saturation, slip))
         return EngineState(end, tuple(robots), *state[2:])
 
     def clock_due(self, step: int) -> bool:
@@ -789,9 +824,10 @@ class Engine:
             state, causes = self._reset(state)
         step = state.step
         robots = []
-        for robot, config, dynamics in zip(state.robots, self.configs, self.dynamics):
+        for robot, config, dynamics, slip in zip(state.robots, self.configs, self.dynamics,
+                                                 self.slip_models):
             if robot.reading is None or robot.reading[0] != step:
-                robot = self._measure(robot, config, dynamics, step, full, self.xp)
+                robot = self._measure(robot, config, dynamics, step, full, self.xp, slip)
             robots.append(robot)
         state = state._replace(robots=tuple(robots))
         return state, Sample(step=step, full=full, imu=tuple(r.reading[1] for r in robots),
@@ -801,8 +837,8 @@ class Engine:
 
     @staticmethod
     def _measure(robot: RobotState, config: SimulatorConfig, dynamics: Dynamics, step: int,
-                 full: bool, xp=SCALAR) -> RobotState:
-        reading = sensor_reading(dynamics, robot.sim, xp)
+                 full: bool, xp=SCALAR, slip=None) -> RobotState:
+        reading = sensor_reading(dynamics, robot.sim, xp, slip)
         sensing, imu = sample_imu(config.sensors, robot.sensing, reading, step,
                                   config.steps_per_imu / config.physics_rate, xp)
         wheels = robot.reading[2] if robot.reading is not None else None
@@ -819,7 +855,8 @@ class Engine:
 
     def acceleration(self, state: EngineState, index: int) -> Acceleration:
         """Return robot ``index``'s base_link acceleration now (`base_acceleration`)."""
-        return base_acceleration(self.dynamics[index], state.robots[index].sim)
+        return base_acceleration(self.dynamics[index], state.robots[index].sim,
+                                 self.slip_models[index])
 
     def last_sample(self, state: EngineState) -> Sample:
         """Return the sample measured last (to publish it again)."""
@@ -829,6 +866,15 @@ class Engine:
                       imu=tuple(r.reading[1] for r in robots),
                       wheels=tuple(r.reading[2] for r in robots),
                       reset=(False,) * len(robots), causes=('',) * len(robots))
+
+
+def slipping_wheels(sim: SimulationState) -> str:
+    """Return which wheels slip now: 'left wheel', 'right wheel', 'both wheels' or ''."""
+    if sim.wheels is None or sim.fallen:
+        return ''
+    left, right = (mode != ROLLING for mode in sim.wheels.modes)
+    return 'both wheels' if left and right else 'left wheel' if left else \
+        'right wheel' if right else ''
 
 
 def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
@@ -883,12 +929,23 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
             f'{(saturated - saturated0) / (steps - steps0):.4f}' if steps > steps0 else 'n/a')
         values['motor_saturated_share_total'] = (f'{saturated / steps:.4f}' if steps
                                                  else 'n/a')
+    slipping = skidding = ''
+    if robot_config.terrain.slips:
+        slipping = slipping_wheels(sim)
+        skidding = 'lateral skid: the turn needs more side force than terrain.friction ' \
+            'gives (not modelled: the wheels keep their track)' if sim.skidding else ''
+        slips, skids, unresolved = robot.slip
+        values.update(wheel_slipping=slipping or 'none', wheel_slips=str(slips),
+                      lateral_skidding=str(sim.skidding).lower(), lateral_skids=str(skids),
+                      slip_steps_unresolved=str(unresolved))
     values.update({key: str(value) for key, value in counters.items()})
     values['lockstep_timeouts'] = str(state.unanswered)
     values['waiting_for_controller'] = f'{waited:.1f}'
     problems = [(level, text) for level, text, on in (
         ('error', 'fallen: lying on the ground', sim.fallen), ('error', conflict, conflict),
-        ('warn', f'waiting {waited:.1f} s for its controller to answer', waited > 0.0)) if on]
+        ('warn', f'waiting {waited:.1f} s for its controller to answer', waited > 0.0),
+        ('warn', f'wheel slip: {slipping} slipping (encoders and wheel odometry run ahead '
+         'of the ground)', slipping), ('warn', skidding, skidding)) if on]
     if not problems:
         return 'ok', 'upright', values, robot.saturation
     level = 'error' if any(level == 'error' for level, _ in problems) else 'warn'

@@ -45,8 +45,8 @@ from typing import Callable, List, NamedTuple, Optional, Protocol, Sequence, Tup
 
 from .engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting, Engine,
                      OK, PLACED, Placement, Requests, RESET, retract_steps, run_end, Sample,
-                     simulation_state, step_refusal, StepOutcome, Transition,
-                     unanswered_note)
+                     simulation_state, slipping_wheels, step_refusal, StepOutcome,
+                     Transition, unanswered_note)
 
 RESEND_PERIOD = 0.25     # s of wall time before an unanswered sample is published again
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
@@ -149,6 +149,7 @@ class SimulationLoop:
         self._run_progress = (0, 0)             # its steps done and asked for
         self._stop = threading.Event()
         self._falls = set()
+        self._slip_marks = [robot.slip for robot in self.state.robots]
 
     # ---- the simulation control (service threads) ---------------------------------------
     def simulation_state(self) -> str:
@@ -459,6 +460,34 @@ class SimulationLoop:
                     f'{self.names[index]} fell at t = '
                     f'{sim.step / self.config.physics_rate:.3f} s (pitch '
                     f'{sim.state.pitch:+.3f} rad): it lies on the ground until ~/reset'))
+            if robot.slip != self._slip_marks[index]:
+                self._say_slip(index, robot, self._slip_marks[index])
+                self._slip_marks[index] = robot.slip
+
+    def _say_slip(self, index, robot, mark):
+        """Log the slips, skids and unlocated events begun since ``mark`` (throttled)."""
+        (slips, skids, unresolved), terrain = robot.slip, self.engine.configs[index].terrain
+        when = f't = {robot.sim.step / self.config.physics_rate:.3f} s'
+        name = self.names[index]
+        if slips > mark[0]:
+            which = slipping_wheels(robot.sim) or 'a wheel'
+            self.ports.log('warning', (
+                f'{name}: wheel slip: {which} slipped at {when} (the traction it needs is '
+                f'more than terrain.friction {terrain.friction:g} times its load; '
+                f'{slips} slips so far): its encoders and the wheel odometry run ahead of '
+                'the ground while it slips; raise terrain.friction if the ground grips '
+                'better'), key=('slip', index))
+        if skids > mark[1]:
+            self.ports.log('warning', (
+                f'{name}: lateral skid at {when}: the turn needs more side force than '
+                f'terrain.friction {terrain.friction:g} gives ({skids} skids so far); a '
+                'sideways skid is not modelled (the wheels keep their track), so the run '
+                'is optimistic from here: turn slower'), key=('skid', index))
+        if unresolved > mark[2]:
+            self.ports.log('warning', (
+                f'{name}: more stick-slip events than one physics step locates at {when} '
+                f'({unresolved} steps so far): the wheel chatters between grip and slip; '
+                'raise physics_rate'), key=('chatter', index))
 
     def _take_arrivals(self, ready):
         """Return the `Arrival` of the commands and disturbances received, oldest first."""

@@ -30,12 +30,13 @@ from typing import NamedTuple, Optional, Tuple
 
 from ..physics.actuators import (check_motor_delay, drive, initial_motor_state, MotorConfig,
                                  MotorState)
-from ..physics.contact import require_rolling
 from ..physics.ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
 from ..physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
 from ..physics.robot import RobotParams
 from ..physics.sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
-from ..physics.terrain import Terrain, to_odom
+from ..physics.slip import (Friction, lateral_skid, ROLLING, slip_step, SlipModel,
+                            wheel_accelerations, Wheels)
+from ..physics.terrain import plane, Terrain, to_odom
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
                         NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,
                         validate_fields)
@@ -261,7 +262,6 @@ class SimulatorConfig:
                 f'({self.publish_rate} Hz): the IMU is the fastest sensor, the controller '
                 f'answers each of its samples; imu_rate / publish_rate = {ratio:g}')
         check_motor_delay(self.motor, self.physics_rate)
-        require_rolling(self.terrain)
         delay = self.sensors.latency.sensor_delay / self.publish_rate
         if delay > 1.0:
             raise InconsistentParametersError(
@@ -379,11 +379,53 @@ class SimulationState(NamedTuple):
     """The motor model's lag and delay line (None while the model is off or not started)."""
     saturated: Tuple[bool, bool] = (False, False)
     """Whether each motor's command lay outside its torque-speed envelope over the step."""
+    wheels: Optional[Wheels] = None
+    """The wheels' spin past the rolling one and their modes, on a ground where they may slip
+    (`twbmr_ros.core.physics.slip.Wheels`; one robot); None where they never slip."""
+    skidding: bool = False
+    """At the end of the step the turn needed more lateral force than the friction gives
+    (`twbmr_ros.core.physics.slip.lateral_skid`: unmodelled, the wheels keep their track)."""
+    unresolved: bool = False
+    """More stick-slip events fell in the step than it locates (`slip.MAX_EVENTS`)."""
 
 
 def initial_simulation(config: SimulatorConfig, step: int = 0) -> SimulationState:
     """Return the simulation at the configured initial state, at physics step ``step``."""
-    return SimulationState(step=step, state=config.initial_state)
+    return SimulationState(step=step, state=config.initial_state,
+                           wheels=Wheels() if config.terrain.slips else None)
+
+
+def slip_model(config: SimulatorConfig, dynamics: Dynamics) -> Optional[SlipModel]:
+    """
+    Return what the slipping equations need of a robot, or None on a ground that never slips.
+
+    Parameters
+    ----------
+    config : SimulatorConfig
+        The robot's configuration (its ``terrain.friction`` and ``terrain.kinetic_friction``).
+    dynamics : Dynamics
+        Its model (the constants of its variant, its ground).
+
+    Returns
+    -------
+    SlipModel or None
+        None for ``terrain.friction`` = .inf: the rolling model, bit for bit.
+
+    """
+    terrain = config.terrain
+    if not terrain.slips:
+        return None
+    return SlipModel(dynamics.params, dynamics.co, plane(terrain),
+                     Friction(terrain.friction, terrain.kinetic))
+
+
+def _wheels_now(slip: Optional[SlipModel], sim: SimulationState) -> Optional[Wheels]:
+    """Return the wheels a step starts from: rolling ones where the ground just got a grip."""
+    if slip is not None:
+        return Wheels() if sim.wheels is None else sim.wheels
+    if sim.wheels is None or sim.wheels.modes == (ROLLING, ROLLING):
+        return sim.wheels
+    return sim.wheels._replace(offset_rates=(0.0, 0.0), modes=(ROLLING, ROLLING))
 
 
 ZERO_TORQUES = (0.0, 0.0)
@@ -408,7 +450,8 @@ def disturbance_torques(limits: StepLimits, disturbance: TimedInput, step: int):
 
 
 def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInput,
-                 disturbance: TimedInput = TimedInput(), xp=SCALAR) -> SimulationState:
+                 disturbance: TimedInput = TimedInput(), xp=SCALAR,
+                 slip: Optional[SlipModel] = None) -> SimulationState:
     """
     One physics step from ``sim`` (pure: returns a new `SimulationState`).
 
@@ -426,31 +469,41 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
         The latest disturbance and the step at which it arrived.
     xp : ScalarMath or ArrayMath
         `SCALAR` for one robot, `ARRAY` for N (see `twbmr_ros.core.xp`).
+    slip : SlipModel, optional
+        One robot on a ground where its wheels may slip (`slip_model`): the step is
+        `twbmr_ros.core.physics.slip.slip_step` (the stick-slip events located within it),
+        ``sim.wheels`` carries the wheels' own spin.  None: the rolling model.
 
     Returns
     -------
     SimulationState
         The simulation at step k + 1.  Once the body reaches the ground (|pitch| >= pi/2)
-        it lies there: pitch is held at +-pi/2 and every rate is zero.
+        it lies there: pitch is held at +-pi/2, every rate is zero and the wheels roll.
 
     """
     applied = motor_torques(limits, command, sim.step, xp)
     motor, saturated = sim.motor, sim.saturated
+    wheels = _wheels_now(slip, sim)
     if limits.motor.enabled:
         state = sim.state
         if motor is None:
             motor = initial_motor_state(limits.motor, xp, like=state[5])
         # The motors turn with the body: their speed is the wheel rate minus the pitch rate.
         v_r, w_d = state[5] * co.inv_r, state[7] * co.half_d_over_r
-        motor, applied, saturated = drive(limits.motor, motor, applied,
-                                          (v_r - w_d - state[6], v_r + w_d - state[6]),
+        speeds = (v_r - w_d - state[6], v_r + w_d - state[6])
+        if wheels is not None:          # a slipping wheel spins at its own rate
+            speeds = (speeds[0] + wheels.offset_rates[0], speeds[1] + wheels.offset_rates[1])
+        motor, applied, saturated = drive(limits.motor, motor, applied, speeds,
                                           limits.physics_period, xp)
     extra = disturbance_torques(limits, disturbance, sim.step)
     if xp.all_of(sim.fallen):
         return sim._replace(step=sim.step + 1, applied=applied, disturbance=extra, motor=motor,
-                            saturated=saturated)
+                            saturated=saturated, wheels=wheels, skidding=False,
+                            unresolved=False)
     old = sim.state
     t_left, t_right = applied[0] + extra[0], applied[1] + extra[1]
+    if slip is not None:
+        return _slip_physics_step(slip, limits, sim, wheels, applied, extra, motor, saturated)
     if xp.physics_kernel is not None:
         # The same integration and fall, compiled (twbmr_ros.core.simulator.kernel).
         new, fallen = xp.physics_kernel(co, old, sim.fallen, t_left, t_right,
@@ -473,7 +526,35 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
     if xp.any_of(sim.fallen):
         new = tuple(xp.where(sim.fallen, before, value) for before, value in zip(old, new))
     return SimulationState(step=sim.step + 1, state=xp.pack(new, old), applied=applied,
-                           disturbance=extra, fallen=fallen, motor=motor, saturated=saturated)
+                           disturbance=extra, fallen=fallen, motor=motor, saturated=saturated,
+                           wheels=wheels)
+
+
+def _slip_physics_step(slip: SlipModel, limits: StepLimits, sim: SimulationState,
+                       wheels: Wheels, applied, extra, motor, saturated) -> SimulationState:
+    """`physics_step`'s integration and fall for one robot whose wheels may slip."""
+    old = sim.state
+    torques = (applied[0] + extra[0], applied[1] + extra[1])
+    stepped = slip_step(slip, old, wheels, torques, limits.physics_period)
+    before, new, wheels = wheels, State(*map(float, stepped.state)), stepped.wheels
+    wheels = Wheels(tuple(map(float, wheels.offsets)), tuple(map(float, wheels.offset_rates)),
+                    wheels.modes)
+    finite = all(map(math.isfinite, new)) and all(map(math.isfinite, wheels.offset_rates))
+    if not finite or abs(new.pitch) >= HALF_PI:
+        # on the ground: at rest, the wheels at the angles they had
+        base = new if finite else old
+        pitch = new.pitch if math.isfinite(new.pitch) else old.pitch
+        landed = base._replace(pitch=math.copysign(HALF_PI, pitch), velocity=0.0,
+                               pitch_rate=0.0, yaw_rate=0.0)
+        offsets = wheels.offsets if finite else before.offsets
+        return SimulationState(step=sim.step + 1, state=landed, applied=applied,
+                               disturbance=extra, fallen=True, motor=motor,
+                               saturated=saturated, wheels=Wheels(offsets))
+    skidding = lateral_skid(slip, new, wheel_accelerations(slip, new, wheels, torques),
+                            torques)
+    return SimulationState(step=sim.step + 1, state=new, applied=applied, disturbance=extra,
+                           fallen=False, motor=motor, saturated=saturated, wheels=wheels,
+                           skidding=skidding, unresolved=stepped.unresolved)
 
 
 class SensorReading(NamedTuple):
@@ -510,26 +591,52 @@ class SensorReading(NamedTuple):
     """The axle centre's ground point's z in odom (m): the height on the plane (0 when flat)."""
 
 
-def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR) -> SensorReading:
+def accelerations_now(dynamics: Dynamics, sim: SimulationState,
+                      slip: Optional[SlipModel] = None) -> tuple:
+    """
+    Return one robot's ``(x'', theta'', psi'')`` at ``sim``'s instant (SI units).
+
+    With the torques (motor plus disturbance) of the physics step that ended there; the
+    rolling model's, or the slipping equations' in the wheels' modes where ``slip`` is given
+    (`slip_model`); a body lying on the ground is at rest (zeros).
+    """
+    if sim.fallen:
+        return (0.0, 0.0, 0.0)
+    total = (sim.applied[0] + sim.disturbance[0], sim.applied[1] + sim.disturbance[1])
+    if slip is None or sim.wheels is None or sim.wheels.modes == (ROLLING, ROLLING):
+        return dynamics.accelerations(sim.state, total)     # rolling: the paper's, closed form
+    got = wheel_accelerations(slip, sim.state, sim.wheels, total)
+    return (float(got.x_dd), float(got.pitch_dd), float(got.yaw_dd))
+
+
+def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR,
+                   slip: Optional[SlipModel] = None) -> SensorReading:
     """
     Return what the sensors read for the state of ``sim``.
 
     The accelerometer sees the accelerations at that instant with the torques (motor plus
     disturbance) in force over the step that ended there; a body lying on the ground is at
     rest.  For N robots (``xp`` `ARRAY`) ``dynamics`` is an `ArrayDynamics`, the state an
-    array of shape (8, N) and every value read an array of shape (N,).
+    array of shape (8, N) and every value read an array of shape (N,).  Where the wheels may
+    slip (``sim.wheels``; ``slip``, `slip_model`) the encoders read each wheel's own spin
+    (the rolling angle plus its offset) and the accelerometer the slipping equations'
+    accelerations.
     """
     params, state = dynamics.params, sim.state
     if xp is not SCALAR:
         state = State(*state)
     total = (sim.applied[0] + sim.disturbance[0], sim.applied[1] + sim.disturbance[1])
     if xp is SCALAR:
-        acc = (0.0, 0.0, 0.0) if sim.fallen else dynamics.accelerations(state, total)
+        acc = accelerations_now(dynamics, sim, slip)
         efforts = (float(sim.applied[0]), float(sim.applied[1]))
     else:
         acc = tuple(xp.where(sim.fallen, 0.0, a) for a in dynamics.accelerations(state, total))
         efforts = (xp.full(sim.applied[0], state.pitch), xp.full(sim.applied[1], state.pitch))
     positions, rates = wheel_angles(params, state)
+    if sim.wheels is not None:
+        wheels = sim.wheels
+        positions = (positions[0] + wheels.offsets[0], positions[1] + wheels.offsets[1])
+        rates = (rates[0] + wheels.offset_rates[0], rates[1] + wheels.offset_rates[1])
     ground = dynamics.plane
     x, y, z = to_odom(ground, state.x_c, state.y_c)
     return SensorReading(
