@@ -114,7 +114,8 @@ CONFIG_FILES = {'robot.yaml': ('simulator', 'controller'),
                 'realistic.yaml': ('simulator', 'controller'),
                 'paper_case1.yaml': ('simulator', 'controller'),
                 'paper_case2.yaml': ('simulator', 'controller'),
-                'slope.yaml': ('simulator', 'controller')}
+                'slope.yaml': ('simulator', 'controller'),
+                'ice.yaml': ('simulator', 'controller')}
 """The parameter files of config/ and the nodes that read them (doc/ros_interface.md)."""
 
 NODE_SETTINGS = {'simulator': SIMULATOR_SETTINGS, 'controller': CONTROLLER_NODE_SETTINGS}

@@ -42,7 +42,7 @@ from typing import NamedTuple, Tuple
 import numpy as np
 
 from .contact import contact_forces
-from .model import rk4_step
+from .model import rk4_step, second_derivatives
 from .robot import RobotParams
 from .terrain import gravity_in_chassis, Plane
 
@@ -218,6 +218,18 @@ def slip_velocities(model: SlipModel, state, wheels: Wheels):
 
 
 def _accelerations(model: SlipModel, state, wheels: Wheels, torques) -> SlipAccelerations:
+    if wheels.modes == (ROLLING, ROLLING) and not model.friction.held:
+        # both roll: the paper's accelerations and the contact forces, in closed form
+        th, psi = state.pitch, state.yaw
+        acc = second_derivatives(model.co, math.sin(th), math.cos(th), state.velocity,
+                                 state.pitch_rate, state.yaw_rate, torques[0], torques[1],
+                                 math.sin(psi), math.cos(psi))
+        forces = contact_forces(model.params, model.ground, state, acc, torques)
+        r, half_d = model.params.wheel_radius, 0.5 * model.params.wheel_distance
+        return SlipAccelerations(acc[0], acc[1], acc[2],
+                                 ((acc[0] - half_d * acc[2]) / r, (acc[0] + half_d * acc[2]) / r),
+                                 (forces.traction_left, forces.traction_right),
+                                 (forces.normal_left, forces.normal_right))
     return slip_accelerations(model.params, model.co, model.ground, state,
                               spin_rates(model, state, wheels), wheels.modes, torques,
                               model.friction.kinetic, model.friction.held)

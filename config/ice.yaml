@@ -1,0 +1,14 @@
+# The demo on ice: static friction mu = 0.15 between the wheels and the ground (kinetic the
+# same), so a hard start or stop makes the wheels slip and the encoders run ahead of (or
+# behind) the ground:
+#   make demo CONFIG=ice
+# or give it last to the simulator (the controller is not told the ground's grip):
+#   simulator --ros-args --params-file robot.yaml --params-file simulator.yaml \
+#       --params-file ice.yaml
+# The simulator says each slip ("wheel slip: ...", throttled) and counts it in /diagnostics
+# (wheel_slipping, wheel_slips; a turn past the friction circle: lateral_skids); the engines
+# of many robots at once (the batch, the vector environment) refuse a finite mu
+# (doc/model.md, "Slipping"; doc/troubleshooting.md, "Friction").
+/**:
+  ros__parameters:
+    terrain.friction: 0.15            # override: ice (rubber on concrete is about 0.8)
