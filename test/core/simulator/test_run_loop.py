@@ -405,3 +405,25 @@ def test_a_controller_there_that_answers_after_the_startup_timeout_is_waited_for
         in note[0] and 'startup_timeout 0.2 s' in note[0], ports.lines
     assert said(ports, 'info', "every robot's controller answered the first sample after")
     assert loop.state.step >= 1500 and not loop.state.robots[0].sim.fallen
+
+
+def test_wheel_slip_and_a_lateral_skid_are_said_once_each_time_they_begin():
+    # mu 0.15, at 1 m/s turning at 2 rad/s: v psi' = 2 m/s^2 is past the friction circle
+    # (mu g = 1.47 m/s^2), and the controller's first answers ask more than the wheels grip
+    loop, ports = loop_of(stop_at=200, **{'terrain.friction': 0.15,
+                                          'initial_state.velocity': 1.0,
+                                          'initial_state.yaw_rate': 2.0})
+    loop.run()
+    slips, skids, _ = loop.state.robots[0].slip
+    slip_lines = [text for level, text in ports.lines if 'wheel slip:' in text]
+    skid_lines = [text for level, text in ports.lines if 'lateral skid' in text]
+    assert slips >= 1 and skids == 1 and len(skid_lines) == 1
+    assert 1 <= len(slip_lines) <= slips
+    assert 'terrain.friction 0.15' in slip_lines[0] and 'wheel odometry' in slip_lines[0]
+    assert all(level == 'warning' for level, text in ports.lines
+               if 'wheel slip:' in text or 'lateral skid' in text)
+    # on a ground that grips, not a word of it
+    loop, ports = loop_of(stop_at=200, **{'initial_state.velocity': 1.0,
+                                          'initial_state.yaw_rate': 2.0})
+    loop.run()
+    assert not [text for _, text in ports.lines if 'slip' in text or 'skid' in text]

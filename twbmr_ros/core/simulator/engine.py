@@ -944,8 +944,8 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
     problems = [(level, text) for level, text, on in (
         ('error', 'fallen: lying on the ground', sim.fallen), ('error', conflict, conflict),
         ('warn', f'waiting {waited:.1f} s for its controller to answer', waited > 0.0),
-        ('warn', f'wheel slip: {slipping} slipping (encoders and wheel odometry run ahead '
-         'of the ground)', slipping), ('warn', skidding, skidding)) if on]
+        ('warn', f'wheel slip: {slipping} slipping (encoders and wheel odometry do not '
+         'follow the ground)', slipping), ('warn', skidding, skidding)) if on]
     if not problems:
         return 'ok', 'upright', values, robot.saturation
     level = 'error' if any(level == 'error' for level, _ in problems) else 'warn'

@@ -474,9 +474,10 @@ class SimulationLoop:
             self.ports.log('warning', (
                 f'{name}: wheel slip: {which} slipped at {when} (the traction it needs is '
                 f'more than terrain.friction {terrain.friction:g} times its load; '
-                f'{slips} slips so far): its encoders and the wheel odometry run ahead of '
-                'the ground while it slips; raise terrain.friction if the ground grips '
-                'better'), key=('slip', index))
+                f'{slips} slips so far): while it slips its encoders and the wheel odometry '
+                'do not follow the ground (ahead of it driving, behind it braking); drive '
+                'more gently, or raise terrain.friction if the ground grips better'),
+                key=('slip', index))
         if skids > mark[1]:
             self.ports.log('warning', (
                 f'{name}: lateral skid at {when}: the turn needs more side force than '
