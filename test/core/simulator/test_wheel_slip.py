@@ -52,11 +52,7 @@ def test_a_large_finite_friction_is_the_rolling_run_bit_for_bit():
         runs.append((state.robots[0].sim.state, [(s.imu, s.wheels) for s in samples]))
         assert state.robots[0].slip == (0, 0, 0)
     assert runs[0][0] == runs[1][0]
-    # every sample the sensors read, the same (the truth in them aside: its wheels differ)
-    for (imu_a, wheels_a), (imu_b, wheels_b) in zip(runs[0][1], runs[1][1]):
-        assert imu_a == imu_b
-        assert [w._replace(truth=None) for w in wheels_a] == \
-            [w._replace(truth=None) for w in wheels_b]
+    assert runs[0][1] == runs[1][1]         # every sample the sensors read, the truth too
 
 
 def brake(mu, torque=-10.0, samples=60):
@@ -83,6 +79,10 @@ def test_a_hard_stop_on_ice_slips_and_the_sensors_see_the_wheels_spin():
         # the encoders count each wheel's rotation: the rolling angle plus its offset
         rolling = sim.state.x / r
         assert wheels.positions[0] == pytest.approx(rolling + sim.wheels.offsets[0], abs=1e-9)
+        # and joint_states' velocities its spin: slower than the ground's, braked
+        spin = sim.state.velocity / r + sim.wheels.offset_rates[1]
+        assert wheels.velocities[1] == pytest.approx(spin, abs=1e-9)
+        assert wheels.velocities[1] < sim.state.velocity / r
         # braked, the wheels turn less than the ground: the wheel odometry falls behind odom
         # by r times the mean offset (a straight line: the yaw stays 0)
         lag = r * 0.5 * (sim.wheels.offsets[0] + sim.wheels.offsets[1])
