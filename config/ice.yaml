@@ -1,6 +1,7 @@
 # The demo on ice: static friction mu = 0.15 between the wheels and the ground (kinetic the
-# same), so a hard start or stop makes the wheels slip and the encoders run ahead of (or
-# behind) the ground:
+# same): a hard start or stop makes the wheels slip and the encoders run ahead of (or behind)
+# the ground; the demo drive's shaped commands stay within this grip (it does not slip and
+# stays upright; lower terrain.friction to see it slip):
 #   make demo CONFIG=ice
 # or give it last to the simulator (the controller is not told the ground's grip):
 #   simulator --ros-args --params-file robot.yaml --params-file simulator.yaml \
