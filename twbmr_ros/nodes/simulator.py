@@ -143,11 +143,14 @@ class SimulatorNode(Node):
         names = ', '.join(name for name, _ in configs if name) or 'one robot'
         imu_rate = config.physics_rate / config.steps_per_imu
         imu = f', imu at {imu_rate:g} Hz' if config.imu_per_publish > 1 else ''
+        grips = sorted({f'{c.terrain.friction:g}' for _, c in configs if c.terrain.slips})
+        slips = (f'; the wheels may slip (terrain.friction {", ".join(grips)})' if grips
+                 else '')
         self.get_logger().info(
             f'simulating {names} ({", ".join(sorted({c.model for _, c in configs}))} '
             f'model) at {config.physics_rate:g} Hz, sensors at {config.publish_rate:g} Hz'
             f'{imu}, {pacing}, {speed}; sensors and motors: {realism(config)}; robot '
-            f'parameters from {", ".join(files) if files else "the defaults"}'
+            f'parameters from {", ".join(files) if files else "the defaults"}' + slips
             + ('; starting paused' if config.start_paused else ''))
 
     def warn_throttled(self, key, text):
