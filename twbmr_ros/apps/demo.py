@@ -378,6 +378,9 @@ def main(args=None):
           f'{facts["duration"]:.1f} s of simulation time)')
     print(f'demo: worst |pitch| {facts["worst_pitch"]:.3f} rad, distance travelled '
           f'{facts["distance"]:.2f} m')
+    if facts['wheel_slips'] is not None:
+        print(f'demo: {facts["wheel_slips"]} wheel slips (the simulator\'s /diagnostics; '
+              'the plot shades the seconds they fell in)')
     print(f'demo: plot written to {png}')
     print(f'demo: replay it in the browser: ros2 run twbmr_ros view --bag {bag}')
     if failed:

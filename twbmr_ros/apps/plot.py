@@ -18,8 +18,9 @@ import math
 from pathlib import Path
 
 from ..ros.cdr import CdrReader
-from ..ros.conversions import (BODY_PITCH_JOINT, imu_sample, joint_state_sample,
-                               odometry_sample, twist_command)
+from ..ros.conversions import (BODY_PITCH_JOINT, diagnostic_statuses, imu_sample,
+                               joint_state_sample, odometry_sample, SIMULATION_HARDWARE_ID,
+                               twist_command)
 
 
 def read_bag(path):
@@ -31,8 +32,10 @@ def read_bag(path):
     dict
         Lists keyed by series: ``t_imu``; ``t_odom, v, w, x, y, z`` (z: the height on a
         sloped ground, 0 on the flat floor); ``t_joint, pitch,
-        torque_left, torque_right``; ``t_cmd, cmd_v, cmd_w`` (times in s, from header stamps
-        where the message has one, else the bag's receive time).  The pitch is the
+        torque_left, torque_right``; ``t_cmd, cmd_v, cmd_w``; ``t_diag, wheel_slips,
+        wheel_slipping`` (the simulator's /diagnostics of a robot whose wheels may slip: the
+        slips begun so far, whether a wheel slips now) (times in s, from header stamps where
+        the message has one, else the bag's receive time).  The pitch is the
         body_pitch_joint of joint_states, the true pitch whatever the IMU reports (an IMU
         without orientation, or a noisy one).
 
@@ -40,7 +43,8 @@ def read_bag(path):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
     keys = ('t_imu', 't_odom', 'v', 'w', 'x', 'y', 'z', 't_joint', 'torque_left',
-            'torque_right', 'pitch', 't_cmd', 'cmd_v', 'cmd_w', 't_clock')
+            'torque_right', 'pitch', 't_cmd', 'cmd_v', 'cmd_w', 't_clock', 't_diag',
+            'wheel_slips', 'wheel_slipping')
     series = {key: [] for key in keys}
     with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         for connection, stamp_ns, raw in reader.messages():
@@ -69,7 +73,34 @@ def read_bag(path):
                 series['cmd_w'].append(w)
             elif topic == '/clock':
                 series['t_clock'].append(CdrReader(raw).stamp_ns() * 1e-9)
+            elif topic == '/diagnostics':
+                for status in diagnostic_statuses(raw):
+                    if (status.hardware_id == SIMULATION_HARDWARE_ID
+                            and 'wheel_slips' in status.values):
+                        series['t_diag'].append(CdrReader(raw).stamp_ns() * 1e-9)
+                        series['wheel_slips'].append(int(status.values['wheel_slips']))
+                        series['wheel_slipping'].append(
+                            status.values['wheel_slipping'] != 'none')
     return series
+
+
+def slip_intervals(series):
+    """
+    Return the intervals ``(t_from, t_to)`` (s) in which the simulator saw a wheel slip.
+
+    From its /diagnostics (one status a second): an interval between two statuses in which
+    a slip began (``wheel_slips`` grew) or at whose end a wheel slipped; adjacent ones
+    joined.  Empty where the wheels never slip (no such status).
+    """
+    intervals = []
+    times, counts, now = series['t_diag'], series['wheel_slips'], series['wheel_slipping']
+    for k in range(1, len(times)):
+        if counts[k] > counts[k - 1] or now[k]:
+            if intervals and intervals[-1][1] == times[k - 1]:
+                intervals[-1] = (intervals[-1][0], times[k])
+            else:
+                intervals.append((times[k - 1], times[k]))
+    return intervals
 
 
 def odom_height(raw) -> float:
@@ -109,6 +140,13 @@ def plot_series(series, png_path, title='twbmr_ros'):
     axes[3].legend(loc='upper right', fontsize=8)
     for axis in axes:
         axis.grid(True, alpha=0.3)
+    slipped = slip_intervals(series)
+    for k, (start, end) in enumerate(slipped):
+        for axis in axes:
+            axis.axvspan(start, end, color='tab:orange', alpha=0.2,
+                         label='wheel slip' if k == 0 and axis is axes[0] else None)
+    if slipped:
+        axes[0].legend(loc='upper right', fontsize=8)
     path = figure.add_subplot(grid[:, 1])
     path.plot(series['x'], series['y'])
     heights = series.get('z', ())
@@ -131,9 +169,10 @@ def plot_series(series, png_path, title='twbmr_ros'):
 
 
 def summary(series):
-    """Return the worst |pitch| (rad), the duration (s) and the distance travelled (m)."""
+    """Return the worst |pitch| (rad), the duration (s), the distance travelled (m), the slips."""
     worst = max((abs(p) for p in series['pitch']), default=math.nan)
     duration = series['t_odom'][-1] - series['t_odom'][0] if series['t_odom'] else 0.0
     distance = sum(math.hypot(x1 - x0, y1 - y0) for x0, y0, x1, y1 in zip(
         series['x'], series['y'], series['x'][1:], series['y'][1:]))
-    return {'worst_pitch': worst, 'duration': duration, 'distance': distance}
+    return {'worst_pitch': worst, 'duration': duration, 'distance': distance,
+            'wheel_slips': series['wheel_slips'][-1] if series['wheel_slips'] else None}
