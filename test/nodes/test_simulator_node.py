@@ -1043,3 +1043,23 @@ def test_a_second_controller_of_a_robot_is_said_and_one_gone_too(ros):
     assert probe.spin_until(lambda: 'the robot has no controller now' in sim.output(), 20.0), \
         sim.output()
     assert_clean_stop(sim)
+
+
+def test_on_ice_a_skid_is_said_once_and_counted_in_diagnostics(ros):
+    # At 1 m/s turning at 2 rad/s on mu 0.15: v psi' = 2 m/s^2 > mu g, a lateral skid.
+    probe = ros.probe()
+    diagnostics = probe.collect(DiagnosticArray, '/diagnostics', RELIABLE)
+    sim = start_simulator(ros, {'terrain.friction': 0.15, 'initial_state.velocity': 1.0,
+                                'initial_state.yaw_rate': 2.0})
+
+    def skids():
+        return [kv.value for msg in diagnostics for status in msg.status
+                for kv in status.values if kv.key == 'lateral_skids']
+    assert probe.spin_until(lambda: any(value != '0' for value in skids()), 20.0), \
+        sim.output()
+    out = sim.output()
+    assert 'the wheels may slip (terrain.friction 0.15)' in out, out
+    assert len([ln for ln in out.splitlines() if 'lateral skid at t = 0.001 s' in ln]) == 1, out
+    keys = {kv.key for msg in diagnostics for status in msg.status for kv in status.values}
+    assert {'wheel_slipping', 'wheel_slips', 'lateral_skidding'} <= keys
+    assert 'Traceback' not in out
