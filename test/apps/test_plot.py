@@ -18,7 +18,7 @@ from twbmr_ros.apps.plot import slip_intervals, summary
 
 
 def series(times, counts, now):
-    """A bag's series with only the simulator's slip statuses (and no motion)."""
+    """Return a bag's series with only the simulator's slip statuses (and no motion)."""
     return {'t_diag': times, 'wheel_slips': counts, 'wheel_slipping': now, 'pitch': [0.0],
             't_odom': [], 'x': [], 'y': []}
 
