@@ -294,7 +294,7 @@ def script_commands(script=DETERMINISTIC_SCRIPT):
     For the in-process loop (`_run_nodes`): the arguments ``--start-at`` and ``--step`` of a
     ``--stamped --lookahead`` script, on drive's default grid of 20 Hz.
     """
-    from twbmr_ros.apps.drive import stamped_script
+    from twbmr_ros.core.drive_script import stamped_script
     args = list(script)
     start_ns = int(round(float(args[args.index('--start-at') + 1]) * 1e9))
     steps = tuple((float(args[i + 1]), float(args[i + 2]), float(args[i + 3]), f'step {i}')

@@ -18,7 +18,8 @@ import math
 
 import pytest
 
-from twbmr_ros.apps.drive import command_at, load_script, main, parse_steps, ScriptError
+from twbmr_ros.apps.drive import main
+from twbmr_ros.core.drive_script import command_at, load_script, parse_steps, ScriptError
 
 
 def test_steps_from_mappings_and_rows():

@@ -35,9 +35,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), 'cor
 
 from test_identification import drawn_robot, true_combinations  # noqa: E402
 
-from twbmr_ros.apps.drive import load_script  # noqa: E402
 from twbmr_ros.core import identification as ident  # noqa: E402
 from twbmr_ros.core.config_files import config_path, load_robot  # noqa: E402
+from twbmr_ros.core.drive_script import load_script  # noqa: E402
 from twbmr_ros.studies.simulated_bag import (robot_overrides, TOPICS,  # noqa: E402
                                              write_simulated_bag)
 

@@ -29,9 +29,9 @@ import math
 import numpy as np
 import pytest
 
-from twbmr_ros.apps.drive import parse_steps, stamped_script
 from twbmr_ros.core import identification as ident
 from twbmr_ros.core.config_files import node_configs
+from twbmr_ros.core.drive_script import parse_steps, stamped_script
 from twbmr_ros.core.physics.ideal_sensors import measurement_from_imu
 from twbmr_ros.core.physics.model import MODEL_VARIANTS
 from twbmr_ros.core.physics.robot import RobotParams

@@ -30,38 +30,9 @@ import argparse
 import sys
 
 from ..core.config_files import ConfigFileError, read_parameters
-from ..core.physics.description import DescriptionError, robot_description
+from ..core.physics.description import DescriptionError
 from ..core.settings import ParameterError
-from ..core.simulator.simulation import robot_configs, simulator_config_from_mapping
-
-
-def description_for(values: dict, robot: str = '') -> str:
-    """
-    Return the URDF of the robot that these simulator parameter values describe.
-
-    Parameters
-    ----------
-    values : dict
-        ROS parameter values by name (robot.*, frames, max_wheel_torque; others ignored).
-    robot : str
-        A named robot ('' for the simulator's own robot).
-
-    Raises
-    ------
-    ParameterError
-        If a value breaks its rule, or the robot is not named in robots.
-
-    """
-    if robot:
-        values = dict(values, robots=sorted(set(values.get('robots') or []) | {robot}))
-    config = simulator_config_from_mapping(values)
-    for name, robot_config in robot_configs(config, values):
-        if name == robot:
-            frames = robot_config.frames
-            return robot_description(robot_config.robot, frame_prefix=frames.frame_prefix,
-                                     base_frame=frames.base_frame, imu_frame=frames.imu_frame,
-                                     max_wheel_torque=robot_config.max_wheel_torque)
-    raise ParameterError(f'no robot named {robot!r}')
+from ..core.simulator.simulation import description_for
 
 
 def main(args=None):

@@ -14,5 +14,5 @@
 
 """The pure core (no rclpy): settings, the physics, the controller, the simulator, frames."""
 
-__all__ = ['config_files', 'controller', 'identification', 'physics', 'render', 'settings',
-           'simulator', 'xp']
+__all__ = ['config_files', 'controller', 'drive_script', 'identification', 'physics', 'render',
+           'settings', 'simulator', 'xp']

@@ -856,7 +856,7 @@ def excitation_steps(duration: float = 60.0, max_speed: float = 1.0,
     Returns
     -------
     list of dict
-        ``{label, duration, linear, angular}`` per step, as `twbmr_ros.apps.drive` reads.
+        ``{label, duration, linear, angular}`` per step, as `twbmr_ros.core.drive_script` reads.
 
     Notes
     -----

@@ -27,8 +27,8 @@ accelerometer and the encoders, as realistic.yaml has it), not the simulator's e
 
 import math
 
-from ..apps.drive import parse_steps, stamped_script
 from ..core.config_files import node_configs
+from ..core.drive_script import parse_steps, stamped_script
 from ..core.physics.sensor_models import imu_covariances
 from ..core.simulator.closed_loop import _run_nodes
 from ..ros.conversions import SensorEncoder
@@ -97,7 +97,7 @@ def write_simulated_bag(path, steps, seconds: float, files=(), simulator=None,
     path : str or path
         The bag directory to create.
     steps : list
-        A drive script's steps (`twbmr_ros.apps.drive.parse_steps` reads them), sent
+        A drive script's steps (`twbmr_ros.core.drive_script.parse_steps` reads them), sent
         stamped ahead as ``drive --stamped --lookahead`` sends them.
     seconds : float
         Simulation time to run (s).

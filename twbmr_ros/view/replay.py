@@ -160,7 +160,7 @@ def speed_of(label: str) -> float:
 
 def params_descriptions(files: Sequence[str], robots: Sequence[str]) -> dict:
     """Return the URDF of each robot from the simulator's parameter files (`urdf`'s way)."""
-    from ..apps.urdf import description_for
+    from ..core.simulator.simulation import description_for
     from ..core.config_files import read_parameters
     values = read_parameters(*files)
     return {robot: description_for(values, robot) for robot in robots}

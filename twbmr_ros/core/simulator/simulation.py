@@ -30,6 +30,7 @@ from typing import NamedTuple, Optional, Tuple
 
 from ..physics.actuators import (check_motor_delay, drive, initial_motor_state, MotorConfig,
                                  MotorState)
+from ..physics.description import robot_description
 from ..physics.ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
 from ..physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
 from ..physics.robot import RobotParams
@@ -38,8 +39,8 @@ from ..physics.slip import (Friction, lateral_skid, ROLLING, slip_step, SlipMode
                             wheel_accelerations, Wheels)
 from ..physics.terrain import plane, Terrain, to_odom
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
-                        NON_NEGATIVE, one_of, POSITIVE, Rule, setting, specs, steps_between,
-                        validate_fields)
+                        NON_NEGATIVE, one_of, ParameterError, POSITIVE, Rule, setting, specs,
+                        steps_between, validate_fields)
 from ..xp import SCALAR
 
 NANOSECONDS = 1_000_000_000
@@ -647,3 +648,32 @@ def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR,
         wheel_positions=positions, wheel_velocities=rates, wheel_efforts=efforts,
         pitch=state.pitch, pitch_rate=state.pitch_rate,
         angular_acceleration=body_angular_acceleration(state, acc, xp), height=z)
+
+
+def description_for(values: dict, robot: str = '') -> str:
+    """
+    Return the URDF of the robot that these simulator parameter values describe.
+
+    Parameters
+    ----------
+    values : dict
+        ROS parameter values by name (robot.*, frames, max_wheel_torque; others ignored).
+    robot : str
+        A named robot ('' for the simulator's own robot).
+
+    Raises
+    ------
+    ParameterError
+        If a value breaks its rule, or the robot is not named in robots.
+
+    """
+    if robot:
+        values = dict(values, robots=sorted(set(values.get('robots') or []) | {robot}))
+    config = simulator_config_from_mapping(values)
+    for name, robot_config in robot_configs(config, values):
+        if name == robot:
+            frames = robot_config.frames
+            return robot_description(robot_config.robot, frame_prefix=frames.frame_prefix,
+                                     base_frame=frames.base_frame, imu_frame=frames.imu_frame,
+                                     max_wheel_torque=robot_config.max_wheel_torque)
+    raise ParameterError(f'no robot named {robot!r}')
