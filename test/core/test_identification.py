@@ -65,7 +65,7 @@ def true_combinations(robot: RobotParams) -> dict:
 
 
 def simulated_record(truth: RobotParams, files=(), seconds=60.0, yaw=1.5, speed=1.0,
-                     pitch='imu'):
+                     pitch='imu', filter_errors=None):
     """
     Run the two nodes' loop on ``truth`` driving the excitation; return its `Record`.
 
@@ -73,7 +73,8 @@ def simulated_record(truth: RobotParams, files=(), seconds=60.0, yaw=1.5, speed=
     orientation and its y gyro; the orientation is its attitude filter's (the controller's
     estimator where ``files`` set ``estimator: filter``, as realistic.yaml does: the bag's,
     `filtered_imu`), else the exact one.  ``'joint'``: the exact pitch of the
-    body_pitch_joint, no sensor.
+    body_pitch_joint, no sensor.  ``filter_errors``: a list that receives, per sample of the
+    attitude filter, its pitch minus the true one (rad).
     """
     overrides = {'lockstep': True, 'robot.body_mass': truth.body_mass,
                  'robot.pendulum_length': truth.pendulum_length,
@@ -91,9 +92,13 @@ def simulated_record(truth: RobotParams, files=(), seconds=60.0, yaw=1.5, speed=
             wheels = step.sample.wheels[0]
             rows.append((stamp(wheels.step) * 1e-9, *wheels.velocities, wheels.pitch,
                          wheels.pitch_rate, *wheels.efforts))
-        imu = step.sample.imu[0]
+        imu = true = step.sample.imu[0]
         if controllers[0].estimation.estimator == 'filter':
             imu = filtered_imu(imu, step.controllers[0], stamp(imu.step))
+            if imu is not None and filter_errors is not None:
+                filter_errors.append(
+                    measurement_from_imu(imu.orientation, imu.angular_velocity).pitch
+                    - measurement_from_imu(true.orientation, true.angular_velocity).pitch)
         if imu is not None:
             measured = measurement_from_imu(imu.orientation, imu.angular_velocity)
             imu_rows.append((stamp(imu.step) * 1e-9, measured.pitch, measured.pitch_rate))
@@ -118,8 +123,8 @@ def exact_run():
 
 @pytest.fixture(scope='module')
 def realistic_run():
-    truth = drawn_robot(3401)
-    return truth, simulated_record(truth, ['realistic.yaml'])
+    truth, errors = drawn_robot(3401), []
+    return truth, simulated_record(truth, ['realistic.yaml'], filter_errors=errors), errors
 
 
 def held_out_pitch_rms(params, record):
@@ -168,16 +173,19 @@ def test_exact_sensors_recover_every_combination_within_a_thousandth(exact_run):
 def test_realistic_sensors_recover_the_determined_combinations_within_3_percent(realistic_run):
     # What a real robot records: the pitch of its attitude filter (the controller's
     # estimator, from the noisy, biased gyro and accelerometer) and the quantised encoders.
-    truth, record = realistic_run
+    truth, record, filter_errors = realistic_run
     found = check_recovery(truth, record, 0.03, ['a11', 'mbl', 'a22', 'a33'])
     names = [estimate.name for estimate in found.fit.estimates]
     assert {'robot.body_mass', 'robot.pendulum_length', 'robot.body_inertia[1]'} <= set(names)
     for estimate in found.dropped:
         assert estimate.estimate is None and not estimate.identifiable
     # The filter reads the accelerometer's forward bias b as a tilt -b / g (it cannot tell
-    # them apart); the fit finds that offset of the measured pitch.
+    # them apart), plus its own slower errors; the fit finds that offset of the measured
+    # pitch: the filter's mean error over the fitted part, measured in the same run.
     config = node_configs(['realistic.yaml'])[0].configs[0].sensors.imu
-    expected = -config.accel_bias[0] / NOMINAL.gravity
+    fitted = filter_errors[:int(0.75 * len(filter_errors))]
+    expected = float(np.mean(fitted))
+    assert abs(expected + config.accel_bias[0] / NOMINAL.gravity) < 0.1 * abs(expected)
     offset = {e.name: e for e in found.fit.estimates}[ident.OFFSET]
     assert offset.identifiable
     assert abs(offset.estimate - expected) <= 3.0 * offset.standard_error, offset
