@@ -30,20 +30,13 @@ import math
 from ..core.config_files import node_configs
 from ..core.drive_script import parse_steps, stamped_script
 from ..core.physics.sensor_models import imu_covariances
+from ..core.physics.terrain import quaternion_product
 from ..core.simulator.closed_loop import _run_nodes
 from ..ros.conversions import SensorEncoder
 
 TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState', '/imu': 'sensor_msgs/msg/Imu',
           '/odom': 'nav_msgs/msg/Odometry', '/wheel_odom': 'nav_msgs/msg/Odometry'}
 """The topics written, with their types."""
-
-
-def _product(a, b):
-    """Return the quaternion product ``a b`` (x, y, z, w)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
 
 
 def filtered_imu(imu, controller, stamp_ns: int):
@@ -71,10 +64,10 @@ def filtered_imu(imu, controller, stamp_ns: int):
     if estimator is None or controller.estimated_ns != stamp_ns or imu.orientation is None:
         return None
     half = 0.5 * measurement_from_imu(imu.orientation, imu.angular_velocity).pitch
-    heading = _product(imu.orientation, (0.0, -math.sin(half), 0.0, math.cos(half)))
+    heading = quaternion_product(imu.orientation, (0.0, -math.sin(half), 0.0, math.cos(half)))
     half = 0.5 * estimator.pitch
-    return imu._replace(orientation=_product(heading, (0.0, math.sin(half), 0.0,
-                                                       math.cos(half))))
+    return imu._replace(orientation=quaternion_product(
+        heading, (0.0, math.sin(half), 0.0, math.cos(half))))
 
 
 def robot_overrides(robot) -> dict:

@@ -238,12 +238,12 @@ def off_plane(ground: Plane, quaternion):
     """Return ``R_P^T q``: a quaternion ``(x, y, z, w)`` given in ``odom``, in {P} (floats)."""
     if not np.any(ground.sin_slope):
         return tuple(quaternion)
-    return _product(tuple(-v for v in orientation(ground)[:3]) + (orientation(ground)[3],),
-                    quaternion)
+    inverse = tuple(-v for v in orientation(ground)[:3]) + (orientation(ground)[3],)
+    return quaternion_product(inverse, quaternion)
 
 
-def _product(a, b):
-    """Return the quaternion product ``a b`` (both ``(x, y, z, w)``)."""
+def quaternion_product(a, b):
+    """Return the quaternion product ``a b`` (both ``(x, y, z, w)``; floats or arrays)."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
     return (aw * bx + ax * bw + ay * bz - az * by,
@@ -260,4 +260,4 @@ def on_plane(ground: Plane, quaternion, xp=SCALAR):
     """
     if not np.any(ground.sin_slope):
         return tuple(quaternion)
-    return _product(orientation(ground, xp), quaternion)
+    return quaternion_product(orientation(ground, xp), quaternion)
