@@ -14,3 +14,6 @@
     # The controller is not told the grade; its integral learns it, kept on the ground so that
     # what it learned turns with the heading (doc/control.md, "On a slope it is not told of").
     odom_frame_integral: true         # override: hold the grade while turning on the ramp
+    # With the estimator (estimator: filter, config/realistic.yaml), the pitch from the vertical
+    # follows the roll a turn across the ramp gives the body (doc/control.md).
+    estimator_side_slope: true        # override: the pitch axis tilts when turning on the ramp

@@ -41,9 +41,11 @@ from twbmr_ros.core.controller.estimation import (design_filter, direct_measurem
                                                   fall_check_pitch, initial_estimator_state,
                                                   InvalidSensorSampleError, NoiseFigures,
                                                   stack_filter_gains)
-from twbmr_ros.core.physics.ideal_sensors import body_orientation, body_rates, specific_force
+from twbmr_ros.core.physics.ideal_sensors import (body_orientation, body_rates, measured_pitch,
+                                                  specific_force)
 from twbmr_ros.core.physics.model import Dynamics, State, wheel_angles
 from twbmr_ros.core.physics.robot import RobotParams, stack_robot_params
+from twbmr_ros.core.physics.terrain import FLAT, plane, Terrain
 from twbmr_ros.core.simulator import scenario
 from twbmr_ros.core.simulator.closed_loop import _run_nodes, imu_measurement
 from twbmr_ros.core.simulator.scenario import Manoeuvre
@@ -70,12 +72,13 @@ def filter_config(**changes):
     return EstimatorConfig(estimator='filter', noise=FIGURES, **changes)
 
 
-def imu_reading(state, accelerations, offset=(0.0, 0.0, 0.0)):
+def imu_reading(state, accelerations, offset=(0.0, 0.0, 0.0), ground=FLAT):
     """
     Return the exact ``(gyro, accel)`` of an IMU at ``offset`` from the centre of mass.
 
     Rigid body: ``f_P = f_G + alpha x o + omega x (omega x o)``, with ``omega`` of eq. (8) and
-    ``alpha`` its derivative ``(-psi'' s - psi' theta' c, theta'', psi'' c - psi' theta' s)``.
+    ``alpha`` its derivative ``(-psi'' s - psi' theta' c, theta'', psi'' c - psi' theta' s)``
+    (on a plane too: its frame is inertial; only gravity in {B} changes).
     """
     _, th_dd, psi_dd = accelerations
     s, c = math.sin(state.pitch), math.cos(state.pitch)
@@ -83,7 +86,8 @@ def imu_reading(state, accelerations, offset=(0.0, 0.0, 0.0)):
     omega = np.array(body_rates(state))
     alpha = np.array([-psi_dd * s - w * p * c, th_dd, psi_dd * c - w * p * s])
     o = np.array(offset)
-    force = (np.array(specific_force(PARAMS, state, accelerations)) + np.cross(alpha, o)
+    force = (np.array(specific_force(PARAMS, state, accelerations, ground=ground))
+             + np.cross(alpha, o)
              + np.cross(omega, np.cross(omega, o)))
     return omega, force
 
@@ -306,6 +310,47 @@ def test_with_exact_sensors_the_estimate_converges_to_the_truth(offset, referenc
     np.testing.assert_allclose(states[-1].gyro_bias, TURN_ON_BIAS, atol=1e-5)
     assert states[-1].pitch_covariance is None         # steady-state gains by now
     assert states[-1].yaw_covariance is None and states[-1].roll_covariance is None
+
+
+def side_slope_run(ground, offset, side_slope):
+    """Run the filter on `kinematic_state` on ``ground``; return its pitch and the truth's."""
+    gains = design_filter(FIGURES, PERIOD, PARAMS,
+                          filter_config(imu_position=offset, side_slope=side_slope))
+    samples, truth = [], []
+    previous = None
+    for k in range(int(30.0 * RATE)):
+        state, accelerations = kinematic_state(k * PERIOD)
+        omega, force = imu_reading(state, accelerations, offset, ground)
+        angles = encoder_angles(state)
+        wheels = np.zeros(2) if previous is None else (angles - previous) / PERIOD
+        previous = angles
+        samples.append((omega + TURN_ON_BIAS, force, wheels))
+        truth.append(measured_pitch(state.pitch, state.yaw, ground=ground))
+    outputs, _ = run_estimator(gains, samples)
+    late = slice(int(20.0 * RATE), None)
+    return outputs[late, 0], np.array(truth)[late]
+
+
+@pytest.mark.parametrize('offset', [(0.0, 0.0, 0.0), OFFSET])
+def test_on_a_side_slope_the_pitch_from_the_vertical_follows_the_roll(offset):
+    # On a plane the gyro's y axis is the pitch rate from the plane's normal; the pitch the
+    # accelerometer reads, from the vertical, changes with the grade along the heading too,
+    # which a turn changes at psi' tan(roll) (the body's roll: the grade across it).  With
+    # estimator_side_slope the filter takes that from the accelerometer's lateral reading
+    # and stays on the truth, driving and turning on a 0.15 rad plane; without it the
+    # filter learns the missing rate as a gyro bias and is off by a sizeable part of the
+    # grade.  (Within a few per cent of the grade, not exactly: the yaw channel's no-roll
+    # constraint and the travel along the plane taken as horizontal, 1 - cos(0.15) = 1.1 % of
+    # the 2 m/s^2 here, are level-ground models.)
+    ground = plane(Terrain(slope=0.15, slope_direction=0.4))
+    estimate_on, truth = side_slope_run(ground, offset, True)
+    estimate_off, _ = side_slope_run(ground, offset, False)
+    assert np.max(np.abs(estimate_on - truth)) < 0.1 * np.max(np.abs(estimate_off - truth))
+    assert np.max(np.abs(estimate_off - truth)) > 0.3 * 0.15
+    assert np.max(np.abs(estimate_on - truth)) < 0.05 * 0.15
+    # On level ground the switch changes nothing the exact sensors can tell.
+    level_on, level_truth = side_slope_run(FLAT, offset, True)
+    np.testing.assert_allclose(level_on, level_truth, rtol=0, atol=1e-4)
 
 
 def test_start_up_and_a_zero_time_step():
@@ -656,12 +701,13 @@ def test_module_does_not_import_ros():
 
 
 # ---- N robots at once (xp = ARRAY) ---------------------------------------------------------
-def test_the_estimator_of_n_robots_is_each_robot_s_estimator():
+@pytest.mark.parametrize('side_slope', [False, True])
+def test_the_estimator_of_n_robots_is_each_robot_s_estimator(side_slope):
     # Two designs (two wheel radii and pendulum lengths) over four robots, through the
     # start-up and into the pitch filter's steady state, with samples read again (dt = 0)
-    # and a yaw rate (the roll filter's data-dependent noise): robot i gets what it gets
-    # alone.
-    config = EstimatorConfig(imu_position=(0.03, -0.02, 0.05))
+    # and a yaw rate (the roll filter's data-dependent noise; with estimator_side_slope the
+    # roll of the lateral readings): robot i gets what it gets alone.
+    config = EstimatorConfig(imu_position=(0.03, -0.02, 0.05), side_slope=side_slope)
     robots = [RobotParams(wheel_radius=r, pendulum_length=l)
               for r, l in ((0.2, 0.14), (0.15, 0.3), (0.2, 0.14), (0.15, 0.3))]
     figures = FIGURES.replace(gyro_bias_random_walk=2e-3)       # a start-up of a second
@@ -701,6 +747,7 @@ def test_the_estimator_of_n_robots_is_each_robot_s_estimator():
             if ours is not None:
                 assert np.array_equal(ours, alone[i].pitch_covariance)
     # The pitch filters reached their steady state, the roll filters of some robots only
-    # (each on its own data).
+    # (each on its own data; the other pitch of estimator_side_slope leaves all starting).
     assert all(covariance is None for covariance in batch.pitch_covariance)
-    assert 0 < np.isnan(batch.roll_covariance).sum() < count
+    assert np.isnan(batch.roll_covariance).sum() < count
+    assert side_slope or np.isnan(batch.roll_covariance).sum() > 0

@@ -112,7 +112,8 @@ def _flat(value):
     ('imu_gyro_bias_random_walk', 1e-3), ('imu_rate', 400.0),
     ('encoder_counts_per_revolution', 100), ('imu_position', [0.05, 0.0, 0.1]),
     ('estimator_encoder_reference', 'body'), ('estimator_wheel_travel_noise', 0.01),
-    ('estimator_initial_pitch_std', 0.2), ('estimator_initial_bias_std', 0.1)])
+    ('estimator_initial_pitch_std', 0.2), ('estimator_initial_bias_std', 0.1),
+    ('estimator_side_slope', True)])
 def test_each_estimator_parameter_changes_the_filter(name, value):
     base = node_config(estimator='filter').filter_gains
     changed = node_config(estimator='filter', **{name: value}).filter_gains
@@ -149,7 +150,7 @@ def test_every_ros_parameter_is_covered_here():
                'imu_rate', 'encoder_counts_per_revolution', 'imu_position',
                'estimator_encoder_reference', 'estimator_wheel_travel_noise',
                'estimator_initial_pitch_std', 'estimator_initial_bias_std', 'estimator',
-               'law'}
+               'estimator_side_slope', 'law'}
     own = {s.name for s in CONTROLLER_NODE_SETTINGS if not s.name.startswith('robot.')}
     assert own == covered
     assert ControllerConfig().sample_period == DEFAULTS['sample_period']

@@ -80,6 +80,24 @@ off the travel of one 5 ms sample) the slope error times the pitch error of the 
 sample (0.05 rad for a robot released at 0.15 rad: falling, its accelerometer reads less
 than its tilt) became a larger pitch error at every sample, and the estimate diverged.
 
+On a side slope
+---------------
+The pitch is from the vertical (what the accelerometer reads and the law balances), the
+gyro's y axis the rate about the body's pitch axis.  On level ground the two agree; on a
+slope the body rolls by the grade across its heading, and a turn changes the grade along
+the heading, which omega_y does not see: the pitch from the vertical turns at
+``omega_y - tan(roll) psi'`` (`roll_tangent`; 0.15 rad/s turning at 1 rad/s on a 0.15 rad
+slope).  The filter built for level ground learns that rate as a gyro bias, and a robot
+turning on a slope leaned on a wrong pitch by most of the grade.  With
+``estimator_side_slope`` the prediction takes the roll from the accelerometer's lateral
+reading (its lateral acceleration taken out), and the pitch rate the law is given is that of
+the pitch.  The price on level ground is an accelerometer's lateral bias ``b_y``: it reads
+as a roll ``b_y / g`` and adds ``(b_y / g) psi'`` to the pitch rate while turning, which is
+why the switch is off by default (config/slope.yaml turns it on).  The yaw channel below
+keeps its level-ground constraint (no roll rate about the pitched forward axis), which a
+turn across a slope breaks by ``psi' sin`` of the grade along the heading: it is learned as
+a transient x bias while turning.
+
 The yaw channel
 ---------------
 Rotated into the chassis frame {C}, the body rates are ``(0, theta', psi')``: the body does
@@ -114,6 +132,7 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 import numpy as np
 import scipy.linalg
 
+from .config import SWITCH
 from ..physics.ideal_sensors import measurement_from_imu
 from ..physics.robot import RobotParams
 from ..settings import (at_least, between, build, ErrorFamily, nested, NON_NEGATIVE,
@@ -125,7 +144,8 @@ __all__ = ['BatchFilterGains', 'design_filter', 'direct_measurement', 'ENCODER_R
            'ESTIMATOR_KINDS', 'ESTIMATOR_SETTINGS', 'estimate', 'EstimatorConfig',
            'estimator_config_from_mapping', 'EstimatorConfigError', 'EstimatorDesignError',
            'EstimatorState', 'fall_check_pitch', 'FilterGains', 'initial_estimator_state',
-           'InvalidSensorSampleError', 'LinearFilter', 'NoiseFigures', 'stack_filter_gains']
+           'InvalidSensorSampleError', 'LinearFilter', 'NoiseFigures', 'roll_tangent',
+           'stack_filter_gains']
 
 ESTIMATOR_KINDS = ('auto', 'direct', 'filter')
 """``'direct'``: pitch from the IMU orientation, speed and yaw rate from odometry;
@@ -260,6 +280,15 @@ class EstimatorConfig:
         name='estimator_initial_bias_std')
     """Standard deviation of the gyro bias at start-up (rad/s)."""
 
+    side_slope: bool = setting(
+        False, 'bool', "take the body's roll into the pitch: on a side slope a turn tilts the "
+        "pitch axis, and the pitch from the vertical changes at the gyro's y axis less the "
+        "roll's tangent (the accelerometer's, its lateral acceleration taken out) times the "
+        "yaw rate (false: the gyro's y axis, exact on level ground; true costs the "
+        "accelerometer's lateral bias over g times the yaw rate there)", SWITCH,
+        read_only=True, name='estimator_side_slope')
+    """Whether the pitch channel takes the body's roll into account (`roll_tangent`)."""
+
     noise: NoiseFigures = nested(NoiseFigures, read_only=True)
     """The sensors' noise figures."""
 
@@ -338,6 +367,8 @@ class FilterGains(NamedTuple):
     """IMU position relative to the body's centre of mass in {B} (m)."""
     body_encoders: bool
     """Whether the encoders measure the wheels against the body (else the chassis)."""
+    side_slope: bool = False
+    """Whether the pitch channel takes the body's roll into account (`roll_tangent`)."""
 
 
 def _van_loan(f, qc, period):
@@ -456,7 +487,8 @@ def _designed(noise_figures: NoiseFigures, period: float, config: EstimatorConfi
                    n_g * n_g * noise_figures.rate, period,
                    np.array([[config.initial_bias_std ** 2]]), 'roll-rate bias')
     return FilterGains(period=period, pitch=pitch, yaw=yaw, roll=roll,
-                       imu_position=tuple(config.imu_position), body_encoders=body)
+                       imu_position=tuple(config.imu_position), body_encoders=body,
+                       side_slope=config.side_slope)
 
 
 class EstimatorState(NamedTuple):
@@ -481,6 +513,9 @@ class EstimatorState(NamedTuple):
     """Estimated heading minus the encoder heading (rad)."""
     gyro_pitch_rate: float = 0.0
     """The gyro's y axis at the last sample (rad/s)."""
+    roll_tangent: float = 0.0
+    """Tangent of the body's roll from the vertical at the last sample (`roll_tangent`): 0 on
+    level ground, the grade across the heading on a slope."""
     yaw_rate: float = 0.0
     """Yaw-rate estimate at the last sample (rad/s)."""
     forward_acceleration: float = 0.0
@@ -595,6 +630,8 @@ class BatchFilterGains(NamedTuple):
     """IMU position relative to the body's centre of mass in {B} (m), the same for all."""
     body_encoders: bool
     """Whether the encoders measure the wheels against the body, the same for all."""
+    side_slope: bool
+    """Whether the pitch channel takes the body's roll into account, the same for all."""
     roll: Tuple[np.ndarray, ...]
     """The roll filter's ``(A, Q_d, R, steady gain, initial variance)``, each shape (N,)."""
 
@@ -612,10 +649,12 @@ def stack_filter_gains(per_robot: Sequence[FilterGains]) -> BatchFilterGains:
 
     """
     per_robot = list(per_robot)
-    shared = {(g.period, tuple(g.imu_position), g.body_encoders) for g in per_robot}
+    shared = {(g.period, tuple(g.imu_position), g.body_encoders, g.side_slope)
+              for g in per_robot}
     if len(shared) != 1:
         raise EstimatorDesignError('the estimators of a batch must share the sample period, '
-                                   f'the IMU position and the encoder reference; got {shared}')
+                                   'the IMU position, the encoder reference and '
+                                   f'estimator_side_slope; got {shared}')
     designs, keys, which = [], {}, []
     for gains in per_robot:
         key = tuple(array.tobytes() for design in (gains.pitch, gains.yaw)
@@ -630,9 +669,10 @@ def stack_filter_gains(per_robot: Sequence[FilterGains]) -> BatchFilterGains:
                  for value in (lambda f: f.transition, lambda f: f.process_noise,
                                lambda f: f.measurement_noise, lambda f: f.gain,
                                lambda f: f.initial_covariance))
-    period, offset, body = shared.pop()
+    period, offset, body, side_slope = shared.pop()
     return BatchFilterGains(designs=tuple(designs), which=np.array(which), period=period,
-                            imu_position=offset, body_encoders=body, roll=roll)
+                            imu_position=offset, body_encoders=body, side_slope=side_slope,
+                            roll=roll)
 
 
 def _shared_gain(gains: BatchFilterGains, which: str, covariances):
@@ -724,10 +764,10 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
     """
     if xp is SCALAR:
         wx, wy, wz = _floats(gyro, 3, 'gyro')
-        fx, _, fz = _floats(accel, 3, 'accel')
+        fx, fy, fz = _floats(accel, 3, 'accel')
         w_left, w_right = _floats(wheel_velocities, 2, 'wheel_velocities')
     else:
-        (wx, wy, wz), (fx, _, fz), (w_left, w_right) = gyro, accel, wheel_velocities
+        (wx, wy, wz), (fx, fy, fz), (w_left, w_right) = gyro, accel, wheel_velocities
     try:
         step = float(dt)
     except (TypeError, ValueError):
@@ -748,9 +788,14 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         yaw_rate = wz * c - wx * s
         velocity = travel_rate + body * wy
         rho_x = px * c + pz * s
+        lever = pz * c - px * s                           # rho_x' / theta'
+        tangent = 0.0
+        if gains.side_slope:
+            tangent = roll_tangent(fx, fy, fz, s, c, yaw_rate * (velocity + 2.0 * wy * lever)
+                                   - py * yaw_rate * yaw_rate, xp)
         state = EstimatorState(
             started=True, pitch=theta, travel_offset=rho_x + body * theta,
-            point_velocity=velocity + wy * (pz * c - px * s), gyro_pitch_rate=wy,
+            point_velocity=velocity + wy * lever, gyro_pitch_rate=wy, roll_tangent=tangent,
             yaw_rate=yaw_rate,
             forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
             pitch_covariance=_initial(gains, 'pitch', xp),
@@ -760,7 +805,15 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
 
     # Predict: the gyro and the accelerometer integrated by the trapezoidal rule.
     bx, by, bz = state.gyro_bias
-    theta = state.pitch + dt * (0.5 * (state.gyro_pitch_rate + wy) - by)
+    # The pitch from the vertical turns at omega_y less the roll's share of the yaw rate
+    # (`roll_tangent`: 0 on level ground); the roll of the last sample stands for this one's.
+    if gains.side_slope:
+        s, c = xp.sin(state.pitch), xp.cos(state.pitch)
+        tilt = state.roll_tangent * (c * (wz - bz) - s * (wx - bx))
+        theta = state.pitch + dt * (0.5 * (state.gyro_pitch_rate - state.roll_tangent
+                                           * state.yaw_rate + wy - tilt) - by)
+    else:
+        theta = state.pitch + dt * (0.5 * (state.gyro_pitch_rate + wy) - by)
     s, c = xp.sin(theta), xp.cos(theta)
     yaw_rate = c * (wz - bz) - s * (wx - bx)
     rho_x = px * c + pz * s
@@ -808,18 +861,79 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         covariances = (pitch_covariance, yaw_covariance, roll_covariance)
 
     # s, c are those of the final theta (the roll correction does not move it).
-    pitch_rate = wy - by
     yaw_rate = c * (wz - bz) - s * (wx - bx)
     rho_x = px * c + pz * s
+    # The roll at the estimate: the lateral acceleration of P in the turning frame is
+    # psi' (v + 2 rho_x') + psi'' rho_x - p_y psi'^2 (psi'' over the last sample).
+    tangent = 0.0
+    if gains.side_slope:
+        lever = pz * c - px * s
+        yaw_acceleration = (yaw_rate - state.yaw_rate) / dt if dt > 0.0 else 0.0
+        # U is the rate of X_P along the pitch from the vertical, P's speed on the ground
+        # v + rho_x' turns the lever at omega_y: they differ by the lever times the roll's
+        # share of the yaw rate, tan(roll) psi' (`roll_tangent`'s lateral_per_roll).
+        tangent = roll_tangent(fx, fy, fz, s, c,
+                               yaw_rate * (velocity + (wy - by) * lever)
+                               + yaw_acceleration * rho_x - py * yaw_rate * yaw_rate, xp,
+                               lever * yaw_rate * yaw_rate)
+        pitch_rate = wy - by - tangent * yaw_rate
+    else:
+        pitch_rate = wy - by
     state = EstimatorState(
         started=True, pitch=theta, gyro_bias=(bx, by, bz), travel_offset=offset,
         point_velocity=velocity, heading_offset=heading, gyro_pitch_rate=wy,
-        yaw_rate=yaw_rate, forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
+        roll_tangent=tangent, yaw_rate=yaw_rate,
+        forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
         pitch_covariance=covariances[0], yaw_covariance=covariances[1],
         roll_covariance=covariances[2],
         gyro_pitch=state.gyro_pitch + dt * 0.5 * (state.gyro_pitch_rate + wy))
     speed = velocity - pitch_rate * (pz * c - px * s)      # v = U - rho_x'
     return state, (theta, speed, pitch_rate, yaw_rate)
+
+
+def roll_tangent(fx, fy, fz, sin_pitch, cos_pitch, lateral, xp=SCALAR, lateral_per_roll=0.0):
+    """
+    Return the tangent of the body's roll from the vertical, from the accelerometer.
+
+    The pitch from the vertical is ``theta = atan2(-n_x, n_z)`` of the up direction n in {B}
+    (the accelerometer's at rest, ``f = g n``).  The up direction is fixed in the world, so
+    in {B} it turns as ``n' = n x omega``, and
+
+        theta' = omega_y - (n_y / rho) psi',   rho = sqrt(n_x^2 + n_z^2),
+
+    with ``psi' = cos(theta) omega_z - sin(theta) omega_x`` the yaw rate about the up
+    direction's projection: ``n_y / rho`` is the tangent of the body's roll from the
+    vertical.  On level ground the body does not roll (``n_y = 0``): theta' is omega_y.  On
+    a side slope a turn tilts the pitch axis, and omega_y alone misses the change of the
+    grade along the heading (0.15 rad/s turning at 1 rad/s on a 0.15 rad slope).  The roll
+    is read off the specific force, ``(f_y - a_y) / (cos(theta) f_z - sin(theta) f_x)``, the
+    lateral acceleration ``a_y`` of the IMU point taken out; a specific force with no upward
+    part (falling freely, upside down) gives no roll.
+
+    Parameters
+    ----------
+    fx, fy, fz : float or ndarray
+        The specific force at the IMU in {B} (m/s^2).
+    sin_pitch, cos_pitch : float or ndarray
+        Of the pitch from the vertical.
+    lateral : float or ndarray
+        The IMU point's acceleration along the body's y axis, a_y (m/s^2), or its part
+        that does not depend on the roll.
+    xp : ScalarMath or ArrayMath
+        See `twbmr_ros.core.xp`.
+    lateral_per_roll : float or ndarray
+        The rest of a_y per unit of the roll's tangent (m/s^2): a_y is ``lateral +
+        lateral_per_roll tan(roll)``.
+
+    Returns
+    -------
+    float or ndarray
+        ``n_y / rho`` (dimensionless).
+
+    """
+    upward = cos_pitch * fz - sin_pitch * fx + lateral_per_roll
+    up = upward > 0.0
+    return xp.where(up, (fy - lateral) / xp.where(up, upward, 1.0), 0.0)
 
 
 def fall_check_pitch(gains, state: EstimatorState, xp=SCALAR):
