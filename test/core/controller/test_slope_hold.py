@@ -41,6 +41,7 @@ import numpy as np
 import pytest
 
 from twbmr_ros.core.config_files import node_configs
+from twbmr_ros.core.controller import supervisor
 from twbmr_ros.core.controller.config import ControllerConfig
 from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.controller.lqr import design_lqr
@@ -290,3 +291,161 @@ def test_the_nodes_loop_stands_and_turns_on_the_simulators_slope():
     # The simulator's IMU gives the pitch from the vertical, as the plant above: the same bound.
     place = standing[-1, 1:3]
     assert np.max(np.hypot(*(rows[rows[:, 0] >= 10.0, 1:3] - place).T)) < 0.25
+
+
+# --------------------------------------------------------------------------------------------
+# With realistic.yaml's sensors, estimator and motors (issue 32's targets)
+# --------------------------------------------------------------------------------------------
+# The two nodes' loop in lockstep on config/realistic.yaml (noise, biases, the IMU off the
+# centre of mass, encoder counts, delays, the pitch from the estimator, the maxon motors)
+# and config/slope.yaml's controller settings (odom_frame_integral, estimator_side_slope),
+# on the issue's 0.15 rad: the same targets as above.  One settled start is shared: the
+# robot stands 3 s, then each run goes on from there.
+
+NS = 1_000_000_000
+SETTLED = 3.0
+"""The issue's settling time (s): the runs below go on from the robot standing this long."""
+
+
+def realistic_nodes(**controller):
+    """Return the engine and the controllers of realistic.yaml + slope.yaml on `SLOPE`."""
+    return node_configs(['realistic.yaml', 'slope.yaml'],
+                        simulator={'lockstep': True, 'terrain.slope': SLOPE,
+                                   'initial_state.pitch': SLOPE},
+                        controller=controller)
+
+
+def go_on(nodes, start, seconds, commands=(), push=False):
+    """
+    Run ``nodes`` from ``start`` (engine state, controllers, rows) for ``seconds`` more.
+
+    ``commands``: stamped cmd_vel ``(t [s], v, w)`` given to the controllers first (a drive
+    script's, sent ahead); ``push``: the demo's push at the start.  Return the new start:
+    rows ``(t, x_c, y_c, x, v, psi, theta, fallen, T_L, T_R)`` at every physics step.
+    """
+    engine, configs = nodes
+    state, controllers, rows = start
+    period = engine.config.physics_period
+    controllers = list(controllers)
+    for t, v, w in commands:
+        controllers = [supervisor.receive_command(config, controller, int(round(t * NS)), v,
+                                                  w, 0)[0]
+                       for config, controller in zip(configs, controllers)]
+    if push:
+        state = engine.take_disturbance(state, 0, (PUSH[0], PUSH[0]), state.step)
+    new = []
+
+    def observe_step(engine_state):
+        sim = engine_state.robots[0].sim
+        s = sim.state
+        new.append((engine_state.step * period, s.x_c, s.y_c, s.x, s.velocity, s.yaw,
+                    s.pitch, float(sim.fallen), *sim.applied))
+
+    state, controllers = _run_nodes(engine, configs, int(round(seconds / period)), (),
+                                    state=state, controllers=controllers,
+                                    observe_step=observe_step)
+    return state, controllers, rows + new
+
+
+def rows_of(run):
+    """Return the rows of a run as an array."""
+    return np.array(run[2])
+
+
+@pytest.fixture(scope='module')
+def realistic():
+    nodes = realistic_nodes()
+    engine, configs = nodes
+    controllers = tuple(supervisor.initial_controller(config) for config in configs)
+    return nodes, go_on(nodes, (engine.start(), controllers, []), SETTLED)
+
+
+def every(t_from, t_to, v, w):
+    """Return a drive script's stamped commands: ``(v, w)`` every 0.1 s from t_from to t_to."""
+    return [(t, v, w) for t in np.arange(t_from, t_to, 0.1)] + [(t_to, 0.0, 0.0)]
+
+
+@pytest.fixture(scope='module')
+def realistic_standing(realistic):
+    nodes, settled = realistic
+    return rows_of(go_on(nodes, settled, 20.0))
+
+
+def test_realistic_stands_settles_within_3_s_and_drifts_less_than_2_cm(realistic_standing):
+    rows = realistic_standing
+    assert not np.any(rows[:, 7])
+    assert rows[-1, 0] >= SETTLED + 20.0 - 1e-9
+    settled = after(rows, SETTLED)
+    assert np.all(np.abs(settled[:, 4]) < 0.02 * 0.5)     # at rest (within 2 % of 0.5 m/s)
+    assert np.ptp(settled[:, 3]) < 0.02                   # 20 s on its place
+    assert np.ptp(settled[:, 1]) < 0.02 and np.ptp(settled[:, 2]) < 0.02
+    # It holds the grade it was not told of: the free body's static balance over the last
+    # second, the motors giving the ground's whole pull down the slope.
+    total = PARAMS.body_mass + 2.0 * PARAMS.wheel_mass
+    torque_sum = total * PARAMS.gravity * PARAMS.wheel_radius * math.sin(SLOPE)
+    last = after(rows, rows[-1, 0] - 1.0)
+    assert np.mean(last[:, 8] + last[:, 9]) == pytest.approx(torque_sum, rel=0.01)
+
+
+@pytest.mark.parametrize('speed', [0.5, -0.5])
+def test_realistic_drives_up_and_down_the_fall_line_within_5_percent(realistic, speed):
+    nodes, settled = realistic
+    rows = rows_of(go_on(nodes, settled, 8.0, every(SETTLED, 11.0, speed, 0.0)))
+    assert not np.any(rows[:, 7])
+    # The reference ramps at max_acceleration (0.6 m/s^2: under a second to 0.5 m/s); from
+    # 3 s after the command on it tracks, straight up or down the fall line.
+    tracking = rows[(rows[:, 0] >= SETTLED + 3.0) & (rows[:, 0] < 11.0)]
+    np.testing.assert_allclose(tracking[:, 4], speed, rtol=0.05)
+    assert np.ptp(tracking[:, 5]) < 0.01
+
+
+def realistic_turn(realistic, yaw_rate, **controller):
+    """Turn on the spot for 6 s from `SETTLED`; return (turned [rad], farthest [m], rows)."""
+    nodes, settled = realistic
+    if controller:
+        nodes = realistic_nodes(**controller)
+        engine, configs = nodes
+        controllers = tuple(supervisor.initial_controller(config) for config in configs)
+        settled = go_on(nodes, (engine.start(), controllers, []), SETTLED)
+    end = SETTLED + 6.0
+    rows = rows_of(go_on(nodes, settled, 7.0, every(SETTLED, end, 0.0, yaw_rate)))
+    assert not np.any(rows[:, 7])
+    turning = after(rows, SETTLED)
+    place = turning[0, 1:3]
+    return (turning[-1, 5] - turning[0, 5], np.max(np.hypot(*(turning[:, 1:3] - place).T)),
+            rows)
+
+
+@pytest.fixture(scope='module')
+def realistic_turn_1(realistic):
+    return realistic_turn(realistic, 1.0)
+
+
+def test_realistic_turns_on_the_spot_on_the_slope(realistic, realistic_turn_1):
+    # At 1 rad/s as the exact sensors above, within the same distance of its place; the
+    # demo's spin at pi rad/s within the robot's own track width.
+    turned, farthest, _ = realistic_turn_1
+    assert turned > 0.8 * 6.0 and farthest < 0.25
+    turned, farthest, rows = realistic_turn(realistic, math.pi)
+    assert turned > 0.8 * 6.0 * math.pi and farthest < PARAMS.wheel_distance
+    assert np.max(np.abs(rows[:, 8:10])) < CONFIG.max_wheel_torque
+
+
+def test_realistic_the_level_ground_pitch_rolls_away_when_turning_on_the_slope(
+        realistic, realistic_turn_1):
+    # What estimator_side_slope fixes: the filter of level ground takes the pitch rate of
+    # the gyro's y axis alone, learns the grade's change as a gyro bias, and the robot
+    # leans on a wrong pitch while it turns.
+    _, held, _ = realistic_turn_1
+    _, level, _ = realistic_turn(realistic, 1.0, estimator_side_slope=False)
+    assert level > 5.0 * held
+
+
+def test_realistic_recovers_from_the_push_on_the_slope(realistic):
+    nodes, settled = realistic
+    rows = rows_of(go_on(nodes, settled, 6.0, push=True))
+    assert not np.any(rows[:, 7])
+    assert np.max(np.abs(after(rows, SETTLED)[:, 6] - SLOPE)) < CONFIG.fall_angle
+    end = after(rows, SETTLED + 3.0)
+    assert np.all(np.abs(end[:, 4]) < 0.01)
+    assert abs(end[-1, 3] - after(rows, SETTLED)[0, 3]) < 0.02     # back where it stood
