@@ -24,7 +24,13 @@ python3 -m twbmr_ros.apps.sweep --output "$work/slope" --preset slope_mass --spi
 cat "$work/slope.txt"
 cp "$work/slope/sweep_slope_mass.png" "$out/"
 grep 'steepest slope held' "$work/slope.txt" > "$out/sweep_slope_mass.txt"
+# The steepest slope held with realistic.yaml's sensors, estimator and motors (and without):
+# the two nodes' lockstep loop, started upright at rest, slope by slope.
+python3 tools/slope_limit.py --slopes 0.2 0.4 0.02 > "$work/slope_limit.txt"
+python3 tools/slope_limit.py --slopes 0.2 0.4 0.02 --sensors exact >> "$work/slope_limit.txt"
+cat "$work/slope_limit.txt"
+cp "$work/slope_limit.txt" "$out/slope_limit.txt"
 python3 tools/identification_run.py --output "$out"
 echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
   "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif," \
-  "$out/sweep_slope_mass.txt"
+  "$out/{sweep_slope_mass,slope_limit}.txt"
