@@ -196,6 +196,27 @@ class ControllerConfig:
     is exactly zero).
     """
 
+    traction_control: bool = setting(False, 'bool', 'detect wheel slip from the wheel '
+                                     'encoders against the IMU (estimator filter, or auto '
+                                     'with an imu without orientation); while a wheel slips '
+                                     'trust the IMU-propagated speed instead of the encoders '
+                                     'and limit the wheel torques to what the ground held '
+                                     '(false: the encoders are always trusted)', SWITCH,
+                                     read_only=True)
+    """
+    Whether the controller is traction-aware (`twbmr_ros.core.controller.traction`).
+
+    On: the estimator compares each wheel's encoder speed with the speed the IMU's
+    propagation gives its contact point (`twbmr_ros.core.controller.estimation.estimate`'s
+    ``slip_speed``); beyond `twbmr_ros.core.controller.estimation.slip_threshold` the wheel
+    slips, the encoders are not trusted until it grips again (the law gets the
+    IMU-propagated speed), and the wheel torques are limited to a share of the torque at
+    which the ground let go, lowered while a wheel spins away and raised again once both
+    grip (`twbmr_ros.core.controller.traction.torque_limit`).  It needs the encoders: with
+    ``estimator: direct`` (odom's exact twist) it is refused.  Off: the controller before
+    this setting, bit for bit.
+    """
+
     max_wheel_torque: float = setting(20.0, 'N m', 'wheel torque commands are clipped to +- '
                                       'this', POSITIVE)
     """Limit of each wheel torque command (N m); commands are clipped to +- this."""

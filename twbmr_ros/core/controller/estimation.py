@@ -100,8 +100,22 @@ time-varying Kalman filter: the turn-on bias is learned in a few seconds instead
 steady state's time constant, about 6 s for the default figures), and switch to the
 steady-state gains once they agree with them to 0.1 %.
 
+Wheel slip
+----------
+A wheel that slips turns faster or slower than the ground under it, and the encoders count
+the wheel.  With a ``slip_speed`` threshold (the controller's ``traction_control``),
+`estimate` compares, per wheel, the speed the encoders give the contact point over the last
+sample with the one the IMU's propagation gives it (the predicted axle speed
+``U - (rho_x' [+ r]) theta'`` plus and minus ``d / 2`` times the gyro's yaw rate): beyond
+the threshold the encoders are not trusted (`EstimatorState.slipping`), the travel and
+heading offsets follow the prediction (a zero innovation: no correction from the encoders)
+and the speed is the IMU-propagated one; once both wheels agree with the IMU within half the
+threshold for `CALM_SAMPLES` samples the encoders are trusted again, from the offsets they
+have then (the travel they gained while slipping is not the robot's).  Without a threshold
+the encoders are always trusted, bit for bit the filter without this check.
+
 Not estimated: an accelerometer bias (indistinguishable from a tilt: a forward bias ``b_a``
-leaves a pitch error ``-b_a / g``), scale factors, misalignment and wheel slip.
+leaves a pitch error ``-b_a / g``), scale factors and misalignment.
 
 Every function is pure: it returns new values and never changes its arguments.
 """
@@ -125,7 +139,8 @@ __all__ = ['BatchFilterGains', 'design_filter', 'direct_measurement', 'ENCODER_R
            'ESTIMATOR_KINDS', 'ESTIMATOR_SETTINGS', 'estimate', 'EstimatorConfig',
            'estimator_config_from_mapping', 'EstimatorConfigError', 'EstimatorDesignError',
            'EstimatorState', 'fall_check_pitch', 'FilterGains', 'initial_estimator_state',
-           'InvalidSensorSampleError', 'LinearFilter', 'NoiseFigures', 'stack_filter_gains']
+           'InvalidSensorSampleError', 'LinearFilter', 'NoiseFigures', 'slip_threshold',
+           'stack_filter_gains']
 
 ESTIMATOR_KINDS = ('auto', 'direct', 'filter')
 """``'direct'``: pitch from the IMU orientation, speed and yaw rate from odometry;
@@ -497,11 +512,58 @@ class EstimatorState(NamedTuple):
     gyro_pitch: float = 0.0
     """The pitch of the gyro alone (rad): the first accelerometer pitch plus the integral
     of the gyro's y axis, bias and all (`fall_check_pitch`)."""
+    slipping: bool = False
+    """With a ``slip_speed`` (`estimate`): a wheel slips, the encoders are not trusted."""
+    calm_time: float = 0.0
+    """While slipping: how long both wheels have been within half the threshold (s)."""
+    slip_time: float = 0.0
+    """While slipping: how long since the onset (s)."""
+    wheel_slip: Tuple[float, float] = (0.0, 0.0)
+    """With a ``slip_speed``: each wheel's contact-point speed from the encoders less the one
+    from the IMU's propagation, over the last sample ``(left, right)`` (m/s)."""
 
 
 def initial_estimator_state() -> EstimatorState:
     """Return the estimator before its first sample."""
     return EstimatorState()
+
+
+CALM_TIME = 0.02
+"""s: both wheels within half the slip threshold this long: they grip again."""
+
+MAX_SLIP_TIME = 0.5
+"""s: the longest the encoders are not trusted in one slip (the IMU alone drifts)."""
+
+SLIP_SPEED = 0.05
+"""m/s: the least slip speed `slip_threshold` detects (beyond the encoders' resolution)."""
+
+
+def slip_threshold(noise_figures: NoiseFigures, sample_period: float,
+                   robot_params: RobotParams) -> float:
+    """
+    Return the slip speed beyond which `estimate` does not trust the encoders (m/s).
+
+    `SLIP_SPEED` plus two encoder counts per sample at the wheel's rim: a wheel's speed of
+    one sample is a count difference, in error by up to one count either way, so the
+    threshold stays clear of the quantisation however coarse the encoders.
+
+    Parameters
+    ----------
+    noise_figures : NoiseFigures
+        The encoder resolution.
+    sample_period : float
+        The estimator's sample period (s).
+    robot_params : RobotParams
+        The wheel radius.
+
+    Returns
+    -------
+    float
+        The threshold (m/s).
+
+    """
+    count = robot_params.wheel_radius * 2.0 * math.pi / noise_figures.encoder_counts_per_revolution
+    return SLIP_SPEED + 2.0 * count / sample_period
 
 
 GAIN_TOLERANCE = 1e-3
@@ -561,6 +623,11 @@ def _start_up_gain(design: LinearFilter, covariance, extra_noise: float):
     posterior = 0.5 * (posterior + posterior.T)
     posterior.setflags(write=False)
     return gain, posterior
+
+
+def _larger(xp, first, second):
+    """Return the larger of two values (elementwise for N robots)."""
+    return xp.where(first > second, first, second)
 
 
 def _floats(values, count: int, name: str):
@@ -677,7 +744,9 @@ def _roll_gain(gains: BatchFilterGains, variance, extra_noise):
 def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorState,
              gyro: Sequence[float], accel: Sequence[float],
              wheel_velocities: Sequence[float],
-             dt: float, xp=SCALAR) -> Tuple[EstimatorState, Tuple[float, float, float, float]]:
+             dt: float, xp=SCALAR,
+             slip_speed: Optional[float] = None) -> Tuple[EstimatorState,
+                                                          Tuple[float, float, float, float]]:
     """
     Update the estimate with one sample of the gyro, the accelerometer and the encoders.
 
@@ -706,6 +775,10 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         shape (N,) (not checked), the state that of `estimate` on arrays, ``dt`` shared.
         Robot i gets what `estimate` of one robot gives it, to rounding (numpy's sin and cos
         against libm's).
+    slip_speed : float, optional
+        Wheel slip detection ("Wheel slip" above): a wheel whose encoder speed leaves the
+        IMU's by more than this (m/s, `slip_threshold`) is slipping, and the encoders are
+        not trusted while it does.  None: always trusted (no check).
 
     Returns
     -------
@@ -770,6 +843,27 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
     offset = state.travel_offset + dt * (0.5 * (state.point_velocity + velocity) - travel_rate)
     heading = state.heading_offset + dt * (0.5 * (state.yaw_rate + yaw_rate) - heading_rate)
     covariances = (state.pitch_covariance, state.yaw_covariance, state.roll_covariance)
+    slipping, calm, wheel_slip = state.slipping, state.calm_time, state.wheel_slip
+    slip_time = state.slip_time
+    if slip_speed is not None and dt > 0.0:
+        # Each wheel's contact point: the encoders' speed less the IMU's, over the sample.
+        lever = pz * c - px * s + body
+        axle = 0.5 * (state.point_velocity + velocity) - lever * (wy - by)
+        along, turning = travel_rate - axle, 0.5 * d * (heading_rate - yaw_rate)
+        wheel_slip = (along - turning, along + turning)
+        worst = _larger(xp, xp.absolute(wheel_slip[0]), xp.absolute(wheel_slip[1]))
+        # Both wheels back within half the threshold for CALM_TIME: they grip again; after
+        # MAX_SLIP_TIME the IMU's own drift is not to be trusted further either.
+        calm = xp.where(slipping & (worst < 0.5 * slip_speed), calm + dt, 0.0 * calm)
+        slip_time = xp.where(slipping, slip_time + dt, 0.0 * slip_time)
+        grips = slipping & ((calm >= CALM_TIME) | (slip_time >= MAX_SLIP_TIME))
+        slipping = xp.where(slipping, xp.not_(grips), worst > slip_speed)
+        # Not trusted: the offsets follow the prediction (a zero innovation below); where
+        # the wheels grip again the IMU point's speed is the encoders' once more.
+        untrusted = slipping | grips
+        offset = xp.where(untrusted, rho_x + body * theta, offset)
+        heading = xp.where(untrusted, 0.0 * heading, heading)
+        velocity = xp.where(grips, travel_rate + lever * (wy - by), velocity)
     if dt > 0.0:
         # Correct: the encoder travel x_enc = X_P - rho_x (- r theta) ...
         if xp is SCALAR:
@@ -817,7 +911,8 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         yaw_rate=yaw_rate, forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
         pitch_covariance=covariances[0], yaw_covariance=covariances[1],
         roll_covariance=covariances[2],
-        gyro_pitch=state.gyro_pitch + dt * 0.5 * (state.gyro_pitch_rate + wy))
+        gyro_pitch=state.gyro_pitch + dt * 0.5 * (state.gyro_pitch_rate + wy),
+        slipping=slipping, calm_time=calm, wheel_slip=wheel_slip, slip_time=slip_time)
     speed = velocity - pitch_rate * (pz * c - px * s)      # v = U - rho_x'
     return state, (theta, speed, pitch_rate, yaw_rate)
 

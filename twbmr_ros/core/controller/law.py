@@ -77,7 +77,7 @@ ZERO_TORQUES = (0.0, 0.0)
 
 
 def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, target, dt,
-        xp=SCALAR):
+        xp=SCALAR, torque_limit=None):
     """
     One controller sample for one robot or N: shape the reference, torques, anti-windup.
 
@@ -98,13 +98,18 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
         Time since the previous sample (s), finite and >= 0 (the supervisor's `sample_dt`).
     xp : ScalarMath or ArrayMath
         See `twbmr_ros.core.xp`.
+    torque_limit : float or ndarray, optional
+        A limit of the torques below ``max_wheel_torque`` for this sample (N m; traction
+        control, `twbmr_ros.core.controller.traction`), anti-windup included; None (or a
+        larger one): ``max_wheel_torque``.
 
     Returns
     -------
     new_state : ControllerState
         Memory for the next sample.
     torques : tuple
-        ``(T_L, T_R)`` in N m, each within ``+-config.max_wheel_torque``.
+        ``(T_L, T_R)`` in N m, each within ``+-config.max_wheel_torque`` (and the
+        ``torque_limit``).
     info : dict
         ``'fallen'`` (bool): ``|pitch| > fall_angle``; torques are zero and the references
         and integrals are reset, so balancing resumes from rest if the robot is put upright
@@ -167,6 +172,8 @@ def law(gains, config: ControllerConfig, ctrl: ControllerState, measurement, tar
     error = (pitch - pitch_ref, velocity - v_ff, pitch_rate_error, yaw_rate - w_ref,
              ctrl.integral_v, ctrl.integral_w)
     limit = config.max_wheel_torque
+    if torque_limit is not None:
+        limit = xp.where(torque_limit < limit, torque_limit, limit)
     e0, e1, e2, e3, e4, e5 = error
     unclipped = []
     for wheel in (0, 1):

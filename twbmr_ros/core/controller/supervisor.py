@@ -59,11 +59,12 @@ import numpy as np
 from .commands import command_target, schedule_command, select_command
 from .config import ControllerConfig
 from .estimation import (design_filter, estimate, EstimatorConfig, EstimatorDesignError,
-                         fall_check_pitch, initial_estimator_state)
+                         fall_check_pitch, initial_estimator_state, slip_threshold)
 from .law import ControllerState, law
 from .law_protocol import LawError, load_law
 from .lqr import ControlDesignError, design_lqr, Gains
 from .samples import ImuSample, OdometrySample, WheelRatesSample
+from .traction import torque_limit, TractionState
 from ..physics.ideal_sensors import measurement_from_imu
 from ..physics.robot import RobotParams
 from ..settings import nested, ParameterError, POSITIVE, setting, specs, validate_fields
@@ -182,6 +183,11 @@ def build_controller(config: ControllerNodeConfig) -> Controller:
         estimator, or the law cannot be loaded.
 
     """
+    if config.control.traction_control and config.estimation.estimator == 'direct':
+        raise ParameterError('traction_control needs the wheel encoders against the IMU, '
+                             "and estimator is direct (odom's twist): set estimator: filter "
+                             '(or auto with an imu without orientation), or traction_control: '
+                             'false')
     started = time.perf_counter()
     try:
         gains = design_lqr(config.robot, config.control)
@@ -443,7 +449,7 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
               measurement, sensors_ok: bool = True, xp=SCALAR,
               wall_s: Optional[float] = None,
               custom=None, starting: bool = False,
-              fall_check=None) -> Tuple[SupervisorState, tuple, Decision]:
+              fall_check=None, torque_limit=None) -> Tuple[SupervisorState, tuple, Decision]:
     """
     Answer one sensor sample: the torques to apply from it, and the new supervisor state.
 
@@ -484,6 +490,9 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
         close: the gyro's while the estimator starts up
         (`twbmr_ros.core.controller.estimation.fall_check_pitch`).  None: the measured pitch
         alone.  (The law gives zero torque at any sample whose pitch is beyond it.)
+    torque_limit : float or ndarray, optional
+        Traction control's limit of the torques at this sample (N m,
+        `twbmr_ros.core.controller.traction.torque_limit`); None: ``max_wheel_torque``.
 
     Returns
     -------
@@ -533,11 +542,13 @@ def supervise(gains: Gains, config: ControllerConfig, state: SupervisorState, st
             config.cmd_vel_timeout)
         if custom is None:
             law_state, torques, info = law(gains, config, law_state, measurement, target, dt,
-                                           xp)
+                                           xp, torque_limit)
         else:
             law_state, torques, info, failure = _run_custom(custom, config, law_state,
                                                             measurement, target, stamp_ns)
             events += failure
+            if torque_limit is not None:
+                torques = (xp.clip(torques[0], torque_limit), xp.clip(torques[1], torque_limit))
         if xp.any_of(fallen):
             fresh = _fresh(xp, pitch)
             law_state = ControllerState(*(xp.where(fallen, a, b)
@@ -604,6 +615,8 @@ class ControllerNodeState(NamedTuple):
     """Wall time (s) of the watchdog's previous look (`watchdog`)."""
     resumed_wall: Optional[float] = None
     """Wall time (s) at which the controller last came back from a stall of its own."""
+    traction: Optional[TractionState] = None
+    """Traction control's state (`twbmr_ros.core.controller.traction`); None: off."""
 
 
 class Output(NamedTuple):
@@ -624,7 +637,9 @@ NOTHING = Output()
 def initial_controller(config: Controller) -> ControllerNodeState:
     """Return the controller at start-up."""
     return ControllerNodeState(supervisor=initial_state(config.start_enabled),
-                               wants_wheels=config.estimation.estimator == 'filter')
+                               wants_wheels=config.estimation.estimator == 'filter',
+                               traction=TractionState() if config.control.traction_control
+                               else None)
 
 
 def start_up_lines(config: Controller) -> Tuple[str, ...]:
@@ -821,13 +836,15 @@ def _answer(config, state, imu, wall):
     starting = filtered and state.estimator is None
     check = fall_check_pitch(config.filter_gains, state.estimator, config.xp) \
         if filtered and not starting else None
+    limit, logs = None, ()
+    if state.traction is not None and filtered and not starting:
+        state, limit, logs = _traction(config, state, stamp_ns)
     supervisor, torques, decision = supervise(config.gains, config.control, state.supervisor,
                                               stamp_ns, values, sensors_ok=paired,
                                               xp=config.xp, wall_s=wall,
                                               custom=config.custom_law, starting=starting,
-                                              fall_check=check)
+                                              fall_check=check, torque_limit=limit)
     state = state._replace(supervisor=supervisor)
-    logs = ()
     if paired and wall is not None:
         if state.stalled:
             logs += (('info', 'stall_over', (
@@ -840,6 +857,26 @@ def _answer(config, state, imu, wall):
                             decision.info)
     return state, Output(answers=((stamp_ns, torques),), logs=logs + events,
                          infos=() if decision.info is None else (decision.info,))
+
+
+def _traction(config, state, stamp_ns):
+    """Return traction control's state after this sample, its torque limit and its logs."""
+    before, estimator, xp = state.traction, state.estimator, config.xp
+    last = state.supervisor.last_answer
+    dt = sample_dt(config.control.sample_period, state.supervisor.last_stamp_ns, stamp_ns)
+    traction = torque_limit(before, estimator.slipping, estimator.wheel_slip,
+                            ZERO if last is None else last[1],
+                            config.control.max_wheel_torque, dt, xp)
+    logs = ()
+    if xp.any_of(traction.slipping & xp.not_(before.slipping)):
+        worst = float(np.max(traction.worst_slip))
+        logs = (('warning', 'traction_slip', (
+            f'wheel slip detected at t = {stamp_ns * 1e-9:.3f} s: a wheel encoder speed is '
+            f'{worst:.3f} m/s off the IMU speed; the encoders are not trusted until it grips, '
+            f'the torques limited to {float(np.max(traction.limit)):.2f} N m (traction_control;'
+            ' /diagnostics traction, traction_slips)')),)
+    limited = xp.any_of(traction.limit < config.control.max_wheel_torque)
+    return state._replace(traction=traction), traction.limit if limited else None, logs
 
 
 def _estimate(config, state, imu, wheel_velocities):
@@ -865,9 +902,13 @@ def _estimate(config, state, imu, wheel_velocities):
     if estimator is None:
         estimator, estimated = initial_estimator_state(), stamp_ns
     dt = (stamp_ns - estimated) * 1e-9
+    slip_speed = None
+    if state.traction is not None:
+        noise = config.estimation.noise
+        slip_speed = slip_threshold(noise, 1.0 / noise.rate, config.robot)
     estimator, values = estimate(config.filter_gains, config.robot, estimator,
                                  imu.angular_velocity, imu.linear_acceleration,
-                                 wheel_velocities, dt, config.xp)
+                                 wheel_velocities, dt, config.xp, slip_speed)
     return state._replace(estimator=estimator, estimated_ns=stamp_ns), values
 
 
@@ -1031,4 +1072,16 @@ def status_values(state: ControllerNodeState, compute: Tuple[int, float, float, 
             'compute_time_mean_us': micro(total / count if count else 0.0),
             'compute_time_max_us': micro(worst),
             'answer_time_mean_us': micro(total_answer / count if count else 0.0),
-            'v_ref': f'{supervisor.law.v_ref:+.3f}', 'w_ref': f'{supervisor.law.w_ref:+.3f}'}
+            'v_ref': f'{supervisor.law.v_ref:+.3f}', 'w_ref': f'{supervisor.law.w_ref:+.3f}',
+            **_traction_values(state.traction)}
+
+
+def _traction_values(traction: Optional[TractionState]) -> dict:
+    """Return traction control's diagnostic values: ``traction`` and its counts."""
+    if traction is None:
+        return {'traction': 'off'}
+    return {'traction': 'slipping' if traction.slipping else 'gripping',
+            'traction_slips': str(traction.slips),
+            'traction_slip_samples': str(traction.slip_samples),
+            'traction_torque_limit': ('none' if traction.limit == float('inf')
+                                      else f'{traction.limit:.2f}')}
