@@ -518,6 +518,9 @@ class EstimatorState(NamedTuple):
     """While slipping: how long both wheels have been within half the threshold (s)."""
     slip_time: float = 0.0
     """While slipping: how long since the onset (s)."""
+    imu_velocity: float = 0.0
+    """With a ``slip_speed``: the IMU point's forward speed U propagated by the IMU alone
+    since the last sample at which the encoders were beyond doubt (m/s)."""
     wheel_slip: Tuple[float, float] = (0.0, 0.0)
     """With a ``slip_speed``: each wheel's contact-point speed from the encoders less the one
     from the IMU's propagation, over the last sample ``(left, right)`` (m/s)."""
@@ -828,7 +831,7 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
             forward_acceleration=c * fx + s * fz + yaw_rate * yaw_rate * rho_x,
             pitch_covariance=_initial(gains, 'pitch', xp),
             yaw_covariance=_initial(gains, 'yaw', xp), roll_covariance=_initial(gains, 'roll', xp),
-            gyro_pitch=theta)
+            gyro_pitch=theta, imu_velocity=velocity + wy * (pz * c - px * s))
         return state, (theta, velocity, wy, yaw_rate)
 
     # Predict: the gyro and the accelerometer integrated by the trapezoidal rule.
@@ -844,11 +847,13 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
     heading = state.heading_offset + dt * (0.5 * (state.yaw_rate + yaw_rate) - heading_rate)
     covariances = (state.pitch_covariance, state.yaw_covariance, state.roll_covariance)
     slipping, calm, wheel_slip = state.slipping, state.calm_time, state.wheel_slip
-    slip_time = state.slip_time
+    slip_time, ground = state.slip_time, state.imu_velocity
     if slip_speed is not None and dt > 0.0:
+        # The IMU point's speed of the IMU alone since the encoders were last beyond doubt.
+        ground = state.imu_velocity + velocity - state.point_velocity
         # Each wheel's contact point: the encoders' speed less the IMU's, over the sample.
         lever = pz * c - px * s + body
-        axle = 0.5 * (state.point_velocity + velocity) - lever * (wy - by)
+        axle = 0.5 * (state.imu_velocity + ground) - lever * (wy - by)
         along, turning = travel_rate - axle, 0.5 * d * (heading_rate - yaw_rate)
         wheel_slip = (along - turning, along + turning)
         worst = _larger(xp, xp.absolute(wheel_slip[0]), xp.absolute(wheel_slip[1]))
@@ -858,12 +863,17 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         slip_time = xp.where(slipping, slip_time + dt, 0.0 * slip_time)
         grips = slipping & ((calm >= CALM_TIME) | (slip_time >= MAX_SLIP_TIME))
         slipping = xp.where(slipping, xp.not_(grips), worst > slip_speed)
-        # Not trusted: the offsets follow the prediction (a zero innovation below); where
-        # the wheels grip again the IMU point's speed is the encoders' once more.
+        # Not trusted: the offsets follow the prediction (a zero innovation below), the speed
+        # is the IMU's alone (what the encoders put into it as the slip began taken back);
+        # where the wheels grip again the IMU point's speed is the encoders' once more.
         untrusted = slipping | grips
         offset = xp.where(untrusted, rho_x + body * theta, offset)
         heading = xp.where(untrusted, 0.0 * heading, heading)
-        velocity = xp.where(grips, travel_rate + lever * (wy - by), velocity)
+        velocity = xp.where(grips, travel_rate + lever * (wy - by),
+                            xp.where(slipping, ground, velocity))
+        # A sample beyond doubt (both wheels within half the threshold) brings the IMU's
+        # speed to the filter's after the correction (below); a doubtful one does not.
+        clean = xp.not_(slipping) & (grips | (worst < 0.5 * slip_speed))
     if dt > 0.0:
         # Correct: the encoder travel x_enc = X_P - rho_x (- r theta) ...
         if xp is SCALAR:
@@ -912,7 +922,10 @@ def estimate(gains: FilterGains, robot_params: RobotParams, state: EstimatorStat
         pitch_covariance=covariances[0], yaw_covariance=covariances[1],
         roll_covariance=covariances[2],
         gyro_pitch=state.gyro_pitch + dt * 0.5 * (state.gyro_pitch_rate + wy),
-        slipping=slipping, calm_time=calm, wheel_slip=wheel_slip, slip_time=slip_time)
+        slipping=slipping, calm_time=calm, wheel_slip=wheel_slip, slip_time=slip_time,
+        imu_velocity=ground)
+    if slip_speed is not None and dt > 0.0:
+        state = state._replace(imu_velocity=xp.where(clean, velocity, ground))
     speed = velocity - pitch_rate * (pz * c - px * s)      # v = U - rho_x'
     return state, (theta, speed, pitch_rate, yaw_rate)
 
