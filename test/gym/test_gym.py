@@ -110,6 +110,36 @@ def test_domain_randomisation_draws_the_slope_and_refuses_one_out_of_range():
             make(randomise={'terrain.slope': bad})
 
 
+def test_domain_randomisation_draws_the_friction_and_the_info_flags_slip():
+    env = make(randomise={'terrain.friction': (0.03, 0.06)})
+    frictions = []
+    for seed in (1, 1, 2):
+        env.reset(seed=seed)
+        frictions.append(env._engine.configs[0].terrain.friction)
+    assert frictions[0] == frictions[1] != frictions[2]
+    assert all(0.03 <= mu <= 0.06 for mu in frictions)
+    for bad in ((0.0, 0.1), (-0.2, 0.1)):
+        with pytest.raises(ValueError, match='terrain.friction'):
+            make(randomise={'terrain.friction': bad})
+    # 15 N m on each wheel of a robot at rest needs far more grip than mu 0.06 gives
+    # (the tractions near 2 T / r = 150 N against mu (m_B + 2 m_W) g = 26 N): they spin.
+    flags = []
+    for env_ in (env, make()):
+        _, info = env_.reset(seed=3)
+        assert info['slipping'] is False and info['slip_steps'] == 0
+        seen = []
+        for _ in range(10):
+            _, _, terminated, _, info = env_.step(np.array([15.0, 15.0]))
+            seen.append(info['slipping'])
+            assert info['slip_steps'] == sum(seen)
+            if terminated:
+                break
+        flags.append(seen)
+    assert all(flags[0]) and not any(flags[1])     # on ice every step slips; on the paper's
+    _, info = env.reset(seed=3)                    # ground none; a new episode counts anew
+    assert info['slip_steps'] == 0
+
+
 def pitch_from_vertical(state, slope, direction):
     """Return the pitch from the vertical (rad) on a plane: the IMU's, the controller's."""
     return state[3] - np.arctan2(np.sin(slope) * np.cos(state[4] - direction), np.cos(slope))

@@ -38,7 +38,10 @@ answer rule: it acts from the physics step after that sample's (`answer_in_force
 here (`twbmr_ros.gym.evaluate` refuses a law of another).
 
 Episode: the initial pitch and the command are drawn from ``initial_pitch`` and the command
-ranges; with ``randomise`` the robot's parameters and the ground's slope too.
+ranges; with ``randomise`` the robot's parameters and the ground's slope and friction
+(``terrain.friction``: the wheels may slip) too.  ``info`` of `BalanceEnv`: ``'time'`` (s),
+``'slipping'`` (a wheel slipped during this step) and ``'slip_steps'`` (the steps of the
+episode in which one did so far).
 ``terminated`` when ``|pitch|`` (the true one) exceeds the controller's ``fall_angle``
 (0.7 rad) or the body lies on the ground; ``truncated`` after ``episode_steps`` steps.
 Reward per step, from the true state after it (`reward`)::
@@ -88,7 +91,7 @@ MIN_BLOCK = 512
 RENDER_ARGUMENTS = ('render_mode', 'width', 'height', 'camera')
 """The environments' arguments of their frames (`twbmr_ros.core.render.frame_config`)."""
 
-TERRAIN_RANDOMISABLE = ('terrain.slope', 'terrain.slope_direction')
+TERRAIN_RANDOMISABLE = ('terrain.slope', 'terrain.slope_direction', 'terrain.friction')
 """The ground's settings ``randomise`` may draw (`twbmr_ros.core.physics.terrain`)."""
 RANDOMISABLE = tuple(f.name for f in fields(RobotParams)
                      if f.name != 'body_inertia') + TERRAIN_RANDOMISABLE
@@ -134,8 +137,9 @@ class BalanceTask:
     """Weight of the squared torques, as fractions of max_wheel_torque."""
     randomise: Mapping[str, Tuple[float, float]] = None
     """Robot parameters and the ground drawn uniformly per episode, by name (`RANDOMISABLE`):
-    ``{'body_mass': (35.0, 45.0), 'terrain.slope': (0.0, 0.15)}``; None: the files' robot
-    and ground."""
+    ``{'body_mass': (35.0, 45.0), 'terrain.slope': (0.0, 0.15), 'terrain.friction': (0.1,
+    0.8)}``; None: the files' robot and ground (``terrain.friction`` not randomised: the
+    files' grip)."""
 
     def __post_init__(self):
         if isinstance(self.params_files, str):
@@ -389,7 +393,7 @@ class BalanceEnv(gymnasium.Env):
         self.metadata = _metadata(type(self).metadata, setup)
         self.observation_space, self.action_space = _spaces(setup.limit)
         self._engine = self._state = self._controller = self._episode = None
-        self._steps = 0
+        self._steps = self._slip_steps = 0
         self._frames = _Frames(frames)
 
     def render(self):
@@ -443,9 +447,9 @@ class BalanceEnv(gymnasium.Env):
                                                        noise_seed=episode.noise_seed))
         self._engine = Engine(config, [(setup.name, setup.robot_config(episode))])
         self._controller = node.initial_controller(setup.control)
-        self._steps = 0
+        self._steps = self._slip_steps = 0
         self._state, sample = self._engine.sample(self._engine.start())
-        return self._observe(sample), {'time': 0.0}
+        return self._observe(sample), {'time': 0.0, 'slipping': False, 'slip_steps': 0}
 
     def step(self, action):
         """Apply ``(T_L, T_R)`` for one sample; return obs, reward, terminated, truncated, info."""
@@ -456,11 +460,14 @@ class BalanceEnv(gymnasium.Env):
         torques = (float(torques[0]), float(torques[1]))
         state = engine.take_torques(state, 0, torques, engine.config.step_nanoseconds(
             state.step), state.step + 1)
+        before = state.robots[0]
         state = engine.integrate(state, engine.steps_per_imu)
         if state.step % engine.steps_per_publish == 0:
             state = engine.begin_period(state)
         state, sample = engine.sample(state)
         self._state, self._steps = state, self._steps + 1
+        slipping = _slipped(before, state.robots[0])
+        self._slip_steps += slipping
         sim = state.robots[0].sim
         true = sim.state
         observation = self._observe(sample)
@@ -469,7 +476,21 @@ class BalanceEnv(gymnasium.Env):
                              self._setup.limit))
         truncated = self._steps >= self.task.episode_steps
         return observation, value, terminated, truncated, {
-            'time': state.step * engine.config.physics_period}
+            'time': state.step * engine.config.physics_period, 'slipping': slipping,
+            'slip_steps': self._slip_steps}
+
+
+def _slipped(before, after) -> bool:
+    """
+    Whether a wheel slipped during one step, from a robot's engine state before and after.
+
+    A wheel slipping as the step began or as it ended, or a slip begun within it (the
+    engine's count of slips begun, `twbmr_ros.core.simulator.engine.RobotState.slip`).
+    """
+    def slips(robot):
+        wheels = robot.sim.wheels
+        return wheels is not None and any(wheels.modes)
+    return bool(slips(before) or slips(after) or after.slip[0] > before.slip[0])
 
 
 class BalanceVectorEnv(VectorEnv):

@@ -658,6 +658,14 @@ def start_up_lines(config: Controller) -> Tuple[str, ...]:
                   f'{type(config.custom_law).__name__} every '
                   f'{config.custom_law.period:g} s, inside the supervisor (fall latch, enable, '
                   'stale sensors, torque limit)',)
+    if config.control.traction_control:
+        noise = config.estimation.noise
+        threshold = slip_threshold(noise, 1.0 / noise.rate, config.robot)
+        lines += ('traction_control on: wheel slip detected from the encoders against the IMU '
+                  f'(beyond {threshold:.3f} m/s)'
+                  + (' on the imu samples the estimator takes (estimator auto: those without '
+                     "an orientation; with one the speed is odom's and no slip is detected)"
+                     if config.estimation.estimator == 'auto' else ''),)
     return lines
 
 
