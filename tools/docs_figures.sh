@@ -25,6 +25,7 @@ cat "$work/slope.txt"
 cp "$work/slope/sweep_slope_mass.png" "$out/"
 grep 'steepest slope held' "$work/slope.txt" > "$out/sweep_slope_mass.txt"
 python3 tools/identification_run.py --output "$out"
+python3 tools/traction_friction.py --output "$out/traction_friction.txt"
 echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
   "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif," \
-  "$out/sweep_slope_mass.txt"
+  "$out/{sweep_slope_mass,traction_friction}.txt"

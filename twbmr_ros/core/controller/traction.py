@@ -41,7 +41,7 @@ SPIN_BACKOFF = 0.02
 LEAST_SHARE = 0.25
 """The lowest limit, as a share of ``max_wheel_torque`` (5 N m of the default 20 N m: about
 what the demo drive asks of a wheel as it accelerates, so the pendulum keeps the torque it
-needs to balance; measured: 0.1 lets it fall where 0.25 holds it)."""
+needs to balance)."""
 RECOVERY_RATE = 2.0
 """The limit's rise once both wheels grip, as a share of ``max_wheel_torque`` per second."""
 
