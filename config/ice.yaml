@@ -1,7 +1,7 @@
 # The demo on ice: static friction mu = 0.10 between the wheels and the ground (kinetic the
-# same), an IMU without on-board fusion (the controller estimates the pitch and the speed
-# from the gyro, the accelerometer and the wheel encoders, which count the wheel and not the
-# ground) and the controller's traction control on:
+# same), an IMU without on-board fusion and fine encoders (the controller estimates the pitch
+# and the speed from the gyro, the accelerometer and the wheel encoders, which count the
+# wheel and not the ground) and the controller's traction control on:
 #   make demo CONFIG=ice
 # The start at 1 m/s asks for more grip than mu = 0.10 (the demo drive's friction demand
 # peaks at 0.122): the wheels spin, the encoders run ahead of the ground, and traction
@@ -23,3 +23,4 @@
     terrain.friction: 0.10            # override: ice, below the demo's peak demand 0.122 (rubber on concrete is about 0.8)
     publish_orientation: false        # override: a bare IMU: the controller's estimator on the gyro, the accelerometer and the encoders
     traction_control: true            # override: the controller detects slip and survives it
+    encoder_counts_per_revolution: 52000  # override: realistic.yaml's encoders (maxon HEDL 5540 on a 26:1 gearhead): a fine one detects slip sooner

@@ -155,3 +155,9 @@ def test_a_slope_out_of_range_is_refused_at_start_and_at_run_time(ros):
     assert result.successful, result.reason
     assert probe.get_parameters(SIMULATOR, ['terrain.slope']) == {'terrain.slope': 0.1}
     assert not sim.ended(), sim.output()
+
+
+def test_traction_control_without_the_encoders_ends_the_controller_at_start_in_one_line(ros):
+    one_line_exit_2(ros.start('controller', params={'traction_control': True,
+                                                    'estimator': 'direct'}),
+                    'traction_control', 'estimator is direct', 'estimator: filter')

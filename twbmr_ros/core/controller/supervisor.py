@@ -820,7 +820,7 @@ def measure(config: Controller, state: ControllerNodeState,
         config.sensor_timeout * 1e9)
     if _filtered(config, imu):
         state, values = _estimate(config, state, imu,
-                                  companion.velocities if paired else ZERO)
+                                  companion.velocities if paired else ZERO, paired)
     elif not imu.orientation_known:
         return state, None, paired
     else:
@@ -887,8 +887,13 @@ def _traction(config, state, stamp_ns):
     return state._replace(traction=traction), traction.limit if limited else None, logs
 
 
-def _estimate(config, state, imu, wheel_velocities):
-    """Run the estimator on one imu sample; return the state and the law's measurement."""
+def _estimate(config, state, imu, wheel_velocities, paired=True):
+    """
+    Run the estimator on one imu sample; return the state and the law's measurement.
+
+    Traction control's slip check runs where the encoders are there (``paired``): wheels
+    that did not report are no sign of slip.
+    """
     stamp_ns = imu.stamp_ns
     estimator, estimated = state.estimator, state.estimated_ns
     if restarts(state.supervisor, stamp_ns) or (estimated is not None and stamp_ns < estimated):
@@ -911,7 +916,7 @@ def _estimate(config, state, imu, wheel_velocities):
         estimator, estimated = initial_estimator_state(), stamp_ns
     dt = (stamp_ns - estimated) * 1e-9
     slip_speed = None
-    if state.traction is not None:
+    if state.traction is not None and paired:
         noise = config.estimation.noise
         slip_speed = slip_threshold(noise, 1.0 / noise.rate, config.robot)
     estimator, values = estimate(config.filter_gains, config.robot, estimator,
