@@ -36,7 +36,7 @@ from twbmr_ros.studies.traction import friction_grid, lowest_upright  # noqa: E4
 def table(runs) -> str:
     """Return the runs as lines of text, and the two lowest mu."""
     lines = ['    mu  traction   outcome  |pitch| max  slip samples  slips  detected',
-             '                               (rad)    (true, 200 Hz)          (200 Hz)']
+             '                                 (rad)  (true, 200 Hz)         (200 Hz)']
     for run in runs:
         lines.append(f'{run.friction:6.3f}  {"on" if run.traction_control else "off":>8s}  '
                      f'{"upright" if run.upright else "FELL":>8s}  {run.worst_pitch:11.3f}  '
