@@ -20,4 +20,4 @@ samples and reports the Monte Carlo statistics, `runs` writes a study's outputs 
 at all and stops it on SIGINT/SIGTERM.
 """
 
-__all__ = ['cluster', 'montecarlo', 'runs', 'simulated_bag']
+__all__ = ['cluster', 'montecarlo', 'runs', 'simulated_bag', 'traction']

@@ -20,4 +20,4 @@ law) complete it.
 """
 
 __all__ = ['commands', 'config', 'estimation', 'law', 'law_protocol', 'lqr', 'samples',
-           'supervisor']
+           'supervisor', 'traction']
