@@ -31,6 +31,7 @@ python3 tools/slope_limit.py --slopes 0.2 0.4 0.02 --sensors exact >> "$work/slo
 cat "$work/slope_limit.txt"
 cp "$work/slope_limit.txt" "$out/slope_limit.txt"
 python3 tools/identification_run.py --output "$out"
+python3 tools/traction_friction.py --output "$out/traction_friction.txt"
 echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
   "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif," \
-  "$out/{sweep_slope_mass,slope_limit}.txt"
+  "$out/{sweep_slope_mass,slope_limit,traction_friction}.txt"
