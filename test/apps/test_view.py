@@ -215,8 +215,12 @@ def pitch_at(t):
 
 
 def write_bag(path, robots=('',), seconds=6.0, rate=100.0, with_odom=True,
-              description=True):
-    """Write an mcap bag as ``record`` writes one: /clock and each robot's topics."""
+              description=True, extra=()):
+    """
+    Write an mcap bag as ``record`` writes one: /clock and each robot's topics.
+
+    ``extra``: more messages, ``(topic, type name, [(stamp ns, serialized bytes)])``.
+    """
     from rclpy.serialization import serialize_message
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
@@ -259,6 +263,12 @@ def write_bag(path, robots=('',), seconds=6.0, rate=100.0, with_odom=True,
                     odom.pose.pose.orientation.w = 1.0
                     odom.twist.twist.linear.x = 0.2
                     writer.write(topics[robot]['odom'], stamp, serialize_message(odom))
+        for topic, kind, messages in extra:
+            connection = next((c for c in writer.connections
+                               if (c.topic, c.msgtype) == (topic, kind)), None) or \
+                writer.add_connection(topic, kind, typestore=store)
+            for stamp, data in messages:
+                writer.write(connection, stamp, data)
 
 
 def run_view(*args):
@@ -310,3 +320,108 @@ def test_the_replay_scrubs_to_a_time_and_draws_the_bags_pitch(ros, tmp_path):
     finally:
         browser.close()
     assert view.stop() == 0, view.output()
+
+
+def malformed_messages():
+    """Return a bag's ``extra`` of what the page cannot draw, and each topic's count."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    nan_odom = Odometry()
+    nan_odom.pose.pose.position.x = math.inf
+    nan_odom.pose.pose.orientation.w = 1.0
+    truncated = b'\x00\x01\x00\x00\x01\x00'          # a CDR header, then too short
+    return ((
+        # bytes that do not deserialize and a pose that is not finite, on the robot's odom
+        ('/odom', 'nav_msgs/msg/Odometry', [(NS // 2 + k, truncated) for k in range(3)]
+         + [(NS, serialize_message(nan_odom))]),
+        # a message of another type on a topic the page draws
+        ('/cmd_vel', 'std_msgs/msg/String', [(2 * NS, serialize_message(String(data='go')))]),
+        # a robot_description that does not deserialize
+        ('/robot_description', 'std_msgs/msg/String', [(3 * NS, truncated)]),
+    ), {'/odom': 4, '/cmd_vel': 1, '/robot_description': 1})
+
+
+def test_a_bags_malformed_messages_are_skipped_counted_and_said_once_per_topic(tmp_path):
+    """Read in-process: the rest of the bag plays to its end as if they were not there."""
+    pytest.importorskip('rosbags')
+    from twbmr_ros.view.replay import Player, read_recording, skipped_lines
+    extra, counts = malformed_messages()
+    write_bag(str(tmp_path / 'bad'), seconds=4.0, extra=extra)
+    write_bag(str(tmp_path / 'good'), seconds=4.0)
+    bad, good = read_recording(str(tmp_path / 'bad')), read_recording(str(tmp_path / 'good'))
+    assert {topic: count for topic, (count, _) in bad.skipped.items()} == counts
+    assert good.skipped == {} and bad.messages == good.messages and bad.times == good.times
+    lines = skipped_lines(bad)
+    assert len(lines) == len(counts)
+    for topic, words in (('/odom', 'ends early'), ('/cmd_vel', 'std_msgs/msg/String'),
+                         ('/robot_description', 'robot_description')):
+        line, = [line for line in lines if f' of {topic} ' in line]
+        assert words in line and f'skipped {counts[topic]} message' in line, line
+    # played through the malformed ones' times: the pose is the bag's last good odom
+    player = Player(bad)
+    player.playing = True
+    player.advance(10.0)
+    robot = player.state.robots['']
+    assert player.position == pytest.approx(bad.duration)
+    assert robot.pose[0] == pytest.approx(0.2 * bad.duration, abs=0.01)
+    assert robot.pitch == pytest.approx(pitch_at(bad.duration), abs=0.01)
+
+
+def test_view_plays_a_bag_with_malformed_messages_and_says_each_topic_once(ros, tmp_path):
+    pytest.importorskip('viser')
+    extra, counts = malformed_messages()
+    bag = str(tmp_path / 'bad')
+    write_bag(bag, seconds=1.5, extra=extra)
+    view, _, _ = start_view(ros, '--bag', bag)
+    assert view.stop() == 0, view.output()
+    output = view.output()
+    assert 'Traceback' not in output, output
+    for topic, count in counts.items():
+        lines = [line for line in output.splitlines() if f'message{"s" if count > 1 else ""}'
+                 f' of {topic} that the page cannot draw' in line]
+        assert len(lines) == 1 and f'skipped {count} ' in lines[0], output
+
+
+def test_view_plays_a_bag_file_and_a_one_odom_bag_and_refuses_an_empty_one(ros, tmp_path):
+    pytest.importorskip('viser')
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    bag = tmp_path / 'bag'
+    write_bag(str(bag), seconds=0.5)
+    one = tmp_path / 'one'
+    write_bag(str(one), seconds=0.01)       # one sample: one /clock, joint_states and odom
+    empty = tmp_path / 'empty'
+    with Writer(str(empty), version=9, storage_plugin=StoragePlugin.MCAP):
+        pass
+    text = tmp_path / 'notes.txt'
+    text.write_text('not a bag')
+    for played in (next(bag.glob('*.mcap')), bag / 'metadata.yaml', one):
+        view, _, _ = start_view(ros, '--bag', str(played))
+        assert view.stop() == 0, view.output()
+        assert 'robots: robot' in view.output() and 'Traceback' not in view.output()
+    for refused, words in ((empty, 'has no odom'), (text, 'cannot read the bag')):
+        done = run_view('--bag', str(refused))
+        assert done.returncode == 2, done.stderr
+        assert words in done.stderr and done.stderr.strip().count('\n') == 0, done.stderr
+
+
+def test_view_refuses_a_bad_port_or_host_with_one_line():
+    for args, words in ((['--port', '70000'], '70000 is not a port number'),
+                        (['--port', 'abc'], "'abc' is not a port number"),
+                        (['--host', '192.0.2.1'], 'cannot serve on 192.0.2.1')):
+        done = subprocess.run([sys.executable, '-m', 'twbmr_ros.apps.view', *args],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2, done.stderr
+        assert words in done.stderr and done.stderr.strip().count('\n') == 0, done.stderr
+
+
+def test_view_says_a_typo_in_the_parameter_file_of_a_replay(ros, tmp_path):
+    """The bag has its robot_description: the file is read all the same, its typo said."""
+    pytest.importorskip('viser')
+    bag = str(tmp_path / 'bag')
+    write_bag(bag, seconds=0.5)
+    params = tmp_path / 'typo.yaml'
+    params.write_text('twbmr_simulator:\n  ros__parameters:\n    robot:\n'
+                      '      body_mas: 41.0\n')
+    view, _, _ = start_view(ros, '--bag', bag, '--ros-args', '--params-file', str(params))
+    assert view.stop() == 0, view.output()
+    assert 'body_mas' in view.output() and 'body_mass' in view.output(), view.output()

@@ -14,5 +14,15 @@
 
 """Command-line applications: drive, record, demo, plot, paper, sweeps, URDF, identify, bench."""
 
-__all__ = ['benchmark', 'demo', 'drive', 'identify', 'plot', 'record', 'reproduce_paper', 'sweep',
-           'urdf', 'view']
+import argparse
+
+__all__ = ['benchmark', 'demo', 'drive', 'identify', 'OneLineParser', 'plot', 'record',
+           'reproduce_paper', 'sweep', 'urdf', 'view']
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse's parser whose refusal is one line (exit 2), without the usage."""
+
+    def error(self, message):
+        """Exit 2 with ``message`` in one line."""
+        self.exit(2, f'{self.prog}: {message} (see {self.prog} --help)\n')

@@ -64,6 +64,7 @@ from typing import Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tupl
 
 import numpy as np
 
+from . import OneLineParser
 from ..core.config_files import ConfigFileError, configs_from_parameters, node_parameters
 from ..core.controller.config import ControllerConfig
 from ..core.physics.model import MODEL_VARIANTS
@@ -784,16 +785,8 @@ VARY_ALIASES = dict({f'robot.{name}': name for name in ROBOT_COLUMNS},
 (``robot.body_mass``, ``terrain.slope``)."""
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse's parser whose refusal is one line (exit 2), without the usage."""
-
-    def error(self, message):
-        """Exit 2 with ``message`` in one line."""
-        self.exit(2, f'{self.prog}: {message} (see {self.prog} --help)\n')
-
-
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog='sweep', description=__doc__.strip().splitlines()[0])
+    parser = OneLineParser(prog='sweep', description=__doc__.strip().splitlines()[0])
     parser.add_argument('--output', default='sweep_output', help='folder for CSV and PNG')
     parser.add_argument('--preset', action='append', choices=sorted(PRESETS),
                         help='ready-made sweep (repeatable; default: inertia and length_mass)')

@@ -34,11 +34,23 @@ import time
 
 import rclpy
 
+from . import OneLineParser
 from ..ros.node_main import BAD_START, run_node
 
 INSTALL = 'pip install "twbmr_ros[view]" (viser and yourdfpy, pinned in requirements-ros.txt)'
 FRAME_RATE = 25.0
 """Frames per second of wall time of a replay."""
+
+
+def port_number(text: str) -> int:
+    """Return a TCP port given on the command line (1 to 65535); argparse says what is wrong."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a port number (1 to 65535)') from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f'{port} is not a port number (1 to 65535)')
+    return port
 
 
 def port_free(host: str, port: int) -> str:
@@ -51,7 +63,7 @@ def port_free(host: str, port: int) -> str:
             if err.errno == errno.EADDRINUSE:
                 return (f'port {port} on {host} is in use (another view?): give another '
                         'with --port')
-            return f'cannot serve on {host}:{port}: {err.strerror}'
+            return f'cannot serve on {host}:{port}: {err.strerror}: give another --host'
     return ''
 
 
@@ -61,15 +73,19 @@ def replay(options, ros_args) -> int:
     from ..core.physics.description import DescriptionError
     from ..core.settings import ParameterError
     from ..view.page import Page
-    from ..view.replay import BagError, params_descriptions, Player, read_recording
+    from ..view.replay import (BagError, params_descriptions, Player, read_recording,
+                               skipped_lines)
     try:
         recording = read_recording(options.bag)
         files = [path for flag, path in ros_arguments(ros_args) if flag == '--params-file']
         missing = [robot for robot in recording.robots if robot not in recording.descriptions]
-        descriptions = params_descriptions(files or [], missing) if missing else {}
+        # read even when the bag has every URDF: a typo in them is said all the same
+        descriptions = params_descriptions(files, missing) if missing or files else {}
     except (BagError, ConfigFileError, ParameterError, DescriptionError) as err:
         print(f'view: {err}', file=sys.stderr)
         return BAD_START
+    for line in skipped_lines(recording):
+        print(f'view: {line}', file=sys.stderr)
     stopping = []
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stopping.append(True))
@@ -96,10 +112,10 @@ def replay(options, ros_args) -> int:
 def main(args=None):
     """Serve the page of the live run (or of ``--bag``); exit 0 at SIGINT/SIGTERM."""
     argv = sys.argv if args is None else args
-    parser = argparse.ArgumentParser(prog='view', description=__doc__.strip().splitlines()[0])
+    parser = OneLineParser(prog='view', description=__doc__.strip().splitlines()[0])
     parser.add_argument('--host', default='127.0.0.1',
                         help='address to serve the page on (default 127.0.0.1)')
-    parser.add_argument('--port', type=int, default=8080, help='port (default 8080)')
+    parser.add_argument('--port', type=port_number, default=8080, help='port (default 8080)')
     parser.add_argument('--bag', metavar='DIR', help='play this bag instead of the live run')
     options = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     try:

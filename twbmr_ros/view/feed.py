@@ -15,6 +15,7 @@
 """Serialized messages (as received raw, or as a bag stores them) into the view's state."""
 
 import math
+import struct
 from typing import Optional
 
 from ..core.view_state import robot_name, ViewState, yaw_of
@@ -32,6 +33,7 @@ FEEDS = {
 """The per-robot topics (their last name) the page is drawn from, with their types (cmd_vel
 may be geometry_msgs/msg/TwistStamped as well)."""
 STAMPED_CMD_VEL = 'geometry_msgs/msg/TwistStamped'
+CLOCK = 'rosgraph_msgs/msg/Clock'
 
 
 def robot_of(topic: str) -> Optional[tuple]:
@@ -94,19 +96,23 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
     Raises
     ------
     MessageError
-        A malformed message (the caller says it, throttled).
+        A malformed message, one of another type than its topic's, or one whose pose or
+        joints are not finite (the caller says it, throttled).
 
     """
     if topic == '/clock':
+        _expect(topic, type_name, (CLOCK,))
         try:
             state.on_clock(first_stamp_ns(data) * 1e-9, wall)
-        except (CdrError, IndexError, ValueError) as err:
+        except (CdrError, IndexError, ValueError, struct.error) as err:
             raise MessageError(f'/clock: {err}') from None
         return True
     found = robot_of(topic)
     if found is None:
         return False
     name, leaf = found
+    _expect(topic, type_name, (FEEDS[leaf], STAMPED_CMD_VEL) if leaf == 'cmd_vel'
+            else (FEEDS[leaf],))
     if leaf == 'odom':
         stamp_ns, x, y, yaw, v, w = odometry_pose(data)
         if not all(map(math.isfinite, (x, y, yaw, v, w))):
@@ -115,6 +121,9 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
         state.robot(name).on_odom(stamp_ns * 1e-9, x, y, yaw, v, w)
     elif leaf == 'joint_states':
         sample = joint_state_sample(data)
+        if not all(map(math.isfinite, sample.positions + sample.efforts)):
+            raise MessageError(f'joint_states: positions or efforts that are not finite '
+                               f'({sample.positions}, {sample.efforts})')
         state.robot(name).on_joints(sample.names, sample.positions, sample.efforts)
     elif leaf == 'cmd_vel':
         _, v, w = twist_command(data, type_name == STAMPED_CMD_VEL)
@@ -122,3 +131,10 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
     else:
         state.robot(name).description = string_data(data)
     return True
+
+
+def _expect(topic: str, type_name: str, types: tuple) -> None:
+    """Raise `MessageError` unless a message of ``topic`` has one of the types it is drawn from."""
+    if type_name not in types:
+        raise MessageError(f'a {type_name}, not the {" or ".join(types)} the page draws '
+                           f'{topic} from')

@@ -30,8 +30,9 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 
 from .feed import feed, robot_of, string_data
 from ..core.view_state import ViewState, WINDOW
+from ..ros.conversions import MessageError
 
-__all__ = ['BagError', 'Player', 'Recording', 'SPEEDS', 'read_recording']
+__all__ = ['BagError', 'Player', 'Recording', 'SPEEDS', 'read_recording', 'skipped_lines']
 
 SPEEDS = ('x0.25', 'x0.5', 'x1', 'x2', 'x4', 'x8')
 """The playback speeds the page offers."""
@@ -54,11 +55,18 @@ class Recording(NamedTuple):
     """The robots (namespaces) that have odom."""
     descriptions: dict
     """The newest recorded robot_description (URDF) by robot."""
+    skipped: dict
+    """Messages the page cannot draw, left out: topic -> (how many, why the first)."""
 
 
 def read_recording(path: str) -> Recording:
     """
     Read a bag's /clock and its robots' topics.
+
+    ``path`` is the bag's folder, or one of its files: its ``metadata.yaml`` (the folder is
+    read) or a storage file that rosbags reads alone (``.mcap``).  A message the page cannot
+    draw (bytes that do not deserialize, another type than its topic's, a pose or joints
+    that are not finite) is left out and counted in `Recording.skipped`.
 
     Raises
     ------
@@ -68,12 +76,14 @@ def read_recording(path: str) -> Recording:
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
-    if not Path(path).exists():
+    bag = Path(path)
+    if not bag.exists():
         raise BagError(f'no bag at {path}')
+    if bag.is_file() and bag.name == 'metadata.yaml':
+        bag = bag.parent
     rows = []
     try:
-        with AnyReader([Path(path)],
-                       default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             wanted = [c for c in reader.connections
                       if c.topic == '/clock' or robot_of(c.topic) is not None]
             start = reader.start_time
@@ -84,6 +94,7 @@ def read_recording(path: str) -> Recording:
         gist = ' '.join(str(err).split(':\n')[0].split()) or type(err).__name__
         raise BagError(f'cannot read the bag {path}: {gist}') from None
     rows.sort(key=lambda row: row[0])
+    rows, skipped = _drawable(rows)
     descriptions = {}
     for _, topic, type_name, data in rows:
         found = robot_of(topic)
@@ -94,10 +105,33 @@ def read_recording(path: str) -> Recording:
     robots = sorted({robot_of(topic)[0] for _, topic, type_name, _ in rows
                      if robot_of(topic) is not None and robot_of(topic)[1] == 'odom'})
     if not robots:
-        raise BagError(f'the bag {path} has no odom (nav_msgs/Odometry) of any robot: '
-                       'record odom (record --topics ... /odom, or ros2 bag record -a)')
+        raise BagError(f'the bag {path} has no odom (nav_msgs/Odometry) of any robot'
+                       + (' that can be drawn' if skipped else '') +
+                       ': record odom (record --topics ... /odom, or ros2 bag record -a)')
     return Recording(tuple(row[0] for row in rows), tuple(row[1:] for row in rows),
-                     rows[-1][0], tuple(robots), descriptions)
+                     rows[-1][0], tuple(robots), descriptions, skipped)
+
+
+def _drawable(rows):
+    """Return the rows the page can draw, and the others by topic: (count, the first's why)."""
+    scratch, kept, skipped = ViewState(), [], {}
+    for row in rows:
+        when, topic, type_name, data = row
+        try:
+            feed(scratch, topic, type_name, data, when)
+        except MessageError as err:
+            count, why = skipped.get(topic, (0, f'at {when:.3f} s: {err}'))
+            skipped[topic] = (count + 1, why)
+        else:
+            kept.append(row)
+    return kept, skipped
+
+
+def skipped_lines(recording: Recording) -> Tuple[str, ...]:
+    """Return one line per topic of the messages left out of a recording, with the reason."""
+    return tuple(f'skipped {count} message{"s" if count > 1 else ""} of {topic} that the '
+                 f'page cannot draw (the first {why})'
+                 for topic, (count, why) in sorted(recording.skipped.items()))
 
 
 class Player:
