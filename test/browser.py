@@ -93,12 +93,24 @@ class Browser:
             time.sleep(0.2)
         raise AssertionError(f'the page never showed what was waited for; it shows:\n{text}')
 
-    def button(self, label):
+    def button(self, label, folder=None):
+        """Return the (first) button ``label`` of the page, or of its panel folder ``folder``."""
         from selenium.webdriver.common.by import By
-        buttons = [b for b in self.driver.find_elements(By.TAG_NAME, 'button')
+        within = self.driver if folder is None else self.folder(folder)
+        buttons = [b for b in within.find_elements(By.TAG_NAME, 'button')
                    if b.text.strip() == label]
-        assert buttons, f'no button {label!r} on the page'
+        assert buttons, f'no button {label!r} on the page' + (
+            f' in {folder!r}' if folder else '')
         return buttons[0]
+
+    def folder(self, title):
+        """Return the panel's folder ``title`` (viser's: a bordered paper, its title first)."""
+        from selenium.webdriver.common.by import By
+        found = self.driver.find_elements(
+            By.XPATH, f"//div[@data-with-border='true'][./div[normalize-space(text())="
+            f"'{title}']]")
+        assert len(found) == 1, f'{len(found)} folders {title!r} on the page'
+        return found[0]
 
     def screenshot(self) -> np.ndarray:
         """Return the page as RGB pixels, shape (H, W, 3)."""

@@ -52,9 +52,10 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-def start_view(ros, *args):
+def start_view(ros, *args, params=None):
     port = free_port()
-    view = ros.start('view', param_files=[], extra_args=['--port', str(port), *args])
+    view = ros.start('view', param_files=[], params=params,
+                     extra_args=['--port', str(port), *args])
     probe = ros.probe('view_probe')
     assert probe.spin_until(lambda: f'http://127.0.0.1:{port}' in view.output() or
                             view.ended(), 60.0), view.output()
@@ -74,9 +75,14 @@ def status(text, robot='robot'):
 
 def robot_pixels(browser, timeout=120.0):
     """Wait until the robot is drawn; return its body's and its wheels' pixels."""
+    from selenium.common.exceptions import TimeoutException
     end = time.monotonic() + timeout
     while True:
-        pixels = browser.screenshot()
+        try:
+            pixels = browser.screenshot()
+        except TimeoutException:        # the renderer too busy to answer (a loaded machine)
+            assert time.monotonic() < end, 'no screenshot of the page in time'
+            continue
         height, width = pixels.shape[:2]
         scene = pixels[:, :int(0.6 * width)]
         blue, black = colour_mask(scene, BODY_BLUE, 60), colour_mask(scene, WHEEL_BLACK, 20)
@@ -144,6 +150,112 @@ def test_the_live_page_draws_the_robot_pauses_drives_and_plots_odom(ros):
     finally:
         browser.close()
     assert view.stop() == 0, view.output()
+
+
+def test_two_robots_with_a_frame_prefix_each_driven_pushed_and_reset_on_its_own(ros):
+    """
+    A simulator of robots r1 and r2 (frame_prefix sim/), a controller in each namespace.
+
+    The view runs in a namespace of its own with use_sim_time, as a user may start it; it
+    finds and draws both robots, and each robot's controls act on that robot only: r1's
+    slider drives r1, r2's push is a pulse on /r2/disturbance_torques (seen by a plain rclpy
+    subscriber) that r2's pitch answers, r1's reset calls /r1/reset (the simulator says it on
+    /r1/sim_reset) and puts r1 back at its start.
+    """
+    need_browser()
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+    robots = ('r1', 'r2')
+    for robot in robots:
+        ros.start('controller', params={'cmd_vel_timeout': 5.0},
+                  extra_args=['--ros-args', '-r', f'__ns:=/{robot}'])
+    start = {'r1.initial_state.x': 0.5, 'r2.initial_state.y': 0.8}     # apart on the page
+    sim = ros.start('simulator', params=dict(LOCKSTEP, robots=list(robots),
+                                             frame_prefix='sim/', **start))
+    view, url, probe = start_view(ros, '--ros-args', '-r', '__ns:=/viewer',
+                                  params={'use_sim_time': True})
+    odom = {robot: {} for robot in robots}
+    pitch = {robot: {} for robot in robots}
+    commands = {robot: [] for robot in robots}
+    pushes = {robot: [] for robot in robots}
+    resets = {robot: [] for robot in robots}
+
+    def pitch_of(store):
+        return lambda msg: store.__setitem__(stamp_ns(msg.header.stamp), msg.position[
+            list(msg.name).index('body_pitch_joint')])
+
+    def by_stamp(store):
+        return lambda msg: store.__setitem__(stamp_ns(msg.header.stamp), msg)
+
+    def append(store, value):
+        return lambda msg: store.append(value(msg))
+
+    for robot in robots:
+        probe.subscribe(Odometry, f'/{robot}/odom', by_stamp(odom[robot]), DEEP)
+        probe.subscribe(JointState, f'/{robot}/joint_states', pitch_of(pitch[robot]), DEEP)
+        probe.subscribe(Twist, f'/{robot}/cmd_vel',
+                        append(commands[robot], lambda m: m.linear.x), DEEP)
+        probe.subscribe(JointState, f'/{robot}/disturbance_torques',
+                        append(pushes[robot], lambda m: tuple(m.effort)), DEEP)
+        probe.subscribe(Header, f'/{robot}/sim_reset',
+                        append(resets[robot], lambda m: stamp_ns(m.stamp)), DEEP)
+    assert probe.spin_until(lambda: all(len(odom[r]) > 10 for r in robots), 60.0), \
+        sim.output()
+    assert all(odom[r][max(odom[r])].header.frame_id == f'sim/{r}/odom' for r in robots)
+    browser = Browser()
+    try:
+        browser.load(url)
+        browser.wait_text(lambda t: 'r1: upright' in t and 'r2: upright' in t)
+        robot_pixels(browser)       # drawn from the URDFs, whose links carry sim/<robot>/
+        assert 'found robot r1 (/r1/odom)' in view.output() and \
+            'found robot r2 (/r2/odom)' in view.output(), view.output()
+        # r2's push: a pulse on r2's disturbance_torques, then zero; r2's pitch answers it,
+        # r1's (standing too, in the same simulation time) does not
+        probe.spin_for(1.0)             # the probe takes what came while the browser waited
+        pushed_at = max(pitch['r2'])
+        browser.button('push', folder='r2').click()
+        assert probe.spin_until(lambda: len(pushes['r2']) >= 2, 30.0), view.output()
+        assert pushes['r2'][:2] == [(10.0, 10.0), (0.0, 0.0)] and pushes['r1'] == []
+        window = 2 * NS
+        assert probe.spin_until(lambda: all(max(pitch[r]) > pushed_at + window for r in robots),
+                                60.0)
+        browser.wait_text(lambda t: 'push: 10 N m on r2 for 0.2 s' in t)
+
+        def swing(robot):
+            values = [p for t, p in pitch[robot].items() if pushed_at < t <= pushed_at + window]
+            assert values, (robot, pushed_at, sorted(pitch[robot])[::50])
+            return max(values) - min(values)
+
+        assert swing('r2') > 10 * swing('r1') and swing('r2') > 0.0, (swing('r2'),
+                                                                      swing('r1'))
+        # r1's slider drives r1 only
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.common.keys import Keys
+        thumb = browser.folder('r1').find_elements(By.CSS_SELECTOR, '[role="slider"]')[0]
+        thumb.send_keys(*[Keys.ARROW_RIGHT] * 6)
+        assert probe.spin_until(lambda: commands['r1'] and commands['r1'][-1] ==
+                                pytest.approx(0.3), 30.0), view.output()
+        assert probe.spin_until(lambda: odom['r1'][max(odom['r1'])].pose.pose.position.x
+                                > start['r1.initial_state.x'] + 0.2, 60.0)
+        browser.button('stop', folder='r1').click()
+        assert probe.spin_until(lambda: commands['r1'][-1] == 0.0, 30.0)
+        assert commands['r2'] == []
+        # r1's reset: the simulator's /r1/reset (its answer on the page, its reset event on
+        # /r1/sim_reset); r1 is back at its start, r2 is not reset
+        browser.button('reset', folder='r1').click()
+        assert probe.spin_until(lambda: resets['r1'], 30.0), sim.output()
+        reset_at = resets['r1'][0]
+        assert probe.spin_until(lambda: reset_at in odom['r1'], 30.0)
+        back = odom['r1'][reset_at].pose.pose.position
+        assert (back.x, back.y) == (start['r1.initial_state.x'], 0.0)
+        assert odom['r1'][max(t for t in odom['r1'] if t < reset_at)].pose.pose.position.x \
+            > start['r1.initial_state.x'] + 0.2
+        assert resets['r2'] == []
+        browser.wait_text(lambda t: 'reset: ok' in t)
+    finally:
+        browser.close()
+    assert view.stop() == 0, view.output()
+    assert 'Traceback' not in view.output(), view.output()
 
 
 def test_view_counts_what_it_cannot_draw_on_diagnostics_and_ends_at_sigterm(ros):
