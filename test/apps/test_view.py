@@ -537,3 +537,50 @@ def test_view_says_a_typo_in_the_parameter_file_of_a_replay(ros, tmp_path):
     view, _, _ = start_view(ros, '--bag', bag, '--ros-args', '--params-file', str(params))
     assert view.stop() == 0, view.output()
     assert 'body_mas' in view.output() and 'body_mass' in view.output(), view.output()
+
+
+def test_reset_finds_the_reset_of_a_simulator_in_a_namespace_and_says_a_missing_one(ros):
+    """
+    The one robot of a simulator started in a namespace (/solo: its odom is /solo/odom).
+
+    Its reset is that simulator's ~/reset (/solo/twbmr_simulator/reset: there is no
+    /solo/reset); a robot without a reset service is said on the page.  The page's reset
+    button calls `ViewNode.reset`, run here in the test's process, as viser runs it.
+    """
+    pytest.importorskip('viser')
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Header
+    from twbmr_ros.view.live import ViewNode
+    sim = ros.start('simulator', params={'startup_timeout': 0.0},
+                    extra_args=['--ros-args', '-r', '__ns:=/solo'])
+    probe = ros.probe()
+    resets = []
+    probe.subscribe(Header, '/solo/sim_reset', lambda m: resets.append(stamp_ns(m.stamp)),
+                    DEEP)
+    rclpy.init(domain_id=ros.domain_id)
+    view = ViewNode('127.0.0.1', free_port())
+    executor = SingleThreadedExecutor()
+    executor.add_node(view)
+
+    def spin_until(predicate, timeout=30.0):
+        end = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+            probe.spin_once(0.05)
+        return predicate()
+
+    try:
+        assert spin_until(lambda: 'solo' in view.state.robots), sim.output()
+        assert spin_until(lambda: probe.node.count_publishers('/solo/sim_reset') > 0)
+        view.reset('solo')
+        assert spin_until(lambda: resets and view.page.notice.content.startswith('reset: ok')), \
+            (view.page.notice.content, sim.output())
+        view.reset('nobody')
+        assert view.page.notice.content.startswith('reset: no reset service of nobody'), \
+            view.page.notice.content
+    finally:
+        view.stop()
+        executor.shutdown()
+        view.destroy_node()
+        rclpy.shutdown()

@@ -64,6 +64,8 @@ HARDWARE_ID = 'twbmr_view'
 """The ``hardware_id`` of the view's status on /diagnostics."""
 DISCOVERY_PERIOD = 0.5
 """s of wall time between two looks for new robots."""
+SERVICE_WAIT = 2.0
+"""s of wall time a control waits for its service to be served (a client made at the click)."""
 STOPS = 3
 """Zero commands sent when a drive is released (one lost does not leave the robot driving)."""
 TYPES = {'nav_msgs/msg/Odometry': Odometry, 'sensor_msgs/msg/JointState': JointState,
@@ -218,25 +220,47 @@ class ViewNode(Node):
 
         timer = self.create_timer(PUSH_DURATION, end)
 
-    def _simulator(self):
-        """Return the simulator's node name (its ``~/pause`` service's prefix), or None."""
-        names = dict(self.get_service_names_and_types())
-        for name, types in sorted(names.items()):
-            if name.endswith('/pause') and 'std_srvs/srv/SetBool' in types \
-                    and 'std_srvs/srv/Trigger' in names.get(name[:-len('pause')] + 'step', ()):
-                return name[:-len('/pause')]
-        return None
+    def _simulators(self, services) -> list:
+        """Return the node names of the simulators (their ``~/pause`` and ``~/step``)."""
+        return [name[:-len('/pause')] for name, types in sorted(services.items())
+                if name.endswith('/pause') and 'std_srvs/srv/SetBool' in types
+                and 'std_srvs/srv/Trigger' in services.get(name[:-len('pause')] + 'step', ())]
 
-    def _call(self, what, service, kind, request):
-        simulator = self._simulator()
+    def _service(self, what, robot=None):
+        """
+        Return the service of a control (None: no simulator has it).
+
+        ``pause`` and ``step``: the simulator's.  ``reset`` of a robot: ``/<robot>/reset``
+        (a robot of the simulator's ``robots``), else the ``~/reset`` of the simulator in
+        the robot's namespace (the one robot of a simulator, in the root or in a namespace).
+        """
+        services = dict(self.get_service_names_and_types())
+        simulators = self._simulators(services)
+        if robot is None:
+            return f'{simulators[0]}/{what}' if simulators else None
+        own = f'/{robot}/reset'
+        if robot and 'std_srvs/srv/Trigger' in services.get(own, ()):
+            return own
+        namespace = f'/{robot}' if robot else ''
+        return next((f'{simulator}/reset' for simulator in simulators
+                     if simulator.rpartition('/')[0] == namespace), None)
+
+    def _call(self, what, kind, request, robot=None):
+        service = self._service(what, robot)
         if service is None:
-            if simulator is None:
-                self.page.say(f'{what}: no simulator found (no ~/pause and ~/step services)')
-                return
-            service = f'{simulator}/{what}'
+            self.page.say(f'{what}: no simulator found (no ~/pause and ~/step services)'
+                          if robot is None else f'{what}: no reset service of '
+                          f'{robot_label(robot)} (' + (f'no /{robot}/reset, and ' if robot else '')
+                          + 'no simulator in its namespace)')
+            return
         if service not in self._callers:
             self._callers[service] = self.create_client(kind, service)
-        future = self._callers[service].call_async(request)
+        client = self._callers[service]
+        if not client.wait_for_service(timeout_sec=SERVICE_WAIT):
+            self.page.say(f'{what}: {service} did not answer within {SERVICE_WAIT:g} s '
+                          '(is the simulator still there?)')
+            return
+        future = client.call_async(request)
 
         def done(future):
             try:
@@ -256,15 +280,15 @@ class ViewNode(Node):
 
     def pause(self, paused):
         """Call the simulator's ``~/pause`` (true pauses, false resumes)."""
-        self._call('pause', None, SetBool, SetBool.Request(data=paused))
+        self._call('pause', SetBool, SetBool.Request(data=paused))
 
     def step(self):
         """Call the simulator's ``~/step``."""
-        self._call('step', None, Trigger, Trigger.Request())
+        self._call('step', Trigger, Trigger.Request())
 
     def reset(self, robot):
-        """Call ``/<robot>/reset`` (a named robot) or the simulator's ``~/reset``."""
-        self._call('reset', f'/{robot}/reset' if robot else None, Trigger, Trigger.Request())
+        """Call the robot's reset: ``/<robot>/reset``, or its simulator's ``~/reset``."""
+        self._call('reset', Trigger, Trigger.Request(), robot)
 
     def stop(self):
         """Stop serving the page (at the node's stop)."""
