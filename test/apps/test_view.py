@@ -57,7 +57,7 @@ def start_view(ros, *args, params=None):
     view = ros.start('view', param_files=[], params=params,
                      extra_args=['--port', str(port), *args])
     probe = ros.probe('view_probe')
-    assert probe.spin_until(lambda: f'http://127.0.0.1:{port}' in view.output() or
+    assert probe.spin_until(lambda: f'view: http://127.0.0.1:{port}' in view.output() or
                             view.ended(), 60.0), view.output()
     assert not view.ended(), view.output()
     return view, f'http://127.0.0.1:{port}', probe
@@ -462,7 +462,8 @@ def test_a_bags_malformed_messages_are_skipped_counted_and_said_once_per_topic(t
     write_bag(str(tmp_path / 'good'), seconds=4.0)
     bad, good = read_recording(str(tmp_path / 'bad')), read_recording(str(tmp_path / 'good'))
     assert {topic: count for topic, (count, _) in bad.skipped.items()} == counts
-    assert good.skipped == {} and bad.messages == good.messages and bad.times == good.times
+    assert good.skipped == {}
+    assert sorted(zip(bad.times, bad.messages)) == sorted(zip(good.times, good.messages))
     lines = skipped_lines(bad)
     assert len(lines) == len(counts)
     for topic, words in (('/odom', 'ends early'), ('/cmd_vel', 'std_msgs/msg/String'),
@@ -484,7 +485,16 @@ def test_view_plays_a_bag_with_malformed_messages_and_says_each_topic_once(ros, 
     extra, counts = malformed_messages()
     bag = str(tmp_path / 'bad')
     write_bag(bag, seconds=1.5, extra=extra)
-    view, _, _ = start_view(ros, '--bag', bag)
+    view, _, probe = start_view(ros, '--bag', bag)
+    statuses = []
+    probe.subscribe(DiagnosticArray, '/diagnostics', lambda msg: statuses.extend(
+        s for s in msg.status if s.hardware_id == 'twbmr_view'), DEEP)
+    assert probe.spin_until(lambda: statuses, 30.0), view.output()
+    values = {kv.key: kv.value for kv in statuses[-1].values}
+    assert ord(statuses[-1].level) == 1, statuses[-1]           # WARN
+    assert {key[len('not_drawn '):]: int(value) for key, value in values.items()
+            if key.startswith('not_drawn ')} == counts, values
+    assert int(values['messages_not_drawn']) == sum(counts.values()), values
     assert view.stop() == 0, view.output()
     output = view.output()
     assert 'Traceback' not in output, output

@@ -18,8 +18,9 @@
 Live: a plain rclpy node (`twbmr_ros.view.live.ViewNode`) that finds every robot of the
 running simulation by its namespace and serves a page (viser) with the 3D scene, the plots
 of the last 10 s and the controls.  ``--bag DIR`` plays a recorded bag on the same page
-(`twbmr_ros.view.replay`); ``--ros-args --params-file FILE`` gives the URDF of robots whose
-robot_description the bag lacks.  The page is served on ``--host`` only (default
+(`twbmr_ros.view.replay`, on the node `twbmr_ros.view.replay_node.ReplayNode`);
+``--ros-args --params-file FILE`` gives the URDF of robots whose robot_description the bag
+lacks.  The page is served on ``--host`` only (default
 127.0.0.1: nothing is exposed to the network unless asked).  An optional extra: without
 viser it exits 2 with the line that installs it; a port in use, or a bag that cannot be
 played, exits 2 with one line.
@@ -27,10 +28,8 @@ played, exits 2 with one line.
 
 import argparse
 import errno
-import signal
 import socket
 import sys
-import time
 
 import rclpy
 
@@ -38,8 +37,6 @@ from . import OneLineParser
 from ..ros.node_main import BAD_START, run_node
 
 INSTALL = 'pip install "twbmr_ros[view]" (viser and yourdfpy, pinned in requirements-ros.txt)'
-FRAME_RATE = 25.0
-"""Frames per second of wall time of a replay."""
 
 
 def port_number(text: str) -> int:
@@ -72,9 +69,7 @@ def replay(options, ros_args) -> int:
     from ..core.config_files import ConfigFileError, ros_arguments
     from ..core.physics.description import DescriptionError
     from ..core.settings import ParameterError
-    from ..view.page import Page
-    from ..view.replay import (BagError, params_descriptions, Player, read_recording,
-                               skipped_lines)
+    from ..view.replay import BagError, params_descriptions, read_recording
     try:
         recording = read_recording(options.bag)
         files = [path for flag, path in ros_arguments(ros_args) if flag == '--params-file']
@@ -84,29 +79,16 @@ def replay(options, ros_args) -> int:
     except (BagError, ConfigFileError, ParameterError, DescriptionError) as err:
         print(f'view: {err}', file=sys.stderr)
         return BAD_START
-    for line in skipped_lines(recording):
-        print(f'view: {line}', file=sys.stderr)
-    stopping = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stopping.append(True))
-    player = Player(recording, descriptions)
-    page = Page(options.host, options.port)
-    page.add_player(player)
-    print(f'view: http://{options.host}:{page.port} (bag {options.bag}, '
-          f'{recording.duration:.1f} s, robots: '
-          f'{", ".join(r or "robot" for r in recording.robots)})', flush=True)
-    last = time.monotonic()
-    try:
-        while not stopping:
-            time.sleep(1.0 / FRAME_RATE)
-            now = time.monotonic()
-            player.advance(now - last)
-            last = now
-            page.show_position(player.position)
-            page.draw(player.state, player.position)
-    finally:
-        page.stop()
-    return 0
+    from ..view.replay_node import ReplayNode
+
+    def create():
+        node = ReplayNode(options.host, options.port, recording, descriptions)
+        print(f'view: http://{options.host}:{node.page.port} (bag {options.bag}, '
+              f'{recording.duration:.1f} s, robots: '
+              f'{", ".join(r or "robot" for r in recording.robots)})', flush=True)
+        return node
+
+    return run_node(create, 'twbmr_view', ros_args)
 
 
 def main(args=None):

@@ -17,9 +17,10 @@ The ``view`` page (an optional extra: ``viser``): the live run or a bag in the b
 
 `feed` turns serialized messages into `twbmr_ros.core.view_state` (the same for the live
 node and a bag), `page` draws that state with viser (the only module that imports it),
-`live` is the rclpy node of a running simulation, `replay` plays a bag;
+`live` is the rclpy node of a running simulation, `replay` plays a bag (on the node
+`replay_node`);
 `browser` is the headless Chromium of the docs' screenshot.  The nodes never
 import this package.
 """
 
-__all__ = ['browser', 'feed', 'live', 'page', 'replay']
+__all__ = ['browser', 'feed', 'live', 'page', 'replay', 'replay_node']

@@ -22,7 +22,7 @@ from ..core.view_state import robot_name, ViewState, yaw_of
 from ..ros.cdr import CdrError, CdrReader, first_stamp_ns
 from ..ros.conversions import joint_state_sample, MessageError, twist_command
 
-__all__ = ['FEEDS', 'feed', 'odometry_pose', 'robot_of', 'string_data']
+__all__ = ['FEEDS', 'feed', 'odometry_pose', 'page_status', 'robot_of', 'string_data']
 
 FEEDS = {
     'odom': 'nav_msgs/msg/Odometry',
@@ -138,3 +138,30 @@ def _expect(topic: str, type_name: str, types: tuple) -> None:
     if type_name not in types:
         raise MessageError(f'a {type_name}, not the {" or ".join(types)} the page draws '
                            f'{topic} from')
+
+
+def page_status(drawn: int, not_drawn: dict, example: str, robots: int,
+                suppressed: int) -> tuple:
+    """
+    Return the view's status on /diagnostics: ``(level, message, values)``.
+
+    Parameters
+    ----------
+    drawn : int
+        Messages given to the page.
+    not_drawn : dict
+        Messages it could not draw, by topic.
+    example : str
+        Which of them, and why it was not drawn ('the newest: ...').
+    robots, suppressed : int
+        Robots drawn; repeated log lines suppressed.
+
+    """
+    rejected = sum(not_drawn.values())
+    values = {'messages_drawn': str(drawn), 'messages_not_drawn': str(rejected),
+              'robots': str(robots), 'log_lines_suppressed': str(suppressed)}
+    values.update((f'not_drawn {topic}', str(count)) for topic, count in sorted(
+        not_drawn.items()))
+    message = (f'{rejected} messages not drawn; {example}' if rejected
+               else f'drawing {robots} robots')
+    return ('warn' if rejected else 'ok'), message, values

@@ -42,7 +42,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from .feed import feed, FEEDS, robot_of, STAMPED_CMD_VEL
+from .feed import feed, FEEDS, page_status, robot_of, STAMPED_CMD_VEL
 from .page import Page, robot_label
 from ..core.view_state import ViewState
 from ..ros.conversions import cmd_vel_msg, diagnostics_msg, MessageError
@@ -160,17 +160,11 @@ class ViewNode(Node):
 
     def _publish_diagnostics(self):
         """Publish the view's status: the messages drawn and those it could not draw."""
-        rejected = sum(self._rejected.values())
-        values = {'messages_drawn': str(self._drawn), 'messages_not_drawn': str(rejected),
-                  'robots': str(len(self.state.robots)),
-                  'log_lines_suppressed': str(self.log.suppressed)}
-        values.update((f'not_drawn {topic}', str(count))
-                      for topic, count in sorted(self._rejected.items()))
-        message = (f'{rejected} messages not drawn; the newest: {self._last_rejected}'
-                   if rejected else f'drawing {len(self.state.robots)} robots')
         self._diagnostics.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
-            f'{self.get_fully_qualified_name()[1:]}: page', HARDWARE_ID,
-            'warn' if rejected else 'ok', message, values)]))
+            f'{self.get_fully_qualified_name()[1:]}: page', HARDWARE_ID, *page_status(
+                self._drawn, self._rejected, f'the newest: {self._last_rejected}',
+                len(self.state.robots),
+                self.log.suppressed))]))
 
     # ---- the controls (called from viser's threads) ----------------------------------------
     def _publisher(self, robot, leaf):
