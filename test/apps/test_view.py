@@ -442,15 +442,19 @@ def malformed_messages():
     nan_odom.pose.pose.position.x = math.inf
     nan_odom.pose.pose.orientation.w = 1.0
     truncated = b'\x00\x01\x00\x00\x01\x00'          # a CDR header, then too short
+    from sensor_msgs.msg import JointState
+    nan_pitch = JointState(name=['body_pitch_joint'], position=[math.nan])
     return ((
         # bytes that do not deserialize and a pose that is not finite, on the robot's odom
         ('/odom', 'nav_msgs/msg/Odometry', [(NS // 2 + k, truncated) for k in range(3)]
          + [(NS, serialize_message(nan_odom))]),
         # a message of another type on a topic the page draws
         ('/cmd_vel', 'std_msgs/msg/String', [(2 * NS, serialize_message(String(data='go')))]),
-        # a robot_description that does not deserialize
+        # a robot_description that does not deserialize, a pitch that is not finite
         ('/robot_description', 'std_msgs/msg/String', [(3 * NS, truncated)]),
-    ), {'/odom': 4, '/cmd_vel': 1, '/robot_description': 1})
+        ('/joint_states', 'sensor_msgs/msg/JointState',
+         [(3 * NS + 1, serialize_message(nan_pitch))]),
+    ), {'/odom': 4, '/cmd_vel': 1, '/robot_description': 1, '/joint_states': 1})
 
 
 def test_a_bags_malformed_messages_are_skipped_counted_and_said_once_per_topic(tmp_path):
@@ -467,7 +471,8 @@ def test_a_bags_malformed_messages_are_skipped_counted_and_said_once_per_topic(t
     lines = skipped_lines(bad)
     assert len(lines) == len(counts)
     for topic, words in (('/odom', 'ends early'), ('/cmd_vel', 'std_msgs/msg/String'),
-                         ('/robot_description', 'robot_description')):
+                         ('/robot_description', 'robot_description'),
+                         ('/joint_states', 'not finite')):
         line, = [line for line in lines if f' of {topic} ' in line]
         assert words in line and f'skipped {counts[topic]} message' in line, line
     # played through the malformed ones' times: the pose is the bag's last good odom

@@ -97,7 +97,7 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
     ------
     MessageError
         A malformed message, one of another type than its topic's, or one whose pose or
-        joints are not finite (the caller says it, throttled).
+        joint positions are not finite (the caller says it, throttled).
 
     """
     if topic == '/clock':
@@ -121,9 +121,9 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
         state.robot(name).on_odom(stamp_ns * 1e-9, x, y, yaw, v, w)
     elif leaf == 'joint_states':
         sample = joint_state_sample(data)
-        if not all(map(math.isfinite, sample.positions + sample.efforts)):
-            raise MessageError(f'joint_states: positions or efforts that are not finite '
-                               f'({sample.positions}, {sample.efforts})')
+        if not all(map(math.isfinite, sample.positions)):
+            raise MessageError(f'joint_states: a position that is not finite '
+                               f'({dict(zip(sample.names, sample.positions))})')
         state.robot(name).on_joints(sample.names, sample.positions, sample.efforts)
     elif leaf == 'cmd_vel':
         _, v, w = twist_command(data, type_name == STAMPED_CMD_VEL)

@@ -27,9 +27,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from .feed import page_status
 from .live import DIAGNOSTIC_PERIOD, FRAME_RATE, HARDWARE_ID, RELIABLE
 from .page import Page
-from .feed import page_status
 from .replay import Player, skipped_lines
 from ..ros.conversions import diagnostics_msg
 
