@@ -541,8 +541,13 @@ def test_view_refuses_a_bad_port_or_host_with_one_line():
         assert words in done.stderr and done.stderr.strip().count('\n') == 0, done.stderr
 
 
-def test_view_says_a_typo_in_the_parameter_file_of_a_replay(ros, tmp_path):
-    """The bag has its robot_description: the file is read all the same, its typo said."""
+def test_view_says_a_typo_in_its_parameter_file_live_and_in_a_replay(ros, tmp_path):
+    """
+    A replay's bag has its robot_description: the file is read all the same, its typo said.
+
+    Live, the view has no parameters of its own: a name of its file that no node has is
+    said, with the closest, and listed in its status on /diagnostics.
+    """
     pytest.importorskip('viser')
     bag = str(tmp_path / 'bag')
     write_bag(bag, seconds=0.5)
@@ -552,6 +557,18 @@ def test_view_says_a_typo_in_the_parameter_file_of_a_replay(ros, tmp_path):
     view, _, _ = start_view(ros, '--bag', bag, '--ros-args', '--params-file', str(params))
     assert view.stop() == 0, view.output()
     assert 'body_mas' in view.output() and 'body_mass' in view.output(), view.output()
+    mine = tmp_path / 'view.yaml'
+    mine.write_text('twbmr_view:\n  ros__parameters:\n    use_sim_tme: true\n')
+    view, _, probe = start_view(ros, '--ros-args', '--params-file', str(mine))
+    statuses = []
+    probe.subscribe(DiagnosticArray, '/diagnostics', lambda msg: statuses.extend(
+        s for s in msg.status if s.hardware_id == 'twbmr_view'), DEEP)
+    assert probe.spin_until(lambda: statuses, 30.0), view.output()
+    assert {kv.key: kv.value for kv in statuses[-1].values}['unknown_parameters'] == \
+        'use_sim_tme', statuses[-1]
+    assert view.stop() == 0, view.output()
+    assert 'unknown parameter use_sim_tme' in view.output() and 'use_sim_time?' in \
+        view.output(), view.output()
 
 
 def test_reset_finds_the_reset_of_a_simulator_in_a_namespace_and_says_a_missing_one(ros):

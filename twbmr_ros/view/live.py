@@ -44,6 +44,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from .feed import feed, FEEDS, page_status, robot_of, STAMPED_CMD_VEL
 from .page import Page, robot_label
+from ..core.config_files import unknown_parameter_text, unknown_parameters
 from ..core.view_state import ViewState
 from ..ros.conversions import cmd_vel_msg, diagnostics_msg, MessageError
 from ..ros.fastpath import NeverExecute
@@ -102,6 +103,13 @@ class ViewNode(Node):
         self.create_timer(DISCOVERY_PERIOD, self._discover, clock=wall)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_timer(DIAGNOSTIC_PERIOD, self._publish_diagnostics, clock=wall)
+        # the view has no parameters of its own: a name given to it that no node of the
+        # package has (a typo in its file) is said once and listed in its status
+        # (rclpy keeps the parameters given to the node in this attribute only)
+        self._unknown = unknown_parameters(key for key in self._parameter_overrides
+                                           if not self.has_parameter(key))
+        for name, closest in self._unknown:
+            self.get_logger().warning(unknown_parameter_text(name, closest))
         self._discover()
 
     # ---- the graph and the messages --------------------------------------------------------
@@ -160,11 +168,14 @@ class ViewNode(Node):
 
     def _publish_diagnostics(self):
         """Publish the view's status: the messages drawn and those it could not draw."""
+        level, message, values = page_status(
+            self._drawn, self._rejected, f'the newest: {self._last_rejected}',
+            len(self.state.robots), self.log.suppressed)
+        if self._unknown:
+            values['unknown_parameters'] = ', '.join(name for name, _ in self._unknown)
         self._diagnostics.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
-            f'{self.get_fully_qualified_name()[1:]}: page', HARDWARE_ID, *page_status(
-                self._drawn, self._rejected, f'the newest: {self._last_rejected}',
-                len(self.state.robots),
-                self.log.suppressed))]))
+            f'{self.get_fully_qualified_name()[1:]}: page', HARDWARE_ID, level, message,
+            values)]))
 
     # ---- the controls (called from viser's threads) ----------------------------------------
     def _publisher(self, robot, leaf):
