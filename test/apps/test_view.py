@@ -52,11 +52,12 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-def start_view(ros, *args):
+def start_view(ros, *args, params=None):
     port = free_port()
-    view = ros.start('view', param_files=[], extra_args=['--port', str(port), *args])
+    view = ros.start('view', param_files=[], params=params,
+                     extra_args=['--port', str(port), *args])
     probe = ros.probe('view_probe')
-    assert probe.spin_until(lambda: f'http://127.0.0.1:{port}' in view.output() or
+    assert probe.spin_until(lambda: f'view: http://127.0.0.1:{port}' in view.output() or
                             view.ended(), 60.0), view.output()
     assert not view.ended(), view.output()
     return view, f'http://127.0.0.1:{port}', probe
@@ -74,9 +75,14 @@ def status(text, robot='robot'):
 
 def robot_pixels(browser, timeout=120.0):
     """Wait until the robot is drawn; return its body's and its wheels' pixels."""
+    from selenium.common.exceptions import TimeoutException
     end = time.monotonic() + timeout
     while True:
-        pixels = browser.screenshot()
+        try:
+            pixels = browser.screenshot()
+        except TimeoutException:        # the renderer too busy to answer (a loaded machine)
+            assert time.monotonic() < end, 'no screenshot of the page in time'
+            continue
         height, width = pixels.shape[:2]
         scene = pixels[:, :int(0.6 * width)]
         blue, black = colour_mask(scene, BODY_BLUE, 60), colour_mask(scene, WHEEL_BLACK, 20)
@@ -144,6 +150,112 @@ def test_the_live_page_draws_the_robot_pauses_drives_and_plots_odom(ros):
     finally:
         browser.close()
     assert view.stop() == 0, view.output()
+
+
+def test_two_robots_with_a_frame_prefix_each_driven_pushed_and_reset_on_its_own(ros):
+    """
+    A simulator of robots r1 and r2 (frame_prefix sim/), a controller in each namespace.
+
+    The view runs in a namespace of its own with use_sim_time, as a user may start it; it
+    finds and draws both robots, and each robot's controls act on that robot only: r1's
+    slider drives r1, r2's push is a pulse on /r2/disturbance_torques (seen by a plain rclpy
+    subscriber) that r2's pitch answers, r1's reset calls /r1/reset (the simulator says it on
+    /r1/sim_reset) and puts r1 back at its start.
+    """
+    need_browser()
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+    robots = ('r1', 'r2')
+    for robot in robots:
+        ros.start('controller', params={'cmd_vel_timeout': 5.0},
+                  extra_args=['--ros-args', '-r', f'__ns:=/{robot}'])
+    start = {'r1.initial_state.x': 0.5, 'r2.initial_state.y': 0.8}     # apart on the page
+    sim = ros.start('simulator', params=dict(LOCKSTEP, robots=list(robots),
+                                             frame_prefix='sim/', **start))
+    view, url, probe = start_view(ros, '--ros-args', '-r', '__ns:=/viewer',
+                                  params={'use_sim_time': True})
+    odom = {robot: {} for robot in robots}
+    pitch = {robot: {} for robot in robots}
+    commands = {robot: [] for robot in robots}
+    pushes = {robot: [] for robot in robots}
+    resets = {robot: [] for robot in robots}
+
+    def pitch_of(store):
+        return lambda msg: store.__setitem__(stamp_ns(msg.header.stamp), msg.position[
+            list(msg.name).index('body_pitch_joint')])
+
+    def by_stamp(store):
+        return lambda msg: store.__setitem__(stamp_ns(msg.header.stamp), msg)
+
+    def append(store, value):
+        return lambda msg: store.append(value(msg))
+
+    for robot in robots:
+        probe.subscribe(Odometry, f'/{robot}/odom', by_stamp(odom[robot]), DEEP)
+        probe.subscribe(JointState, f'/{robot}/joint_states', pitch_of(pitch[robot]), DEEP)
+        probe.subscribe(Twist, f'/{robot}/cmd_vel',
+                        append(commands[robot], lambda m: m.linear.x), DEEP)
+        probe.subscribe(JointState, f'/{robot}/disturbance_torques',
+                        append(pushes[robot], lambda m: tuple(m.effort)), DEEP)
+        probe.subscribe(Header, f'/{robot}/sim_reset',
+                        append(resets[robot], lambda m: stamp_ns(m.stamp)), DEEP)
+    assert probe.spin_until(lambda: all(len(odom[r]) > 10 for r in robots), 60.0), \
+        sim.output()
+    assert all(odom[r][max(odom[r])].header.frame_id == f'sim/{r}/odom' for r in robots)
+    browser = Browser()
+    try:
+        browser.load(url)
+        browser.wait_text(lambda t: 'r1: upright' in t and 'r2: upright' in t)
+        robot_pixels(browser)       # drawn from the URDFs, whose links carry sim/<robot>/
+        assert 'found robot r1 (/r1/odom)' in view.output() and \
+            'found robot r2 (/r2/odom)' in view.output(), view.output()
+        # r2's push: a pulse on r2's disturbance_torques, then zero; r2's pitch answers it,
+        # r1's (standing too, in the same simulation time) does not
+        probe.spin_for(1.0)             # the probe takes what came while the browser waited
+        pushed_at = max(pitch['r2'])
+        browser.button('push', folder='r2').click()
+        assert probe.spin_until(lambda: len(pushes['r2']) >= 2, 30.0), view.output()
+        assert pushes['r2'][:2] == [(10.0, 10.0), (0.0, 0.0)] and pushes['r1'] == []
+        window = 2 * NS
+        assert probe.spin_until(lambda: all(max(pitch[r]) > pushed_at + window for r in robots),
+                                60.0)
+        browser.wait_text(lambda t: 'push: 10 N m on r2 for 0.2 s' in t)
+
+        def swing(robot):
+            values = [p for t, p in pitch[robot].items() if pushed_at < t <= pushed_at + window]
+            assert values, (robot, pushed_at, sorted(pitch[robot])[::50])
+            return max(values) - min(values)
+
+        assert swing('r2') > 10 * swing('r1') and swing('r2') > 0.0, (swing('r2'),
+                                                                      swing('r1'))
+        # r1's slider drives r1 only
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.common.keys import Keys
+        thumb = browser.folder('r1').find_elements(By.CSS_SELECTOR, '[role="slider"]')[0]
+        thumb.send_keys(*[Keys.ARROW_RIGHT] * 6)
+        assert probe.spin_until(lambda: commands['r1'] and commands['r1'][-1] ==
+                                pytest.approx(0.3), 30.0), view.output()
+        assert probe.spin_until(lambda: odom['r1'][max(odom['r1'])].pose.pose.position.x
+                                > start['r1.initial_state.x'] + 0.2, 60.0)
+        browser.button('stop', folder='r1').click()
+        assert probe.spin_until(lambda: commands['r1'][-1] == 0.0, 30.0)
+        assert commands['r2'] == []
+        # r1's reset: the simulator's /r1/reset (its answer on the page, its reset event on
+        # /r1/sim_reset); r1 is back at its start, r2 is not reset
+        browser.button('reset', folder='r1').click()
+        assert probe.spin_until(lambda: resets['r1'], 30.0), sim.output()
+        reset_at = resets['r1'][0]
+        assert probe.spin_until(lambda: reset_at in odom['r1'], 30.0)
+        back = odom['r1'][reset_at].pose.pose.position
+        assert (back.x, back.y) == (start['r1.initial_state.x'], 0.0)
+        assert odom['r1'][max(t for t in odom['r1'] if t < reset_at)].pose.pose.position.x \
+            > start['r1.initial_state.x'] + 0.2
+        assert resets['r2'] == []
+        browser.wait_text(lambda t: 'reset: ok' in t)
+    finally:
+        browser.close()
+    assert view.stop() == 0, view.output()
+    assert 'Traceback' not in view.output(), view.output()
 
 
 def test_view_counts_what_it_cannot_draw_on_diagnostics_and_ends_at_sigterm(ros):
@@ -215,8 +327,12 @@ def pitch_at(t):
 
 
 def write_bag(path, robots=('',), seconds=6.0, rate=100.0, with_odom=True,
-              description=True):
-    """Write an mcap bag as ``record`` writes one: /clock and each robot's topics."""
+              description=True, extra=()):
+    """
+    Write an mcap bag as ``record`` writes one: /clock and each robot's topics.
+
+    ``extra``: more messages, ``(topic, type name, [(stamp ns, serialized bytes)])``.
+    """
     from rclpy.serialization import serialize_message
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
@@ -259,6 +375,12 @@ def write_bag(path, robots=('',), seconds=6.0, rate=100.0, with_odom=True,
                     odom.pose.pose.orientation.w = 1.0
                     odom.twist.twist.linear.x = 0.2
                     writer.write(topics[robot]['odom'], stamp, serialize_message(odom))
+        for topic, kind, messages in extra:
+            connection = next((c for c in writer.connections
+                               if (c.topic, c.msgtype) == (topic, kind)), None) or \
+                writer.add_connection(topic, kind, typestore=store)
+            for stamp, data in messages:
+                writer.write(connection, stamp, data)
 
 
 def run_view(*args):
@@ -310,3 +432,187 @@ def test_the_replay_scrubs_to_a_time_and_draws_the_bags_pitch(ros, tmp_path):
     finally:
         browser.close()
     assert view.stop() == 0, view.output()
+
+
+def malformed_messages():
+    """Return a bag's ``extra`` of what the page cannot draw, and each topic's count."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    nan_odom = Odometry()
+    nan_odom.pose.pose.position.x = math.inf
+    nan_odom.pose.pose.orientation.w = 1.0
+    truncated = b'\x00\x01\x00\x00\x01\x00'          # a CDR header, then too short
+    from sensor_msgs.msg import JointState
+    nan_pitch = JointState(name=['body_pitch_joint'], position=[math.nan])
+    return ((
+        # bytes that do not deserialize and a pose that is not finite, on the robot's odom
+        ('/odom', 'nav_msgs/msg/Odometry', [(NS // 2 + k, truncated) for k in range(3)]
+         + [(NS, serialize_message(nan_odom))]),
+        # a message of another type on a topic the page draws
+        ('/cmd_vel', 'std_msgs/msg/String', [(2 * NS, serialize_message(String(data='go')))]),
+        # a robot_description that does not deserialize, a pitch that is not finite
+        ('/robot_description', 'std_msgs/msg/String', [(3 * NS, truncated)]),
+        ('/joint_states', 'sensor_msgs/msg/JointState',
+         [(3 * NS + 1, serialize_message(nan_pitch))]),
+    ), {'/odom': 4, '/cmd_vel': 1, '/robot_description': 1, '/joint_states': 1})
+
+
+def test_a_bags_malformed_messages_are_skipped_counted_and_said_once_per_topic(tmp_path):
+    """Read in-process: the rest of the bag plays to its end as if they were not there."""
+    pytest.importorskip('rosbags')
+    from twbmr_ros.view.replay import Player, read_recording, skipped_lines
+    extra, counts = malformed_messages()
+    write_bag(str(tmp_path / 'bad'), seconds=4.0, extra=extra)
+    write_bag(str(tmp_path / 'good'), seconds=4.0)
+    bad, good = read_recording(str(tmp_path / 'bad')), read_recording(str(tmp_path / 'good'))
+    assert {topic: count for topic, (count, _) in bad.skipped.items()} == counts
+    assert good.skipped == {}
+    assert sorted(zip(bad.times, bad.messages)) == sorted(zip(good.times, good.messages))
+    lines = skipped_lines(bad)
+    assert len(lines) == len(counts)
+    for topic, words in (('/odom', 'ends early'), ('/cmd_vel', 'std_msgs/msg/String'),
+                         ('/robot_description', 'robot_description'),
+                         ('/joint_states', 'not finite')):
+        line, = [line for line in lines if f' of {topic} ' in line]
+        assert words in line and f'skipped {counts[topic]} message' in line, line
+    # played through the malformed ones' times: the pose is the bag's last good odom
+    player = Player(bad)
+    player.playing = True
+    player.advance(10.0)
+    robot = player.state.robots['']
+    assert player.position == pytest.approx(bad.duration)
+    assert robot.pose[0] == pytest.approx(0.2 * bad.duration, abs=0.01)
+    assert robot.pitch == pytest.approx(pitch_at(bad.duration), abs=0.01)
+
+
+def test_view_plays_a_bag_with_malformed_messages_and_says_each_topic_once(ros, tmp_path):
+    pytest.importorskip('viser')
+    extra, counts = malformed_messages()
+    bag = str(tmp_path / 'bad')
+    write_bag(bag, seconds=1.5, extra=extra)
+    view, _, probe = start_view(ros, '--bag', bag)
+    statuses = []
+    probe.subscribe(DiagnosticArray, '/diagnostics', lambda msg: statuses.extend(
+        s for s in msg.status if s.hardware_id == 'twbmr_view'), DEEP)
+    assert probe.spin_until(lambda: statuses, 30.0), view.output()
+    values = {kv.key: kv.value for kv in statuses[-1].values}
+    assert ord(statuses[-1].level) == 1, statuses[-1]           # WARN
+    assert {key[len('not_drawn '):]: int(value) for key, value in values.items()
+            if key.startswith('not_drawn ')} == counts, values
+    assert int(values['messages_not_drawn']) == sum(counts.values()), values
+    assert view.stop() == 0, view.output()
+    output = view.output()
+    assert 'Traceback' not in output, output
+    for topic, count in counts.items():
+        lines = [line for line in output.splitlines() if f'message{"s" if count > 1 else ""}'
+                 f' of {topic} that the page cannot draw' in line]
+        assert len(lines) == 1 and f'skipped {count} ' in lines[0], output
+
+
+def test_view_plays_a_bag_file_and_a_one_odom_bag_and_refuses_an_empty_one(ros, tmp_path):
+    pytest.importorskip('viser')
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    bag = tmp_path / 'bag'
+    write_bag(str(bag), seconds=0.5)
+    one = tmp_path / 'one'
+    write_bag(str(one), seconds=0.01)       # one sample: one /clock, joint_states and odom
+    empty = tmp_path / 'empty'
+    with Writer(str(empty), version=9, storage_plugin=StoragePlugin.MCAP):
+        pass
+    text = tmp_path / 'notes.txt'
+    text.write_text('not a bag')
+    for played in (next(bag.glob('*.mcap')), bag / 'metadata.yaml', one):
+        view, _, _ = start_view(ros, '--bag', str(played))
+        assert view.stop() == 0, view.output()
+        assert 'robots: robot' in view.output() and 'Traceback' not in view.output()
+    for refused, words in ((empty, 'has no odom'), (text, 'cannot read the bag')):
+        done = run_view('--bag', str(refused))
+        assert done.returncode == 2, done.stderr
+        assert words in done.stderr and done.stderr.strip().count('\n') == 0, done.stderr
+
+
+def test_view_refuses_a_bad_port_or_host_with_one_line():
+    for args, words in ((['--port', '70000'], '70000 is not a port number'),
+                        (['--port', 'abc'], "'abc' is not a port number"),
+                        (['--host', '192.0.2.1'], 'cannot serve on 192.0.2.1')):
+        done = subprocess.run([sys.executable, '-m', 'twbmr_ros.apps.view', *args],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2, done.stderr
+        assert words in done.stderr and done.stderr.strip().count('\n') == 0, done.stderr
+
+
+def test_view_says_a_typo_in_its_parameter_file_live_and_in_a_replay(ros, tmp_path):
+    """
+    A replay's bag has its robot_description: the file is read all the same, its typo said.
+
+    Live, the view has no parameters of its own: a name of its file that no node has is
+    said, with the closest, and listed in its status on /diagnostics.
+    """
+    pytest.importorskip('viser')
+    bag = str(tmp_path / 'bag')
+    write_bag(bag, seconds=0.5)
+    params = tmp_path / 'typo.yaml'
+    params.write_text('twbmr_simulator:\n  ros__parameters:\n    robot:\n'
+                      '      body_mas: 41.0\n')
+    view, _, _ = start_view(ros, '--bag', bag, '--ros-args', '--params-file', str(params))
+    assert view.stop() == 0, view.output()
+    assert 'body_mas' in view.output() and 'body_mass' in view.output(), view.output()
+    mine = tmp_path / 'view.yaml'
+    mine.write_text('twbmr_view:\n  ros__parameters:\n    use_sim_tme: true\n')
+    view, _, probe = start_view(ros, '--ros-args', '--params-file', str(mine))
+    statuses = []
+    probe.subscribe(DiagnosticArray, '/diagnostics', lambda msg: statuses.extend(
+        s for s in msg.status if s.hardware_id == 'twbmr_view'), DEEP)
+    assert probe.spin_until(lambda: statuses, 30.0), view.output()
+    assert {kv.key: kv.value for kv in statuses[-1].values}['unknown_parameters'] == \
+        'use_sim_tme', statuses[-1]
+    assert view.stop() == 0, view.output()
+    assert 'unknown parameter use_sim_tme' in view.output() and 'use_sim_time?' in \
+        view.output(), view.output()
+
+
+def test_reset_finds_the_reset_of_a_simulator_in_a_namespace_and_says_a_missing_one(ros):
+    """
+    The one robot of a simulator started in a namespace (/solo: its odom is /solo/odom).
+
+    Its reset is that simulator's ~/reset (/solo/twbmr_simulator/reset: there is no
+    /solo/reset); a robot without a reset service is said on the page.  The page's reset
+    button calls `ViewNode.reset`, run here in the test's process, as viser runs it.
+    """
+    pytest.importorskip('viser')
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Header
+    from twbmr_ros.view.live import ViewNode
+    sim = ros.start('simulator', params={'startup_timeout': 0.0},
+                    extra_args=['--ros-args', '-r', '__ns:=/solo'])
+    probe = ros.probe()
+    resets = []
+    probe.subscribe(Header, '/solo/sim_reset', lambda m: resets.append(stamp_ns(m.stamp)),
+                    DEEP)
+    rclpy.init(domain_id=ros.domain_id)
+    view = ViewNode('127.0.0.1', free_port())
+    executor = SingleThreadedExecutor()
+    executor.add_node(view)
+
+    def spin_until(predicate, timeout=30.0):
+        end = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+            probe.spin_once(0.05)
+        return predicate()
+
+    try:
+        assert spin_until(lambda: 'solo' in view.state.robots), sim.output()
+        assert spin_until(lambda: probe.node.count_publishers('/solo/sim_reset') > 0)
+        view.reset('solo')
+        assert spin_until(lambda: resets and view.page.notice.content.startswith('reset: ok')), \
+            (view.page.notice.content, sim.output())
+        view.reset('nobody')
+        assert view.page.notice.content.startswith('reset: no reset service of nobody'), \
+            view.page.notice.content
+    finally:
+        view.stop()
+        executor.shutdown()
+        view.destroy_node()
+        rclpy.shutdown()

@@ -15,13 +15,14 @@
 """Serialized messages (as received raw, or as a bag stores them) into the view's state."""
 
 import math
+import struct
 from typing import Optional
 
 from ..core.view_state import robot_name, ViewState, yaw_of
 from ..ros.cdr import CdrError, CdrReader, first_stamp_ns
 from ..ros.conversions import joint_state_sample, MessageError, twist_command
 
-__all__ = ['FEEDS', 'feed', 'odometry_pose', 'robot_of', 'string_data']
+__all__ = ['FEEDS', 'feed', 'odometry_pose', 'page_status', 'robot_of', 'string_data']
 
 FEEDS = {
     'odom': 'nav_msgs/msg/Odometry',
@@ -32,6 +33,7 @@ FEEDS = {
 """The per-robot topics (their last name) the page is drawn from, with their types (cmd_vel
 may be geometry_msgs/msg/TwistStamped as well)."""
 STAMPED_CMD_VEL = 'geometry_msgs/msg/TwistStamped'
+CLOCK = 'rosgraph_msgs/msg/Clock'
 
 
 def robot_of(topic: str) -> Optional[tuple]:
@@ -94,19 +96,23 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
     Raises
     ------
     MessageError
-        A malformed message (the caller says it, throttled).
+        A malformed message, one of another type than its topic's, or one whose pose or
+        joint positions are not finite (the caller says it, throttled).
 
     """
     if topic == '/clock':
+        _expect(topic, type_name, (CLOCK,))
         try:
             state.on_clock(first_stamp_ns(data) * 1e-9, wall)
-        except (CdrError, IndexError, ValueError) as err:
+        except (CdrError, IndexError, ValueError, struct.error) as err:
             raise MessageError(f'/clock: {err}') from None
         return True
     found = robot_of(topic)
     if found is None:
         return False
     name, leaf = found
+    _expect(topic, type_name, (FEEDS[leaf], STAMPED_CMD_VEL) if leaf == 'cmd_vel'
+            else (FEEDS[leaf],))
     if leaf == 'odom':
         stamp_ns, x, y, yaw, v, w = odometry_pose(data)
         if not all(map(math.isfinite, (x, y, yaw, v, w))):
@@ -115,6 +121,9 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
         state.robot(name).on_odom(stamp_ns * 1e-9, x, y, yaw, v, w)
     elif leaf == 'joint_states':
         sample = joint_state_sample(data)
+        if not all(map(math.isfinite, sample.positions)):
+            raise MessageError(f'joint_states: a position that is not finite '
+                               f'({dict(zip(sample.names, sample.positions))})')
         state.robot(name).on_joints(sample.names, sample.positions, sample.efforts)
     elif leaf == 'cmd_vel':
         _, v, w = twist_command(data, type_name == STAMPED_CMD_VEL)
@@ -122,3 +131,37 @@ def feed(state: ViewState, topic: str, type_name: str, data, wall: float) -> boo
     else:
         state.robot(name).description = string_data(data)
     return True
+
+
+def _expect(topic: str, type_name: str, types: tuple) -> None:
+    """Raise `MessageError` unless a message of ``topic`` has one of the types it is drawn from."""
+    if type_name not in types:
+        raise MessageError(f'a {type_name}, not the {" or ".join(types)} the page draws '
+                           f'{topic} from')
+
+
+def page_status(drawn: int, not_drawn: dict, example: str, robots: int,
+                suppressed: int) -> tuple:
+    """
+    Return the view's status on /diagnostics: ``(level, message, values)``.
+
+    Parameters
+    ----------
+    drawn : int
+        Messages given to the page.
+    not_drawn : dict
+        Messages it could not draw, by topic.
+    example : str
+        Which of them, and why it was not drawn ('the newest: ...').
+    robots, suppressed : int
+        Robots drawn; repeated log lines suppressed.
+
+    """
+    rejected = sum(not_drawn.values())
+    values = {'messages_drawn': str(drawn), 'messages_not_drawn': str(rejected),
+              'robots': str(robots), 'log_lines_suppressed': str(suppressed)}
+    values.update((f'not_drawn {topic}', str(count)) for topic, count in sorted(
+        not_drawn.items()))
+    message = (f'{rejected} messages not drawn; {example}' if rejected
+               else f'drawing {robots} robots')
+    return ('warn' if rejected else 'ok'), message, values

@@ -42,8 +42,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from .feed import feed, FEEDS, robot_of, STAMPED_CMD_VEL
+from .feed import feed, FEEDS, page_status, robot_of, STAMPED_CMD_VEL
 from .page import Page, robot_label
+from ..core.config_files import unknown_parameter_text, unknown_parameters
 from ..core.view_state import ViewState
 from ..ros.conversions import cmd_vel_msg, diagnostics_msg, MessageError
 from ..ros.fastpath import NeverExecute
@@ -64,6 +65,8 @@ HARDWARE_ID = 'twbmr_view'
 """The ``hardware_id`` of the view's status on /diagnostics."""
 DISCOVERY_PERIOD = 0.5
 """s of wall time between two looks for new robots."""
+SERVICE_WAIT = 2.0
+"""s of wall time a control waits for its service to be served (a client made at the click)."""
 STOPS = 3
 """Zero commands sent when a drive is released (one lost does not leave the robot driving)."""
 TYPES = {'nav_msgs/msg/Odometry': Odometry, 'sensor_msgs/msg/JointState': JointState,
@@ -100,6 +103,13 @@ class ViewNode(Node):
         self.create_timer(DISCOVERY_PERIOD, self._discover, clock=wall)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_timer(DIAGNOSTIC_PERIOD, self._publish_diagnostics, clock=wall)
+        # the view has no parameters of its own: a name given to it that no node of the
+        # package has (a typo in its file) is said once and listed in its status
+        # (rclpy keeps the parameters given to the node in this attribute only)
+        self._unknown = unknown_parameters(key for key in self._parameter_overrides
+                                           if not self.has_parameter(key))
+        for name, closest in self._unknown:
+            self.get_logger().warning(unknown_parameter_text(name, closest))
         self._discover()
 
     # ---- the graph and the messages --------------------------------------------------------
@@ -158,17 +168,14 @@ class ViewNode(Node):
 
     def _publish_diagnostics(self):
         """Publish the view's status: the messages drawn and those it could not draw."""
-        rejected = sum(self._rejected.values())
-        values = {'messages_drawn': str(self._drawn), 'messages_not_drawn': str(rejected),
-                  'robots': str(len(self.state.robots)),
-                  'log_lines_suppressed': str(self.log.suppressed)}
-        values.update((f'not_drawn {topic}', str(count))
-                      for topic, count in sorted(self._rejected.items()))
-        message = (f'{rejected} messages not drawn; the newest: {self._last_rejected}'
-                   if rejected else f'drawing {len(self.state.robots)} robots')
+        level, message, values = page_status(
+            self._drawn, self._rejected, f'the newest: {self._last_rejected}',
+            len(self.state.robots), self.log.suppressed)
+        if self._unknown:
+            values['unknown_parameters'] = ', '.join(name for name, _ in self._unknown)
         self._diagnostics.publish(diagnostics_msg(self.get_clock().now().nanoseconds, [(
-            f'{self.get_fully_qualified_name()[1:]}: page', HARDWARE_ID,
-            'warn' if rejected else 'ok', message, values)]))
+            f'{self.get_fully_qualified_name()[1:]}: page', HARDWARE_ID, level, message,
+            values)]))
 
     # ---- the controls (called from viser's threads) ----------------------------------------
     def _publisher(self, robot, leaf):
@@ -218,25 +225,47 @@ class ViewNode(Node):
 
         timer = self.create_timer(PUSH_DURATION, end)
 
-    def _simulator(self):
-        """Return the simulator's node name (its ``~/pause`` service's prefix), or None."""
-        names = dict(self.get_service_names_and_types())
-        for name, types in sorted(names.items()):
-            if name.endswith('/pause') and 'std_srvs/srv/SetBool' in types \
-                    and 'std_srvs/srv/Trigger' in names.get(name[:-len('pause')] + 'step', ()):
-                return name[:-len('/pause')]
-        return None
+    def _simulators(self, services) -> list:
+        """Return the node names of the simulators (their ``~/pause`` and ``~/step``)."""
+        return [name[:-len('/pause')] for name, types in sorted(services.items())
+                if name.endswith('/pause') and 'std_srvs/srv/SetBool' in types
+                and 'std_srvs/srv/Trigger' in services.get(name[:-len('pause')] + 'step', ())]
 
-    def _call(self, what, service, kind, request):
-        simulator = self._simulator()
+    def _service(self, what, robot=None):
+        """
+        Return the service of a control (None: no simulator has it).
+
+        ``pause`` and ``step``: the simulator's.  ``reset`` of a robot: ``/<robot>/reset``
+        (a robot of the simulator's ``robots``), else the ``~/reset`` of the simulator in
+        the robot's namespace (the one robot of a simulator, in the root or in a namespace).
+        """
+        services = dict(self.get_service_names_and_types())
+        simulators = self._simulators(services)
+        if robot is None:
+            return f'{simulators[0]}/{what}' if simulators else None
+        own = f'/{robot}/reset'
+        if robot and 'std_srvs/srv/Trigger' in services.get(own, ()):
+            return own
+        namespace = f'/{robot}' if robot else ''
+        return next((f'{simulator}/reset' for simulator in simulators
+                     if simulator.rpartition('/')[0] == namespace), None)
+
+    def _call(self, what, kind, request, robot=None):
+        service = self._service(what, robot)
         if service is None:
-            if simulator is None:
-                self.page.say(f'{what}: no simulator found (no ~/pause and ~/step services)')
-                return
-            service = f'{simulator}/{what}'
+            self.page.say(f'{what}: no simulator found (no ~/pause and ~/step services)'
+                          if robot is None else f'{what}: no reset service of '
+                          f'{robot_label(robot)} (' + (f'no /{robot}/reset, and ' if robot else '')
+                          + 'no simulator in its namespace)')
+            return
         if service not in self._callers:
             self._callers[service] = self.create_client(kind, service)
-        future = self._callers[service].call_async(request)
+        client = self._callers[service]
+        if not client.wait_for_service(timeout_sec=SERVICE_WAIT):
+            self.page.say(f'{what}: {service} did not answer within {SERVICE_WAIT:g} s '
+                          '(is the simulator still there?)')
+            return
+        future = client.call_async(request)
 
         def done(future):
             try:
@@ -256,15 +285,15 @@ class ViewNode(Node):
 
     def pause(self, paused):
         """Call the simulator's ``~/pause`` (true pauses, false resumes)."""
-        self._call('pause', None, SetBool, SetBool.Request(data=paused))
+        self._call('pause', SetBool, SetBool.Request(data=paused))
 
     def step(self):
         """Call the simulator's ``~/step``."""
-        self._call('step', None, Trigger, Trigger.Request())
+        self._call('step', Trigger, Trigger.Request())
 
     def reset(self, robot):
-        """Call ``/<robot>/reset`` (a named robot) or the simulator's ``~/reset``."""
-        self._call('reset', f'/{robot}/reset' if robot else None, Trigger, Trigger.Request())
+        """Call the robot's reset: ``/<robot>/reset``, or its simulator's ``~/reset``."""
+        self._call('reset', Trigger, Trigger.Request(), robot)
 
     def stop(self):
         """Stop serving the page (at the node's stop)."""
