@@ -48,12 +48,11 @@ from .closed_loop import _run, lockstep_engine
 from .engine import Engine
 from .kernel import array_math
 from .scenario import Manoeuvre, schedule, simulator_config
-from .simulation import SimulationState
+from .simulation import SimulationState, terrain_slip_model
 from ..controller.config import ControllerConfig
 from ..controller.estimation import stack_filter_gains
 from ..controller.lqr import ControlDesignError, design_lqr, Gains, linearize
 from ..controller.supervisor import Controller
-from ..physics.contact import require_rolling
 from ..physics.model import Coefficients, coefficients, stack_coefficients, State
 from ..physics.robot import ParameterError, RobotParams, stack_robot_params
 from ..physics.terrain import plane, stack_planes, Terrain
@@ -173,12 +172,6 @@ def batch_coefficients(robots: Sequence[RobotParams],
     Coefficients
         Fields of shape (N,).
 
-    Raises
-    ------
-    InconsistentParametersError
-        For a finite ``terrain.friction``: the batch integrates the rolling model only
-        (`twbmr_ros.core.physics.contact.require_rolling`).
-
     """
     if len(robots) == 0:
         raise BatchShapeError('a batch needs at least one robot, got none')
@@ -187,12 +180,32 @@ def batch_coefficients(robots: Sequence[RobotParams],
         raise BatchShapeError(
             f'variant must be one name or one per robot: {len(variants)} names for '
             f'{len(robots)} robots')
-    terrains = _terrains(terrain, len(robots))
-    for ground in terrains:
-        require_rolling(ground)
+    return stack_coefficients(_each_coefficients(robots, variants,
+                                                 _terrains(terrain, len(robots))))
+
+
+def _each_coefficients(robots, variants, terrains) -> list:
+    """Return each robot's `coefficients` (computed once for robots that repeat)."""
     keys = list(zip(robots, variants, terrains))
     known = {key: coefficients(*key) for key in set(keys)}   # a fleet repeats its robots
-    return stack_coefficients([known[key] for key in keys])
+    return [known[key] for key in keys]
+
+
+def batch_slips(robots: Sequence[RobotParams], variant: Union[str, Sequence[str]] = 'exact',
+                terrain: Union[Terrain, Sequence[Terrain]] = Terrain()) -> list:
+    """
+    Return the slip model of each of N robots, None where its ground never slips.
+
+    The arguments are `batch_coefficients`'; the models are
+    `twbmr_ros.core.simulator.simulation.terrain_slip_model`'s, what the batch engine's
+    robots whose ``terrain.friction`` is finite slip by (`twbmr_ros.core.physics.slip`).
+    """
+    terrains = _terrains(terrain, len(robots))
+    if not any(ground.slips for ground in terrains):
+        return [None] * len(robots)
+    variants = [variant] * len(robots) if isinstance(variant, str) else list(variant)
+    return [terrain_slip_model(robot, co, ground) for robot, co, ground in
+            zip(robots, _each_coefficients(robots, variants, terrains), terrains)]
 
 
 def _terrains(terrain: Union[Terrain, Sequence[Terrain]], n: int) -> list:
@@ -474,6 +487,9 @@ class BatchResult(NamedTuple):
     """RMS of ``pitch(t) - pitch(t0)`` over the metric window (rad), shape (N,)."""
     peak_pitch: np.ndarray
     """Largest ``|pitch|`` over the metric window (rad), shape (N,)."""
+    slip_time: Optional[np.ndarray] = None
+    """How long a wheel slipped (s; physics steps at whose end one slipped), shape (N,):
+    zero where the ground never lets it (``terrain.friction`` = .inf)."""
 
 
 class PitchWindow:
@@ -578,7 +594,10 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
     terrain : Terrain or sequence of Terrain
         The ground, one or one per robot (default the flat floor).  The controllers are
         not told it: they measure the pitch from the vertical, as the IMU gives it
-        (`twbmr_ros.core.simulator.closed_loop.exact_measurement`).
+        (`twbmr_ros.core.simulator.closed_loop.exact_measurement`).  Where its
+        ``friction`` is finite a robot's wheels may slip: its physics steps are the one
+        robot's (`twbmr_ros.core.physics.slip.slip_step`), bit for bit, with either
+        backend.
 
     Returns
     -------
@@ -608,19 +627,23 @@ def simulate_batch(robots: Sequence[RobotParams], manoeuvre: Manoeuvre,
         states = _check_states(initial_states, n).copy()
     metrics = PitchWindow(states[PITCH], dt, window)
     times, recorded = [0.0], [states[rows].copy()]
+    slipping = np.zeros(n, dtype=np.int64)
 
     def observe(step_index, sim, supervisor):
         states = sim.state
+        if sim.wheels is not None:
+            slipping[(sim.wheels.modes[0] != 0) | (sim.wheels.modes[1] != 0)] += 1
         metrics.observe(step_index, states[PITCH], sim.fallen | supervisor.fallen)
         if step_index % every == 0:
             times.append(step_index * dt)
             recorded.append(states[rows].copy())
 
-    sim, _ = _run(lockstep_engine(sim_config, xp, co), gains, config, plan,
+    slips = batch_slips(robots, variant, terrain)
+    sim, _ = _run(lockstep_engine(sim_config, xp, co, slips), gains, config, plan,
                   SimulationState(step=0, state=states, fallen=np.zeros(n, dtype=bool)),
                   manoeuvre.disturbance_torques, observe,
                   ground=stack_planes([plane(t) for t in _terrains(terrain, n)]))
     return BatchResult(
         t=np.array(times), records={name: np.array([r[i] for r in recorded])
                                     for i, name in enumerate(record)},
-        final_states=sim.state, **metrics.result())
+        final_states=sim.state, slip_time=slipping * dt, **metrics.result())

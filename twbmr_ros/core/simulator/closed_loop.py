@@ -196,11 +196,17 @@ def _run(engine: Engine, gains, config, plan: Plan, sim: SimulationState, distur
     return state.robots[0].sim, supervisor
 
 
-def lockstep_engine(sim_config: SimulatorConfig, xp=SCALAR, coefficients=None) -> Engine:
-    """Return the engine of `_run`: ``sim_config`` in lockstep, one robot (or N, `ARRAY`)."""
+def lockstep_engine(sim_config: SimulatorConfig, xp=SCALAR, coefficients=None,
+                    slips=None) -> Engine:
+    """
+    Return the engine of `_run`: ``sim_config`` in lockstep, one robot (or N, `ARRAY`).
+
+    For N robots ``coefficients`` are their stacked constants and ``slips`` their slip
+    models (`Engine`'s).
+    """
     config = replace(sim_config, lockstep=True)
     return Engine(config, [('', config)], xp=xp,
-                  coefficients=None if coefficients is None else [coefficients])
+                  coefficients=None if coefficients is None else [coefficients], slips=slips)
 
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)

@@ -55,9 +55,9 @@ from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .simulation import (accelerations_now, initial_simulation, physics_step, sensor_reading,
-                         SimulationState, SimulatorConfig, slip_model, TimedInput)
-from ..physics.contact import require_rolling
+from .simulation import (accelerations_now, batch_slip, initial_simulation, physics_step,
+                         sensor_reading, SimulationState, SimulatorConfig, slip_model,
+                         TimedInput)
 from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
                              stack_coefficients)
 from ..physics.robot import stack_robot_params
@@ -460,9 +460,11 @@ def slip_counts(counts: Tuple[int, int, int], before: SimulationState,
     started = 0
     if after.wheels is not None:
         modes = (ROLLING, ROLLING) if before.wheels is None else before.wheels.modes
-        started = sum(1 for was, now in zip(modes, after.wheels.modes)
-                      if was == ROLLING and now != ROLLING)
-    return (counts[0] + started, counts[1] + (after.skidding and not before.skidding),
+        started = sum((was == ROLLING) & (now != ROLLING)
+                      for was, now in zip(modes, after.wheels.modes))
+    # (the counts of one robot are ints, of N robots (ARRAY) arrays (N,): ``a > b`` of two
+    # bools is ``a and not b``, for Python's bools and numpy's alike)
+    return (counts[0] + started, counts[1] + (after.skidding > before.skidding),
             counts[2] + after.unresolved)
 
 
@@ -489,20 +491,30 @@ class Engine:
         the first child of its seed).  Their other settings are those of ``robots``' one
         configuration.  Without it an `ARRAY` engine runs no sensor models (the caller reads
         the state).
+    slips : sequence of SlipModel or None, optional
+        For `ARRAY`, each of the N robots' `twbmr_ros.core.physics.slip.SlipModel` (None
+        where it never slips; default from ``batch``, else none slips): the robots whose
+        wheels may slip (`twbmr_ros.core.simulator.simulation.batch_slip`).
 
     """
 
     def __init__(self, config: SimulatorConfig, robots: Sequence[Tuple[str, SimulatorConfig]],
                  xp=SCALAR, coefficients: Optional[Sequence] = None,
-                 batch: Optional[Sequence[SimulatorConfig]] = None):
+                 batch: Optional[Sequence[SimulatorConfig]] = None,
+                 slips: Optional[Sequence] = None):
         self.config = config
         self.names = tuple(name for name, _ in robots)
         self.configs = tuple(robot for _, robot in robots)
         self.xp = xp
         self.batch = None if batch is None else tuple(batch)
-        if xp is not SCALAR:        # the engine of N robots integrates the rolling model
-            for c in self.configs + (self.batch or ()):
-                require_rolling(c.terrain)
+        if slips is None and self.batch is not None:
+            slips = [slip_model(c, Dynamics(c.robot, c.model, c.terrain))
+                     if c.terrain.slips else None for c in self.batch]
+        if xp is not SCALAR and slips is None and any(c.terrain.slips for c in self.configs):
+            raise ValueError('an engine of N robots of stacked constants on a ground where '
+                             'the wheels may slip (a finite terrain.friction) needs their slip '
+                             'models: give slips (or batch, their configurations)')
+        self.slips = None if slips is None else tuple(slips)
         if coefficients is None and self.batch is not None:
             coefficients = [stack_coefficients(
                 [model_coefficients(c.robot, c.model, c.terrain) for c in self.batch])]
@@ -518,8 +530,10 @@ class Engine:
         if self.coefficients is None:
             self.coefficients = tuple(d.co for d in self.dynamics)
         self.slip_models = (tuple(slip_model(c, d) for c, d in zip(self.configs, self.dynamics))
-                            if xp is SCALAR else (None,) * len(self.configs))
-        """Each robot's `twbmr_ros.core.physics.slip.SlipModel`, None where it never slips."""
+                            if xp is SCALAR else
+                            (batch_slip(self.slips or ()),) * len(self.configs))
+        """Each robot's `twbmr_ros.core.physics.slip.SlipModel` (`ARRAY`: a
+        `twbmr_ros.core.simulator.simulation.BatchSlip`), None where it never slips."""
         self.limits = tuple(c.step_limits for c in self.configs)
         self.steps_per_imu = config.steps_per_imu
         self.steps_per_publish = config.steps_per_publish
@@ -536,7 +550,7 @@ class Engine:
         if self.xp is SCALAR:
             return Engine(self.config if config is None else config, robots, self.xp)
         return Engine(self.config if config is None else config, robots, self.xp,
-                      self.coefficients, self.batch)
+                      self.coefficients, self.batch, self.slips)
 
     # ---- start and reset -------------------------------------------------------------
     def start(self, initial: Optional[Sequence[SimulationState]] = None,
@@ -564,10 +578,11 @@ class Engine:
         """Return the configured initial state (N robots: every one of the ``batch`` in it)."""
         sim = initial_simulation(config, step)
         if self.batch is None:
-            return sim
+            return sim if self.xp is SCALAR else sim._replace(wheels=None)
         count = len(self.batch)
         return sim._replace(state=np.repeat(np.array(sim.state, dtype=float)[:, None], count,
-                                            axis=1), fallen=np.zeros(count, dtype=bool))
+                                            axis=1), fallen=np.zeros(count, dtype=bool),
+                            wheels=None)
 
     def _initial_sensing(self, config: SimulatorConfig, rng, pose=None):
         start = config.start

@@ -28,20 +28,24 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple, Optional, Tuple
 
+import numpy as np
+
 from ..physics.actuators import (check_motor_delay, drive, initial_motor_state, MotorConfig,
                                  MotorState)
+from ..physics.contact import contact_forces
 from ..physics.description import robot_description
 from ..physics.ideal_sensors import body_orientation, body_rates, specific_force, yaw_orientation
-from ..physics.model import Dynamics, MODEL_VARIANTS, rk4_step, State, wheel_angles
+from ..physics.model import (Coefficients, Dynamics, MODEL_VARIANTS, rk4_step,
+                             second_derivatives, State, wheel_angles)
 from ..physics.robot import RobotParams
 from ..physics.sensor_models import body_angular_acceleration, imu_rate, imu_steps, SensingConfig
 from ..physics.slip import (Friction, lateral_skid, ROLLING, slip_step, SlipModel,
                             wheel_accelerations, Wheels)
-from ..physics.terrain import plane, Terrain, to_odom
+from ..physics.terrain import Plane, plane, stack_planes, Terrain, to_odom
 from ..settings import (ANY_FINITE, between, build, InconsistentParametersError, nested,
                         NON_NEGATIVE, one_of, ParameterError, POSITIVE, Rule, setting, specs,
                         steps_between, validate_fields)
-from ..xp import SCALAR
+from ..xp import ARRAY, SCALAR
 
 NANOSECONDS = 1_000_000_000
 HALF_PI = 0.5 * math.pi
@@ -413,15 +417,98 @@ def slip_model(config: SimulatorConfig, dynamics: Dynamics) -> Optional[SlipMode
         None for ``terrain.friction`` = .inf: the rolling model, bit for bit.
 
     """
-    terrain = config.terrain
+    return terrain_slip_model(dynamics.params, dynamics.co, config.terrain)
+
+
+def terrain_slip_model(params: RobotParams, co: Coefficients,
+                       terrain: Terrain) -> Optional[SlipModel]:
+    """Return the `SlipModel` of a robot (its model's constants ``co``) on ``terrain``, or None."""
     if not terrain.slips:
         return None
-    return SlipModel(dynamics.params, dynamics.co, plane(terrain),
-                     Friction(terrain.friction, terrain.kinetic))
+    return SlipModel(params, co, plane(terrain), Friction(terrain.friction, terrain.kinetic))
 
 
-def _wheels_now(slip: Optional[SlipModel], sim: SimulationState) -> Optional[Wheels]:
+class ContactArrays(NamedTuple):
+    """The robot parameters `contact_forces` reads, of M robots (arrays (M,); SI units)."""
+
+    body_mass: np.ndarray
+    wheel_mass: np.ndarray
+    pendulum_length: np.ndarray
+    wheel_radius: np.ndarray
+    wheel_distance: np.ndarray
+    wheel_inertia_axle: np.ndarray
+    axle_damping: np.ndarray
+    body_inertia: tuple
+    """(I1, I2, I3), three arrays (M,)."""
+    gravity: np.ndarray
+
+
+class BatchSlip(NamedTuple):
+    """
+    N robots (`ARRAY`) of which some stand on a ground where their wheels may slip.
+
+    Made by `batch_slip`; `physics_step` on arrays takes it as its ``slip``.
+    """
+
+    models: tuple
+    """Per robot its `SlipModel`, None where it never slips (length N)."""
+    finite: np.ndarray
+    """The indices of the robots with a model (M,), in order."""
+    every: bool
+    """Every robot has one (M = N)."""
+    params: ContactArrays
+    """The parameters of those M robots."""
+    ground: Plane
+    """Their planes (arrays (M,))."""
+    static: np.ndarray
+    """Their mu (M,)."""
+
+
+def batch_slip(models) -> Optional[BatchSlip]:
+    """
+    Return the `BatchSlip` of N robots' slip models, or None where none of them slips.
+
+    Parameters
+    ----------
+    models : sequence of SlipModel or None
+        Per robot (`terrain_slip_model`, `slip_model`).
+
+    Returns
+    -------
+    BatchSlip or None
+        None for a batch on grounds that never slip: the rolling model, bit for bit.
+
+    """
+    models = tuple(models)
+    finite = np.array([i for i, model in enumerate(models) if model is not None],
+                      dtype=np.intp)
+    if not finite.size:
+        return None
+    chosen = [models[i] for i in finite]
+
+    def column(value):
+        return np.array([value(model) for model in chosen], dtype=float)
+    params = ContactArrays(
+        *(column(lambda model, name=name: getattr(model.params, name))
+          for name in ContactArrays._fields if name not in ('body_inertia', 'gravity')),
+        body_inertia=tuple(column(lambda model, k=k: model.params.body_inertia[k])
+                           for k in range(3)),
+        gravity=column(lambda model: model.params.gravity))
+    return BatchSlip(models, finite, finite.size == len(models), params,
+                     stack_planes([model.ground for model in chosen]),
+                     column(lambda model: model.friction.static))
+
+
+def _rolling_wheels(n: int) -> Wheels:
+    """Return the wheels of N robots rolling at the rolling angles (arrays (N,))."""
+    return Wheels((np.zeros(n), np.zeros(n)), (np.zeros(n), np.zeros(n)),
+                  (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)))
+
+
+def _wheels_now(slip, sim: SimulationState) -> Optional[Wheels]:
     """Return the wheels a step starts from: rolling ones where the ground just got a grip."""
+    if isinstance(slip, BatchSlip):
+        return _rolling_wheels(len(slip.models)) if sim.wheels is None else sim.wheels
     if slip is not None:
         return Wheels() if sim.wheels is None else sim.wheels
     if sim.wheels is None or sim.wheels.modes == (ROLLING, ROLLING):
@@ -470,10 +557,13 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
         The latest disturbance and the step at which it arrived.
     xp : ScalarMath or ArrayMath
         `SCALAR` for one robot, `ARRAY` for N (see `twbmr_ros.core.xp`).
-    slip : SlipModel, optional
+    slip : SlipModel or BatchSlip, optional
         One robot on a ground where its wheels may slip (`slip_model`): the step is
         `twbmr_ros.core.physics.slip.slip_step` (the stick-slip events located within it),
-        ``sim.wheels`` carries the wheels' own spin.  None: the rolling model.
+        ``sim.wheels`` carries the wheels' own spin.  N robots (`ARRAY`) of which some may
+        slip (`batch_slip`): the rolling step of all, and the one robot's `slip_step` for
+        those whose wheels slip or lose their grip in it (bit for bit the one robot's);
+        ``sim.wheels`` holds arrays (N,).  None: the rolling model.
 
     Returns
     -------
@@ -503,15 +593,17 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
                             unresolved=False)
     old = sim.state
     t_left, t_right = applied[0] + extra[0], applied[1] + extra[1]
-    if slip is not None:
+    if slip is not None and xp is SCALAR:
         return _slip_physics_step(slip, limits, sim, wheels, applied, extra, motor, saturated)
     if xp.physics_kernel is not None:
         # The same integration and fall, compiled (twbmr_ros.core.simulator.kernel).
         new, fallen = xp.physics_kernel(co, old, sim.fallen, t_left, t_right,
                                         limits.physics_period)
-        return SimulationState(step=sim.step + 1, state=new, applied=applied,
-                               disturbance=extra, fallen=fallen, motor=motor,
-                               saturated=saturated)
+        rolled = SimulationState(step=sim.step + 1, state=new, applied=applied,
+                                 disturbance=extra, fallen=fallen, motor=motor,
+                                 saturated=saturated)
+        return rolled if slip is None else _batch_slip_step(slip, co, limits, sim, wheels,
+                                                            rolled)
     new = rk4_step(co, old, t_left, t_right, limits.physics_period, xp.sin, xp.cos)
     finite = xp.all_finite(new)
     down = xp.not_(finite) | (xp.absolute(new[3]) >= HALF_PI)
@@ -526,9 +618,10 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
         fallen = fallen | down
     if xp.any_of(sim.fallen):
         new = tuple(xp.where(sim.fallen, before, value) for before, value in zip(old, new))
-    return SimulationState(step=sim.step + 1, state=xp.pack(new, old), applied=applied,
-                           disturbance=extra, fallen=fallen, motor=motor, saturated=saturated,
-                           wheels=wheels)
+    rolled = SimulationState(step=sim.step + 1, state=xp.pack(new, old), applied=applied,
+                             disturbance=extra, fallen=fallen, motor=motor,
+                             saturated=saturated, wheels=wheels)
+    return rolled if slip is None else _batch_slip_step(slip, co, limits, sim, wheels, rolled)
 
 
 def _slip_physics_step(slip: SlipModel, limits: StepLimits, sim: SimulationState,
@@ -556,6 +649,94 @@ def _slip_physics_step(slip: SlipModel, limits: StepLimits, sim: SimulationState
     return SimulationState(step=sim.step + 1, state=new, applied=applied, disturbance=extra,
                            fallen=False, motor=motor, saturated=saturated, wheels=wheels,
                            skidding=skidding, unresolved=stepped.unresolved)
+
+
+GRIP_SLACK = 1e-9
+"""The batch takes a rolling wheel's step as it is where its grip exceeds its demand by this
+fraction of both (else the robot's step is `slip_step`'s, which decides exactly)."""
+
+
+def _element(value, index: int) -> float:
+    """Return robot ``index``'s value of a number or an array (N,), as a float."""
+    return float(value[index]) if np.ndim(value) else float(value)
+
+
+def _batch_slip_step(slip: BatchSlip, co, limits: StepLimits, sim: SimulationState,
+                     wheels: Wheels, rolled: SimulationState) -> SimulationState:
+    """
+    `physics_step` of N robots of which some may slip, from their rolling step ``rolled``.
+
+    The robots whose wheels both rolled and still grip at the step's end with room to spare
+    (`GRIP_SLACK`) keep the rolling step, as `slip_step` does for them; the others (a wheel
+    slipping, a grip lost, a fall) take the one robot's step again, `slip_step` through
+    `_slip_physics_step`: the same code, so robot i of the batch is the one robot bit for
+    bit.  The lateral skid of each is `lateral_skid`'s.
+    """
+    n = len(slip.models)
+    pick = slice(None) if slip.every else slip.finite
+    new = rolled.state
+    rows = new[:, pick]
+    total = (rolled.applied[0] + rolled.disturbance[0], rolled.applied[1] + rolled.disturbance[1])
+    torques = tuple(np.broadcast_to(t, (n,))[pick] for t in total)
+    part = co if slip.every else Coefficients(*(field[pick] for field in co))
+    th, psi = rows[3], rows[4]
+    acc = second_derivatives(part, np.sin(th), np.cos(th), rows[5], rows[6], rows[7],
+                             torques[0], torques[1], np.sin(psi), np.cos(psi))
+    forces = contact_forces(slip.params, slip.ground, rows, acc, torques, ARRAY)
+    mu = slip.static
+    with np.errstate(invalid='ignore'):
+        grip = ((wheels.modes[0][pick] == ROLLING) & (wheels.modes[1][pick] == ROLLING)
+                & np.logical_not(np.broadcast_to(rolled.fallen, (n,))[pick]))
+        for normal, traction in ((forces.normal_left, forces.traction_left),
+                                 (forces.normal_right, forces.traction_right)):
+            held, needed = mu * normal, np.abs(traction)
+            grip &= held - needed > GRIP_SLACK * (np.abs(held) + needed)
+        skid = np.abs(forces.lateral) > mu * (forces.normal_left + forces.normal_right)
+    skidding, unresolved = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    skidding[pick] = grip & skid
+    redo = np.flatnonzero(np.logical_not(grip | np.broadcast_to(sim.fallen, (n,))[pick]))
+    if not slip.every:
+        redo = slip.finite[redo]
+    if not redo.size:
+        return rolled._replace(wheels=wheels, skidding=skidding, unresolved=unresolved)
+    new, fallen = new.copy(), np.array(np.broadcast_to(rolled.fallen, (n,)), dtype=bool)
+    offsets, rates, modes = ([np.array(side) for side in group] for group in wheels)
+    for j in redo.tolist():
+        one = SimulationState(step=sim.step, state=State(*sim.state[:, j].tolist()))
+        got = _slip_physics_step(
+            slip.models[j], limits, one,
+            Wheels((float(offsets[0][j]), float(offsets[1][j])),
+                   (float(rates[0][j]), float(rates[1][j])), (int(modes[0][j]), int(modes[1][j]))),
+            tuple(_element(t, j) for t in rolled.applied),
+            tuple(_element(t, j) for t in rolled.disturbance), None, (False, False))
+        new[:, j], fallen[j] = got.state, got.fallen
+        for k in (0, 1):
+            offsets[k][j], rates[k][j] = got.wheels.offsets[k], got.wheels.offset_rates[k]
+            modes[k][j] = got.wheels.modes[k]
+        skidding[j], unresolved[j] = got.skidding, got.unresolved
+    return rolled._replace(state=new, fallen=fallen,
+                           wheels=Wheels(tuple(offsets), tuple(rates), tuple(modes)),
+                           skidding=skidding, unresolved=unresolved)
+
+
+def _slipping_accelerations(slip: BatchSlip, sim: SimulationState, total, acc) -> tuple:
+    """Return ``acc`` (N robots' rolling accelerations) with the slipping robots' own."""
+    modes = sim.wheels.modes
+    slipping = np.flatnonzero((modes[0] != ROLLING) | (modes[1] != ROLLING))
+    if not slipping.size:
+        return acc
+    acc = tuple(np.array(a, dtype=float) for a in acc)
+    wheels = sim.wheels
+    for j in slipping.tolist():
+        got = wheel_accelerations(
+            slip.models[j], State(*sim.state[:, j].tolist()),
+            Wheels(tuple(float(a[j]) for a in wheels.offsets),
+                   tuple(float(a[j]) for a in wheels.offset_rates),
+                   tuple(int(m[j]) for m in modes)),
+            tuple(_element(t, j) for t in total))
+        for a, value in zip(acc, (got.x_dd, got.pitch_dd, got.yaw_dd)):
+            a[j] = value
+    return acc
 
 
 class SensorReading(NamedTuple):
@@ -631,7 +812,10 @@ def sensor_reading(dynamics: Dynamics, sim: SimulationState, xp=SCALAR,
         acc = accelerations_now(dynamics, sim, slip)
         efforts = (float(sim.applied[0]), float(sim.applied[1]))
     else:
-        acc = tuple(xp.where(sim.fallen, 0.0, a) for a in dynamics.accelerations(state, total))
+        acc = dynamics.accelerations(state, total)
+        if slip is not None and sim.wheels is not None:
+            acc = _slipping_accelerations(slip, sim, total, acc)
+        acc = tuple(xp.where(sim.fallen, 0.0, a) for a in acc)
         efforts = (xp.full(sim.applied[0], state.pitch), xp.full(sim.applied[1], state.pitch))
     positions, rates = wheel_angles(params, state)
     if sim.wheels is not None:
