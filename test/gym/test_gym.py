@@ -239,6 +239,46 @@ def test_each_robot_of_the_vector_environment_runs_the_single_environment(random
     assert any(r[2] for r in rows[1]) and any(r[3] for r in rows[0])
 
 
+@pytest.mark.parametrize('randomise', [None, {'terrain.slope': (0.0, 0.1)}])
+def test_on_ice_each_robot_of_the_vector_environment_slips_as_the_single_one(randomise):
+    # config/ice.yaml (mu 0.15) and hard random torques: the wheels slip and grip again;
+    # each robot of the vector environment runs the single environment's episodes (the
+    # slipping equations), and its info flags each step its wheels slipped in, and counts
+    # them over the episode (back to 0 at the autoreset).
+    n, seed, steps = 3, 5, 120
+    kwargs = {'episode_steps': 40, 'initial_pitch': 0.2, 'randomise': randomise,
+              'params_files': ['ice.yaml']}
+    actions = np.random.default_rng(1).uniform(-20.0, 20.0, size=(steps, n, 2))
+    envs = make_vec(n, **kwargs)
+    observations, info = envs.reset(seed=seed)
+    assert not info['slipping'].any() and not info['slip_steps'].any()
+    rows = [[] for _ in range(n)]
+    for action in actions:
+        observations, rewards, terminated, truncated, info = envs.step(action)
+        for i in range(n):
+            rows[i].append((observations[i], terminated[i] or truncated[i],
+                            bool(info['slipping'][i]), int(info['slip_steps'][i])))
+    assert any(r[2] for row in rows for r in row) and not all(r[2] for row in rows for r in row)
+    for i in range(n):
+        env = make(**kwargs)
+        env.reset(seed=seed + i)
+        ended, count = False, 0
+        for k, action in enumerate(actions[:, i]):
+            observation, done, slipping, slip_steps = rows[i][k]
+            if ended:                   # the autoreset step
+                assert np.allclose(observation, env.reset()[0], rtol=0.0, atol=1e-12)
+                assert (slipping, slip_steps) == (False, 0)
+                ended, count = False, 0
+                continue
+            before = env._state.robots[0].slip[0]
+            expected, _, terminated, truncated, _ = env.step(action)
+            now = bool(tg.balance.slipped(before, env._state.robots[0]))
+            count += now
+            assert np.allclose(observation, expected, rtol=0.0, atol=1e-12), (i, k)
+            assert (done, slipping, slip_steps) == (terminated or truncated, now, count), (i, k)
+            ended = terminated or truncated
+
+
 def test_the_lqr_law_gives_the_controller_nodes_torques_in_lockstep():
     v, w, seed, steps = 0.3, 0.2, 3, 300
     kwargs = {'v_command_range': (v, v), 'w_command_range': (w, w), 'initial_pitch': 0.1}

@@ -74,12 +74,13 @@ from ..core.physics.ideal_sensors import measured_pitch
 from ..core.physics.model import Dynamics, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
+from ..core.physics.slip import ROLLING, Wheels
 from ..core.physics.terrain import plane, stack_planes, Terrain
 from ..core.render import frame_config, FrameConfig, Renderer, tile, tile_grid
 from ..core.simulator.closed_loop import received
 from ..core.simulator.engine import Engine
 from ..core.simulator.kernel import array_math, usable_cores
-from ..core.simulator.simulation import SimulationState
+from ..core.simulator.simulation import SimulationState, terrain_slip_model
 from ..core.xp import ARRAY
 
 MIN_BLOCK = 512
@@ -310,6 +311,13 @@ def _part(value, columns: slice, n: int):
     return value
 
 
+def _zeroed(values: np.ndarray, indices) -> np.ndarray:
+    """Return a copy of ``values`` (N,) with zero at ``indices``."""
+    values = values.copy()
+    values[indices] = 0
+    return values
+
+
 def _joined(values):
     """Return the pieces of `_part` put back together, robots in order."""
     first = values[0]
@@ -319,6 +327,20 @@ def _joined(values):
         parts = [_joined(list(v)) for v in zip(*values)]
         return type(first)(*parts) if hasattr(first, '_fields') else tuple(parts)
     return first
+
+
+def slipped(before, robot) -> np.ndarray:
+    """
+    Return whether a robot's wheel slipped in a step (a bool, or bools (N,) for N robots).
+
+    ``before`` is its engine count of slips begun before the step (`RobotState.slip`), and
+    ``robot`` its `RobotState` after: a wheel slips at the step's end, or began to in it.
+    """
+    wheels = robot.sim.wheels
+    if wheels is None:
+        return np.zeros(np.shape(robot.sim.fallen), dtype=bool)
+    return np.asarray(((wheels.modes[0] != ROLLING) | (wheels.modes[1] != ROLLING))
+                      | (robot.slip[0] > before))
 
 
 def _spaces(limit: float):
@@ -548,8 +570,11 @@ class BalanceVectorEnv(VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._commands = np.zeros((2, self.num_envs))
-        self._base_coefficients = Dynamics(setup.robot.robot, setup.robot.model,
-                                           setup.robot.terrain).co
+        self._base_coefficients = self._one_coefficients = Dynamics(
+            setup.robot.robot, setup.robot.model, setup.robot.terrain).co
+        # Each robot's ground (its friction: the wheels may slip) and its slips this episode.
+        self._terrains = [setup.robot.terrain] * self.num_envs
+        self._slip_steps = np.zeros(self.num_envs, dtype=np.int64)
         # Each robot's ground, for the IMU's orientation (R_P Rz(psi) Ry(theta)).
         self._planes = [plane(setup.robot.terrain)] * self.num_envs
         self._ground = stack_planes(self._planes)
@@ -577,9 +602,24 @@ class BalanceVectorEnv(VectorEnv):
                 terrain = replace(setup.robot.terrain, **episode.terrain)
                 self._coefficients[i] = Dynamics(robot, setup.robot.model, terrain).co
                 self._planes[i] = plane(terrain)
+                self._terrains[i] = terrain
         if any(key in TERRAIN_RANDOMISABLE for key, _ in self.task.randomise):
             self._ground = stack_planes(self._planes)
         self._steps[indices] = 0
+        self._slip_steps[indices] = 0
+
+    def _slips(self):
+        """Return each robot's slip model (None where it never slips), None if none slips."""
+        if not any(terrain.slips for terrain in self._terrains):
+            return None
+        models = []
+        for i, terrain in enumerate(self._terrains):
+            robot, co = self._setup.robot.robot, self._coefficients[i]
+            if self._episodes[i].robot:
+                robot = replace(robot, **self._episodes[i].robot)
+            models.append(terrain_slip_model(robot, self._one_coefficients if co is None
+                                             else co, terrain))
+        return models
 
     def _engine(self):
         setup = self._setup
@@ -587,7 +627,7 @@ class BalanceVectorEnv(VectorEnv):
         if self.task.randomise:
             coefficients = stack_coefficients(self._coefficients)
         return Engine(setup.config, [(setup.name, setup.robot)], xp=self._xp,
-                      coefficients=[coefficients])
+                      coefficients=[coefficients], slips=self._slips())
 
     def _restack(self, indices):
         """Put the new robots of ``indices`` into the engine's stacked constants (in place)."""
@@ -612,7 +652,8 @@ class BalanceVectorEnv(VectorEnv):
     def _integrate(self, state):
         """Take one sample's physics steps of every robot (in blocks, in threads)."""
         engine = self._engine_now
-        if self._pool is None:
+        if self._pool is None or engine.slip_models[0] is not None:
+            # (robots whose wheels may slip step in this thread: their slips one by one)
             return engine.integrate(state, engine.steps_per_imu)
         n = self.num_envs
         if self._block_engines is None:
@@ -635,16 +676,22 @@ class BalanceVectorEnv(VectorEnv):
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         times = np.zeros(n)
+        slipping = np.zeros(n, dtype=bool)
         for i, env in enumerate(self._singles):
             if self._autoreset[i]:
                 observations[i], _ = env.reset()
+                self._slip_steps[i] = 0
                 continue
+            before = env._state.robots[0].slip[0]
             observations[i], rewards[i], terminated[i], truncated[i], info = env.step(
                 torques[i])
             times[i] = info['time']
+            slipping[i] = slipped(before, env._state.robots[0])
         self._autoreset = terminated | truncated
         self._observations = observations
-        return observations.copy(), rewards, terminated, truncated, {'time': times}
+        self._slip_steps += slipping
+        return observations.copy(), rewards, terminated, truncated, {
+            'time': times, 'slipping': slipping, 'slip_steps': self._slip_steps.copy()}
 
     def render(self):
         """
@@ -711,7 +758,8 @@ class BalanceVectorEnv(VectorEnv):
                             for i, env in enumerate(self._singles)]
             self._observations = np.array(observations)
             self._autoreset[:] = False
-            return self._observations.copy(), {'time': np.zeros(n)}
+            self._slip_steps[:] = 0
+            return self._observations.copy(), self._reset_info(np.zeros(n))
         if not self.task.randomise:
             self._coefficients = [None] * n
         self._begin(range(n), seeds)
@@ -721,7 +769,12 @@ class BalanceVectorEnv(VectorEnv):
                               fallen=np.zeros(n, dtype=bool))
         self._state = engine.start([sim], sensors=False)
         self._autoreset[:] = False
-        return self._observe(), {'time': np.zeros(n)}
+        return self._observe(), self._reset_info(np.zeros(n))
+
+    def _reset_info(self, times):
+        """Return the info of a reset: the times, no slip yet in the robots just started."""
+        return {'time': times, 'slipping': np.zeros(self.num_envs, dtype=bool),
+                'slip_steps': self._slip_steps.copy()}
 
     def _reset_some(self, indices: np.ndarray, seeds):
         """Start the episodes of the robots ``indices`` only (``reset_mask``)."""
@@ -731,24 +784,32 @@ class BalanceVectorEnv(VectorEnv):
                 self._observations[i] = self._singles[i].reset(
                     seed=None if mine is None else mine[k])[0]
             self._autoreset[indices] = False
+            self._slip_steps[indices] = 0
             times = np.array([env._state.step * env._engine.config.physics_period
                               for env in self._singles])
-            return self._observations.copy(), {'time': times}
+            return self._observations.copy(), self._reset_info(times)
         self._state = self._restart(self._state, indices, mine)
         self._autoreset[indices] = False
-        return self._observe(), {'time': self._times()}
+        return self._observe(), self._reset_info(self._times())
 
     def _restart(self, state, indices, seeds=None):
         """Return the engine state with new episodes of the robots ``indices`` begun."""
         self._begin(indices, seeds)
         if self.task.randomise:
-            self._restack(indices)
+            if self._engine_now.slip_models[0] is not None or any(
+                    self._terrains[i].slips for i in indices):
+                self._engine_now, self._block_engines = self._engine(), None   # new grips
+            else:
+                self._restack(indices)
         sim = state.robots[0].sim
         columns = sim.state.copy()
         columns[:, indices] = self._initial_columns(indices)
         fallen = sim.fallen.copy()
         fallen[indices] = False
         sim = sim._replace(state=columns, fallen=fallen)
+        if sim.wheels is not None:      # the new episodes' wheels roll
+            sim = sim._replace(wheels=Wheels(*(tuple(_zeroed(side, indices) for side in group)
+                                               for group in sim.wheels)))
         # As a new engine starts: no command in force (the ignored action's is dropped).
         command = state.robots[0].command
         held = (command.torques[0].copy(), command.torques[1].copy())
@@ -776,10 +837,14 @@ class BalanceVectorEnv(VectorEnv):
         torques = (torques[:, 0].copy(), torques[:, 1].copy())
         state = engine.take_torques(state, 0, torques, engine.config.step_nanoseconds(
             state.step), state.step + 1)
+        before = state.robots[0].slip[0]
         state = self._integrate(state)
+        slipping = slipped(before, state.robots[0])
         self._steps += 1
         if resetting.size:
             state = self._restart(state, resetting)
+            slipping[resetting] = False
+        self._slip_steps += slipping
         self._state = state
         sim = state.robots[0].sim
         true = sim.state
@@ -791,4 +856,5 @@ class BalanceVectorEnv(VectorEnv):
             truncated[resetting] = False
             rewards[resetting] = 0.0
         self._autoreset = terminated | truncated
-        return self._observe(), rewards, terminated, truncated, {'time': self._times()}
+        return self._observe(), rewards, terminated, truncated, {
+            'time': self._times(), 'slipping': slipping, 'slip_steps': self._slip_steps.copy()}

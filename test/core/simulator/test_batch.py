@@ -25,6 +25,7 @@ closed loop: `batch.simulate_batch` against `scenario.simulate`.  Plus the marki
 impossible robots and the shape errors.
 """
 
+from dataclasses import replace
 import math
 
 from helpers import batch_law, random_robots, random_states
@@ -35,13 +36,15 @@ from twbmr_ros.core.config_files import configs_from_parameters, node_parameters
 from twbmr_ros.core.controller.config import ControllerConfig
 from twbmr_ros.core.controller.law import ControllerState, law
 from twbmr_ros.core.controller.lqr import design_lqr
-from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, rk4_step, second_derivatives
+from twbmr_ros.core.physics.model import (Dynamics, MODEL_VARIANTS, rk4_step,
+                                          second_derivatives, State)
 from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.physics.terrain import Terrain
 from twbmr_ros.core.simulator import batch
+from twbmr_ros.core.simulator.engine import Engine
 from twbmr_ros.core.simulator.scenario import (_run_manoeuvre, InvalidCommandError,
                                                InvalidDisturbanceError, InvalidDurationError,
-                                               Manoeuvre, simulate)
+                                               Manoeuvre, simulate, simulator_config)
 from twbmr_ros.core.simulator.simulation import (physics_step, SimulationState, SimulatorConfig,
                                                  TimedInput)
 from twbmr_ros.core.xp import ARRAY
@@ -376,3 +379,61 @@ def test_a_batch_of_the_nodes_loop_refuses_robots_that_differ_in_their_settings(
     _, slower = _realistic_points([(3, {})], {'sensor_timeout': 0.2})
     with pytest.raises(batch.BatchShapeError, match='controller 1'):
         batch._nodes_batch(engines, [controllers[0], slower[0]])
+
+
+# ---- wheels that slip: a finite terrain.friction ----------------------------------------
+HARD_STOP = Manoeuvre(duration=1.2, commands=((0.0, 0.0, 0.4),),
+                      initial_state=State(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.3),
+                      disturbance_time=0.6, disturbance_torques=(8.0, -4.0),
+                      disturbance_duration=0.05)
+"""From 1 m/s turning to a stop, and a push: the wheels slip on ice, grip on a dry floor."""
+
+
+def icy_grounds(count, seed=0):
+    """Return ``count`` grounds: mu from ice to a dry floor, mu_k below it, some on slopes."""
+    rng = np.random.default_rng(seed)
+    grounds = []
+    for i in range(count):
+        mu = math.inf if i % 5 == 4 else float(rng.uniform(0.05, 0.8))
+        grounds.append(Terrain(friction=mu, kinetic_friction=mu * rng.uniform(0.6, 1.0)
+                               if math.isfinite(mu) else math.inf,
+                               slope=rng.uniform(0.0, 0.15) if i % 2 else 0.0,
+                               slope_direction=rng.uniform(-3.0, 3.0)))
+    return grounds
+
+
+def test_the_batch_on_slippery_grounds_is_each_robot_s_slipping_loop_bit_for_bit():
+    # Robots of every variant, each on its own ground (mu, mu_k, a slope): each robot's run
+    # in the batch is the one robot's (simulate on its ground, the slipping equations and
+    # their stick-slip events), bit for bit, the robots that slip and the ones that grip.
+    count = 2 * len(MODEL_VARIANTS)
+    robots, grounds = random_robots(count, seed=11), icy_grounds(count, seed=3)
+    variants = [MODEL_VARIANTS[i % len(MODEL_VARIANTS)] for i in range(count)]
+    result = batch.simulate_batch(robots, HARD_STOP, variants, terrain=grounds,
+                                  record=batch.STATE_ROWS, record_every=1)
+    slipped = result.slip_time > 0.0
+    assert slipped.any() and not slipped.all()
+    assert not np.any(slipped[[math.isinf(g.friction) for g in grounds]])
+    for i, (robot, variant, ground) in enumerate(zip(robots, variants, grounds)):
+        config = replace(simulator_config(robot, HARD_STOP, variant), terrain=ground)
+        trace = simulate(robot, HARD_STOP, variant, sim_config=config)
+        for j, name in enumerate(batch.STATE_ROWS):
+            assert np.array_equal(result.records[name][:, i], trace.states[:, j]), (i, name)
+        assert bool(result.fallen[i]) == trace.fallen
+
+
+def test_a_large_finite_friction_is_the_rolling_batch_bit_for_bit():
+    robots = random_robots(4, seed=1)
+    runs = [batch.simulate_batch(robots, HARD_STOP, terrain=Terrain(friction=mu),
+                                 record=batch.STATE_ROWS, record_every=1)
+            for mu in (math.inf, 1e3)]
+    for name in batch.STATE_ROWS:
+        assert np.array_equal(runs[0].records[name], runs[1].records[name])
+    assert not runs[1].slip_time.any()
+
+
+def test_an_engine_of_stacked_constants_on_ice_needs_the_slip_models():
+    config = SimulatorConfig(terrain=Terrain(friction=0.15))
+    co = batch.batch_coefficients([RobotParams()] * 2, terrain=Terrain(friction=0.15))
+    with pytest.raises(ValueError, match=r'finite terrain\.friction.*give slips'):
+        Engine(config, [('', config)], xp=ARRAY, coefficients=[co])

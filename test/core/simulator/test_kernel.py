@@ -136,6 +136,28 @@ def test_closed_loop_is_bit_identical_with_balancing_and_falling_robots(compiled
         assert_same(getattr(ours, name), getattr(theirs, name))
 
 
+def test_the_compiled_batch_on_slippery_grounds_is_the_numpy_batch(compiled):
+    # Each robot on its own ground (mu from ice to a dry floor, mu_k, slopes), braking from
+    # 1 m/s: the compiled kernel's rolling steps and the slipping robots' own steps give
+    # the numpy path's run, robot for robot.
+    count = 12
+    rng = np.random.default_rng(8)
+    grounds = [Terrain(friction=mu, slope=0.1 * (i % 2), slope_direction=rng.uniform(-3, 3))
+               for i, mu in enumerate(np.linspace(0.05, 1.0, count))]
+    initial = np.zeros((8, count))
+    initial[batch.STATE_ROWS.index('velocity')] = 1.0
+    manoeuvre = Manoeuvre(duration=0.8, commands=((0.0, 0.0, 0.3),))
+    ours, theirs = (batch.simulate_batch(random_robots(count, seed=9), manoeuvre,
+                                         terrain=grounds, record=batch.STATE_ROWS,
+                                         record_every=1, initial_states=initial,
+                                         backend=backend) for backend in ('numpy', 'numba'))
+    assert ours.slip_time.any() and not ours.slip_time.all()
+    for name in batch.STATE_ROWS:
+        assert_same(ours.records[name], theirs.records[name])
+    assert_same(ours.slip_time, theirs.slip_time)
+    assert_same(ours.fallen, theirs.fallen)
+
+
 def test_sweep_csv_is_the_same_on_both_backends(compiled, tmp_path):
     points, shape = sweep.grid({'I1': np.array([0.5, 2.0, 3.5]),
                                 'pendulum_length': np.array([0.05, 0.3])})

@@ -20,18 +20,18 @@ The one-robot engine on a slippery ground: the slipping equations, what the sens
   odometry leaves odom by r times the wheels' angle offset, the IMU reads the chassis'
   true acceleration (the truth's finite differences), and the run repeats bit for bit;
 * slip and a lateral skid (a turn past the friction circle) are said in the diagnostics;
-* the engine of N robots refuses a finite mu with the reason.
+* the engine of N robots at once runs each robot's slipping loop, bit for bit.
 """
 
 import math
 
+import numpy as np
 import pytest
 
 from twbmr_ros.core.config_files import node_configs
-from twbmr_ros.core.settings import ParameterError
+from twbmr_ros.core.simulator import batch
 from twbmr_ros.core.simulator.closed_loop import _run_nodes
-from twbmr_ros.core.simulator.engine import Engine, simulation_status
-from twbmr_ros.core.xp import ARRAY
+from twbmr_ros.core.simulator.engine import simulation_status
 
 NS = 1_000_000_000
 
@@ -129,8 +129,32 @@ def test_a_turn_past_the_friction_circle_is_a_lateral_skid_said(yaw_rate, skids)
         str(skids).lower()
 
 
-def test_the_engine_of_n_robots_refuses_a_finite_friction():
-    engine, _ = node_configs((), simulator={'terrain.friction': 0.15})
-    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.15.*do not simulate '
-                                             r'wheel slip.*\.inf'):
-        Engine(engine.config, [('', engine.configs[0])], xp=ARRAY, batch=engine.configs)
+def test_the_nodes_loop_of_n_robots_on_ice_is_each_robot_s_loop_bit_for_bit():
+    # Robots of different masses braking hard on ice, with the sensors (encoders, IMU)
+    # and the controller core of the nodes' loop, as N robots at once (the engine of
+    # arrays) and each alone: the same states, wheels and samples, bit for bit.
+    masses = (30.0, 41.0, 55.0)
+    engines, controllers = [], []
+    for mass in masses:
+        engine, control = node_configs((), simulator={
+            'lockstep': True, 'terrain.friction': 0.12, 'initial_state.velocity': 1.0,
+            'robot.body_mass': mass}, controller={'robot.body_mass': mass})
+        engines.append(engine)
+        controllers.append(control[0])
+    together, _ = _run_nodes(*batch._nodes_batch(engines, controllers), 400,
+                             drive(0.0, 0.0, 1.0))
+    sim = together.robots[0].sim
+    assert np.all(together.robots[0].slip[0] > 0)       # every robot's wheels slipped
+    for i, (engine, control) in enumerate(zip(engines, controllers)):
+        alone, _ = _run_nodes(engine, [control], 400, drive(0.0, 0.0, 1.0))
+        one = alone.robots[0]
+        assert tuple(sim.state[:, i]) == tuple(one.sim.state)
+        assert all(side[i] == value for side, value in zip(sim.wheels.offsets,
+                                                           one.sim.wheels.offsets))
+        assert tuple(int(m[i]) for m in sim.wheels.modes) == one.sim.wheels.modes
+        assert tuple(int(count[i]) for count in together.robots[0].slip) == one.slip
+        imu = together.robots[0].reading[1]
+        assert tuple(float(a[i]) for a in imu.linear_acceleration) == \
+            tuple(one.reading[1].linear_acceleration)
+        wheels = together.robots[0].reading[2]
+        assert tuple(float(p[i]) for p in wheels.positions) == tuple(one.reading[2].positions)
