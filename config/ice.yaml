@@ -7,8 +7,8 @@
 #   simulator --ros-args --params-file robot.yaml --params-file simulator.yaml \
 #       --params-file ice.yaml
 # The simulator says each slip ("wheel slip: ...", throttled) and counts it in /diagnostics
-# (wheel_slipping, wheel_slips; a turn past the friction circle: lateral_skids); the engines
-# of many robots at once (the batch, the vector environment) refuse a finite mu
+# (wheel_slipping, wheel_slips; a turn past the friction circle: lateral_skids); the batch
+# engine and the vector environment slip each robot as the simulator does
 # (doc/model.md, "Slipping"; doc/troubleshooting.md, "Friction").
 /**:
   ros__parameters:

@@ -36,11 +36,10 @@ import math
 from typing import NamedTuple
 
 from .robot import RobotParams
-from .terrain import gravity_in_chassis, Plane, Terrain
-from ..settings import InconsistentParametersError
+from .terrain import gravity_in_chassis, Plane
 from ..xp import SCALAR
 
-__all__ = ['ContactForces', 'contact_forces', 'require_rolling', 'traction_demand']
+__all__ = ['ContactForces', 'contact_forces', 'traction_demand']
 
 
 class ContactForces(NamedTuple):
@@ -132,28 +131,3 @@ def traction_demand(forces: ContactForces, xp=SCALAR):
                         math.inf)
     return (ratio(forces.traction_left, forces.normal_left),
             ratio(forces.traction_right, forces.normal_right))
-
-
-def require_rolling(terrain: Terrain, label: str = 'terrain.friction') -> None:
-    """
-    Refuse a ground where the wheels may slip, for the engines of many robots at once.
-
-    The batch engine (`twbmr_ros.core.simulator.batch`), its compiled kernel and the
-    Gymnasium vector environment integrate the rolling model only; the one-robot engine
-    (the simulator node, ``simulate``) runs the slipping equations
-    (`twbmr_ros.core.physics.slip`).
-
-    Raises
-    ------
-    InconsistentParametersError
-        For a finite ``terrain.friction``, naming it, the reason and the fix.
-
-    """
-    if terrain.slips:
-        raise InconsistentParametersError(
-            f'{label} = {terrain.friction:g}: the engines of many robots at once (the batch, '
-            'its compiled kernel, the vector environment) do not simulate wheel slip (they '
-            'integrate the rolling model, exact while the wheels grip); simulate the robot '
-            f'alone (the simulator node, simulate) to let it slip, or leave {label} at .inf '
-            "and check a run's friction demand with "
-            'twbmr_ros.core.physics.contact.traction_demand')

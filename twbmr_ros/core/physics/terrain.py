@@ -70,9 +70,7 @@ class Terrain:
                               'wheel and the ground: a wheel slips when it needs more than mu '
                               'times its normal force; .inf (the default, written .inf in a '
                               "YAML file and on a command line): no slip, the paper's model "
-                              'exactly (the engines of many robots at once, the batch and the '
-                              'vector environment, refuse a finite mu); applies as '
-                              'terrain.slope does', FRICTION_RANGE,
+                              'exactly; applies as terrain.slope does', FRICTION_RANGE,
                               name='terrain.friction')
     """Static friction coefficient mu (1), > 0; ``inf``: the wheels never slip."""
     kinetic_friction: float = setting(math.inf, '', 'kinetic friction coefficient mu_k of a '
