@@ -43,7 +43,7 @@ FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_l
            'lockstep_rtf', 'lockstep_rtf_recorder', 'realtime_drift', 'latency_p50', 'latency_p99',
            'cpu_simulator', 'cpu_controller', 'cpu_total', 'overruns_per_minute',
            'fleet2_lockstep_rtf', 'fleet2_cpu', 'batch_integrator_numpy',
-           'batch_closed_loop_numpy', 'batch_slope', 'identify_bag') + (
+           'batch_closed_loop_numpy', 'batch_slope', 'batch_friction', 'identify_bag') + (
                ('gym_vector_env',) if importlib.util.find_spec('gymnasium') else ()) + (
                ('batch_integrator_numba', 'batch_closed_loop_numba')
                if importlib.util.find_spec('numba') else ()) + (

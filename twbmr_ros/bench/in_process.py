@@ -317,6 +317,7 @@ def core_figures(report, durations, backends: bool = True):
                 "one robot (noise_seed 0) through the same manoeuvre, the same nodes' loop "
                 '(core/simulator/closed_loop._run_nodes) on floats'), setup=setup)
     slope_figure(report, durations, setup)
+    friction_figure(report, durations, setup)
     if backends:
         backend_figures(report, durations, setup, {
             'integrator': ('Dynamics.step', rates['ours'], 'one robot, the core_step figure'),
@@ -341,6 +342,63 @@ def slope_figure(report, durations, setup):
                ('the flat floor', rates['flat'], 'robot-steps/s',
                 'the same robots, states and torques on terrain.slope 0, in the same run'),
                setup=setup)
+
+
+FRICTION = Terrain(friction=0.6)
+"""The ground of most robots of the ``batch_friction`` figure: the spin never slips on it."""
+ICE = Terrain(friction=0.2)
+"""The ground of one robot in `ICE_EVERY` of that figure: the spin's push slips it briefly."""
+ICE_EVERY = 64
+
+
+def measure_friction(sim_seconds, robots=BATCH_ROBOTS, rounds=3):
+    """
+    Return robot-steps/s of `simulate_batch` on finite grips and on mu = .inf, in turns.
+
+    The spin with a push of ``batch_closed_loop`` (``sim_seconds / 4`` simulated) of
+    ``robots`` robots on ``'friction'`` (`FRICTION`, one robot in `ICE_EVERY` on `ICE`),
+    ``'grip'`` (all on `FRICTION`: the contact check alone) and ``'rolling'`` (.inf), in
+    turn, ``rounds`` times (a load change hits them alike): the median rates, and per key
+    the fraction of the robot-steps with a wheel slipping.
+    """
+    fleet = [RobotParams()] * robots
+    duration = 0.25 * sim_seconds
+    manoeuvre = spin_impulse(duration=duration, impulse_time=0.5 * duration)
+    gains = batch.design_gains(fleet)
+    steps = int(round(duration * 1000.0))
+    grounds = {'friction': [ICE if i % ICE_EVERY == 0 else FRICTION for i in range(robots)],
+               'grip': FRICTION, 'rolling': Terrain()}
+    rates, slipping = {key: [] for key in grounds}, {}
+    for _ in range(rounds):
+        for key, ground in grounds.items():
+            began = time.perf_counter()
+            result = batch.simulate_batch(fleet, manoeuvre, gains=gains, record=(),
+                                          terrain=ground, backend='numpy')
+            rates[key].append(robots * steps / (time.perf_counter() - began))
+            slipping[key] = float(np.mean(result.slip_time) / duration)
+    return {key: statistics.median(values) for key, values in rates.items()}, slipping
+
+
+def friction_figure(report, durations, setup):
+    """Measure and record the batch closed loop's speed with a finite mu beside mu = .inf."""
+    rates, slipping = measure_friction(durations.batch_sim)
+    robots = BATCH_ROBOTS
+    report.add('batch_friction', f'closed-loop robot-steps/s, {robots} robots on a finite '
+               'terrain.friction, a few slipping (simulate_batch, numpy)',
+               rates['friction'], 'robot-steps/s',
+               {'robots': robots, 'friction': FRICTION.friction,
+                'ice': f'robot i with i % {ICE_EVERY} == 0 on terrain.friction '
+                       f'{ICE.friction:g}',
+                'manoeuvre': 'spin at 180 deg/s, 10 N m impulse on both wheels half-way',
+                'simulated_seconds': 0.25 * durations.batch_sim,
+                'slipping_fraction': slipping['friction'],
+                'timing': 'the grounds in turn, 3 rounds; the median rate'},
+               ('terrain.friction .inf', rates['rolling'], 'robot-steps/s',
+                'the same robots and manoeuvre on rolling wheels, in the same run'),
+               extra={'grip_rate': rates['grip'], 'grip_ratio': rates['grip'] / rates['rolling'],
+                      'grip': f'every robot on terrain.friction {FRICTION.friction:g}: the '
+                              'contact check of every step, no slip',
+                      'grip_slipping_fraction': slipping['grip']}, setup=setup)
 
 
 # --------------------------------------------------------------------------------------------
