@@ -31,7 +31,10 @@ masses, ...) or for which no stabilising LQR exists are marked invalid with the 
 not simulated.
 
 Axes are ``I1``, ``I2``, ``I3`` (the body inertia), any other `RobotParams` field
-(``pendulum_length``, ``body_mass``, ...) and the LQR weights ``q_*`` and ``r_torque``.
+(``pendulum_length``, ``body_mass``, ...), the LQR weights ``q_*`` and ``r_torque``, and the
+ground: ``slope``, ``slope_direction`` and ``friction`` (``terrain.friction``: the wheels
+slip where they need more; each point reports how long a wheel slipped, ``slip_time``).
+The preset ``friction_stop`` is a hard stop from 1 m/s over mu (`PRESET_MANOEUVRES`).
 
 With ``--params-file`` (the nodes' parameter files, e.g. ``config/realistic.yaml``) or a control
 law of your own (``--law package.module:attribute``) every point runs through the two nodes' own
@@ -66,7 +69,7 @@ import numpy as np
 
 from ..core.config_files import ConfigFileError, configs_from_parameters, node_parameters
 from ..core.controller.config import ControllerConfig
-from ..core.physics.model import MODEL_VARIANTS
+from ..core.physics.model import MODEL_VARIANTS, State
 from ..core.physics.robot import ParameterError, RobotParams
 from ..core.physics.terrain import Terrain
 from ..core.settings import values_of
@@ -84,8 +87,9 @@ from ..studies.runs import write_all
 
 WEIGHT_AXES = ('q_pitch', 'q_velocity', 'q_pitch_rate', 'q_yaw_rate', 'q_velocity_integral',
                'q_yaw_rate_integral', 'r_torque')
-TERRAIN_AXES = ('slope', 'slope_direction')
-"""The ground's axes: ``terrain.slope`` and ``terrain.slope_direction`` (rad) of each point."""
+TERRAIN_AXES = ('slope', 'slope_direction', 'friction')
+"""The ground's axes: ``terrain.slope`` and ``terrain.slope_direction`` (rad) and
+``terrain.friction`` (mu, 1) of each point."""
 AXES = ROBOT_COLUMNS + WEIGHT_AXES + TERRAIN_AXES
 """Every name a sweep axis may have."""
 
@@ -106,12 +110,32 @@ PRESETS = {
                  'r_torque': np.round(np.logspace(-2, 2, 21), 10)}, {}),
     'slope_mass': ({'slope': np.round(np.linspace(0.0, 0.6, 25), 10),
                     'body_mass': np.round(np.linspace(20.0, 80.0, 13), 10)}, {}),
+    'friction_stop': ({'friction': np.round(np.linspace(0.05, 1.0, 39), 10)}, {}),
 }
 """``name: (axes, fixed values)`` of the ready-made sweeps.  ``inertia`` is I1 x I3 with the
 I2 of config/paper_case*.yaml, so the paper's Case 1 (0.6, 2.0) and Case 2 (2.0, 0.4) are
 grid points; ``length_mass`` is l x m_B of the default robot; ``weights`` is q_pitch x
 r_torque; ``slope_mass`` is the ground's slope (rad, up the fall line at the start) x m_B
-of the default robot."""
+of the default robot; ``friction_stop`` is mu from 0.05 to 1 (steps of 0.025) of the default
+robot in a hard stop (`PRESET_MANOEUVRES`)."""
+
+
+def hard_stop(speed: float = 1.0, duration: float = 3.0) -> Manoeuvre:
+    """
+    Return a hard stop: driving at ``speed`` (m/s), the command drops to 0 at t = 0.
+
+    The robot starts upright at ``speed``; the controller brakes as hard as its law asks
+    within ``max_wheel_torque`` (20 N m, the demo's motor limits), measured until
+    ``duration`` (s).
+    """
+    return Manoeuvre(duration=duration, commands=((0.0, 0.0, 0.0),),
+                     initial_state=State(velocity=float(speed)))
+
+
+PRESET_MANOEUVRES = {'friction_stop': hard_stop()}
+"""The presets that run a manoeuvre of their own instead of the spin and push of the
+command line (whose ``--spin-rate``, ``--impulse``, ``--impulse-time`` and ``--duration``
+they refuse)."""
 
 
 class SweepError(ValueError):
@@ -232,6 +256,9 @@ class SweepResult(NamedTuple):
     error: Tuple[str, ...] = ()
     """The law's first error at each point (``''`` where it answered at every sample; the
     text the controller node logs), with ``law``; () without."""
+    slip_time: Optional[np.ndarray] = None
+    """How long a wheel slipped (s; physics steps at whose end one slipped), shape (P,): 0
+    where the ground grips (``friction`` .inf), NaN where invalid."""
 
 
 def point_seed(seed: int, index: int) -> int:
@@ -281,6 +308,8 @@ class Chunk(NamedTuple):
     compile_seconds: float
     error: Tuple[str, ...] = ()
     """The law's first error at each point of the chunk (see `SweepResult`)."""
+    slip_time: Optional[np.ndarray] = None
+    """How long a wheel slipped at each point (s; see `SweepResult`)."""
 
 
 def run_chunk(study: Study, first: int, points: Mapping[str, np.ndarray]) -> Chunk:
@@ -356,6 +385,7 @@ def _chunk_batch(study, first, count, robots, configs, terrains, reason, k) -> C
     nan = np.full(count, math.nan)
     fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
     metrics = {name: nan.copy() for name in METRICS}
+    slip_time = nan.copy()
     steps = schedule(manoeuvre, simulator_config(study.base, manoeuvre)).steps
     if runs:
         index = np.array([run[0] for run in runs])
@@ -366,11 +396,12 @@ def _chunk_batch(study, first, count, robots, configs, terrains, reason, k) -> C
                                 backend=study.backend, terrain=[run[3] for run in runs])
         fell[index] = result.fallen
         fall_time[index] = result.fall_time
+        slip_time[index] = result.slip_time
         for name in METRICS:
             metrics[name][index] = getattr(result, name)
     return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
                  metrics=metrics, robot_steps=len(runs) * steps, design_seconds=design_seconds,
-                 compile_seconds=0.0, error=('',) * count)
+                 compile_seconds=0.0, error=('',) * count, slip_time=slip_time)
 
 
 def _point_configs(study, first, robots, configs, terrains, reason):
@@ -417,6 +448,7 @@ def _chunk_nodes(study, first, count, robots, configs, terrains, reason, k) -> C
     nan = np.full(count, math.nan)
     fell, fall_time = np.zeros(count, dtype=bool), nan.copy()
     metrics = {name: nan.copy() for name in METRICS}
+    slip_time = nan.copy()
     if study.nodes[1].get('law'):
         runs = [([i], engine, [controller]) for i, engine, controller in points]
     else:
@@ -435,6 +467,7 @@ def _chunk_nodes(study, first, count, robots, configs, terrains, reason, k) -> C
         window_metrics = PitchWindow(np.full(len(index), manoeuvre.initial_state.pitch),
                                      engine.config.physics_period, _window(manoeuvre))
         latched = [False]           # the controllers' fall latch, at their newest sample
+        slipping = np.zeros(len(index), dtype=np.int64)
 
         def observe(record, latched=latched, point=index[0]):
             latched[0] = record.controllers[0].supervisor.fallen
@@ -442,20 +475,25 @@ def _chunk_nodes(study, first, count, robots, configs, terrains, reason, k) -> C
                 errors[point] = next((text for _, key, text in record.logs[0]
                                       if key == 'law_error'), '')
 
-        def observe_step(state, latched=latched, window_metrics=window_metrics, n=len(index)):
+        def observe_step(state, latched=latched, window_metrics=window_metrics, n=len(index),
+                         slipping=slipping):
             sim = state.robots[0].sim
             window_metrics.observe(state.step, np.broadcast_to(sim.state[3], (n,)),
                                    np.broadcast_to(sim.fallen | latched[0], (n,)))
+            if sim.wheels is not None:
+                slipping[np.broadcast_to((np.asarray(sim.wheels.modes[0]) != 0)
+                                         | (np.asarray(sim.wheels.modes[1]) != 0), (n,))] += 1
 
         state, _ = _run_manoeuvre(engine, controllers, manoeuvre, observe, observe_step)
         robot_steps += state.step * len(index)
         result = window_metrics.result()
         fell[index], fall_time[index] = result['fallen'], result['fall_time']
+        slip_time[index] = slipping * engine.config.physics_period
         for name in METRICS:
             metrics[name][index] = result[name]
     return Chunk(valid=valid, reason=tuple(reason), fell=fell, fall_time=fall_time, k=k,
                  metrics=metrics, robot_steps=robot_steps, design_seconds=design_seconds,
-                 compile_seconds=0.0, error=tuple(errors))
+                 compile_seconds=0.0, error=tuple(errors), slip_time=slip_time)
 
 
 def chunk_size(points: int, workers: int, batch: bool = True) -> int:
@@ -627,6 +665,7 @@ def sweep(points: Mapping[str, Sequence[float]], base: Optional[RobotParams] = N
         backend='nodes' if nodes is not None else backend,
         compile_seconds=max(part.compile_seconds for part in parts),
         error=tuple(text for part in parts for text in part.error) if law else (),
+        slip_time=joined('slip_time'),
         **{name: np.concatenate([part.metrics[name] for part in parts]) for name in METRICS})
 
 
@@ -651,13 +690,14 @@ def write_csv(path: str, result: SweepResult) -> None:
     with open(path, 'w', newline='') as handle:
         writer = csv.writer(handle)
         writer.writerow(names + ['valid', 'fell', 'fall_time', 'k'] + list(METRICS)
-                        + ['reason', 'error'])
+                        + ['slip_time', 'reason', 'error'])
         for i in range(result.valid.size):
             writer.writerow([f'{result.points[n][i]:.9g}' for n in names]
                             + [int(result.valid[i]), int(result.fell[i]),
                                _cell(result.fall_time[i], '.4g'), _cell(result.k[i], '.6g')]
                             + [_cell(getattr(result, m)[i], '.9g') for m in METRICS]
-                            + [result.reason[i], result.error[i] if result.error else ''])
+                            + [_cell(result.slip_time[i], '.4g'), result.reason[i],
+                               result.error[i] if result.error else ''])
 
 
 def _cell(value: float, spec: str) -> str:
@@ -678,6 +718,8 @@ def plot(path: str, result: SweepResult, metric: str = 'rms_deviation',
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
     names = list(result.points)
+    if len(names) == 1:
+        return _plot_line(plt, path, result, metric, title)
     values = np.degrees(getattr(result, metric))
     shown = np.where(result.valid & ~result.fell, values, np.nan)
     finite = shown[np.isfinite(shown)]
@@ -725,6 +767,40 @@ def plot(path: str, result: SweepResult, metric: str = 'rms_deviation',
     plt.close(fig)
 
 
+def _plot_line(plt, path: str, result: SweepResult, metric: str, title: str) -> None:
+    """Draw a sweep of one axis: the metric against it, the falls, and the slip time."""
+    name = next(iter(result.points))
+    x = np.asarray(result.points[name], dtype=float)
+    order = np.argsort(x, kind='stable')
+    x, valid, fell = x[order], result.valid[order], result.fell[order]
+    values = np.degrees(getattr(result, metric))[order]
+    fig, axis = plt.subplots(figsize=(7.5, 4.5))
+    axis.plot(x[valid & ~fell], values[valid & ~fell], 'o-', ms=4, color='tab:blue',
+              label=f'{metric} (upright)')
+    if fell.any():
+        axis.plot(x[fell], np.zeros(int(fell.sum())), 'x', color='tab:red', ms=7,
+                  label='fell')
+    if (~valid).any():
+        axis.plot(x[~valid], np.zeros(int((~valid).sum())), 's', color='0.7', ms=5,
+                  label='invalid')
+    axis.set_xlabel(name)
+    axis.set_ylabel(f'{metric} of the pitch (deg)')
+    handles, labels = axis.get_legend_handles_labels()
+    slip = result.slip_time[order]
+    if np.any(slip[valid] > 0.0):
+        twin = axis.twinx()
+        twin.plot(x[valid], slip[valid], 'd--', ms=4, color='tab:orange',
+                  label='a wheel slipping (s)')
+        twin.set_ylabel('time a wheel slipped (s)')
+        more = twin.get_legend_handles_labels()
+        handles, labels = handles + more[0], labels + more[1]
+    axis.set_title(title or f'sweep: {metric}')
+    axis.legend(handles, labels, fontsize=8, loc='center right')
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def _edges(centres: np.ndarray) -> np.ndarray:
     if centres.size == 1:
         return np.array([centres[0] - 0.5, centres[0] + 0.5])
@@ -757,15 +833,44 @@ def describe(name: str, result: SweepResult) -> str:
             lines.append(f'  {label} RMS pitch deviation {np.degrees(rms[j]):.4f} deg at {point}')
     if 'slope' in result.points:
         lines.extend(_steepest(result, ok))
+    if 'friction' in result.points:
+        lines.extend(_grip(result))
     return '\n'.join(lines)
+
+
+def _others(result: SweepResult, axis: str):
+    """Return the axes but ``axis``, and each point's values of them (a key per point)."""
+    others = [name for name in result.points if name != axis]
+    count = result.valid.size
+    keys = list(zip(*(np.asarray(result.points[n]) for n in others))) if others else \
+        [()] * count
+    return others, keys
+
+
+def _grip(result: SweepResult) -> list:
+    """Return the lines of the lowest mu without slip and upright, per value of the others."""
+    mu = np.asarray(result.points['friction'], dtype=float)
+    others, keys = _others(result, 'friction')
+    lines = []
+    for key in sorted(set(keys)):
+        mine = np.array([k == key for k in keys]) & result.valid
+        where = ', '.join(f'{n} = {v:.4g}' for n, v in zip(others, key))
+        upright = mine & ~result.fell
+        gripped = upright & (result.slip_time == 0.0)
+        fell, slipped = mine & result.fell, mine & (result.slip_time > 0.0)
+        lowest = {label: f'{mu[chosen].min():.4g}' if chosen.any() else 'none'
+                  for label, chosen in (('grip', gripped), ('upright', upright))}
+        above = (f' (slips from {mu[slipped].max():.4g} down)' if slipped.any() else '')
+        falls = (f' (falls from {mu[fell].max():.4g} down)' if fell.any() else '')
+        lines.append(f'  lowest friction without slip{" at " + where if where else ""}: '
+                     f'{lowest["grip"]}{above}; lowest upright: {lowest["upright"]}{falls}')
+    return lines
 
 
 def _steepest(result: SweepResult, held: np.ndarray) -> list:
     """Return the lines of the steepest slope held, for each value of the other axes."""
     slopes = np.asarray(result.points['slope'], dtype=float)
-    others = [name for name in result.points if name != 'slope']
-    keys = list(zip(*(np.asarray(result.points[n]) for n in others))) if others else \
-        [()] * slopes.size
+    others, keys = _others(result, 'slope')
     lines = []
     for key in sorted(set(keys)):
         mine = np.array([k == key for k in keys])
@@ -902,6 +1007,23 @@ def _specs(options):
     return runs
 
 
+MANOEUVRE_OPTIONS = ('spin_rate', 'impulse', 'impulse_time', 'duration')
+"""The options of the spin and push (`spin_impulse`), which a preset of `PRESET_MANOEUVRES`
+does not run."""
+
+
+def _check_own_manoeuvres(options, specs) -> None:
+    """Refuse spin and push options given with a preset that runs a manoeuvre of its own."""
+    own = [name for name, *_ in specs if name in PRESET_MANOEUVRES]
+    defaults = _parser()
+    given = [f'--{name.replace("_", "-")}' for name in MANOEUVRE_OPTIONS
+             if getattr(options, name) != defaults.get_default(name)]
+    if own and given:
+        raise SweepError(f'--preset {own[0]} runs its own manoeuvre (a hard stop from '
+                         f'{PRESET_MANOEUVRES[own[0]].initial_state.velocity:g} m/s): '
+                         f'{", ".join(given)} do not apply to it; run it alone')
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -954,6 +1076,7 @@ def _run(options) -> int:
         manoeuvre = spin_impulse(options.spin_rate, options.impulse_time, options.duration,
                                  options.impulse)
         specs = _specs(options)
+        _check_own_manoeuvres(options, specs)
         if options.chunk_size is not None and options.chunk_size < 1:
             raise AxisValuesError(f'--chunk-size must be >= 1, got {options.chunk_size}')
         workers = options.workers
@@ -966,7 +1089,9 @@ def _run(options) -> int:
         with connect(workers, options.scheduler) as client:
             for name, points, shape, held in specs:
                 said = []
-                result = sweep(points, manoeuvre=manoeuvre, variant=options.model, fixed=held,
+                own = PRESET_MANOEUVRES.get(name)
+                result = sweep(points, manoeuvre=own or manoeuvre, variant=options.model,
+                               fixed=held,
                                shape=shape, chunk=options.chunk_size,
                                files=options.params_file, seed=options.seed, law=options.law,
                                backend=options.backend, client=client,
@@ -974,8 +1099,10 @@ def _run(options) -> int:
                                    f'sweep {name}', chunks, count),
                                law_errors=_law_errors(name, points, said) if options.law
                                else None)
-                title = (f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
-                         f'{options.impulse:g} N m impulse at {options.impulse_time:g} s'
+                title = ((f'{name}: a hard stop from '
+                          f'{own.initial_state.velocity:g} m/s' if own is not None else
+                          f'{name}: spin {math.degrees(options.spin_rate):.0f} deg/s, '
+                          f'{options.impulse:g} N m impulse at {options.impulse_time:g} s')
                          + (f' ({", ".join(f"{k}={v:g}" for k, v in held.items())})'
                             if held else ''))
                 files = {f'sweep_{name}.csv': lambda path: write_csv(path, result),
