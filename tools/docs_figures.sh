@@ -24,7 +24,13 @@ python3 -m twbmr_ros.apps.sweep --output "$work/slope" --preset slope_mass --spi
 cat "$work/slope.txt"
 cp "$work/slope/sweep_slope_mass.png" "$out/"
 grep 'steepest slope held' "$work/slope.txt" > "$out/sweep_slope_mass.txt"
+# A hard stop from 1 m/s over mu: where the wheels begin to slip, and where it falls.
+python3 -m twbmr_ros.apps.sweep --output "$work/friction" --preset friction_stop \
+    > "$work/friction.txt"
+cat "$work/friction.txt"
+cp "$work/friction/sweep_friction_stop.png" "$out/"
+grep 'lowest friction without slip' "$work/friction.txt" > "$out/sweep_friction_stop.txt"
 python3 tools/identification_run.py --output "$out"
 echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
-  "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif," \
-  "$out/sweep_slope_mass.txt"
+  "$out/{sweep_slope_mass,sweep_friction_stop,identification}.png, $out/spin_push.gif," \
+  "$out/sweep_slope_mass.txt, $out/sweep_friction_stop.txt"

@@ -27,7 +27,10 @@ import numpy as np
 import pytest
 
 from twbmr_ros.apps import sweep as sw
+from twbmr_ros.core.physics.contact import contact_forces, traction_demand
+from twbmr_ros.core.physics.model import accelerations, State
 from twbmr_ros.core.physics.robot import RobotParams
+from twbmr_ros.core.physics.terrain import FLAT
 from twbmr_ros.core.simulator.scenario import simulate
 
 MANOEUVRE = sw.spin_impulse(impulse_time=2.0, duration=4.0)
@@ -389,3 +392,55 @@ def test_bad_files_seeds_and_folders_are_refused_in_one_line_before_the_run(tmp_
         assert sw.main(quick + ['--output', str(folder)]) == 2
         one_line(capsys, f'--output {folder}: {a_file} is a file, not a folder')
     assert not (tmp_path / 'out').exists()
+
+
+# ---- the friction axis: where slip begins ---------------------------------------------------
+def test_a_hard_stop_slips_exactly_below_the_friction_its_rolling_run_needs():
+    # Until a wheel slips a run is the rolling one, so it slips if and only if mu is below
+    # the largest friction demand |F_i| / N_i of the rolling run (mu = .inf) at the ends of
+    # its steps (contact_forces, the Newton-Euler forces of the rolling model).
+    stop = sw.hard_stop(duration=1.0)
+    robot = RobotParams()
+    trace = simulate(robot, stop)
+    demand = 0.0
+    for state, motor, push in zip(trace.states[1:], trace.motor[1:], trace.disturbance[1:]):
+        torques = tuple(motor + push)
+        forces = contact_forces(robot, FLAT, state,
+                                accelerations(robot, State(*state), torques), torques)
+        demand = max(demand, *traction_demand(forces))
+    assert 0.2 < demand < 1.0               # braking from 1 m/s asks a good deal of grip
+    grid = [0.9 * demand, 0.999 * demand, 1.001 * demand, 1.5 * demand]
+    result = sw.sweep({'friction': grid}, manoeuvre=stop)
+    assert (result.slip_time > 0.0).tolist() == [True, True, False, False]
+    lines = sw.describe('stop', result).splitlines()
+    assert lines[-1].startswith(f'  lowest friction without slip: {1.001 * demand:.4g} '
+                                f'(slips from {0.999 * demand:.4g} down); lowest upright:')
+    # the nodes' loop slips at the same points
+    nodes = sw.sweep({'friction': grid[1:3]}, manoeuvre=stop, files=['robot.yaml'])
+    assert (nodes.slip_time > 0.0).tolist() == [True, False]
+
+
+def test_the_friction_preset_and_a_monte_carlo_over_friction_from_the_command_line(
+        tmp_path, capsys):
+    out = tmp_path / 'mc'
+    assert sw.main(['--workers', '0', '--output', str(out), '--samples', '6',
+                    '--vary', 'terrain.friction=uniform:0.1:1.0', '--duration', '2',
+                    '--impulse-time', '1', '--impulse', '30']) == 0
+    with open(out / 'sweep_montecarlo.csv') as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 6 and all(0.1 <= float(row['friction']) <= 1.0 for row in rows)
+    assert all(row['slip_time'] != '' for row in rows)
+    # a negative mu drawn is an invalid point, named
+    assert sw.main(['--workers', '0', '--output', str(out), '--samples', '4',
+                    '--vary', 'terrain.friction=normal:0:1', '--seed', '1']) == 0
+    with open(out / 'sweep_montecarlo.csv') as handle:
+        bad = [row for row in csv.DictReader(handle) if float(row['friction']) <= 0.0]
+    assert bad and all(row['valid'] == '0' and 'terrain.friction' in row['reason']
+                       for row in bad)
+    capsys.readouterr()
+    # the hard stop's own manoeuvre takes no spin or push
+    assert sw.main(['--workers', '0', '--output', str(out), '--preset', 'friction_stop',
+                    '--impulse', '5']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and '--impulse do not apply' in err
+    assert sw.PRESETS['friction_stop'][0].keys() == {'friction'}
