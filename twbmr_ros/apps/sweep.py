@@ -833,8 +833,8 @@ def describe(name: str, result: SweepResult) -> str:
             lines.append(f'  {label} RMS pitch deviation {np.degrees(rms[j]):.4f} deg at {point}')
     if 'slope' in result.points:
         lines.extend(_steepest(result, ok))
-    if 'friction' in result.points:
-        lines.extend(_grip(result))
+    if 'friction' in result.points and (result.shape is not None or len(result.points) == 1):
+        lines.extend(_grip(result))     # (per value of the other axes of a grid)
     return '\n'.join(lines)
 
 

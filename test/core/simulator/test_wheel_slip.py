@@ -20,7 +20,8 @@ The one-robot engine on a slippery ground: the slipping equations, what the sens
   odometry leaves odom by r times the wheels' angle offset, the IMU reads the chassis'
   true acceleration (the truth's finite differences), and the run repeats bit for bit;
 * slip and a lateral skid (a turn past the friction circle) are said in the diagnostics;
-* the engine of N robots at once runs each robot's slipping loop, bit for bit.
+* the engine of N robots at once runs each robot's slipping loop, bit for bit;
+* a wheel that would lift off (its normal force <= 0) is counted and said.
 """
 
 import math
@@ -31,7 +32,7 @@ import pytest
 from twbmr_ros.core.config_files import node_configs
 from twbmr_ros.core.simulator import batch
 from twbmr_ros.core.simulator.closed_loop import _run_nodes
-from twbmr_ros.core.simulator.engine import simulation_status
+from twbmr_ros.core.simulator.engine import lifting_wheels, simulation_status
 
 NS = 1_000_000_000
 
@@ -158,3 +159,32 @@ def test_the_nodes_loop_of_n_robots_on_ice_is_each_robot_s_loop_bit_for_bit():
             tuple(one.reading[1].linear_acceleration)
         wheels = together.robots[0].reading[2]
         assert tuple(float(p[i]) for p in wheels.positions) == tuple(one.reading[2].positions)
+
+
+@pytest.mark.parametrize('mu', [math.inf, 0.9])
+def test_a_wheel_lifting_off_in_a_fast_turn_is_counted_and_said(mu):
+    # Turning left at v psi' = 16 m/s^2 the load moves to the outer (right) wheel past all
+    # of it (the centrifugal moment m v psi' h against the weight's m g d / 2, h ~ r + l =
+    # 0.34 m, d / 2 = 0.295 m: from about 8.5 m/s^2): the inner wheel would lift; at
+    # v psi' = 0.25 m/s^2 nothing lifts.
+    engine, _ = node_configs((), simulator={'terrain.friction': mu,
+                                            'initial_state.velocity': 4.0,
+                                            'initial_state.yaw_rate': 4.0})
+    state = engine.start()
+    for _ in range(3):
+        state, _ = engine.sample(state)
+        state = engine.integrate(state, 1)
+    assert state.robots[0].lift_off == (1, True)        # begun once, lifting at every sample
+    assert lifting_wheels(engine.dynamics[0], state.robots[0].sim,
+                          engine.slip_models[0]) == 'left wheel'
+    level, message, values, _ = simulation_status(
+        engine.config, engine.configs[0], state, 0, 1.0, (0, 0), {}, True)
+    assert level == 'warn' and 'wheel lift-off' in message
+    assert values['wheel_lift_offs'] == '1' and values['wheel_lifting'] == 'true'
+    engine, _ = node_configs((), simulator={'terrain.friction': mu,
+                                            'initial_state.velocity': 0.5,
+                                            'initial_state.yaw_rate': 0.5})
+    state, _ = engine.sample(engine.start())
+    assert state.robots[0].lift_off == (0, False)
+    assert simulation_status(engine.config, engine.configs[0], state, 0, 1.0, (0, 0), {},
+                             True)[2]['wheel_lifting'] == 'false'

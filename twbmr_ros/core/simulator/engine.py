@@ -58,12 +58,13 @@ import numpy as np
 from .simulation import (accelerations_now, batch_slip, initial_simulation, physics_step,
                          sensor_reading, SimulationState, SimulatorConfig, slip_model,
                          TimedInput)
+from ..physics.contact import contact_forces
 from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
                              stack_coefficients)
 from ..physics.robot import stack_robot_params
 from ..physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
                                      sample_imu, sample_wheels)
-from ..physics.slip import ROLLING
+from ..physics.slip import ROLLING, wheel_accelerations
 from ..physics.terrain import from_odom, plane, stack_planes, to_odom
 from ..xp import SCALAR
 
@@ -235,6 +236,10 @@ class RobotState(NamedTuple):
     """On a ground where the wheels may slip: the wheels' slips begun (a wheel rolling at one
     step, slipping at the next), the lateral skids begun (`SimulationState.skidding`), and
     the steps with stick-slip events left unlocated (`SimulationState.unresolved`)."""
+    lift_off: Tuple[int, bool] = (0, False)
+    """The lift-offs begun (a wheel whose normal force is <= 0 at a sample where neither's
+    was at the one before: the model keeps both wheels on the ground), and whether one
+    lifts at the last sample measured (`lifting_wheels`; one robot)."""
 
 
 class EngineState(NamedTuple):
@@ -633,11 +638,13 @@ class Engine:
                 robot = RobotState(sim=self._initial_simulation(config, step),
                                    sensing=self._sensing_afresh(config, robot),
                                    answered_ns=-1 if state.time_reset else robot.answered_ns,
-                                   saturation=robot.saturation, slip=robot.slip)
+                                   saturation=robot.saturation, slip=robot.slip,
+                                   lift_off=(robot.lift_off[0], False))
             elif state.time_reset:
                 robot = RobotState(sim=robot.sim._replace(step=0),
                                    sensing=self._sensing_afresh(config, robot, robot.sim),
-                                   saturation=robot.saturation, slip=robot.slip)
+                                   saturation=robot.saturation, slip=robot.slip,
+                                   lift_off=robot.lift_off)
             if i in placed:
                 robot = self._placed(config, robot, placed[i])
             robots.append(robot)
@@ -739,15 +746,15 @@ class Engine:
             if self.lockstep:
                 return state
             stamp_ns = now_ns
-        sim, sensing, command, answer, answered, disturbance, reading, saturation, slip = \
-            state.robots[index]
+        sim, sensing, command, answer, answered, disturbance, reading, saturation, slip, \
+            lift_off = state.robots[index]
         answered = answered if answered > stamp_ns else stamp_ns
         if not self.lockstep:
             command = TimedInput(torques, from_step)
         elif answer is None or stamp_ns >= answer[1]:
             answer = (torques, stamp_ns)
         robot = RobotState(sim, sensing, command, answer, answered, disturbance, reading,
-                           saturation, slip)
+                           saturation, slip, lift_off)
         return self._with_robot(state, index, robot)
 
     def stamped_ahead(self, state: EngineState, index: int, stamp_ns: int) -> bool:
@@ -798,8 +805,8 @@ class Engine:
         robots = []
         for index, (robot, co, limits, model) in enumerate(zip(
                 state.robots, self.coefficients, self.limits, self.slip_models)):
-            sim, sensing, command, answer, answered, disturbance, reading, saturation, slip = \
-                robot
+            sim, sensing, command, answer, answered, disturbance, reading, saturation, slip, \
+                lift_off = robot
             motor = limits.motor.enabled
             for k in range(step, end):
                 before = sim
@@ -817,7 +824,7 @@ class Engine:
                     command, answer = answer_in_force(answer[0], k), None
             # (built field by field: `_replace` cost a sixth of a sample's five steps)
             robots.append(RobotState(sim, sensing, command, answer, answered, disturbance,
-                                     reading, saturation, slip))
+                                     reading, saturation, slip, lift_off))
         return EngineState(end, tuple(robots), *state[2:])
 
     def clock_due(self, step: int) -> bool:
@@ -854,6 +861,10 @@ class Engine:
     def _measure(robot: RobotState, config: SimulatorConfig, dynamics: Dynamics, step: int,
                  full: bool, xp=SCALAR, slip=None) -> RobotState:
         reading = sensor_reading(dynamics, robot.sim, xp, slip)
+        if xp is SCALAR:
+            lifting = bool(lifting_wheels(dynamics, robot.sim, slip))
+            count, was = robot.lift_off
+            robot = robot._replace(lift_off=(count + (lifting and not was), lifting))
         sensing, imu = sample_imu(config.sensors, robot.sensing, reading, step,
                                   config.steps_per_imu / config.physics_rate, xp)
         wheels = robot.reading[2] if robot.reading is not None else None
@@ -881,6 +892,28 @@ class Engine:
                       imu=tuple(r.reading[1] for r in robots),
                       wheels=tuple(r.reading[2] for r in robots),
                       reset=(False,) * len(robots), causes=('',) * len(robots))
+
+
+def lifting_wheels(dynamics: Dynamics, sim: SimulationState, slip=None) -> str:
+    """
+    Return which wheels would lift off now: 'left wheel', 'right wheel', 'both wheels' or ''.
+
+    A wheel whose normal force (`twbmr_ros.core.physics.contact.contact_forces`, of the
+    accelerations the sensors read: `accelerations_now`) is <= 0 would leave the ground,
+    which the model does not let it (it keeps both on the plane); one robot.
+    """
+    if sim.fallen:
+        return ''
+    total = (sim.applied[0] + sim.disturbance[0], sim.applied[1] + sim.disturbance[1])
+    if slip is not None and sim.wheels is not None:
+        normal = wheel_accelerations(slip, sim.state, sim.wheels, total).normal
+    else:
+        forces = contact_forces(dynamics.params, dynamics.plane, sim.state,
+                                accelerations_now(dynamics, sim), total)
+        normal = (forces.normal_left, forces.normal_right)
+    left, right = (not value > 0.0 for value in normal)
+    return 'both wheels' if left and right else 'left wheel' if left else \
+        'right wheel' if right else ''
 
 
 def slipping_wheels(sim: SimulationState) -> str:
@@ -953,6 +986,10 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
         values.update(wheel_slipping=slipping or 'none', wheel_slips=str(slips),
                       lateral_skidding=str(sim.skidding).lower(), lateral_skids=str(skids),
                       slip_steps_unresolved=str(unresolved))
+    lifting = 'wheel lift-off: a wheel carries no load (not modelled: the wheels keep to ' \
+        'the ground)' if robot.lift_off[1] and not sim.fallen else ''
+    values.update(wheel_lift_offs=str(robot.lift_off[0]),
+                  wheel_lifting=str(bool(lifting)).lower())
     values.update({key: str(value) for key, value in counters.items()})
     values['lockstep_timeouts'] = str(state.unanswered)
     values['waiting_for_controller'] = f'{waited:.1f}'
@@ -960,7 +997,8 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
         ('error', 'fallen: lying on the ground', sim.fallen), ('error', conflict, conflict),
         ('warn', f'waiting {waited:.1f} s for its controller to answer', waited > 0.0),
         ('warn', f'wheel slip: {slipping} slipping (encoders and wheel odometry do not '
-         'follow the ground)', slipping), ('warn', skidding, skidding)) if on]
+         'follow the ground)', slipping), ('warn', skidding, skidding),
+        ('warn', lifting, lifting)) if on]
     if not problems:
         return 'ok', 'upright', values, robot.saturation
     level = 'error' if any(level == 'error' for level, _ in problems) else 'warn'

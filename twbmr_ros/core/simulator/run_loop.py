@@ -44,9 +44,9 @@ import time
 from typing import Callable, List, NamedTuple, Optional, Protocol, Sequence, Tuple
 
 from .engine import (ask_placement, ask_reset, ask_step, change_state, edits_waiting, Engine,
-                     OK, PLACED, Placement, Requests, RESET, retract_steps, run_end, Sample,
-                     simulation_state, slipping_wheels, step_refusal, StepOutcome,
-                     Transition, unanswered_note)
+                     lifting_wheels, OK, PLACED, Placement, Requests, RESET, retract_steps,
+                     run_end, Sample, simulation_state, slipping_wheels, step_refusal,
+                     StepOutcome, Transition, unanswered_note)
 
 RESEND_PERIOD = 0.25     # s of wall time before an unanswered sample is published again
 RESYNC_LAG = 0.25        # s of wall time behind schedule after which pacing starts afresh
@@ -150,6 +150,7 @@ class SimulationLoop:
         self._stop = threading.Event()
         self._falls = set()
         self._slip_marks = [robot.slip for robot in self.state.robots]
+        self._lift_marks = [robot.lift_off[0] for robot in self.state.robots]
 
     # ---- the simulation control (service threads) ---------------------------------------
     def simulation_state(self) -> str:
@@ -437,6 +438,18 @@ class SimulationLoop:
                                f'{sample.step / self.config.physics_rate:.3f} s')
         if sample.restarted:
             self.ports.log('info', 'simulation time reset to t = 0')
+        for index, robot in enumerate(self.state.robots):
+            if robot.lift_off[0] != self._lift_marks[index]:
+                self._lift_marks[index] = robot.lift_off[0]
+                which = lifting_wheels(self.engine.dynamics[index], robot.sim,
+                                       self.engine.slip_models[index]) or 'a wheel'
+                self.ports.log('warning', (
+                    f'{self.names[index]}: wheel lift-off at t = '
+                    f'{sample.step / self.config.physics_rate:.3f} s: {which} '
+                    f'carries no load (its normal force is <= 0; {robot.lift_off[0]} lift-offs '
+                    'so far): the model keeps both wheels on the ground, so the run is not '
+                    'physical from here until it lands; turn or brake less hard'),
+                    key=('lift', index))
         if clock and self.engine.clock_due(sample.step):
             self.ports.clock(sample.step)
         self.ports.publish(sample)
