@@ -38,7 +38,7 @@ from twbmr_ros.core.physics.contact import contact_forces, traction_demand
 from twbmr_ros.core.physics.model import Dynamics, State
 from twbmr_ros.core.physics.terrain import FLAT, plane, stack_planes, Terrain
 from twbmr_ros.core.settings import ParameterError
-from twbmr_ros.core.simulator.batch import batch_coefficients
+from twbmr_ros.core.simulator.batch import batch_coefficients, batch_slips
 from twbmr_ros.core.simulator.simulation import robot_configs, simulator_config_from_mapping
 from twbmr_ros.core.xp import ARRAY
 
@@ -243,10 +243,10 @@ def test_kinetic_friction_above_static_is_refused():
         Terrain(friction=0.3, kinetic_friction=0.5)
 
 
-def test_the_one_robot_engine_takes_a_finite_friction_the_batch_paths_refuse_it():
-    # No silent wrong answer: the engines of N robots integrate rolling only, so they refuse
-    # a ground that could make a wheel slip, naming the setting and the fix; the simulator's
-    # own settings (one robot, its slipping equations) take it.
+def test_every_engine_takes_a_finite_friction_with_the_rolling_model_s_constants():
+    # The simulator's own settings (one robot per name) and the batch (each robot its
+    # ground) take a finite mu: the model's constants are the rolling ones, and the robots
+    # whose ground may slip get a slip model (the slipping equations), the others none.
     assert simulator_config_from_mapping({'terrain.friction': 0.8}).terrain.slips
     values = {'robots': ['r1', 'r2'], 'r2.terrain.friction': 0.8}
     configs = robot_configs(simulator_config_from_mapping(values), values)
@@ -254,8 +254,10 @@ def test_the_one_robot_engine_takes_a_finite_friction_the_batch_paths_refuse_it(
     icy = Terrain(slope=0.1, friction=0.15)
     assert Dynamics(ROBOTS[0], 'exact', icy).co == Dynamics(ROBOTS[0], 'exact',
                                                             Terrain(slope=0.1)).co
-    with pytest.raises(ParameterError, match=r'terrain\.friction = 0\.15.*slip.*\.inf'):
-        batch_coefficients([ROBOTS[0], ROBOTS[1]], 'exact', [Terrain(), icy])
+    stacked = batch_coefficients([ROBOTS[0], ROBOTS[1]], 'exact', [Terrain(), icy])
+    assert [field[1] for field in stacked] == list(Dynamics(ROBOTS[1], 'exact', icy).co)
+    models = batch_slips([ROBOTS[0], ROBOTS[1]], 'exact', [Terrain(), icy])
+    assert models[0] is None and models[1].friction.static == 0.15
     # mu = inf with any mu_k is the rolling model, bit for bit
     assert Dynamics(ROBOTS[1], 'exact', Terrain(slope=0.1, kinetic_friction=0.2)).co == \
         Dynamics(ROBOTS[1], 'exact', Terrain(slope=0.1)).co
