@@ -331,10 +331,21 @@ def _joined(values):
 
 def slipped(before, robot) -> np.ndarray:
     """
-    Return whether a robot's wheel slipped in a step (a bool, or bools (N,) for N robots).
+    Return whether a robot's wheel slipped in a step: at its end, or began to in it.
 
-    ``before`` is its engine count of slips begun before the step (`RobotState.slip`), and
-    ``robot`` its `RobotState` after: a wheel slips at the step's end, or began to in it.
+    Parameters
+    ----------
+    before : int or ndarray
+        The engine's count of slips begun before the step (``RobotState.slip[0]``; (N,)
+        for N robots).
+    robot : RobotState
+        The robot after the step (`twbmr_ros.core.simulator.engine.RobotState`).
+
+    Returns
+    -------
+    ndarray of bool
+        Shape () for one robot, (N,) for N.
+
     """
     wheels = robot.sim.wheels
     if wheels is None:
@@ -502,7 +513,9 @@ class BalanceVectorEnv(VectorEnv):
     an episode ended resets that robot, returns its first observation with reward 0 and
     ignores its action); ``reset(seed=s)`` seeds robot i with ``s + i`` (or takes a list of
     seeds), ``reset()`` goes on with each robot's generator, ``reset(options={'reset_mask':
-    mask})`` starts the robots of ``mask`` only; ``info`` holds arrays (N,).
+    mask})`` starts the robots of ``mask`` only; ``info`` holds arrays (N,): ``time``,
+    ``slipping`` (a wheel slipped in this step: a finite ``terrain.friction``) and
+    ``slip_steps`` (the steps of the episode a wheel slipped in).
 
     ``backend`` is the batch engine's (`twbmr_ros.core.simulator.kernel`: ``'auto'``, the compiled
     kernel where numba is installed, else ``'numpy'``); the compiled kernel runs the physics

@@ -196,9 +196,18 @@ def batch_slips(robots: Sequence[RobotParams], variant: Union[str, Sequence[str]
     """
     Return the slip model of each of N robots, None where its ground never slips.
 
-    The arguments are `batch_coefficients`'; the models are
-    `twbmr_ros.core.simulator.simulation.terrain_slip_model`'s, what the batch engine's
-    robots whose ``terrain.friction`` is finite slip by (`twbmr_ros.core.physics.slip`).
+    Parameters
+    ----------
+    robots, variant, terrain
+        As `batch_coefficients`' (N robots; one variant and ground, or one per robot).
+
+    Returns
+    -------
+    list of SlipModel or None
+        Per robot `twbmr_ros.core.simulator.simulation.terrain_slip_model`'s: what the batch
+        engine's robots whose ``terrain.friction`` is finite slip by
+        (`twbmr_ros.core.physics.slip`), for ``Engine(..., slips=...)``.
+
     """
     terrains = _terrains(terrain, len(robots))
     if not any(ground.slips for ground in terrains):

@@ -422,7 +422,24 @@ def slip_model(config: SimulatorConfig, dynamics: Dynamics) -> Optional[SlipMode
 
 def terrain_slip_model(params: RobotParams, co: Coefficients,
                        terrain: Terrain) -> Optional[SlipModel]:
-    """Return the `SlipModel` of a robot (its model's constants ``co``) on ``terrain``, or None."""
+    """
+    Return what the slipping equations need of a robot on ``terrain``, or None.
+
+    Parameters
+    ----------
+    params : RobotParams
+        The robot.
+    co : Coefficients
+        Its model's constants on that ground (`twbmr_ros.core.physics.model.coefficients`).
+    terrain : Terrain
+        The ground: its plane, ``friction`` and ``kinetic_friction``.
+
+    Returns
+    -------
+    SlipModel or None
+        None for ``terrain.friction`` = .inf (the wheels never slip).
+
+    """
     if not terrain.slips:
         return None
     return SlipModel(params, co, plane(terrain), Friction(terrain.friction, terrain.kinetic))
@@ -485,18 +502,15 @@ def batch_slip(models) -> Optional[BatchSlip]:
     if not finite.size:
         return None
     chosen = [models[i] for i in finite]
-
-    def column(value):
-        return np.array([value(model) for model in chosen], dtype=float)
+    robots = [model.params for model in chosen]
     params = ContactArrays(
-        *(column(lambda model, name=name: getattr(model.params, name))
-          for name in ContactArrays._fields if name not in ('body_inertia', 'gravity')),
-        body_inertia=tuple(column(lambda model, k=k: model.params.body_inertia[k])
-                           for k in range(3)),
-        gravity=column(lambda model: model.params.gravity))
+        **{name: np.array([getattr(robot, name) for robot in robots], dtype=float)
+           for name in ContactArrays._fields if name != 'body_inertia'},
+        body_inertia=tuple(np.array([robot.body_inertia[k] for robot in robots], dtype=float)
+                           for k in range(3)))
     return BatchSlip(models, finite, finite.size == len(models), params,
                      stack_planes([model.ground for model in chosen]),
-                     column(lambda model: model.friction.static))
+                     np.array([model.friction.static for model in chosen], dtype=float))
 
 
 def _rolling_wheels(n: int) -> Wheels:
