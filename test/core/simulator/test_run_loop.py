@@ -427,3 +427,21 @@ def test_wheel_slip_and_a_lateral_skid_are_said_once_each_time_they_begin():
                                           'initial_state.yaw_rate': 2.0})
     loop.run()
     assert not [text for _, text in ports.lines if 'slip' in text or 'skid' in text]
+
+
+def test_a_wheel_lift_off_is_said_once_each_time_it_begins():
+    # At 4 m/s turning at 4 rad/s the turn's centrifugal moment takes all the load off the
+    # inner wheel (v psi' = 16 m/s^2, above g d / (2 (r + l)) = 8.5 m/s^2): a warning, once
+    # per lift-off begun; the default turn of this file (0.12 m/s^2) lifts nothing.
+    loop, ports = loop_of(stop_at=100, **{'initial_state.velocity': 4.0,
+                                          'initial_state.yaw_rate': 4.0})
+    loop.run()
+    lifted = [(level, text) for level, text in ports.lines if 'wheel lift-off' in text]
+    count = loop.state.robots[0].lift_off[0]
+    assert count >= 1 and len(lifted) == count
+    assert all(level == 'warning' for level, _ in lifted)
+    assert 'left wheel carries no load' in lifted[0][1] and 'not physical' in lifted[0][1]
+    loop, ports = loop_of(stop_at=100)
+    loop.run()
+    assert loop.state.robots[0].lift_off == (0, False)
+    assert not [text for _, text in ports.lines if 'lift-off' in text]
