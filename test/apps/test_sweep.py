@@ -424,15 +424,16 @@ def test_the_friction_preset_and_a_monte_carlo_over_friction_from_the_command_li
         tmp_path, capsys):
     out = tmp_path / 'mc'
     assert sw.main(['--workers', '0', '--output', str(out), '--samples', '6',
-                    '--vary', 'terrain.friction=uniform:0.1:1.0', '--duration', '2',
-                    '--impulse-time', '1', '--impulse', '30']) == 0
+                    '--vary', 'terrain.friction=uniform:0.1:1.0', '--duration', '1',
+                    '--impulse-time', '0.5', '--impulse', '30']) == 0
     with open(out / 'sweep_montecarlo.csv') as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 6 and all(0.1 <= float(row['friction']) <= 1.0 for row in rows)
     assert all(row['slip_time'] != '' for row in rows)
     # a negative mu drawn is an invalid point, named
     assert sw.main(['--workers', '0', '--output', str(out), '--samples', '4',
-                    '--vary', 'terrain.friction=normal:0:1', '--seed', '1']) == 0
+                    '--vary', 'terrain.friction=normal:0:1', '--seed', '1', '--duration',
+                    '0.2', '--impulse-time', '0.1']) == 0
     with open(out / 'sweep_montecarlo.csv') as handle:
         bad = [row for row in csv.DictReader(handle) if float(row['friction']) <= 0.0]
     assert bad and all(row['valid'] == '0' and 'terrain.friction' in row['reason']

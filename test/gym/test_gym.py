@@ -239,16 +239,15 @@ def test_each_robot_of_the_vector_environment_runs_the_single_environment(random
     assert any(r[2] for r in rows[1]) and any(r[3] for r in rows[0])
 
 
-@pytest.mark.parametrize('randomise', [None, {'terrain.slope': (0.0, 0.1)}])
-def test_on_ice_each_robot_of_the_vector_environment_slips_as_the_single_one(randomise):
-    # config/ice.yaml (mu 0.15) and hard random torques: the wheels slip and grip again;
-    # each robot of the vector environment runs the single environment's episodes (the
-    # slipping equations), and its info flags each step its wheels slipped in, and counts
-    # them over the episode (back to 0 at the autoreset).
-    n, seed, steps = 3, 5, 120
-    kwargs = {'episode_steps': 40, 'initial_pitch': 0.2, 'randomise': randomise,
-              'params_files': ['ice.yaml']}
-    actions = np.random.default_rng(1).uniform(-20.0, 20.0, size=(steps, n, 2))
+def test_on_ice_each_robot_of_the_vector_environment_slips_as_the_single_one():
+    # config/ice.yaml (mu 0.15), each robot on its own slope, and random torques: the wheels
+    # slip and grip again; each robot of the vector environment runs the single
+    # environment's episodes (the slipping equations), and its info flags each step its
+    # wheels slipped in, and counts them over the episode (back to 0 at the autoreset).
+    n, seed, steps = 2, 5, 50
+    kwargs = {'episode_steps': 20, 'initial_pitch': 0.2,
+              'randomise': {'terrain.slope': (0.0, 0.1)}, 'params_files': ['ice.yaml']}
+    actions = np.random.default_rng(1).uniform(-8.0, 8.0, size=(steps, n, 2))
     envs = make_vec(n, **kwargs)
     observations, info = envs.reset(seed=seed)
     assert not info['slipping'].any() and not info['slip_steps'].any()

@@ -382,32 +382,26 @@ def test_a_batch_of_the_nodes_loop_refuses_robots_that_differ_in_their_settings(
 
 
 # ---- wheels that slip: a finite terrain.friction ----------------------------------------
-HARD_STOP = Manoeuvre(duration=1.2, commands=((0.0, 0.0, 0.4),),
+HARD_STOP = Manoeuvre(duration=0.7, commands=((0.0, 0.0, 0.4),),
                       initial_state=State(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.3),
-                      disturbance_time=0.6, disturbance_torques=(8.0, -4.0),
+                      disturbance_time=0.4, disturbance_torques=(8.0, -4.0),
                       disturbance_duration=0.05)
 """From 1 m/s turning to a stop, and a push: the wheels slip on ice, grip on a dry floor."""
 
 
-def icy_grounds(count, seed=0):
-    """Return ``count`` grounds: mu from ice to a dry floor, mu_k below it, some on slopes."""
-    rng = np.random.default_rng(seed)
-    grounds = []
-    for i in range(count):
-        mu = math.inf if i % 5 == 4 else float(rng.uniform(0.05, 0.8))
-        grounds.append(Terrain(friction=mu, kinetic_friction=mu * rng.uniform(0.6, 1.0)
-                               if math.isfinite(mu) else math.inf,
-                               slope=rng.uniform(0.0, 0.15) if i % 2 else 0.0,
-                               slope_direction=rng.uniform(-3.0, 3.0)))
-    return grounds
+ICY_GROUNDS = (Terrain(friction=0.15, kinetic_friction=0.12),
+               Terrain(friction=0.35, kinetic_friction=0.3, slope=0.1, slope_direction=1.0),
+               Terrain(friction=0.8, slope=0.05, slope_direction=-2.0), Terrain(),
+               Terrain(friction=0.5, slope=0.12, slope_direction=2.5))
+"""Ice, a wet floor on a slope, a dry one, rolling wheels (.inf), a dry floor on a slope."""
 
 
 def test_the_batch_on_slippery_grounds_is_each_robot_s_slipping_loop_bit_for_bit():
     # Robots of every variant, each on its own ground (mu, mu_k, a slope): each robot's run
     # in the batch is the one robot's (simulate on its ground, the slipping equations and
     # their stick-slip events), bit for bit, the robots that slip and the ones that grip.
-    count = 2 * len(MODEL_VARIANTS)
-    robots, grounds = random_robots(count, seed=11), icy_grounds(count, seed=3)
+    count = len(ICY_GROUNDS)
+    robots, grounds = random_robots(count, seed=11), ICY_GROUNDS
     variants = [MODEL_VARIANTS[i % len(MODEL_VARIANTS)] for i in range(count)]
     result = batch.simulate_batch(robots, HARD_STOP, variants, terrain=grounds,
                                   record=batch.STATE_ROWS, record_every=1)

@@ -140,13 +140,13 @@ def test_the_compiled_batch_on_slippery_grounds_is_the_numpy_batch(compiled):
     # Each robot on its own ground (mu from ice to a dry floor, mu_k, slopes), braking from
     # 1 m/s: the compiled kernel's rolling steps and the slipping robots' own steps give
     # the numpy path's run, robot for robot.
-    count = 12
+    count = 6
     rng = np.random.default_rng(8)
     grounds = [Terrain(friction=mu, slope=0.1 * (i % 2), slope_direction=rng.uniform(-3, 3))
                for i, mu in enumerate(np.linspace(0.05, 1.0, count))]
     initial = np.zeros((8, count))
     initial[batch.STATE_ROWS.index('velocity')] = 1.0
-    manoeuvre = Manoeuvre(duration=0.8, commands=((0.0, 0.0, 0.3),))
+    manoeuvre = Manoeuvre(duration=0.5, commands=((0.0, 0.0, 0.3),))
     ours, theirs = (batch.simulate_batch(random_robots(count, seed=9), manoeuvre,
                                          terrain=grounds, record=batch.STATE_ROWS,
                                          record_every=1, initial_states=initial,

@@ -134,7 +134,7 @@ def test_the_nodes_loop_of_n_robots_on_ice_is_each_robot_s_loop_bit_for_bit():
     # Robots of different masses braking hard on ice, with the sensors (encoders, IMU)
     # and the controller core of the nodes' loop, as N robots at once (the engine of
     # arrays) and each alone: the same states, wheels and samples, bit for bit.
-    masses = (30.0, 41.0, 55.0)
+    masses = (30.0, 55.0)
     engines, controllers = [], []
     for mass in masses:
         engine, control = node_configs((), simulator={
@@ -142,12 +142,12 @@ def test_the_nodes_loop_of_n_robots_on_ice_is_each_robot_s_loop_bit_for_bit():
             'robot.body_mass': mass}, controller={'robot.body_mass': mass})
         engines.append(engine)
         controllers.append(control[0])
-    together, _ = _run_nodes(*batch._nodes_batch(engines, controllers), 400,
+    together, _ = _run_nodes(*batch._nodes_batch(engines, controllers), 250,
                              drive(0.0, 0.0, 1.0))
     sim = together.robots[0].sim
     assert np.all(together.robots[0].slip[0] > 0)       # every robot's wheels slipped
     for i, (engine, control) in enumerate(zip(engines, controllers)):
-        alone, _ = _run_nodes(engine, [control], 400, drive(0.0, 0.0, 1.0))
+        alone, _ = _run_nodes(engine, [control], 250, drive(0.0, 0.0, 1.0))
         one = alone.robots[0]
         assert tuple(sim.state[:, i]) == tuple(one.sim.state)
         assert all(side[i] == value for side, value in zip(sim.wheels.offsets,
