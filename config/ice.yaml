@@ -15,8 +15,8 @@
 #       --params-file ice.yaml
 # The simulator says each slip ("wheel slip: ...", throttled) and counts it in /diagnostics
 # (wheel_slipping, wheel_slips; a turn past the friction circle: lateral_skids), the
-# controller what it detected (traction, traction_slips); the engines of many robots at once
-# (the batch, the vector environment) refuse a finite mu (doc/model.md, "Slipping";
+# controller what it detected (traction, traction_slips); the batch engine and the vector
+# environment slip each robot as the simulator does (doc/model.md, "Slipping";
 # doc/troubleshooting.md, "Friction", "Traction control").
 /**:
   ros__parameters:

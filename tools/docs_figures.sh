@@ -30,8 +30,14 @@ python3 tools/slope_limit.py --slopes 0.2 0.4 0.02 > "$work/slope_limit.txt"
 python3 tools/slope_limit.py --slopes 0.2 0.4 0.02 --sensors exact >> "$work/slope_limit.txt"
 cat "$work/slope_limit.txt"
 cp "$work/slope_limit.txt" "$out/slope_limit.txt"
+# A hard stop from 1 m/s over mu: where the wheels begin to slip, and where it falls.
+python3 -m twbmr_ros.apps.sweep --output "$work/friction" --preset friction_stop \
+    > "$work/friction.txt"
+cat "$work/friction.txt"
+cp "$work/friction/sweep_friction_stop.png" "$out/"
+grep 'lowest friction without slip' "$work/friction.txt" > "$out/sweep_friction_stop.txt"
 python3 tools/identification_run.py --output "$out"
 python3 tools/traction_friction.py --output "$out/traction_friction.txt"
 echo "wrote $out/{demo,view,fig4,fig5,step_responses,sweep_inertia,sweep_length_mass}.png," \
-  "$out/{sweep_slope_mass,identification}.png, $out/spin_push.gif," \
-  "$out/{sweep_slope_mass,slope_limit,traction_friction}.txt"
+  "$out/{sweep_slope_mass,sweep_friction_stop,identification}.png, $out/spin_push.gif," \
+  "$out/{sweep_slope_mass,sweep_friction_stop,slope_limit,traction_friction}.txt"

@@ -55,15 +55,16 @@ from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .simulation import (accelerations_now, initial_simulation, physics_step, sensor_reading,
-                         SimulationState, SimulatorConfig, slip_model, TimedInput)
-from ..physics.contact import require_rolling
+from .simulation import (accelerations_now, batch_slip, initial_simulation, physics_step,
+                         sensor_reading, SimulationState, SimulatorConfig, slip_model,
+                         TimedInput)
+from ..physics.contact import contact_forces
 from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
                              stack_coefficients)
 from ..physics.robot import stack_robot_params
 from ..physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
                                      sample_imu, sample_wheels)
-from ..physics.slip import ROLLING
+from ..physics.slip import ROLLING, wheel_accelerations
 from ..physics.terrain import from_odom, plane, stack_planes, to_odom
 from ..xp import SCALAR
 
@@ -235,6 +236,10 @@ class RobotState(NamedTuple):
     """On a ground where the wheels may slip: the wheels' slips begun (a wheel rolling at one
     step, slipping at the next), the lateral skids begun (`SimulationState.skidding`), and
     the steps with stick-slip events left unlocated (`SimulationState.unresolved`)."""
+    lift_off: Tuple[int, bool] = (0, False)
+    """The lift-offs begun (a wheel whose normal force is <= 0 at a sample where neither's
+    was at the one before: the model keeps both wheels on the ground), and whether one
+    lifts at the last sample measured (`lifting_wheels`; one robot)."""
 
 
 class EngineState(NamedTuple):
@@ -460,9 +465,11 @@ def slip_counts(counts: Tuple[int, int, int], before: SimulationState,
     started = 0
     if after.wheels is not None:
         modes = (ROLLING, ROLLING) if before.wheels is None else before.wheels.modes
-        started = sum(1 for was, now in zip(modes, after.wheels.modes)
-                      if was == ROLLING and now != ROLLING)
-    return (counts[0] + started, counts[1] + (after.skidding and not before.skidding),
+        started = sum((was == ROLLING) & (now != ROLLING)
+                      for was, now in zip(modes, after.wheels.modes))
+    # (the counts of one robot are ints, of N robots (ARRAY) arrays (N,): ``a > b`` of two
+    # bools is ``a and not b``, for Python's bools and numpy's alike)
+    return (counts[0] + started, counts[1] + (after.skidding > before.skidding),
             counts[2] + after.unresolved)
 
 
@@ -489,20 +496,30 @@ class Engine:
         the first child of its seed).  Their other settings are those of ``robots``' one
         configuration.  Without it an `ARRAY` engine runs no sensor models (the caller reads
         the state).
+    slips : sequence of SlipModel or None, optional
+        For `ARRAY`, each of the N robots' `twbmr_ros.core.physics.slip.SlipModel` (None
+        where it never slips; default from ``batch``, else none slips): the robots whose
+        wheels may slip (`twbmr_ros.core.simulator.simulation.batch_slip`).
 
     """
 
     def __init__(self, config: SimulatorConfig, robots: Sequence[Tuple[str, SimulatorConfig]],
                  xp=SCALAR, coefficients: Optional[Sequence] = None,
-                 batch: Optional[Sequence[SimulatorConfig]] = None):
+                 batch: Optional[Sequence[SimulatorConfig]] = None,
+                 slips: Optional[Sequence] = None):
         self.config = config
         self.names = tuple(name for name, _ in robots)
         self.configs = tuple(robot for _, robot in robots)
         self.xp = xp
         self.batch = None if batch is None else tuple(batch)
-        if xp is not SCALAR:        # the engine of N robots integrates the rolling model
-            for c in self.configs + (self.batch or ()):
-                require_rolling(c.terrain)
+        if slips is None and self.batch is not None:
+            slips = [slip_model(c, Dynamics(c.robot, c.model, c.terrain))
+                     if c.terrain.slips else None for c in self.batch]
+        if xp is not SCALAR and slips is None and any(c.terrain.slips for c in self.configs):
+            raise ValueError('an engine of N robots of stacked constants on a ground where '
+                             'the wheels may slip (a finite terrain.friction) needs their slip '
+                             'models: give slips (or batch, their configurations)')
+        self.slips = None if slips is None else tuple(slips)
         if coefficients is None and self.batch is not None:
             coefficients = [stack_coefficients(
                 [model_coefficients(c.robot, c.model, c.terrain) for c in self.batch])]
@@ -518,8 +535,10 @@ class Engine:
         if self.coefficients is None:
             self.coefficients = tuple(d.co for d in self.dynamics)
         self.slip_models = (tuple(slip_model(c, d) for c, d in zip(self.configs, self.dynamics))
-                            if xp is SCALAR else (None,) * len(self.configs))
-        """Each robot's `twbmr_ros.core.physics.slip.SlipModel`, None where it never slips."""
+                            if xp is SCALAR else
+                            (batch_slip(self.slips or ()),) * len(self.configs))
+        """Each robot's `twbmr_ros.core.physics.slip.SlipModel` (`ARRAY`: a
+        `twbmr_ros.core.simulator.simulation.BatchSlip`), None where it never slips."""
         self.limits = tuple(c.step_limits for c in self.configs)
         self.steps_per_imu = config.steps_per_imu
         self.steps_per_publish = config.steps_per_publish
@@ -536,7 +555,7 @@ class Engine:
         if self.xp is SCALAR:
             return Engine(self.config if config is None else config, robots, self.xp)
         return Engine(self.config if config is None else config, robots, self.xp,
-                      self.coefficients, self.batch)
+                      self.coefficients, self.batch, self.slips)
 
     # ---- start and reset -------------------------------------------------------------
     def start(self, initial: Optional[Sequence[SimulationState]] = None,
@@ -564,10 +583,11 @@ class Engine:
         """Return the configured initial state (N robots: every one of the ``batch`` in it)."""
         sim = initial_simulation(config, step)
         if self.batch is None:
-            return sim
+            return sim if self.xp is SCALAR else sim._replace(wheels=None)
         count = len(self.batch)
         return sim._replace(state=np.repeat(np.array(sim.state, dtype=float)[:, None], count,
-                                            axis=1), fallen=np.zeros(count, dtype=bool))
+                                            axis=1), fallen=np.zeros(count, dtype=bool),
+                            wheels=None)
 
     def _initial_sensing(self, config: SimulatorConfig, rng, pose=None):
         start = config.start
@@ -618,11 +638,13 @@ class Engine:
                 robot = RobotState(sim=self._initial_simulation(config, step),
                                    sensing=self._sensing_afresh(config, robot),
                                    answered_ns=-1 if state.time_reset else robot.answered_ns,
-                                   saturation=robot.saturation, slip=robot.slip)
+                                   saturation=robot.saturation, slip=robot.slip,
+                                   lift_off=(robot.lift_off[0], False))
             elif state.time_reset:
                 robot = RobotState(sim=robot.sim._replace(step=0),
                                    sensing=self._sensing_afresh(config, robot, robot.sim),
-                                   saturation=robot.saturation, slip=robot.slip)
+                                   saturation=robot.saturation, slip=robot.slip,
+                                   lift_off=robot.lift_off)
             if i in placed:
                 robot = self._placed(config, robot, placed[i])
             robots.append(robot)
@@ -724,15 +746,15 @@ class Engine:
             if self.lockstep:
                 return state
             stamp_ns = now_ns
-        sim, sensing, command, answer, answered, disturbance, reading, saturation, slip = \
-            state.robots[index]
+        sim, sensing, command, answer, answered, disturbance, reading, saturation, slip, \
+            lift_off = state.robots[index]
         answered = answered if answered > stamp_ns else stamp_ns
         if not self.lockstep:
             command = TimedInput(torques, from_step)
         elif answer is None or stamp_ns >= answer[1]:
             answer = (torques, stamp_ns)
         robot = RobotState(sim, sensing, command, answer, answered, disturbance, reading,
-                           saturation, slip)
+                           saturation, slip, lift_off)
         return self._with_robot(state, index, robot)
 
     def stamped_ahead(self, state: EngineState, index: int, stamp_ns: int) -> bool:
@@ -783,8 +805,8 @@ class Engine:
         robots = []
         for index, (robot, co, limits, model) in enumerate(zip(
                 state.robots, self.coefficients, self.limits, self.slip_models)):
-            sim, sensing, command, answer, answered, disturbance, reading, saturation, slip = \
-                robot
+            sim, sensing, command, answer, answered, disturbance, reading, saturation, slip, \
+                lift_off = robot
             motor = limits.motor.enabled
             for k in range(step, end):
                 before = sim
@@ -802,7 +824,7 @@ class Engine:
                     command, answer = answer_in_force(answer[0], k), None
             # (built field by field: `_replace` cost a sixth of a sample's five steps)
             robots.append(RobotState(sim, sensing, command, answer, answered, disturbance,
-                                     reading, saturation, slip))
+                                     reading, saturation, slip, lift_off))
         return EngineState(end, tuple(robots), *state[2:])
 
     def clock_due(self, step: int) -> bool:
@@ -839,6 +861,10 @@ class Engine:
     def _measure(robot: RobotState, config: SimulatorConfig, dynamics: Dynamics, step: int,
                  full: bool, xp=SCALAR, slip=None) -> RobotState:
         reading = sensor_reading(dynamics, robot.sim, xp, slip)
+        if xp is SCALAR:
+            lifting = bool(lifting_wheels(dynamics, robot.sim, slip))
+            count, was = robot.lift_off
+            robot = robot._replace(lift_off=(count + (lifting and not was), lifting))
         sensing, imu = sample_imu(config.sensors, robot.sensing, reading, step,
                                   config.steps_per_imu / config.physics_rate, xp)
         wheels = robot.reading[2] if robot.reading is not None else None
@@ -866,6 +892,28 @@ class Engine:
                       imu=tuple(r.reading[1] for r in robots),
                       wheels=tuple(r.reading[2] for r in robots),
                       reset=(False,) * len(robots), causes=('',) * len(robots))
+
+
+def lifting_wheels(dynamics: Dynamics, sim: SimulationState, slip=None) -> str:
+    """
+    Return which wheels would lift off now: 'left wheel', 'right wheel', 'both wheels' or ''.
+
+    A wheel whose normal force (`twbmr_ros.core.physics.contact.contact_forces`, of the
+    accelerations the sensors read: `accelerations_now`) is <= 0 would leave the ground,
+    which the model does not let it (it keeps both on the plane); one robot.
+    """
+    if sim.fallen:
+        return ''
+    total = (sim.applied[0] + sim.disturbance[0], sim.applied[1] + sim.disturbance[1])
+    if slip is not None and sim.wheels is not None:
+        normal = wheel_accelerations(slip, sim.state, sim.wheels, total).normal
+    else:
+        forces = contact_forces(dynamics.params, dynamics.plane, sim.state,
+                                accelerations_now(dynamics, sim), total)
+        normal = (forces.normal_left, forces.normal_right)
+    left, right = (not value > 0.0 for value in normal)
+    return 'both wheels' if left and right else 'left wheel' if left else \
+        'right wheel' if right else ''
 
 
 def slipping_wheels(sim: SimulationState) -> str:
@@ -938,6 +986,10 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
         values.update(wheel_slipping=slipping or 'none', wheel_slips=str(slips),
                       lateral_skidding=str(sim.skidding).lower(), lateral_skids=str(skids),
                       slip_steps_unresolved=str(unresolved))
+    lifting = 'wheel lift-off: a wheel carries no load (not modelled: the wheels keep to ' \
+        'the ground)' if robot.lift_off[1] and not sim.fallen else ''
+    values.update(wheel_lift_offs=str(robot.lift_off[0]),
+                  wheel_lifting=str(bool(lifting)).lower())
     values.update({key: str(value) for key, value in counters.items()})
     values['lockstep_timeouts'] = str(state.unanswered)
     values['waiting_for_controller'] = f'{waited:.1f}'
@@ -945,7 +997,8 @@ def simulation_status(config: SimulatorConfig, robot_config: SimulatorConfig,
         ('error', 'fallen: lying on the ground', sim.fallen), ('error', conflict, conflict),
         ('warn', f'waiting {waited:.1f} s for its controller to answer', waited > 0.0),
         ('warn', f'wheel slip: {slipping} slipping (encoders and wheel odometry do not '
-         'follow the ground)', slipping), ('warn', skidding, skidding)) if on]
+         'follow the ground)', slipping), ('warn', skidding, skidding),
+        ('warn', lifting, lifting)) if on]
     if not problems:
         return 'ok', 'upright', values, robot.saturation
     level = 'error' if any(level == 'error' for level, _ in problems) else 'warn'
