@@ -130,25 +130,34 @@ def test_a_turn_past_the_friction_circle_is_a_lateral_skid_said(yaw_rate, skids)
         str(skids).lower()
 
 
-def test_the_nodes_loop_of_n_robots_on_ice_is_each_robot_s_loop_bit_for_bit():
+@pytest.mark.parametrize('traction', [False, True], ids=['controller', 'traction_control'])
+def test_the_nodes_loop_of_n_robots_on_ice_is_each_robot_s_loop_bit_for_bit(traction):
     # Robots of different masses braking hard on ice, with the sensors (encoders, IMU)
     # and the controller core of the nodes' loop, as N robots at once (the engine of
-    # arrays) and each alone: the same states, wheels and samples, bit for bit.
+    # arrays) and each alone: the same states, wheels and samples, bit for bit; and so
+    # with the controller's traction control (its estimator on a bare IMU and the encoders).
     masses = (30.0, 55.0)
     engines, controllers = [], []
+    bare = {'publish_orientation': False} if traction else {}
     for mass in masses:
         engine, control = node_configs((), simulator={
             'lockstep': True, 'terrain.friction': 0.12, 'initial_state.velocity': 1.0,
-            'robot.body_mass': mass}, controller={'robot.body_mass': mass})
+            'robot.body_mass': mass, **bare},
+            controller={'robot.body_mass': mass, 'traction_control': traction})
         engines.append(engine)
         controllers.append(control[0])
-    together, _ = _run_nodes(*batch._nodes_batch(engines, controllers), 250,
-                             drive(0.0, 0.0, 1.0))
+    together, (answers,) = _run_nodes(*batch._nodes_batch(engines, controllers), 250,
+                                      drive(0.0, 0.0, 1.0))
     sim = together.robots[0].sim
     assert np.all(together.robots[0].slip[0] > 0)       # every robot's wheels slipped
+    if traction:                                        # and every controller saw it
+        assert np.all(answers.traction.slips > 0)
     for i, (engine, control) in enumerate(zip(engines, controllers)):
-        alone, _ = _run_nodes(engine, [control], 250, drive(0.0, 0.0, 1.0))
+        alone, (answer,) = _run_nodes(engine, [control], 250, drive(0.0, 0.0, 1.0))
         one = alone.robots[0]
+        if traction:
+            assert tuple(float(t[i]) for t in answers.traction[:3]) == \
+                tuple(float(t) for t in answer.traction[:3])
         assert tuple(sim.state[:, i]) == tuple(one.sim.state)
         assert all(side[i] == value for side, value in zip(sim.wheels.offsets,
                                                            one.sim.wheels.offsets))
