@@ -36,7 +36,8 @@ from ros_harness import executable, next_domain_id, ros_env
 from twbmr_ros.core.simulator import kernel
 from twbmr_ros.view.browser import missing
 
-VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps')
+VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps', 'view_rtf_ratio_unpinned')
+VIEW_TARGETS = ('view_rtf_ratio', 'view_cpu', 'view_page_fps')
 
 FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_loop',
            'pingpong_hotwait', 'free_rtf_clock', 'free_rtf_recorder', 'recorder_cost',
@@ -53,7 +54,7 @@ FIGURES = ('core_step', 'core_physics_step', 'batch_closed_loop', 'batch_nodes_l
 ZERO_IS_IDEAL = ('overruns_per_minute',)
 """Counts whose ideal value is 0: measured, but possibly 0."""
 TARGETS = ('free_rtf_recorder', 'lockstep_rtf_recorder', 'cpu_total') + tuple(
-    key for key in FIGURES if key == 'gym_vector_env' or key in VIEW_FIGURES)
+    key for key in FIGURES if key == 'gym_vector_env' or key in VIEW_TARGETS)
 
 
 def finite(value):

@@ -22,8 +22,9 @@ from scipy.spatial.transform import Rotation
 
 from twbmr_ros.core.physics.description import (BODY_PITCH_JOINT, LEFT_WHEEL_JOINT,
                                                 RIGHT_WHEEL_JOINT)
-from twbmr_ros.core.view_state import (PLOT_PERIOD, PLOTS, robot_name, RobotView, RTF_SPAN,
-                                       TRAIL, ViewState, WINDOW, yaw_of)
+from twbmr_ros.core.view_state import (follow_camera, PLOT_PERIOD, PLOT_STEP, PLOTS, robot_name,
+                                       RobotView, RTF_SPAN, thin, TRAIL, TRAIL_PIECE,
+                                       trail_pieces, ViewState, WINDOW, yaw_of)
 
 JOINTS = (BODY_PITCH_JOINT, LEFT_WHEEL_JOINT, RIGHT_WHEEL_JOINT)
 
@@ -75,10 +76,20 @@ def test_plots_keep_the_last_window_at_most_one_sample_per_period():
         robot.plot('altitude')
 
 
+def joined(pieces):
+    """The path the trail's pieces draw: each piece after the first starts where one ended."""
+    ordered = [pieces[index] for index in sorted(pieces)]
+    for before, after in zip(ordered, ordered[1:]):
+        np.testing.assert_array_equal(after[0], before[-1])
+    return np.concatenate([ordered[0]] + [piece[1:] for piece in ordered[1:]])
+
+
 def test_the_trail_is_the_path_of_the_last_seconds_on_the_circle():
     robot = RobotView('')
     drive(robot, 8.0, v=0.5, w=0.5)
-    points = robot.trail_points()
+    points = joined(trail_pieces(robot.trail, TRAIL_PIECE))
+    assert len(points) == len(robot.trail)
+    np.testing.assert_array_equal(points[:, :2], np.array(robot.trail)[:, 1:])
     assert points.shape[1] == 3 and np.all(points[:, 2] == 0.0)
     # every point on the circle of radius v / w = 1 m about (0, 1)
     np.testing.assert_allclose(np.hypot(points[:, 0], points[:, 1] - 1.0), 1.0, atol=1e-9)
@@ -86,6 +97,55 @@ def test_the_trail_is_the_path_of_the_last_seconds_on_the_circle():
     assert times[-1] - times[0] <= TRAIL
     assert robot.pose[2] == pytest.approx(0.5 * robot.time)
     assert robot.time - times[-1] < PLOT_PERIOD
+
+
+def test_the_trail_moving_on_changes_only_its_newest_and_oldest_pieces():
+    robot = RobotView('')
+    drive(robot, 8.0, v=0.5, w=0.5)
+    before = trail_pieces(robot.trail, TRAIL_PIECE)
+    drive(robot, 0.3, v=0.5, w=0.5, start=robot.time + 1.0 / 200.0)
+    after = trail_pieces(robot.trail, TRAIL_PIECE)
+    # each piece is its span of time: the samples of [i, i + 1) pieces, and the join
+    for index, piece in after.items():
+        times = [t for t, _, _ in robot.trail if math.floor(t / TRAIL_PIECE) == index]
+        assert len(piece) - len(times) in (0, 1)
+    same = [index for index in after if index in before
+            and np.array_equal(after[index], before[index])]
+    assert sorted(set(after) - set(same)) in ([min(after), max(after)], [max(after)])
+    assert len(same) >= TRAIL / TRAIL_PIECE - 2
+
+
+def test_a_thinned_plot_keeps_its_points_as_the_window_moves_on():
+    robot = RobotView('r1')
+    drive(robot, 15.0)
+    t, pitch = robot.plot('pitch', PLOT_STEP)
+    every_t, _ = robot.plot('pitch')
+    assert len(t) <= WINDOW / PLOT_STEP + 2 and len(every_t) > 2 * len(t)
+    assert t[-1] == every_t[-1]                     # the newest is drawn
+    # one point per step of time (the first of each), and the newest
+    np.testing.assert_array_equal(np.unique(np.floor(t[:-1] / PLOT_STEP)),
+                                  np.floor(t[:-1] / PLOT_STEP))
+    np.testing.assert_allclose(pitch, np.degrees(0.1 * np.sin(t)), atol=1e-9)
+    drive(robot, 0.5, start=robot.time + 1.0 / 200.0)
+    later, _ = robot.plot('pitch', PLOT_STEP)
+    # the points of before still in the window are drawn again (a plot that does not crawl)
+    kept = t[:-1][t[:-1] >= later[0]]
+    assert np.isin(kept, later).all()
+    assert np.array_equal(thin(np.arange(5.0), 0.0), np.arange(5))
+
+
+@pytest.mark.parametrize('moves', [[(0.3, 0.0)], [(0.1, 0.2), (-0.4, 0.05), (1.0, -2.0)]])
+def test_the_camera_follows_the_robot_and_keeps_the_users_view(moves):
+    camera, robot = np.array([1.6, -1.6, 0.9]), np.array([0.2, 0.1])
+    start_offset = camera - np.r_[robot, 0.0]
+    for dx, dy in moves:
+        moved = robot + (dx, dy)
+        camera = follow_camera(camera, robot, moved)
+        robot = moved
+        # where the robot is seen from the camera does not change: the same offset, and the
+        # same height (the view rotates and zooms only when the user does)
+        np.testing.assert_allclose(camera - np.r_[robot, 0.0], start_offset, atol=1e-12)
+    np.testing.assert_allclose(follow_camera(camera, robot, robot), camera)
 
 
 def test_time_going_back_clears_the_plots_and_the_trail():

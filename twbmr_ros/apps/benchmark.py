@@ -572,7 +572,7 @@ def fleet_figures(report, durations, domain, logdir, single):
 # The view page: its cost to the simulation it watches
 # --------------------------------------------------------------------------------------------
 
-VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps')
+VIEW_FIGURES = ('view_rtf_ratio', 'view_cpu', 'view_page_fps', 'view_rtf_ratio_unpinned')
 PAGE_TIMEOUT = 120.0
 """s: the longest wait for the page to show the robot (a software-rendered first frame)."""
 SPIN_RATE = 1.0
@@ -605,13 +605,38 @@ def tree_cpu(pid: int) -> float:
     return total
 
 
+def pin_tree(pid: int, cores) -> set:
+    """
+    Run a process and all its descendants on ``cores`` only (CPU numbers; psutil).
+
+    Returns the cores it ran on before (all of the machine's when it was not pinned).
+    Processes it starts later inherit the affinity of their parent.
+    """
+    import psutil
+    root = psutil.Process(pid)
+    before = set(root.cpu_affinity())
+    for process in [root] + root.children(recursive=True):
+        try:
+            process.cpu_affinity(sorted(cores))
+        except psutil.Error:
+            continue                # ended meanwhile
+    return before
+
+
+def browser_core() -> set:
+    """Return the core the benchmark's browser is pinned to (the last; none on one core)."""
+    cores = sorted(os.sched_getaffinity(0))
+    return set(cores[-1:]) if len(cores) > 1 else set()
+
+
 def page_window(group, clock, seconds, watched, browser):
     """
     `measure_rtf` with the page open; add the page's frames/s and the browser's CPU.
 
-    ``page_fps`` is the frames the page received over the window per second and
-    ``page_draws_per_s`` its animation frames (`frames_received`), ``browser_cpu`` the % of
-    one core of chromedriver and its Chromium.
+    ``page_fps`` is the animation frames per second in which the page drew an update it had
+    received since the one before, ``page_received_per_s`` the updates it received and
+    ``page_draws_per_s`` all its animation frames (`frames_received`); ``browser_cpu`` the %
+    of one core of chromedriver and its Chromium.
     """
     from ..view.browser import frames_received
     frames_received(browser)                    # drop what came before the window
@@ -619,13 +644,14 @@ def page_window(group, clock, seconds, watched, browser):
     cpu0, wall0 = tree_cpu(pid), time.time()
     measured = measure_rtf(group, clock, seconds, watched)
     wall1 = time.time()
-    measured['browser_cpu'] = 100.0 * (tree_cpu(pid) - cpu0) / (wall1 - wall0)
-    received, drawn = frames_received(browser)
-    frames = [t for t in received if wall0 <= t <= wall1]
-    measured['page_fps'] = len(frames) / (wall1 - wall0)
-    measured['page_frames'] = len(frames)
-    measured['page_draws_per_s'] = sum(1 for t in drawn if wall0 <= t <= wall1) / (
-        wall1 - wall0)
+    span = wall1 - wall0
+    measured['browser_cpu'] = 100.0 * (tree_cpu(pid) - cpu0) / span
+    received, drawn, shown = (
+        [t for t in times if wall0 <= t <= wall1] for times in frames_received(browser))
+    measured['page_fps'] = len(shown) / span
+    measured['page_frames'] = len(shown)
+    measured['page_received_per_s'] = len(received) / span
+    measured['page_draws_per_s'] = len(drawn) / span
     return measured
 
 
@@ -634,9 +660,11 @@ def view_run(durations, domain, logdir) -> dict:
     One free-running simulator, watched by ``view`` with its page open in headless Chromium.
 
     Windows of ``durations.view`` s: free running without the view; with the view and the
-    page open; at real_time_factor 1.0 with both (set_parameters) and the controller, the
-    robot spinning at `SPIN_RATE`; free running again after the view, the browser and the
-    controller stopped.  Returns the four `measure_rtf` windows.
+    page open, the browser pinned to a core of its own (`browser_core`: it stands for the
+    user's screen, often another machine); the same with the browser on every core; at
+    real_time_factor 1.0 with both (set_parameters) and the controller, the robot spinning
+    at `SPIN_RATE`, the browser pinned again; free running again after the view, the browser
+    and the controller stopped.  Returns the `measure_rtf` windows.
     """
     from selenium.common.exceptions import WebDriverException
     from ..view.browser import count_frames, headless_chromium
@@ -655,6 +683,8 @@ def view_run(durations, domain, logdir) -> dict:
         group.wait_for(lambda: url in view.output(), 'the view serving its page')
         try:
             browser, profile = headless_chromium()
+            pinned = browser_core()
+            everywhere = pin_tree(browser.service.process.pid, pinned) if pinned else None
             count_frames(browser)
             browser.get(url)
         except WebDriverException as err:
@@ -663,6 +693,13 @@ def view_run(durations, domain, logdir) -> dict:
             'return document.body.innerText'), 'the robot on the page', PAGE_TIMEOUT)
         time.sleep(0.5)
         watched = page_window(group, clock, durations.view, [sim, view], browser)
+        if pinned:
+            pin_tree(browser.service.process.pid, everywhere)
+            time.sleep(0.5)
+            unpinned = page_window(group, clock, durations.view, [sim, view], browser)
+            pin_tree(browser.service.process.pid, pinned)
+        else:
+            unpinned = watched
         set_parameters(group, 'twbmr_simulator', {'real_time_factor': 1.0})
         ctl = group.start('controller', params={'cmd_vel_timeout': 3600.0})
         spin = group.node.create_publisher(Twist, 'cmd_vel', qos(10))
@@ -688,7 +725,8 @@ def view_run(durations, domain, logdir) -> dict:
         if profile is not None:
             shutil.rmtree(profile, ignore_errors=True)
         group.close()
-    return {'without': combine(before, after), 'with': watched, 'paced': paced}
+    return {'without': combine(before, after), 'with': watched, 'paced': paced,
+            'unpinned': unpinned, 'browser_cores': sorted(pinned)}
 
 
 def view_figures(report, durations, domain, logdir):
@@ -702,6 +740,11 @@ def view_figures(report, durations, domain, logdir):
     from ..view.live import FRAME_RATE
     run = view_run(durations, domain, logdir)
     without, watched, paced = run['without'], run['with'], run['paced']
+    cores = run['browser_cores']
+    pinning = (f'pinned to core {cores[0]} (chromedriver, Chromium and every process it '
+               'starts: os.sched_setaffinity through psutil), standing for the screen of '
+               'another machine; the simulator and view on any core' if cores
+               else 'on the one core (not pinned)')
     setup = report.setup('view', {
         'simulator': 'real_time_factor 0.0 (then 1.0), lockstep false, startup_timeout 0, '
                      'physics 1000 Hz, odom/imu/joint_states//tf and /clock at 200 Hz of '
@@ -714,10 +757,13 @@ def view_figures(report, durations, domain, logdir):
                 f'{FRAME_RATE:g} frames/s of wall time)',
         'page': 'headless Chromium (view/browser.py: SwiftShader WebGL, 960 x 640) on the '
                 "page, waited for until it shows the robot's status",
+        'browser': pinning,
         'windows': f'{durations.view:g} s of wall time each: free running without view; with '
-                   'view and the page; real time with both and the controller; free running '
-                   'again after view, the browser and the controller stopped (the figure '
-                   'without is the first and the last together)',
+                   'view and the page (browser pinned); the same with the browser on every '
+                   'core (view_rtf_ratio_unpinned); real time with both and the controller '
+                   '(browser pinned); free running again after view, the browser and the '
+                   'controller stopped (the figure without is the first and the last '
+                   'together)',
         'ros_domain_id': domain})
     report.add('view_rtf_ratio', 'free-running real-time factor with view and its page '
                'open (the ratio to the same without is the target)', watched['rtf'],
@@ -727,6 +773,16 @@ def view_figures(report, durations, domain, logdir):
                extra={'cpu_percent': watched['cpu'], 'browser_cpu_percent':
                       watched['browser_cpu'], 'page_fps': watched['page_fps'],
                       'windows_rtf_without': without['windows']}, setup=setup)
+    unpinned = run['unpinned']
+    report.add('view_rtf_ratio_unpinned', 'free-running real-time factor with view and its '
+               'page open, the browser on every core (informational: the browser competes '
+               'with the simulator for the CPU)', unpinned['rtf'], 'x real time',
+               {'sim_seconds': unpinned['sim_seconds'], 'browser': 'on every core' if cores
+                else 'on the one core, as view_rtf_ratio (the same window)'},
+               ('without view', without['rtf'], 'x real time', 'the same simulator without '
+                'view, before and after it in the same run'),
+               extra={'cpu_percent': unpinned['cpu'], 'browser_cpu_percent':
+                      unpinned['browser_cpu'], 'page_fps': unpinned['page_fps']}, setup=setup)
     report.add('view_cpu', 'CPU of view at real time with its page open, % of one core',
                paced['cpu']['view'], '%',
                {'how': 'user + system CPU time (psutil) of the view process over the '
@@ -737,16 +793,18 @@ def view_figures(report, durations, domain, logdir):
                extra={'browser_cpu_percent': paced['browser_cpu'],
                       'controller_cpu_percent': paced['cpu']['controller'],
                       'free_running_cpu_percent': watched['cpu']['view']}, setup=setup)
-    report.add('view_page_fps', 'updates the page receives per second at real time',
+    report.add('view_page_fps', 'updates the page draws per second at real time',
                paced['page_fps'], 'frames/s',
-               {'how': 'frames the page received over the real_time_factor 1.0 window (the '
-                       "message_batch messages viser's websocket worker hands the page, "
-                       'counted by a script in the page: view/browser.py count_frames; view '
-                       'sends one frame of messages per frame it draws) / its wall time',
+               {'how': 'animation frames of the page over the real_time_factor 1.0 window '
+                       'that drew an update received since the frame before (the '
+                       "message_batch messages viser's websocket worker hands the page; "
+                       'both counted by a script in the page: view/browser.py count_frames; '
+                       'view sends one update per frame it draws) / its wall time',
                 'frames': paced['page_frames']},
-               ('frames drawn', FRAME_RATE, 'frames/s', "view's frame rate: the ratio is the "
-                'share of its frames the page received'),
+               ('frames sent', FRAME_RATE, 'frames/s', "view's frame rate: the ratio is the "
+                'share of its frames the page drew'),
                extra={'free_running_page_fps': watched['page_fps'],
+                      'updates_received_per_s': paced['page_received_per_s'],
                       'page_animation_frames_per_s': paced['page_draws_per_s'],
                       'browser_cpu_percent': paced['browser_cpu']}, setup=setup)
 

@@ -33,8 +33,8 @@ import numpy as np
 from .physics.description import (BODY_PITCH_JOINT, LEFT_WHEEL_JOINT, PITCH_LIMIT,
                                   RIGHT_WHEEL_JOINT)
 
-__all__ = ['PLOT_PERIOD', 'PLOTS', 'RobotView', 'TRAIL', 'ViewState', 'WINDOW', 'robot_name',
-           'yaw_of']
+__all__ = ['follow_camera', 'PLOT_PERIOD', 'PLOT_STEP', 'PLOTS', 'RobotView', 'thin', 'TRAIL',
+           'TRAIL_PIECE', 'trail_pieces', 'ViewState', 'WINDOW', 'robot_name', 'yaw_of']
 
 WINDOW = 10.0
 """s of simulation time the plots show."""
@@ -42,6 +42,12 @@ TRAIL = 5.0
 """s of simulation time of the path drawn behind a robot."""
 PLOT_PERIOD = 0.02
 """s of simulation time between two plotted samples (50 per second at most)."""
+PLOT_STEP = 0.05
+"""s of simulation time between two points of a plot as the page draws it (`thin`: 200 over the
+window, of the samples kept every `PLOT_PERIOD`)."""
+TRAIL_PIECE = 1.0
+"""s of simulation time of one piece of the drawn trail (`trail_pieces`: the page sends only
+the pieces that changed, the newest and the oldest)."""
 RTF_SPAN = 2.0
 """s of wall time over which the real-time factor is measured."""
 
@@ -70,6 +76,59 @@ def robot_name(topic: str, leaf: str = 'odom') -> Optional[str]:
 def yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
     """Return the yaw (rad, about z) of a quaternion (REP 103)."""
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def thin(times: np.ndarray, step: float) -> np.ndarray:
+    """
+    Return the indices of the samples a plot draws: the first of each ``step``, and the newest.
+
+    The buckets are fixed in time (``floor(t / step)``), so a point once drawn stays drawn as
+    the window moves on.  ``times`` (s) is increasing, shape (n,); ``step`` <= 0 keeps all.
+    """
+    times = np.asarray(times, dtype=float)
+    if step <= 0.0 or len(times) < 2:
+        return np.arange(len(times))
+    bucket = np.floor(times / step)
+    keep = np.ones(len(times), dtype=bool)
+    keep[1:] = bucket[1:] != bucket[:-1]
+    keep[-1] = True
+    return np.flatnonzero(keep)
+
+
+def trail_pieces(trail: Sequence[Tuple[float, float, float]],
+                 piece: float) -> Dict[int, np.ndarray]:
+    """
+    Split a trail of ``(t, x, y)`` into pieces of ``piece`` s of time, joined end to start.
+
+    Returns each piece's points (x, y, 0) in odom (m), shape (n, 3), by its index
+    ``floor(t / piece)``; a piece begins with the last point of the one before, so that the
+    pieces drawn one after the other are the whole path.  Only the newest piece (growing) and
+    the oldest (trimmed) change as the trail moves on.  Pieces of fewer than 2 points are left
+    out.
+    """
+    pieces: Dict[int, list] = {}
+    previous = None
+    for t, x, y in trail:
+        index = math.floor(t / piece)
+        if index not in pieces:
+            pieces[index] = [] if previous is None else [previous]
+        previous = (x, y, 0.0)
+        pieces[index].append(previous)
+    return {index: np.array(points) for index, points in pieces.items() if len(points) >= 2}
+
+
+def follow_camera(position: Sequence[float], before: Sequence[float],
+                  after: Sequence[float]) -> np.ndarray:
+    """
+    Return where a camera goes to keep a robot in view as it moves from ``before`` to ``after``.
+
+    The camera (``position``, m, shape (3,)) moves by the robot's displacement in the ground
+    plane (x, y of ``before`` and ``after``, m): what it looks at moves with it, so the view
+    the user chose (distance, direction, height) stays as it was, around the robot.
+    """
+    shifted = np.array(position, dtype=float)
+    shifted[:2] += np.asarray(after[:2], dtype=float) - np.asarray(before[:2], dtype=float)
+    return shifted
 
 
 class Sample(NamedTuple):
@@ -165,13 +224,15 @@ class RobotView:
         """Take a cmd_vel: linear.x (m/s), angular.z (rad/s)."""
         self.command = (v, w)
 
-    def plot(self, name: str) -> Tuple[np.ndarray, ...]:
+    def plot(self, name: str, step: float = 0.0) -> Tuple[np.ndarray, ...]:
         """
         Return one plot of `PLOTS` as arrays: simulation time (s), then each series.
 
-        The pitch in degrees; the rest in SI units.  Shapes (n,), n the samples kept.
+        The pitch in degrees; the rest in SI units.  Shapes (n,), n the samples kept, or with
+        ``step`` (s) > 0 those `thin` keeps of them: one per ``step`` of time and the newest.
         """
         table = np.array(self.samples, dtype=float).reshape(-1, len(Sample._fields))
+        table = table[thin(table[:, 0], step)]
         t = table[:, 0]
         if name == 'pitch':
             return t, np.degrees(table[:, 1])
@@ -182,13 +243,6 @@ class RobotView:
         if name == 'torques':
             return t, table[:, 6], table[:, 7]
         raise KeyError(f'no plot {name!r}; the plots are {sorted(PLOTS)}')
-
-    def trail_points(self) -> np.ndarray:
-        """Return the trail as points (x, y, 0) in odom, shape (n, 3)."""
-        points = np.zeros((len(self.trail), 3))
-        if self.trail:
-            points[:, :2] = np.array(self.trail)[:, 1:]
-        return points
 
 
 class ViewState:

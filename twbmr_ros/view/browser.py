@@ -79,22 +79,33 @@ def headless_chromium(size=(960, 640), network_log=False):
 COUNT_FRAMES = """(() => {
   const frames = window.__twbmrFrames = [];
   const draws = window.__twbmrDraws = [];
-  const drawn = () => { draws.push(Date.now()); requestAnimationFrame(drawn); };
+  const shown = window.__twbmrShown = [];
+  let received = 0, drawnUpTo = 0;
+  const drawn = () => {
+    const now = Date.now();
+    draws.push(now);
+    if (received > drawnUpTo) { shown.push(now); drawnUpTo = received; }
+    requestAnimationFrame(drawn);
+  };
   requestAnimationFrame(drawn);
   const Native = window.Worker;
   window.Worker = class extends Native {
     constructor(...args) {
       super(...args);
       this.addEventListener('message', (event) => {
-        if (event.data && event.data.type === 'message_batch') frames.push(Date.now());
+        if (event.data && event.data.type === 'message_batch') {
+          frames.push(Date.now());
+          received += 1;
+        }
       });
     }
   };
 })();"""
 """Run in each page before its own scripts: viser's client takes the websocket in a worker,
 which hands each frame it received to the page as one ``message_batch`` message; this
-notes when each came, and when the browser gave the page an animation frame (the rate it
-can draw at), in ms since the epoch."""
+notes when each came, when the browser gave the page an animation frame (the rate it can
+draw at), and which of those frames came after an update not drawn yet (the frames that
+drew an update: the rate the user sees the page move at), in ms since the epoch."""
 
 
 def count_frames(browser) -> None:
@@ -106,11 +117,12 @@ def frames_received(browser) -> tuple:
     """
     Return when the page received each frame, and drew, since the last call.
 
-    ``(received, drawn)``: lists of times (s since the epoch) of the frames of messages the
-    page received (the view sends one per frame it draws) and of its animation frames.  The
-    page must have been opened after `count_frames`.
+    ``(received, drawn, shown)``: lists of times (s since the epoch) of the frames of
+    messages the page received (the view sends one per frame it draws), of its animation
+    frames, and of those animation frames that drew an update received since the one
+    before.  The page must have been opened after `count_frames`.
     """
-    received, drawn = browser.execute_script(
-        'const f = window.__twbmrFrames || [], d = window.__twbmrDraws || [];'
-        'return [f.splice(0, f.length), d.splice(0, d.length)];')
-    return [t * 1e-3 for t in received], [t * 1e-3 for t in drawn]
+    lists = browser.execute_script(
+        'return [window.__twbmrFrames || [], window.__twbmrDraws || [], '
+        'window.__twbmrShown || []].map((l) => l.splice(0, l.length));')
+    return tuple([t * 1e-3 for t in times] for times in lists)

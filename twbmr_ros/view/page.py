@@ -24,6 +24,7 @@ run (`Actions`).  viser serves its own client from its wheel: nothing is fetched
 elsewhere.
 """
 
+from collections import deque
 import io
 import math
 import threading
@@ -35,7 +36,8 @@ from viser.extras import ViserUrdf
 import yourdfpy
 
 from .replay import speed_of, SPEEDS
-from ..core.view_state import PLOTS, ViewState
+from ..core.view_state import (follow_camera, PLOT_STEP, PLOTS, TRAIL_PIECE, trail_pieces,
+                               ViewState)
 
 __all__ = ['Actions', 'Page', 'PLOT_EVERY', 'robot_label']
 
@@ -45,6 +47,9 @@ joints: every frame)."""
 SPEED_RANGE = 1.0      # m/s, the drive slider's range (+-)
 YAW_RATE_RANGE = 2.0   # rad/s, the turn slider's range (+-)
 DEFAULT_PUSH = 10.0    # N m on each wheel, the push button's torque to start with
+ECHOES = 25
+"""Camera positions a page's follow remembers having sent: a report of one of them from the
+page is its echo, not the user's move."""
 TRAIL_COLOUR = (230, 120, 30)
 SERIES_COLOURS = ('#1f77b4', '#d62728')
 
@@ -79,7 +84,7 @@ class RobotPanel:
         self.root = server.scene.add_frame(f'/robots/{key}', show_axes=False)
         self.urdf = None
         self.description = None
-        self.trail = None
+        self.trail = {}                 # piece index -> its line segments (trail_pieces)
         self.trail_key = f'/trails/{key}'
         self._pose = None
         gui = server.gui
@@ -136,28 +141,87 @@ class RobotPanel:
                                                in self.urdf.get_actuated_joint_names()]))
         if not plots:
             return
-        points = robot.trail_points()
-        if len(points) >= 2:
-            segments = np.stack((points[:-1], points[1:]), axis=1)
-            if self.trail is None:
-                self.trail = server.scene.add_line_segments(
-                    self.trail_key, points=segments, colors=TRAIL_COLOUR, thickness=0.01)
-            else:
-                self.trail.points = segments
+        self._draw_trail(server, trail_pieces(robot.trail, TRAIL_PIECE))
         self.status.content = status_text(robot)
         for plot, handle in self.plots.items():
-            handle.data = robot.plot(plot)
+            handle.data = robot.plot(plot, PLOT_STEP)
+
+    def _draw_trail(self, server, pieces) -> None:
+        """Draw the trail's pieces: add the new, remove the gone (viser sends what changed)."""
+        for index in [index for index in self.trail if index not in pieces]:
+            self.trail.pop(index).remove()
+        for index, points in pieces.items():
+            segments = np.stack((points[:-1], points[1:]), axis=1)
+            if index in self.trail:
+                self.trail[index].points = segments
+            else:
+                self.trail[index] = server.scene.add_line_segments(
+                    f'{self.trail_key}/{index}', points=segments, colors=TRAIL_COLOUR,
+                    thickness=0.01)
 
     def remove(self) -> None:
         """Take the robot off the page."""
         if self.urdf is not None:
             self.urdf.remove()
         self.root.remove()
-        if self.trail is not None:
-            self.trail.remove()
+        for piece in self.trail.values():
+            piece.remove()
         self.status.remove()
         for handle in self.plots.values():
             handle.remove()
+
+
+class Follower:
+    """
+    One page's camera follow: its toggle (on at first) and the robot it follows.
+
+    While on, each frame moves the page's camera by the followed robot's displacement since
+    the frame before (`follow_camera`): the robot stays where the user put it in the view,
+    and the user's orbit, zoom and height stay theirs.
+    """
+
+    def __init__(self, client):
+        self.client = client
+        self.toggle = client.gui.add_checkbox(
+            'follow', True, hint='the camera moves with the robot (your orbit stays)')
+        self.choice = None              # the robot to follow, once there are robots
+        self._last = None               # (robot, x, y) the camera was last moved to
+        self._sent = deque(maxlen=ECHOES)   # the camera positions sent to the page lately
+        self._ready = False             # the page has sent its camera
+        client.camera.on_update(self._camera_known)
+
+    def _camera_known(self, _) -> None:
+        self._ready = True
+
+    def follow(self, robots) -> None:
+        """Move the page's camera with the robot it follows (every frame)."""
+        labels = tuple(robot_label(name) for name in sorted(robots))
+        if self.choice is None:
+            self.choice = self.client.gui.add_dropdown(
+                'follow robot', labels, hint='the robot the camera follows')
+        elif tuple(self.choice.options) != labels:
+            self.choice.options = labels
+        name = next((name for name in sorted(robots)
+                     if robot_label(name) == self.choice.value), min(robots))
+        if not (self.toggle.value and self._ready):
+            self._last = None
+            return
+        x, y, _ = robots[name].pose
+        last, self._last = self._last, (name, x, y)
+        if last is None or last[0] != name or (last[1], last[2]) == (x, y):
+            return
+        camera = self.client.camera
+        position = np.asarray(camera.position)
+        if any(np.allclose(position, sent) for sent in self._sent):
+            # the page's report of a position sent before: the newest sent is where it is
+            position = self._sent[-1]
+        else:
+            self._sent.clear()          # the user moved the camera: from where they put it
+        target = follow_camera(position, last[1:], (x, y))
+        self._sent.append(target)
+        with self.client.atomic():
+            # the position's setter moves what the camera looks at by as much
+            camera.position = target
 
 
 def status_text(robot) -> str:
@@ -192,7 +256,9 @@ class Page:
                                                  verbose=False)
         self.port = server.get_port()
         server.scene.set_up_direction('+z')
-        # shadow maps are most of a frame in a software renderer (a headless browser)
+        # shadow maps and the environment map's image-based lighting are most of a frame in a
+        # software renderer (a headless browser): plain lights, no shadows
+        server.scene.configure_environment_map(None)
         server.scene.configure_default_lights(cast_shadow=False)
         server.scene.add_grid('/ground', width=20.0, height=20.0, cell_size=0.5,
                               section_size=1.0, plane='xy')
@@ -214,6 +280,9 @@ class Page:
         self.panels = {}
         self._frames = 0
         self._aimed = False
+        self._followers = {}            # client id -> Follower
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
 
     def commands(self) -> dict:
         """Return the drive sliders' command of each robot: (v m/s, w rad/s)."""
@@ -243,6 +312,18 @@ class Page:
                 self.panels[name].draw(self.server, state.robots[name], plots)
             if state.robots:
                 self._aim(state.robots[min(state.robots)].pose)
+                for follower in list(self._followers.values()):
+                    follower.follow(state.robots)
+
+    def _connect(self, client) -> None:
+        """Give a page that opened its follow toggle (a viser callback)."""
+        follower = Follower(client)
+        with self._lock:
+            self._followers[client.client_id] = follower
+
+    def _disconnect(self, client) -> None:
+        with self._lock:
+            self._followers.pop(client.client_id, None)
 
     def _aim(self, pose) -> None:
         """Aim the camera of the clients that connect from now on at a robot's first pose."""
