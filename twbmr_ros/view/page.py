@@ -47,6 +47,8 @@ joints: every frame)."""
 SPEED_RANGE = 1.0      # m/s, the drive slider's range (+-)
 YAW_RATE_RANGE = 2.0   # rad/s, the turn slider's range (+-)
 DEFAULT_PUSH = 10.0    # N m on each wheel, the push button's torque to start with
+FOLLOW_STEP = 1e-3
+"""m: the least displacement of the followed robot a page's camera is moved by."""
 ECHOES = 25
 """Camera positions a page's follow remembers having sent: a report of one of them from the
 page is its echo, not the user's move."""
@@ -207,12 +209,16 @@ class Follower:
             self._last = None
             return
         x, y, _ = robots[name].pose
-        last, self._last = self._last, (name, x, y)
-        if last is None or last[0] != name or (last[1], last[2]) == (x, y):
+        last = self._last
+        if last is None or last[0] != name:
+            self._last = (name, x, y)
             return
+        if math.hypot(x - last[1], y - last[2]) < FOLLOW_STEP:
+            return                      # (the displacement adds up until it is worth a move)
+        self._last = (name, x, y)
         camera = self.client.camera
         position = np.asarray(camera.position)
-        if any(np.allclose(position, sent) for sent in self._sent):
+        if any(np.allclose(position, sent, atol=1e-6) for sent in self._sent):
             # the page's report of a position sent before: the newest sent is where it is
             position = self._sent[-1]
         else:
