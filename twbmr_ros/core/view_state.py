@@ -21,7 +21,9 @@ time (pitch; speed and yaw rate against the command; the two wheel torques), kep
 one sample per `PLOT_PERIOD` of simulation time so that a free-running simulation costs the
 page no more than a paced one.  `ViewState` holds the robots, the simulation time and the
 measured real-time factor.  The live node and the bag replay feed the same functions, so
-the page draws a bag exactly as it drew the run.
+the page draws a bag exactly as it drew the run.  What the page sends is thinned here too
+(`thin`: the plots' points; `trail_pieces`: the trail in pieces that change one at a time),
+and `follow_camera` is where a page's camera goes to keep a robot in view.
 """
 
 from collections import deque

@@ -20,8 +20,8 @@ viser's URDF loader through yourdfpy, with the joints of joint_states) at its od
 and its trail.  The panel: the simulation time, the real-time factor, and per robot its
 status line (upright or fallen, pose, speed and yaw rate against the command, pitch,
 torques), its four plots of the last 10 s, and its controls when the page drives a live
-run (`Actions`).  viser serves its own client from its wheel: nothing is fetched from
-elsewhere.
+run (`Actions`).  Each page (a browser tab) has its camera follow (`Follower`).  viser
+serves its own client from its wheel: nothing is fetched from elsewhere.
 """
 
 from collections import deque
