@@ -146,10 +146,8 @@ def test_the_live_page_draws_the_robot_pauses_drives_and_plots_odom(ros):
         moved, _, _, _ = robot_pixels(browser)
         rows, cols = blue.nonzero()
         rows_after, cols_after = moved.nonzero()
-        assert abs(cols_after.mean() - cols.mean()) < 0.025 * width, (cols.mean(),
-                                                                     cols_after.mean())
-        assert abs(rows_after.mean() - rows.mean()) < 0.025 * height, (rows.mean(),
-                                                                      rows_after.mean())
+        shift = (cols_after.mean() - cols.mean(), rows_after.mean() - rows.mean())
+        assert abs(shift[0]) < 0.025 * width and abs(shift[1]) < 0.025 * height, shift
         # nothing the page loaded came from elsewhere than this machine
         assert browser.requested_hosts() <= LOCAL, browser.requested_hosts()
     finally:

@@ -77,7 +77,7 @@ def test_plots_keep_the_last_window_at_most_one_sample_per_period():
 
 
 def joined(pieces):
-    """The path the trail's pieces draw: each piece after the first starts where one ended."""
+    """Return the path the trail's pieces draw (each piece starts where the one before ended)."""
     ordered = [pieces[index] for index in sorted(pieces)]
     for before, after in zip(ordered, ordered[1:]):
         np.testing.assert_array_equal(after[0], before[-1])
