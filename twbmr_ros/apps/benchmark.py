@@ -48,8 +48,10 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 
 from ..bench.harness import config_file, executable
@@ -706,9 +708,17 @@ def view_run(durations, domain, logdir) -> dict:
         group.wait_for(lambda: spin.get_subscription_count() > 0, 'the controller on cmd_vel')
         command = Twist()
         command.angular.z = SPIN_RATE
-        spin.publish(command)
-        torques = group.subscribe(JointState, 'wheel_torques', qos(10))
-        group.wait_for(lambda: bool(group.take(torques)), 'wheel_torques from the controller')
+        odom = group.subscribe(Odometry, 'odom', qos(10, reliable=False))
+
+        def spinning():
+            # sent until the robot spins: a command published as the controller's
+            # subscription is still matching is lost (the page would draw a robot standing)
+            spin.publish(command)
+            newest = group.newest(odom)
+            return newest is not None and deserialize_message(
+                newest[0], Odometry).twist.twist.angular.z > 0.5 * SPIN_RATE
+
+        group.wait_for(spinning, f'the robot spinning at {SPIN_RATE:g} rad/s')
         time.sleep(1.0)
         paced = page_window(group, clock, durations.view, [sim, view, ctl], browser)
         browser.quit()
