@@ -204,8 +204,13 @@ def test_two_robots_with_a_frame_prefix_each_driven_pushed_and_reset_on_its_own(
         probe.subscribe(JointState, f'/{robot}/joint_states', pitch_of(pitch[robot]), DEEP)
         probe.subscribe(Twist, f'/{robot}/cmd_vel',
                         append(commands[robot], lambda m: m.linear.x), DEEP)
+        # With each pulse, the newest joint_states stamp received before it: the probe takes
+        # every topic's messages in the order they were received, so this is when the
+        # pulse left the view, in simulation time (while the browser clicks, the probe
+        # does not spin and a loaded machine may drop the oldest samples it holds)
         probe.subscribe(JointState, f'/{robot}/disturbance_torques',
-                        append(pushes[robot], lambda m: tuple(m.effort)), DEEP)
+                        append(pushes[robot], lambda m, r=robot: (
+                            tuple(m.effort), max(pitch[r], default=0))), DEEP)
         probe.subscribe(Header, f'/{robot}/sim_reset',
                         append(resets[robot], lambda m: stamp_ns(m.stamp)), DEEP)
     assert probe.spin_until(lambda: all(len(odom[r]) > 10 for r in robots), 60.0), \
@@ -221,10 +226,11 @@ def test_two_robots_with_a_frame_prefix_each_driven_pushed_and_reset_on_its_own(
         # r2's push: a pulse on r2's disturbance_torques, then zero; r2's pitch answers it,
         # r1's (standing too, in the same simulation time) does not
         probe.spin_for(1.0)             # the probe takes what came while the browser waited
-        pushed_at = max(pitch['r2'])
         browser.button('push', folder='r2').click()
         assert probe.spin_until(lambda: len(pushes['r2']) >= 2, 30.0), view.output()
-        assert pushes['r2'][:2] == [(10.0, 10.0), (0.0, 0.0)] and pushes['r1'] == []
+        assert [e for e, _ in pushes['r2'][:2]] == [(10.0, 10.0), (0.0, 0.0)] and \
+            pushes['r1'] == []
+        pushed_at = pushes['r2'][0][1]
         window = 2 * NS
         assert probe.spin_until(lambda: all(max(pitch[r]) > pushed_at + window for r in robots),
                                 60.0)

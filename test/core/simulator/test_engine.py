@@ -458,7 +458,8 @@ def test_the_controller_s_diagnostic_values_are_its_state_and_the_measured_times
     assert values['answer_time_mean_us'] == '150.0' and values['v_ref'] == '+0.000'
     assert set(values) == {'enabled', 'fallen', 'samples', 'simulator_paused',
                            'compute_time_mean_us', 'compute_time_max_us',
-                           'answer_time_mean_us', 'v_ref', 'w_ref'}
+                           'answer_time_mean_us', 'v_ref', 'w_ref', 'traction'}
+    assert values['traction'] == 'off'              # traction_control off by default
 
 
 def test_the_simulator_s_diagnostic_values_are_the_engine_s_state():
