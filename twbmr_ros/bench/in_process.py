@@ -132,7 +132,7 @@ def _core_runners(params, config):
             for k in range(100):
                 if k % every == 0:
                     command = TimedInput(TORQUES, sim.step)     # a command per sample
-                sim = physics_step(co, limits, sim, command)
+                sim = physics_step(co, limits, sim, command, tilted=dynamics.tilted)
             if abs(sim.state.pitch) > 0.8:
                 sim = SimulationState(step=sim.step, state=START)
         return sim.state

@@ -40,7 +40,7 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .physics.model import Coefficients, coefficients, MODEL_VARIANTS, rk4_step
+from .physics.model import Coefficients, coefficients, is_tilted, MODEL_VARIANTS, rk4_step
 from .physics.robot import RobotParams
 
 __all__ = ['BASE', 'base_values', 'Combination', 'combinations', 'DEFAULT_FREE', 'Estimate',
@@ -819,6 +819,7 @@ def predict_pitch(params: RobotParams, record: Record, horizon: float, every: fl
         raise IdentificationError(
             f'the held-out data ({len(record.t)} samples) are shorter than the horizon')
     co = coefficients(params, variant)
+    tilted = is_tilted(co)
     zeros = np.zeros(len(starts))
     state = (zeros, zeros, zeros, record.pitch[starts], zeros, record.velocity[starts],
              record.pitch_rate[starts], record.yaw_rate[starts])
@@ -830,7 +831,7 @@ def predict_pitch(params: RobotParams, record: Record, horizon: float, every: fl
         h = interval / substeps
         t_left, t_right = record.torque_left[index + 1], record.torque_right[index + 1]
         for _ in range(substeps):
-            state = rk4_step(co, state, t_left, t_right, h, np.sin, np.cos)
+            state = rk4_step(co, state, t_left, t_right, h, np.sin, np.cos, tilted)
         predicted.append(state[3])
     return starts, np.array(predicted).T
 

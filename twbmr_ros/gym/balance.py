@@ -71,7 +71,7 @@ import numpy as np
 from ..core.config_files import node_configs
 from ..core.controller import supervisor as node
 from ..core.physics.ideal_sensors import measured_pitch
-from ..core.physics.model import Dynamics, stack_coefficients
+from ..core.physics.model import Dynamics, is_tilted, stack_coefficients
 from ..core.physics.robot import RobotParams
 from ..core.physics.sensor_models import SensingConfig
 from ..core.physics.terrain import plane, stack_planes, Terrain
@@ -595,6 +595,10 @@ class BalanceVectorEnv(VectorEnv):
         for i in indices:
             for column, value in zip(stacked, self._coefficients[i]):
                 column[i] = value
+        # A new robot's ground may be inclined where the engines' were not (or the reverse):
+        # each decides afresh whether its steps add the slope's terms (model.is_tilted).
+        for engine in [self._engine_now] + (self._block_engines or []):
+            engine.tilted = tuple(is_tilted(co, ARRAY) for co in engine.coefficients)
 
     def _initial_columns(self, indices) -> np.ndarray:
         start = self._setup.robot.start

@@ -32,13 +32,16 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from twbmr_ros.core.physics.model import Dynamics, MODEL_VARIANTS, State
+from twbmr_ros.core.physics.model import Dynamics, is_tilted, MODEL_VARIANTS, rk4_step, State
 from twbmr_ros.core.physics.robot import RobotParams
 from twbmr_ros.core.physics.terrain import from_odom, normal, plane, Terrain
 from twbmr_ros.core.settings import ParameterError
+from twbmr_ros.core.simulator.batch import batch_coefficients
+from twbmr_ros.core.simulator.engine import Engine
 from twbmr_ros.core.simulator.simulation import (robot_configs, sensor_reading,
                                                  SimulationState,
                                                  simulator_config_from_mapping)
+from twbmr_ros.core.xp import ARRAY
 
 ROBOTS = (RobotParams(), RobotParams(body_mass=60.0, pendulum_length=0.5, wheel_mass=3.0,
                                      body_inertia=(3.0, 2.5, 1.5), axle_damping=0.7))
@@ -193,6 +196,30 @@ def test_flat_ground_is_the_paper_model_bit_for_bit():
                 assert level.accelerations(state, torques) == flat.accelerations(state,
                                                                                  torques)
                 assert level.step(state, torques, 1e-3) == flat.step(state, torques, 1e-3)
+
+
+def test_the_flat_floor_leaves_the_slope_terms_out_which_changes_nothing():
+    # The slope's terms are chosen once per robot (is_tilted): left out at slope 0, where
+    # they are zero, so that leaving them out changes no result of any variant; a stack of
+    # robots adds them where any robot stands on a slope, an engine as its constants say.
+    rng = np.random.default_rng(9)
+    for params in ROBOTS:
+        for variant in MODEL_VARIANTS:
+            flat = Dynamics(params, variant, Terrain(slope_direction=rng.uniform(-4, 4)))
+            assert not flat.tilted and Dynamics(params, variant, Terrain(slope=1e-3)).tilted
+            state, torques = random_state(rng), tuple(rng.uniform(-15, 15, 2))
+            with_terms = state
+            for _ in range(300):
+                state = flat.step(state, torques, 1e-3)
+                with_terms = State(*rk4_step(flat.co, with_terms, *torques, 1e-3, math.sin,
+                                             math.cos, True))
+            assert all(math.isfinite(value) for value in state) and state == with_terms
+    grounds = [Terrain(), Terrain(slope=0.2, slope_direction=1.0)]
+    assert not is_tilted(batch_coefficients(ROBOTS), ARRAY)
+    assert is_tilted(batch_coefficients(ROBOTS, 'exact', grounds), ARRAY)
+    for ground in grounds:
+        config = simulator_config_from_mapping({'terrain.slope': ground.slope})
+        assert Engine(config, [('robot', config)]).tilted == (ground.slope > 0.0,)
 
 
 def test_energy_is_conserved_to_the_order_of_rk4():

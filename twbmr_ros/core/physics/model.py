@@ -43,6 +43,7 @@ import numpy as np
 
 from .robot import RobotParams
 from .terrain import FLAT, plane as terrain_plane, Terrain
+from ..xp import ARRAY, SCALAR
 
 
 class State(NamedTuple):
@@ -170,7 +171,27 @@ def coefficients(params: RobotParams, variant: str = 'exact',
     )
 
 
-def second_derivatives(co, s, c, v, p, w, t_left, t_right, sin_yaw, cos_yaw):
+def is_tilted(co, xp=SCALAR) -> bool:
+    """
+    Return whether the slope's terms of ``co`` are not all zero: whether to add them.
+
+    False on the flat floor (slope 0): `second_derivatives` and `rk4_step` then leave them
+    out and are eq. (29)'s arithmetic, exactly.  For the constants of N robots (arrays, ``xp``
+    `ARRAY`) True if any robot's ground is inclined (the flat ones then add zeros).  It is
+    read from the values, so constants changed in place take the right path.
+
+    Parameters
+    ----------
+    co : Coefficients
+        From `coefficients` (floats), or stacked (arrays of shape (N,)).
+    xp : ScalarMath or ArrayMath
+        The namespace of the values (`twbmr_ros.core.xp`).
+
+    """
+    return xp.any_of(co.mg_sin) or xp.any_of(co.mblg_sin)
+
+
+def second_derivatives(co, s, c, v, p, w, t_left, t_right, sin_yaw, cos_yaw, tilted=True):
     """
     Accelerations ``(x'', theta'', psi'')`` from eqs. (25)-(27) in closed form, on the slope.
 
@@ -188,6 +209,10 @@ def second_derivatives(co, s, c, v, p, w, t_left, t_right, sin_yaw, cos_yaw):
         Wheel torques T_L, T_R (N m).
     sin_yaw, cos_yaw : float or ndarray
         sin(psi), cos(psi) (the slope's terms depend on the heading).
+    tilted : bool
+        Add the slope's terms (the inclined plane's G less eq. (29)'s).  False leaves them
+        out, which is exact where they are zero (`is_tilted` of ``co`` False: the flat floor)
+        and is then eq. (29)'s arithmetic bit for bit, at its cost.
 
     Returns
     -------
@@ -196,29 +221,32 @@ def second_derivatives(co, s, c, v, p, w, t_left, t_right, sin_yaw, cos_yaw):
 
     """
     t_sum = t_left + t_right
-    # cos, sin of (psi - beta), as terrain.heading_terms (written out: the kernel compiles it)
-    along = cos_yaw * co.cos_direction + sin_yaw * co.sin_direction
-    across = sin_yaw * co.cos_direction - cos_yaw * co.sin_direction
     a12 = co.mbl * c                                         # a12 = a21 = m_B l cos(theta)
     # Right-hand sides: B tau - C q' - D q' - G, with C q' written out (Appendix A).
     rhs1 = (t_sum * co.inv_r - co.d11 * v - co.d12 * p
-            + co.mbl * s * (p * p + w * w)                   # -(c12 theta' + c13 psi')
-            - co.mg_sin * along)                             # -G1 (slope)
+            + co.mbl * s * (p * p + w * w))                  # -(c12 theta' + c13 psi')
     rhs2 = (-t_sum - co.d12 * v - co.d22 * p + co.mblg * s   # d21 = d12, -G2 = m_B l g s
-            - co.k23 * w * w * s * c                         # -c23 psi'
-            - co.mblg_sin * along * c)                       # -G2 (slope)
+            - co.k23 * w * w * s * c)                        # -c23 psi'
+    rhs3 = ((t_right - t_left) * co.half_d_over_r - co.d33 * w
+            - co.c31 * w * s * v                             # -c31 x'
+            + co.k32_33 * p * w * s * c)                     # -(c32 theta' + c33 psi')
+    if tilted:
+        # The slope's part of G, the last term of each row (so the same operations in the
+        # same order as G written whole); cos, sin of (psi - beta) as terrain.heading_terms
+        # (written out: the kernel compiles it).
+        along = cos_yaw * co.cos_direction + sin_yaw * co.sin_direction
+        across = sin_yaw * co.cos_direction - cos_yaw * co.sin_direction
+        rhs1 = rhs1 - co.mg_sin * along                      # -G1
+        rhs2 = rhs2 - co.mblg_sin * along * c                # -G2, its slope part
+        rhs3 = rhs3 + co.mblg_sin * across * s               # -G3 (the side slope)
     det = co.a11 * co.a22 - a12 * a12                        # > 0 (M positive definite)
     x_dd = (co.a22 * rhs1 - a12 * rhs2) / det
     th_dd = (co.a11 * rhs2 - a12 * rhs1) / det
     a33 = co.a33_0 - co.k * s * s
-    rhs3 = ((t_right - t_left) * co.half_d_over_r - co.d33 * w
-            - co.c31 * w * s * v                             # -c31 x'
-            + co.k32_33 * p * w * s * c                      # -(c32 theta' + c33 psi')
-            + co.mblg_sin * across * s)                      # -G3 (the side slope)
     return x_dd, th_dd, rhs3 / a33
 
 
-def rk4_step(co, state, t_left, t_right, dt, sin, cos):
+def rk4_step(co, state, t_left, t_right, dt, sin, cos, tilted=True):
     """
     One classical RK4 step of eqs. (25)-(27) and the planar kinematics, torques held.
 
@@ -237,6 +265,8 @@ def rk4_step(co, state, t_left, t_right, dt, sin, cos):
         Step (s).
     sin, cos : callable
         The sine and cosine to use.
+    tilted : bool
+        Whether to add the slope's terms (see `second_derivatives`): `is_tilted` of ``co``.
 
     Returns
     -------
@@ -248,7 +278,8 @@ def rk4_step(co, state, t_left, t_right, dt, sin, cos):
     h2 = 0.5 * dt
 
     sy1, cy1 = sin(psi), cos(psi)
-    a1, b1, g1 = second_derivatives(co, sin(th), cos(th), v, p, w, t_left, t_right, sy1, cy1)
+    a1, b1, g1 = second_derivatives(co, sin(th), cos(th), v, p, w, t_left, t_right, sy1, cy1,
+                                    tilted)
     v1, p1, w1 = v, p, w
     xc1, yc1 = v * cy1, v * sy1
 
@@ -256,21 +287,21 @@ def rk4_step(co, state, t_left, t_right, dt, sin, cos):
     v2, p2, w2 = v + h2 * a1, p + h2 * b1, w + h2 * g1
     sy2, cy2 = sin(psi2), cos(psi2)
     a2, b2, g2 = second_derivatives(co, sin(th2), cos(th2), v2, p2, w2, t_left, t_right,
-                                    sy2, cy2)
+                                    sy2, cy2, tilted)
     xc2, yc2 = v2 * cy2, v2 * sy2
 
     th3, psi3 = th + h2 * p2, psi + h2 * w2
     v3, p3, w3 = v + h2 * a2, p + h2 * b2, w + h2 * g2
     sy3, cy3 = sin(psi3), cos(psi3)
     a3, b3, g3 = second_derivatives(co, sin(th3), cos(th3), v3, p3, w3, t_left, t_right,
-                                    sy3, cy3)
+                                    sy3, cy3, tilted)
     xc3, yc3 = v3 * cy3, v3 * sy3
 
     th4, psi4 = th + dt * p3, psi + dt * w3
     v4, p4, w4 = v + dt * a3, p + dt * b3, w + dt * g3
     sy4, cy4 = sin(psi4), cos(psi4)
     a4, b4, g4 = second_derivatives(co, sin(th4), cos(th4), v4, p4, w4, t_left, t_right,
-                                    sy4, cy4)
+                                    sy4, cy4, tilted)
     xc4, yc4 = v4 * cy4, v4 * sy4
 
     h6 = dt / 6.0
@@ -300,11 +331,13 @@ class Dynamics:
     Notes
     -----
     Immutable after construction; every method is a pure function of its arguments.
-    ``plane`` is the ground's `twbmr_ros.core.physics.terrain.Plane` (what the sensors read).
+    ``plane`` is the ground's `twbmr_ros.core.physics.terrain.Plane` (what the sensors read),
+    ``tilted`` whether the slope's terms are added (`is_tilted`: False on the flat floor,
+    chosen once here).
 
     """
 
-    __slots__ = ('params', 'variant', 'co', 'plane')
+    __slots__ = ('params', 'variant', 'co', 'plane', 'tilted')
 
     def __init__(self, params: RobotParams, variant: str = 'exact',
                  terrain: Terrain = Terrain()):
@@ -312,13 +345,14 @@ class Dynamics:
         self.variant = variant
         self.co = coefficients(params, variant, terrain)
         self.plane = terrain_plane(terrain)
+        self.tilted = is_tilted(self.co)
 
     def accelerations(self, state: State, torques) -> tuple:
         """Return ``(x'', theta'', psi'')`` (m/s^2, rad/s^2, rad/s^2) for ``(T_L, T_R)``."""
         th, psi = state.pitch, state.yaw
         return second_derivatives(self.co, math.sin(th), math.cos(th), state.velocity,
                                   state.pitch_rate, state.yaw_rate, torques[0], torques[1],
-                                  math.sin(psi), math.cos(psi))
+                                  math.sin(psi), math.cos(psi), self.tilted)
 
     def derivative(self, state: State, torques) -> State:
         """Return the time derivative of ``state`` as a `State` of rates."""
@@ -347,7 +381,7 @@ class Dynamics:
 
         """
         return State(*rk4_step(self.co, state, float(torques[0]), float(torques[1]), dt,
-                               math.sin, math.cos))
+                               math.sin, math.cos, self.tilted))
 
     def integrate(self, state: State, torques, dt: float, steps: int) -> State:
         """Apply `step` ``steps`` times with constant torques; return the final state."""
@@ -381,7 +415,8 @@ class ArrayDynamics(NamedTuple):
         """Return ``(x'', theta'', psi'')`` of every robot, arrays of shape (N,)."""
         th, psi = state[3], state[4]
         return second_derivatives(self.co, np.sin(th), np.cos(th), state[5], state[6],
-                                  state[7], torques[0], torques[1], np.sin(psi), np.cos(psi))
+                                  state[7], torques[0], torques[1], np.sin(psi), np.cos(psi),
+                                  is_tilted(self.co, ARRAY))
 
 
 def accelerations(params: RobotParams, state: State, torques, variant: str = 'exact',

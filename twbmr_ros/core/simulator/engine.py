@@ -59,7 +59,7 @@ from .simulation import (accelerations_now, initial_simulation, physics_step, se
                          SimulationState, SimulatorConfig, slip_model, TimedInput)
 from ..physics.contact import require_rolling
 from ..physics.model import (ArrayDynamics, coefficients as model_coefficients, Dynamics,
-                             stack_coefficients)
+                             is_tilted, stack_coefficients)
 from ..physics.robot import stack_robot_params
 from ..physics.sensor_models import (initial_sensor_state, robot_generators, RobotStreams,
                                      sample_imu, sample_wheels)
@@ -517,6 +517,9 @@ class Engine:
             self.dynamics = ()
         if self.coefficients is None:
             self.coefficients = tuple(d.co for d in self.dynamics)
+        self.tilted = tuple(is_tilted(co, xp) for co in self.coefficients)
+        """Whether each robot's (a batch's: any robot's) ground is inclined: its physics steps
+        add the slope's terms (`twbmr_ros.core.physics.model.is_tilted`), chosen here once."""
         self.slip_models = (tuple(slip_model(c, d) for c, d in zip(self.configs, self.dynamics))
                             if xp is SCALAR else (None,) * len(self.configs))
         """Each robot's `twbmr_ros.core.physics.slip.SlipModel`, None where it never slips."""
@@ -781,14 +784,14 @@ class Engine:
         step, end = state.step, state.step + count
         xp, every = self.xp, self.steps_per_imu
         robots = []
-        for index, (robot, co, limits, model) in enumerate(zip(
-                state.robots, self.coefficients, self.limits, self.slip_models)):
+        for index, (robot, co, limits, model, tilted) in enumerate(zip(
+                state.robots, self.coefficients, self.limits, self.slip_models, self.tilted)):
             sim, sensing, command, answer, answered, disturbance, reading, saturation, slip = \
                 robot
             motor = limits.motor.enabled
             for k in range(step, end):
                 before = sim
-                sim = physics_step(co, limits, sim, command, disturbance, xp, model)
+                sim = physics_step(co, limits, sim, command, disturbance, xp, model, tilted)
                 if model is not None:
                     slip = slip_counts(slip, before, sim)
                 if observe is not None:

@@ -45,7 +45,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..physics.model import rk4_step
+from ..physics.model import is_tilted, rk4_step
 from ..xp import ARRAY, ArrayMath
 
 BACKENDS = ('auto', 'numpy', 'numba')
@@ -132,7 +132,7 @@ class CompiledArrayMath(ArrayMath):
         build()
 
     @staticmethod
-    def physics_kernel(co, states, fallen, t_left, t_right, dt: float):
+    def physics_kernel(co, states, fallen, t_left, t_right, dt: float, tilted: bool):
         """
         Integrate N robots and let them fall as `physics_step` does, compiled.
 
@@ -148,6 +148,9 @@ class CompiledArrayMath(ArrayMath):
             Total wheel torques over the step (N m).
         dt : float
             Step (s).
+        tilted : bool
+            Whether the slope's terms are added (`is_tilted` of ``co``; False only where they
+            are zero).
 
         Returns
         -------
@@ -159,7 +162,8 @@ class CompiledArrayMath(ArrayMath):
         n = states.shape[1]
         return kernel_numba.physics(co, np.ascontiguousarray(states, dtype=float),
                                     np.ascontiguousarray(fallen, dtype=bool),
-                                    torque_row(t_left, n), torque_row(t_right, n), float(dt))
+                                    torque_row(t_left, n), torque_row(t_right, n), float(dt),
+                                    bool(tilted))
 
 
 _COMPILED = []
@@ -209,6 +213,8 @@ def integrate(co, states, t_left, t_right, dt: float, backend: str = 'auto') -> 
     """
     One RK4 step of N robots, torques held: `rk4_step` on arrays, or the compiled kernel.
 
+    The slope's terms are added where some robot's ground is inclined (`is_tilted`).
+
     Parameters
     ----------
     co : Coefficients
@@ -229,13 +235,15 @@ def integrate(co, states, t_left, t_right, dt: float, backend: str = 'auto') -> 
         The states after the step (a new array).
 
     """
+    tilted = is_tilted(co, ARRAY)
     if resolve_backend(backend) == 'numpy':
-        return np.array(rk4_step(co, states, t_left, t_right, dt, np.sin, np.cos))
+        return np.array(rk4_step(co, states, t_left, t_right, dt, np.sin, np.cos, tilted))
     build()
     from . import kernel_numba
     n = states.shape[1]
     return kernel_numba.integrate(co, np.ascontiguousarray(states, dtype=float),
-                                  torque_row(t_left, n), torque_row(t_right, n), float(dt))
+                                  torque_row(t_left, n), torque_row(t_right, n), float(dt),
+                                  tilted)
 
 
 def torque_row(value, n: int) -> np.ndarray:

@@ -195,15 +195,15 @@ robots (2 threads, 10,000 robots: 12 M robot-steps/s against 10.7 M with halves,
 
 
 @numba.njit(inline='always', **OPTIONS)
-def _integrate_robot(co, states, t_left, t_right, dt, new, i):
+def _integrate_robot(co, states, t_left, t_right, dt, tilted, new, i):
     """Write robot ``i``'s state after one RK4 step into column ``i`` of ``new``."""
-    after = rk4_step(_robot(co, i), _column(states, i), t_left[i], t_right[i], dt)
+    after = rk4_step(_robot(co, i), _column(states, i), t_left[i], t_right[i], dt, tilted)
     for k in range(8):
         new[k, i] = after[k]
 
 
 @numba.njit(inline='always', **OPTIONS)
-def _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i):
+def _physics_robot(co, states, fallen, t_left, t_right, dt, tilted, new, down, i):
     """Write robot ``i``'s state and fall after one physics step (see `physics`)."""
     old = _column(states, i)
     if fallen[i]:
@@ -211,7 +211,7 @@ def _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i):
             new[k, i] = old[k]
         down[i] = True
         return
-    after = rk4_step(_robot(co, i), old, t_left[i], t_right[i], dt)
+    after = rk4_step(_robot(co, i), old, t_left[i], t_right[i], dt, tilted)
     finite = True
     for k in range(8):
         finite = finite and math.isfinite(after[k])
@@ -229,20 +229,20 @@ def _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i):
 
 
 @numba.njit(parallel=True, **OPTIONS)
-def _physics_parallel(co, states, fallen, t_left, t_right, dt):
+def _physics_parallel(co, states, fallen, t_left, t_right, dt, tilted):
     n = states.shape[1]
     new, down = np.empty((8, n)), np.empty(n, dtype=np.bool_)
     for i in numba.prange(n):
-        _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i)
+        _physics_robot(co, states, fallen, t_left, t_right, dt, tilted, new, down, i)
     return new, down
 
 
 @numba.njit(**OPTIONS)
-def _physics_serial(co, states, fallen, t_left, t_right, dt):
+def _physics_serial(co, states, fallen, t_left, t_right, dt, tilted):
     n = states.shape[1]
     new, down = np.empty((8, n)), np.empty(n, dtype=np.bool_)
     for i in range(n):
-        _physics_robot(co, states, fallen, t_left, t_right, dt, new, down, i)
+        _physics_robot(co, states, fallen, t_left, t_right, dt, tilted, new, down, i)
     return new, down
 
 
@@ -253,10 +253,10 @@ much more on a loaded machine)."""
 
 
 @numba.njit(parallel=True, **OPTIONS)
-def _integrate_parallel(co, states, t_left, t_right, dt):
+def _integrate_parallel(co, states, t_left, t_right, dt, tilted):
     new = np.empty((8, states.shape[1]))
     for i in numba.prange(states.shape[1]):
-        _integrate_robot(co, states, t_left, t_right, dt, new, i)
+        _integrate_robot(co, states, t_left, t_right, dt, tilted, new, i)
     return new
 
 
@@ -269,7 +269,7 @@ def _chunked(kernel, *arguments):
         numba.set_parallel_chunksize(before)
 
 
-def integrate(co, states, t_left, t_right, dt):
+def integrate(co, states, t_left, t_right, dt, tilted):
     """
     One RK4 step of every robot (`rk4_step`), on all threads.
 
@@ -283,16 +283,19 @@ def integrate(co, states, t_left, t_right, dt):
         Wheel torques (N m), C-contiguous float64.
     dt : float
         Step (s).
+    tilted : bool
+        Whether the slope's terms are added (`twbmr_ros.core.physics.model.is_tilted` of
+        ``co``): one flag for the loop, as the numpy path has.
 
     Returns
     -------
     ndarray, shape (8, N)
 
     """
-    return _chunked(_integrate_parallel, co, states, t_left, t_right, dt)
+    return _chunked(_integrate_parallel, co, states, t_left, t_right, dt, tilted)
 
 
-def physics(co, states, fallen, t_left, t_right, dt):
+def physics(co, states, fallen, t_left, t_right, dt, tilted):
     """
     Integrate every robot over one physics step and let it fall, robot by robot.
 
@@ -313,6 +316,8 @@ def physics(co, states, fallen, t_left, t_right, dt):
         Total wheel torques over the step (N m).
     dt : float
         Step (s).
+    tilted : bool
+        Whether the slope's terms are added (see `integrate`).
 
     Returns
     -------
@@ -321,8 +326,8 @@ def physics(co, states, fallen, t_left, t_right, dt):
 
     """
     if states.shape[1] < PARALLEL_ROBOTS:
-        return _physics_serial(co, states, fallen, t_left, t_right, dt)
-    return _chunked(_physics_parallel, co, states, fallen, t_left, t_right, dt)
+        return _physics_serial(co, states, fallen, t_left, t_right, dt, tilted)
+    return _chunked(_physics_parallel, co, states, fallen, t_left, t_right, dt, tilted)
 
 
 def set_threads(threads: int) -> int:
@@ -349,9 +354,9 @@ def build(began: float):
         if not _BUILT:
             co = Coefficients(*(np.ones(2) for _ in Coefficients._fields))
             states, torque, fallen = np.zeros((8, 2)), np.zeros(2), np.zeros(2, dtype=np.bool_)
-            _integrate_parallel(co, states, torque, torque, 1e-3)
+            _integrate_parallel(co, states, torque, torque, 1e-3, True)
             for step in _KERNELS[1:]:
-                step(co, states, fallen, torque, torque, 1e-3)
+                step(co, states, fallen, torque, torque, 1e-3, True)
             seconds = time.perf_counter() - began
             loaded = sum(sum(k.stats.cache_hits.values()) for k in _KERNELS)
             compiled = sum(sum(k.stats.cache_misses.values()) for k in _KERNELS)

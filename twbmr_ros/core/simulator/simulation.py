@@ -452,7 +452,7 @@ def disturbance_torques(limits: StepLimits, disturbance: TimedInput, step: int):
 
 def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInput,
                  disturbance: TimedInput = TimedInput(), xp=SCALAR,
-                 slip: Optional[SlipModel] = None) -> SimulationState:
+                 slip: Optional[SlipModel] = None, tilted: bool = True) -> SimulationState:
     """
     One physics step from ``sim`` (pure: returns a new `SimulationState`).
 
@@ -474,6 +474,11 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
         One robot on a ground where its wheels may slip (`slip_model`): the step is
         `twbmr_ros.core.physics.slip.slip_step` (the stick-slip events located within it),
         ``sim.wheels`` carries the wheels' own spin.  None: the rolling model.
+    tilted : bool
+        Whether the slope's terms are added: ``is_tilted(co, xp)``
+        (`twbmr_ros.core.physics.model.is_tilted`), which the holder of ``co`` decides once
+        (the engine when it is built); False only where they are zero (the flat floor), True
+        is exact on any ground.
 
     Returns
     -------
@@ -508,11 +513,11 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
     if xp.physics_kernel is not None:
         # The same integration and fall, compiled (twbmr_ros.core.simulator.kernel).
         new, fallen = xp.physics_kernel(co, old, sim.fallen, t_left, t_right,
-                                        limits.physics_period)
+                                        limits.physics_period, tilted)
         return SimulationState(step=sim.step + 1, state=new, applied=applied,
                                disturbance=extra, fallen=fallen, motor=motor,
                                saturated=saturated)
-    new = rk4_step(co, old, t_left, t_right, limits.physics_period, xp.sin, xp.cos)
+    new = rk4_step(co, old, t_left, t_right, limits.physics_period, xp.sin, xp.cos, tilted)
     finite = xp.all_finite(new)
     down = xp.not_(finite) | (xp.absolute(new[3]) >= HALF_PI)
     fallen = sim.fallen
