@@ -25,11 +25,9 @@ Pure functions of plain values.
 import math
 from typing import NamedTuple, Sequence
 
-import numpy as np
-
 from .model import State
 from .robot import RobotParams
-from .terrain import FLAT, gravity_in_chassis, on_plane, Plane
+from .terrain import FLAT, gravity_in_chassis, is_flat, on_plane, Plane
 from ..xp import SCALAR
 
 
@@ -149,7 +147,7 @@ def specific_force(params: RobotParams, state: State, accelerations, xp=SCALAR,
     a2 = l_ * psi_dd * s + 2.0 * l_ * p * w * c + w * v
     a3 = -l_ * th_dd * s - l_ * p * p * c
     f3 = a3 + params.gravity                    # specific force = a - g, g = (0, 0, -g)
-    if np.any(ground.sin_slope):                # the plane's g_C (flat: exactly the above)
+    if not is_flat(ground):                     # the plane's g_C (flat: exactly the above)
         g1, g2, g3 = gravity_in_chassis(ground, state.yaw, params.gravity, xp)
         a1, a2, f3 = a1 - g1, a2 - g2, a3 - g3
     return (c * a1 - s * f3, a2, s * a1 + c * f3)   # R_y(theta)^T applied

@@ -124,6 +124,17 @@ def plane(terrain: Terrain) -> Plane:
     return Plane(math.sin(alpha), math.cos(alpha), math.cos(beta), math.sin(beta))
 
 
+def is_flat(ground: Plane) -> bool:
+    """
+    Return whether the plane is level (slope 0) for every robot: floats or arrays (N,).
+
+    The guard of the work only a slope needs (the flat floor skips it); cheap on a float, as
+    it is asked at every sample.
+    """
+    slope = ground.sin_slope
+    return not (slope.any() if isinstance(slope, np.ndarray) else slope)
+
+
 def stack_planes(planes) -> Plane:
     """Return the `Plane` of N robots (a sequence of `Plane`) as one of arrays (N,)."""
     return Plane(*np.array(planes, dtype=float).T.copy())
@@ -201,7 +212,7 @@ def to_odom(ground: Plane, x_p, y_p):
         ``(x, y, z)``; ``z`` is its height, ``sin(alpha) (x_p cos beta + y_p sin beta)``.
 
     """
-    if not np.any(ground.sin_slope):                                   # {P} is odom
+    if is_flat(ground):                                   # {P} is odom
         return (x_p, y_p, 0.0 * x_p + 0.0)
     up = x_p * ground.cos_direction + y_p * ground.sin_direction       # along the ascent
     side = y_p * ground.cos_direction - x_p * ground.sin_direction     # across it
@@ -224,7 +235,7 @@ def from_odom(ground: Plane, x, y):
         ``(x_p, y_p, z)`` (m): the plane's coordinates and the height of the plane there.
 
     """
-    if not np.any(ground.sin_slope):                                   # {P} is odom
+    if is_flat(ground):                                   # {P} is odom
         return (x, y, 0.0 * x + 0.0)
     level = x * ground.cos_direction + y * ground.sin_direction
     side = y * ground.cos_direction - x * ground.sin_direction
@@ -236,7 +247,7 @@ def from_odom(ground: Plane, x, y):
 
 def off_plane(ground: Plane, quaternion):
     """Return ``R_P^T q``: a quaternion ``(x, y, z, w)`` given in ``odom``, in {P} (floats)."""
-    if not np.any(ground.sin_slope):
+    if is_flat(ground):
         return tuple(quaternion)
     inverse = tuple(-v for v in orientation(ground)[:3]) + (orientation(ground)[3],)
     return quaternion_product(inverse, quaternion)
@@ -258,6 +269,6 @@ def on_plane(ground: Plane, quaternion, xp=SCALAR):
 
     On a flat ground (every robot's slope 0) ``quaternion`` itself, unchanged.
     """
-    if not np.any(ground.sin_slope):
+    if is_flat(ground):
         return tuple(quaternion)
     return quaternion_product(orientation(ground, xp), quaternion)

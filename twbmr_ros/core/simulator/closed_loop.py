@@ -53,7 +53,7 @@ from ..controller.supervisor import (add_command, Controller, initial_state, sup
                                      SupervisorState)
 from ..physics.ideal_sensors import measured_pitch
 from ..physics.model import State
-from ..physics.terrain import FLAT, Plane
+from ..physics.terrain import FLAT, is_flat, Plane
 from ..xp import SCALAR
 
 
@@ -105,7 +105,7 @@ def exact_measurement(state: Union[State, np.ndarray], ground: Plane = FLAT, xp=
 
     """
     pitch = state[3]
-    if np.any(ground.sin_slope):
+    if not is_flat(ground):
         pitch = xp.where(ground.sin_slope == 0.0, pitch,
                          measured_pitch(pitch, state[4], xp, ground))
     return (pitch, state[5], state[6], state[7])
