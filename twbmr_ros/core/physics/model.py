@@ -277,32 +277,34 @@ def rk4_step(co, state, t_left, t_right, dt, sin, cos, tilted=True):
     x_c, y_c, x, th, psi, v, p, w = state
     h2 = 0.5 * dt
 
-    sy1, cy1 = sin(psi), cos(psi)
-    a1, b1, g1 = second_derivatives(co, sin(th), cos(th), v, p, w, t_left, t_right, sy1, cy1,
+    # (sy, cy: sin and cos of the stage's yaw, one pair alive at a time: on arrays a pair
+    # kept per stage made the working set of a batch step larger, and the step slower)
+    sy, cy = sin(psi), cos(psi)
+    a1, b1, g1 = second_derivatives(co, sin(th), cos(th), v, p, w, t_left, t_right, sy, cy,
                                     tilted)
     v1, p1, w1 = v, p, w
-    xc1, yc1 = v * cy1, v * sy1
+    xc1, yc1 = v * cy, v * sy
 
     th2, psi2 = th + h2 * p1, psi + h2 * w1
     v2, p2, w2 = v + h2 * a1, p + h2 * b1, w + h2 * g1
-    sy2, cy2 = sin(psi2), cos(psi2)
+    sy, cy = sin(psi2), cos(psi2)
     a2, b2, g2 = second_derivatives(co, sin(th2), cos(th2), v2, p2, w2, t_left, t_right,
-                                    sy2, cy2, tilted)
-    xc2, yc2 = v2 * cy2, v2 * sy2
+                                    sy, cy, tilted)
+    xc2, yc2 = v2 * cy, v2 * sy
 
     th3, psi3 = th + h2 * p2, psi + h2 * w2
     v3, p3, w3 = v + h2 * a2, p + h2 * b2, w + h2 * g2
-    sy3, cy3 = sin(psi3), cos(psi3)
+    sy, cy = sin(psi3), cos(psi3)
     a3, b3, g3 = second_derivatives(co, sin(th3), cos(th3), v3, p3, w3, t_left, t_right,
-                                    sy3, cy3, tilted)
-    xc3, yc3 = v3 * cy3, v3 * sy3
+                                    sy, cy, tilted)
+    xc3, yc3 = v3 * cy, v3 * sy
 
     th4, psi4 = th + dt * p3, psi + dt * w3
     v4, p4, w4 = v + dt * a3, p + dt * b3, w + dt * g3
-    sy4, cy4 = sin(psi4), cos(psi4)
+    sy, cy = sin(psi4), cos(psi4)
     a4, b4, g4 = second_derivatives(co, sin(th4), cos(th4), v4, p4, w4, t_left, t_right,
-                                    sy4, cy4, tilted)
-    xc4, yc4 = v4 * cy4, v4 * sy4
+                                    sy, cy, tilted)
+    xc4, yc4 = v4 * cy, v4 * sy
 
     h6 = dt / 6.0
     return (x_c + h6 * (xc1 + 2.0 * (xc2 + xc3) + xc4),

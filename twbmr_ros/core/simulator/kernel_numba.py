@@ -165,10 +165,11 @@ def _with_globals(function, **names):
 second_derivatives = numba.njit(**OPTIONS)(model.second_derivatives)
 """`twbmr_ros.core.physics.model.second_derivatives`, compiled."""
 
-rk4_step = numba.njit(**OPTIONS)(_with_globals(model.rk4_step, sin=sin, cos=cos,
-                                               second_derivatives=second_derivatives))
+rk4_step = numba.njit(inline='always', **OPTIONS)(_with_globals(
+    model.rk4_step, sin=sin, cos=cos, second_derivatives=second_derivatives))
 """`twbmr_ros.core.physics.model.rk4_step` compiled, without its ``sin, cos`` arguments:
-it calls the compiled `sin`, `cos` and `second_derivatives`."""
+it calls the compiled `sin`, `cos` and `second_derivatives`.  Inlined into the kernels (with
+its ``tilted`` argument a call of it was a fifth slower per robot than without it)."""
 
 
 @numba.njit(inline='always', **OPTIONS)
