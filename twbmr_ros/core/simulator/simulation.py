@@ -553,7 +553,7 @@ def disturbance_torques(limits: StepLimits, disturbance: TimedInput, step: int):
 
 def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInput,
                  disturbance: TimedInput = TimedInput(), xp=SCALAR,
-                 slip: Optional[SlipModel] = None) -> SimulationState:
+                 slip: Optional[SlipModel] = None, tilted: bool = True) -> SimulationState:
     """
     One physics step from ``sim`` (pure: returns a new `SimulationState`).
 
@@ -578,6 +578,11 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
         slip (`batch_slip`): the rolling step of all, and the one robot's `slip_step` for
         those whose wheels slip or lose their grip in it (bit for bit the one robot's);
         ``sim.wheels`` holds arrays (N,).  None: the rolling model.
+    tilted : bool
+        Whether the slope's terms are added: ``is_tilted(co, xp)``
+        (`twbmr_ros.core.physics.model.is_tilted`), which the holder of ``co`` decides once
+        (the engine when it is built); False only where they are zero (the flat floor), True
+        is exact on any ground.
 
     Returns
     -------
@@ -612,13 +617,13 @@ def physics_step(co, limits: StepLimits, sim: SimulationState, command: TimedInp
     if xp.physics_kernel is not None:
         # The same integration and fall, compiled (twbmr_ros.core.simulator.kernel).
         new, fallen = xp.physics_kernel(co, old, sim.fallen, t_left, t_right,
-                                        limits.physics_period)
+                                        limits.physics_period, tilted)
         rolled = SimulationState(step=sim.step + 1, state=new, applied=applied,
                                  disturbance=extra, fallen=fallen, motor=motor,
                                  saturated=saturated)
         return rolled if slip is None else _batch_slip_step(slip, co, limits, sim, wheels,
                                                             rolled)
-    new = rk4_step(co, old, t_left, t_right, limits.physics_period, xp.sin, xp.cos)
+    new = rk4_step(co, old, t_left, t_right, limits.physics_period, xp.sin, xp.cos, tilted)
     finite = xp.all_finite(new)
     down = xp.not_(finite) | (xp.absolute(new[3]) >= HALF_PI)
     fallen = sim.fallen
