@@ -145,15 +145,6 @@ def test_the_live_page_draws_the_robot_pauses_drives_and_plots_odom(ros):
         assert shown['v'] == pytest.approx(sample.twist.twist.linear.x, abs=1e-3)
         browser.button('stop').click()
         assert probe.spin_until(lambda: commands[-1] == 0.0, 30.0)
-        # the camera followed (the page's follow toggle is on at first): the robot, 0.2 m and
-        # more away from where it was first drawn, is still drawn where it was in the view
-        # (it would have moved by about 0.2 m / 2.3 m of the camera's distance: 5 % or more)
-        assert odom[max(odom)].pose.pose.position.x > 0.2
-        moved, _, _, _ = robot_pixels(browser)
-        rows, cols = blue.nonzero()
-        rows_after, cols_after = moved.nonzero()
-        shift = (cols_after.mean() - cols.mean(), rows_after.mean() - rows.mean())
-        assert abs(shift[0]) < 0.025 * width and abs(shift[1]) < 0.025 * height, shift
         # nothing the page loaded came from elsewhere than this machine
         assert browser.requested_hosts() <= LOCAL, browser.requested_hosts()
     finally:

@@ -50,8 +50,8 @@ DEFAULT_PUSH = 10.0    # N m on each wheel, the push button's torque to start wi
 FOLLOW_STEP = 1e-3
 """m: the least displacement of the followed robot a page's camera is moved by."""
 ECHOES = 25
-"""Camera positions a page's follow remembers having sent: a report of one of them from the
-page is its echo, not the user's move."""
+"""Cameras (position, look_at) a page's follow remembers having sent: a report of one of
+their positions from the page is its echo, not the user's move."""
 TRAIL_COLOUR = (230, 120, 30)
 SERIES_COLOURS = ('#1f77b4', '#d62728')
 
@@ -188,12 +188,10 @@ class Follower:
             'follow', True, hint='the camera moves with the robot (your orbit stays)')
         self.choice = None              # the robot to follow, once there are robots
         self._last = None               # (robot, x, y) the camera was last moved to
+        # viser calls its connect callbacks (`Page._connect`) once the page's first camera
+        # message came: the camera is known from here on (waiting for a later one froze the
+        # follow where the page sent no other)
         self._sent = deque(maxlen=ECHOES)   # the camera positions sent to the page lately
-        self._ready = False             # the page has sent its camera
-        client.camera.on_update(self._camera_known)
-
-    def _camera_known(self, _) -> None:
-        self._ready = True
 
     def follow(self, robots) -> None:
         """Move the page's camera with the robot it follows (every frame)."""
@@ -205,7 +203,7 @@ class Follower:
             self.choice.options = labels
         name = next((name for name in sorted(robots)
                      if robot_label(name) == self.choice.value), min(robots))
-        if not (self.toggle.value and self._ready):
+        if not self.toggle.value:
             self._last = None
             return
         x, y, _ = robots[name].pose
@@ -217,17 +215,20 @@ class Follower:
             return                      # (the displacement adds up until it is worth a move)
         self._last = (name, x, y)
         camera = self.client.camera
-        position = np.asarray(camera.position)
-        if any(np.allclose(position, sent, atol=1e-6) for sent in self._sent):
-            # the page's report of a position sent before: the newest sent is where it is
-            position = self._sent[-1]
+        position, look_at = np.asarray(camera.position), np.asarray(camera.look_at)
+        if any(np.allclose(position, sent, atol=1e-6) for sent, _ in self._sent):
+            # the page's report of a camera sent before (it may have crossed the newer ones,
+            # and its look_at with them): the newest sent is where the camera is
+            position, look_at = self._sent[-1]
         else:
             self._sent.clear()          # the user moved the camera: from where they put it
-        target = follow_camera(position, last[1:], (x, y))
+        target = (follow_camera(position, last[1:], (x, y)),
+                  follow_camera(look_at, last[1:], (x, y)))
         self._sent.append(target)
         with self.client.atomic():
-            # the position's setter moves what the camera looks at by as much
-            camera.position = target
+            # both set: the position's setter would move viser's look_at, which a crossing
+            # report may have put back, by the step alone
+            camera.position, camera.look_at = target
 
 
 def status_text(robot) -> str:
