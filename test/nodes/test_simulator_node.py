@@ -999,7 +999,9 @@ def test_a_second_simulator_of_the_same_robot_exits_2_and_the_first_says_so(ros)
         assert process.wait_exit(40.0) == 2, process.output() + first.output()
         lines = [ln for ln in process.output().splitlines() if 'not starting' in ln]
         assert len(lines) == 1 and 'another node publishes' in lines[0], lines
-        assert any(f'/{name} on ' in lines[0] for name in (NODE, 'other_simulator'))
+        # (the other's name, or what stands for it while discovery has not named it yet)
+        assert any(f'{name} on ' in lines[0] for name in (
+            f'/{NODE}', '/other_simulator', 'a node that discovery has not named yet')), lines
         assert '/odom' in lines[0] and 'Traceback' not in process.output()
     # One met later (a stranger's node publishing odom: a bag played, another simulator)
     # is said once, as an ERROR, and reported in /diagnostics while it lasts.

@@ -159,9 +159,15 @@ class ClockOwner:
             self.publisher.publish(clock_bytes(stamp_ns))
 
 
+UNNAMED = 'a node that discovery has not named yet'
+"""What a publisher whose node DDS discovery has not yet given a name is called (rmw's
+``_NODE_NAME_UNKNOWN_``: its endpoint was seen before its node)."""
+
+
 def publisher_names(node, topic):
     """Return the nodes that publish ``topic`` ('namespace/name', one per publisher), sorted."""
-    return sorted(f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+    return sorted(UNNAMED if info.node_name == '_NODE_NAME_UNKNOWN_'
+                  else f'{info.node_namespace.rstrip("/")}/{info.node_name}'
                   for info in node.get_publishers_info_by_topic(topic))
 
 
