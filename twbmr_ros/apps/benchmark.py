@@ -146,15 +146,25 @@ def pingpong_figures(report, durations, domain, logdir):
 # Free running and lockstep
 # --------------------------------------------------------------------------------------------
 
+def start_free_running(group):
+    """
+    Start a free-running simulator (real_time_factor 0, no controller); return it and /clock.
+
+    Its /clock is flowing when this returns (and half a second past its start-up).
+    """
+    sim = group.start('simulator', params={'real_time_factor': 0.0, 'lockstep': False,
+                                           'startup_timeout': 0.0})
+    clock = clock_subscription(group)
+    wait_clock(group, clock)
+    time.sleep(0.5)
+    return sim, clock
+
+
 def free_figures(report, durations, domain, logdir, physics_steps_per_s):
     """Free running (real_time_factor 0, no controller): /clock only, then with a recorder."""
     group = Group(domain, logdir, 'twbmr_bench_free')
     try:
-        sim = group.start('simulator', params={'real_time_factor': 0.0, 'lockstep': False,
-                                               'startup_timeout': 0.0})
-        clock = clock_subscription(group)
-        wait_clock(group, clock)
-        time.sleep(0.5)
+        sim, clock = start_free_running(group)
         alone, recorded = around_recorder(group, clock, durations.free, [sim],
                                           os.path.join(logdir, f'bag_free_{domain}'))
         group.stop(sim)
@@ -673,11 +683,7 @@ def view_run(durations, domain, logdir) -> dict:
     group = Group(domain, logdir, 'twbmr_bench_view')
     browser = profile = None
     try:
-        sim = group.start('simulator', params={'real_time_factor': 0.0, 'lockstep': False,
-                                               'startup_timeout': 0.0})
-        clock = clock_subscription(group)
-        wait_clock(group, clock)
-        time.sleep(0.5)
+        sim, clock = start_free_running(group)
         before = measure_rtf(group, clock, durations.view, [sim])
         port = free_port()
         url = f'http://127.0.0.1:{port}'
